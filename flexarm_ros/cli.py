@@ -1,0 +1,134 @@
+"""The ``flexarm`` command: inspect the model, simulate a motion, plan a compensated trajectory.
+
+Angles on the command line and in motion files are in degrees; everything else is SI.
+Errors exit with status 2 and one line ``flexarm: error: ...``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import json
+import sys
+from collections.abc import Sequence
+from pathlib import Path
+
+import numpy as np
+
+from flexarm_ros.config import DRIVES, ConfigError, load_manipulator, load_motion
+
+
+def _model_config(args: argparse.Namespace):
+    cfg = load_manipulator(args.config)
+    changes = {}
+    if getattr(args, "n", None) is not None:
+        changes["n"] = args.n
+    if getattr(args, "variant", None):
+        changes["variant"] = args.variant
+    return cfg.with_flexible(**changes) if changes else cfg
+
+
+def cmd_model(args: argparse.Namespace) -> int:
+    from flexarm_ros.model import build_model, describe
+
+    data = describe(build_model(_model_config(args)))
+    if args.json:
+        json.dump(data, sys.stdout, indent=2)
+        print()
+    else:
+        print(f"RFE model: n = {data['n']} sdes, {len(data['coordinates'])} coordinates, "
+              f"total mass {data['total_mass']:.3f} kg")
+        for b in data["bodies"]:
+            axes = ", ".join(j["coordinate"] for j in b["joints"])
+            print(f"  {b['name']:<8} parent {b['parent']:<8} m = {b['mass']:8.4f} kg  via {axes}")
+        for f in data["flexible_coordinates"]:
+            print(f"  {f['name']:<10} c = {f['stiffness']:10.2f} N m/rad  d = {f['damping']:.3f}")
+    return 0
+
+
+SIM_COLUMNS = (
+    ["t_s"] + [f"{d}_rad" for d in DRIVES]
+    + ["P_x_m", "P_y_m", "P_z_m", "P_rigid_x_m", "P_rigid_y_m", "P_rigid_z_m",
+       "r_P_m", "r_P_rigid_m", "tip_defl_x_m", "tip_defl_y_m", "tip_defl_z_m"]
+    + [f"M_{d}_Nm" for d in DRIVES]
+)
+
+
+def write_simulation_csv(sim, path: str | Path) -> None:
+    """One row per output step: time, drive angles, P, rigid P, radii, tip deflection (in the
+    undeformed link-3 frame), drive moments, then the flexible coordinates (rad)."""
+    header = SIM_COLUMNS + [f"{n}_rad" for n in sim.flex_names]
+    rows = np.column_stack([sim.t, sim.theta, sim.P, sim.P_rigid, sim.radius, sim.radius_rigid,
+                            sim.tip_deflection, sim.moments, sim.phi])
+    Path(path).parent.mkdir(parents=True, exist_ok=True)
+    with open(path, "w", newline="") as fh:
+        w = csv.writer(fh)
+        w.writerow(header)
+        w.writerows(np.round(rows, 10).tolist())
+
+
+def cmd_simulate(args: argparse.Namespace) -> int:
+    from flexarm_ros.model import build_model, simulate
+
+    cfg = _model_config(args)
+    if args.step:
+        cfg = cfg.with_integrator(step=args.step)
+    motion = load_motion(args.motion)
+    model = build_model(cfg)
+    sim = simulate(model, motion, t_end=args.duration)
+    s = sim.summary()
+    if args.out:
+        write_simulation_csv(sim, args.out)
+    print(f"simulated {sim.t[-1]:.2f} s, n = {model.n}, {sim.variant}, step {sim.t[1] - sim.t[0]:g} s:"
+          f" max tip deflection {s['max_tip_deflection_m'] * 1e3:.1f} mm,"
+          f" max radial error of P {s['max_radial_error_m'] * 1e3:.1f} mm,"
+          f" max 3D error of P {s['max_P_error_m'] * 1e3:.1f} mm, wall {s['wall_time_s']:.3f} s")
+    if args.plot:
+        from flexarm_ros.plots import plot_simulation
+
+        plot_simulation(sim, args.plot)
+        print(f"plot written to {args.plot}")
+    if args.out:
+        print(f"time histories written to {args.out}")
+    return 0
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="flexarm", description=__doc__.splitlines()[0])
+    sub = p.add_subparsers(dest="command", required=True)
+
+    def common(sp: argparse.ArgumentParser) -> None:
+        sp.add_argument("--config", help="manipulator YAML (default: the shipped paper data)")
+        sp.add_argument("--n", type=int, help="number of spring-damping elements of link 3")
+        sp.add_argument("--variant", choices=["nonlinear", "linear"], help="eq. 2 or eq. 3 model")
+
+    m = sub.add_parser("model", help="print the discretised model (bodies, joints, stiffness)")
+    common(m)
+    m.add_argument("--json", action="store_true", help="as JSON, to rebuild it in another engine")
+    m.set_defaults(func=cmd_model)
+
+    s = sub.add_parser("simulate", help="simulate a motion file (angles in degrees)")
+    common(s)
+    s.add_argument("--motion", help="motion YAML (default: config/motions/paper_90.yaml)")
+    s.add_argument("--duration", type=float, help="simulated time in s (default: the motion's)")
+    s.add_argument("--step", type=float, help="integrator step in s (default: the config's)")
+    s.add_argument("--out", help="CSV file for the time histories")
+    s.add_argument("--plot", help="PNG file for a plot of P and the deflection")
+    s.set_defaults(func=cmd_simulate)
+    return p
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    if getattr(args, "n", None) is not None and args.n < 0:
+        parser.error(f"--n: {args.n} must be >= 0")
+    try:
+        return args.func(args)
+    except (ConfigError, ValueError, RuntimeError, OSError) as exc:
+        parser.exit(2, f"flexarm: error: {exc}\n")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

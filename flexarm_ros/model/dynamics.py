@@ -1,0 +1,78 @@
+"""Equations of motion (5) of the RFE model, evaluated numerically: one function per term.
+
+All functions take the model of :func:`flexarm_ros.model.rfe.build_model` and vectors ordered as
+eq. (4) (``model.q_names``); they are thin wrappers over the compiled kernels.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from flexarm_ros.model import kernels
+from flexarm_ros.model.rfe import RfeModel
+
+
+def _frames(model: RfeModel, q: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    nj = model.kernel[0].shape[0]
+    R, p, z = np.empty((nj, 3, 3)), np.empty((nj, 3)), np.empty((nj, 3))
+    kernels.fk(model.kernel, np.ascontiguousarray(q, dtype=float), R, p, z)
+    return R, p, z
+
+
+def mass_matrix(model: RfeModel, q: np.ndarray) -> np.ndarray:
+    """A(q) of eq. (5), symmetric positive definite, shape (m, m)."""
+    R, p, z = _frames(model, q)
+    A = np.zeros((model.nq, model.nq))
+    kernels.crba(model.kernel, R, p, z, A)
+    return A
+
+
+def inverse_dynamics(model: RfeModel, q: np.ndarray, qd: np.ndarray, qdd: np.ndarray,
+                     *, gravity: float | None = None) -> np.ndarray:
+    """tau = A(q) q'' + B(q, q') q' + G(q): the generalised forces the motion needs, without the
+    sde springs and dampers (C q, D q'). On the drive coordinates, adding nothing else, these are
+    the drive moments M of eq. (5)."""
+    R, p, z = _frames(model, q)
+    tau = np.zeros(model.nq)
+    g = model.config.gravity if gravity is None else gravity
+    kernels.rnea(model.kernel, np.asarray(q, float), np.asarray(qd, float),
+                 np.asarray(qdd, float), g, R, p, z, tau)
+    return tau
+
+
+def gravity_forces(model: RfeModel, q: np.ndarray) -> np.ndarray:
+    """G(q): generalised gravity forces (the forces needed to hold the arm still at q)."""
+    zero = np.zeros(model.nq)
+    return inverse_dynamics(model, q, zero, zero)
+
+
+def elastic_forces(model: RfeModel, q: np.ndarray, qd: np.ndarray) -> np.ndarray:
+    """C q + D q' of eq. (5): sde spring and damper moments (non-zero on flexible coordinates)."""
+    out = np.zeros(model.nq)
+    f = model.flex_index
+    out[f] = model.stiffness * np.asarray(q)[f] + model.damping * np.asarray(qd)[f]
+    return out
+
+
+def points(model: RfeModel, q: np.ndarray) -> dict[str, np.ndarray]:
+    """Positions in {0} of P (end of link 4), of the end of link 3 ('tip') and the rotation of
+    the undeformed link-3 frame ('R3', the frame of rfe_0)."""
+    R, p, z = _frames(model, q)
+    P, tip = np.empty(3), np.empty(3)
+    kernels.point(R, p, model.p_body, model.p_offset, P)
+    kernels.point(R, p, model.tip_body, model.tip_offset, tip)
+    return {"P": P, "tip": tip, "R3": R[model.frame3_body].copy()}
+
+
+def energy(model: RfeModel, q: np.ndarray, qd: np.ndarray) -> dict[str, float]:
+    """Kinetic T = 1/2 q'^T A q', gravitational V_g and elastic V_e = 1/2 phi^T C phi energies."""
+    q = np.asarray(q, float)
+    qd = np.asarray(qd, float)
+    R, p, z = _frames(model, q)
+    A = np.zeros((model.nq, model.nq))
+    kernels.crba(model.kernel, R, p, z, A)
+    T = 0.5 * qd @ A @ qd
+    Vg = kernels.potential_gravity(model.kernel, R, p, model.config.gravity)
+    phi = q[model.flex_index]
+    Ve = 0.5 * float(np.sum(model.stiffness * phi**2))
+    return {"kinetic": float(T), "gravity": float(Vg), "elastic": Ve, "total": float(T + Vg + Ve)}

@@ -1,0 +1,503 @@
+"""Compiled kernels of the chain dynamics: kinematics, inverse dynamics, mass matrix, Newmark.
+
+The manipulator of fig. 1 discretised by the RFE method is a serial chain of single-axis revolute
+joints (the three relative rotations of an rfe, eq. 2 = Rz(phi3) Ry(phi2) Rx(phi1), are three such
+joints with massless frames between them). Its equations of motion (5),
+
+    A(q) q'' + B(q, q') q' + C q + D q' = F(M) - G(q),
+
+are never formed symbolically. Instead, as in Featherstone's algorithms, the left-hand side is
+evaluated numerically:
+
+* :func:`rnea` (recursive Newton-Euler) returns tau = A q'' + B q' + G for any (q, q', q''),
+* :func:`crba` (composite rigid bodies) returns the mass matrix A(q),
+
+both in the base frame with the homogeneous-transformation kinematics of :func:`fk`.
+:func:`integrate` is the Newmark / HHT-alpha loop for the flexible coordinates with all drive
+angles prescribed (kinematic input, eq. 6); it returns the drive moments M as a by-product.
+
+The kernels take the model as the tuple ``K = (qidx, axis, Rfix, pfix, mass, com, inertia)`` built
+once by :mod:`flexarm_ros.model.rfe` (chain order; ``qidx[j]`` is the index of joint j's coordinate
+in the eq. (4) vector q). They are compiled with numba when it is installed (a 5 s simulation then
+takes milliseconds); without numba the same code runs as plain Python, only slower.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+try:  # numba is optional: same code, interpreted, if it is missing or disabled
+    from numba import njit
+except ImportError:  # pragma: no cover - exercised only without numba
+
+    def njit(*args, **kwargs):  # type: ignore[no-redef]
+        if args and callable(args[0]):
+            return args[0]
+        return lambda f: f
+
+
+JIT = {"cache": True, "fastmath": False, "nogil": True}
+
+# Status codes of integrate()
+OK, NOT_CONVERGED, NOT_FINITE = 0, 1, 2
+
+
+@njit(**JIT)
+def _rotation(a: np.ndarray, q: float, out: np.ndarray) -> None:
+    """Rotation by q about the unit axis a (Rodrigues): out = I + sin q K + (1 - cos q) K^2."""
+    s, c = math.sin(q), math.cos(q)
+    v = 1.0 - c
+    x, y, z = a[0], a[1], a[2]
+    out[0, 0] = c + x * x * v
+    out[0, 1] = x * y * v - z * s
+    out[0, 2] = x * z * v + y * s
+    out[1, 0] = y * x * v + z * s
+    out[1, 1] = c + y * y * v
+    out[1, 2] = y * z * v - x * s
+    out[2, 0] = z * x * v - y * s
+    out[2, 1] = z * y * v + x * s
+    out[2, 2] = c + z * z * v
+
+
+@njit(**JIT)
+def fk(K, q: np.ndarray, R: np.ndarray, p: np.ndarray, z: np.ndarray) -> None:
+    """Forward kinematics: body frames (R[j], p[j]) in {0} and joint axes z[j] in {0}.
+
+    Body frame j = frame of body j-1 * fixed placement (Rfix, pfix) * rotation about axis[j] by its
+    coordinate: the product of homogeneous transformations of eq. (2) along the chain.
+    """
+    qidx, axis, Rfix, pfix = K[0], K[1], K[2], K[3]
+    nj = qidx.shape[0]
+    Rj = np.empty((3, 3))
+    Rp = np.eye(3)
+    pp = np.zeros(3)
+    for j in range(nj):
+        # R0 = Rp @ Rfix[j]
+        for r in range(3):
+            for c in range(3):
+                R[j, r, c] = Rp[r, 0] * Rfix[j, 0, c] + Rp[r, 1] * Rfix[j, 1, c] + Rp[r, 2] * Rfix[j, 2, c]
+        for r in range(3):
+            p[j, r] = pp[r] + Rp[r, 0] * pfix[j, 0] + Rp[r, 1] * pfix[j, 1] + Rp[r, 2] * pfix[j, 2]
+            z[j, r] = R[j, r, 0] * axis[j, 0] + R[j, r, 1] * axis[j, 1] + R[j, r, 2] * axis[j, 2]
+        _rotation(axis[j], q[qidx[j]], Rj)
+        for r in range(3):
+            a0, a1, a2 = R[j, r, 0], R[j, r, 1], R[j, r, 2]
+            for c in range(3):
+                R[j, r, c] = a0 * Rj[0, c] + a1 * Rj[1, c] + a2 * Rj[2, c]
+        Rp = R[j]
+        pp = p[j]
+
+
+@njit(**JIT)
+def _cross(a0, a1, a2, b0, b1, b2):
+    return a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0
+
+
+@njit(**JIT)
+def rnea(K, q, qd, qdd, gravity: float, R, p, z, tau: np.ndarray) -> None:
+    """Inverse dynamics tau = A(q) q'' + B(q, q') q' + G(q) (eq. 5 without C, D and M).
+
+    Recursive Newton-Euler in {0}; gravity g acts along -Z0 and enters as an upward acceleration
+    of the base. Needs the kinematics (R, p, z) of :func:`fk` at the same q. ``tau`` is indexed
+    like q (eq. 4).
+    """
+    qidx, mass, com, inertia = K[0], K[4], K[5], K[6]
+    nj = qidx.shape[0]
+    F = np.empty((nj, 3))
+    N = np.empty((nj, 3))
+    C = np.empty((nj, 3))  # centre of mass offsets from the body origin, in {0}
+    w0 = w1 = w2 = 0.0  # angular velocity of the parent
+    e0 = e1 = e2 = 0.0  # angular acceleration of the parent
+    a0, a1, a2 = 0.0, 0.0, gravity  # linear acceleration of the parent origin (gravity trick)
+    px = py = pz = 0.0
+    for j in range(nj):
+        d0, d1, d2 = p[j, 0] - px, p[j, 1] - py, p[j, 2] - pz
+        t0, t1, t2 = _cross(e0, e1, e2, d0, d1, d2)
+        u0, u1, u2 = _cross(w0, w1, w2, d0, d1, d2)
+        v0, v1, v2 = _cross(w0, w1, w2, u0, u1, u2)
+        a0, a1, a2 = a0 + t0 + v0, a1 + t1 + v1, a2 + t2 + v2
+        k = qidx[j]
+        zx, zy, zz = z[j, 0], z[j, 1], z[j, 2]
+        s0, s1, s2 = _cross(w0, w1, w2, zx * qd[k], zy * qd[k], zz * qd[k])
+        e0, e1, e2 = e0 + zx * qdd[k] + s0, e1 + zy * qdd[k] + s1, e2 + zz * qdd[k] + s2
+        w0, w1, w2 = w0 + zx * qd[k], w1 + zy * qd[k], w2 + zz * qd[k]
+        px, py, pz = p[j, 0], p[j, 1], p[j, 2]
+        m = mass[j]
+        if m == 0.0:
+            F[j, 0] = F[j, 1] = F[j, 2] = 0.0
+            N[j, 0] = N[j, 1] = N[j, 2] = 0.0
+            C[j, 0] = C[j, 1] = C[j, 2] = 0.0
+            continue
+        Rj = R[j]
+        c0 = Rj[0, 0] * com[j, 0] + Rj[0, 1] * com[j, 1] + Rj[0, 2] * com[j, 2]
+        c1 = Rj[1, 0] * com[j, 0] + Rj[1, 1] * com[j, 1] + Rj[1, 2] * com[j, 2]
+        c2 = Rj[2, 0] * com[j, 0] + Rj[2, 1] * com[j, 1] + Rj[2, 2] * com[j, 2]
+        C[j, 0], C[j, 1], C[j, 2] = c0, c1, c2
+        t0, t1, t2 = _cross(e0, e1, e2, c0, c1, c2)
+        u0, u1, u2 = _cross(w0, w1, w2, c0, c1, c2)
+        v0, v1, v2 = _cross(w0, w1, w2, u0, u1, u2)
+        F[j, 0] = m * (a0 + t0 + v0)
+        F[j, 1] = m * (a1 + t1 + v1)
+        F[j, 2] = m * (a2 + t2 + v2)
+        # body-frame angular velocity/acceleration, inertia product, back to {0}
+        bw0 = Rj[0, 0] * w0 + Rj[1, 0] * w1 + Rj[2, 0] * w2
+        bw1 = Rj[0, 1] * w0 + Rj[1, 1] * w1 + Rj[2, 1] * w2
+        bw2 = Rj[0, 2] * w0 + Rj[1, 2] * w1 + Rj[2, 2] * w2
+        be0 = Rj[0, 0] * e0 + Rj[1, 0] * e1 + Rj[2, 0] * e2
+        be1 = Rj[0, 1] * e0 + Rj[1, 1] * e1 + Rj[2, 1] * e2
+        be2 = Rj[0, 2] * e0 + Rj[1, 2] * e1 + Rj[2, 2] * e2
+        I = inertia[j]
+        h0 = I[0, 0] * bw0 + I[0, 1] * bw1 + I[0, 2] * bw2
+        h1 = I[1, 0] * bw0 + I[1, 1] * bw1 + I[1, 2] * bw2
+        h2 = I[2, 0] * bw0 + I[2, 1] * bw1 + I[2, 2] * bw2
+        g0, g1, g2 = _cross(bw0, bw1, bw2, h0, h1, h2)
+        n0 = I[0, 0] * be0 + I[0, 1] * be1 + I[0, 2] * be2 + g0
+        n1 = I[1, 0] * be0 + I[1, 1] * be1 + I[1, 2] * be2 + g1
+        n2 = I[2, 0] * be0 + I[2, 1] * be1 + I[2, 2] * be2 + g2
+        N[j, 0] = Rj[0, 0] * n0 + Rj[0, 1] * n1 + Rj[0, 2] * n2
+        N[j, 1] = Rj[1, 0] * n0 + Rj[1, 1] * n1 + Rj[1, 2] * n2
+        N[j, 2] = Rj[2, 0] * n0 + Rj[2, 1] * n1 + Rj[2, 2] * n2
+    f0 = f1 = f2 = 0.0  # force transmitted from the child
+    m0 = m1 = m2 = 0.0  # moment about the child origin
+    for j in range(nj - 1, -1, -1):
+        if j < nj - 1:
+            d0, d1, d2 = p[j + 1, 0] - p[j, 0], p[j + 1, 1] - p[j, 1], p[j + 1, 2] - p[j, 2]
+            x0, x1, x2 = _cross(d0, d1, d2, f0, f1, f2)
+            m0, m1, m2 = m0 + x0, m1 + x1, m2 + x2
+        x0, x1, x2 = _cross(C[j, 0], C[j, 1], C[j, 2], F[j, 0], F[j, 1], F[j, 2])
+        m0, m1, m2 = m0 + N[j, 0] + x0, m1 + N[j, 1] + x1, m2 + N[j, 2] + x2
+        f0, f1, f2 = f0 + F[j, 0], f1 + F[j, 1], f2 + F[j, 2]
+        tau[qidx[j]] = z[j, 0] * m0 + z[j, 1] * m1 + z[j, 2] * m2
+
+
+@njit(**JIT)
+def crba(K, R, p, z, A: np.ndarray) -> None:
+    """Mass matrix A(q) of eq. (5) by composite rigid bodies, O(n^2), indexed like q.
+
+    For the composite of bodies j..end (mass M, first moment s, inertia J_o about the origin of
+    {0}) a unit acceleration of joint j produces the force F = z_j x (s - M p_j) and the moment
+    about the origin N_o = J_o z_j - s x (z_j x p_j); then A_ij = z_i . (N_o - p_i x F) for i <= j.
+    """
+    qidx, mass, com, inertia = K[0], K[4], K[5], K[6]
+    nj = qidx.shape[0]
+    M = 0.0
+    s0 = s1 = s2 = 0.0
+    J = np.zeros((3, 3))
+    Iw = np.empty((3, 3))
+    for j in range(nj - 1, -1, -1):
+        m = mass[j]
+        if m != 0.0:
+            Rj = R[j]
+            c0 = p[j, 0] + Rj[0, 0] * com[j, 0] + Rj[0, 1] * com[j, 1] + Rj[0, 2] * com[j, 2]
+            c1 = p[j, 1] + Rj[1, 0] * com[j, 0] + Rj[1, 1] * com[j, 1] + Rj[1, 2] * com[j, 2]
+            c2 = p[j, 2] + Rj[2, 0] * com[j, 0] + Rj[2, 1] * com[j, 1] + Rj[2, 2] * com[j, 2]
+            I = inertia[j]
+            for r in range(3):
+                for c in range(3):
+                    acc = 0.0
+                    for k in range(3):
+                        acc += Rj[r, k] * (I[k, 0] * Rj[c, 0] + I[k, 1] * Rj[c, 1] + I[k, 2] * Rj[c, 2])
+                    Iw[r, c] = acc
+            cc = c0 * c0 + c1 * c1 + c2 * c2
+            J[0, 0] += Iw[0, 0] + m * (cc - c0 * c0)
+            J[1, 1] += Iw[1, 1] + m * (cc - c1 * c1)
+            J[2, 2] += Iw[2, 2] + m * (cc - c2 * c2)
+            J[0, 1] += Iw[0, 1] - m * c0 * c1
+            J[0, 2] += Iw[0, 2] - m * c0 * c2
+            J[1, 2] += Iw[1, 2] - m * c1 * c2
+            J[1, 0] = J[0, 1]
+            J[2, 0] = J[0, 2]
+            J[2, 1] = J[1, 2]
+            M += m
+            s0 += m * c0
+            s1 += m * c1
+            s2 += m * c2
+        zx, zy, zz = z[j, 0], z[j, 1], z[j, 2]
+        px, py, pz = p[j, 0], p[j, 1], p[j, 2]
+        F0, F1, F2 = _cross(zx, zy, zz, s0 - M * px, s1 - M * py, s2 - M * pz)
+        u0, u1, u2 = _cross(zx, zy, zz, px, py, pz)
+        v0, v1, v2 = _cross(s0, s1, s2, u0, u1, u2)
+        N0 = J[0, 0] * zx + J[0, 1] * zy + J[0, 2] * zz - v0
+        N1 = J[1, 0] * zx + J[1, 1] * zy + J[1, 2] * zz - v1
+        N2 = J[2, 0] * zx + J[2, 1] * zy + J[2, 2] * zz - v2
+        kj = qidx[j]
+        for i in range(j + 1):
+            x0, x1, x2 = _cross(p[i, 0], p[i, 1], p[i, 2], F0, F1, F2)
+            a = z[i, 0] * (N0 - x0) + z[i, 1] * (N1 - x1) + z[i, 2] * (N2 - x2)
+            ki = qidx[i]
+            A[ki, kj] = a
+            A[kj, ki] = a
+
+
+@njit(**JIT)
+def point(R, p, body: int, offset: np.ndarray, out: np.ndarray) -> None:
+    """Position in {0} of a point fixed in a body (e.g. P on link 4)."""
+    for r in range(3):
+        out[r] = (
+            p[body, r] + R[body, r, 0] * offset[0] + R[body, r, 1] * offset[1] + R[body, r, 2] * offset[2]
+        )
+
+
+@njit(**JIT)
+def potential_gravity(K, R, p, gravity: float) -> float:
+    """Gravitational potential energy sum m g Z_c of all bodies."""
+    mass, com = K[4], K[5]
+    V = 0.0
+    for j in range(mass.shape[0]):
+        if mass[j] != 0.0:
+            zc = p[j, 2] + R[j, 2, 0] * com[j, 0] + R[j, 2, 1] * com[j, 1] + R[j, 2, 2] * com[j, 2]
+            V += mass[j] * gravity * zc
+    return V
+
+
+@njit(**JIT)
+def _load_state(k, ph, phd, theta, theta_d, theta_dd, drive_idx, flex_idx, undeformed, q, qd, qdd):
+    """Fill q, q', q'' (eq. 4 order) with the drive values of step k and the flexible state; the
+    flexible accelerations in q'' are left as they are. ``undeformed`` puts phi = phi' = 0."""
+    for i in range(drive_idx.shape[0]):
+        q[drive_idx[i]] = theta[k, i]
+        qd[drive_idx[i]] = theta_d[k, i]
+        qdd[drive_idx[i]] = theta_dd[k, i]
+    for i in range(flex_idx.shape[0]):
+        q[flex_idx[i]] = 0.0 if undeformed else ph[i]
+        qd[flex_idx[i]] = 0.0 if undeformed else phd[i]
+
+
+@njit(**JIT)
+def integrate(
+    K,
+    drive_idx,
+    flex_idx,
+    c_f,
+    d_f,
+    gravity,
+    h,
+    theta,
+    theta_d,
+    theta_dd,
+    phi0,
+    phid0,
+    alpha,
+    tol,
+    max_iter,
+    linear,
+    phi,
+    phi_d,
+    phi_dd,
+    moments,
+    iterations,
+):
+    """Newmark / HHT-alpha integration of eq. (5) with the drives prescribed (eq. 6).
+
+    Unknowns are the flexible coordinates phi; the drive angles theta(t_k) with their rates come
+    from the drive functions (arrays of shape (steps + 1, 6)). Per step the HHT-alpha equilibrium
+
+        A_ff phi''_{k+1} + (1 + alpha) f_{k+1} - alpha f_k = 0,
+        f = [B q' + G]_f + A_f,theta theta'' + C phi + D phi',
+
+    is solved by Newton iterations with the tangent A_ff + gamma h (1+alpha) D + beta h^2 (1+alpha)
+    C (configuration-dependent parts of f are left out of the tangent: they are small against C).
+    alpha = 0 is the trapezoidal Newmark rule (beta = 1/4, gamma = 1/2); for alpha < 0,
+    beta = (1 - alpha)^2 / 4, gamma = 1/2 - alpha.
+
+    ``linear`` selects the linear variant (eq. 3): A and the forcing are evaluated at the
+    undeformed configuration phi = 0 with the velocity-product terms B q' dropped, so the equations
+    are linear in phi (and miss the centrifugal stiffening/deflection, as the paper notes).
+
+    Writes phi, phi_d, phi_dd, the drive moments (steps + 1, 6) and Newton iterations per step;
+    returns (status, step index): status OK, NOT_CONVERGED or NOT_FINITE.
+    """
+    nq = drive_idx.shape[0] + flex_idx.shape[0]
+    nf = flex_idx.shape[0]
+    nd = drive_idx.shape[0]
+    nj = K[0].shape[0]
+    steps = theta.shape[0] - 1
+    beta = 0.25 * (1.0 - alpha) ** 2
+    gamma = 0.5 - alpha
+    R = np.empty((nj, 3, 3))
+    p = np.empty((nj, 3))
+    z = np.empty((nj, 3))
+    q = np.zeros(nq)
+    qd = np.zeros(nq)
+    qdd = np.zeros(nq)
+    zero = np.zeros(nq)
+    tau = np.zeros(nq)
+    A = np.zeros((nq, nq))
+    S = np.empty((nf, nf))
+    r = np.empty(nf)
+    f_old = np.empty(nf)
+
+    # --- initial accelerations: A_ff phi'' = -f_0
+    for i in range(nf):
+        phi[0, i] = phi0[i]
+        phi_d[0, i] = phid0[i]
+        qdd[flex_idx[i]] = 0.0
+    _load_state(0, phi[0], phi_d[0], theta, theta_d, theta_dd, drive_idx, flex_idx, linear, q, qd, qdd)
+    fk(K, q, R, p, z)
+    rnea(K, q, zero if linear else qd, qdd, gravity, R, p, z, tau)
+    crba(K, R, p, z, A)
+    for i in range(nf):
+        f_old[i] = tau[flex_idx[i]] + c_f[i] * phi[0, i] + d_f[i] * phi_d[0, i]
+        for jj in range(nf):
+            S[i, jj] = A[flex_idx[i], flex_idx[jj]]
+    acc = np.linalg.solve(S, -f_old)
+    for i in range(nf):
+        phi_dd[0, i] = acc[i]
+        qdd[flex_idx[i]] = acc[i]
+    _load_state(0, phi[0], phi_d[0], theta, theta_d, theta_dd, drive_idx, flex_idx, False, q, qd, qdd)
+    fk(K, q, R, p, z)
+    rnea(K, q, qd, qdd, gravity, R, p, z, tau)
+    for i in range(nd):
+        moments[0, i] = tau[drive_idx[i]]
+    iterations[0] = 0
+
+    ph = np.empty(nf)
+    phd = np.empty(nf)
+    a_new = np.empty(nf)
+    for k in range(steps):
+        # predictor: phi''_{k+1} = phi''_k
+        for i in range(nf):
+            a_new[i] = phi_dd[k, i]
+        converged = False
+        it = 0
+        while it < max_iter:
+            it += 1
+            for i in range(nf):
+                ph[i] = phi[k, i] + h * phi_d[k, i] + h * h * ((0.5 - beta) * phi_dd[k, i] + beta * a_new[i])
+                phd[i] = phi_d[k, i] + h * ((1.0 - gamma) * phi_dd[k, i] + gamma * a_new[i])
+                qdd[flex_idx[i]] = 0.0
+            _load_state(k + 1, ph, phd, theta, theta_d, theta_dd, drive_idx, flex_idx, linear, q, qd, qdd)
+            fk(K, q, R, p, z)
+            rnea(K, q, zero if linear else qd, qdd, gravity, R, p, z, tau)
+            crba(K, R, p, z, A)
+            for i in range(nf):
+                fi = tau[flex_idx[i]] + c_f[i] * ph[i] + d_f[i] * phd[i]
+                inert = 0.0
+                for jj in range(nf):
+                    Aij = A[flex_idx[i], flex_idx[jj]]
+                    inert += Aij * a_new[jj]
+                    S[i, jj] = Aij
+                S[i, i] += (1.0 + alpha) * (gamma * h * d_f[i] + beta * h * h * c_f[i])
+                r[i] = -(inert + (1.0 + alpha) * fi - alpha * f_old[i])
+            delta = np.linalg.solve(S, r)
+            corr = 0.0
+            for i in range(nf):
+                a_new[i] += delta[i]
+                corr = max(corr, abs(delta[i]) * beta * h * h)
+            if not math.isfinite(corr):
+                return NOT_FINITE, k + 1
+            if corr <= tol:
+                converged = True
+                break
+        # accept the step with the converged acceleration
+        for i in range(nf):
+            phi_dd[k + 1, i] = a_new[i]
+            phi[k + 1, i] = (
+                phi[k, i] + h * phi_d[k, i] + h * h * ((0.5 - beta) * phi_dd[k, i] + beta * a_new[i])
+            )
+            phi_d[k + 1, i] = phi_d[k, i] + h * ((1.0 - gamma) * phi_dd[k, i] + gamma * a_new[i])
+            if not math.isfinite(phi[k + 1, i]) or abs(phi[k + 1, i]) > 1e3:
+                return NOT_FINITE, k + 1
+        iterations[k + 1] = it
+        if not converged:
+            return NOT_CONVERGED, k + 1
+        # f_{k+1} at the accepted state (for HHT), then drive moments with the full q''
+        for i in range(nf):
+            qdd[flex_idx[i]] = 0.0
+        _load_state(
+            k + 1, phi[k + 1], phi_d[k + 1], theta, theta_d, theta_dd, drive_idx, flex_idx, linear, q, qd, qdd
+        )
+        fk(K, q, R, p, z)
+        rnea(K, q, zero if linear else qd, qdd, gravity, R, p, z, tau)
+        for i in range(nf):
+            f_old[i] = tau[flex_idx[i]] + c_f[i] * phi[k + 1, i] + d_f[i] * phi_d[k + 1, i]
+            qdd[flex_idx[i]] = a_new[i]
+        # drive moments M: full nonlinear inverse dynamics at the actual state, in either variant
+        if linear:
+            _load_state(
+                k + 1,
+                phi[k + 1],
+                phi_d[k + 1],
+                theta,
+                theta_d,
+                theta_dd,
+                drive_idx,
+                flex_idx,
+                False,
+                q,
+                qd,
+                qdd,
+            )
+            fk(K, q, R, p, z)
+        rnea(K, q, qd, qdd, gravity, R, p, z, tau)
+        for i in range(nd):
+            moments[k + 1, i] = tau[drive_idx[i]]
+    return OK, steps
+
+
+@njit(**JIT)
+def trajectory_points(
+    K, drive_idx, flex_idx, theta, phi, p_body, p_off, tip_body, tip_off, frame3, linear, P, P_rigid, tip_defl
+):
+    """Along a trajectory: P, P of the rigid arm at the same drive angles (phi = 0), and the
+    deflection of the end of link 3 expressed in the undeformed link-3 frame (rfe_0's).
+
+    For the linear variant (eq. 3) the deformed positions are first order in phi:
+    x = x_rigid + sum_k z_k x (x_rigid - p_k) phi_k over the flexible joints.
+    """
+    nj = K[0].shape[0]
+    nq = drive_idx.shape[0] + flex_idx.shape[0]
+    qidx = K[0]
+    R = np.empty((nj, 3, 3))
+    p = np.empty((nj, 3))
+    z = np.empty((nj, 3))
+    q = np.zeros(nq)
+    x = np.empty(3)
+    x0 = np.empty(3)
+    is_flex = np.zeros(nq, dtype=np.bool_)
+    for i in range(flex_idx.shape[0]):
+        is_flex[flex_idx[i]] = True
+    for k in range(theta.shape[0]):
+        for i in range(drive_idx.shape[0]):
+            q[drive_idx[i]] = theta[k, i]
+        for i in range(flex_idx.shape[0]):
+            q[flex_idx[i]] = 0.0
+        fk(K, q, R, p, z)
+        point(R, p, p_body, p_off, P_rigid[k])
+        point(R, p, tip_body, tip_off, x0)
+        if linear:
+            for r in range(3):
+                P[k, r] = P_rigid[k, r]
+                x[r] = x0[r]
+            for j in range(nj):
+                if is_flex[qidx[j]]:
+                    ph = phi[k, np.searchsorted(flex_idx, qidx[j])]
+                    c0, c1, c2 = _cross(
+                        z[j, 0],
+                        z[j, 1],
+                        z[j, 2],
+                        P_rigid[k, 0] - p[j, 0],
+                        P_rigid[k, 1] - p[j, 1],
+                        P_rigid[k, 2] - p[j, 2],
+                    )
+                    P[k, 0] += c0 * ph
+                    P[k, 1] += c1 * ph
+                    P[k, 2] += c2 * ph
+                    if j < tip_body:
+                        c0, c1, c2 = _cross(
+                            z[j, 0], z[j, 1], z[j, 2], x0[0] - p[j, 0], x0[1] - p[j, 1], x0[2] - p[j, 2]
+                        )
+                        x[0] += c0 * ph
+                        x[1] += c1 * ph
+                        x[2] += c2 * ph
+        else:
+            for i in range(flex_idx.shape[0]):
+                q[flex_idx[i]] = phi[k, i]
+            fk(K, q, R, p, z)
+            point(R, p, p_body, p_off, P[k])
+            point(R, p, tip_body, tip_off, x)
+        R3 = R[frame3]  # rfe_0 does not depend on phi
+        for r in range(3):
+            tip_defl[k, r] = R3[0, r] * (x[0] - x0[0]) + R3[1, r] * (x[1] - x0[1]) + R3[2, r] * (x[2] - x0[2])

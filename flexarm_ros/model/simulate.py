@@ -1,0 +1,153 @@
+"""Simulation of the arm under kinematic input (eqs. 5-6): the public entry point of the model.
+
+:func:`simulate` runs a :class:`~flexarm_ros.config.Motion`; :func:`simulate_drives` runs drive
+angles given as arrays (what the planner and the simulator node use). Both start from the static
+equilibrium under gravity and integrate the flexible coordinates with Newmark / HHT-alpha.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from flexarm_ros.config import DRIVES, Motion
+from flexarm_ros.model import kernels
+from flexarm_ros.model.drives import drive_arrays
+from flexarm_ros.model.rfe import RfeModel
+from flexarm_ros.model.statics import static_equilibrium
+
+
+class SimulationError(RuntimeError):
+    """The integration failed: Newton did not converge or the state stopped being finite."""
+
+
+@dataclass(frozen=True)
+class Simulation:
+    """Time histories of one run, one row per time step (SI units, radians).
+
+    t (K,); theta, theta_d, theta_dd (K, 6) drive angles/rates/accelerations (eq. 6);
+    phi, phi_d (K, nf) flexible coordinates; moments (K, 6) drive moments M (eq. 5);
+    P, P_rigid (K, 3) end point and the rigid arm's end point at the same drive angles, in {0};
+    tip_deflection (K, 3) end of link 3 minus its rigid position, in the undeformed link-3 frame
+    (x along the link, y horizontal, z up-normal: gravity sag is negative z).
+    """
+
+    t: np.ndarray
+    theta: np.ndarray
+    theta_d: np.ndarray
+    theta_dd: np.ndarray
+    phi: np.ndarray
+    phi_d: np.ndarray
+    moments: np.ndarray
+    P: np.ndarray
+    P_rigid: np.ndarray
+    tip_deflection: np.ndarray
+    iterations: np.ndarray
+    variant: str
+    wall_time: float
+    flex_names: tuple[str, ...] = field(default=())
+
+    @property
+    def radius(self) -> np.ndarray:
+        """r_P: radius of the projection of P on the X0-Y0 plane (eq. 7 for the real arm)."""
+        return np.hypot(self.P[:, 0], self.P[:, 1])
+
+    @property
+    def radius_rigid(self) -> np.ndarray:
+        """r_P^0 of eq. (7) at the simulated drive angles."""
+        return np.hypot(self.P_rigid[:, 0], self.P_rigid[:, 1])
+
+    def summary(self) -> dict[str, float]:
+        """Peak tip deflection, peak |r_P - r_P^0|, peak 3D error of P, wall time."""
+        return {
+            "max_tip_deflection_m": float(np.max(np.linalg.norm(self.tip_deflection, axis=1))),
+            "max_radial_error_m": float(np.max(np.abs(self.radius - self.radius_rigid))),
+            "max_P_error_m": float(np.max(np.linalg.norm(self.P - self.P_rigid, axis=1))),
+            "wall_time_s": self.wall_time,
+        }
+
+
+def time_grid(t_end: float, step: float) -> np.ndarray:
+    """Uniform grid 0, h, ..., t_end (the last step shortened to land on t_end is avoided by
+    rounding the number of steps: h is adjusted to t_end / round(t_end / step))."""
+    steps = max(1, int(round(t_end / step)))
+    return np.linspace(0.0, t_end, steps + 1)
+
+
+def simulate_drives(model: RfeModel, t: np.ndarray, theta: np.ndarray, theta_d: np.ndarray,
+                    theta_dd: np.ndarray, *, variant: str | None = None,
+                    phi0: np.ndarray | None = None, phid0: np.ndarray | None = None) -> Simulation:
+    """Integrate eq. (5) for prescribed drive histories on the uniform grid ``t``.
+
+    theta, theta_d, theta_dd: (K, 6) arrays, columns ordered as :data:`~flexarm_ros.config.DRIVES`.
+    The flexible coordinates start from ``phi0`` (default: static equilibrium at theta[0]) at rest.
+    """
+    start = time.perf_counter()
+    cfg = model.config
+    variant = variant or cfg.flexible.variant
+    if variant not in ("linear", "nonlinear"):
+        raise ValueError(f"variant: {variant!r} is not 'linear' or 'nonlinear'")
+    linear = variant == "linear"
+    t = np.ascontiguousarray(t, dtype=float)
+    arrays = [np.ascontiguousarray(a, dtype=float) for a in (theta, theta_d, theta_dd)]
+    K = t.shape[0]
+    for name, a in zip(("theta", "theta_d", "theta_dd"), arrays):
+        if a.shape != (K, len(DRIVES)):
+            raise ValueError(f"{name}: shape {a.shape} must be ({K}, {len(DRIVES)})")
+        if not np.all(np.isfinite(a)):
+            raise ValueError(f"{name}: contains NaN or inf")
+    h = float(t[1] - t[0]) if K > 1 else cfg.integrator.step
+    if K > 1 and not np.allclose(np.diff(t), h, rtol=1e-9, atol=1e-12):
+        raise ValueError("t: the time grid must be uniform (Newmark with a constant step)")
+    nf = len(model.flex_index)
+    if phi0 is None:
+        phi0 = static_equilibrium(model, arrays[0][0], linear=linear)
+    phid0 = np.zeros(nf) if phid0 is None else np.asarray(phid0, float)
+    phi = np.zeros((K, nf))
+    phi_d = np.zeros((K, nf))
+    phi_dd = np.zeros((K, nf))
+    moments = np.zeros((K, len(DRIVES)))
+    iterations = np.zeros(K, dtype=np.int64)
+    alpha = cfg.integrator.alpha if cfg.integrator.method == "hht" else 0.0
+    if nf:
+        status, k = kernels.integrate(
+            model.kernel, model.drive_index, model.flex_index, model.stiffness, model.damping,
+            cfg.gravity, h, *arrays, np.asarray(phi0, float), phid0, alpha,
+            cfg.integrator.tolerance, cfg.integrator.max_iterations, linear,
+            phi, phi_d, phi_dd, moments, iterations)
+        if status != kernels.OK:
+            what = ("Newton iterations did not converge" if status == kernels.NOT_CONVERGED
+                    else "the state became non-finite or exploded")
+            raise SimulationError(
+                f"integration failed at t = {t[k]:.4f} s (step {k}): {what}; reduce "
+                f"integrator.step (now {h:g} s), use integrator.method: hht, or check the motion"
+            )
+    else:  # rigid arm (n = 0): no state to integrate, only inverse dynamics
+        from flexarm_ros.model.dynamics import inverse_dynamics
+        q = np.zeros(model.nq)
+        qd = np.zeros(model.nq)
+        qdd = np.zeros(model.nq)
+        for k in range(K):
+            q[model.drive_index], qd[model.drive_index] = arrays[0][k], arrays[1][k]
+            qdd[model.drive_index] = arrays[2][k]
+            moments[k] = inverse_dynamics(model, q, qd, qdd)[model.drive_index]
+    P = np.empty((K, 3))
+    P_rigid = np.empty((K, 3))
+    tip = np.empty((K, 3))
+    kernels.trajectory_points(model.kernel, model.drive_index, model.flex_index, arrays[0], phi,
+                              model.p_body, model.p_offset, model.tip_body, model.tip_offset,
+                              model.frame3_body, linear, P, P_rigid, tip)
+    return Simulation(t=t, theta=arrays[0], theta_d=arrays[1], theta_dd=arrays[2], phi=phi,
+                      phi_d=phi_d, moments=moments, P=P, P_rigid=P_rigid, tip_deflection=tip,
+                      iterations=iterations, variant=variant,
+                      wall_time=time.perf_counter() - start, flex_names=model.flex_names)
+
+
+def simulate(model: RfeModel, motion: Motion, *, t_end: float | None = None,
+             step: float | None = None, variant: str | None = None) -> Simulation:
+    """Simulate ``motion`` for ``t_end`` (default ``motion.simulated_time``) seconds."""
+    t = time_grid(t_end or motion.simulated_time, step or model.config.integrator.step)
+    theta, theta_d, theta_dd = drive_arrays(motion, t)
+    return simulate_drives(model, t, theta, theta_d, theta_dd, variant=variant)

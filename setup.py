@@ -1,0 +1,48 @@
+"""Build script for flexarm_ros: an ament_python package that also installs with plain pip.
+
+Two install routes must both let ``ros2 run flexarm_ros <exe>`` find the executables, which it
+looks up as files in ``<prefix>/lib/flexarm_ros/``:
+
+* colcon (ROS install): ``setup.cfg`` sends the console scripts to ``$base/lib/flexarm_ros``.
+* pip into a venv: wheels put console scripts in ``bin/``; so the launchers in ``scripts/ros/`` are
+  shipped as data files into ``lib/flexarm_ros/`` as well (a non-editable install is needed:
+  ``pip install -e`` installs no data files).
+"""
+
+from pathlib import Path
+
+from setuptools import find_packages, setup
+
+PACKAGE = "flexarm_ros"
+HERE = Path(__file__).parent
+# ROS executables (``ros2 run flexarm_ros NAME``) -> module with a main().
+ROS_EXECUTABLES = {
+    "flexarm": "flexarm_ros.cli:main",
+}
+
+
+def _files(folder: str, pattern: str = "*") -> list[str]:
+    return sorted(str(p.relative_to(HERE)) for p in (HERE / folder).glob(pattern) if p.is_file())
+
+
+setup(
+    name=PACKAGE,
+    version="0.1.0",
+    packages=find_packages(exclude=["test", "test.*", "benchmarks"]),
+    data_files=[
+        ("share/ament_index/resource_index/packages", ["resource/" + PACKAGE]),
+        ("share/" + PACKAGE, ["package.xml"]),
+        ("share/" + PACKAGE + "/config", _files("config", "*.yaml")),
+        ("share/" + PACKAGE + "/config/motions", _files("config/motions", "*.yaml")),
+        ("lib/" + PACKAGE, [f"scripts/ros/{name}" for name in ROS_EXECUTABLES]),
+    ],
+    install_requires=["numpy", "scipy", "pyyaml", "mcap", "matplotlib", "numba"],
+    zip_safe=False,
+    maintainer="flexarm_ros developers",
+    maintainer_email="flexarm@example.org",
+    description="Feedforward trajectories for manipulators with flexible links (RFE method).",
+    license="Apache-2.0",
+    entry_points={
+        "console_scripts": [f"{name} = {target}" for name, target in ROS_EXECUTABLES.items()],
+    },
+)

@@ -1,0 +1,42 @@
+"""The ``flexarm`` command line: model JSON, simulate CSV, errors as one line and non-zero exit."""
+
+from __future__ import annotations
+
+import csv
+import json
+import subprocess
+import sys
+
+import pytest
+
+from flexarm_ros.cli import main
+
+
+def test_model_json_lists_bodies_and_flexible_coordinates(capsys):
+    assert main(["model", "--n", "4", "--json"]) == 0
+    data = json.loads(capsys.readouterr().out)
+    assert [b["name"] for b in data["bodies"]][:3] == ["column", "link2", "rfe0"]
+    assert len(data["bodies"]) == 3 + 4 + 1  # column, link2, 5 rfes, link4
+    assert len(data["flexible_coordinates"]) == 12
+    assert all(f["stiffness"] > 0 for f in data["flexible_coordinates"])
+
+
+def test_simulate_writes_csv_with_units(tmp_path, capsys):
+    out = tmp_path / "run.csv"
+    assert main(["simulate", "--n", "3", "--duration", "1.0", "--out", str(out)]) == 0
+    summary = capsys.readouterr().out
+    assert "max tip deflection" in summary and "wall" in summary
+    rows = list(csv.DictReader(out.open()))
+    assert len(rows) == 201
+    assert float(rows[-1]["t_s"]) == pytest.approx(1.0)
+    assert {"P_x_m", "r_P_rigid_m", "tip_defl_z_m", "M_theta2_Nm", "sde3_phi2_rad"} <= set(rows[0])
+
+
+@pytest.mark.parametrize("args", [["simulate", "--motion", "missing.yaml"],
+                                  ["simulate", "--n", "-2"], ["model", "--variant", "cubic"]])
+def test_errors_exit_nonzero_with_one_line(args):
+    run = subprocess.run([sys.executable, "-m", "flexarm_ros.cli", *args], capture_output=True,
+                         text=True)
+    assert run.returncode != 0
+    assert run.stderr.strip().splitlines()[-1].startswith(("flexarm: error:", "usage:")) or \
+        "error" in run.stderr.strip().splitlines()[-1]

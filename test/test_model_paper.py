@@ -1,0 +1,87 @@
+"""The paper's manipulator and motion: configuration, variants (fig. 5), discretisation (fig. 6)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from flexarm_ros.config import paper_motion
+from flexarm_ros.model import build_model, simulate
+from flexarm_ros.model.dynamics import points
+from flexarm_ros.model.sections import section_properties
+
+
+def test_link4_hangs_vertically_in_the_paper_configuration(paper_cfg):
+    model = build_model(paper_cfg)
+    q = np.zeros(model.nq)
+    q[model.drive_index] = np.radians([0.0, 45.0, 0.0, 0.0, 135.0, 0.0])
+    pts = points(model, q)
+    down = pts["P"] - pts["tip"]
+    assert np.allclose(down / np.linalg.norm(down), [0.0, 0.0, -1.0], atol=1e-12)
+    # end of link 3: 3.5 m along a 45 deg line from the top of the 0.58 m column
+    assert np.allclose(pts["tip"], [3.5 / np.sqrt(2), 0.0, 0.58 + 3.5 / np.sqrt(2)])
+
+
+def test_masses_follow_the_sections(paper_cfg):
+    model = build_model(paper_cfg.with_flexible(n=7))
+    rho = paper_cfg.link3.material.density
+    m = lambda link: rho * section_properties(link.section).A * link.length
+    expected = 14.8 + m(paper_cfg.link2) + m(paper_cfg.link3) + m(paper_cfg.link4)
+    assert model.total_mass == pytest.approx(expected, rel=1e-12)
+
+
+def _defl(sim):
+    return sim.tip_deflection
+
+
+def test_linear_and_nonlinear_agree_for_small_motions(paper_cfg):
+    """A stiff link (E x 100) and a 2-degree turn: deflections are tiny, so are the differences."""
+    from dataclasses import replace
+
+    stiff = replace(paper_cfg.link3, material=replace(paper_cfg.link3.material,
+                                                      youngs_modulus=2.1e13))
+    cfg = replace(paper_cfg, link3=stiff)
+    motion = paper_motion(theta1_end_deg=2.0)
+    nl = simulate(build_model(cfg), motion)
+    li = simulate(build_model(cfg.with_flexible(variant="linear")), motion)
+    scale = np.abs(nl.tip_deflection).max()
+    assert np.abs(nl.tip_deflection - li.tip_deflection).max() <= 0.02 * scale
+
+
+def test_linear_model_misses_the_centrifugal_deflection(paper_cfg):
+    """The paper (fig. 5): the linear model neglects deflections caused by centrifugal forces.
+
+    Turning the column at omega pushes the heavy end of the arm outwards, i.e. down-normal to the
+    45-degree link 3: the nonlinear model sags further during the turn, the linear one does not.
+    Their difference at mid-motion is compared with the quasi-static cantilever estimate
+    F L^3 / 3EI for the normal component of the centrifugal force m omega^2 r on link 4.
+    """
+    motion = paper_motion()
+    nl = simulate(build_model(paper_cfg), motion)
+    li = simulate(build_model(paper_cfg.with_flexible(variant="linear")), motion)
+    k = np.searchsorted(nl.t, 2.5)  # peak column rate
+    extra = (nl.tip_deflection[k, 2] - nl.tip_deflection[0, 2]) - (
+        li.tip_deflection[k, 2] - li.tip_deflection[0, 2])
+    omega = nl.theta_d[k, 0]
+    link4 = paper_cfg.link4
+    m4 = link4.material.density * section_properties(link4.section).A * link4.length
+    r = np.hypot(*nl.P_rigid[k, :2])
+    EI = paper_cfg.link3.material.youngs_modulus * section_properties(paper_cfg.link3.section).I_y
+    estimate = m4 * omega**2 * r * np.sin(np.pi / 4) * paper_cfg.link3.length**3 / (3 * EI)
+    assert extra < 0, extra  # more sag in the nonlinear model
+    assert 0.3 * estimate < -extra < 3.0 * estimate, (extra, estimate)
+
+
+def test_discretisation_n5_n7_n10_agree(paper_cfg):
+    """Fig. 6: n = 5, 7 and 10 rfes give nearly the same deflection of the end of link 3."""
+    motion = paper_motion()
+    peaks = {}
+    curves = {}
+    for n in (5, 7, 10):
+        sim = simulate(build_model(paper_cfg.with_flexible(n=n)), motion)
+        curves[n] = sim.tip_deflection
+        peaks[n] = np.linalg.norm(sim.tip_deflection, axis=1).max()
+    spread = (max(peaks.values()) - min(peaks.values())) / peaks[10]
+    print(f"peak tip deflection n=5,7,10: {peaks}, spread {spread:.2%}")
+    assert spread < 0.02
+    assert np.abs(curves[5] - curves[10]).max() < 0.05 * peaks[10]

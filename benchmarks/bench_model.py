@@ -1,0 +1,69 @@
+"""Benchmark of the model core: one 5 s simulation of the paper's 90-degree motion and one
+evaluation of the equations of motion (5). Run: ``python benchmarks/bench_model.py``.
+
+Prints a Markdown table (median of repeats, after a warm-up call that loads the compiled
+kernels) to paste into docs/BENCHMARKS.md.
+"""
+
+from __future__ import annotations
+
+import argparse
+import platform
+import statistics
+import time
+
+import numpy as np
+
+from flexarm_ros.config import paper_config, paper_motion
+from flexarm_ros.model import build_model, simulate
+from flexarm_ros.model import kernels
+
+
+def _median_time(fn, repeats: int) -> float:
+    fn()
+    times = []
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        fn()
+        times.append(time.perf_counter() - t0)
+    return statistics.median(times)
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--repeats", type=int, default=20)
+    args = ap.parse_args()
+    motion = paper_motion()
+    rows = []
+    for n in (5, 10, 20):
+        for variant in ("nonlinear", "linear"):
+            cfg = paper_config().with_flexible(n=n, variant=variant)
+            model = build_model(cfg)
+            t = _median_time(lambda m=model: simulate(m, motion), args.repeats)
+            steps = round(motion.simulated_time / cfg.integrator.step)
+            rows.append((f"5 s simulation, paper 90 deg, n = {n}, {variant}, h = "
+                         f"{cfg.integrator.step * 1e3:g} ms ({steps} steps)", t))
+    for n in (5, 10):
+        model = build_model(paper_config().with_flexible(n=n))
+        nj = model.kernel[0].shape[0]
+        R, p, z = np.empty((nj, 3, 3)), np.empty((nj, 3)), np.empty((nj, 3))
+        q = np.random.default_rng(0).uniform(-1, 1, model.nq)
+        qd, qdd, tau, A = q.copy(), q.copy(), np.zeros(model.nq), np.zeros((model.nq, model.nq))
+
+        def eom(K=model.kernel):
+            for _ in range(1000):
+                kernels.fk(K, q, R, p, z)
+                kernels.rnea(K, q, qd, qdd, 9.81, R, p, z, tau)
+                kernels.crba(K, R, p, z, A)
+
+        t = _median_time(eom, max(3, args.repeats // 4)) / 1000
+        rows.append((f"one evaluation of eq. (5): kinematics + RNEA + mass matrix, n = {n} "
+                     f"({model.nq} coordinates)", t))
+    print(f"machine: {platform.processor() or platform.machine()}, python {platform.python_version()}")
+    print("| what | median wall time |\n|---|---|")
+    for what, t in rows:
+        print(f"| {what} | {t * 1e3:.3f} ms |" if t > 1e-4 else f"| {what} | {t * 1e6:.2f} µs |")
+
+
+if __name__ == "__main__":
+    main()

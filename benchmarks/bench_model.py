@@ -11,12 +11,12 @@ import argparse
 import platform
 import statistics
 import time
+from functools import partial
 
 import numpy as np
 
 from flexarm_ros.config import paper_config, paper_motion
-from flexarm_ros.model import build_model, simulate
-from flexarm_ros.model import kernels
+from flexarm_ros.model import build_model, kernels, simulate
 
 
 def _median_time(fn, repeats: int) -> float:
@@ -27,6 +27,13 @@ def _median_time(fn, repeats: int) -> float:
         fn()
         times.append(time.perf_counter() - t0)
     return statistics.median(times)
+
+
+def _eom_1000(K, q, qd, qdd, R, p, z, tau, A) -> None:
+    for _ in range(1000):
+        kernels.fk(K, q, R, p, z)
+        kernels.rnea(K, q, qd, qdd, 9.81, R, p, z, tau)
+        kernels.crba(K, R, p, z, A)
 
 
 def main() -> None:
@@ -50,13 +57,8 @@ def main() -> None:
         q = np.random.default_rng(0).uniform(-1, 1, model.nq)
         qd, qdd, tau, A = q.copy(), q.copy(), np.zeros(model.nq), np.zeros((model.nq, model.nq))
 
-        def eom(K=model.kernel):
-            for _ in range(1000):
-                kernels.fk(K, q, R, p, z)
-                kernels.rnea(K, q, qd, qdd, 9.81, R, p, z, tau)
-                kernels.crba(K, R, p, z, A)
-
-        t = _median_time(eom, max(3, args.repeats // 4)) / 1000
+        t = _median_time(partial(_eom_1000, model.kernel, q, qd, qdd, R, p, z, tau, A),
+                         max(3, args.repeats // 4)) / 1000
         rows.append((f"one evaluation of eq. (5): kinematics + RNEA + mass matrix, n = {n} "
                      f"({model.nq} coordinates)", t))
     print(f"machine: {platform.processor() or platform.machine()}, python {platform.python_version()}")

@@ -10,11 +10,14 @@ from __future__ import annotations
 import argparse
 import platform
 import statistics
+import sys
 import time
 from functools import partial
+from pathlib import Path
 
 import numpy as np
 
+sys.path.insert(0, str(Path(__file__).resolve().parent.parent))  # the source tree, not an install
 from flexarm_ros.config import paper_config, paper_motion
 from flexarm_ros.model import build_model, kernels, simulate
 

@@ -266,6 +266,37 @@ def _load_state(k, ph, phd, theta, theta_d, theta_dd, drive_idx, flex_idx, undef
 
 
 @njit(**JIT)
+def _cholesky_solve(S: np.ndarray, b: np.ndarray, x: np.ndarray) -> bool:
+    """Solve S x = b for symmetric positive definite S in place (S is overwritten by its
+    Cholesky factor). Returns False if S is not positive definite."""
+    n = S.shape[0]
+    for j in range(n):
+        d = S[j, j]
+        for k in range(j):
+            d -= S[j, k] * S[j, k]
+        if not d > 0.0:
+            return False
+        d = math.sqrt(d)
+        S[j, j] = d
+        for i in range(j + 1, n):
+            v = S[i, j]
+            for k in range(j):
+                v -= S[i, k] * S[j, k]
+            S[i, j] = v / d
+    for i in range(n):
+        v = b[i]
+        for k in range(i):
+            v -= S[i, k] * x[k]
+        x[i] = v / S[i, i]
+    for i in range(n - 1, -1, -1):
+        v = x[i]
+        for k in range(i + 1, n):
+            v -= S[k, i] * x[k]
+        x[i] = v / S[i, i]
+    return True
+
+
+@njit(**JIT)
 def integrate(
     K,
     drive_idx,
@@ -283,6 +314,7 @@ def integrate(
     tol,
     max_iter,
     linear,
+    with_moments,
     phi,
     phi_d,
     phi_dd,
@@ -300,18 +332,21 @@ def integrate(
     is solved by Newton iterations with the tangent A_ff + gamma h (1+alpha) D + beta h^2 (1+alpha)
     C (configuration-dependent parts of f are left out of the tangent: they are small against C).
     alpha = 0 is the trapezoidal Newmark rule (beta = 1/4, gamma = 1/2); for alpha < 0,
-    beta = (1 - alpha)^2 / 4, gamma = 1/2 - alpha.
+    beta = (1 - alpha)^2 / 4, gamma = 1/2 - alpha. The predictor extrapolates phi'' linearly;
+    the iteration stops when the position correction beta h^2 |d phi''| <= tol; f_k of the next
+    step is the last iterate's, updated exactly in its linear part C phi + D phi'.
 
     ``linear`` selects the linear variant (eq. 3): A and the forcing are evaluated at the
     undeformed configuration phi = 0 with the velocity-product terms B q' dropped, so the equations
     are linear in phi (and miss the centrifugal stiffening/deflection, as the paper notes).
 
-    Writes phi, phi_d, phi_dd, the drive moments (steps + 1, 6) and Newton iterations per step;
+    Writes phi, phi_d, phi_dd, (if ``with_moments``) the drive moments (steps + 1, 6) from the full
+    nonlinear inverse dynamics at the simulated state, and the Newton iterations per step;
     returns (status, step index): status OK, NOT_CONVERGED or NOT_FINITE.
     """
-    nq = drive_idx.shape[0] + flex_idx.shape[0]
     nf = flex_idx.shape[0]
     nd = drive_idx.shape[0]
+    nq = nd + nf
     nj = K[0].shape[0]
     steps = theta.shape[0] - 1
     beta = 0.25 * (1.0 - alpha) ** 2
@@ -327,9 +362,14 @@ def integrate(
     A = np.zeros((nq, nq))
     S = np.empty((nf, nf))
     r = np.empty(nf)
+    delta = np.empty(nf)
     f_old = np.empty(nf)
+    ph = np.empty(nf)
+    phd = np.empty(nf)
+    a_new = np.empty(nf)
+    f_it = np.empty(nf)
 
-    # --- initial accelerations: A_ff phi'' = -f_0
+    # --- initial accelerations: A_ff phi''_0 = -f_0
     for i in range(nf):
         phi[0, i] = phi0[i]
         phi_d[0, i] = phid0[i]
@@ -340,26 +380,26 @@ def integrate(
     crba(K, R, p, z, A)
     for i in range(nf):
         f_old[i] = tau[flex_idx[i]] + c_f[i] * phi[0, i] + d_f[i] * phi_d[0, i]
+        r[i] = -f_old[i]
         for jj in range(nf):
             S[i, jj] = A[flex_idx[i], flex_idx[jj]]
-    acc = np.linalg.solve(S, -f_old)
+    if not _cholesky_solve(S, r, delta):
+        return NOT_FINITE, 0
     for i in range(nf):
-        phi_dd[0, i] = acc[i]
-        qdd[flex_idx[i]] = acc[i]
-    _load_state(0, phi[0], phi_d[0], theta, theta_d, theta_dd, drive_idx, flex_idx, False, q, qd, qdd)
-    fk(K, q, R, p, z)
-    rnea(K, q, qd, qdd, gravity, R, p, z, tau)
-    for i in range(nd):
-        moments[0, i] = tau[drive_idx[i]]
+        phi_dd[0, i] = delta[i]
     iterations[0] = 0
-
-    ph = np.empty(nf)
-    phd = np.empty(nf)
-    a_new = np.empty(nf)
-    for k in range(steps):
-        # predictor: phi''_{k+1} = phi''_k
+    if with_moments:
         for i in range(nf):
-            a_new[i] = phi_dd[k, i]
+            qdd[flex_idx[i]] = delta[i]
+        _load_state(0, phi[0], phi_d[0], theta, theta_d, theta_dd, drive_idx, flex_idx, False, q, qd, qdd)
+        fk(K, q, R, p, z)
+        rnea(K, q, qd, qdd, gravity, R, p, z, tau)
+        for i in range(nd):
+            moments[0, i] = tau[drive_idx[i]]
+
+    for k in range(steps):
+        for i in range(nf):  # predictor: linear extrapolation of phi''
+            a_new[i] = 2.0 * phi_dd[k, i] - phi_dd[k - 1, i] if k > 0 else phi_dd[k, i]
         converged = False
         it = 0
         while it < max_iter:
@@ -381,7 +421,9 @@ def integrate(
                     S[i, jj] = Aij
                 S[i, i] += (1.0 + alpha) * (gamma * h * d_f[i] + beta * h * h * c_f[i])
                 r[i] = -(inert + (1.0 + alpha) * fi - alpha * f_old[i])
-            delta = np.linalg.solve(S, r)
+                f_it[i] = fi  # f at this iterate, for the next step's f_old
+            if not _cholesky_solve(S, r, delta):
+                return NOT_FINITE, k + 1
             corr = 0.0
             for i in range(nf):
                 a_new[i] += delta[i]
@@ -391,31 +433,24 @@ def integrate(
             if corr <= tol:
                 converged = True
                 break
-        # accept the step with the converged acceleration
+        # accept the step; f_{k+1} = f at the last iterate + the exact change of C phi + D phi'
         for i in range(nf):
+            d_a = delta[i]
             phi_dd[k + 1, i] = a_new[i]
             phi[k + 1, i] = (
                 phi[k, i] + h * phi_d[k, i] + h * h * ((0.5 - beta) * phi_dd[k, i] + beta * a_new[i])
             )
             phi_d[k + 1, i] = phi_d[k, i] + h * ((1.0 - gamma) * phi_dd[k, i] + gamma * a_new[i])
+            f_old[i] = f_it[i] + c_f[i] * beta * h * h * d_a + d_f[i] * gamma * h * d_a
             if not math.isfinite(phi[k + 1, i]) or abs(phi[k + 1, i]) > 1e3:
                 return NOT_FINITE, k + 1
         iterations[k + 1] = it
         if not converged:
             return NOT_CONVERGED, k + 1
-        # f_{k+1} at the accepted state (for HHT), then drive moments with the full q''
-        for i in range(nf):
-            qdd[flex_idx[i]] = 0.0
-        _load_state(
-            k + 1, phi[k + 1], phi_d[k + 1], theta, theta_d, theta_dd, drive_idx, flex_idx, linear, q, qd, qdd
-        )
-        fk(K, q, R, p, z)
-        rnea(K, q, zero if linear else qd, qdd, gravity, R, p, z, tau)
-        for i in range(nf):
-            f_old[i] = tau[flex_idx[i]] + c_f[i] * phi[k + 1, i] + d_f[i] * phi_d[k + 1, i]
-            qdd[flex_idx[i]] = a_new[i]
-        # drive moments M: full nonlinear inverse dynamics at the actual state, in either variant
-        if linear:
+        if with_moments:
+            # drive moments M: full nonlinear inverse dynamics at the actual state, either variant
+            for i in range(nf):
+                qdd[flex_idx[i]] = a_new[i]
             _load_state(
                 k + 1,
                 phi[k + 1],
@@ -431,9 +466,9 @@ def integrate(
                 qdd,
             )
             fk(K, q, R, p, z)
-        rnea(K, q, qd, qdd, gravity, R, p, z, tau)
-        for i in range(nd):
-            moments[k + 1, i] = tau[drive_idx[i]]
+            rnea(K, q, qd, qdd, gravity, R, p, z, tau)
+            for i in range(nd):
+                moments[k + 1, i] = tau[drive_idx[i]]
     return OK, steps
 
 

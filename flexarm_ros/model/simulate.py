@@ -78,11 +78,13 @@ def time_grid(t_end: float, step: float) -> np.ndarray:
 
 def simulate_drives(model: RfeModel, t: np.ndarray, theta: np.ndarray, theta_d: np.ndarray,
                     theta_dd: np.ndarray, *, variant: str | None = None,
-                    phi0: np.ndarray | None = None, phid0: np.ndarray | None = None) -> Simulation:
+                    phi0: np.ndarray | None = None, phid0: np.ndarray | None = None,
+                    moments: bool = True) -> Simulation:
     """Integrate eq. (5) for prescribed drive histories on the uniform grid ``t``.
 
     theta, theta_d, theta_dd: (K, 6) arrays, columns ordered as :data:`~flexarm_ros.config.DRIVES`.
     The flexible coordinates start from ``phi0`` (default: static equilibrium at theta[0]) at rest.
+    ``moments=False`` skips the drive moments (left zero), which an optimiser does not need.
     """
     start = time.perf_counter()
     cfg = model.config
@@ -108,6 +110,7 @@ def simulate_drives(model: RfeModel, t: np.ndarray, theta: np.ndarray, theta_d: 
     phi = np.zeros((K, nf))
     phi_d = np.zeros((K, nf))
     phi_dd = np.zeros((K, nf))
+    with_moments = moments
     moments = np.zeros((K, len(DRIVES)))
     iterations = np.zeros(K, dtype=np.int64)
     alpha = cfg.integrator.alpha if cfg.integrator.method == "hht" else 0.0
@@ -115,7 +118,7 @@ def simulate_drives(model: RfeModel, t: np.ndarray, theta: np.ndarray, theta_d: 
         status, k = kernels.integrate(
             model.kernel, model.drive_index, model.flex_index, model.stiffness, model.damping,
             cfg.gravity, h, *arrays, np.asarray(phi0, float), phid0, alpha,
-            cfg.integrator.tolerance, cfg.integrator.max_iterations, linear,
+            cfg.integrator.tolerance, cfg.integrator.max_iterations, linear, with_moments,
             phi, phi_d, phi_dd, moments, iterations)
         if status != kernels.OK:
             what = ("Newton iterations did not converge" if status == kernels.NOT_CONVERGED

@@ -93,6 +93,78 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     return 0
 
 
+def plan_settings(args: argparse.Namespace):
+    """PlanSettings from a preset and the command-line overrides (degrees nowhere here)."""
+    from dataclasses import replace
+
+    from flexarm_ros.planner import PRESETS, Limits
+
+    if args.preset not in PRESETS:
+        raise ConfigError(f"--preset: {args.preset!r} is not one of {sorted(PRESETS)}")
+    settings = PRESETS[args.preset]
+    changes = {k: v for k, v in {
+        "method": args.method, "knots": args.knots, "objective": args.objective,
+        "boundary": args.boundary, "residual_time": args.residual_time,
+        "max_evaluations": args.max_evaluations, "step": args.step, "sample_rate": args.rate,
+    }.items() if v is not None}
+    if args.drives:
+        changes["drives"] = tuple(d.strip() for d in args.drives.split(",") if d.strip())
+    if args.max_velocity is not None or args.max_acceleration is not None:
+        lim = settings.limits
+        changes["limits"] = Limits(
+            (args.max_velocity,) * len(DRIVES) if args.max_velocity is not None else lim.velocity,
+            (args.max_acceleration,) * len(DRIVES) if args.max_acceleration is not None
+            else lim.acceleration)
+    return replace(settings, **changes)
+
+
+def cmd_plan(args: argparse.Namespace) -> int:
+    from flexarm_ros.model import build_model
+    from flexarm_ros.planner import plan
+    from flexarm_ros.planner.compensation import shaped_baseline
+    from flexarm_ros.planner.trajectory import validate
+    from flexarm_ros.plots import plot_plan
+
+    settings = plan_settings(args)
+    model = build_model(_model_config(args))
+    motion = load_motion(args.motion)
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+
+    def progress(evaluation: int, objective: float, elapsed: float) -> None:
+        print(f"  evaluation {evaluation:5d}  F = {objective:.6e}  {elapsed:6.1f} s",
+              file=sys.stderr, flush=True)
+
+    print(f"planning: {settings.method}, drives {','.join(settings.drives)}, n3 = {settings.knots},"
+          f" objective {settings.objective}, n = {model.n}", file=sys.stderr)
+    result = plan(model, motion, settings, progress=progress)
+    validate(result.trajectory, settings.limits)
+    summary = result.summary()
+    summary["motion"] = args.motion or "config/motions/paper_90.yaml"
+    summary["n"] = model.n
+    if not args.no_baseline:
+        summary["input_shaping"] = {k: shaped_baseline(model, motion, k, settings)
+                                    for k in ("zv", "zvd")}
+    (out / "result.json").write_text(json.dumps(summary, indent=2))
+    result.trajectory.to_csv(out / "trajectory.csv")
+    result.nominal_trajectory.to_csv(out / "nominal_trajectory.csv")
+    plots = plot_plan(result, out)
+    mb, ma = result.metrics_before, result.metrics_after
+    print(f"objective ({settings.objective}) {result.objective_before:.4e} -> "
+          f"{result.objective_after:.4e}: reduced {100 * result.reduction:.1f} % in "
+          f"{result.evaluations} evaluations, {result.wall_time:.2f} s")
+    print(f"paper's F (eq. 8) {mb['F_paper_m2']:.4e} -> {ma['F_paper_m2']:.4e} m^2 "
+          f"({100 * (1 - ma['F_paper_m2'] / mb['F_paper_m2']):.1f} %); RMS 3D error of P "
+          f"{1e3 * mb['rms_3d_error_m']:.1f} -> {1e3 * ma['rms_3d_error_m']:.1f} mm "
+          f"({100 * (1 - ma['rms_3d_error_m'] / mb['rms_3d_error_m']):.1f} %)")
+    for k, b in summary.get("input_shaping", {}).items():
+        print(f"input shaping {k.upper()} ({b['mode_frequency_hz']:.3f} Hz): paper's F "
+              f"{b['metrics']['F_paper_m2']:.4e}, RMS 3D error {1e3 * b['metrics']['rms_3d_error_m']:.1f} mm")
+    print(f"written: {out / 'result.json'}, trajectory.csv, nominal_trajectory.csv, "
+          + ", ".join(p.name for p in plots))
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="flexarm", description=__doc__.splitlines()[0])
     sub = p.add_subparsers(dest="command", required=True)
@@ -115,6 +187,25 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--out", help="CSV file for the time histories")
     s.add_argument("--plot", help="PNG file for a plot of P and the deflection")
     s.set_defaults(func=cmd_simulate)
+
+    pl = sub.add_parser("plan", help="plan the drive corrections that compensate the flexibility")
+    common(pl)
+    pl.add_argument("--motion", help="motion YAML (default: config/motions/paper_90.yaml)")
+    pl.add_argument("--preset", default="paper", help="paper (section 3 as published) | full")
+    pl.add_argument("--method", choices=["nelder-mead", "least-squares"])
+    pl.add_argument("--knots", type=int, help="n3: decisive values per corrected drive")
+    pl.add_argument("--drives", help="comma-separated drives to correct, e.g. theta1,theta2,theta3")
+    pl.add_argument("--objective", choices=["radial", "p3d"], help="eq. 8 or the 3D error of P")
+    pl.add_argument("--boundary", choices=["natural", "rest"], help="paper's spline or rest-to-rest")
+    pl.add_argument("--residual-time", type=float, help="s after the motion in the objective")
+    pl.add_argument("--max-evaluations", type=int, help="budget of simulations")
+    pl.add_argument("--step", type=float, help="integrator step during the optimisation (s)")
+    pl.add_argument("--rate", type=float, help="sample rate of the output trajectory (Hz)")
+    pl.add_argument("--max-velocity", type=float, help="drive velocity limit (rad/s)")
+    pl.add_argument("--max-acceleration", type=float, help="drive acceleration limit (rad/s^2)")
+    pl.add_argument("--no-baseline", action="store_true", help="skip the input-shaping baseline")
+    pl.add_argument("--out", default="out/plan", help="output directory (default out/plan)")
+    pl.set_defaults(func=cmd_plan)
     return p
 
 

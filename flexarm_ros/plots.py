@@ -8,6 +8,7 @@ import matplotlib
 
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt
+import numpy as np
 
 
 def plot_simulation(sim, path: str | Path, title: str | None = None) -> None:
@@ -35,4 +36,59 @@ def plot_simulation(sim, path: str | Path, title: str | None = None) -> None:
     plt.close(fig)
 
 
-__all__ = ["plot_simulation"]
+__all__ = ["plot_plan", "plot_simulation"]
+
+
+def plot_plan(result, out_dir: str | Path) -> list[Path]:
+    """The paper's figures 8-11 for a plan: P on X0-Y0 before/after (fig. 8), velocity of theta2
+    (fig. 9), the corrections Delta alpha (fig. 10), deflection of the end of link 3 (fig. 11)."""
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    nom, com = result.nominal, result.compensated
+    paths = []
+
+    def save(fig, name: str) -> None:
+        for a in fig.axes:
+            a.grid(alpha=0.3)
+        fig.tight_layout()
+        fig.savefig(out / name, dpi=110)
+        plt.close(fig)
+        paths.append(out / name)
+
+    fig, ax = plt.subplots(1, 2, figsize=(11, 4.8))
+    for a, sim, title in ((ax[0], nom, "before optimisation"), (ax[1], com, "after optimisation")):
+        a.plot(nom.P_rigid[:, 0], nom.P_rigid[:, 1], "k--", label="rigid arm (desired path)")
+        a.plot(sim.P[:, 0], sim.P[:, 1], "C0" if sim is nom else "C2", label="flexible arm")
+        a.set(xlabel="X0 [m]", ylabel="Y0 [m]", title=f"fig. 8: P projected on X0-Y0, {title}")
+        a.axis("equal")
+        a.legend(loc="lower left")
+    save(fig, "fig8_trajectory_P.png")
+
+    fig, ax = plt.subplots(figsize=(7, 4))
+    ax.plot(nom.t, nom.theta_d[:, 1], "k--", label="nominal")
+    ax.plot(com.t, com.theta_d[:, 1], "C2", label="compensated")
+    ax.set(xlabel="t [s]", ylabel="d theta2/dt [rad/s]", title="fig. 9: velocity of theta2")
+    ax.legend()
+    save(fig, "fig9_velocity_theta2.png")
+
+    fig, ax = plt.subplots(figsize=(7, 4))
+    for k, d in enumerate(("theta1", "theta2", "theta3", "theta4x", "theta4y", "theta4z")):
+        delta = com.theta[:, k] - nom.theta[:, k]
+        if np.any(delta != 0):
+            ax.plot(com.t, np.degrees(delta), label=f"Delta alpha ({d})")
+    for v in result.decisive_values.values():
+        ax.plot(result.knot_times, np.degrees(v), "o", color="0.3")
+    ax.set(xlabel="t [s]", ylabel="correction [deg]", title="fig. 10: corrections (eq. 9), knots o")
+    ax.legend()
+    save(fig, "fig10_corrections.png")
+
+    fig, ax = plt.subplots(figsize=(7, 4))
+    for sim, style, lab in ((nom, "--", "before"), (com, "-", "after")):
+        ax.plot(sim.t, 1e3 * sim.tip_deflection[:, 2], "C3" + style, label=f"z (normal), {lab}")
+        ax.plot(sim.t, 1e3 * sim.tip_deflection[:, 1], "C0" + style, label=f"y (lateral), {lab}")
+    ax.axvline(result.nominal.t[0] + result.trajectory.duration, color="0.5", lw=0.8)
+    ax.set(xlabel="t [s]", ylabel="deflection [mm]",
+           title="fig. 11: deflection of the end of the flexible link")
+    ax.legend(fontsize=8)
+    save(fig, "fig11_deflection.png")
+    return paths

@@ -1,0 +1,134 @@
+"""The sampled joint trajectory the planner produces and the ROS nodes publish and execute.
+
+One representation for all consumers (CSV, ``trajectory_msgs/JointTrajectory``, the simulator):
+times strictly increasing from 0, and for each of the six drive joints (names :data:`JOINT_NAMES`)
+positions (rad), velocities (rad/s), accelerations (rad/s^2) and feedforward efforts (drive moments
+M of eq. 5, N m). It starts and ends at rest.
+"""
+
+from __future__ import annotations
+
+import csv
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from flexarm_ros.config import DRIVES
+
+JOINT_NAMES: tuple[str, ...] = DRIVES
+"""Stable joint names of the six drives, as published in JointTrajectory and JointState."""
+
+
+class TrajectoryError(ValueError):
+    """A trajectory is malformed or violates a limit; the message names the joint and sample."""
+
+
+@dataclass(frozen=True)
+class Limits:
+    """Drive velocity and acceleration limits (rad/s, rad/s^2), the same for every drive unless
+    given per joint. ``inf`` means unlimited."""
+
+    velocity: tuple[float, ...] = (np.inf,) * len(DRIVES)
+    acceleration: tuple[float, ...] = (np.inf,) * len(DRIVES)
+
+    @staticmethod
+    def uniform(velocity: float = np.inf, acceleration: float = np.inf) -> Limits:
+        return Limits((velocity,) * len(DRIVES), (acceleration,) * len(DRIVES))
+
+
+@dataclass(frozen=True)
+class JointTrajectory:
+    """Samples of the six drives; arrays of shape (K,) for ``t`` and (K, 6) for the rest."""
+
+    t: np.ndarray
+    positions: np.ndarray
+    velocities: np.ndarray
+    accelerations: np.ndarray
+    efforts: np.ndarray
+    joint_names: tuple[str, ...] = JOINT_NAMES
+
+    def __post_init__(self) -> None:
+        validate(self)
+
+    @property
+    def duration(self) -> float:
+        return float(self.t[-1])
+
+    def resample(self, rate_hz: float) -> JointTrajectory:
+        """Samples at ``rate_hz`` (plus the last instant), interpolated with :func:`sample`."""
+        if not rate_hz > 0:
+            raise TrajectoryError(f"rate_hz: {rate_hz!r} must be > 0")
+        n = int(np.floor(self.duration * rate_hz + 1e-9))
+        t = np.arange(n + 1) / rate_hz
+        if self.duration - t[-1] > 1e-9:
+            t = np.append(t, self.duration)
+        return JointTrajectory(t, *sample(self, t), joint_names=self.joint_names)
+
+    def to_csv(self, path: str | Path) -> None:
+        """time, then position, velocity, acceleration and effort of every joint (SI units)."""
+        header = ["t_s"]
+        for kind, unit in (("pos", "rad"), ("vel", "rad_s"), ("acc", "rad_s2"), ("effort", "Nm")):
+            header += [f"{j}_{kind}_{unit}" for j in self.joint_names]
+        rows = np.column_stack([self.t, self.positions, self.velocities, self.accelerations,
+                                self.efforts])
+        Path(path).parent.mkdir(parents=True, exist_ok=True)
+        with open(path, "w", newline="") as fh:
+            w = csv.writer(fh)
+            w.writerow(header)
+            w.writerows(np.round(rows, 12).tolist())
+
+
+def validate(traj: JointTrajectory, limits: Limits | None = None, *, rest_tol: float = 1e-9) -> None:
+    """Raise :class:`TrajectoryError` unless the trajectory is well formed: consistent shapes,
+    finite values, strictly increasing times from 0, and (with ``limits``) within the limits."""
+    t = np.asarray(traj.t)
+    k = t.shape[0]
+    nj = len(traj.joint_names)
+    if k < 2:
+        raise TrajectoryError(f"t: {k} sample(s); a trajectory needs at least 2")
+    for name in ("positions", "velocities", "accelerations", "efforts"):
+        a = getattr(traj, name)
+        if np.shape(a) != (k, nj):
+            raise TrajectoryError(f"{name}: shape {np.shape(a)} must be ({k}, {nj})")
+        bad = np.argwhere(~np.isfinite(a))
+        if bad.size:
+            i, j = bad[0]
+            raise TrajectoryError(f"{name}[{i}] of joint {traj.joint_names[j]}: not finite")
+    if not np.all(np.isfinite(t)) or t[0] != 0.0 or np.any(np.diff(t) <= 0):
+        raise TrajectoryError("t: times must be finite, start at 0 and increase strictly")
+    if limits is not None:
+        for name, lim in (("velocities", limits.velocity), ("accelerations", limits.acceleration)):
+            excess = np.abs(getattr(traj, name)) - np.asarray(lim)[None, :]
+            if np.any(excess > 1e-9):
+                i, j = np.unravel_index(np.argmax(excess), excess.shape)
+                raise TrajectoryError(
+                    f"{name} of joint {traj.joint_names[j]} at t = {t[i]:.3f} s: "
+                    f"{getattr(traj, name)[i, j]:.4g} exceeds the limit {lim[j]:.4g}")
+
+
+def sample(traj: JointTrajectory, t: np.ndarray) -> tuple[np.ndarray, ...]:
+    """Positions, velocities, accelerations, efforts at times ``t`` (held constant outside).
+
+    Between samples the positions follow the quintic Hermite polynomial matching position,
+    velocity and acceleration at both ends (what joint_trajectory_controller does when all three
+    are given), so the returned velocities and accelerations are its exact derivatives; efforts
+    are interpolated linearly.
+    """
+    t = np.clip(np.asarray(t, dtype=float), traj.t[0], traj.t[-1])
+    i = np.clip(np.searchsorted(traj.t, t, side="right") - 1, 0, len(traj.t) - 2)
+    h = (traj.t[i + 1] - traj.t[i])[:, None]
+    s = ((t - traj.t[i]) / (traj.t[i + 1] - traj.t[i]))[:, None]
+    p0, p1 = traj.positions[i], traj.positions[i + 1]
+    v0, v1 = h * traj.velocities[i], h * traj.velocities[i + 1]
+    a0, a1 = h**2 * traj.accelerations[i], h**2 * traj.accelerations[i + 1]
+    dp = p1 - p0
+    c = [p0, v0, 0.5 * a0,
+         10 * dp - 6 * v0 - 4 * v1 - 1.5 * a0 + 0.5 * a1,
+         -15 * dp + 8 * v0 + 7 * v1 + 1.5 * a0 - a1,
+         6 * dp - 3 * v0 - 3 * v1 - 0.5 * a0 + 0.5 * a1]
+    pos = c[0] + s * (c[1] + s * (c[2] + s * (c[3] + s * (c[4] + s * c[5]))))
+    vel = (c[1] + s * (2 * c[2] + s * (3 * c[3] + s * (4 * c[4] + s * 5 * c[5])))) / h
+    acc = (2 * c[2] + s * (6 * c[3] + s * (12 * c[4] + s * 20 * c[5]))) / h**2
+    eff = (1 - s) * traj.efforts[i] + s * traj.efforts[i + 1]
+    return pos, vel, acc, eff

@@ -1,0 +1,116 @@
+"""The compensation problem (eqs. 7-9), its trajectory, and the input-shaping baseline."""
+
+from __future__ import annotations
+
+import json
+from dataclasses import replace
+
+import numpy as np
+import pytest
+from scipy.integrate import solve_ivp
+
+from flexarm_ros.config import ConfigError, paper_config, parse_motion
+from flexarm_ros.model import build_model
+from flexarm_ros.model.simulate import simulate_drives
+from flexarm_ros.planner import PAPER, Limits, PlanSettings, plan
+from flexarm_ros.planner.compensation import Problem
+from flexarm_ros.planner.shaping import shape, shaper
+from flexarm_ros.planner.trajectory import sample, validate
+
+
+@pytest.fixture(scope="module")
+def cheap():
+    model = build_model(paper_config().with_flexible(n=2).with_integrator(step=0.01))
+    motion = parse_motion({"duration": 2.0, "drives": {
+        "theta1": {"law": "cycloidal", "start": 0, "end": 40},
+        "theta2": {"law": "cycloidal", "start": 45, "end": 48},
+        "theta4y": {"start": 135}}})
+    return model, motion
+
+
+def test_nelder_mead_reduces_the_paper_objective_and_the_result_reproduces(cheap):
+    model, motion = cheap
+    settings = replace(PAPER, knots=3, max_evaluations=150)
+    result = plan(model, motion, settings)
+    # an unchanged trajectory keeps F_before; the optimum must be far below it
+    assert result.objective_after < 0.3 * result.objective_before
+    # re-simulate from scratch: a fresh problem, the decisive values, a fresh simulation
+    problem = Problem(model, motion, settings)
+    x = np.concatenate([result.decisive_values[d] for d in settings.drives])
+    e = problem.errors(simulate_drives(model, problem.t, *problem.drives(x)))
+    assert float(e @ e) == pytest.approx(result.objective_after, rel=1e-9)
+    # and the published (resampled) trajectory, executed again, gives the same F within 2 %
+    traj = result.trajectory
+    pos, vel, acc, _ = sample(traj, problem.t)
+    e2 = problem.errors(simulate_drives(model, problem.t, pos, vel, acc))
+    assert float(e2 @ e2) == pytest.approx(result.objective_after, rel=0.02)
+
+
+def test_least_squares_full_formulation_starts_and_ends_at_rest_within_limits(cheap):
+    model, motion = cheap
+    limits = Limits.uniform(velocity=0.8, acceleration=1.2)
+    settings = PlanSettings(knots=4, residual_time=0.5, limits=limits, max_evaluations=400)
+    result = plan(model, motion, settings)
+    assert result.objective_after < 0.1 * result.objective_before
+    assert result.metrics_after["rms_3d_error_m"] < 0.3 * result.metrics_before["rms_3d_error_m"]
+    traj = result.trajectory
+    validate(traj, limits)
+    assert np.all(np.diff(traj.t) > 0) and traj.t[0] == 0.0
+    assert np.allclose(traj.velocities[[0, -1]], 0.0, atol=1e-12)
+    assert traj.t[-1] == pytest.approx(motion.duration)
+    assert np.all(np.isfinite(traj.efforts)) and np.abs(traj.efforts[:, 1]).max() > 100
+
+
+def test_radial_reference_is_the_nominal_path_not_the_corrected_arm(cheap):
+    """Eq. 7's r_P^0 is taken at the nominal angles: lifting the arm away does not 'help'."""
+    model, motion = cheap
+    problem = Problem(model, motion, replace(PAPER, knots=3))
+    f0 = problem.errors(problem.simulate(np.zeros(3)))
+    far = problem.errors(problem.simulate(np.radians([-15.0, -15.0, -15.0])))
+    assert far @ far > f0 @ f0
+
+
+@pytest.mark.parametrize("kind", ["zv", "zvd"])
+def test_input_shaper_cancels_the_residual_vibration_of_its_mode(kind):
+    omega, zeta = 2 * np.pi * 1.3, 0.02
+    times, amps = shaper(kind, omega, zeta)
+    assert amps.sum() == pytest.approx(1.0)
+    t = np.linspace(0.0, 6.0, 6001)
+    ramp = np.clip(t / 0.05, 0.0, 1.0)[:, None]  # a fast step of the command
+    shaped = shape(t, ramp, times, amps)[:, 0]
+
+    def residual(u: np.ndarray) -> float:
+        rhs = lambda s, y: [y[1], omega**2 * (np.interp(s, t, u) - y[0]) - 2 * zeta * omega * y[1]]
+        y = solve_ivp(rhs, (0, t[-1]), [0.0, 0.0], t_eval=t, max_step=1e-3, rtol=1e-9,
+                      atol=1e-12).y[0]
+        return np.abs(y[t > times[-1] + 0.1] - 1.0).max()
+
+    assert residual(shaped) < 0.02 * residual(ramp[:, 0])
+
+
+@pytest.mark.parametrize("change, field", [
+    ({"knots": 1}, "plan.knots"), ({"drives": ("theta7",)}, "plan.drives"),
+    ({"method": "annealing"}, "plan.method"), ({"residual_time": -1.0}, "plan.residual_time"),
+])
+def test_bad_plan_settings_name_the_field(change, field):
+    with pytest.raises(ConfigError, match=field.replace(".", r"\.")):
+        replace(PAPER, **change)
+
+
+def test_cli_plan_writes_results_and_figures(tmp_path, capsys):
+    from flexarm_ros.cli import main
+
+    motion = tmp_path / "m.yaml"
+    motion.write_text("duration: 1.5\ndrives: {theta1: {end: 20}, theta2: {start: 45, end: 46},"
+                      " theta4y: 135}\n")
+    out = tmp_path / "plan"
+    assert main(["plan", "--n", "1", "--motion", str(motion), "--knots", "2", "--step", "0.01",
+                 "--max-evaluations", "40", "--out", str(out)]) == 0
+    data = json.loads((out / "result.json").read_text())
+    assert data["objective_after"] < data["objective_before"]
+    assert {"zv", "zvd"} == set(data["input_shaping"])
+    header = (out / "trajectory.csv").read_text().splitlines()[0].split(",")
+    assert header[0] == "t_s" and "theta2_effort_Nm" in header
+    for name in ("fig8_trajectory_P", "fig9_velocity_theta2", "fig10_corrections",
+                 "fig11_deflection"):
+        assert (out / f"{name}.png").stat().st_size > 10_000

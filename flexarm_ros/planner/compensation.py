@@ -58,8 +58,9 @@ class PlanSettings:
       end slopes) or ``rest`` (values at j t_k / (n3 - 1), j = 0..n3-1, all free, zero slopes at
       t0 and t_k: starts and ends at rest, the start value pre-compensates the sag).
     objective: ``radial`` (eq. 8) or ``p3d`` (mean squared 3D distance of P from the rigid path).
-    residual_time: seconds after t_k, with the drives at rest, over which the same error is
-      integrated too (penalises the residual vibration); 0 in the paper.
+    residual_time: seconds after t_k, with the drives at rest, over which the distance of P from
+      its rest position is integrated too (the residual vibration); 0 in the paper.
+    residual_weight: weight of that residual window relative to the motion window.
     limits: drive velocity/acceleration limits, enforced by a penalty and checked at the end.
     step: integrator step during the optimisation (s); None: the manipulator config's.
     """
@@ -70,6 +71,7 @@ class PlanSettings:
     boundary: str = "rest"
     objective: str = "p3d"
     residual_time: float = 2.0
+    residual_weight: float = 10.0
     max_evaluations: int = 2000
     tolerance: float = 1e-6  # relative change of F that ends the search
     x_tolerance: float = 1e-5  # rad, simplex size (Nelder-Mead) / step (least squares)
@@ -175,6 +177,7 @@ class Problem:
         self.weights = w / self.tk
         self.motion_mask = self.t <= self.tk + 1e-12
         self._phi0: dict[bytes, np.ndarray] = {}
+        self._rest: dict[bytes, tuple[np.ndarray, np.ndarray]] = {}
         self.evaluations = 0
         self.history: list[tuple[int, float, float]] = []
         self.start = time.perf_counter()
@@ -214,12 +217,35 @@ class Problem:
                                moments=moments)
 
     # --- errors
+    def rest_state(self, theta: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """P and the deflection of the end of link 3 at rest in static equilibrium at the drive
+        angles ``theta`` (cached): what the arm settles to after the motion."""
+        key = theta.tobytes()
+        if key not in self._rest:
+            from flexarm_ros.model.dynamics import points
+
+            q = np.zeros(self.model.nq)
+            q[self.model.drive_index] = theta
+            q0 = q.copy()
+            q[self.model.flex_index] = static_equilibrium(self.model, theta)
+            pts, pts0 = points(self.model, q), points(self.model, q0)
+            defl = pts["R3"].T @ (pts["tip"] - pts0["tip"])
+            self._rest[key] = (pts["P"], defl)
+        return self._rest[key]
+
     def errors(self, sim: Simulation) -> np.ndarray:
-        """Weighted error vector e with sum(e^2) = F (eq. 8 or its 3D form)."""
+        """Weighted error vector e with sum(e^2) = F: eq. 8 (radial) or its 3D form over [0, t_k];
+        after t_k (residual window) the distance of P from where it settles at rest, i.e. the
+        residual vibration, weighted by ``residual_weight``."""
         sw = np.sqrt(self.weights)
+        target = self.P_path.copy()
+        after = ~self.motion_mask
+        if after.any():
+            target[after] = self.rest_state(sim.theta[-1])[0]
+            sw = np.where(after, sw * np.sqrt(self.settings.residual_weight), sw)
         if self.settings.objective == "radial":
-            return sw * (np.hypot(sim.P[:, 0], sim.P[:, 1]) - self.r_path)
-        return (sw[:, None] * (sim.P - self.P_path)).ravel()
+            return sw * (np.hypot(sim.P[:, 0], sim.P[:, 1]) - np.hypot(target[:, 0], target[:, 1]))
+        return (sw[:, None] * (sim.P - target)).ravel()
 
     def limit_penalty(self, x: np.ndarray) -> np.ndarray:
         """Violations of the velocity/acceleration limits, scaled to dominate F when violated."""
@@ -247,9 +273,10 @@ class Problem:
         self.history.append((self.evaluations, best, time.perf_counter() - self.start))
 
     def metrics(self, sim: Simulation, motion_end: float | None = None) -> dict[str, float]:
-        """The paper's F (eq. 8), the RMS 3D error over [0, t_k], the peak residual deflection of
-        the end of link 3 after the motion ends (``motion_end``, default t_k; about its final
-        value) and the peak distance of P from its target then, all in SI units."""
+        """The paper's F (eq. 8), the RMS 3D error over [0, t_k]; after the motion ends
+        (``motion_end``, default t_k) the peak residual deflection of the end of link 3 about its
+        static equilibrium at the final pose, the peak vibration of P about its rest position
+        there, and the distance of that rest position from the path's end; SI units."""
         m = self.motion_mask
         w = self.weights[m]
         radial = np.hypot(sim.P[m, 0], sim.P[m, 1]) - self.r_path[m]
@@ -262,10 +289,12 @@ class Problem:
         }
         after = self.t > (self.tk if motion_end is None else motion_end) + 1e-12
         if after.any():
-            d = sim.tip_deflection[after]
-            out["peak_residual_deflection_m"] = float(np.abs(d - d[-1]).max())
-            out["peak_residual_P_error_m"] = float(
-                np.linalg.norm(sim.P[after] - self.P_path[after], axis=1).max())
+            P_rest, d_rest = self.rest_state(sim.theta[-1])
+            out["peak_residual_deflection_m"] = float(
+                np.linalg.norm(sim.tip_deflection[after] - d_rest, axis=1).max())
+            out["peak_residual_P_vibration_m"] = float(
+                np.linalg.norm(sim.P[after] - P_rest, axis=1).max())
+            out["final_P_offset_m"] = float(np.linalg.norm(P_rest - self.P_path[-1]))
         return out
 
 
@@ -378,11 +407,12 @@ def to_trajectory(sim: Simulation, duration: float, rate_hz: float) -> JointTraj
 
 PRESETS: dict[str, PlanSettings] = {
     "paper": PAPER,
-    "full": PlanSettings(limits=Limits.uniform(velocity=1.0, acceleration=1.5)),
+    "full": PlanSettings(knots=12, residual_weight=100.0,
+                         limits=Limits.uniform(velocity=2.0, acceleration=3.0)),
 }
-"""Named formulations: ``paper`` (section 3 as published) and ``full`` (drives 1-3, 3D error,
-residual vibration, rest-to-rest, least squares, drive limits 1 rad/s and 1.5 rad/s^2 — the
-nominal 90-degree motion peaks at 0.63 rad/s and 0.39 rad/s^2)."""
+"""Named formulations: ``paper`` (section 3 as published) and ``full`` (drives 1-3, n3 = 12, 3D
+error, 2 s of residual vibration weighted 100, rest-to-rest, least squares, drive limits 2 rad/s
+and 3 rad/s^2 — the nominal 180-degree motion peaks at 1.26 rad/s and 0.79 rad/s^2)."""
 
 
 def shaped_baseline(model: RfeModel, motion: Motion, kind: str,

@@ -165,6 +165,20 @@ def cmd_plan(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_urdf(args: argparse.Namespace) -> int:
+    from flexarm_ros.model import build_model
+    from flexarm_ros.urdf import build_urdf
+
+    text = build_urdf(build_model(_model_config(args)))
+    if args.out:
+        Path(args.out).parent.mkdir(parents=True, exist_ok=True)
+        Path(args.out).write_text(text)
+        print(f"URDF written to {args.out}")
+    else:
+        sys.stdout.write(text)
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="flexarm", description=__doc__.splitlines()[0])
     sub = p.add_subparsers(dest="command", required=True)
@@ -206,6 +220,11 @@ def build_parser() -> argparse.ArgumentParser:
     pl.add_argument("--no-baseline", action="store_true", help="skip the input-shaping baseline")
     pl.add_argument("--out", default="out/plan", help="output directory (default out/plan)")
     pl.set_defaults(func=cmd_plan)
+
+    u = sub.add_parser("urdf", help="URDF of the discretised arm (joint names = /joint_states)")
+    common(u)
+    u.add_argument("--out", help="file to write (default: standard output)")
+    u.set_defaults(func=cmd_urdf)
     return p
 
 

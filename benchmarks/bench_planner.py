@@ -25,7 +25,8 @@ def main() -> None:
     args = ap.parse_args()
     model = build_model(paper_config())  # n = 5, nonlinear, h = 5 ms
     full = PRESETS["full"]
-    cases = [("paper 90 deg: Nelder-Mead, theta2, n3 = 5 (paper's settings)", 90, PAPER)]
+    cases = [("paper 90 deg: Nelder-Mead, theta2, n3 = 5 (paper's settings)", 90, PAPER),
+             ("same, integrator step 10 ms during the search", 90, replace(PAPER, step=0.01))]
     if not args.quick:
         cases += [
             ("paper 180 deg: Nelder-Mead, theta2, n3 = 7 (paper's settings)", 180,

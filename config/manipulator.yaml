@@ -28,5 +28,5 @@ integrator:
   method: hht                 # newmark (beta 1/4, gamma 1/2) | hht (HHT-alpha)
   step: 0.005                 # s
   alpha: -0.05                # HHT-alpha in [-1/3, 0]
-  tolerance: 1.0e-10          # rad, Newton correction of the flexible coordinates
+  tolerance: 1.0e-8           # rad, Newton correction of the flexible coordinates
   max_iterations: 30

@@ -109,7 +109,7 @@ class Integrator:
     method: str = "hht"
     step: float = 0.005  # s
     alpha: float = -0.05
-    tolerance: float = 1e-10  # rad, on the Newton correction of the flexible coordinates
+    tolerance: float = 1e-8  # rad, on the Newton correction of the flexible coordinates
     max_iterations: int = 30
 
 

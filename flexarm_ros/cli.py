@@ -16,6 +16,7 @@ from pathlib import Path
 import numpy as np
 
 from flexarm_ros.config import DRIVES, ConfigError, load_manipulator, load_motion
+from flexarm_ros.recorder.bag import BagError
 
 
 def _model_config(args: argparse.Namespace):
@@ -179,6 +180,16 @@ def cmd_urdf(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_report(args: argparse.Namespace) -> int:
+    from flexarm_ros.report import write_report
+
+    out = args.out or str(Path(args.bag) / "report")
+    report = write_report(args.bag, out)
+    print(report.text)
+    print("written: " + ", ".join(str(p) for p in report.files))
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="flexarm", description=__doc__.splitlines()[0])
     sub = p.add_subparsers(dest="command", required=True)
@@ -225,6 +236,11 @@ def build_parser() -> argparse.ArgumentParser:
     common(u)
     u.add_argument("--out", help="file to write (default: standard output)")
     u.set_defaults(func=cmd_urdf)
+
+    r = sub.add_parser("report", help="figures and a summary of a recorded simulator run")
+    r.add_argument("bag", help="bag directory (bags/simulator_...) or its .mcap file")
+    r.add_argument("--out", help="output directory (default: BAG/report)")
+    r.set_defaults(func=cmd_report)
     return p
 
 
@@ -235,7 +251,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         parser.error(f"--n: {args.n} must be >= 0")
     try:
         return args.func(args)
-    except (ConfigError, ValueError, RuntimeError, OSError) as exc:
+    except (ConfigError, ValueError, RuntimeError, OSError, BagError) as exc:
         parser.exit(2, f"flexarm: error: {exc}\n")
     return 0
 

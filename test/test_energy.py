@@ -48,3 +48,26 @@ def test_damped_free_vibration_loses_energy_monotonically():
     dE = np.diff(E)
     assert np.all(dE <= 1e-9 * (E[0] - E_eq)), dE.max()
     assert E[-1] - E_eq < 0.9 * (E[0] - E_eq)  # zeta_1 ~ 0.9 %: ~40 % of it gone in 5 s
+
+
+def test_undamped_paper_motion_stays_bounded_at_a_step_sized_for_the_slow_modes():
+    """No structural damping, h = 10 ms (ten times the kHz torsion periods): HHT-alpha keeps the
+    unresolved modes bounded and the deflection stays near the static sag."""
+    from flexarm_ros.config import paper_motion
+    from flexarm_ros.model import simulate
+
+    cfg = paper_config().with_flexible(damping=0.0).with_integrator(method="hht", step=0.01)
+    sim = simulate(build_model(cfg), paper_motion())
+    defl = np.linalg.norm(sim.tip_deflection, axis=1)
+    assert np.all(np.isfinite(sim.phi)) and defl.max() < 1.3 * defl[0]
+
+
+def test_a_failing_integration_stops_with_a_clear_error():
+    import pytest
+
+    from flexarm_ros.config import paper_motion
+    from flexarm_ros.model import SimulationError, simulate
+
+    cfg = paper_config().with_integrator(max_iterations=1, tolerance=1e-16)
+    with pytest.raises(SimulationError, match=r"t = .* s .*did not converge.*integrator\.step"):
+        simulate(build_model(cfg), paper_motion())

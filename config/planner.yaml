@@ -1,0 +1,24 @@
+# Parameters of the planner node: ros2 run flexarm_ros planner --ros-args --params-file config/planner.yaml
+# SI units; angles in degrees only in parameters ending in _deg. Floats need a decimal point.
+planner:
+  ros__parameters:
+    manipulator_config: ""        # manipulator YAML; "" = the shipped config/manipulator.yaml
+    n: -1                         # sdes of link 3; -1 = the manipulator file's
+    variant: ""                   # nonlinear | linear; "" = the manipulator file's
+    motion_file: ""               # motion YAML (e.g. config/motions/paper_180.yaml); "" = the inline motion below
+    theta1_start_deg: 0.0         # inline motion (paper, section 2): cycloidal theta1 and theta2,
+    theta1_end_deg: 90.0          #   theta3 = 0, theta4 = (0, 135, 0) deg
+    theta2_start_deg: 45.0
+    theta2_end_deg: 50.0
+    duration: 5.0                 # s, motion time t_k
+    preset: full                  # full (drives 1-3, rest-to-rest, 3D error + residual vibration) | paper (section 3)
+    method: ""                    # nelder-mead | least-squares; "" = the preset's
+    knots: 0                      # decisive values per corrected drive; 0 = the preset's
+    max_evaluations: 0            # simulations the optimiser may run; 0 = the preset's
+    sample_rate: 100.0            # Hz, samples of the published trajectory; 0 = the preset's
+    max_velocity: 0.0             # rad/s drive limit; 0 = the preset's (full: 2.0, paper: none)
+    max_acceleration: 0.0         # rad/s^2 drive limit; 0 = the preset's (full: 3.0, paper: none)
+    trajectory_topic: /flexarm/trajectory
+    nominal_topic: /flexarm/nominal_trajectory
+    bag_dir: bags                 # one bag per run in here; "" = do not record
+    plan_on_start: true

@@ -34,7 +34,10 @@ def main() -> None:
             ("90 deg: least squares, theta2, n3 = 5, rest-to-rest, radial", 90,
              replace(full, drives=("theta2",), knots=5, objective="radial", residual_time=0.0,
                      limits=PAPER.limits)),
-            ("90 deg: full preset (theta1-3, n3 = 12, 3D error, 2 s residual x100, limits)", 90, full),
+            ("90 deg: full preset (theta1-3, n3 = 12, 3D error, 2 s residual x100, limits, "
+             "2 s approach from the resting pose)", 90, full),
+            ("90 deg: full preset without approach (the arm must rest at the corrected start)", 90,
+             replace(full, approach_time=0.0)),
             ("180 deg: full preset", 180, full),
             ("90 deg: full preset + theta4y", 90,
              replace(full, drives=("theta1", "theta2", "theta3", "theta4y"))),

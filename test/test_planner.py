@@ -114,3 +114,18 @@ def test_cli_plan_writes_results_and_figures(tmp_path, capsys):
     for name in ("fig8_trajectory_P", "fig9_velocity_theta2", "fig10_corrections",
                  "fig11_deflection"):
         assert (out / f"{name}.png").stat().st_size > 10_000
+
+
+def test_approach_starts_the_trajectory_where_the_arm_rests(cheap):
+    """With an approach the corrected trajectory begins at the nominal start pose, at rest, and
+    still pre-compensates the sag by the time the motion starts."""
+    model, motion = cheap
+    settings = PlanSettings(knots=5, residual_time=0.5, approach_time=1.0, max_evaluations=400)
+    result = plan(model, motion, settings)
+    traj, nominal = result.trajectory, result.nominal_trajectory
+    assert np.allclose(traj.positions[0], nominal.positions[0], atol=1e-12)
+    assert np.allclose(traj.velocities[[0, -1]], 0.0, atol=1e-12)
+    assert traj.duration == pytest.approx(motion.duration + 1.0)
+    assert result.metrics_after["rms_3d_error_m"] < 0.3 * result.metrics_before["rms_3d_error_m"]
+    with pytest.raises(ConfigError, match="approach_time"):
+        replace(PAPER, approach_time=1.0)  # the paper's natural spline has no approach

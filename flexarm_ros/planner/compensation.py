@@ -61,6 +61,11 @@ class PlanSettings:
     residual_time: seconds after t_k, with the drives at rest, over which the distance of P from
       its rest position is integrated too (the residual vibration); 0 in the paper.
     residual_weight: weight of that residual window relative to the motion window.
+    approach_time: seconds before the motion (``boundary="rest"`` only) in which the corrections
+      may already move the arm, from rest at the nominal start pose (Delta alpha = 0 pinned there)
+      to a pre-compensated start; the trajectory then begins where the arm rests, and the
+      objective starts with the motion. With 0 and ``rest`` the start value is free instead (the
+      arm must already rest at the corrected start).
     limits: drive velocity/acceleration limits, enforced by a penalty and checked at the end.
     step: integrator step during the optimisation (s); None: the manipulator config's.
     """
@@ -72,6 +77,7 @@ class PlanSettings:
     objective: str = "p3d"
     residual_time: float = 2.0
     residual_weight: float = 10.0
+    approach_time: float = 0.0
     max_evaluations: int = 2000
     tolerance: float = 1e-6  # relative change of F that ends the search
     x_tolerance: float = 1e-5  # rad, simplex size (Nelder-Mead) / step (least squares)
@@ -89,6 +95,8 @@ class PlanSettings:
              f"a non-empty subset of {list(DRIVES)}"),
             (isinstance(self.knots, int) and self.knots >= 2, "knots", "an integer n3 >= 2"),
             (self.residual_time >= 0, "residual_time", ">= 0 s"),
+            (self.approach_time >= 0 and (self.approach_time == 0 or self.boundary == "rest"),
+             "approach_time", ">= 0 s, and 0 unless boundary is 'rest'"),
             (self.max_evaluations >= 1, "max_evaluations", ">= 1"),
             (self.step is None or self.step > 0, "step", "> 0 s"),
             (self.sample_rate > 0, "sample_rate", "> 0 Hz"),
@@ -154,28 +162,34 @@ class Problem:
     def __init__(self, model: RfeModel, motion: Motion, settings: PlanSettings) -> None:
         self.model, self.motion, self.settings = model, motion, settings
         self.tk = motion.duration
+        self.ta = settings.approach_time  # the motion runs over [ta, ta + tk] of this grid
+        self.t_end = self.ta + self.tk
         h = settings.step or model.config.integrator.step
-        self.t = time_grid(self.tk + settings.residual_time, h)
-        self.theta0, self.theta0_d, self.theta0_dd = drive_arrays(motion, self.t)
+        self.t = time_grid(self.t_end + settings.residual_time, h)
+        self.theta0, self.theta0_d, self.theta0_dd = drive_arrays(motion, self.t - self.ta)
         self.columns = [DRIVES.index(d) for d in settings.drives]
         n3 = settings.knots
-        if settings.boundary == "natural":
-            self.knot_times = np.linspace(0.0, self.tk, n3 + 1)[1:]
+        # a pinned zero at spline_start (the paper's t0, or the start of the approach)
+        self.pinned = settings.boundary == "natural" or self.ta > 0
+        self.spline_start = self.ta if settings.boundary == "natural" else 0.0
+        if self.pinned:
+            self.knot_times = np.linspace(self.spline_start, self.t_end, n3 + 1)[1:]
         else:
-            self.knot_times = np.linspace(0.0, self.tk, n3)
+            self.knot_times = np.linspace(0.0, self.t_end, n3)
         self.size = n3 * len(self.columns)
         # the desired path: the rigid arm at the nominal angles (eq. 7 with r_P^0 on the path)
         rigid = simulate_drives(build_model(replace(model.config, flexible=replace(
             model.config.flexible, n=0))), self.t, self.theta0, self.theta0_d, self.theta0_dd)
         self.P_path = rigid.P
         self.r_path = np.hypot(rigid.P[:, 0], rigid.P[:, 1])
-        # trapezoid weights of the integral over [0, t_k] (+ residual window), divided by t_k
+        # trapezoid weights of the integral over [ta, ta + t_k] (+ residual window), / t_k
         w = np.zeros_like(self.t)
         dt = np.diff(self.t)
         w[:-1] += dt / 2
         w[1:] += dt / 2
+        w[self.t < self.ta - 1e-12] = 0.0
         self.weights = w / self.tk
-        self.motion_mask = self.t <= self.tk + 1e-12
+        self.motion_mask = (self.t >= self.ta - 1e-12) & (self.t <= self.t_end + 1e-12)
         self._phi0: dict[bytes, np.ndarray] = {}
         self._rest: dict[bytes, tuple[np.ndarray, np.ndarray]] = {}
         self.evaluations = 0
@@ -187,15 +201,16 @@ class Problem:
         """Delta alpha, its rate and acceleration (K, 6) for the decision vector x (eq. 9)."""
         n3 = self.settings.knots
         d = np.zeros((3, len(self.t), len(DRIVES)))
-        inside = self.t <= self.tk
+        inside = (self.t >= self.spline_start) & (self.t <= self.t_end)
+        bc = "natural" if self.settings.boundary == "natural" else "clamped"
         for k, col in enumerate(self.columns):
             values = x[k * n3:(k + 1) * n3]
-            if self.settings.boundary == "natural":
-                spline = CubicSpline(np.r_[0.0, self.knot_times], np.r_[0.0, values],
-                                     bc_type="natural")
+            if self.pinned:
+                spline = CubicSpline(np.r_[self.spline_start, self.knot_times], np.r_[0.0, values],
+                                     bc_type=bc)
             else:
-                spline = CubicSpline(self.knot_times, values, bc_type="clamped")
-            tt = np.minimum(self.t, self.tk)
+                spline = CubicSpline(self.knot_times, values, bc_type=bc)
+            tt = np.clip(self.t, self.spline_start, self.t_end)
             d[0, :, col] = spline(tt)
             d[1, :, col] = np.where(inside, spline(tt, 1), 0.0)
             d[2, :, col] = np.where(inside, spline(tt, 2), 0.0)
@@ -239,7 +254,7 @@ class Problem:
         residual vibration, weighted by ``residual_weight``."""
         sw = np.sqrt(self.weights)
         target = self.P_path.copy()
-        after = ~self.motion_mask
+        after = self.t > self.t_end + 1e-12
         if after.any():
             target[after] = self.rest_state(sim.theta[-1])[0]
             sw = np.where(after, sw * np.sqrt(self.settings.residual_weight), sw)
@@ -287,7 +302,7 @@ class Problem:
             "max_3d_error_m": float(e3.max()),
             "max_radial_error_m": float(np.abs(radial).max()),
         }
-        after = self.t > (self.tk if motion_end is None else motion_end) + 1e-12
+        after = self.t > (self.t_end if motion_end is None else motion_end) + 1e-12
         if after.any():
             P_rest, d_rest = self.rest_state(sim.theta[-1])
             out["peak_residual_deflection_m"] = float(
@@ -316,7 +331,8 @@ def _fd_jacobian(problem: Problem, x: np.ndarray, f0: np.ndarray, workers: int) 
 def initial_guess(problem: Problem) -> np.ndarray:
     """Zero corrections, except that with ``boundary="rest"`` the knot values of drives 2 and 3
     start from the static pre-compensation: the offsets that put P on the rigid path at rest
-    (at t0 and t_k, interpolated linearly between)."""
+    (at the start and the end of the motion, interpolated linearly between; during an approach
+    they ramp up from zero)."""
     x = np.zeros(problem.size)
     s = problem.settings
     if s.boundary != "rest":
@@ -327,12 +343,14 @@ def initial_guess(problem: Problem) -> np.ndarray:
     if not cols:
         return x
     ends = [static_compensation(problem.model, problem.theta0[k], [DRIVES[c] for c in cols])
-            for k in (0, -1)]
+            for k in (np.searchsorted(problem.t, problem.ta), -1)]
     n3 = s.knots
-    frac = problem.knot_times / problem.tk
+    tk, ta = problem.tk, problem.ta
+    frac = np.clip((problem.knot_times - ta) / tk, 0.0, 1.0)
+    ramp = np.clip(problem.knot_times / ta, 0.0, 1.0) if ta > 0 else np.ones(n3)
     for i, c in enumerate(cols):
         k = problem.columns.index(c)
-        x[k * n3:(k + 1) * n3] = (1 - frac) * ends[0][i] + frac * ends[1][i]
+        x[k * n3:(k + 1) * n3] = ramp * ((1 - frac) * ends[0][i] + frac * ends[1][i])
     return x
 
 
@@ -386,8 +404,8 @@ def plan(model: RfeModel, motion: Motion, settings: PlanSettings = PAPER, *,
         progress(problem.evaluations, f_after, time.perf_counter() - start)
     n3 = settings.knots
     values = {DRIVES[c]: x[k * n3:(k + 1) * n3].copy() for k, c in enumerate(problem.columns)}
-    traj = to_trajectory(compensated, motion.duration, settings.sample_rate)
-    nominal_traj = to_trajectory(nominal, motion.duration, settings.sample_rate)
+    traj = to_trajectory(compensated, problem.t_end, settings.sample_rate)
+    nominal_traj = to_trajectory(nominal, problem.t_end, settings.sample_rate)
     return PlanResult(
         settings=settings, objective_before=f_before, objective_after=f_after,
         evaluations=problem.evaluations, wall_time=time.perf_counter() - start,
@@ -407,12 +425,13 @@ def to_trajectory(sim: Simulation, duration: float, rate_hz: float) -> JointTraj
 
 PRESETS: dict[str, PlanSettings] = {
     "paper": PAPER,
-    "full": PlanSettings(knots=12, residual_weight=100.0,
+    "full": PlanSettings(knots=12, residual_weight=100.0, approach_time=2.0,
                          limits=Limits.uniform(velocity=2.0, acceleration=3.0)),
 }
 """Named formulations: ``paper`` (section 3 as published) and ``full`` (drives 1-3, n3 = 12, 3D
-error, 2 s of residual vibration weighted 100, rest-to-rest, least squares, drive limits 2 rad/s
-and 3 rad/s^2 — the nominal 180-degree motion peaks at 1.26 rad/s and 0.79 rad/s^2)."""
+error, 2 s of residual vibration weighted 100, rest-to-rest from the resting pose with a 2 s
+approach to the pre-compensated start, least squares, drive limits 2 rad/s and 3 rad/s^2 — the
+nominal 180-degree motion peaks at 1.26 rad/s and 0.79 rad/s^2)."""
 
 
 def shaped_baseline(model: RfeModel, motion: Motion, kind: str,
@@ -433,4 +452,4 @@ def shaped_baseline(model: RfeModel, motion: Motion, kind: str,
     return {"kind": kind, "mode_frequency_hz": omega / (2 * np.pi), "mode_damping": zeta,
             "impulse_times_s": times.tolist(), "impulse_amplitudes": amps.tolist(),
             "objective": float(e @ e),
-            "metrics": problem.metrics(sim, motion_end=motion.duration + float(times[-1]))}
+            "metrics": problem.metrics(sim, motion_end=problem.t_end + float(times[-1]))}

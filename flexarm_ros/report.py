@@ -55,10 +55,15 @@ def load_run(bag: str | Path) -> dict:
     summary_topics = [t for t in topics if t.endswith("/tracking_summary")]
     traj_topics = [t for t, ty in topics.items() if ty == "trajectory_msgs/msg/JointTrajectory"
                    and not t.endswith("nominal_trajectory")]
+    nominal_topics = [t for t, ty in topics.items() if ty == "trajectory_msgs/msg/JointTrajectory"
+                      and t.endswith("nominal_trajectory")]
+    param_topics = [t for t in topics if t.endswith("/parameters")]
     run: dict = {"joint_t": [], "joint_pos": [], "P_t": [], "P": [], "R_t": [], "R": [],
-                 "tip_t": [], "tip": [], "summaries": [], "trajectories": []}
+                 "tip_t": [], "tip": [], "summaries": [], "trajectories": [], "nominal": [],
+                 "parameters": {}}
     seen: set[bytes] = set()
-    for m in read_bag(bag, [js, pose, ref, tip, *summary_topics, *traj_topics]):
+    for m in read_bag(bag, [js, pose, ref, tip, *summary_topics, *traj_topics, *nominal_topics,
+                            *param_topics]):
         msg = decode(m)
         if m.topic == js:
             index = {n: i for i, n in enumerate(msg.name)}
@@ -74,6 +79,10 @@ def load_run(bag: str | Path) -> dict:
             run["tip"].append([msg.vector.x, msg.vector.y, msg.vector.z])
         elif m.topic in summary_topics:
             run["summaries"].append(json.loads(msg.data))
+        elif m.topic in param_topics:
+            run["parameters"] = json.loads(msg.data)
+        elif m.topic in nominal_topics:
+            run["nominal"].append(msg)
         elif m.data not in seen:  # a trajectory (each sample once, even if received twice)
             seen.add(m.data)
             run["trajectories"].append(msg)
@@ -101,6 +110,34 @@ def _commanded(run: dict) -> list[tuple[np.ndarray, np.ndarray]]:
         if 0 <= k < len(valid):
             out.append((s["start_stamp_s"] + valid[k].t, valid[k].positions))
     return out
+
+
+def _desired_path(run: dict) -> tuple[np.ndarray, np.ndarray] | None:
+    """P of the rigid arm along the latest nominal trajectory (the desired path of eqs. 7-8),
+    on the pose stamps of the first executed trajectory of the same duration, if there is one."""
+    from flexarm_ros.config import load_manipulator
+    from flexarm_ros.model import build_model
+    from flexarm_ros.model.dynamics import points
+    from flexarm_ros.nodes.convert import msg_to_trajectory
+    from flexarm_ros.planner.trajectory import sample
+
+    if not run["nominal"] or not run["summaries"]:
+        return None
+    nominal = msg_to_trajectory(run["nominal"][-1])
+    s = run["summaries"][0]
+    if abs(nominal.duration - s["duration_s"]) > 1e-6:
+        return None
+    cfg = load_manipulator(run["parameters"].get("manipulator_config") or None).with_flexible(n=0)
+    model = build_model(cfg)
+    tau = run["P_t"] - s["start_stamp_s"]
+    keep = (tau >= 0) & (tau <= s["duration_s"] + s["hold_time_s"])
+    pos = sample(nominal, tau[keep])[0]
+    q = np.zeros(model.nq)
+    path = []
+    for theta in pos:
+        q[model.drive_index] = theta
+        path.append(points(model, q)["P"])
+    return run["P_t"][keep], np.array(path)
 
 
 def write_report(bag: str | Path, out_dir: str | Path) -> Report:
@@ -136,14 +173,24 @@ def write_report(bag: str | Path, out_dir: str | Path) -> Report:
     save(fig, "drive_angles.png")
 
     fig, ax = plt.subplots(1, 2, figsize=(12, 4.8))
-    ax[0].plot(run["R"][:, 0], run["R"][:, 1], "k--", label="rigid arm")
+    desired = _desired_path(run)
+    ax[0].plot(run["R"][:, 0], run["R"][:, 1], "k:", label="rigid arm at the commanded angles")
+    if desired is not None:
+        ax[0].plot(desired[1][:, 0], desired[1][:, 1], "k--", label="desired path (nominal)")
     ax[0].plot(run["P"][:, 0], run["P"][:, 1], "C0", label="P")
     ax[0].set(xlabel="X0 [m]", ylabel="Y0 [m]", title="P projected on X0-Y0")
     ax[0].axis("equal")
-    ax[0].legend()
+    ax[0].legend(fontsize=8)
     radial = np.hypot(run["P"][:, 0], run["P"][:, 1]) - np.hypot(run["R"][:, 0], run["R"][:, 1])
-    ax[1].plot(run["P_t"] - t0, 1e3 * radial, label="r_P - r_P0 [mm]")
-    ax[1].set(xlabel="t [s]", ylabel="mm", title="radial error of P (eq. 7)")
+    ax[1].plot(run["P_t"] - t0, 1e3 * radial, "C0:", label="vs the rigid arm at the commanded angles")
+    desired_error = None
+    if desired is not None:
+        on = np.isin(run["P_t"], desired[0])
+        desired_error = np.hypot(run["P"][on, 0], run["P"][on, 1]) - np.hypot(desired[1][:, 0],
+                                                                             desired[1][:, 1])
+        ax[1].plot(desired[0] - t0, 1e3 * desired_error, "C2", label="vs the desired path")
+    ax[1].set(xlabel="t [s]", ylabel="r_P - r_P0 [mm]", title="radial error of P (eq. 7)")
+    ax[1].legend(fontsize=8)
     save(fig, "P_path.png")
 
     fig, ax = plt.subplots(figsize=(8, 4))
@@ -161,6 +208,10 @@ def write_report(bag: str | Path, out_dir: str | Path) -> Report:
              f"{1e3 * np.sqrt(np.mean(radial**2)):.2f} mm"
              + ("" if err3 is None else f", max 3D error of P {1e3 * err3.max():.2f} mm"),
              f"max tip deflection {1e3 * np.linalg.norm(run['tip'], axis=1).max():.2f} mm"]
+    if desired_error is not None:
+        lines.insert(3, f"vs the desired (nominal) path: max |r_P - r_P0| = "
+                        f"{1e3 * np.abs(desired_error).max():.2f} mm, RMS "
+                        f"{1e3 * np.sqrt(np.mean(desired_error**2)):.2f} mm")
     for s in run["summaries"]:
         res = s.get("peak_residual_deflection_m")
         lines.append(f"trajectory {s['trajectory']} ({s['status']}): max radial error "

@@ -109,7 +109,7 @@ def test_report_plots_the_bag_data(recorded, tmp_path):
     y = np.array([m.pose.position.y for m in poses])
     curve = report.curves["P_path.png"]
     assert np.array_equal(curve["P"][0], x) and np.array_equal(curve["P"][1], y)
-    assert np.array_equal(curve["rigid arm"][0], [m.pose.position.x for m in refs])
+    assert np.array_equal(curve["rigid arm at the commanded angles"][0], [m.pose.position.x for m in refs])
     assert np.allclose(report.curves["deflection.png"]["z (normal, up)"][1],
                        [1e3 * m.vector.z for m in tips])
     theta2 = [m.position[list(m.name).index("theta2")] for m in states]

@@ -24,15 +24,11 @@ arrives while planning, is rejected: a logged reason and a JSON ``{"reason", "so
 
 from __future__ import annotations
 
-import sys
 import threading
 from dataclasses import dataclass
 from typing import Any
 
-import rclpy
 from rcl_interfaces.msg import SetParametersResult
-from rclpy.exceptions import InvalidParameterTypeException, InvalidParameterValueException
-from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import QoSProfile
@@ -48,15 +44,13 @@ from flexarm_ros.nodes.convert import (
     manipulator_from,
     motion_from,
     motion_from_text,
-    parameter_help,
     settings_from,
     to_json,
     trajectory_to_msg,
-    wants_help,
 )
+from flexarm_ros.nodes.lifecycle import run_node
 from flexarm_ros.nodes.recording import LATCHED, NodeRecorder
 from flexarm_ros.planner import PlanResult, PlanSettings, plan
-from flexarm_ros.recorder import BagError
 
 PARAMETERS = (
     Param("manipulator_config", "", "manipulator YAML file; '' = the shipped config/manipulator.yaml"),
@@ -279,29 +273,7 @@ class PlannerNode(Node):
 def main(args: list[str] | None = None) -> None:
     """Run the planner node until Ctrl-C / SIGTERM / external shutdown; exit 2 on bad
     parameters."""
-    if wants_help(args):
-        print(parameter_help("planner", __doc__.split("\n\n")[0], PARAMETERS))
-        return
-    rclpy.init(args=args)
-    node: PlannerNode | None = None
-    try:
-        node = PlannerNode()
-        rclpy.spin(node)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    except (ConfigError, BagError, InvalidParameterTypeException,
-            InvalidParameterValueException) as err:
-        print(f"planner: error: {err}", file=sys.stderr)
-        raise SystemExit(2) from None
-    except Exception:
-        if rclpy.ok():
-            raise
-        # a signal shut rclpy down while a callback ran ("publisher's context is invalid"):
-        # that is a normal stop
-    finally:
-        if node is not None:
-            node.destroy_node()
-        rclpy.try_shutdown()
+    run_node("planner", __doc__, PARAMETERS, PlannerNode, args)
 
 
 if __name__ == "__main__":

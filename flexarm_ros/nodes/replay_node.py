@@ -19,20 +19,19 @@ A replay is not recorded again (its bag would duplicate the one it plays).
 
 from __future__ import annotations
 
-import sys
 import time
 from typing import Any
 
 import rclpy
 import yaml
 from builtin_interfaces.msg import Time
-from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from rosgraph_msgs.msg import Clock
 
 from flexarm_ros.config import ConfigError
-from flexarm_ros.nodes.convert import Param, declare, parameter_help, wants_help
+from flexarm_ros.nodes.convert import Param, declare
+from flexarm_ros.nodes.lifecycle import run_node
 from flexarm_ros.recorder.bag import BagError
 from flexarm_ros.recorder.reader import BagMessage, mcap_file, message_class, read_bag
 
@@ -126,27 +125,16 @@ class ReplayNode(Node):
                 self.get_logger().info(f"replay finished: {len(self._messages)} messages")
 
 
+def _spin_until_played(node: ReplayNode) -> None:
+    """Spin until the bag has played and ``linger`` s have passed (unless looping)."""
+    while rclpy.ok() and not (node.done and node.exit_when_done
+                              and time.monotonic() - node.finished_at >= node.linger):
+        rclpy.spin_once(node, timeout_sec=0.05)
+
+
 def main(args: list[str] | None = None) -> None:
     """Run the replay until the bag is played (or Ctrl-C); exit 2 on a bad bag or parameter."""
-    if wants_help(args):
-        print(parameter_help("replay", __doc__.split("\n\n")[0], PARAMETERS))
-        return
-    rclpy.init(args=args)
-    node: ReplayNode | None = None
-    try:
-        node = ReplayNode()
-        while rclpy.ok() and not (node.done and node.exit_when_done
-                                  and time.monotonic() - node.finished_at >= node.linger):
-            rclpy.spin_once(node, timeout_sec=0.05)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    except (ConfigError, BagError) as err:
-        print(f"replay: error: {err}", file=sys.stderr)
-        raise SystemExit(2) from None
-    finally:
-        if node is not None:
-            node.destroy_node()
-        rclpy.try_shutdown()
+    run_node("replay", __doc__, PARAMETERS, ReplayNode, args, spin=_spin_until_played)
 
 
 if __name__ == "__main__":

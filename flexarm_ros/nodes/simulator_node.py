@@ -47,17 +47,13 @@ Everything published and received is recorded into one bag (:mod:`.recording`).
 
 from __future__ import annotations
 
-import sys
 import time
 from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
-import rclpy
 from geometry_msgs.msg import PoseStamped, Vector3Stamped
 from rclpy.event_handler import SubscriptionEventCallbacks
-from rclpy.exceptions import InvalidParameterTypeException, InvalidParameterValueException
-from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from rosgraph_msgs.msg import Clock
@@ -78,17 +74,15 @@ from flexarm_ros.nodes.convert import (
     limits_from,
     manipulator_from,
     msg_to_trajectory,
-    parameter_help,
     pose_msg,
     radians_from_deg_list,
     seconds_to_time,
     to_json,
     vector_msg,
-    wants_help,
 )
+from flexarm_ros.nodes.lifecycle import run_node
 from flexarm_ros.nodes.recording import LATCHED, DuplicateFilter, NodeRecorder
 from flexarm_ros.planner.trajectory import JointTrajectory, sample
-from flexarm_ros.recorder import BagError
 
 TRAJECTORY_QOS = ("both", "transient_local", "volatile")
 FAST_TICK_S = 0.001
@@ -437,29 +431,7 @@ class SimulatorNode(Node):
 def main(args: list[str] | None = None) -> None:
     """Run the simulator node until Ctrl-C / SIGTERM / external shutdown; exit 2 on bad
     parameters."""
-    if wants_help(args):
-        print(parameter_help("simulator", __doc__.split("\n\n")[0], PARAMETERS))
-        return
-    rclpy.init(args=args)
-    node: SimulatorNode | None = None
-    try:
-        node = SimulatorNode()
-        rclpy.spin(node)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    except (ConfigError, BagError, InvalidParameterTypeException,
-            InvalidParameterValueException) as err:
-        print(f"simulator: error: {err}", file=sys.stderr)
-        raise SystemExit(2) from None
-    except Exception:
-        if rclpy.ok():
-            raise
-        # a signal shut rclpy down while a callback ran ("publisher's context is invalid"):
-        # that is a normal stop
-    finally:
-        if node is not None:
-            node.destroy_node()
-        rclpy.try_shutdown()
+    run_node("simulator", __doc__, PARAMETERS, SimulatorNode, args)
 
 
 if __name__ == "__main__":

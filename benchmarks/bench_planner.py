@@ -33,7 +33,7 @@ def main() -> None:
              replace(PAPER, knots=7)),
             ("90 deg: least squares, theta2, n3 = 5, rest-to-rest, radial", 90,
              replace(full, drives=("theta2",), knots=5, objective="radial", residual_time=0.0,
-                     limits=PAPER.limits)),
+                     approach_time=0.0, limits=PAPER.limits)),
             ("90 deg: full preset (theta1-3, n3 = 12, 3D error, 2 s residual x100, limits, "
              "2 s approach from the resting pose)", 90, full),
             ("90 deg: full preset without approach (the arm must rest at the corrected start)", 90,

@@ -39,6 +39,7 @@ setup(
         ("share/" + PACKAGE + "/config/motions", _files("config/motions", "*.yaml")),
         ("lib/" + PACKAGE, [f"scripts/ros/{name}" for name in ROS_EXECUTABLES]),
     ],
+    package_data={PACKAGE: ["recorder/interfaces/share/*/msg/*.msg"]},
     install_requires=["numpy", "scipy", "pyyaml", "mcap", "matplotlib", "numba"],
     zip_safe=False,
     maintainer="flexarm_ros developers",

@@ -58,8 +58,7 @@ def build_urdf(model: RfeModel, robot_name: str = "flexarm") -> str:
     ET.SubElement(robot, "link", name=BASE)
     parent = BASE
     flex = set(model.flex_names)
-    for joint in model.joints:
-        child = joint.body.name if joint.body is not None else f"{joint.coordinate}_frame"
+    for joint, child in zip(model.joints, link_names(model)):
         link = ET.SubElement(robot, "link", name=child)
         if joint.body is not None:
             _inertial(link, joint.body)
@@ -80,3 +79,40 @@ def build_urdf(model: RfeModel, robot_name: str = "flexarm") -> str:
     ET.SubElement(tool, "origin", xyz=_f(model.p_offset), rpy="0 0 0")
     ET.indent(robot)
     return '<?xml version="1.0"?>\n' + ET.tostring(robot, encoding="unicode") + "\n"
+
+
+def link_names(model: RfeModel) -> list[str]:
+    """The URDF's links (besides ``base``) in chain order, ``P`` last."""
+    return [j.body.name if j.body is not None else f"{j.coordinate}_frame"
+            for j in model.joints] + ["P"]
+
+
+def quaternion(R: np.ndarray) -> np.ndarray:
+    """Unit quaternion (x, y, z, w) of a rotation matrix (Shepperd's method)."""
+    t = np.trace(R)
+    if t > 0:
+        s = 2.0 * np.sqrt(1.0 + t)
+        q = [(R[2, 1] - R[1, 2]) / s, (R[0, 2] - R[2, 0]) / s, (R[1, 0] - R[0, 1]) / s, 0.25 * s]
+    else:
+        i = int(np.argmax(np.diag(R)))
+        j, k = (i + 1) % 3, (i + 2) % 3
+        s = 2.0 * np.sqrt(1.0 + R[i, i] - R[j, j] - R[k, k])
+        q = [0.0, 0.0, 0.0, (R[k, j] - R[j, k]) / s]
+        q[i] = 0.25 * s
+        q[j] = (R[j, i] + R[i, j]) / s
+        q[k] = (R[k, i] + R[i, k]) / s
+    q = np.asarray(q)
+    return q / np.linalg.norm(q)
+
+
+def link_poses(model: RfeModel, q: np.ndarray) -> list[tuple[str, np.ndarray, np.ndarray]]:
+    """(link, position, quaternion xyzw) of every URDF link in {0} = ``base`` at coordinates
+    ``q`` (eq. 4 order): what TF needs to draw the URDF bending."""
+    from flexarm_ros.model.dynamics import _frames
+
+    R, p, _ = _frames(model, q)
+    names = link_names(model)
+    out = [(names[j], p[j].copy(), quaternion(R[j])) for j in range(len(model.joints))]
+    b = model.p_body
+    out.append(("P", p[b] + R[b] @ model.p_offset, quaternion(R[b])))
+    return out

@@ -144,3 +144,27 @@ def test_bad_bags_fail_with_one_clear_line(recorded, tmp_path):
         assert len(run.stderr.strip().splitlines()) == 1, run.stderr
     with pytest.raises(BagError):
         list(read_raw(cut))
+
+
+def test_simulator_bag_carries_the_urdf_and_tf_for_a_3d_view(recorded):
+    """Foxglove draws a URDF from TF: the bag has /robot_description and /tf of every link,
+    decoded strictly by rosbags and by mcap_ros2, and the TF of link 'P' is the published P."""
+    urdf = pytest.importorskip("urdf_parser_py.urdf")
+    _, simulator_bag, _ = recorded
+    bag = read_bag(simulator_bag)
+    robot = urdf.URDF.from_xml_string(bag["/robot_description"][0].data)
+    states = bag["/joint_states"]
+    assert sorted(j.name for j in robot.joints if j.type == "revolute") == sorted(states[0].name)
+    tf = bag["/tf"]
+    assert len(tf) == len(bag["/simulator/end_effector_pose"])
+    links = {link.name for link in robot.links} - {"base"}
+    for msg, pose in zip(tf[::25], bag["/simulator/end_effector_pose"][::25]):
+        frames = {t.child_frame_id: t for t in msg.transforms}
+        assert set(frames) == links and all(t.header.frame_id == "base" for t in msg.transforms)
+        p = frames["P"].transform.translation
+        assert (msg.transforms[0].header.stamp.sec, msg.transforms[0].header.stamp.nanosec) == (
+            pose.header.stamp.sec, pose.header.stamp.nanosec)
+        assert np.allclose([p.x, p.y, p.z], [pose.pose.position.x, pose.pose.position.y,
+                                             pose.pose.position.z], atol=1e-9)
+        r = frames["link4"].transform.rotation
+        assert np.isclose(r.x**2 + r.y**2 + r.z**2 + r.w**2, 1.0)

@@ -170,6 +170,12 @@ class NodeRecorder:
             self._guarded(lambda: self.bag.add_topic(topic, type_name(msg_type),
                                                      qos=QosSpec.from_rclpy(qos)))
 
+    def add_bag_topic(self, topic: str, msg_type: str, qos: QoSProfile) -> None:
+        """Register a topic that only the bag gets (e.g. ``/tf`` where tf2_msgs is not
+        installed); write it with :meth:`write_raw`."""
+        if self.bag is not None:
+            self._guarded(lambda: self.bag.add_topic(topic, msg_type, qos=QosSpec.from_rclpy(qos)))
+
     def write_message(self, topic: str, msg: Any) -> None:
         """Record ``msg`` on ``topic`` (a registered, fully qualified name) now."""
         if self.bag is not None:

@@ -83,6 +83,8 @@ from flexarm_ros.nodes.convert import (
 from flexarm_ros.nodes.lifecycle import run_node
 from flexarm_ros.nodes.recording import LATCHED, DuplicateFilter, NodeRecorder
 from flexarm_ros.planner.trajectory import JointTrajectory, sample
+from flexarm_ros.recorder.cdr import tf_message
+from flexarm_ros.urdf import build_urdf, link_poses
 
 TRAJECTORY_QOS = ("both", "transient_local", "volatile")
 FAST_TICK_S = 0.001
@@ -238,6 +240,7 @@ class SimulatorNode(Node):
         self._clock_pub = rec.publisher(Clock, "/clock", sensor) if self._rtf == 0 else None
         self._rejection_pub = rec.publisher(String, "~/rejections", QoSProfile(depth=10))
         self._summary_pub = rec.publisher(String, "~/tracking_summary", LATCHED)
+        self._setup_tf(rec)
         self._subscribe(p["trajectory_topic"], p["trajectory_qos"])
         if p["reference_topic"]:
             rec.subscription(JointTrajectoryMsg, p["reference_topic"], self._on_reference, LATCHED)
@@ -420,6 +423,31 @@ class SimulatorNode(Node):
         self._pose_pub.publish(pose_msg(stamp, self._base_frame, f.P))
         self._reference_pub.publish(pose_msg(stamp, self._base_frame, f.P_rigid))
         self._tip_pub.publish(vector_msg(stamp, self._link3_frame, f.tip))
+        self._publish_tf(stamp, f)
+
+    # -- the arm for RViz / Foxglove -------------------------------------------------------
+    def _setup_tf(self, rec: NodeRecorder) -> None:
+        """``/robot_description`` (the URDF, latched) and ``/tf`` of every URDF link: published
+        where tf2_msgs is installed, always recorded (so the bag alone shows the arm bending)."""
+        rec.publisher(String, "/robot_description", LATCHED).publish(
+            String(data=build_urdf(self._model)))
+        qos = QoSProfile(depth=100)
+        rec.add_bag_topic("/tf", "tf2_msgs/msg/TFMessage", qos)
+        try:
+            from tf2_msgs.msg import TFMessage
+        except ImportError:
+            self._tf_pub = None
+        else:
+            self._tf_pub = self.create_publisher(TFMessage, "/tf", qos)
+
+    def _publish_tf(self, stamp, f: Frame) -> None:
+        q = np.zeros(self._model.nq)
+        q[self._model.drive_index] = f.theta
+        q[self._model.flex_index] = f.phi
+        data = tf_message(stamp.sec, stamp.nanosec, self._base_frame, link_poses(self._model, q))
+        self.recorder.write_raw("/tf", data)
+        if self._tf_pub is not None:
+            self._tf_pub.publish(data)
 
     # -- shutdown --------------------------------------------------------------------------
     def destroy_node(self) -> None:

@@ -161,6 +161,10 @@ def _parse_type(token: str, package: str, exists: dict[str, bool]) -> Field:
     return Field(name="", base=base, array=array, length=length)
 
 
+BUNDLED_PREFIX = Path(__file__).resolve().parent / "interfaces"
+"""Definitions shipped with the package for types the PyPI wheels lack (``tf2_msgs``)."""
+
+
 class DefinitionStore:
     """Finds, parses and caches ``.msg`` definitions; builds schema text; sizes CDR data.
 
@@ -197,6 +201,7 @@ class DefinitionStore:
                 except (PackageNotFoundError, ValueError, LookupError):
                     pass
             prefixes = [Path(p) for p in os.environ.get("AMENT_PREFIX_PATH", "").split(os.pathsep)]
+            prefixes.append(BUNDLED_PREFIX)  # last: a real ROS install's definitions win
         else:
             prefixes = self._prefixes
         dirs += [prefix / "share" / package for prefix in prefixes if str(prefix)]

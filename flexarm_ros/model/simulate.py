@@ -127,7 +127,7 @@ def simulate_drives(model: RfeModel, t: np.ndarray, theta: np.ndarray, theta_d: 
                 f"integration failed at t = {t[k]:.4f} s (step {k}): {what}; reduce "
                 f"integrator.step (now {h:g} s), use integrator.method: hht, or check the motion"
             )
-    else:  # rigid arm (n = 0): no state to integrate, only inverse dynamics
+    elif with_moments:  # rigid arm (n = 0): no state to integrate, only inverse dynamics
         from flexarm_ros.model.dynamics import inverse_dynamics
         q = np.zeros(model.nq)
         qd = np.zeros(model.nq)

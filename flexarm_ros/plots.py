@@ -10,6 +10,8 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt
 import numpy as np
 
+__all__ = ["plot_plan", "plot_simulation", "plt"]
+
 
 def plot_simulation(sim, path: str | Path, title: str | None = None) -> None:
     """Three panels: P projected on X0-Y0 (real vs rigid arm, as fig. 8), the radial error
@@ -35,8 +37,6 @@ def plot_simulation(sim, path: str | Path, title: str | None = None) -> None:
     fig.savefig(path, dpi=110)
     plt.close(fig)
 
-
-__all__ = ["plot_plan", "plot_simulation"]
 
 
 def plot_plan(result, out_dir: str | Path) -> list[Path]:

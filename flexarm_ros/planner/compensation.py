@@ -425,13 +425,14 @@ def to_trajectory(sim: Simulation, duration: float, rate_hz: float) -> JointTraj
 
 PRESETS: dict[str, PlanSettings] = {
     "paper": PAPER,
-    "full": PlanSettings(knots=12, residual_weight=100.0, approach_time=2.0,
+    "full": PlanSettings(knots=12, residual_weight=100.0, approach_time=2.0, tolerance=1e-4,
                          limits=Limits.uniform(velocity=2.0, acceleration=3.0)),
 }
 """Named formulations: ``paper`` (section 3 as published) and ``full`` (drives 1-3, n3 = 12, 3D
 error, 2 s of residual vibration weighted 100, rest-to-rest from the resting pose with a 2 s
-approach to the pre-compensated start, least squares, drive limits 2 rad/s and 3 rad/s^2 — the
-nominal 180-degree motion peaks at 1.26 rad/s and 0.79 rad/s^2)."""
+approach to the pre-compensated start, least squares stopped at a relative change of F of 1e-4
+(1e-6 takes 1.8x the simulations for the same metrics to 3 digits), drive limits 2 rad/s and
+3 rad/s^2 — the nominal 180-degree motion peaks at 1.26 rad/s and 0.79 rad/s^2)."""
 
 
 def shaped_baseline(model: RfeModel, motion: Motion, kind: str,

@@ -142,8 +142,10 @@ def test_bad_bags_fail_with_one_clear_line(recorded, tmp_path):
     assert truncated.returncode == 2 and "recover_bag" in truncated.stderr
     for run in (missing, foreign, truncated):
         assert len(run.stderr.strip().splitlines()) == 1, run.stderr
-    with pytest.raises(BagError):
-        list(read_raw(cut))
+    for k in range(1, 40):  # wherever the recording was cut, a BagError and nothing else
+        (cut / "cut.mcap").write_bytes(data[: len(data) * k // 40])
+        with pytest.raises(BagError):
+            list(read_raw(cut))
 
 
 def test_simulator_bag_carries_the_urdf_and_tf_for_a_3d_view(recorded):

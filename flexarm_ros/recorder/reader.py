@@ -55,7 +55,7 @@ def bag_topics(path: str | Path) -> dict[str, str]:
 def _summary(fh, path):
     try:
         summary = make_reader(fh).get_summary()
-    except (McapError, ValueError, struct.error, EOFError) as exc:
+    except (McapError, ValueError, struct.error, EOFError, OSError) as exc:
         raise BagError(
             f"bag {str(path)!r} is not a complete MCAP file ({exc.__class__.__name__}: {exc}); if "
             "its recording was killed, repair it with "
@@ -77,7 +77,7 @@ def read_bag(path: str | Path, topics: Iterable[str] | None = None) -> Iterator[
             for schema, channel, message in reader.iter_messages(topics=wanted, log_time_order=True):
                 yield BagMessage(channel.topic, schema.name, message.log_time, message.publish_time,
                                  bytes(message.data))
-        except (McapError, ValueError, struct.error, EOFError) as exc:
+        except (McapError, ValueError, struct.error, EOFError, OSError) as exc:
             raise BagError(f"bag {str(path)!r} is damaged ({exc}); repair it with recover_bag()") from exc
 
 

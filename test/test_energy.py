@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import numpy as np
+import pytest
 
 from flexarm_ros.config import paper_config
 from flexarm_ros.model.dynamics import energy
@@ -71,3 +72,28 @@ def test_a_failing_integration_stops_with_a_clear_error():
     cfg = paper_config().with_integrator(max_iterations=1, tolerance=1e-16)
     with pytest.raises(SimulationError, match=r"t = .* s .*did not converge.*integrator\.step"):
         simulate(build_model(cfg), paper_motion())
+
+
+def test_drive_work_equals_energy_change_plus_damping_loss_during_the_paper_motion():
+    """Work-energy theorem for the flexible arm in motion: the work of the drive moments M
+    (inverse dynamics output) equals the change of total energy plus what the sde dampers
+    dissipate: int M . theta' dt = Delta(T + V_g + V_e) + int phi'^T D phi' dt."""
+    from flexarm_ros.config import paper_motion
+    from flexarm_ros.model import simulate
+
+    cfg = paper_config().with_integrator(method="newmark", step=0.001)
+    model = build_model(cfg)
+    sim = simulate(model, paper_motion())
+    E = []
+    for k in (0, len(sim.t) - 1):
+        q = np.zeros(model.nq)
+        qd = np.zeros(model.nq)
+        q[model.drive_index], qd[model.drive_index] = sim.theta[k], sim.theta_d[k]
+        q[model.flex_index], qd[model.flex_index] = sim.phi[k], sim.phi_d[k]
+        E.append(energy(model, q, qd)["total"])
+    work = np.trapezoid(np.sum(sim.moments * sim.theta_d, axis=1), sim.t)
+    dissipated = np.trapezoid(np.sum(model.damping * sim.phi_d**2, axis=1), sim.t)
+    assert abs(work) > 10.0  # the motion does real work (lifting link 4 by theta2)
+    # 1e-5 of the work (measured: 5e-8 J of 36.6 J); the damper loss (0.011 J) is 30x that
+    assert work == pytest.approx(E[1] - E[0] + dissipated, abs=1e-5 * abs(work))
+    assert dissipated > 3e-5 * abs(work)

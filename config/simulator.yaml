@@ -16,6 +16,7 @@ simulator:
     max_velocity: 0.0             # rad/s, 0 = unlimited
     max_acceleration: 0.0         # rad/s^2, 0 = unlimited
     max_duration: 600.0           # s, longest trajectory accepted
+    start_tolerance_deg: 0.5      # deg; a first point at t = 0 farther from the current angles would jump: rejected
     base_frame: base
     link3_frame: link3
     bag_dir: bags                 # one bag per run in here; "" = do not record

@@ -176,6 +176,9 @@ def _bad_messages() -> dict[str, JointTrajectory]:
             _point(0.5, INITIAL, velocities=[0.0] * 6), _point(1.0, INITIAL)]),
         "too fast": JointTrajectory(joint_names=names, points=[
             _point(0.01, [math.radians(90.0), *INITIAL[1:]])]),
+        "jump at the start": JointTrajectory(joint_names=names, points=[
+            _point(0.0, [INITIAL[0], INITIAL[1] - math.radians(8.0), *INITIAL[2:]]),
+            _point(1.0, [INITIAL[0], INITIAL[1] - math.radians(8.0), *INITIAL[2:]])]),
     }
 
 
@@ -183,7 +186,7 @@ REASONS = {
     "unknown joint": "unknown joint", "missing joint": "missing joint", "NaN": "finite",
     "decreasing times": "increase strictly", "empty points": "no points",
     "mismatched lengths": "has 5 value", "velocities in some points only": "in every point or in none",
-    "too fast": "exceeds the limit",
+    "too fast": "exceeds the limit", "jump at the start": "would jump",
 }
 
 

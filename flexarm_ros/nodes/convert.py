@@ -154,9 +154,12 @@ def _field(points: Sequence[JointTrajectoryPoint], name: str, nj: int,
 
 def msg_to_trajectory(msg: JointTrajectoryMsg, *, limits: Limits | None = None,
                       max_duration: float = math.inf,
-                      start: StartState | None = None) -> JointTrajectory:
+                      start: StartState | None = None,
+                      start_tolerance: float = math.inf) -> JointTrajectory:
     """Validate an incoming trajectory and convert it to the core's :class:`JointTrajectory`
     (columns in :data:`JOINT_NAMES` order, t[0] = 0). See the module docstring for the rules.
+    A first point at time 0 farther than ``start_tolerance`` (rad) from the ``start`` positions
+    would make the drives jump: it is rejected.
 
     Raises :class:`TrajectoryRejectedError` naming the offending field, point and joint.
     """
@@ -208,6 +211,15 @@ def msg_to_trajectory(msg: JointTrajectoryMsg, *, limits: Limits | None = None,
         v_start = s.velocities
     else:
         v_start = np.zeros(nj)
+        if start is not None:
+            gap = np.abs(pos[0] - start.positions)
+            j = int(np.argmax(gap))
+            if gap[j] > start_tolerance:
+                raise TrajectoryRejectedError(
+                    f"points[0] at time_from_start 0 puts {JOINT_NAMES[j]} "
+                    f"{math.degrees(gap[j]):.3g} deg from where it is (start_tolerance "
+                    f"{math.degrees(start_tolerance):.3g} deg): the drive would jump; give the "
+                    "first point a time > 0 to move there, or start at the current state")
     if len(t) < 2:
         raise TrajectoryRejectedError(
             "points: a single point at time_from_start 0 is no motion; give its time > 0 "

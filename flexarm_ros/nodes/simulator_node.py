@@ -47,6 +47,7 @@ Everything published and received is recorded into one bag (:mod:`.recording`).
 
 from __future__ import annotations
 
+import math
 import time
 from dataclasses import dataclass
 from typing import Any
@@ -116,6 +117,9 @@ PARAMETERS = (
     Param("reference_topic", "/flexarm/nominal_trajectory", "JointTrajectory whose rigid-arm "
           "path the tracking summary also measures against (latched); '' = none", read_only=True),
     Param("max_duration", 600.0, "longest trajectory accepted, s", low=0.0, high=1e5),
+    Param("start_tolerance_deg", 0.5, "largest jump of a drive at a trajectory's first point "
+          "(time 0) from the current commanded angle, deg; larger ones are rejected",
+          low=0.0, high=360.0),
     Param("base_frame", "base", "frame_id of the poses (the base frame {0})", read_only=True),
     Param("link3_frame", "link3", "frame_id of the tip deflection (undeformed link-3 frame)",
           read_only=True),
@@ -322,6 +326,7 @@ class SimulatorNode(Node):
                 limits=limits_from(self.get_parameter("max_velocity").value,
                                    self.get_parameter("max_acceleration").value),
                 max_duration=self.get_parameter("max_duration").value,
+                start_tolerance=math.radians(self.get_parameter("start_tolerance_deg").value),
                 start=StartState(now.theta, now.theta_d, now.theta_dd))
             sim = self._simulate(traj, now)
             path = self._reference_path(traj, sim.t)

@@ -45,6 +45,15 @@ def check_prefix(prefix: Path, env: dict[str, str]) -> list[str]:
             errors.append(f"{path} --help exited {run.returncode}: {run.stderr.strip()[-400:]}")
         else:
             print(f"ok: ros2 run {PACKAGE} {exe} -> {path}")
+    # and the installed package really works from there: shipped config found, kernels run
+    flexarm = prefix / "lib" / PACKAGE / "flexarm"
+    if flexarm.is_file():
+        run = subprocess.run([str(flexarm), "simulate", "--n", "1", "--duration", "0.2"], env=env,
+                             capture_output=True, text=True, timeout=300, cwd=prefix)
+        if run.returncode != 0 or "max tip deflection" not in run.stdout:
+            errors.append(f"{flexarm} simulate failed: {run.stderr.strip()[-600:]}")
+        else:
+            print(f"ok: {flexarm} simulate -> {run.stdout.strip().splitlines()[-1][:90]}")
     return errors
 
 

@@ -262,19 +262,19 @@ class Problem:
             return sw * (np.hypot(sim.P[:, 0], sim.P[:, 1]) - np.hypot(target[:, 0], target[:, 1]))
         return (sw[:, None] * (sim.P - target)).ravel()
 
-    def limit_penalty(self, x: np.ndarray) -> np.ndarray:
-        """Violations of the velocity/acceleration limits, scaled to dominate F when violated."""
+    def limit_penalty(self, sim: Simulation) -> np.ndarray:
+        """Violations of the velocity/acceleration limits by the simulated drives, scaled to
+        dominate F when violated."""
         lim = self.settings.limits
         if all(math.isinf(v) for v in lim.velocity + lim.acceleration):
             return np.zeros(0)
-        _, v, a = self.drives(x)
-        ev = np.maximum(np.abs(v) - np.asarray(lim.velocity), 0.0).max(axis=0)
-        ea = np.maximum(np.abs(a) - np.asarray(lim.acceleration), 0.0).max(axis=0)
+        ev = np.maximum(np.abs(sim.theta_d) - np.asarray(lim.velocity), 0.0).max(axis=0)
+        ea = np.maximum(np.abs(sim.theta_dd) - np.asarray(lim.acceleration), 0.0).max(axis=0)
         return 10.0 * np.r_[ev, ea]
 
     def residuals(self, x: np.ndarray) -> np.ndarray:
         sim = self.simulate(x)
-        r = np.r_[self.errors(sim), self.limit_penalty(x)]
+        r = np.r_[self.errors(sim), self.limit_penalty(sim)]
         self._record(float(r @ r))
         return r
 
@@ -369,7 +369,8 @@ def plan(model: RfeModel, motion: Motion, settings: PlanSettings = PAPER, *,
 
     x0 = initial_guess(problem)
     zero = np.zeros(problem.size)
-    f_before = float(np.sum(problem.errors(problem.simulate(zero)) ** 2))
+    nominal = problem.simulate(zero, moments=True)
+    f_before = float(np.sum(problem.errors(nominal) ** 2))
     if settings.method == "nelder-mead":
         def fun(x: np.ndarray) -> float:
             f = problem.objective(x)
@@ -384,20 +385,25 @@ def plan(model: RfeModel, motion: Motion, settings: PlanSettings = PAPER, *,
                                 "fatol": settings.tolerance * f_before})
         x = res.x
     else:
+        latest: dict[bytes, np.ndarray] = {}
+
         def fun_r(x: np.ndarray) -> np.ndarray:
             r = problem.residuals(x)
+            latest.clear()
+            latest[x.tobytes()] = r
             report()
             return r
 
         def jac(x: np.ndarray) -> np.ndarray:
-            J = _fd_jacobian(problem, x, fun_r(x), settings.workers)
+            # least_squares has just evaluated fun_r at this x: reuse it as the base point
+            f0 = latest.get(x.tobytes())
+            J = _fd_jacobian(problem, x, fun_r(x) if f0 is None else f0, settings.workers)
             report()
             return J
         res = least_squares(fun_r, x0, jac=jac, method="trf", x_scale="jac",
                             ftol=settings.tolerance, xtol=settings.x_tolerance, gtol=1e-12,
                             max_nfev=max(1, settings.max_evaluations // (problem.size + 1)))
         x = res.x
-    nominal = problem.simulate(zero, moments=True)
     compensated = problem.simulate(x, moments=True)
     f_after = float(np.sum(problem.errors(compensated) ** 2))
     if progress and problem.history:

@@ -96,7 +96,7 @@ def load_run(bag: str | Path) -> dict:
 def _commanded(run: dict) -> list[tuple[np.ndarray, np.ndarray]]:
     """Executed trajectories on the bag's time axis: the k-th valid trajectory message is the
     simulator's trajectory k, placed at the start stamp its summary reports."""
-    from flexarm_ros.nodes.convert import msg_to_trajectory
+    from flexarm_ros.execution.validation import msg_to_trajectory
 
     valid = []
     for msg in run["trajectories"]:
@@ -116,9 +116,9 @@ def _desired_path(run: dict) -> tuple[np.ndarray, np.ndarray] | None:
     """P of the rigid arm along the latest nominal trajectory (the desired path of eqs. 7-8),
     on the pose stamps of the first executed trajectory of the same duration, if there is one."""
     from flexarm_ros.config import load_manipulator
+    from flexarm_ros.execution.validation import msg_to_trajectory
     from flexarm_ros.model import build_model
     from flexarm_ros.model.dynamics import points
-    from flexarm_ros.nodes.convert import msg_to_trajectory
     from flexarm_ros.planner.trajectory import sample
 
     if not run["nominal"] or not run["summaries"]:

@@ -30,9 +30,10 @@ from std_srvs.srv import Trigger
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
 from flexarm_ros.config import DRIVES, load_manipulator
+from flexarm_ros.execution.validation import msg_to_trajectory
 from flexarm_ros.model import build_model, simulate_drives
 from flexarm_ros.model.simulate import time_grid
-from flexarm_ros.nodes.convert import msg_to_trajectory, time_to_seconds
+from flexarm_ros.nodes.messages import time_to_seconds
 from flexarm_ros.nodes.planner_node import PlannerNode
 from flexarm_ros.nodes.recording import LATCHED
 from flexarm_ros.nodes.simulator_node import SimulatorNode

@@ -18,7 +18,7 @@ from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 
 from flexarm_ros.config import ConfigError
-from flexarm_ros.nodes.convert import Param, parameter_help, wants_help
+from flexarm_ros.nodes.parameters import Param, parameter_help, wants_help
 from flexarm_ros.recorder import BagError
 
 

@@ -38,17 +38,10 @@ from trajectory_msgs.msg import JointTrajectory as JointTrajectoryMsg
 
 from flexarm_ros.config import ConfigError, ManipulatorConfig, Motion
 from flexarm_ros.model import build_model
-from flexarm_ros.nodes.convert import (
-    Param,
-    declare,
-    manipulator_from,
-    motion_from,
-    motion_from_text,
-    settings_from,
-    to_json,
-    trajectory_to_msg,
-)
 from flexarm_ros.nodes.lifecycle import run_node
+from flexarm_ros.nodes.messages import to_json, trajectory_to_msg
+from flexarm_ros.nodes.motions import motion_from, motion_from_text
+from flexarm_ros.nodes.parameters import Param, declare, manipulator_from, settings_from
 from flexarm_ros.nodes.recording import LATCHED, NodeRecorder
 from flexarm_ros.planner import PlanResult, PlanSettings, plan
 

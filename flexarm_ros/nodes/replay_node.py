@@ -30,8 +30,8 @@ from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from rosgraph_msgs.msg import Clock
 
 from flexarm_ros.config import ConfigError
-from flexarm_ros.nodes.convert import Param, declare
 from flexarm_ros.nodes.lifecycle import run_node
+from flexarm_ros.nodes.parameters import Param, declare
 from flexarm_ros.recorder.bag import BagError
 from flexarm_ros.recorder.reader import BagMessage, mcap_file, message_class, read_bag
 

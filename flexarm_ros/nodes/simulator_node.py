@@ -11,7 +11,7 @@ It plays the role of the arm plus its ``joint_trajectory_controller``:
   volatile publisher); a sample reaching both is handled once. A volatile publisher logs one
   "incompatible QoS" warning about the transient-local subscription; ``transient_local`` or
   ``volatile`` keep only one subscription.
-* Validates every message (:func:`flexarm_ros.nodes.convert.msg_to_trajectory`: joint names a
+* Validates every message (:func:`flexarm_ros.execution.validation.msg_to_trajectory`: joint names a
   permutation of the six drives, consistent lengths, strictly increasing times, finite values,
   ``max_duration``, ``max_velocity``/``max_acceleration``). A bad one is rejected: a logged
   reason and a JSON ``{"reason", ...}`` on ``~/rejections``; the node keeps running.
@@ -63,25 +63,25 @@ from std_msgs.msg import String
 from trajectory_msgs.msg import JointTrajectory as JointTrajectoryMsg
 
 from flexarm_ros.config import DRIVES, ConfigError
+from flexarm_ros.execution.validation import StartState, TrajectoryRejectedError, msg_to_trajectory
 from flexarm_ros.model import Simulation, SimulationError, build_model, simulate_drives
 from flexarm_ros.model.simulate import time_grid
-from flexarm_ros.nodes.convert import (
-    Param,
-    StartState,
-    TrajectoryRejectedError,
+from flexarm_ros.nodes.lifecycle import run_node
+from flexarm_ros.nodes.messages import (
     clock_msg,
-    declare,
     joint_state_msg,
-    limits_from,
-    manipulator_from,
-    msg_to_trajectory,
     pose_msg,
-    radians_from_deg_list,
     seconds_to_time,
     to_json,
     vector_msg,
 )
-from flexarm_ros.nodes.lifecycle import run_node
+from flexarm_ros.nodes.parameters import (
+    Param,
+    declare,
+    limits_from,
+    manipulator_from,
+    radians_from_deg_list,
+)
 from flexarm_ros.nodes.recording import LATCHED, DuplicateFilter, NodeRecorder
 from flexarm_ros.planner.trajectory import JointTrajectory, sample
 from flexarm_ros.recorder.cdr import tf_message

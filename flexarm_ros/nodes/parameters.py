@@ -1,0 +1,121 @@
+"""Node parameters: declaration with descriptors, ``--help`` text, and parameters -> core objects.
+
+Each node lists its parameters once as :class:`Param` tuples; :func:`declare` declares them with
+their description, range and read-only flag, :func:`parameter_help` prints them for ``--help``
+(without starting ROS), and the ``*_from`` functions build the core's objects from the values.
+"""
+
+from __future__ import annotations
+
+import math
+import sys
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, replace
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
+from rclpy.node import Node
+from rclpy.utilities import remove_ros_args
+
+from flexarm_ros.config import DRIVES, ConfigError, ManipulatorConfig, load_manipulator
+from flexarm_ros.planner import PRESETS, PlanSettings
+from flexarm_ros.planner.trajectory import Limits
+
+
+@dataclass(frozen=True)
+class Param:
+    """A node parameter: name, default (its type is the parameter's), description, optional
+    inclusive range, and whether it can change after start."""
+
+    name: str
+    default: Any
+    description: str
+    read_only: bool = False
+    low: float | None = None
+    high: float | None = None
+
+
+def declare(node: Node, params: Sequence[Param]) -> None:
+    """Declare ``params`` on ``node`` with descriptors (description, range, read_only)."""
+    for p in params:
+        d = ParameterDescriptor(name=p.name, description=p.description, read_only=p.read_only)
+        if p.low is not None and p.high is not None:
+            if isinstance(p.default, int) and not isinstance(p.default, bool):
+                d.integer_range = [IntegerRange(from_value=int(p.low), to_value=int(p.high), step=1)]
+            else:
+                d.floating_point_range = [FloatingPointRange(from_value=float(p.low),
+                                                             to_value=float(p.high), step=0.0)]
+        node.declare_parameter(p.name, p.default, d)
+
+
+def manipulator_from(values: Mapping[str, Any]) -> ManipulatorConfig:
+    """The manipulator of ``manipulator_config`` ("" = shipped) with ``n`` (-1 = the file's) and
+    ``variant`` ("" = the file's)."""
+    path = values["manipulator_config"] or None
+    cfg = load_manipulator(Path(path).expanduser() if path else None)
+    changes: dict[str, Any] = {}
+    if values["n"] >= 0:
+        changes["n"] = int(values["n"])
+    if values["variant"]:
+        changes["variant"] = values["variant"]
+    return cfg.with_flexible(**changes) if changes else cfg
+
+
+def limits_from(max_velocity: float, max_acceleration: float) -> Limits:
+    """Uniform drive limits; 0 (or less) means unlimited."""
+    def lim(v: float) -> float:
+        return float(v) if v > 0 else math.inf
+    return Limits.uniform(lim(max_velocity), lim(max_acceleration))
+
+
+def settings_from(values: Mapping[str, Any]) -> PlanSettings:
+    """``PRESETS[preset]`` with the overrides that are set (``method`` "", ``knots`` 0,
+    ``max_evaluations`` 0, ``sample_rate`` 0 and drive limits 0 keep the preset's)."""
+    preset = values["preset"]
+    if preset not in PRESETS:
+        raise ConfigError(f"preset: {preset!r} is not one of {sorted(PRESETS)}")
+    base = PRESETS[preset].limits
+    vmax, amax = values["max_velocity"], values["max_acceleration"]
+    changes: dict[str, Any] = {"limits": Limits(
+        (float(vmax),) * len(DRIVES) if vmax > 0 else base.velocity,
+        (float(amax),) * len(DRIVES) if amax > 0 else base.acceleration)}
+    if values["method"]:
+        changes["method"] = values["method"]
+    if values["knots"] > 0:
+        changes["knots"] = int(values["knots"])
+    if values["max_evaluations"] > 0:
+        changes["max_evaluations"] = int(values["max_evaluations"])
+    if values["sample_rate"] > 0:
+        changes["sample_rate"] = float(values["sample_rate"])
+    return replace(PRESETS[preset], **changes)
+
+
+def radians_from_deg_list(values: Sequence[float], name: str) -> np.ndarray:
+    """Six drive angles given in degrees (a ``*_deg`` parameter) -> radians, DRIVES order."""
+    a = np.asarray(list(values), dtype=float)
+    if a.shape != (len(DRIVES),) or not np.all(np.isfinite(a)):
+        raise ConfigError(f"{name}: give {len(DRIVES)} finite angles in degrees for {list(DRIVES)}")
+    return np.radians(a)
+
+
+def wants_help(args: Sequence[str] | None) -> bool:
+    """True if the command line (``sys.argv`` when None; ROS arguments aside) asks for help."""
+    argv = list(sys.argv if args is None else args)
+    try:
+        rest = remove_ros_args(argv)[1:]
+    except Exception:  # malformed ROS arguments: rclpy.init() will report them
+        rest = argv[1:argv.index("--ros-args")] if "--ros-args" in argv else argv[1:]
+    return any(a in ("-h", "--help") for a in rest)
+
+
+def parameter_help(executable: str, summary: str, params: Sequence[Param]) -> str:
+    """Usage text listing the parameters with type, default and description."""
+    lines = [f"usage: ros2 run flexarm_ros {executable} [--ros-args [--params-file FILE] "
+             "[-p NAME:=VALUE ...]]", "", summary.replace("``", ""), "", "parameters:"]
+    for p in params:
+        kind = type(p.default).__name__
+        ro = ", read-only" if p.read_only else ""
+        lines.append(f"  {p.name} ({kind}{ro}, default {p.default!r}): {p.description}")
+    return "\n".join(lines)

@@ -153,7 +153,8 @@ def cmd_plan(args: argparse.Namespace) -> int:
     mb, ma = result.metrics_before, result.metrics_after
     print(f"objective ({settings.objective}) {result.objective_before:.4e} -> "
           f"{result.objective_after:.4e}: reduced {100 * result.reduction:.1f} % in "
-          f"{result.evaluations} evaluations, {result.wall_time:.2f} s")
+          f"{result.evaluations} evaluations, {result.search_time:.2f} s (published trajectory "
+          f"re-simulated at h = {1e3 * ma['step_s']:g} ms, step-converged)")
     print(f"paper's F (eq. 8) {mb['F_paper_m2']:.4e} -> {ma['F_paper_m2']:.4e} m^2 "
           f"({100 * (1 - ma['F_paper_m2'] / mb['F_paper_m2']):.1f} %); RMS 3D error of P "
           f"{1e3 * mb['rms_3d_error_m']:.1f} -> {1e3 * ma['rms_3d_error_m']:.1f} mm "

@@ -41,10 +41,14 @@ def plot_simulation(sim, path: str | Path, title: str | None = None) -> None:
 
 def plot_plan(result, out_dir: str | Path) -> list[Path]:
     """The paper's figures 8-11 for a plan: P on X0-Y0 before/after (fig. 8), velocity of theta2
-    (fig. 9), the corrections Delta alpha (fig. 10), deflection of the end of link 3 (fig. 11)."""
+    (fig. 9), the corrections Delta alpha (fig. 10), deflection of the end of link 3 (fig. 11):
+    the published trajectories as executed (step-converged); where the published one is blended
+    to rest (the paper's natural spline) the optimised spline is drawn dashed in figs. 9-10."""
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
-    nom, com = result.nominal, result.compensated
+    nom, com = result.nominal, result.executed
+    blended = result.settings.boundary == "natural"
+    opt = result.compensated
     paths = []
 
     def save(fig, name: str) -> None:
@@ -66,16 +70,22 @@ def plot_plan(result, out_dir: str | Path) -> list[Path]:
 
     fig, ax = plt.subplots(figsize=(7, 4))
     ax.plot(nom.t, nom.theta_d[:, 1], "k--", label="nominal")
-    ax.plot(com.t, com.theta_d[:, 1], "C2", label="compensated")
+    ax.plot(com.t, com.theta_d[:, 1], "C2", label="compensated (published)")
+    if blended:
+        ax.plot(opt.t, opt.theta_d[:, 1], "C1--", lw=0.8, label="optimised (before blending)")
     ax.set(xlabel="t [s]", ylabel="d theta2/dt [rad/s]", title="fig. 9: velocity of theta2")
     ax.legend()
     save(fig, "fig9_velocity_theta2.png")
 
     fig, ax = plt.subplots(figsize=(7, 4))
-    for k, d in enumerate(("theta1", "theta2", "theta3", "theta4x", "theta4y", "theta4z")):
-        delta = com.theta[:, k] - nom.theta[:, k]
+    tr, nt = result.trajectory, result.nominal_trajectory
+    for k, d in enumerate(tr.joint_names):
+        delta = tr.positions[:, k] - nt.positions[:, k]
         if np.any(delta != 0):
-            ax.plot(com.t, np.degrees(delta), label=f"Delta alpha ({d})")
+            ax.plot(tr.t, np.degrees(delta), label=f"Delta alpha ({d})")
+            if blended:
+                ax.plot(opt.t, np.degrees(opt.theta[:, k] - np.interp(opt.t, nt.t, nt.positions[:, k])),
+                        "--", color="0.4", lw=0.8)
     for v in result.decisive_values.values():
         ax.plot(result.knot_times, np.degrees(v), "o", color="0.3")
     ax.set(xlabel="t [s]", ylabel="correction [deg]", title="fig. 10: corrections (eq. 9), knots o")

@@ -13,7 +13,7 @@ from flexarm_ros.config import ConfigError, paper_config, parse_motion
 from flexarm_ros.model import build_model
 from flexarm_ros.model.simulate import simulate_drives
 from flexarm_ros.planner import PAPER, Limits, PlanSettings, plan
-from flexarm_ros.planner.compensation import Problem
+from flexarm_ros.planner.compensation import Problem, spline_basis
 from flexarm_ros.planner.shaping import shape, shaper
 from flexarm_ros.planner.trajectory import sample, validate
 
@@ -38,12 +38,63 @@ def test_nelder_mead_reduces_the_paper_objective_and_the_result_reproduces(cheap
     problem = Problem(model, motion, settings)
     x = np.concatenate([result.decisive_values[d] for d in settings.drives])
     e = problem.errors(simulate_drives(model, problem.t, *problem.drives(x)))
-    assert float(e @ e) == pytest.approx(result.objective_after, rel=1e-9)
-    # and the published (resampled) trajectory, executed again, gives the same F within 2 %
-    traj = result.trajectory
-    pos, vel, acc, _ = sample(traj, problem.t)
-    e2 = problem.errors(simulate_drives(model, problem.t, pos, vel, acc))
-    assert float(e2 @ e2) == pytest.approx(result.objective_after, rel=0.02)
+    assert float(e @ e) == pytest.approx(result.search_objective, rel=1e-9)
+    # the published trajectory (the natural spline blended to rest), executed again at a quarter
+    # of the step the result reports, gives the reported F within 1 %
+    fine = Problem(model, motion, replace(settings, step=result.metrics_after["step_s"] / 4))
+    pos, vel, acc, _ = sample(result.trajectory, fine.t)
+    e2 = fine.errors(simulate_drives(model, fine.t, pos, vel, acc))
+    assert float(e2 @ e2) == pytest.approx(result.objective_after, rel=0.01)
+    # blending to rest costs a little of what the paper's spline reached, not all of it
+    assert result.optimised_metrics["F_paper_m2"] < result.metrics_after["F_paper_m2"]
+    assert result.metrics_after["F_paper_m2"] < 0.5 * result.metrics_before["F_paper_m2"]
+
+
+@pytest.mark.parametrize("boundary, blend", [("rest", 0.0), ("natural", 0.3)])
+def test_correction_splines_start_and_stop_at_rest_and_interpolate_the_knots(boundary, blend):
+    """The basis interpolates its values at the knots (away from a blend), its rate and
+    acceleration are the derivatives of its value (no jump anywhere: compared with finite
+    differences of the value) and both vanish at the ends, so the drive neither jumps in
+    velocity nor in acceleration when it starts or stops."""
+    nodes = np.array([0.0, 1.0, 2.5, 3.0, 4.0])
+    t = np.linspace(-0.5, 4.5, 50_001)
+    B = spline_basis(nodes, t, boundary, blend)
+    values = np.array([0.0, 0.3, -0.2, 0.5, 0.1])
+    c, cd, cdd = (B[d] @ values for d in range(3))
+    inner = np.searchsorted(t, nodes[1:-1])
+    assert c[inner] == pytest.approx(values[1:-1], abs=1e-9)
+    assert c[-1] == pytest.approx(values[-1]) and c[0] == pytest.approx(values[0])
+    dt = t[1] - t[0]
+    assert np.abs(np.gradient(c, dt) - cd)[1:-1].max() < 1e-4
+    assert np.abs(np.gradient(cd, dt) - cdd)[1:-1].max() < 1e-3 * np.abs(cdd).max()
+    ends = np.searchsorted(t, [nodes[0], nodes[-1]])
+    assert np.abs(cd[ends]).max() < 1e-9 and np.abs(cdd[ends]).max() < 1e-9
+
+
+def test_window_weights_sum_to_the_window_lengths(cheap):
+    """Trapezoid rule: the motion window's weights sum to t_k, the residual window's to its
+    length (both / t_k), with an approach before the motion."""
+    model, motion = cheap
+    problem = Problem(model, motion, PlanSettings(knots=3, residual_time=0.5, approach_time=1.0))
+    assert problem.motion_weights.sum() * problem.tk == pytest.approx(motion.duration, rel=1e-12)
+    assert problem.residual_weights.sum() * problem.tk == pytest.approx(0.5, rel=1e-12)
+    # F of a constant radial error e is e^2 exactly
+    assert problem.motion_weights.sum() == pytest.approx(1.0, rel=1e-12)
+
+
+def test_problem_counts_evaluations_from_many_threads(cheap):
+    """The finite-difference Jacobian evaluates the problem from several threads: the count and
+    the history stay exact (one entry per evaluation, in order, best value non-increasing)."""
+    from concurrent.futures import ThreadPoolExecutor
+
+    model, motion = cheap
+    problem = Problem(model, motion, replace(PAPER, knots=3))
+    xs = [np.radians([0.1 * k, 0.0, -0.05 * k]) for k in range(48)]
+    with ThreadPoolExecutor(4) as pool:
+        list(pool.map(problem.residuals, xs))
+    assert problem.evaluations == len(xs)
+    assert [h[0] for h in problem.history] == list(range(1, len(xs) + 1))
+    assert np.all(np.diff([h[1] for h in problem.history]) <= 0)
 
 
 def test_least_squares_full_formulation_starts_and_ends_at_rest_within_limits(cheap):
@@ -57,6 +108,7 @@ def test_least_squares_full_formulation_starts_and_ends_at_rest_within_limits(ch
     validate(traj, limits)
     assert np.all(np.diff(traj.t) > 0) and traj.t[0] == 0.0
     assert np.allclose(traj.velocities[[0, -1]], 0.0, atol=1e-12)
+    assert np.allclose(traj.accelerations[[0, -1]], 0.0, atol=1e-12)
     assert traj.t[-1] == pytest.approx(motion.duration)
     assert np.all(np.isfinite(traj.efforts)) and np.abs(traj.efforts[:, 1]).max() > 100
 

@@ -14,26 +14,32 @@ would let an optimiser "reduce" F by moving the whole arm off the path.)
 Formulations (:class:`PlanSettings`):
 
 * the paper's (:data:`PAPER`): drive 2 only, n3 knots, natural spline with Delta alpha(t0) = 0
-  (free slopes: the drive velocity jumps at t0 and t_k), scipy's Nelder-Mead;
+  (free slopes: the drive velocity jumps at t0 and t_k), scipy's Nelder-Mead; what is
+  *published* is that spline blended to rest over ``blend_time`` at both ends;
 * better ones: ``objective="p3d"`` (the full 3D error |P - P^0|^2, which also sees the lag along
   the arc and the height), a residual window after t_k (vibration after the motion), corrections
   of drives 1-3, a free initial pose (the arm starts pre-compensated for its gravity sag),
-  ``boundary="rest"`` (clamped spline: zero correction rate at both ends, the trajectory starts and
-  ends at rest without a velocity jump), drive velocity/acceleration limits as penalties, and a
+  ``boundary="rest"`` (quintic spline with zero correction rate and acceleration at both ends:
+  the trajectory starts and ends at rest without a jump of velocity or acceleration, as
+  joint_trajectory_controller needs), drive velocity/acceleration limits as penalties, and a
   Gauss-Newton/trust-region least-squares solver with finite-difference Jacobians whose columns
   are simulated in parallel threads (the compiled integrator releases the GIL).
+
+Every figure :func:`plan` reports is that of the published trajectory executed again with a
+step-converged integrator (:func:`step_converged`), not the search's.
 """
 
 from __future__ import annotations
 
 import math
+import threading
 import time
 from collections.abc import Callable
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import asdict, dataclass, field, replace
 
 import numpy as np
-from scipy.interpolate import CubicSpline
+from scipy.interpolate import CubicSpline, make_interp_spline
 from scipy.optimize import least_squares, minimize
 
 from flexarm_ros.config import DRIVES, ConfigError, Motion
@@ -41,7 +47,7 @@ from flexarm_ros.model.drives import drive_arrays
 from flexarm_ros.model.rfe import RfeModel, build_model
 from flexarm_ros.model.simulate import Simulation, simulate_drives, time_grid
 from flexarm_ros.model.statics import static_equilibrium
-from flexarm_ros.planner.trajectory import JointTrajectory, Limits
+from flexarm_ros.planner.trajectory import JointTrajectory, Limits, sample
 
 METHODS = ("nelder-mead", "least-squares")
 OBJECTIVES = ("radial", "p3d")
@@ -55,8 +61,9 @@ class PlanSettings:
     drives: which drives get a correction (the paper: theta2 only).
     knots: n3, the number of free decisive values per corrected drive.
     boundary: ``natural`` (paper: Delta alpha(t0) = 0 pinned, knots at j t_k / n3, j = 1..n3, free
-      end slopes) or ``rest`` (values at j t_k / (n3 - 1), j = 0..n3-1, all free, zero slopes at
-      t0 and t_k: starts and ends at rest, the start value pre-compensates the sag).
+      end slopes; published blended to rest, see ``blend_time``) or ``rest`` (quintic spline,
+      values at j t_k / (n3 - 1), j = 0..n3-1, all free, zero rate and acceleration at t0 and
+      t_k: starts and ends at rest, the start value pre-compensates the sag).
     objective: ``radial`` (eq. 8) or ``p3d`` (mean squared 3D distance of P from the rigid path).
     residual_time: seconds after t_k, with the drives at rest, over which the distance of P from
       its rest position is integrated too (the residual vibration); 0 in the paper.
@@ -68,6 +75,8 @@ class PlanSettings:
       arm must already rest at the corrected start).
     limits: drive velocity/acceleration limits, enforced by a penalty and checked at the end.
     step: integrator step during the optimisation (s); None: the manipulator config's.
+    blend_time: with ``natural``, the seconds at each end over which the published trajectory
+      replaces the spline by the quintic that brings its rate and acceleration to zero.
     """
 
     method: str = "least-squares"
@@ -85,6 +94,7 @@ class PlanSettings:
     step: float | None = None
     workers: int = 2
     sample_rate: float = 100.0  # Hz, of the published trajectory
+    blend_time: float = 0.25  # s, natural spline brought to rest at both ends for publishing
 
     def __post_init__(self) -> None:
         checks = [
@@ -100,6 +110,7 @@ class PlanSettings:
             (self.max_evaluations >= 1, "max_evaluations", ">= 1"),
             (self.step is None or self.step > 0, "step", "> 0 s"),
             (self.sample_rate > 0, "sample_rate", "> 0 Hz"),
+            (self.blend_time > 0, "blend_time", "> 0 s"),
         ]
         for ok, name, need in checks:
             if not ok:
@@ -113,19 +124,33 @@ PAPER = PlanSettings(method="nelder-mead", drives=("theta2",), knots=5, boundary
 
 @dataclass
 class PlanResult:
-    """Outcome of :func:`plan`: objective before/after, metrics, the decisive values, trajectories."""
+    """Outcome of :func:`plan`.
+
+    objective_before/after, metrics_before/after: executing the published nominal / compensated
+    trajectory, step-converged (:func:`step_converged`; ``metrics[...]["step_s"]`` is the step).
+    search_objective: the optimiser's final objective on its own grid; search_time: seconds of
+    optimisation (wall_time includes the scoring). optimised_metrics: the optimised spline
+    itself, step-converged (differs from metrics_after only for the paper's natural spline,
+    which is blended to rest for publishing). nominal, executed: the step-converged simulations
+    of the published trajectories; compensated: the optimised spline on the search's grid (the
+    paper's figures).
+    """
 
     settings: PlanSettings
     objective_before: float
     objective_after: float
     evaluations: int
     wall_time: float
+    search_time: float
+    search_objective: float
     knot_times: np.ndarray
     decisive_values: dict[str, np.ndarray]  # rad, per corrected drive
     metrics_before: dict[str, float]
     metrics_after: dict[str, float]
+    optimised_metrics: dict[str, float]
     nominal: Simulation
     compensated: Simulation
+    executed: Simulation
     trajectory: JointTrajectory
     nominal_trajectory: JointTrajectory
     history: list[tuple[int, float, float]]  # (evaluation, objective, elapsed s)
@@ -147,19 +172,93 @@ class PlanResult:
             "reduction_percent": 100.0 * self.reduction,
             "evaluations": self.evaluations,
             "wall_time_s": self.wall_time,
+            "search_time_s": self.search_time,
+            "search_objective": self.search_objective,
+            "scoring": "objective and metrics of the published trajectories, executed with "
+                       "quintic interpolation and a step-converged integrator (step_s)",
             "method": self.settings.method,
             "settings": s,
             "knot_times_s": self.knot_times.tolist(),
             "decisive_values_deg": {d: np.degrees(v).tolist() for d, v in self.decisive_values.items()},
             "metrics_before": self.metrics_before,
             "metrics_after": self.metrics_after,
+            "optimised_metrics": self.optimised_metrics,
         }
 
 
-class Problem:
-    """The compensation problem on a fixed time grid: decision vector -> simulation -> errors."""
+def spline_basis(nodes: np.ndarray, t: np.ndarray, boundary: str, blend: float = 0.0,
+                 ) -> np.ndarray:
+    """Basis of the correction spline Delta alpha (eq. 9, fig. 7) through values at ``nodes``,
+    evaluated on the times ``t``: an array B of shape (3, len(t), len(nodes)) with
+    Delta alpha^(d)(t) = B[d] @ values for d = 0, 1, 2 (value, rate, acceleration).
 
-    def __init__(self, model: RfeModel, motion: Motion, settings: PlanSettings) -> None:
+    ``natural``: the paper's cubic spline with free end slopes (second derivative zero at the
+    ends; the rate jumps at the ends). ``rest``: the quintic spline with zero rate **and**
+    acceleration at both ends (C4 inside), so the corrected drive starts and stops with bounded
+    jerk and no jump of velocity or acceleration. ``blend`` > 0 (natural only) brings the
+    natural spline to rest at both ends: over the first and the last ``blend`` seconds it is
+    replaced by the quintic polynomial that joins its value, rate and acceleration there to
+    zero rate and acceleration at the end (the start keeps its value, zero at a pinned t0).
+    Outside [nodes[0], nodes[-1]] the correction holds its end value. Interpolation is linear in
+    the values, so B is computed once per grid: the corrections, and their derivatives with
+    respect to the decisive values, are matrix products.
+    """
+    nodes = np.asarray(nodes, dtype=float)
+    t = np.asarray(t, dtype=float)
+    eye = np.eye(nodes.size)
+    if boundary == "natural":
+        spline = CubicSpline(nodes, eye, bc_type="natural")
+    elif boundary == "rest":
+        rest = [(1, np.zeros(nodes.size)), (2, np.zeros(nodes.size))]  # zero rate, acceleration
+        spline = make_interp_spline(nodes, eye, k=5, bc_type=(rest, rest))
+    else:
+        raise ValueError(f"boundary: {boundary!r} is not one of {list(BOUNDARIES)}")
+    tc = np.clip(t, nodes[0], nodes[-1])
+    inside = ((t >= nodes[0]) & (t <= nodes[-1]))[:, None]
+    B = np.stack([spline(tc), np.where(inside, spline(tc, 1), 0.0),
+                  np.where(inside, spline(tc, 2), 0.0)])
+    if blend > 0:
+        t0, t1 = nodes[0], nodes[-1]
+        for a, b, at_start in ((t0, t0 + blend, True), (t1 - blend, t1, False)):
+            seg = (tc >= a) & (tc <= b)
+            if not seg.any():
+                continue
+            inner = b if at_start else a
+            state = np.stack([spline(inner, d) for d in range(3)])  # (3, n) at the inner end
+            end = np.stack([spline(a if at_start else b), np.zeros(nodes.size),
+                            np.zeros(nodes.size)])
+            s0, s1 = (end, state) if at_start else (state, end)
+            B[:, seg] = _quintic_hermite((tc[seg] - a) / blend, blend, s0, s1)
+            B[1:, seg & ~inside[:, 0]] = 0.0
+    return B
+
+
+def _quintic_hermite(s: np.ndarray, h: float, start: np.ndarray, end: np.ndarray) -> np.ndarray:
+    """Value, rate, acceleration (3, len(s), n) of the quintic on [0, h] (s = time / h) with the
+    value, rate and acceleration ``start`` (3, n) at s = 0 and ``end`` at s = 1 (the polynomial
+    of :func:`flexarm_ros.planner.trajectory.sample`)."""
+    s = s[:, None]
+    p0, v0, a0 = start[0], h * start[1], h * h * start[2]
+    p1, v1, a1 = end[0], h * end[1], h * h * end[2]
+    dp = p1 - p0
+    c3 = 10 * dp - 6 * v0 - 4 * v1 - 1.5 * a0 + 0.5 * a1
+    c4 = -15 * dp + 8 * v0 + 7 * v1 + 1.5 * a0 - a1
+    c5 = 6 * dp - 3 * v0 - 3 * v1 - 0.5 * a0 + 0.5 * a1
+    pos = p0 + s * (v0 + s * (0.5 * a0 + s * (c3 + s * (c4 + s * c5))))
+    vel = (v0 + s * (a0 + s * (3 * c3 + s * (4 * c4 + s * 5 * c5)))) / h
+    acc = (a0 + s * (6 * c3 + s * (12 * c4 + s * 20 * c5))) / h**2
+    return np.stack([pos, vel, acc])
+
+
+class Problem:
+    """The compensation problem on a fixed time grid: decision vector -> simulation -> errors.
+
+    Thread-safe: the finite-difference Jacobian evaluates it from several threads, so the
+    evaluation count, the history and the caches are updated under a lock.
+    """
+
+    def __init__(self, model: RfeModel, motion: Motion, settings: PlanSettings,
+                 rigid: RfeModel | None = None) -> None:
         self.model, self.motion, self.settings = model, motion, settings
         self.tk = motion.duration
         self.ta = settings.approach_time  # the motion runs over [ta, ta + tk] of this grid
@@ -174,22 +273,26 @@ class Problem:
         self.spline_start = self.ta if settings.boundary == "natural" else 0.0
         if self.pinned:
             self.knot_times = np.linspace(self.spline_start, self.t_end, n3 + 1)[1:]
+            self.nodes = np.r_[self.spline_start, self.knot_times]
         else:
             self.knot_times = np.linspace(0.0, self.t_end, n3)
+            self.nodes = self.knot_times
         self.size = n3 * len(self.columns)
+        self.basis = self._basis(self.t, settings.boundary)
         # the desired path: the rigid arm at the nominal angles (eq. 7 with r_P^0 on the path)
-        rigid = simulate_drives(build_model(replace(model.config, flexible=replace(
-            model.config.flexible, n=0))), self.t, self.theta0, self.theta0_d, self.theta0_dd)
-        self.P_path = rigid.P
-        self.r_path = np.hypot(rigid.P[:, 0], rigid.P[:, 1])
-        # trapezoid weights of the integral over [ta, ta + t_k] (+ residual window), / t_k
-        w = np.zeros_like(self.t)
-        dt = np.diff(self.t)
-        w[:-1] += dt / 2
-        w[1:] += dt / 2
-        w[self.t < self.ta - 1e-12] = 0.0
-        self.weights = w / self.tk
-        self.motion_mask = (self.t >= self.ta - 1e-12) & (self.t <= self.t_end + 1e-12)
+        rigid = rigid or rigid_model(model)
+        path = simulate_drives(rigid, self.t, self.theta0, self.theta0_d, self.theta0_dd,
+                               moments=False)
+        self.P_path = path.P
+        self.r_path = np.hypot(path.P[:, 0], path.P[:, 1])
+        # trapezoid weights of the motion window [ta, ta + t_k] and of the residual window
+        # [ta + t_k, end], each summing to its length, / t_k (the node at ta + t_k is in both)
+        self.motion_mask = (self.t >= self.ta - 1e-9) & (self.t <= self.t_end + 1e-9)
+        self.residual_mask = ((self.t >= self.t_end - 1e-9) if settings.residual_time > 0
+                              else np.zeros_like(self.motion_mask))
+        self.motion_weights = _trapezoid(self.t[self.motion_mask]) / self.tk
+        self.residual_weights = _trapezoid(self.t[self.residual_mask]) / self.tk
+        self._lock = threading.Lock()
         self._phi0: dict[bytes, np.ndarray] = {}
         self._rest: dict[bytes, tuple[np.ndarray, np.ndarray]] = {}
         self.evaluations = 0
@@ -197,46 +300,86 @@ class Problem:
         self.start = time.perf_counter()
 
     # --- decision vector -> drive arrays
-    def corrections(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    def _basis(self, t: np.ndarray, boundary: str, blend: float = 0.0) -> np.ndarray:
+        """The spline basis on ``t`` for the free values (without the pinned zero)."""
+        B = spline_basis(self.nodes, t, boundary, blend)
+        return B[:, :, 1:] if self.pinned else B
+
+    def values(self, x: np.ndarray) -> np.ndarray:
+        """The decisive values as (corrected drives, n3)."""
+        return np.asarray(x, dtype=float).reshape(len(self.columns), self.settings.knots)
+
+    def corrections(self, x: np.ndarray, basis: np.ndarray | None = None,
+                    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Delta alpha, its rate and acceleration (K, 6) for the decision vector x (eq. 9)."""
-        n3 = self.settings.knots
-        d = np.zeros((3, len(self.t), len(DRIVES)))
-        inside = (self.t >= self.spline_start) & (self.t <= self.t_end)
-        bc = "natural" if self.settings.boundary == "natural" else "clamped"
-        for k, col in enumerate(self.columns):
-            values = x[k * n3:(k + 1) * n3]
-            if self.pinned:
-                spline = CubicSpline(np.r_[self.spline_start, self.knot_times], np.r_[0.0, values],
-                                     bc_type=bc)
-            else:
-                spline = CubicSpline(self.knot_times, values, bc_type=bc)
-            tt = np.clip(self.t, self.spline_start, self.t_end)
-            d[0, :, col] = spline(tt)
-            d[1, :, col] = np.where(inside, spline(tt, 1), 0.0)
-            d[2, :, col] = np.where(inside, spline(tt, 2), 0.0)
+        B = self.basis if basis is None else basis
+        d = np.zeros((3, B.shape[1], len(DRIVES)))
+        d[:, :, self.columns] = np.einsum("dkj,cj->dkc", B, self.values(x))
         return d[0], d[1], d[2]
 
     def drives(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         c, cd, cdd = self.corrections(x)
         return self.theta0 + c, self.theta0_d + cd, self.theta0_dd + cdd
 
-    def simulate(self, x: np.ndarray, *, moments: bool = False) -> Simulation:
-        """Simulate the corrected drives from the static equilibrium at their start pose (cached
-        per start pose: with ``boundary="natural"`` it never changes)."""
-        theta, theta_d, theta_dd = self.drives(x)
-        key = theta[0].tobytes()
-        phi0 = self._phi0.get(key)
+    def start_equilibrium(self, theta: np.ndarray) -> np.ndarray:
+        """Static equilibrium of the flexible coordinates at the drive angles ``theta`` (cached:
+        with a pinned start it never changes)."""
+        key = theta.tobytes()
+        with self._lock:
+            phi0 = self._phi0.get(key)
         if phi0 is None:
-            phi0 = self._phi0.setdefault(key, static_equilibrium(self.model, theta[0]))
-        return simulate_drives(self.model, self.t, theta, theta_d, theta_dd, phi0=phi0,
-                               moments=moments)
+            phi0 = static_equilibrium(self.model, theta)
+            with self._lock:
+                phi0 = self._phi0.setdefault(key, phi0)
+        return phi0
+
+    def simulate(self, x: np.ndarray, *, moments: bool = False) -> Simulation:
+        """Simulate the corrected drives from the static equilibrium at their start pose."""
+        theta, theta_d, theta_dd = self.drives(x)
+        return simulate_drives(self.model, self.t, theta, theta_d, theta_dd,
+                               phi0=self.start_equilibrium(theta[0]), moments=moments)
+
+    # --- the published trajectory and its execution
+    def trajectory(self, x: np.ndarray, efforts: Callable[[np.ndarray], np.ndarray] | None = None,
+                   *, as_optimised: bool = False) -> JointTrajectory:
+        """The trajectory to publish for the decision vector x: the six drives over [0, ta + t_k]
+        sampled at ``settings.sample_rate`` from the drive functions themselves (eqs. 6 and 9).
+        It starts and ends with zero rate and acceleration of every drive: the ``rest`` spline
+        as optimised, or the paper's ``natural`` spline blended to rest over ``blend_time`` at
+        both ends (the one change to what the paper's formulation optimised; its rate would
+        jump at t0 and t_k). ``as_optimised=True`` samples the optimised spline unblended (to
+        score the reproduction; not for a controller). Efforts: zero, or ``efforts(t)`` (the
+        drive moments of a simulation of this trajectory)."""
+        rate = self.settings.sample_rate
+        n = int(np.floor(self.t_end * rate + 1e-9))
+        t = np.arange(n + 1) / rate
+        if self.t_end - t[-1] > 1e-9:
+            t = np.append(t, self.t_end)
+        th, th_d, th_dd = drive_arrays(self.motion, t - self.ta)
+        blend = 0.0 if as_optimised or self.settings.boundary == "rest" else self.settings.blend_time
+        c, cd, cdd = self.corrections(x, self._basis(t, self.settings.boundary, blend))
+        eff = np.zeros_like(th) if efforts is None else efforts(t)
+        return JointTrajectory(t, th + c, th_d + cd, th_dd + cdd, eff)
+
+    def execute(self, traj: JointTrajectory, *, moments: bool = True) -> Simulation:
+        """Simulate the arm executing ``traj`` on this problem's grid: between samples the
+        quintic Hermite polynomials joint_trajectory_controller uses, after the last sample at
+        rest there; from the static equilibrium at the first sample."""
+        pos, vel, acc, _ = sample(traj, self.t)
+        after = self.t > traj.duration + 1e-12
+        vel[after] = 0.0
+        acc[after] = 0.0
+        return simulate_drives(self.model, self.t, pos, vel, acc,
+                               phi0=self.start_equilibrium(pos[0]), moments=moments)
 
     # --- errors
     def rest_state(self, theta: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """P and the deflection of the end of link 3 at rest in static equilibrium at the drive
         angles ``theta`` (cached): what the arm settles to after the motion."""
         key = theta.tobytes()
-        if key not in self._rest:
+        with self._lock:
+            found = self._rest.get(key)
+        if found is None:
             from flexarm_ros.model.dynamics import points
 
             q = np.zeros(self.model.nq)
@@ -245,22 +388,29 @@ class Problem:
             q[self.model.flex_index] = static_equilibrium(self.model, theta)
             pts, pts0 = points(self.model, q), points(self.model, q0)
             defl = pts["R3"].T @ (pts["tip"] - pts0["tip"])
-            self._rest[key] = (pts["P"], defl)
-        return self._rest[key]
+            with self._lock:
+                found = self._rest.setdefault(key, (pts["P"], defl))
+        return found
 
     def errors(self, sim: Simulation) -> np.ndarray:
-        """Weighted error vector e with sum(e^2) = F: eq. 8 (radial) or its 3D form over [0, t_k];
-        after t_k (residual window) the distance of P from where it settles at rest, i.e. the
-        residual vibration, weighted by ``residual_weight``."""
-        sw = np.sqrt(self.weights)
-        target = self.P_path.copy()
-        after = self.t > self.t_end + 1e-12
-        if after.any():
-            target[after] = self.rest_state(sim.theta[-1])[0]
-            sw = np.where(after, sw * np.sqrt(self.settings.residual_weight), sw)
+        """Weighted error vector e with sum(e^2) = F: eq. 8 (radial) or its 3D form over
+        [ta, ta + t_k] (trapezoid rule); then, over the residual window after the motion, the
+        distance of P from where it settles at rest, i.e. the residual vibration, weighted by
+        ``residual_weight``."""
+        m, r = self.motion_mask, self.residual_mask
+        sw = np.sqrt(self.motion_weights)
         if self.settings.objective == "radial":
-            return sw * (np.hypot(sim.P[:, 0], sim.P[:, 1]) - np.hypot(target[:, 0], target[:, 1]))
-        return (sw[:, None] * (sim.P - target)).ravel()
+            e = [sw * (np.hypot(sim.P[m, 0], sim.P[m, 1]) - self.r_path[m])]
+        else:
+            e = [(sw[:, None] * (sim.P[m] - self.P_path[m])).ravel()]
+        if r.any():
+            target = self.rest_state(sim.theta[-1])[0]
+            sr = np.sqrt(self.settings.residual_weight * self.residual_weights)
+            if self.settings.objective == "radial":
+                e.append(sr * (np.hypot(sim.P[r, 0], sim.P[r, 1]) - np.hypot(*target[:2])))
+            else:
+                e.append((sr[:, None] * (sim.P[r] - target)).ravel())
+        return np.concatenate(e)
 
     def limit_penalty(self, sim: Simulation) -> np.ndarray:
         """Violations of the velocity/acceleration limits by the simulated drives, scaled to
@@ -272,9 +422,12 @@ class Problem:
         ea = np.maximum(np.abs(sim.theta_dd) - np.asarray(lim.acceleration), 0.0).max(axis=0)
         return 10.0 * np.r_[ev, ea]
 
+    def residual_vector(self, sim: Simulation) -> np.ndarray:
+        """Errors and limit penalties: the objective is its squared norm."""
+        return np.r_[self.errors(sim), self.limit_penalty(sim)]
+
     def residuals(self, x: np.ndarray) -> np.ndarray:
-        sim = self.simulate(x)
-        r = np.r_[self.errors(sim), self.limit_penalty(sim)]
+        r = self.residual_vector(self.simulate(x))
         self._record(float(r @ r))
         return r
 
@@ -283,9 +436,10 @@ class Problem:
         return float(r @ r)
 
     def _record(self, f: float) -> None:
-        self.evaluations += 1
-        best = min(f, self.history[-1][1]) if self.history else f
-        self.history.append((self.evaluations, best, time.perf_counter() - self.start))
+        with self._lock:
+            self.evaluations += 1
+            best = min(f, self.history[-1][1]) if self.history else f
+            self.history.append((self.evaluations, best, time.perf_counter() - self.start))
 
     def metrics(self, sim: Simulation, motion_end: float | None = None) -> dict[str, float]:
         """The paper's F (eq. 8), the RMS 3D error over [0, t_k]; after the motion ends
@@ -293,7 +447,7 @@ class Problem:
         static equilibrium at the final pose, the peak vibration of P about its rest position
         there, and the distance of that rest position from the path's end; SI units."""
         m = self.motion_mask
-        w = self.weights[m]
+        w = self.motion_weights
         radial = np.hypot(sim.P[m, 0], sim.P[m, 1]) - self.r_path[m]
         e3 = np.linalg.norm(sim.P[m] - self.P_path[m], axis=1)
         out = {
@@ -311,6 +465,52 @@ class Problem:
                 np.linalg.norm(sim.P[after] - P_rest, axis=1).max())
             out["final_P_offset_m"] = float(np.linalg.norm(P_rest - self.P_path[-1]))
         return out
+
+
+def _trapezoid(t: np.ndarray) -> np.ndarray:
+    """Trapezoid-rule weights on the nodes ``t``: they sum to t[-1] - t[0]."""
+    w = np.zeros_like(t)
+    if t.size > 1:
+        dt = np.diff(t)
+        w[:-1] += dt / 2
+        w[1:] += dt / 2
+    return w
+
+
+def rigid_model(model: RfeModel) -> RfeModel:
+    """The same arm with a rigid link 3 (n = 0): the desired path of eq. 7."""
+    return build_model(replace(model.config, flexible=replace(model.config.flexible, n=0)))
+
+
+CONVERGED_KEYS = ("objective", "F_paper_m2", "rms_3d_error_m", "peak_residual_deflection_m")
+
+
+def step_converged(model: RfeModel, motion: Motion, settings: PlanSettings,
+                   traj: JointTrajectory, *, step: float | None = None, rtol: float = 0.01,
+                   min_step: float = 2.5e-4, rigid: RfeModel | None = None,
+                   motion_end: float | None = None) -> tuple[dict[str, float], Simulation]:
+    """Objective and metrics of executing the published trajectory ``traj`` (see
+    :meth:`Problem.execute`), with the integrator step halved from ``step`` (default: the
+    search's) until none of :data:`CONVERGED_KEYS` changes by more than ``rtol`` (relative), or
+    the step reaches ``min_step``. Returns the metrics of the finest run, with its
+    ``objective``, ``step_s`` and ``step_change`` (the largest relative change of the last
+    halving), and that run's simulation (with drive moments). ``motion_end``: where the
+    residual metrics start (default ta + t_k; see :meth:`Problem.metrics`)."""
+    h = step or settings.step or model.config.integrator.step
+    rigid = rigid or rigid_model(model)
+    prev: dict[str, float] | None = None
+    while True:
+        problem = Problem(model, motion, replace(settings, step=h), rigid=rigid)
+        sim = problem.execute(traj)
+        r = problem.residual_vector(sim)
+        m = {"objective": float(r @ r), **problem.metrics(sim, motion_end),
+             "step_s": float(problem.t[1])}
+        if prev is not None:
+            m["step_change"] = max(abs(m[k] - prev[k]) / max(abs(m[k]), 1e-300)
+                                   for k in CONVERGED_KEYS if k in m)
+            if m["step_change"] <= rtol or h / 2 < min_step * (1 - 1e-9):
+                return m, sim
+        prev, h = m, h / 2
 
 
 def _fd_jacobian(problem: Problem, x: np.ndarray, f0: np.ndarray, workers: int) -> np.ndarray:
@@ -356,10 +556,18 @@ def initial_guess(problem: Problem) -> np.ndarray:
 
 def plan(model: RfeModel, motion: Motion, settings: PlanSettings = PAPER, *,
          progress: Callable[[int, float, float], None] | None = None) -> PlanResult:
-    """Solve the compensation problem; see the module docstring. ``progress(evaluation,
-    best objective, elapsed s)`` is called about once a second."""
+    """Solve the compensation problem (see the module docstring) and score what is published.
+
+    The objective and metrics of the result (``objective_before/after``, ``metrics_before/after``)
+    are those of executing the published trajectories (nominal and compensated, as sampled at
+    ``sample_rate`` and interpolated like joint_trajectory_controller) with a step-converged
+    integrator (:func:`step_converged`), not the search's figures; ``search_objective`` is the
+    optimiser's own final value on its grid, and ``optimised_metrics`` scores the optimised
+    spline itself (for the paper's natural spline: the reproduction, before it is blended to
+    rest). ``progress(evaluation, best objective, elapsed s)`` is called about once a second."""
     start = time.perf_counter()
-    problem = Problem(model, motion, settings)
+    rigid = rigid_model(model)
+    problem = Problem(model, motion, settings, rigid=rigid)
     last = [0.0]
 
     def report() -> None:
@@ -369,8 +577,7 @@ def plan(model: RfeModel, motion: Motion, settings: PlanSettings = PAPER, *,
 
     x0 = initial_guess(problem)
     zero = np.zeros(problem.size)
-    nominal = problem.simulate(zero, moments=True)
-    f_before = float(np.sum(problem.errors(nominal) ** 2))
+    f_scale = float(np.sum(problem.residual_vector(problem.simulate(zero)) ** 2))
     if settings.method == "nelder-mead":
         def fun(x: np.ndarray) -> float:
             f = problem.objective(x)
@@ -382,7 +589,7 @@ def plan(model: RfeModel, motion: Motion, settings: PlanSettings = PAPER, *,
         res = minimize(fun, x0, method="Nelder-Mead",
                        options={"maxfev": settings.max_evaluations, "initial_simplex": simplex,
                                 "xatol": settings.x_tolerance,
-                                "fatol": settings.tolerance * f_before})
+                                "fatol": settings.tolerance * f_scale})
         x = res.x
     else:
         latest: dict[bytes, np.ndarray] = {}
@@ -404,29 +611,36 @@ def plan(model: RfeModel, motion: Motion, settings: PlanSettings = PAPER, *,
                             ftol=settings.tolerance, xtol=settings.x_tolerance, gtol=1e-12,
                             max_nfev=max(1, settings.max_evaluations // (problem.size + 1)))
         x = res.x
+    search_time = time.perf_counter() - start
     compensated = problem.simulate(x, moments=True)
-    f_after = float(np.sum(problem.errors(compensated) ** 2))
+    search_objective = float(np.sum(problem.residual_vector(compensated) ** 2))
     if progress and problem.history:
-        progress(problem.evaluations, f_after, time.perf_counter() - start)
+        progress(problem.evaluations, search_objective, time.perf_counter() - start)
+
+    def published(values: np.ndarray) -> tuple[JointTrajectory, dict[str, float], Simulation]:
+        traj = problem.trajectory(values)
+        m, sim = step_converged(model, motion, settings, traj, rigid=rigid)
+        moments = lambda t: np.column_stack([np.interp(t, sim.t, c) for c in sim.moments.T])
+        return problem.trajectory(values, efforts=moments), m, sim
+
+    nominal_traj, m_before, nominal = published(zero)
+    traj, m_after, executed = published(x)
+    if settings.boundary == "rest":
+        optimised = m_after
+    else:
+        optimised = step_converged(model, motion, settings,
+                                   problem.trajectory(x, as_optimised=True), rigid=rigid)[0]
     n3 = settings.knots
     values = {DRIVES[c]: x[k * n3:(k + 1) * n3].copy() for k, c in enumerate(problem.columns)}
-    traj = to_trajectory(compensated, problem.t_end, settings.sample_rate)
-    nominal_traj = to_trajectory(nominal, problem.t_end, settings.sample_rate)
     return PlanResult(
-        settings=settings, objective_before=f_before, objective_after=f_after,
-        evaluations=problem.evaluations, wall_time=time.perf_counter() - start,
-        knot_times=problem.knot_times, decisive_values=values,
-        metrics_before=problem.metrics(nominal), metrics_after=problem.metrics(compensated),
-        nominal=nominal, compensated=compensated, trajectory=traj,
-        nominal_trajectory=nominal_traj, history=problem.history)
-
-
-def to_trajectory(sim: Simulation, duration: float, rate_hz: float) -> JointTrajectory:
-    """The drives of a simulation over [0, duration] as a trajectory sampled at ``rate_hz``, with
-    the simulated drive moments as feedforward efforts."""
-    m = sim.t <= duration + 1e-12
-    full = JointTrajectory(sim.t[m], sim.theta[m], sim.theta_d[m], sim.theta_dd[m], sim.moments[m])
-    return full.resample(rate_hz)
+        settings=settings, objective_before=m_before["objective"],
+        objective_after=m_after["objective"], evaluations=problem.evaluations,
+        wall_time=time.perf_counter() - start, search_time=search_time,
+        search_objective=search_objective, knot_times=problem.knot_times,
+        decisive_values=values, metrics_before=m_before, metrics_after=m_after,
+        optimised_metrics=optimised, nominal=nominal, compensated=compensated,
+        executed=executed, trajectory=traj, nominal_trajectory=nominal_traj,
+        history=problem.history)
 
 
 PRESETS: dict[str, PlanSettings] = {
@@ -444,19 +658,23 @@ approach to the pre-compensated start, least squares stopped at a relative chang
 def shaped_baseline(model: RfeModel, motion: Motion, kind: str,
                     settings: PlanSettings = PAPER) -> dict:
     """The nominal motion input-shaped (``"zv"``/``"zvd"``) for the arm's first mode at the start
-    pose, scored with the same objective and metrics as a plan with ``settings`` (the residual
-    window is stretched to cover the shaper's extra duration)."""
-    from flexarm_ros.planner.shaping import first_mode, shape, shaper
+    pose, scored like a plan with ``settings`` (the residual window is stretched to cover the
+    shaper's extra duration): its trajectory (the shaped drive functions, exact, sampled at
+    ``sample_rate``) executed with a step-converged integrator."""
+    from flexarm_ros.planner.shaping import first_mode, shaper
 
     omega, zeta = first_mode(model, drive_arrays(motion, np.zeros(1))[0][0])
     times, amps = shaper(kind, omega, zeta)
-    problem = Problem(model, motion, replace(settings, residual_time=max(settings.residual_time,
-                                                                          float(times[-1]))))
-    arrays = [shape(problem.t, a, times, amps)
-              for a in (problem.theta0, problem.theta0_d, problem.theta0_dd)]
-    sim = simulate_drives(model, problem.t, *arrays)
-    e = problem.errors(sim)
+    extra = float(times[-1])
+    s = replace(settings, residual_time=max(settings.residual_time, extra))
+    ta = s.approach_time
+    rate = s.sample_rate
+    t = np.arange(int(np.floor((ta + motion.duration + extra) * rate + 1e-9)) + 1) / rate
+    t = np.append(t, ta + motion.duration + extra) if ta + motion.duration + extra - t[-1] > 1e-9 else t
+    arrays = [sum(a * d for a, d in zip(amps, dd)) for dd in
+              zip(*[drive_arrays(motion, t - ta - ti) for ti in times])]
+    traj = JointTrajectory(t, *arrays, np.zeros_like(arrays[0]))
+    m, _ = step_converged(model, motion, s, traj, motion_end=ta + motion.duration + extra)
     return {"kind": kind, "mode_frequency_hz": omega / (2 * np.pi), "mode_damping": zeta,
             "impulse_times_s": times.tolist(), "impulse_amplitudes": amps.tolist(),
-            "objective": float(e @ e),
-            "metrics": problem.metrics(sim, motion_end=problem.t_end + float(times[-1]))}
+            "objective": m["objective"], "metrics": m}

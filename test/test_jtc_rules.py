@@ -24,7 +24,7 @@ joint_trajectory_controller (JTC), Jazzy branch, read from its source:
   must be those of the arm at rest or the command jumps; after the last point the controller
   keeps commanding that point, velocities and accelerations included, so they must be zero).
 
-The message is the one the package publishes (its conversion function); without effort for the
+The message is the one the package publishes (``flexarm_ros.nodes.messages.trajectory_to_msg``); without effort for the
 position / position+velocity(+acceleration) configurations (what goes to the controller), with
 effort for the effort configurations.
 """
@@ -38,7 +38,7 @@ import pytest
 
 from flexarm_ros.config import DRIVES, paper_config, paper_motion
 from flexarm_ros.model import build_model
-from flexarm_ros.nodes.convert import trajectory_to_msg
+from flexarm_ros.nodes.messages import trajectory_to_msg
 from flexarm_ros.planner import PRESETS, plan
 
 FLT_EPSILON = float(np.finfo(np.float32).eps)  # std::numeric_limits<float>::epsilon()

@@ -24,9 +24,9 @@ joint_trajectory_controller (JTC), Jazzy branch, read from its source:
   must be those of the arm at rest or the command jumps; after the last point the controller
   keeps commanding that point, velocities and accelerations included, so they must be zero).
 
-The message is the one the package publishes (``flexarm_ros.nodes.messages.trajectory_to_msg``); without effort for the
-position / position+velocity(+acceleration) configurations (what goes to the controller), with
-effort for the effort configurations.
+The message is the one the package publishes (``flexarm_ros.nodes.messages.trajectory_to_msg``);
+without effort for the position / position+velocity(+acceleration) configurations (what goes to
+the controller), with effort for the effort configurations.
 """
 
 from __future__ import annotations

@@ -32,10 +32,10 @@ def _median_time(fn, repeats: int) -> float:
     return statistics.median(times)
 
 
-def _eom_1000(K, q, qd, qdd, R, p, z, tau, A) -> None:
+def _eom_1000(K, g, q, qd, qdd, R, p, z, tau, A) -> None:
     for _ in range(1000):
         kernels.fk(K, q, R, p, z)
-        kernels.rnea(K, q, qd, qdd, 9.81, R, p, z, tau)
+        kernels.rnea(K, q, qd, qdd, g, R, p, z, tau)
         kernels.crba(K, R, p, z, A)
 
 
@@ -55,12 +55,12 @@ def main() -> None:
                          f"{cfg.integrator.step * 1e3:g} ms ({steps} steps)", t))
     for n in (5, 10):
         model = build_model(paper_config().with_flexible(n=n))
-        nj = model.kernel[0].shape[0]
+        nj = model.kernel.qidx.shape[0]
         R, p, z = np.empty((nj, 3, 3)), np.empty((nj, 3)), np.empty((nj, 3))
         q = np.random.default_rng(0).uniform(-1, 1, model.nq)
         qd, qdd, tau, A = q.copy(), q.copy(), np.zeros(model.nq), np.zeros((model.nq, model.nq))
 
-        t = _median_time(partial(_eom_1000, model.kernel, q, qd, qdd, R, p, z, tau, A),
+        t = _median_time(partial(_eom_1000, model.kernel, model.gravity, q, qd, qdd, R, p, z, tau, A),
                          max(3, args.repeats // 4)) / 1000
         rows.append((f"one evaluation of eq. (5): kinematics + RNEA + mass matrix, n = {n} "
                      f"({model.nq} coordinates)", t))

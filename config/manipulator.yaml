@@ -1,6 +1,6 @@
 # The manipulator of Adamiec-Wojcik (2010), section 2 (fig. 1). SI units: m, kg, Pa, s.
 # Every key is optional (missing keys take these values); unknown keys are rejected.
-gravity: 9.81                 # m/s^2, along -Z0
+gravity: [0.0, 0.0, -9.81]   # m/s^2, the vector g in {0} (Z0 up)
 material:                     # default for every link; a link may override with its own `material:`
   density: 7801.0             # kg/m^3 (paper)
   youngs_modulus: 2.1e+11     # Pa (paper)
@@ -27,6 +27,6 @@ flexible_link:
 integrator:
   method: hht                 # newmark (beta 1/4, gamma 1/2) | hht (HHT-alpha)
   step: 0.005                 # s
-  alpha: -0.05                # HHT-alpha in [-1/3, 0]
+  hht_alpha: -0.05            # HHT-alpha in [-1/3, 0]
   tolerance: 1.0e-8           # rad, Newton correction of the flexible coordinates
   max_iterations: 30

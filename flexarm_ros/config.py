@@ -88,8 +88,8 @@ class FlexibleLink:
 
     ``n`` spring-damping elements (sde) split the link into n + 1 rfes; n = 0 is the rigid link.
     ``coordinates`` selects which relative rotations of fig. 3 each rfe has.
-    ``damping`` is the stiffness-proportional coefficient beta (s): each sde's damping is
-    d = beta * c, giving a modal damping ratio zeta = beta * omega / 2 (the paper states none).
+    ``damping`` is the stiffness-proportional (Rayleigh) coefficient mu_d (s): each sde's damping
+    is d = mu_d * c, giving a modal damping ratio zeta = mu_d * omega / 2 (the paper states none).
     """
 
     n: int = 5
@@ -102,13 +102,15 @@ class FlexibleLink:
 class Integrator:
     """Time integration of eq. (5): Newmark (trapezoidal, beta = 1/4, gamma = 1/2) or HHT-alpha.
 
-    HHT-alpha with alpha in [-1/3, 0] uses beta = (1 - alpha)^2 / 4, gamma = 1/2 - alpha; it damps
+    HHT-alpha with ``hht_alpha`` in [-1/3, 0] uses the Newmark constants beta_N = (1 - alpha_H)^2 / 4,
+    gamma_N = 1/2 - alpha_H (alpha_H, beta_N: not the drive functions alpha^(i) of eq. 6 nor the
+    damping coefficient); it damps
     the kHz modes of the rfe chain that a step sized for the ~1 Hz arm modes cannot resolve.
     """
 
     method: str = "hht"
     step: float = 0.005  # s
-    alpha: float = -0.05
+    hht_alpha: float = -0.05
     tolerance: float = 1e-8  # rad, on the Newton correction of the flexible coordinates
     max_iterations: int = 30
 
@@ -123,7 +125,7 @@ class ManipulatorConfig:
     link4: Link
     flexible: FlexibleLink = field(default_factory=FlexibleLink)
     integrator: Integrator = field(default_factory=Integrator)
-    gravity: float = 9.81  # m/s^2, acting along -Z0
+    gravity: tuple[float, float, float] = (0.0, 0.0, -9.81)  # m/s^2, the vector g in {0}
 
     def with_flexible(self, **changes: Any) -> ManipulatorConfig:
         """A copy with fields of :class:`FlexibleLink` replaced (e.g. ``n=10``), validated."""
@@ -274,6 +276,17 @@ class _Fields:
             raise ConfigError(f"{where}: {v!r} must be >= 0")
         return float(v)
 
+    def vector(self, key: str, default: tuple[float, float, float]) -> tuple[float, float, float]:
+        """Three finite numbers (a list in YAML), e.g. the gravity vector."""
+        if key not in self.data:
+            return default
+        v = self.data[key]
+        if not isinstance(v, (list, tuple)) or len(v) != 3:
+            raise ConfigError(f"{self.path}.{key}: {v!r} must be a list of three numbers, "
+                              "e.g. [0, 0, -9.81]")
+        sub = _Fields(dict(enumerate(v)), f"{self.path}.{key}", (0, 1, 2))
+        return (sub.number(0), sub.number(1), sub.number(2))
+
     def integer(self, key: str, default: int, *, minimum: int) -> int:
         where = f"{self.path}.{key}"
         v = self.data.get(key, default)
@@ -348,10 +361,11 @@ def validate(cfg: ManipulatorConfig) -> None:
         raise ConfigError(f"integrator.method: {it.method!r} is not one of {list(INTEGRATORS)}")
     if not it.step > 0:
         raise ConfigError(f"integrator.step: {it.step!r} must be > 0 seconds")
-    if not -1.0 / 3.0 <= it.alpha <= 0.0:
-        raise ConfigError(f"integrator.alpha: {it.alpha!r} must lie in [-1/3, 0] (HHT-alpha)")
-    if cfg.gravity < 0:
-        raise ConfigError(f"gravity: {cfg.gravity!r} must be >= 0 (it acts along -Z0)")
+    if not -1.0 / 3.0 <= it.hht_alpha <= 0.0:
+        raise ConfigError(f"integrator.hht_alpha: {it.hht_alpha!r} must lie in [-1/3, 0] (HHT-alpha)")
+    if len(cfg.gravity) != 3 or not all(math.isfinite(g) for g in cfg.gravity):
+        raise ConfigError(f"gravity: {cfg.gravity!r} must be three finite numbers (m/s^2, the "
+                          "vector g in the base frame, e.g. [0, 0, -9.81])")
 
 
 def load_manipulator(path: str | Path | None = None) -> ManipulatorConfig:
@@ -366,7 +380,7 @@ def load_manipulator(path: str | Path | None = None) -> ManipulatorConfig:
     if not isinstance(coords, list):
         raise ConfigError(f"flexible_link.coordinates: {coords!r} must be a list like [phi1, phi2]")
     it = _Fields(f.sub("integrator"), "integrator",
-                 ("method", "step", "alpha", "tolerance", "max_iterations"))
+                 ("method", "step", "hht_alpha", "tolerance", "max_iterations"))
     cfg = ManipulatorConfig(
         column=_link(links.sub("column"), "links.column", base.column, material),
         link2=_link(links.sub("link2"), "links.link2", base.link2, material),
@@ -381,11 +395,11 @@ def load_manipulator(path: str | Path | None = None) -> ManipulatorConfig:
         integrator=Integrator(
             method=it.choice("method", base.integrator.method, INTEGRATORS),
             step=it.number("step", base.integrator.step, positive=True),
-            alpha=it.number("alpha", base.integrator.alpha),
+            hht_alpha=it.number("hht_alpha", base.integrator.hht_alpha),
             tolerance=it.number("tolerance", base.integrator.tolerance, positive=True),
             max_iterations=it.integer("max_iterations", base.integrator.max_iterations, minimum=1),
         ),
-        gravity=f.number("gravity", base.gravity, nonneg=True),
+        gravity=f.vector("gravity", base.gravity),
     )
     validate(cfg)
     return cfg

@@ -17,7 +17,8 @@ def clamped_link_model(n: int, *, tip_mass: float = 1e-9, link3_mass: float | No
     end; link 4 shrunk to a point mass ``tip_mass`` at the tip (1e-9 kg: negligible)."""
     cfg = paper_config()
     tiny = Link(1e-6, Section("box", 1e-3, 0.0), mass=tip_mass)
-    cfg = replace(cfg, link4=tiny, link3=replace(cfg.link3, mass=link3_mass), gravity=gravity)
+    cfg = replace(cfg, link4=tiny, link3=replace(cfg.link3, mass=link3_mass),
+                  gravity=(0.0, 0.0, -gravity))
     cfg = cfg.with_flexible(n=n, coordinates=tuple(coordinates), damping=0.0)
     return build_model(cfg)
 
@@ -36,5 +37,5 @@ def beam_constants(model) -> dict[str, float]:
     return {
         "L": link.length, "EI": mat.youngs_modulus * props.I_y, "GJ": mat.G * props.J,
         "rhoA": mat.density * props.A, "rhoIp": mat.density * props.I_p,
-        "g": model.config.gravity, "pi": math.pi,
+        "g": -float(model.gravity[2]), "pi": math.pi,
     }

@@ -29,7 +29,9 @@ def test_shipped_yaml_equals_built_in_paper_data():
     ({"flexible_link": {"n": -1}}, "flexible_link.n"),
     ({"flexible_link": {"variant": "quadratic"}}, "flexible_link.variant"),
     ({"links": {"link3": {"lenght": 2.0}}}, "links.link3"),
-    ({"integrator": {"alpha": 0.3}}, "integrator.alpha"),
+    ({"integrator": {"hht_alpha": 0.3}}, "integrator.hht_alpha"),
+    ({"gravity": 9.81}, "gravity"),
+    ({"gravity": [0, 0, "down"]}, "gravity.2"),
     ({"material": {"density": "heavy"}}, "material.density"),
 ])
 def test_bad_manipulator_values_name_the_field(tmp_path, patch, field):

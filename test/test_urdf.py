@@ -43,7 +43,7 @@ def test_urdf_matches_the_model(n, paper_cfg):
     assert sum(masses) == pytest.approx(model.total_mass, rel=1e-9)
     traces = sum(np.trace(np.array(link.inertial.inertia.to_matrix())) for link in robot.links
                  if link.inertial)
-    assert traces == pytest.approx(float(np.trace(model.kernel[6], axis1=1, axis2=2).sum()),
+    assert traces == pytest.approx(float(np.trace(model.kernel.inertia, axis1=1, axis2=2).sum()),
                                    rel=1e-9)
     rng = np.random.default_rng(n)
     q = rng.uniform(-0.5, 0.5, model.nq)

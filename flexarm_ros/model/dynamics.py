@@ -13,7 +13,7 @@ from flexarm_ros.model.rfe import RfeModel
 
 
 def _frames(model: RfeModel, q: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    nj = model.kernel[0].shape[0]
+    nj = model.kernel.qidx.shape[0]
     R, p, z = np.empty((nj, 3, 3)), np.empty((nj, 3)), np.empty((nj, 3))
     kernels.fk(model.kernel, np.ascontiguousarray(q, dtype=float), R, p, z)
     return R, p, z
@@ -28,13 +28,13 @@ def mass_matrix(model: RfeModel, q: np.ndarray) -> np.ndarray:
 
 
 def inverse_dynamics(model: RfeModel, q: np.ndarray, qd: np.ndarray, qdd: np.ndarray,
-                     *, gravity: float | None = None) -> np.ndarray:
+                     *, gravity: np.ndarray | None = None) -> np.ndarray:
     """tau = A(q) q'' + B(q, q') q' + G(q): the generalised forces the motion needs, without the
     sde springs and dampers (C q, D q'). On the drive coordinates, adding nothing else, these are
-    the drive moments M of eq. (5)."""
+    the drive moments M of eq. (5). ``gravity``: the vector g in {0} (default: the model's)."""
     R, p, z = _frames(model, q)
     tau = np.zeros(model.nq)
-    g = model.config.gravity if gravity is None else gravity
+    g = model.gravity if gravity is None else np.asarray(gravity, float)
     kernels.rnea(model.kernel, np.asarray(q, float), np.asarray(qd, float),
                  np.asarray(qdd, float), g, R, p, z, tau)
     return tau
@@ -72,7 +72,7 @@ def energy(model: RfeModel, q: np.ndarray, qd: np.ndarray) -> dict[str, float]:
     A = np.zeros((model.nq, model.nq))
     kernels.crba(model.kernel, R, p, z, A)
     T = 0.5 * qd @ A @ qd
-    Vg = kernels.potential_gravity(model.kernel, R, p, model.config.gravity)
+    Vg = kernels.potential_gravity(model.kernel, R, p, model.gravity)
     phi = q[model.flex_index]
     Ve = 0.5 * float(np.sum(model.stiffness * phi**2))
     return {"kinetic": float(T), "gravity": float(Vg), "elastic": Ve, "total": float(T + Vg + Ve)}

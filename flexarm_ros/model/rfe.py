@@ -25,7 +25,7 @@ Frames and signs (all frames right-handed, SI units, angles in radians)::
 
 Discretisation of link 3 (fig. 2): n sdes at the centres of n equal segments of length
 dl = L / n; n + 1 rfes, the end ones of length dl / 2, the inner ones of length dl. Each sde has
-the stiffness c = E I / dl in bending and G J / dl in torsion and the damping d = beta c.
+the stiffness c = E I / dl in bending and G J / dl in torsion and the damping d = mu_d c.
 n = 0 gives the rigid link (one rfe of length L).
 
 The generalised coordinates are ordered as eq. (4)::
@@ -44,6 +44,7 @@ from typing import Any
 import numpy as np
 
 from flexarm_ros.config import DRIVES, FLEX_COORDINATES, ManipulatorConfig, paper_config
+from flexarm_ros.model.kernels import Coordinates, KernelModel
 from flexarm_ros.model.sections import prism_inertia, section_properties
 
 _AXES = {"x": np.array([1.0, 0.0, 0.0]), "y": np.array([0.0, 1.0, 0.0]),
@@ -78,8 +79,9 @@ class RfeModel:
 
     ``q_names`` lists the coordinates of eq. (4); ``drive_index``/``flex_index`` give the positions
     of the six drives and of the flexible coordinates in q; ``stiffness``/``damping`` are the
-    diagonal of C and D restricted to the flexible coordinates (eq. 5). ``kernel`` is the array
-    tuple consumed by :mod:`flexarm_ros.model.kernels`.
+    diagonal of C and D restricted to the flexible coordinates (eq. 5). ``kernel`` (the chain) and
+    ``coordinates`` (the drive/flexible split with C and D) are the arrays consumed by
+    :mod:`flexarm_ros.model.kernels`; ``gravity`` is the vector g in {0}.
     """
 
     config: ManipulatorConfig
@@ -89,7 +91,9 @@ class RfeModel:
     flex_index: np.ndarray
     stiffness: np.ndarray
     damping: np.ndarray
-    kernel: tuple[Any, ...]
+    kernel: KernelModel
+    coordinates: Coordinates
+    gravity: np.ndarray  # m/s^2, the vector g in {0}
     p_body: int  # chain index of link 4
     p_offset: np.ndarray  # P in the link-4 frame
     tip_body: int  # chain index of the last rfe
@@ -111,7 +115,7 @@ class RfeModel:
 
     @property
     def total_mass(self) -> float:
-        return float(self.kernel[4].sum())
+        return float(self.kernel.mass.sum())
 
 
 def _segment(name: str, link, length: float, mass: float | None = None) -> Body:
@@ -191,19 +195,24 @@ def build_model(cfg: ManipulatorConfig | None = None) -> RfeModel:
     mass = np.array([j.body.mass if j.body else 0.0 for j in joints])
     com = np.array([j.body.com if j.body else zero for j in joints], dtype=float)
     inertia = np.array([j.body.inertia if j.body else np.zeros((3, 3)) for j in joints])
-    beta = fl.damping
     c_f = np.array([stiff[name.split("_")[1]] for name in flex_names])
+    drive_index = np.array([pos[d] for d in DRIVES], dtype=np.int64)
+    flex_index = np.array([pos[c] for c in flex_names], dtype=np.int64)
     chain = [j.coordinate for j in joints]
     tip_body = max(k for k, j in enumerate(joints) if j.body is not None and j.body.name.startswith("rfe"))
     return RfeModel(
         config=cfg,
         joints=tuple(joints),
         q_names=q_names,
-        drive_index=np.array([pos[d] for d in DRIVES], dtype=np.int64),
-        flex_index=np.array([pos[c] for c in flex_names], dtype=np.int64),
+        drive_index=drive_index,
+        flex_index=flex_index,
         stiffness=c_f,
-        damping=beta * c_f,
-        kernel=(qidx, axis, Rfix, pfix, mass, com, inertia),
+        damping=fl.damping * c_f,
+        kernel=KernelModel(parent=np.arange(nj, dtype=np.int64) - 1, qidx=qidx,
+                           prismatic=np.zeros(nj, dtype=np.bool_), axis=axis, Rfix=Rfix, pfix=pfix,
+                           mass=mass, com=com, inertia=inertia),
+        coordinates=Coordinates(drive_index, flex_index, c_f, fl.damping * c_f),
+        gravity=np.array(cfg.gravity, dtype=float),
         p_body=chain.index("theta4x"),
         p_offset=np.array([cfg.link4.length, 0.0, 0.0]),
         tip_body=tip_body,
@@ -239,7 +248,7 @@ def describe(model: RfeModel) -> dict[str, Any]:
         "units": "SI (m, kg, kg m^2, rad)",
         "frames": "see flexarm_ros/model/rfe.py and docs/model.md",
         "n": model.n, "variant": model.config.flexible.variant,
-        "gravity": [0.0, 0.0, -model.config.gravity],
+        "gravity": model.gravity.tolist(),
         "coordinates": list(model.q_names),
         "drives": list(DRIVES),
         "bodies": bodies,

@@ -113,13 +113,13 @@ def simulate_drives(model: RfeModel, t: np.ndarray, theta: np.ndarray, theta_d: 
     with_moments = moments
     moments = np.zeros((K, len(DRIVES)))
     iterations = np.zeros(K, dtype=np.int64)
-    alpha = cfg.integrator.alpha if cfg.integrator.method == "hht" else 0.0
+    hht_alpha = cfg.integrator.hht_alpha if cfg.integrator.method == "hht" else 0.0
     if nf:
+        settings = kernels.NewmarkSettings(h, hht_alpha, cfg.integrator.tolerance,
+                                           cfg.integrator.max_iterations, linear, with_moments)
         status, k = kernels.integrate(
-            model.kernel, model.drive_index, model.flex_index, model.stiffness, model.damping,
-            cfg.gravity, h, *arrays, np.asarray(phi0, float), phid0, alpha,
-            cfg.integrator.tolerance, cfg.integrator.max_iterations, linear, with_moments,
-            phi, phi_d, phi_dd, moments, iterations)
+            model.kernel, model.coordinates, model.gravity, settings, *arrays,
+            np.asarray(phi0, float), phid0, phi, phi_d, phi_dd, moments, iterations)
         if status != kernels.OK:
             what = ("Newton iterations did not converge" if status == kernels.NOT_CONVERGED
                     else "the state became non-finite or exploded")
@@ -136,12 +136,16 @@ def simulate_drives(model: RfeModel, t: np.ndarray, theta: np.ndarray, theta_d: 
             q[model.drive_index], qd[model.drive_index] = arrays[0][k], arrays[1][k]
             qdd[model.drive_index] = arrays[2][k]
             moments[k] = inverse_dynamics(model, q, qd, qdd)[model.drive_index]
-    P = np.empty((K, 3))
-    P_rigid = np.empty((K, 3))
-    tip = np.empty((K, 3))
-    kernels.trajectory_points(model.kernel, model.drive_index, model.flex_index, arrays[0], phi,
-                              model.p_body, model.p_offset, model.tip_body, model.tip_offset,
-                              model.frame3_body, linear, P, P_rigid, tip)
+    bodies = np.array([model.p_body, model.tip_body], dtype=np.int64)
+    offsets = np.array([model.p_offset, model.tip_offset])
+    X, X_rigid = np.empty((K, 2, 3)), np.empty((K, 2, 3))
+    R_rigid = np.empty((K, 1, 3, 3))
+    kernels.trajectory_points(model.kernel, model.coordinates, arrays[0], phi, bodies, offsets,
+                              np.array([model.frame3_body], dtype=np.int64), linear, X, X_rigid,
+                              R_rigid)
+    P, P_rigid = X[:, 0].copy(), X_rigid[:, 0].copy()
+    # end of link 3 minus its rigid position, in the undeformed link-3 frame (rfe_0's)
+    tip = np.einsum("kji,kj->ki", R_rigid[:, 0], X[:, 1] - X_rigid[:, 1])
     return Simulation(t=t, theta=arrays[0], theta_d=arrays[1], theta_dd=arrays[2], phi=phi,
                       phi_d=phi_d, moments=moments, P=P, P_rigid=P_rigid, tip_deflection=tip,
                       iterations=iterations, variant=variant,

@@ -20,5 +20,13 @@ planner:
     max_acceleration: 0.0         # rad/s^2 drive limit; 0 = the preset's (full: 3.0, paper: none)
     trajectory_topic: /flexarm/trajectory
     nominal_topic: /flexarm/nominal_trajectory
+    controller_name: ""           # joint_trajectory_controller: publish on /<name>/joint_trajectory once matched; "" = none
+    include_effort: false         # effort in the controller's message (only for the effort command interface)
+    feedforward_topic: /flexarm/feedforward   # moments alone (effort only), with every controller delivery
+    max_goal_bytes: 65536         # ~/goal text longer than this is refused
+    max_goal_depth: 16            # deeper YAML/JSON nesting is refused
+    max_goal_aliases: 8           # more YAML aliases (*name) are refused
+    max_file_bytes: 1048576       # motion_file larger than this is refused
+    queue_depth: 100              # ~/goal and service request queues
     bag_dir: bags                 # one bag per run in here; "" = do not record
     plan_on_start: true

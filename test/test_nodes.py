@@ -266,11 +266,13 @@ def test_replan_service_after_parameter_change_and_goals(ros_context, tmp_path):
         spin_until(executor, client.service_is_ready, 10, "the replan service")
         first, second = client.call_async(Trigger.Request()), client.call_async(Trigger.Request())
         spin_until(executor, lambda: first.done() and second.done(), 10, "the replan answers")
-        assert (first.result().success, first.result().message) == (True, "planning started")
-        assert (second.result().success, second.result().message) == (False, "already planning")
-        spin_until(executor, lambda: len(plans) >= 1, 30, "the re-plan")
-        summary = _json(plans)[0]
-        assert summary["ok"] and summary["source"] == "replan" and "0->45 deg" in summary["motion"]
+        assert (first.result().success, first.result().message) == (True, "plan 1 queued")
+        assert second.result().success and second.result().message.startswith("plan 2 queued")
+        spin_until(executor, lambda: any(p["status"] == "done" for p in _json(plans)), 30,
+                   "the re-plan")
+        summary = _json(plans)[-1]
+        assert summary["ok"] and summary["plan"] == 2 and summary["source"] == "replan"
+        assert "0->45 deg" in summary["motion"]
         assert summary["settings"]["knots"] == 3 and summary["evaluations"] == 20
         assert trajectories.last.points[-1].positions[0] == pytest.approx(math.radians(45.0), abs=1e-9)
 
@@ -285,8 +287,8 @@ def test_replan_service_after_parameter_change_and_goals(ros_context, tmp_path):
             "description": "quarter turn", "duration": 3.0,
             "drives": {"theta1": {"law": "cycloidal", "start": 0.0, "end": 30.0},
                        "theta2": 45.0, "theta4y": 135.0}})))
-        spin_until(executor, lambda: len(plans) >= 2, 30, "the goal's plan")
-        summary = _json(plans)[1]
+        spin_until(executor, lambda: _json(plans)[-1]["source"] == "goal", 30, "the goal's plan")
+        summary = _json(plans)[-1]
         assert summary["ok"] and summary["source"] == "goal" and summary["motion"] == "quarter turn"
         assert summary["duration_s"] == pytest.approx(3.0)
         end = trajectories.last.points[-1]
@@ -296,6 +298,8 @@ def test_replan_service_after_parameter_change_and_goals(ros_context, tmp_path):
         probe.destroy_node()
     bag = read_bag(only_bag(bags, "planner"))
     assert len(bag["/planner/goal"]) == 3 and len(bag["/planner/rejections"]) == 2
+    outcomes = [json.loads(m.data) for m in bag["/planner/plan_summary"]]
+    assert [(o["plan"], o["status"]) for o in outcomes] == [(1, "preempted"), (2, "done"), (3, "done")]
     assert len(bag["/flexarm/trajectory"]) == len(bag["/flexarm/nominal_trajectory"]) == 2
     parameters = [json.loads(m.data) for m in bag["/planner/parameters"]]
     assert parameters[0]["knots"] == 0 and parameters[-1]["knots"] == 3

@@ -54,28 +54,29 @@ def time_to_seconds(t: Time) -> float:
 # --------------------------------------------------------------------------------------------
 # JointTrajectory: core -> message
 # --------------------------------------------------------------------------------------------
-def trajectory_to_msg(traj: JointTrajectory) -> JointTrajectoryMsg:
+def trajectory_to_msg(traj: JointTrajectory, *, kinematics: bool = True,
+                      effort: bool = True) -> JointTrajectoryMsg:
     """The core trajectory as a message: header.stamp zero ("start on receipt"), the six joint
-    names, and per sample positions, velocities, accelerations and effort (the feedforward drive
-    moments M, N m) at strictly increasing ``time_from_start``."""
+    names, and per sample at strictly increasing ``time_from_start`` the positions, velocities
+    and accelerations (``kinematics``) and the effort (``effort``: the feedforward drive
+    moments M, N m). A field left out is empty in every point, as
+    ``joint_trajectory_controller`` expects of fields its command interfaces do not use."""
     msg = JointTrajectoryMsg()
     msg.joint_names = list(traj.joint_names)
     points = []
     for k in range(len(traj.t)):
-        points.append(JointTrajectoryPoint(
-            positions=traj.positions[k].tolist(),
-            velocities=traj.velocities[k].tolist(),
-            accelerations=traj.accelerations[k].tolist(),
-            effort=traj.efforts[k].tolist(),
-            time_from_start=seconds_to_duration(float(traj.t[k])),
-        ))
+        point = JointTrajectoryPoint(time_from_start=seconds_to_duration(float(traj.t[k])))
+        if kinematics:
+            point.positions = traj.positions[k].tolist()
+            point.velocities = traj.velocities[k].tolist()
+            point.accelerations = traj.accelerations[k].tolist()
+        if effort:
+            point.effort = traj.efforts[k].tolist()
+        points.append(point)
     msg.points = points
     return msg
 
 
-# --------------------------------------------------------------------------------------------
-# States out
-# --------------------------------------------------------------------------------------------
 def joint_state_msg(stamp: Time, names: Sequence[str], position: np.ndarray, velocity: np.ndarray,
                     effort: np.ndarray) -> JointState:
     """``sensor_msgs/JointState`` with the given arrays (rad, rad/s, N m)."""

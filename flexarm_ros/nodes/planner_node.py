@@ -1,37 +1,51 @@
-"""The ``planner`` node: plans compensated drive trajectories and publishes them, latched.
+"""The ``planner`` node: plans compensated drive trajectories and delivers them.
 
 ``ros2 run flexarm_ros planner [--ros-args --params-file config/planner.yaml -p name:=value]``
 
-Plans (``flexarm_ros.planner.plan``, 1-5 s) run in a background thread, never in the executor,
+Plans (``flexarm_ros.planner.plan``, 1-5 s) run in one worker thread, never in the executor,
 and log a progress line about once a second. Each finished plan publishes
 
 * the compensated trajectory on ``trajectory_topic`` and the uncompensated (nominal) one on
   ``nominal_topic``, both ``trajectory_msgs/JointTrajectory``, latched (reliable, transient
   local, depth 1), header.stamp zero, positions/velocities/accelerations/effort (feedforward
-  drive moments) for the six drives;
+  drive moments) for the six drives: for tools that join late (simulator, recorder, Foxglove);
+* with ``controller_name`` set, the trajectory for a ``joint_trajectory_controller`` on
+  ``/<controller_name>/joint_trajectory``, reliable and volatile as the controller subscribes,
+  sent once as soon as the controller's subscription is matched (also when it starts after the
+  plan) and again on every ``~/execute``. It carries positions, velocities and accelerations and
+  no effort (the controller refuses effort unless its command interface is ``effort``;
+  ``include_effort: true`` adds it for such controllers). The feedforward moments go at the same
+  moments on ``feedforward_topic`` (a JointTrajectory with effort only, same times);
 * a summary (``std_msgs/String``, JSON; latched) on ``~/plan_summary`` and one log line: motion,
-  objective before/after, reduction, evaluations, wall time. A failed plan publishes
-  ``{"ok": false, "error": ...}``.
+  objective before/after, reduction, evaluations, wall time.
 
-Re-planning: the ``~/replan`` service (``std_srvs/Trigger``) plans the motion and settings of
-the *current* parameters (change them first with the parameter API; invalid values are refused
-at set time); it answers at once "planning started" or "already planning". The ``~/goal`` topic
-(``std_msgs/String`` holding a YAML or JSON motion mapping as in ``config/motions/*.yaml``,
-angles in degrees) plans that motion with the current settings. A goal that does not parse, or
-arrives while planning, is rejected: a logged reason and a JSON ``{"reason", "source",
-"data"}`` on ``~/rejections``. Everything is recorded (:mod:`flexarm_ros.nodes.recording`).
+Every request gets exactly one outcome on ``~/plan_summary``: ``"status"`` is ``done``,
+``failed`` (with ``error``), ``preempted`` (a newer request replaced it, as a new goal replaces
+the running one in ``joint_trajectory_controller``) or ``cancelled`` (``~/cancel``).
+
+Requests: the ``~/replan`` service (``std_srvs/Trigger``) plans the motion and settings of the
+*current* parameters (change them first with the parameter API; invalid values are refused at
+set time); the ``~/goal`` topic (``std_msgs/String`` holding a YAML or JSON motion mapping as in
+``config/motions/*.yaml``, angles in degrees) plans that motion with the current settings. A new
+request preempts the running plan (stopped at its next progress report, within about a second)
+and a queued one; every call is answered at once ("plan N started", "... preempts plan M").
+``~/cancel`` (Trigger) stops the running and the queued plan. A goal that does not parse or
+breaks a bound (``max_goal_bytes``, ``max_goal_depth``, ``max_goal_aliases``, durations up to
+10^4 s, see :mod:`flexarm_ros.nodes.motions`) is refused: a logged reason and a JSON
+``{"reason", "source", "data"}`` on ``~/rejections`` (``data`` cut to 200 characters).
+Everything is recorded (:mod:`flexarm_ros.nodes.recording`).
 """
 
 from __future__ import annotations
 
 import threading
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Any
 
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.node import Node
 from rclpy.parameter import Parameter
-from rclpy.qos import QoSProfile
+from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from std_msgs.msg import String
 from std_srvs.srv import Trigger
 from trajectory_msgs.msg import JointTrajectory as JointTrajectoryMsg
@@ -40,10 +54,23 @@ from flexarm_ros.config import ConfigError, ManipulatorConfig, Motion
 from flexarm_ros.model import build_model
 from flexarm_ros.nodes.lifecycle import run_node
 from flexarm_ros.nodes.messages import to_json, trajectory_to_msg
-from flexarm_ros.nodes.motions import motion_from, motion_from_text
+from flexarm_ros.nodes.motions import (
+    MAX_DURATION_S,
+    InputBounds,
+    motion_from,
+    motion_from_text,
+    quote,
+)
 from flexarm_ros.nodes.parameters import Param, declare, manipulator_from, settings_from
 from flexarm_ros.nodes.recording import LATCHED, NodeRecorder
 from flexarm_ros.planner import PlanResult, PlanSettings, plan
+
+CONTROLLER_QOS = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
+                            durability=DurabilityPolicy.VOLATILE)
+"""What ``joint_trajectory_controller`` subscribes with (system default: reliable, volatile)."""
+
+MATCH_POLL_S = 0.1
+"""How often the controller topic is checked for a newly matched subscription."""
 
 PARAMETERS = (
     Param("manipulator_config", "", "manipulator YAML file; '' = the shipped config/manipulator.yaml"),
@@ -56,7 +83,8 @@ PARAMETERS = (
     Param("theta1_end_deg", 90.0, "column angle at the end (deg; when motion_file is '')"),
     Param("theta2_start_deg", 45.0, "link-2 angle at the start (deg; when motion_file is '')"),
     Param("theta2_end_deg", 50.0, "link-2 angle at the end (deg; when motion_file is '')"),
-    Param("duration", 5.0, "motion time t_k in s (when motion_file is '')", low=1e-3, high=1e4),
+    Param("duration", 5.0, "motion time t_k in s (when motion_file is '')", low=1e-3,
+          high=MAX_DURATION_S),
     Param("preset", "full", "planner formulation: 'full' (drives 1-3, rest-to-rest, 3D error and "
           "residual vibration, least squares) or 'paper' (section 3; its spline jumps the drive "
           "velocity at t0)"),
@@ -74,13 +102,31 @@ PARAMETERS = (
           read_only=True),
     Param("nominal_topic", "/flexarm/nominal_trajectory", "uncompensated trajectory (latched)",
           read_only=True),
+    Param("controller_name", "", "joint_trajectory_controller to deliver to: publishes on "
+          "/<controller_name>/joint_trajectory (reliable, volatile) once it is matched and on "
+          "~/execute; '' = none", read_only=True),
+    Param("include_effort", False, "put the feedforward moments in the controller's message too "
+          "(only for a controller with the effort command interface)", read_only=True),
+    Param("feedforward_topic", "/flexarm/feedforward", "feedforward drive moments (effort only, "
+          "same times), sent with every controller delivery (reliable, volatile)", read_only=True),
+    Param("max_goal_bytes", 65536, "longest ~/goal text accepted, bytes", read_only=True,
+          low=64, high=10_000_000),
+    Param("max_goal_depth", 16, "deepest nesting of a goal's YAML/JSON", read_only=True,
+          low=3, high=1000),
+    Param("max_goal_aliases", 8, "most YAML aliases (*name) in a goal", read_only=True,
+          low=0, high=1000),
+    Param("max_file_bytes", 1 << 20, "largest motion_file read, bytes", read_only=True,
+          low=64, high=1 << 30),
+    Param("queue_depth", 100, "depth of the ~/goal subscription and the service request queues "
+          "(a burst larger than this from one sender may be dropped by the middleware)",
+          read_only=True, low=1, high=100_000),
     Param("bag_dir", "bags", "directory for this run's bag; '' = do not record", read_only=True),
     Param("plan_on_start", True, "plan the parameters' motion once at start", read_only=True),
 )
 
 
 class PlanCancelledError(Exception):
-    """Raised from the progress callback to stop a plan when the node shuts down."""
+    """Raised from the progress callback to stop a plan (preempted, cancelled, shutdown)."""
 
 
 @dataclass(frozen=True)
@@ -94,32 +140,69 @@ class PlanRequest:
     source: str
 
 
+@dataclass
+class _Job:
+    """A numbered request and why it was stopped (None while it may run)."""
+
+    number: int
+    request: PlanRequest
+    stopped: str | None = None
+    stop: threading.Event = field(default_factory=threading.Event)
+
+
+@dataclass
+class _Delivery:
+    """The latest finished plan and whether the controller has had it."""
+
+    number: int
+    result: PlanResult
+    delivered: bool = False
+
+
 class PlannerNode(Node):
-    """Plans in a background thread; publishes latched trajectories and summaries."""
+    """Plans in a worker thread; publishes latched trajectories, delivers to a controller."""
 
     def __init__(self, **kwargs: Any) -> None:
-        """Declare parameters, wire publishers, the goal subscription, the replan service and
-        (with ``plan_on_start``) a one-shot timer that starts the first plan once spinning.
-        ``kwargs`` go to :class:`rclpy.node.Node` (e.g. ``context``, ``parameter_overrides``)."""
+        """Declare parameters, wire publishers, the goal subscription, the services, the plan
+        worker and (with ``plan_on_start``) a one-shot timer that starts the first plan once
+        spinning. ``kwargs`` go to :class:`rclpy.node.Node` (e.g. ``context``,
+        ``parameter_overrides``)."""
         super().__init__("planner", **kwargs)
         declare(self, PARAMETERS)
+        self._bounds = InputBounds(*(int(self.get_parameter(name).value) for name in (
+            "max_goal_bytes", "max_goal_depth", "max_goal_aliases", "max_file_bytes")))
         self._request(self._values(), "check")  # fail at start on bad parameters
         self.add_on_set_parameters_callback(self._check_parameters)
-        self._lock = threading.Lock()
-        self._busy = False
-        self._stop = threading.Event()
-        self._thread: threading.Thread | None = None
+        self._cond = threading.Condition()
+        self._pending: _Job | None = None
+        self._running: _Job | None = None
+        self._closing = False
         self._plans = 0
+        self._latest: _Delivery | None = None
         self.recorder = NodeRecorder(self, self.get_parameter("bag_dir").value)
         rec = self.recorder
+        depth = int(self.get_parameter("queue_depth").value)
         self._trajectory_pub = rec.publisher(
             JointTrajectoryMsg, self.get_parameter("trajectory_topic").value, LATCHED)
         self._nominal_pub = rec.publisher(
             JointTrajectoryMsg, self.get_parameter("nominal_topic").value, LATCHED)
         self._summary_pub = rec.publisher(String, "~/plan_summary", LATCHED)
-        self._rejection_pub = rec.publisher(String, "~/rejections", QoSProfile(depth=10))
-        rec.subscription(String, "~/goal", self._on_goal, QoSProfile(depth=10))
-        self.create_service(Trigger, "~/replan", self._on_replan)
+        self._rejection_pub = rec.publisher(String, "~/rejections", QoSProfile(depth=depth))
+        self._controller_pub = self._feedforward_pub = None
+        controller = self.get_parameter("controller_name").value.strip("/")
+        if controller:
+            self._controller_pub = rec.publisher(
+                JointTrajectoryMsg, f"/{controller}/joint_trajectory", CONTROLLER_QOS)
+            self._feedforward_pub = rec.publisher(
+                JointTrajectoryMsg, self.get_parameter("feedforward_topic").value, CONTROLLER_QOS)
+            self._match_timer = self.create_timer(MATCH_POLL_S, self._deliver_when_matched)
+        rec.subscription(String, "~/goal", self._on_goal, QoSProfile(depth=depth))
+        services = QoSProfile(depth=depth)
+        self.create_service(Trigger, "~/replan", self._on_replan, qos_profile=services)
+        self.create_service(Trigger, "~/cancel", self._on_cancel, qos_profile=services)
+        self.create_service(Trigger, "~/execute", self._on_execute, qos_profile=services)
+        self._worker = threading.Thread(target=self._work, daemon=True, name="planner-worker")
+        self._worker.start()
         self._start_timer = None
         if self.get_parameter("plan_on_start").value:
             self._start_timer = self.create_timer(0.0, self._on_start)
@@ -135,7 +218,7 @@ class PlannerNode(Node):
                  label: str = "") -> PlanRequest:
         """Build (and so validate) a plan request; raises ConfigError naming the parameter."""
         if motion is None:
-            motion, label = motion_from(values)
+            motion, label = motion_from(values, self._bounds)
         return PlanRequest(manipulator_from(values), motion, label, settings_from(values), source)
 
     def _check_parameters(self, params: list[Parameter]) -> SetParametersResult:
@@ -151,114 +234,218 @@ class PlannerNode(Node):
         """One-shot: the first plan (``plan_on_start``), once the node spins."""
         self._start_timer.cancel()
         try:
-            self._start_plan(self._request(self._values(), "start"))
+            self._submit(self._request(self._values(), "start"))
         except ConfigError as err:  # e.g. the motion file vanished since the start check
             self.get_logger().error(f"no plan at start: {err}")
 
     def _on_replan(self, _request: Trigger.Request, response: Trigger.Response) -> Trigger.Response:
-        """``~/replan``: start a plan of the current parameters; answer at once."""
+        """``~/replan``: queue a plan of the current parameters; answer at once."""
         try:
             req = self._request(self._values(), "replan")
         except ConfigError as err:
             response.success, response.message = False, f"invalid parameters: {err}"
             return response
-        started = self._start_plan(req)
-        response.success = started
-        response.message = "planning started" if started else "already planning"
+        response.success, response.message = self._submit(req)
+        return response
+
+    def _on_cancel(self, _request: Trigger.Request, response: Trigger.Response) -> Trigger.Response:
+        """``~/cancel``: stop the running and the queued plan; answer at once."""
+        with self._cond:
+            stopped = [job for job in (self._running, self._pending)
+                       if job is not None and job.stopped is None]
+            queued, self._pending = self._pending, None
+            for job in stopped:
+                self._stop_job(job, "cancelled by ~/cancel")
+        if queued is not None:
+            self._outcome(queued, "cancelled", "cancelled by ~/cancel before it started")
+        response.success = bool(stopped)
+        response.message = (f"cancelled plan(s) {[job.number for job in stopped]}" if stopped
+                            else "nothing to cancel: no plan running or queued")
         return response
 
     def _on_goal(self, msg: String) -> None:
-        """``~/goal``: plan the motion in the message (YAML/JSON), or reject it."""
+        """``~/goal``: queue the motion in the message (YAML/JSON), or refuse it."""
         try:
-            motion, label = motion_from_text(msg.data)
+            motion, label = motion_from_text(msg.data, self._bounds)
             req = self._request(self._values(), "goal", motion, label)
         except ConfigError as err:
             self._reject(str(err), msg.data)
             return
-        if not self._start_plan(req):
-            self._reject("already planning; send the goal again when ~/plan_summary arrives",
-                         msg.data)
+        self._submit(req)
 
     def _reject(self, reason: str, data: str) -> None:
-        """Log a rejected goal and publish the reason on ``~/rejections``."""
+        """Log a refused goal and publish the reason on ``~/rejections``."""
+        reason = quote(reason, 500)
         self.get_logger().warning(f"goal rejected: {reason}")
         self._rejection_pub.publish(String(data=to_json(
-            {"reason": reason, "source": "goal", "data": data[:2000]})))
+            {"reason": reason, "source": "goal", "data": quote(data)})))
 
-    # -- planning (background thread) --------------------------------------------------------
-    def _start_plan(self, req: PlanRequest) -> bool:
-        """Start ``req`` in a background thread unless a plan is running."""
-        with self._lock:
-            if self._busy or self._stop.is_set():
-                return False
-            self._busy = True
+    # -- the plan worker -------------------------------------------------------------------
+    def _submit(self, req: PlanRequest) -> tuple[bool, str]:
+        """Queue ``req`` for the worker; it preempts the running and the queued plan. Returns
+        the answer for a service caller."""
+        with self._cond:
+            if self._closing:
+                return False, "shutting down"
             self._plans += 1
-            number = self._plans
-        self.get_logger().info(f"plan {number} ({req.source}) started: {req.label}")
-        self._thread = threading.Thread(target=self._run, args=(req, number), daemon=True,
-                                        name=f"plan-{number}")
-        self._thread.start()
-        return True
+            job = _Job(self._plans, req)
+            replaced, self._pending = self._pending, job
+            running = self._running if self._running and self._running.stopped is None else None
+            if running is not None:
+                self._stop_job(running, f"preempted by plan {job.number}")
+            preempted = [j.number for j in (running, replaced) if j is not None]
+            message = f"plan {job.number} queued" + (
+                f"; it preempts plan(s) {preempted}" if preempted else "")
+            self.get_logger().info(f"{message} ({req.source}: {req.label})")
+            self._cond.notify_all()
+        if replaced is not None:
+            self._outcome(replaced, "preempted", f"preempted by plan {job.number} before it started")
+        return True, message
 
-    def _progress(self, label: str) -> Any:
-        """The progress callback for plan(): logs, and aborts the plan at shutdown."""
+    @staticmethod
+    def _stop_job(job: _Job, why: str) -> None:
+        """Ask ``job`` to stop at its next progress report (call with the lock held)."""
+        job.stopped = why
+        job.stop.set()
+
+    def _work(self) -> None:
+        """The worker thread: run queued plans one at a time until the node closes."""
+        while True:
+            with self._cond:
+                while self._pending is None and not self._closing:
+                    self._cond.wait()
+                if self._closing:
+                    return
+                job, self._pending = self._pending, None
+                self._running = job
+            try:
+                self._run(job)
+            finally:
+                with self._cond:
+                    self._running = None
+
+    def _progress(self, job: _Job) -> Any:
+        """The progress callback for plan(): logs, and stops the plan when asked to."""
         def report(evaluation: int, best: float, elapsed: float) -> None:
-            if self._stop.is_set():
-                raise PlanCancelledError
-            self.get_logger().info(
-                f"planning {label}: evaluation {evaluation}, best F {best:.4g}, {elapsed:.1f} s")
+            if job.stop.is_set():
+                raise PlanCancelledError(job.stopped)
+            self.get_logger().info(f"planning {job.number} ({job.request.label}): evaluation "
+                                   f"{evaluation}, best F {best:.4g}, {elapsed:.1f} s")
         return report
 
-    def _run(self, req: PlanRequest, number: int) -> None:
-        """Body of the planning thread: plan, publish; a failure is logged and summarised."""
+    def _run(self, job: _Job) -> None:
+        """Plan ``job`` and publish; a stopped or failed plan gets its outcome."""
+        req = job.request
+        self.get_logger().info(f"plan {job.number} ({req.source}) started: {req.label}")
         try:
             result = plan(build_model(req.cfg), req.motion, req.settings,
-                          progress=self._progress(req.label))
-            if not self._stop.is_set():
-                self._publish(req, number, result)
+                          progress=self._progress(job))
         except PlanCancelledError:
-            pass
+            if not self._closing:
+                status = "cancelled" if "cancel" in (job.stopped or "") else "preempted"
+                self._outcome(job, status, job.stopped or status)
+            return
         except Exception as err:  # a failed plan must not kill the node
-            if self._stop.is_set():  # shutting down: publishing may fail, nobody listens
-                return
-            self.get_logger().error(f"plan {number} ({req.source}) failed: {err}")
-            self._summary_pub.publish(String(data=to_json(
-                {"plan": number, "ok": False, "source": req.source, "motion": req.label,
-                 "error": str(err)})))
-        finally:
-            self._done(number)
+            if not self._closing:  # shutting down: publishing may fail, nobody listens
+                self.get_logger().error(f"plan {job.number} ({req.source}) failed: {err}")
+                self._outcome(job, "failed", str(err))
+            return
+        if job.stop.is_set():  # stopped after its last progress report: still not published
+            if not self._closing:
+                status = "cancelled" if "cancel" in (job.stopped or "") else "preempted"
+                self._outcome(job, status, job.stopped or status)
+            return
+        self._publish(job, result)
 
-    def _done(self, number: int) -> None:
-        """Plan ``number`` no longer blocks new plans (a no-op once a newer plan started)."""
-        with self._lock:
-            if self._plans == number:
-                self._busy = False
+    def _outcome(self, job: _Job, status: str, reason: str) -> None:
+        """Publish the summary of a plan that did not finish (``status`` and why)."""
+        if status != "failed":
+            self.get_logger().info(f"plan {job.number} ({job.request.source}) {status}: {reason}")
+        self._summary_pub.publish(String(data=to_json(
+            {"plan": job.number, "ok": False, "status": status, "source": job.request.source,
+             "motion": job.request.label, ("error" if status == "failed" else "reason"): reason})))
 
-    def _publish(self, req: PlanRequest, number: int, result: PlanResult) -> None:
-        """Publish the trajectories, then log and publish the summary."""
+    def _publish(self, job: _Job, result: PlanResult) -> None:
+        """Publish the trajectories (latched; to the controller if matched), then the summary."""
+        req, number = job.request, job.number
         # the nominal first: a simulator pairs the trajectory with the latest nominal
         self._nominal_pub.publish(trajectory_to_msg(result.nominal_trajectory))
         self._trajectory_pub.publish(trajectory_to_msg(result.trajectory))
-        self._done(number)  # before the summary: whoever waits for it may re-plan at once
+        with self._cond:
+            self._latest = _Delivery(number, result)
+        if self._controller_pub is not None:
+            self._deliver_when_matched()
         summary = result.summary()
         self.get_logger().info(
             f"plan {number} ({req.source}) done: {req.label}: objective {summary['objective']} "
             f"F {result.objective_before:.4g} -> {result.objective_after:.4g} "
             f"({summary['reduction_percent']:.1f} % reduction), {result.evaluations} evaluations, "
             f"{result.wall_time:.2f} s")
-        summary.update({"plan": number, "ok": True, "source": req.source, "motion": req.label,
-                        "duration_s": result.trajectory.duration,
+        summary.update({"plan": number, "ok": True, "status": "done", "source": req.source,
+                        "motion": req.label, "duration_s": result.trajectory.duration,
                         "points": len(result.trajectory.t),
                         "trajectory_topic": self._trajectory_pub.topic,
-                        "nominal_topic": self._nominal_pub.topic})
+                        "nominal_topic": self._nominal_pub.topic,
+                        "controller_topic": (None if self._controller_pub is None
+                                             else self._controller_pub.topic)})
         self._summary_pub.publish(String(data=to_json(summary)))
+
+    # -- delivery to a joint_trajectory_controller -----------------------------------------
+    def _deliver_when_matched(self) -> None:
+        """Send the latest plan to the controller once its subscription is matched."""
+        with self._cond:
+            latest = self._latest
+            due = (latest is not None and not latest.delivered
+                   and self._controller_pub.get_subscription_count() > 0)
+            if due:
+                latest.delivered = True
+        if due:
+            self._deliver(latest)
+
+    def _deliver(self, latest: _Delivery) -> None:
+        """Publish plan ``latest`` on the controller topic and its moments on the feedforward
+        topic (same times)."""
+        traj = latest.result.trajectory
+        self._controller_pub.publish(trajectory_to_msg(
+            traj, effort=bool(self.get_parameter("include_effort").value)))
+        self._feedforward_pub.publish(trajectory_to_msg(traj, kinematics=False))
+        self.get_logger().info(
+            f"plan {latest.number} sent to {self._controller_pub.topic} "
+            f"({self._controller_pub.get_subscription_count()} subscriber(s)), moments on "
+            f"{self._feedforward_pub.topic}")
+
+    def _on_execute(self, _request: Trigger.Request, response: Trigger.Response) -> Trigger.Response:
+        """``~/execute``: send the latest plan again (to the controller, or on the latched
+        trajectory topic when there is no ``controller_name``)."""
+        with self._cond:
+            latest = self._latest
+            if latest is not None:
+                latest.delivered = True
+        if latest is None:
+            response.success, response.message = False, "no plan yet: call ~/replan or send a ~/goal"
+            return response
+        if self._controller_pub is None:
+            self._trajectory_pub.publish(trajectory_to_msg(latest.result.trajectory))
+            response.success = True
+            response.message = (f"plan {latest.number} published again on "
+                                f"{self._trajectory_pub.topic}")
+            return response
+        matched = self._controller_pub.get_subscription_count()
+        self._deliver(latest)
+        response.success = matched > 0
+        response.message = (f"plan {latest.number} sent to {self._controller_pub.topic} "
+                            f"({matched} subscriber(s))")
+        return response
 
     # -- shutdown --------------------------------------------------------------------------
     def destroy_node(self) -> None:
         """Stop a running plan (at its next progress report), close the bag, destroy."""
-        self._stop.set()
-        if self._thread is not None:
-            self._thread.join(timeout=10.0)
+        with self._cond:
+            self._closing = True
+            if self._running is not None:
+                self._stop_job(self._running, "shutdown")
+            self._cond.notify_all()
+        self._worker.join(timeout=10.0)
         self.recorder.close()
         super().destroy_node()
 

@@ -1,0 +1,216 @@
+"""The planner node under hostile input and load, and its delivery to a trajectory controller.
+
+* goals that would crash or stall a naive YAML/JSON reader (``[`` x 20000, an alias bomb, 100 kB
+  of text, invalid UTF-8, a duration beyond the parameter's 10^4 s) are refused within
+  deadlines with a short reason, and the node still plans a good goal afterwards;
+* 50 concurrent ``~/replan`` calls from 10 clients get 50 answers, and every plan gets exactly
+  one outcome (the bag is the record: 49 preempted, 1 done);
+* ``~/cancel`` stops a running plan; a new goal preempts the running plan;
+* with ``controller_name`` a subscriber with joint_trajectory_controller's QoS (system default:
+  reliable, volatile) that starts *after* the plan receives it once matched, without effort
+  (``joint_trajectory_controller.cpp``, ``validate_trajectory_msg``: "Trajectories with effort
+  fields are only supported for controllers using the effort command interface"), and again
+  on ``~/execute``; the moments arrive on the feedforward topic at the same times.
+"""
+
+from __future__ import annotations
+
+import json
+import time
+from pathlib import Path
+
+import pytest
+import rclpy
+from rclpy.executors import SingleThreadedExecutor
+from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy, qos_profile_system_default
+from rclpy.serialization import serialize_message
+from std_msgs.msg import String
+from std_srvs.srv import Trigger
+from trajectory_msgs.msg import JointTrajectory
+
+from flexarm_ros.nodes.planner_node import PlannerNode
+
+pytest.register_assert_rewrite("ros_helpers")
+from ros_helpers import Inbox, only_bag, overrides, read_bag, spin_until
+
+pytest_plugins = ["ros_helpers"]  # the ros_context fixture
+
+N = 3
+SUMMARIES = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE,
+                       durability=DurabilityPolicy.TRANSIENT_LOCAL)
+GOAL = json.dumps({"description": "short turn", "duration": 2.0,
+                   "drives": {"theta1": {"law": "cycloidal", "start": 0.0, "end": 20.0},
+                              "theta2": 45.0, "theta4y": 135.0}})
+ALIAS_BOMB = "\n".join(
+    ['a: &a ["lol","lol","lol","lol","lol","lol","lol","lol","lol"]']
+    + [f"{c}: &{c} [{', '.join(['*' + p] * 9)}]" for p, c in zip("abcdefgh", "bcdefghi")])
+
+
+def _planner(context, bags: Path, **values) -> PlannerNode:
+    params = {"n": N, "preset": "paper", "max_evaluations": 20, "plan_on_start": False,
+              "bag_dir": str(bags), **values}
+    return PlannerNode(context=context, parameter_overrides=overrides(**params))
+
+
+def _executor(context, *nodes) -> SingleThreadedExecutor:
+    executor = SingleThreadedExecutor(context=context)
+    for node in nodes:
+        executor.add_node(node)
+    return executor
+
+
+def _json(inbox: Inbox) -> list[dict]:
+    return [json.loads(m.data) for m in inbox.messages]
+
+
+def _outcomes(bags: Path) -> list[dict]:
+    return [json.loads(m.data) for m in read_bag(only_bag(bags, "planner"))["/planner/plan_summary"]]
+
+
+def test_hostile_goals_are_refused_quickly_with_a_short_reason(ros_context, tmp_path):
+    bags = tmp_path / "bags"
+    planner = _planner(ros_context, bags)
+    probe = rclpy.create_node("probe", context=ros_context)
+    executor = _executor(ros_context, planner, probe)
+    rejections = Inbox(probe, String, "/planner/rejections")
+    plans = Inbox(probe, String, "/planner/plan_summary", SUMMARIES)
+    goal_pub = probe.create_publisher(String, "/planner/goal", QoSProfile(depth=100))
+    raw = bytearray(serialize_message(String(data="duration: 2.0 #abc")))
+    raw[-4:-1] = b"\xff\xfe\xc3"  # the comment's last three bytes: not UTF-8
+    goals = {
+        "nested": ("[" * 20000, "nested deeper"),
+        "alias bomb": (ALIAS_BOMB, "aliases"),
+        "huge": ("x" * 100_000, "exceeds the limit"),
+        "utf-8": (bytes(raw), "UTF-8"),
+        "long duration": (json.dumps({"duration": 1e5, "drives": {}}), "10000 s"),
+    }
+    try:
+        spin_until(executor, lambda: goal_pub.get_subscription_count() == 1
+                   and rejections.subscription.get_publisher_count() == 1, 10, "goal matching")
+        start = time.monotonic()
+        for data, _ in goals.values():
+            goal_pub.publish(data if isinstance(data, bytes) else String(data=data))
+        spin_until(executor, lambda: len(rejections) >= len(goals), 5, "five refusals")
+        assert time.monotonic() - start < 5
+        for (name, (_, expected)), refusal in zip(goals.items(), _json(rejections)):
+            assert expected in refusal["reason"], name
+            assert len(refusal["reason"]) < 300 and len(refusal["data"]) < 300, name
+        goal_pub.publish(String(data=GOAL))  # alive, and still planning good goals
+        spin_until(executor, lambda: any(p["status"] == "done" for p in _json(plans)), 30,
+                   "the good goal's plan")
+        assert _json(plans)[-1]["motion"] == "short turn"
+    finally:
+        planner.destroy_node()
+        probe.destroy_node()
+
+
+def test_fifty_concurrent_replans_get_fifty_answers_and_one_outcome_each(ros_context, tmp_path):
+    bags = tmp_path / "bags"
+    planner = _planner(ros_context, bags)
+    probe = rclpy.create_node("probe", context=ros_context)
+    executor = _executor(ros_context, planner, probe)
+    plans = Inbox(probe, String, "/planner/plan_summary", SUMMARIES)
+    clients = [probe.create_client(Trigger, "/planner/replan") for _ in range(10)]
+    try:
+        spin_until(executor, lambda: all(c.service_is_ready() for c in clients), 10,
+                   "the replan service")
+        futures = [c.call_async(Trigger.Request()) for c in clients for _ in range(5)]
+        spin_until(executor, lambda: all(f.done() for f in futures), 10, "50 answers")
+        answers = [f.result() for f in futures]
+        assert all(a.success and "queued" in a.message for a in answers)
+        assert sorted(int(a.message.split()[1]) for a in answers) == list(range(1, 51))
+        spin_until(executor, lambda: any(p["status"] == "done" for p in _json(plans)), 30,
+                   "the last plan")
+    finally:
+        planner.destroy_node()
+        probe.destroy_node()
+    outcomes = _outcomes(bags)
+    assert sorted(o["plan"] for o in outcomes) == list(range(1, 51))  # exactly one each
+    assert [o["plan"] for o in outcomes if o["status"] == "done"] == [50]
+    assert all(o["status"] == "preempted" for o in outcomes if o["plan"] != 50)
+
+
+def test_cancel_stops_a_running_plan_and_a_goal_preempts_one(ros_context, tmp_path):
+    bags = tmp_path / "bags"
+    planner = _planner(ros_context, bags, max_evaluations=1_000_000)  # minutes if not stopped
+    probe = rclpy.create_node("probe", context=ros_context)
+    executor = _executor(ros_context, planner, probe)
+    plans = Inbox(probe, String, "/planner/plan_summary", SUMMARIES)
+    replan = probe.create_client(Trigger, "/planner/replan")
+    cancel = probe.create_client(Trigger, "/planner/cancel")
+    goal_pub = probe.create_publisher(String, "/planner/goal", QoSProfile(depth=10))
+
+    def call(client) -> Trigger.Response:
+        future = client.call_async(Trigger.Request())
+        spin_until(executor, future.done, 10, f"the answer of {client.srv_name}")
+        return future.result()
+
+    def running(number: int) -> bool:
+        job = planner._running
+        return job is not None and job.number == number
+
+    try:
+        spin_until(executor, lambda: replan.service_is_ready() and cancel.service_is_ready()
+                   and goal_pub.get_subscription_count() == 1, 10, "the services")
+        nothing = call(cancel)
+        assert not nothing.success and "nothing to cancel" in nothing.message
+        assert call(replan).success
+        spin_until(executor, lambda: running(1), 10, "plan 1 running")
+        start = time.monotonic()
+        answer = call(cancel)
+        assert answer.success and "[1]" in answer.message
+        spin_until(executor, lambda: len(plans) >= 1, 5, "the cancelled outcome")
+        assert time.monotonic() - start < 5
+        assert (_json(plans)[0]["plan"], _json(plans)[0]["status"]) == (1, "cancelled")
+
+        assert call(replan).success  # plan 2: long again
+        spin_until(executor, lambda: running(2), 10, "plan 2 running")
+        planner.set_parameters([rclpy.parameter.Parameter("max_evaluations", value=20)])
+        goal_pub.publish(String(data=GOAL))  # plan 3 preempts plan 2
+        spin_until(executor, lambda: len(plans) >= 3, 30, "the preempted and the goal's outcomes")
+        assert [(p["plan"], p["status"]) for p in _json(plans)] == [
+            (1, "cancelled"), (2, "preempted"), (3, "done")]
+        assert "preempted by plan 3" in _json(plans)[1]["reason"]
+    finally:
+        planner.destroy_node()
+        probe.destroy_node()
+
+
+def test_controller_delivery_when_matched_and_on_execute(ros_context, tmp_path):
+    bags = tmp_path / "bags"
+    planner = _planner(ros_context, bags, controller_name="arm_controller")
+    probe = rclpy.create_node("probe", context=ros_context)
+    executor = _executor(ros_context, planner, probe)
+    plans = Inbox(probe, String, "/planner/plan_summary", SUMMARIES)
+    replan = probe.create_client(Trigger, "/planner/replan")
+    execute = probe.create_client(Trigger, "/planner/execute")
+    try:
+        spin_until(executor, lambda: replan.service_is_ready() and execute.service_is_ready(), 10,
+                   "the services")
+        future = replan.call_async(Trigger.Request())
+        spin_until(executor, lambda: len(plans) >= 1, 30, "the plan")
+        assert future.result().success and _json(plans)[0]["status"] == "done"
+        assert _json(plans)[0]["controller_topic"] == "/arm_controller/joint_trajectory"
+        # the controller starts after the plan, subscribing as joint_trajectory_controller does
+        controller = Inbox(probe, JointTrajectory, "/arm_controller/joint_trajectory",
+                           qos_profile_system_default)
+        feedforward = Inbox(probe, JointTrajectory, "/flexarm/feedforward",
+                            qos_profile_system_default)
+        spin_until(executor, lambda: len(controller) >= 1 and len(feedforward) >= 1, 10,
+                   "delivery once the controller is matched")
+        msg, moments = controller.last, feedforward.last
+        assert len(msg.points) == _json(plans)[0]["points"] > 10
+        for p, m in zip(msg.points, moments.points):
+            assert len(p.positions) == len(p.velocities) == len(p.accelerations) == 6
+            assert len(p.effort) == 0  # JTC with position/velocity interfaces refuses effort
+            assert len(m.effort) == 6 and not m.positions and not m.velocities
+            assert p.time_from_start == m.time_from_start
+        assert max(abs(m.effort[1]) for m in moments.points) > 10  # the feedforward moments
+        answer = execute.call_async(Trigger.Request())
+        spin_until(executor, lambda: answer.done() and len(controller) >= 2, 10, "~/execute")
+        assert answer.result().success and "1 subscriber" in answer.result().message
+        assert len(controller.messages[1].points) == len(msg.points)
+        assert len(controller) == 2 and len(feedforward) == 2  # once matched, once on execute
+    finally:
+        planner.destroy_node()
+        probe.destroy_node()

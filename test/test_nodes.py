@@ -268,8 +268,8 @@ def test_replan_service_after_parameter_change_and_goals(ros_context, tmp_path):
         spin_until(executor, lambda: first.done() and second.done(), 10, "the replan answers")
         assert (first.result().success, first.result().message) == (True, "plan 1 queued")
         assert second.result().success and second.result().message.startswith("plan 2 queued")
-        spin_until(executor, lambda: any(p["status"] == "done" for p in _json(plans)), 30,
-                   "the re-plan")
+        spin_until(executor, lambda: any(p["status"] == "done" for p in _json(plans))
+                   and len(trajectories), 30, "the re-plan")
         summary = _json(plans)[-1]
         assert summary["ok"] and summary["plan"] == 2 and summary["source"] == "replan"
         assert "0->45 deg" in summary["motion"]
@@ -287,7 +287,9 @@ def test_replan_service_after_parameter_change_and_goals(ros_context, tmp_path):
             "description": "quarter turn", "duration": 3.0,
             "drives": {"theta1": {"law": "cycloidal", "start": 0.0, "end": 30.0},
                        "theta2": 45.0, "theta4y": 135.0}})))
-        spin_until(executor, lambda: _json(plans)[-1]["source"] == "goal", 30, "the goal's plan")
+        spin_until(executor, lambda: _json(plans)[-1]["source"] == "goal"
+                   and trajectories.last.points[-1].time_from_start.sec == 3, 30,
+                   "the goal's plan and trajectory")
         summary = _json(plans)[-1]
         assert summary["ok"] and summary["source"] == "goal" and summary["motion"] == "quarter turn"
         assert summary["duration_s"] == pytest.approx(3.0)

@@ -37,6 +37,7 @@ setup(
         ("share/" + PACKAGE, ["package.xml"]),
         ("share/" + PACKAGE + "/config", _files("config", "*.yaml")),
         ("share/" + PACKAGE + "/config/motions", _files("config/motions", "*.yaml")),
+        ("share/" + PACKAGE + "/config/tasks", _files("config/tasks", "*.yaml")),
         ("lib/" + PACKAGE, [f"scripts/ros/{name}" for name in ROS_EXECUTABLES]),
     ],
     package_data={PACKAGE: ["recorder/interfaces/share/*/msg/*.msg"]},

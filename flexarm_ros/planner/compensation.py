@@ -49,6 +49,31 @@ from flexarm_ros.model.simulate import Simulation, simulate_drives, time_grid
 from flexarm_ros.model.statics import static_equilibrium
 from flexarm_ros.planner.trajectory import JointTrajectory, Limits, sample
 
+
+@dataclass(frozen=True)
+class Reference:
+    """A timed rigid-arm reference given directly, instead of a :class:`Motion`: what a task in
+    space (:mod:`flexarm_ros.planner.tasks`) or an upstream rigid trajectory becomes.
+
+    duration: t_k (s); the reference rests outside [0, t_k].
+    drives(t): the nominal drive angles, rates and accelerations alpha^(i,0) at the times ``t``
+      (three (K, 6) arrays in drive order).
+    path(t): the desired path r_P^0(t) of P (K, 3) in {0} -- the task's line or arc, against
+      which the objective measures the error (eq. 7 with r_P^0 on the task's path); after t_k
+      it rests at the path's end, where P must settle.
+    """
+
+    duration: float
+    drives: Callable[[np.ndarray], tuple[np.ndarray, np.ndarray, np.ndarray]]
+    path: Callable[[np.ndarray], np.ndarray]
+
+
+def nominal_drives(motion: Motion | Reference, t: np.ndarray,
+                   ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """alpha^(i,0) and its rate and acceleration (K, 6) of a motion or a reference at ``t``."""
+    return motion.drives(t) if isinstance(motion, Reference) else drive_arrays(motion, t)
+
+
 METHODS = ("nelder-mead", "least-squares")
 OBJECTIVES = ("radial", "p3d")
 BOUNDARIES = ("natural", "rest")
@@ -257,7 +282,7 @@ class Problem:
     evaluation count, the history and the caches are updated under a lock.
     """
 
-    def __init__(self, model: RfeModel, motion: Motion, settings: PlanSettings,
+    def __init__(self, model: RfeModel, motion: Motion | Reference, settings: PlanSettings,
                  rigid: RfeModel | None = None) -> None:
         self.model, self.motion, self.settings = model, motion, settings
         self.tk = motion.duration
@@ -265,7 +290,7 @@ class Problem:
         self.t_end = self.ta + self.tk
         h = settings.step or model.config.integrator.step
         self.t = time_grid(self.t_end + settings.residual_time, h)
-        self.theta0, self.theta0_d, self.theta0_dd = drive_arrays(motion, self.t - self.ta)
+        self.theta0, self.theta0_d, self.theta0_dd = nominal_drives(motion, self.t - self.ta)
         self.columns = [DRIVES.index(d) for d in settings.drives]
         n3 = settings.knots
         # a pinned zero at spline_start (the paper's t0, or the start of the approach)
@@ -279,12 +304,14 @@ class Problem:
             self.nodes = self.knot_times
         self.size = n3 * len(self.columns)
         self.basis = self._basis(self.t, settings.boundary)
-        # the desired path: the rigid arm at the nominal angles (eq. 7 with r_P^0 on the path)
-        rigid = rigid or rigid_model(model)
-        path = simulate_drives(rigid, self.t, self.theta0, self.theta0_d, self.theta0_dd,
-                               moments=False)
-        self.P_path = path.P
-        self.r_path = np.hypot(path.P[:, 0], path.P[:, 1])
+        if isinstance(motion, Reference):  # the desired path is given (a task's line or arc)
+            self.P_path = np.asarray(motion.path(self.t - self.ta), dtype=float)
+        else:
+            # the desired path: the rigid arm at the nominal angles (eq. 7, r_P^0 on the path)
+            rigid = rigid or rigid_model(model)
+            self.P_path = simulate_drives(rigid, self.t, self.theta0, self.theta0_d,
+                                          self.theta0_dd, moments=False).P
+        self.r_path = np.hypot(self.P_path[:, 0], self.P_path[:, 1])
         # trapezoid weights of the motion window [ta, ta + t_k] and of the residual window
         # [ta + t_k, end], each summing to its length, / t_k (the node at ta + t_k is in both)
         self.motion_mask = (self.t >= self.ta - 1e-9) & (self.t <= self.t_end + 1e-9)
@@ -355,7 +382,7 @@ class Problem:
         t = np.arange(n + 1) / rate
         if self.t_end - t[-1] > 1e-9:
             t = np.append(t, self.t_end)
-        th, th_d, th_dd = drive_arrays(self.motion, t - self.ta)
+        th, th_d, th_dd = nominal_drives(self.motion, t - self.ta)
         blend = 0.0 if as_optimised or self.settings.boundary == "rest" else self.settings.blend_time
         c, cd, cdd = self.corrections(x, self._basis(t, self.settings.boundary, blend))
         eff = np.zeros_like(th) if efforts is None else efforts(t)
@@ -395,7 +422,8 @@ class Problem:
     def errors(self, sim: Simulation) -> np.ndarray:
         """Weighted error vector e with sum(e^2) = F: eq. 8 (radial) or its 3D form over
         [ta, ta + t_k] (trapezoid rule); then, over the residual window after the motion, the
-        distance of P from where it settles at rest, i.e. the residual vibration, weighted by
+        distance of P from where it settles at rest, i.e. the residual vibration (for a given
+        :class:`Reference`: from the path's end, where P must settle), weighted by
         ``residual_weight``."""
         m, r = self.motion_mask, self.residual_mask
         sw = np.sqrt(self.motion_weights)
@@ -404,7 +432,8 @@ class Problem:
         else:
             e = [(sw[:, None] * (sim.P[m] - self.P_path[m])).ravel()]
         if r.any():
-            target = self.rest_state(sim.theta[-1])[0]
+            target = (self.P_path[r] if isinstance(self.motion, Reference)
+                      else self.rest_state(sim.theta[-1])[0])
             sr = np.sqrt(self.settings.residual_weight * self.residual_weights)
             if self.settings.objective == "radial":
                 e.append(sr * (np.hypot(sim.P[r, 0], sim.P[r, 1]) - np.hypot(*target[:2])))
@@ -485,7 +514,7 @@ def rigid_model(model: RfeModel) -> RfeModel:
 CONVERGED_KEYS = ("objective", "F_paper_m2", "rms_3d_error_m", "peak_residual_deflection_m")
 
 
-def step_converged(model: RfeModel, motion: Motion, settings: PlanSettings,
+def step_converged(model: RfeModel, motion: Motion | Reference, settings: PlanSettings,
                    traj: JointTrajectory, *, step: float | None = None, rtol: float = 0.01,
                    min_step: float = 2.5e-4, rigid: RfeModel | None = None,
                    motion_end: float | None = None) -> tuple[dict[str, float], Simulation]:
@@ -554,8 +583,9 @@ def initial_guess(problem: Problem) -> np.ndarray:
     return x
 
 
-def plan(model: RfeModel, motion: Motion, settings: PlanSettings = PAPER, *,
-         progress: Callable[[int, float, float], None] | None = None) -> PlanResult:
+def plan(model: RfeModel, motion: Motion | Reference, settings: PlanSettings = PAPER, *,
+         progress: Callable[[int, float, float], None] | None = None,
+         initial: Callable[[Problem], np.ndarray] | None = None) -> PlanResult:
     """Solve the compensation problem (see the module docstring) and score what is published.
 
     The objective and metrics of the result (``objective_before/after``, ``metrics_before/after``)
@@ -564,7 +594,8 @@ def plan(model: RfeModel, motion: Motion, settings: PlanSettings = PAPER, *,
     integrator (:func:`step_converged`), not the search's figures; ``search_objective`` is the
     optimiser's own final value on its grid, and ``optimised_metrics`` scores the optimised
     spline itself (for the paper's natural spline: the reproduction, before it is blended to
-    rest). ``progress(evaluation, best objective, elapsed s)`` is called about once a second."""
+    rest). ``progress(evaluation, best objective, elapsed s)`` is called about once a second.
+    ``initial(problem)`` gives the starting decision vector (default :func:`initial_guess`)."""
     start = time.perf_counter()
     rigid = rigid_model(model)
     problem = Problem(model, motion, settings, rigid=rigid)
@@ -575,7 +606,7 @@ def plan(model: RfeModel, motion: Motion, settings: PlanSettings = PAPER, *,
             last[0] = time.perf_counter()
             progress(*problem.history[-1])
 
-    x0 = initial_guess(problem)
+    x0 = (initial or initial_guess)(problem)
     zero = np.zeros(problem.size)
     f_scale = float(np.sum(problem.residual_vector(problem.simulate(zero)) ** 2))
     if settings.method == "nelder-mead":

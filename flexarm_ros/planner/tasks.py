@@ -1,0 +1,577 @@
+"""Tasks defined in space (``config/tasks/*.yaml``): PTP, LIN and CIRC motions of P, as the Pilz
+industrial motion planner (MoveIt) names them, turned into a timed rigid-arm reference.
+
+A task starts from a pose at rest (drive angles, or a position of P solved by inverse kinematics)
+and runs a list of motion commands, each from rest to rest (a Pilz sequence with blend radius 0):
+
+* ``PTP``: point to point in joint space. All drives start and stop together (fully
+  synchronised, Pilz's PTP): theta(s) = theta_0 + s (theta_goal - theta_0), s in [0, 1], with one
+  time law on s limited by the tightest drive. P follows whatever curve the rigid arm makes.
+* ``LIN``: P on the straight line from the current position to the goal.
+* ``CIRC``: P on a circular arc to the goal, given by an ``interim`` point on the arc or by the
+  arc's ``center`` (the shorter arc; start and goal must be equidistant from it, as Pilz checks).
+
+Goals are positions of P in the base frame {0} (m), optionally with the ``orientation`` of link 4
+as a quaternion [x, y, z, w] (then the orientation is interpolated by slerp along LIN/CIRC, as
+Pilz does); or, for PTP, drive angles (degrees). Without an orientation the tool axis (link 4)
+keeps its start direction -- straight down from a position start -- and theta4x holds: the
+redundancy resolution of :mod:`flexarm_ros.planner.ik`.
+
+Time law (:class:`TimeLaw`) on the path parameter s (arc length for LIN/CIRC, the fraction of the
+joint move for PTP): ``trapezoidal`` (Pilz's: constant acceleration, cruise, constant braking;
+time-optimal under the limits, or with a given ``duration`` accelerating for a quarter of it, as
+the drive law of the same name) or ``cycloidal`` (the paper's fig. 4 law: zero acceleration at
+both ends, gentler on the flexible link). Limits, all checked at every sample: Cartesian
+``max_trans_vel``/``max_trans_acc`` of P (Pilz's cartesian_limits, times the velocity/acceleration
+scaling factors) and the drive limits ``max_velocity``/``max_acceleration`` (rad/s, rad/s^2,
+Pilz's joint_limits). A law that would exceed the drive limits is stretched in time (uniformly,
+which scales rates by 1/k and accelerations by 1/k^2); a task with a fixed ``duration`` that
+cannot keep the limits is refused with the duration it would need.
+
+Every bad task is refused with :class:`TaskError`, one line naming the field and the fix.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import yaml
+from scipy.interpolate import CubicSpline
+from scipy.spatial.transform import Rotation, Slerp
+
+from flexarm_ros.model.rfe import RfeModel
+from flexarm_ros.planner import ik
+from flexarm_ros.planner.compensation import Reference
+
+TYPES = ("PTP", "LIN", "CIRC")
+PROFILES = ("trapezoidal", "cycloidal")
+NODE_SPACING = 0.01
+"""m between the IK solutions along a LIN/CIRC, interpolated by a cubic spline in s."""
+
+
+class TaskError(ValueError):
+    """A task is malformed, unreachable or violates its limits; the message names the field."""
+
+
+# --------------------------------------------------------------------------------------------
+# Time law on the path parameter
+# --------------------------------------------------------------------------------------------
+@dataclass(frozen=True)
+class TimeLaw:
+    """s(t) from 0 to ``length`` in ``duration`` seconds, at rest at both ends.
+
+    trapezoidal: acceleration ``accel`` for ``t_acc``, cruise, braking -accel for ``t_acc``;
+    cycloidal: s = L (tau - sin(2 pi tau) / 2 pi), tau = t / T (peak rate 2L/T, peak
+    acceleration 2 pi L / T^2).
+    """
+
+    profile: str
+    length: float
+    duration: float
+    t_acc: float = 0.0
+    accel: float = 0.0
+
+    @property
+    def peak_rate(self) -> float:
+        if self.profile == "cycloidal":
+            return 2.0 * self.length / self.duration
+        return self.accel * self.t_acc
+
+    @property
+    def peak_acceleration(self) -> float:
+        if self.profile == "cycloidal":
+            return 2.0 * math.pi * self.length / self.duration**2
+        return self.accel
+
+    def __call__(self, t: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """s, s', s'' at the times ``t`` (held at 0 before and at ``length`` after)."""
+        t = np.clip(np.asarray(t, float), 0.0, self.duration)
+        L, T = self.length, self.duration
+        if self.profile == "cycloidal":
+            w = 2.0 * math.pi / T
+            return (L * (t / T - np.sin(w * t) / (2 * math.pi)), L / T * (1 - np.cos(w * t)),
+                    L / T * w * np.sin(w * t) * (t < T))
+        a, ta = self.accel, self.t_acc
+        v = a * ta
+        acc = t < ta
+        dec = t > T - ta
+        s = np.where(acc, 0.5 * a * t**2,
+                     np.where(dec, L - 0.5 * a * (T - t) ** 2, 0.5 * a * ta**2 + v * (t - ta)))
+        sd = np.where(acc, a * t, np.where(dec, a * (T - t), v))
+        sdd = np.where(acc, a, np.where(dec & (t < T), -a, 0.0))
+        return s, sd, sdd
+
+    def stretched(self, k: float) -> TimeLaw:
+        """The same law k times slower: rates / k, accelerations / k^2."""
+        return TimeLaw(self.profile, self.length, self.duration * k, self.t_acc * k,
+                       self.accel / k**2)
+
+
+def time_law(length: float, profile: str, max_rate: float = math.inf,
+             max_acceleration: float = math.inf, duration: float | None = None,
+             where: str = "task") -> TimeLaw:
+    """The time law of ``profile`` over ``length`` within the limits; with ``duration`` of that
+    duration (refused if it breaks a limit), else the fastest one the limits allow."""
+    if profile not in PROFILES:
+        raise TaskError(f"{where}.profile: {profile!r} is not one of {list(PROFILES)}")
+    L = float(length)
+    if duration is None:
+        if not (math.isfinite(max_rate) and math.isfinite(max_acceleration)):
+            raise TaskError(f"{where}: give a duration or both velocity and acceleration limits")
+        if profile == "cycloidal":
+            T = max(2.0 * L / max_rate, math.sqrt(2.0 * math.pi * L / max_acceleration))
+            return TimeLaw("cycloidal", L, T)
+        v = min(max_rate, math.sqrt(max_acceleration * L))  # triangle if the line is short
+        ta = v / max_acceleration
+        return TimeLaw("trapezoidal", L, L / v + ta, ta, max_acceleration)
+    T = float(duration)
+    law = (TimeLaw("cycloidal", L, T) if profile == "cycloidal"
+           else TimeLaw("trapezoidal", L, T, T / 4, L / (T / 4 * (T - T / 4))))
+    rate, acc = law.peak_rate, law.peak_acceleration
+    if rate > max_rate * (1 + 1e-12) or acc > max_acceleration * (1 + 1e-12):
+        need = max(T * rate / max_rate, T * math.sqrt(acc / max_acceleration))
+        raise TaskError(
+            f"{where}.duration: {T:g} s needs a path rate {rate:.4g} and acceleration {acc:.4g}, "
+            f"beyond the limits ({max_rate:.4g}, {max_acceleration:.4g}); give >= {need:.4g} s")
+    return law
+
+
+# --------------------------------------------------------------------------------------------
+# Task description
+# --------------------------------------------------------------------------------------------
+@dataclass(frozen=True)
+class Goal:
+    """Where a motion ends: a position of P (m, {0}) with an optional orientation of link 4
+    (quaternion x, y, z, w), or drive angles (rad, for PTP)."""
+
+    position: np.ndarray | None = None
+    orientation: np.ndarray | None = None
+    joints: dict[str, float] | None = None
+
+
+@dataclass(frozen=True)
+class Command:
+    """One motion command, from rest to rest."""
+
+    type: str
+    goal: Goal
+    interim: np.ndarray | None = None
+    center: np.ndarray | None = None
+    duration: float | None = None
+    profile: str = "trapezoidal"
+    velocity_scaling: float = 1.0
+    acceleration_scaling: float = 1.0
+
+
+@dataclass(frozen=True)
+class Task:
+    """A start pose at rest, the motion commands, the hold after them and the limits."""
+
+    start: Goal
+    commands: tuple[Command, ...]
+    hold: float = 2.0
+    max_trans_vel: float = math.inf
+    max_trans_acc: float = math.inf
+    max_velocity: float = math.inf
+    max_acceleration: float = math.inf
+    joint_limits: dict[str, tuple[float, float]] = field(default_factory=dict)
+    description: str = ""
+
+
+class _Map:
+    """A YAML mapping read field by field; errors name the dotted path."""
+
+    def __init__(self, data: Any, path: str, allowed: tuple[str, ...]) -> None:
+        if not isinstance(data, dict):
+            raise TaskError(f"{path}: expected a mapping, got {data!r}")
+        unknown = sorted(set(map(str, data)) - set(allowed))
+        if unknown:
+            raise TaskError(f"{path}: unknown key(s) {unknown}; allowed keys are {list(allowed)}")
+        self.data, self.path = data, path
+
+    def number(self, key: str, default: float | None = None, *, positive: bool = False,
+               nonneg: bool = False) -> float | None:
+        if key not in self.data:
+            return default
+        v = self.data[key]
+        if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
+            raise TaskError(f"{self.path}.{key}: {v!r} is not a finite number")
+        if positive and v <= 0:
+            raise TaskError(f"{self.path}.{key}: {v!r} must be > 0")
+        if nonneg and v < 0:
+            raise TaskError(f"{self.path}.{key}: {v!r} must be >= 0")
+        return float(v)
+
+    def vector(self, key: str, size: int) -> np.ndarray | None:
+        if key not in self.data:
+            return None
+        v = self.data[key]
+        ok = (isinstance(v, (list, tuple)) and len(v) == size
+              and all(isinstance(x, (int, float)) and not isinstance(x, bool)
+                      and math.isfinite(x) for x in v))
+        if not ok:
+            raise TaskError(f"{self.path}.{key}: {v!r} must be a list of {size} finite numbers")
+        return np.array(v, float)
+
+
+def _goal(data: Any, path: str) -> Goal:
+    f = _Map(data, path, ("position", "orientation", "joints_deg"))
+    pos, quat = f.vector("position", 3), f.vector("orientation", 4)
+    joints = f.data.get("joints_deg")
+    if quat is not None:
+        if np.linalg.norm(quat) < 1e-9:
+            raise TaskError(f"{path}.orientation: a zero quaternion; give [x, y, z, w] of norm 1")
+        quat = quat / np.linalg.norm(quat)
+    if joints is not None:
+        j = _Map(joints, path + ".joints_deg", ik_drive_names())
+        if pos is not None:
+            raise TaskError(f"{path}: give either position or joints_deg, not both")
+        return Goal(joints={k: math.radians(j.number(k)) for k in j.data})
+    if pos is None:
+        raise TaskError(f"{path}: give position: [x, y, z] (m, base frame) or joints_deg")
+    return Goal(position=pos, orientation=quat)
+
+
+def ik_drive_names() -> tuple[str, ...]:
+    """The drive names a task may use (the paper arm's)."""
+    from flexarm_ros.config import DRIVES
+
+    return DRIVES
+
+
+def parse_task(data: Any, where: str = "task") -> Task:
+    """A :class:`Task` from a mapping as found in ``config/tasks/*.yaml``."""
+    f = _Map(data, where, ("description", "start", "motions", "hold", "cartesian_limits",
+                           "drive_limits", "joint_limits_deg"))
+    if "start" not in f.data:
+        raise TaskError(f"{where}.start: missing; give position: [x, y, z] or joints_deg")
+    start = _goal(f.data["start"], where + ".start")
+    cl = _Map(f.data.get("cartesian_limits", {}), where + ".cartesian_limits",
+              ("max_trans_vel", "max_trans_acc"))
+    dl = _Map(f.data.get("drive_limits", {}), where + ".drive_limits",
+              ("max_velocity", "max_acceleration"))
+    jl = _Map(f.data.get("joint_limits_deg", {}), where + ".joint_limits_deg", ik_drive_names())
+    joint_limits = {}
+    for name in jl.data:
+        lo_hi = jl.vector(name, 2)
+        if not lo_hi[0] < lo_hi[1]:
+            raise TaskError(f"{where}.joint_limits_deg.{name}: {list(lo_hi)} needs lower < upper")
+        joint_limits[name] = (math.radians(lo_hi[0]), math.radians(lo_hi[1]))
+    motions = f.data.get("motions")
+    if not isinstance(motions, list) or not motions:
+        raise TaskError(f"{where}.motions: give a non-empty list of PTP/LIN/CIRC commands")
+    commands = []
+    for i, m in enumerate(motions):
+        p = f"{where}.motions[{i}]"
+        c = _Map(m, p, ("type", "goal", "interim", "center", "duration", "profile",
+                        "velocity_scaling", "acceleration_scaling"))
+        kind = c.data.get("type")
+        if kind not in TYPES:
+            raise TaskError(f"{p}.type: {kind!r} is not one of {list(TYPES)}")
+        if "goal" not in c.data:
+            raise TaskError(f"{p}.goal: missing; give position: [x, y, z] (m) or joints_deg")
+        goal = _goal(c.data["goal"], p + ".goal")
+        interim, center = c.vector("interim", 3), c.vector("center", 3)
+        if kind == "CIRC" and (interim is None) == (center is None):
+            raise TaskError(f"{p}: a CIRC needs exactly one of interim: [x, y, z] or center")
+        if kind != "CIRC" and (interim is not None or center is not None):
+            raise TaskError(f"{p}: interim/center belong to CIRC, not {kind}")
+        if kind != "PTP" and goal.joints is not None:
+            raise TaskError(f"{p}.goal: a {kind} goal is a position of P, not joints_deg")
+        profile = c.data.get("profile", "trapezoidal")
+        if profile not in PROFILES:
+            raise TaskError(f"{p}.profile: {profile!r} is not one of {list(PROFILES)}")
+        scaling = {}
+        for key in ("velocity_scaling", "acceleration_scaling"):
+            s = c.number(key, 1.0)
+            if not 0 < s <= 1:
+                raise TaskError(f"{p}.{key}: {s!r} must lie in (0, 1] (a Pilz scaling factor)")
+            scaling[key] = s
+        commands.append(Command(kind, goal, interim, center,
+                                c.number("duration", positive=True), profile, **scaling))
+    inf = math.inf
+    return Task(start=start, commands=tuple(commands), hold=f.number("hold", 2.0, nonneg=True),
+                max_trans_vel=cl.number("max_trans_vel", inf, positive=True),
+                max_trans_acc=cl.number("max_trans_acc", inf, positive=True),
+                max_velocity=dl.number("max_velocity", inf, positive=True),
+                max_acceleration=dl.number("max_acceleration", inf, positive=True),
+                joint_limits=joint_limits, description=str(f.data.get("description", "")))
+
+
+def load_task(path: str | Path) -> Task:
+    """Read and check a task YAML file."""
+    p = Path(path)
+    if not p.is_file():
+        raise TaskError(f"task file {str(p)!r} does not exist; give the path of a YAML file")
+    try:
+        data = yaml.safe_load(p.read_text())
+    except yaml.YAMLError as exc:
+        raise TaskError(f"task file {p}: not valid YAML ({exc})".replace("\n", " ")) from exc
+    return parse_task(data, where=f"task({p.name})")
+
+
+# --------------------------------------------------------------------------------------------
+# Geometry of the path of P
+# --------------------------------------------------------------------------------------------
+@dataclass(frozen=True)
+class Arc:
+    """The circle through the start with centre ``center``, radius ``radius``, in the plane of the
+    unit vectors e1 (centre -> start) and e2 (direction of motion at the start), swept by
+    ``angle`` (rad)."""
+
+    center: np.ndarray
+    radius: float
+    e1: np.ndarray
+    e2: np.ndarray
+    angle: float
+
+    def point(self, u: np.ndarray) -> np.ndarray:
+        phi = np.asarray(u, float)[:, None] / self.radius
+        return self.center + self.radius * (np.cos(phi) * self.e1 + np.sin(phi) * self.e2)
+
+
+def circle(start: np.ndarray, goal: np.ndarray, *, interim: np.ndarray | None = None,
+           center: np.ndarray | None = None, where: str = "CIRC") -> Arc:
+    """The arc from ``start`` to ``goal`` through ``interim``, or about ``center`` (shorter way)."""
+    if np.linalg.norm(goal - start) < 1e-6:
+        raise TaskError(f"{where}.goal: equals the start; a CIRC needs a distinct goal")
+    if interim is not None:
+        a, b = interim - start, goal - start
+        n = np.cross(a, b)
+        if np.linalg.norm(n) < 1e-6 * np.linalg.norm(a) * np.linalg.norm(b) or min(
+                np.linalg.norm(a), np.linalg.norm(goal - interim)) < 1e-6:
+            raise TaskError(f"{where}.interim: start, interim and goal are collinear (or "
+                            "coincide); they define no circle -- move the interim point off the line")
+        # circumcentre of the triangle start, interim, goal
+        c = start + (np.dot(a, a) * np.cross(b, n) + np.dot(b, b) * np.cross(n, a)) / (
+            2 * np.dot(n, n))
+        r = float(np.linalg.norm(start - c))
+        e1 = (start - c) / r
+        e2 = np.cross(n / np.linalg.norm(n), e1)  # towards the interim point from the start
+        def ang(p: np.ndarray) -> float:
+            v = (p - c) / r
+            return math.atan2(float(v @ e2), float(v @ e1)) % (2 * math.pi)
+        angle = ang(goal)
+        if ang(interim) > angle:  # then the arc through the interim point goes the other way
+            e2, angle = -e2, 2 * math.pi - angle
+        return Arc(c, r, e1, e2, angle)
+    r1, r2 = float(np.linalg.norm(start - center)), float(np.linalg.norm(goal - center))
+    if abs(r1 - r2) > 1e-4:
+        raise TaskError(f"{where}.center: start and goal are {r1:.6g} m and {r2:.6g} m from it; "
+                        "they must be equidistant (within 0.1 mm)")
+    e1 = (start - center) / r1
+    v = goal - center - ((goal - center) @ e1) * e1
+    if np.linalg.norm(v) < 1e-6 * r1:
+        raise TaskError(f"{where}.center: start, centre and goal are collinear; the plane of the "
+                        "arc is undefined -- use an interim point")
+    e2 = v / np.linalg.norm(v)
+    angle = math.atan2(float((goal - center) @ e2), float((goal - center) @ e1))
+    return Arc(np.asarray(center, float), r1, e1, e2, angle)
+
+
+# --------------------------------------------------------------------------------------------
+# The timed reference
+# --------------------------------------------------------------------------------------------
+@dataclass(frozen=True)
+class Segment:
+    """One command made concrete: the drives theta(s) as a spline in s, the path of P x(s) (None:
+    the rigid arm's, for PTP), the time law, and when it starts."""
+
+    command: Command
+    t0: float
+    law: TimeLaw
+    theta: CubicSpline
+    path: Any  # callable s -> (K, 3), or None
+
+
+@dataclass
+class TaskReference:
+    """A task as a timed rigid-arm reference: :meth:`reference` for the planner, and the data."""
+
+    model: RfeModel
+    task: Task
+    segments: list[Segment]
+    start: np.ndarray  # drive angles at the start (rad)
+
+    @property
+    def duration(self) -> float:
+        last = self.segments[-1]
+        return last.t0 + last.law.duration
+
+    @property
+    def end(self) -> np.ndarray:
+        last = self.segments[-1]
+        return last.theta(last.law.length)
+
+    def _locate(self, t: np.ndarray) -> np.ndarray:
+        starts = np.array([s.t0 for s in self.segments])
+        return np.clip(np.searchsorted(starts, t, side="right") - 1, 0, len(self.segments) - 1)
+
+    def drives(self, t: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """theta, theta', theta'' (K, 6) at the times ``t``: theta(s(t)) and the chain rule
+        theta' = theta_s s', theta'' = theta_ss s'^2 + theta_s s''. At rest outside."""
+        t = np.asarray(t, float)
+        out = [np.zeros((t.size, len(self.start))) for _ in range(3)]
+        out[0][:] = self.start
+        which = self._locate(t)
+        for k, seg in enumerate(self.segments):
+            m = (which == k) & (t >= seg.t0)
+            if not m.any():
+                continue
+            s, sd, sdd = seg.law(t[m] - seg.t0)
+            d1 = seg.theta(s, 1)
+            out[0][m] = seg.theta(s)
+            out[1][m] = d1 * sd[:, None]
+            out[2][m] = seg.theta(s, 2) * sd[:, None] ** 2 + d1 * sdd[:, None]
+        return out[0], out[1], out[2]
+
+    def path(self, t: np.ndarray) -> np.ndarray:
+        """The desired position of P (K, 3) at the times ``t``: on the line or arc, or for PTP
+        the rigid arm's P at the reference angles."""
+        t = np.asarray(t, float)
+        P = np.zeros((t.size, 3))
+        which = self._locate(t)
+        for k, seg in enumerate(self.segments):
+            m = which == k
+            if not m.any():
+                continue
+            s, _, _ = seg.law(t[m] - seg.t0)
+            P[m] = (ik.forward_path(self.model, seg.theta(s)) if seg.path is None
+                    else seg.path(s))
+        return P
+
+    def reference(self) -> Reference:
+        """The planner's view (:class:`flexarm_ros.planner.compensation.Reference`)."""
+        return Reference(self.duration, self.drives, self.path)
+
+
+def _limits(model: RfeModel, task: Task) -> np.ndarray:
+    lim = ik.default_joint_limits(model)
+    names = ik.drive_names(model)
+    for name, (lo, hi) in task.joint_limits.items():
+        lim[names.index(name)] = (lo, hi)
+    return lim
+
+
+def _drive_peaks(seg_theta: CubicSpline, law: TimeLaw, step: float = 1e-3,
+                 ) -> tuple[np.ndarray, np.ndarray]:
+    t = np.linspace(0.0, law.duration, max(3, int(math.ceil(law.duration / step)) + 1))
+    s, sd, sdd = law(t)
+    d1 = seg_theta(s, 1)
+    vel = np.abs(d1 * sd[:, None]).max(axis=0)
+    acc = np.abs(seg_theta(s, 2) * sd[:, None] ** 2 + d1 * sdd[:, None]).max(axis=0)
+    return vel, acc
+
+
+def build_reference(model: RfeModel, task: Task) -> TaskReference:
+    """Inverse kinematics along every command and its time law: the timed rigid-arm reference.
+
+    Raises :class:`TaskError` for an unreachable point (with the distance), a zero-length LIN,
+    collinear CIRC points, or limits a fixed duration cannot keep.
+    """
+    lim = _limits(model, task)
+    names = ik.drive_names(model)
+
+    def solve(x: np.ndarray, theta0: np.ndarray | None, rot: np.ndarray | None,
+              axis: np.ndarray | None, where: str) -> np.ndarray:
+        try:
+            return ik.solve(model, x, theta0=theta0, rotation=rot, axis=axis, limits=lim)
+        except ik.UnreachableError as exc:
+            raise TaskError(f"{where}: {exc}") from None
+
+    # the start pose
+    if task.start.joints is not None:
+        theta = np.zeros(len(names))  # drives not named start at 0, as in motion files
+        for name, v in task.start.joints.items():
+            theta[names.index(name)] = v
+        if np.any(theta < lim[:, 0]) or np.any(theta > lim[:, 1]):
+            raise TaskError("task.start.joints_deg: outside the joint limits")
+    else:
+        rot0 = (None if task.start.orientation is None
+                else Rotation.from_quat(task.start.orientation).as_matrix())
+        theta = solve(task.start.position, None, rot0, ik.DOWN, "task.start.position")
+    start = theta.copy()
+    pose = ik.forward(model, theta)
+    axis = pose.axis  # the tool axis kept where no orientation is given
+    segments: list[Segment] = []
+    t0 = 0.0
+    for i, cmd in enumerate(task.commands):
+        where = f"task.motions[{i}]"
+        x0 = ik.forward(model, theta).position
+        R0 = ik.forward(model, theta).rotation
+        if cmd.type == "PTP":
+            if cmd.goal.joints is not None:
+                goal = theta.copy()
+                for name, v in cmd.goal.joints.items():
+                    goal[names.index(name)] = v
+                if np.any(goal < lim[:, 0]) or np.any(goal > lim[:, 1]):
+                    raise TaskError(f"{where}.goal.joints_deg: outside the joint limits")
+            else:
+                rot = (None if cmd.goal.orientation is None
+                       else Rotation.from_quat(cmd.goal.orientation).as_matrix())
+                goal = solve(cmd.goal.position, theta, rot, axis, where + ".goal")
+            delta = goal - theta
+            if np.max(np.abs(delta)) < 1e-9:
+                raise TaskError(f"{where}.goal: equals the current pose; a PTP needs a move")
+            spline = CubicSpline([0.0, 1.0], np.vstack([theta, goal]), bc_type=((1, delta), (1, delta)))
+            big = np.abs(delta) > 1e-12
+            vmax = np.min(task.max_velocity * cmd.velocity_scaling / np.abs(delta[big]))
+            amax = np.min(task.max_acceleration * cmd.acceleration_scaling / np.abs(delta[big]))
+            law = time_law(1.0, cmd.profile, vmax, amax, cmd.duration, where)
+            path = None
+        else:
+            target = cmd.goal.position
+            if cmd.type == "LIN":
+                length = float(np.linalg.norm(target - x0))
+                if length < 1e-6:
+                    raise TaskError(f"{where}.goal: a LIN of length {length:.3g} m (the goal is "
+                                    "the current position); give a distinct goal or use PTP")
+                direction = (target - x0) / length
+
+                def path(s: np.ndarray, x0=x0, d=direction) -> np.ndarray:
+                    return x0 + np.asarray(s, float)[:, None] * d
+            else:
+                arc = circle(x0, target, interim=cmd.interim, center=cmd.center, where=where)
+                length = arc.radius * arc.angle
+                path = arc.point
+            # orientation: slerp from the start's to the goal's when one is given
+            rots = None
+            if cmd.goal.orientation is not None:
+                key = Rotation.concatenate([Rotation.from_matrix(R0),
+                                            Rotation.from_quat(cmd.goal.orientation)])
+                rots = Slerp([0.0, length], key)
+            n_nodes = max(21, int(math.ceil(length / NODE_SPACING)) + 1)
+            s_nodes = np.linspace(0.0, length, n_nodes)
+            xs = path(s_nodes)
+            sol = np.empty((n_nodes, len(theta)))
+            th = theta
+            for k in range(n_nodes):
+                rot = None if rots is None else rots(s_nodes[k]).as_matrix()
+                th = solve(xs[k], th, rot, None if rot is not None else axis,
+                           f"{where} at s = {s_nodes[k]:.3f} m")
+                sol[k] = th
+            spline = CubicSpline(s_nodes, sol)
+            law = time_law(length, cmd.profile, task.max_trans_vel * cmd.velocity_scaling,
+                           task.max_trans_acc * cmd.acceleration_scaling, cmd.duration, where)
+            goal = sol[-1]
+        # the drive limits at every sample: stretch the law, or refuse a fixed duration
+        vel, acc = _drive_peaks(spline, law)
+        vl = task.max_velocity * cmd.velocity_scaling
+        al = task.max_acceleration * cmd.acceleration_scaling
+        k_need = max(float(np.max(vel / vl)), math.sqrt(float(np.max(acc / al))))
+        if k_need > 1.0:
+            if cmd.duration is not None:
+                j = int(np.argmax(np.maximum(vel / vl, np.sqrt(acc / al))))
+                raise TaskError(
+                    f"{where}.duration: {law.duration:g} s drives {names[j]} at "
+                    f"{vel[j]:.3g} rad/s, {acc[j]:.3g} rad/s^2, beyond the drive limits "
+                    f"({vl:.3g}, {al:.3g}); give >= {law.duration * k_need * 1.001:.4g} s")
+            law = law.stretched(k_need * 1.001)
+        segments.append(Segment(cmd, t0, law, spline, path))
+        t0 += law.duration
+        theta = goal
+    return TaskReference(model, task, segments, start)

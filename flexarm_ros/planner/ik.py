@@ -6,8 +6,9 @@ paper's geometry. The drives are found by name (``model.q_names[model.drive_inde
 body and an offset (``model.p_body``, ``model.p_offset``); the **tool axis** is the unit vector
 from P's body origin to P (for the paper arm: link 4, pointing from the wrist down to P).
 
-Geometric Jacobian of a revolute chain in {0} (joint axis z_j through p_j):
-``dP/dq_j = z_j x (P - p_j)``, ``d(axis)/dq_j = z_j x axis``, angular velocity ``z_j``.
+Geometric Jacobian in {0} over the joints from P's body back to the base (joint axis z_j
+through p_j): revolute ``dP/dq_j = z_j x (P - p_j)``, ``d(axis)/dq_j = z_j x axis``, angular
+velocity ``z_j``; prismatic ``dP/dq_j = z_j``.
 
 Tasks (what the rows of the damped least-squares system say):
 
@@ -71,7 +72,7 @@ class Pose:
 def _frames(model: RfeModel, theta: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     q = np.zeros(model.nq)
     q[model.drive_index] = theta
-    nj = model.kernel[0].shape[0]
+    nj = model.kernel.qidx.shape[0]
     R, p, z = np.empty((nj, 3, 3)), np.empty((nj, 3)), np.empty((nj, 3))
     kernels.fk(model.kernel, q, R, p, z)
     return R, p, z
@@ -107,14 +108,18 @@ def jacobian(model: RfeModel, theta: np.ndarray) -> tuple[Pose, np.ndarray, np.n
     nd = len(model.drive_index)
     Jp, Ja, Jw = np.zeros((3, nd)), np.zeros((3, nd)), np.zeros((3, nd))
     col = {int(k): i for i, k in enumerate(model.drive_index)}
-    qidx = model.kernel[0]
-    for j in range(model.p_body + 1):  # joints after P's body do not move it
-        i = col.get(int(qidx[j]))
-        if i is None:
-            continue  # a flexible coordinate (zero for the rigid arm)
-        Jp[:, i] += np.cross(z[j], P - p[j])
-        Ja[:, i] += np.cross(z[j], axis)
-        Jw[:, i] += z[j]
+    K = model.kernel
+    j = model.p_body
+    while j >= 0:  # the joints from P's body back to the base move P
+        i = col.get(int(K.qidx[j]))
+        if i is not None:  # (otherwise a flexible coordinate, zero for the rigid arm)
+            if K.prismatic[j]:
+                Jp[:, i] += z[j]
+            else:
+                Jp[:, i] += np.cross(z[j], P - p[j])
+                Ja[:, i] += np.cross(z[j], axis)
+                Jw[:, i] += z[j]
+        j = int(K.parent[j])
     return Pose(P, Rb.copy(), axis), Jp, Ja, Jw
 
 

@@ -50,7 +50,7 @@ def sagging_pose(model: RfeModel, theta: np.ndarray) -> tuple[np.ndarray, np.nda
 def _body_origin(model: RfeModel, q: np.ndarray) -> np.ndarray:
     from flexarm_ros.model import kernels
 
-    nj = model.kernel[0].shape[0]
+    nj = model.kernel.qidx.shape[0]
     R, p, z = np.empty((nj, 3, 3)), np.empty((nj, 3)), np.empty((nj, 3))
     kernels.fk(model.kernel, np.ascontiguousarray(q, float), R, p, z)
     return p[model.p_body].copy()

@@ -181,3 +181,28 @@ def test_approach_starts_the_trajectory_where_the_arm_rests(cheap):
     assert result.metrics_after["rms_3d_error_m"] < 0.3 * result.metrics_before["rms_3d_error_m"]
     with pytest.raises(ConfigError, match="approach_time"):
         replace(PAPER, approach_time=1.0)  # the paper's natural spline has no approach
+
+
+@pytest.mark.parametrize("settings", [
+    replace(PAPER, knots=3),  # natural spline, pinned start, radial objective
+    PlanSettings(knots=3, residual_time=0.5, limits=Limits.uniform(0.3, 0.4)),  # free start,
+    PlanSettings(knots=3, residual_time=0.5, approach_time=0.5),  # 3D error, residual window
+], ids=["paper", "free-start-limits", "approach"])
+def test_sensitivity_jacobian_matches_central_differences_of_whole_simulations(cheap, settings):
+    """The forward sensitivities through the HHT step give the Jacobian of the residuals that
+    central differences of complete simulations give (independent: no sensitivity code)."""
+    model, motion = cheap
+    model = build_model(model.config.with_integrator(step=0.02))
+    problem = Problem(model, motion, settings)
+    from flexarm_ros.planner.compensation import initial_guess
+
+    x = initial_guess(problem) + np.radians(0.5) * np.cos(np.arange(problem.size))
+    J = problem.jacobian(x)
+    h = 1e-6
+    J_fd = np.column_stack([(problem.residuals(x + h * e) - problem.residuals(x - h * e)) / (2 * h)
+                            for e in np.eye(problem.size)])
+    assert np.abs(J).max() > 0
+    assert np.linalg.norm(J - J_fd) < 1e-6 * np.linalg.norm(J_fd)
+    # the tangent the integrator's Newton iteration uses is not enough for an exact Jacobian
+    J_tangent = problem.jacobian(x, exact=False)
+    assert np.linalg.norm(J_tangent - J_fd) > 10 * np.linalg.norm(J - J_fd)

@@ -75,6 +75,7 @@ def nominal_drives(motion: Motion | Reference, t: np.ndarray,
 
 
 METHODS = ("nelder-mead", "least-squares")
+JACOBIANS = ("sensitivities", "finite-differences")
 OBJECTIVES = ("radial", "p3d")
 BOUNDARIES = ("natural", "rest")
 
@@ -99,6 +100,10 @@ class PlanSettings:
       objective starts with the motion. With 0 and ``rest`` the start value is free instead (the
       arm must already rest at the corrected start).
     limits: drive velocity/acceleration limits, enforced by a penalty and checked at the end.
+    jacobian: least squares' Jacobian: ``sensitivities`` (exact, forward sensitivities through
+      the integrator, :meth:`Problem.jacobian`: one pass instead of one simulation per value)
+      or ``finite-differences`` (one simulation per value, in ``workers`` threads; also used
+      for the linear variant, which the sensitivities do not cover).
     step: integrator step during the optimisation (s); None: the manipulator config's.
     blend_time: with ``natural``, the seconds at each end over which the published trajectory
       replaces the spline by the quintic that brings its rate and acceleration to zero.
@@ -116,6 +121,7 @@ class PlanSettings:
     tolerance: float = 1e-6  # relative change of F that ends the search
     x_tolerance: float = 1e-5  # rad, simplex size (Nelder-Mead) / step (least squares)
     limits: Limits = field(default_factory=Limits)
+    jacobian: str = "sensitivities"
     step: float | None = None
     workers: int = 2
     sample_rate: float = 100.0  # Hz, of the published trajectory
@@ -124,6 +130,7 @@ class PlanSettings:
     def __post_init__(self) -> None:
         checks = [
             (self.method in METHODS, "method", f"one of {list(METHODS)}"),
+            (self.jacobian in JACOBIANS, "jacobian", f"one of {list(JACOBIANS)}"),
             (self.objective in OBJECTIVES, "objective", f"one of {list(OBJECTIVES)}"),
             (self.boundary in BOUNDARIES, "boundary", f"one of {list(BOUNDARIES)}"),
             (bool(self.drives) and all(d in DRIVES for d in self.drives), "drives",
@@ -470,6 +477,81 @@ class Problem:
             best = min(f, self.history[-1][1]) if self.history else f
             self.history.append((self.evaluations, best, time.perf_counter() - self.start))
 
+    def jacobian(self, x: np.ndarray, sim: Simulation | None = None, *,
+                 exact: bool = True, refresh: int = 1) -> np.ndarray:
+        """d residual_vector / dx by forward sensitivities of the simulation
+        (:mod:`flexarm_ros.model.sensitivities`): one pass along the simulation ``sim`` of x
+        (simulated if not given) instead of one simulation per decisive value. ``exact=False``
+        leaves out the configuration-dependent tangent terms, as the integrator's Newton
+        iteration does. The start's and the final rest pose's static equilibria are
+        differentiated by central differences (two per corrected drive)."""
+        from flexarm_ros.model.sensitivities import trajectory_sensitivities
+
+        sim = self.simulate(x) if sim is None else sim
+        nc, n3 = len(self.columns), self.settings.knots
+        m = nc * n3
+        U = np.zeros((3, len(self.t), nc, m))
+        for c in range(nc):
+            U[:, :, c, c * n3:(c + 1) * n3] = self.basis
+        Phi0 = np.zeros((len(self.model.flex_index), m))
+        if not self.pinned:  # the start pose moves with the first values: its equilibrium too
+            dphi = self._equilibrium_derivative(sim.theta[0], lambda th: static_equilibrium(
+                self.model, th))
+            Phi0 = dphi @ U[0, 0]
+        dP = trajectory_sensitivities(self.model, sim, np.asarray(self.columns), U, Phi0,
+                                      exact=exact, refresh=refresh)
+        mm, r = self.motion_mask, self.residual_mask
+        sw = np.sqrt(self.motion_weights)
+        radial = self.settings.objective == "radial"
+
+        def d_radius(P: np.ndarray, dP_: np.ndarray) -> np.ndarray:
+            rho = np.hypot(P[:, 0], P[:, 1])[:, None]
+            return (P[:, 0, None] * dP_[:, 0] + P[:, 1, None] * dP_[:, 1]) / rho
+
+        rows = [sw[:, None] * d_radius(sim.P[mm], dP[mm]) if radial
+                else (sw[:, None, None] * dP[mm]).reshape(-1, m)]
+        if r.any():
+            target = self.rest_state(sim.theta[-1])[0]
+            dtarget = self._equilibrium_derivative(sim.theta[-1], self._rest_P) @ U[0, -1]
+            sr = np.sqrt(self.settings.residual_weight * self.residual_weights)
+            if radial:
+                rt = np.hypot(*target[:2])
+                d_rt = (target[0] * dtarget[0] + target[1] * dtarget[1]) / rt
+                rows.append(sr[:, None] * (d_radius(sim.P[r], dP[r]) - d_rt[None, :]))
+            else:
+                rows.append((sr[:, None, None] * (dP[r] - dtarget[None])).reshape(-1, m))
+        lim = self.settings.limits
+        if not all(math.isinf(v) for v in lim.velocity + lim.acceleration):
+            pen = np.zeros((2, len(DRIVES), m))
+            for d, (values, limit) in enumerate(((sim.theta_d, lim.velocity),
+                                                 (sim.theta_dd, lim.acceleration))):
+                excess = np.abs(values) - np.asarray(limit)
+                for c, col in enumerate(self.columns):
+                    k = int(np.argmax(excess[:, col]))
+                    if excess[k, col] > 0:
+                        pen[d, col] = 10.0 * np.sign(values[k, col]) * U[1 + d, k, c]
+            rows.append(pen.reshape(-1, m))
+        return np.vstack(rows)
+
+    def _rest_P(self, theta: np.ndarray) -> np.ndarray:
+        """P at rest in static equilibrium at the drive angles ``theta`` (uncached)."""
+        from flexarm_ros.model.dynamics import points
+
+        q = np.zeros(self.model.nq)
+        q[self.model.drive_index] = theta
+        q[self.model.flex_index] = static_equilibrium(self.model, theta)
+        return points(self.model, q)["P"]
+
+    def _equilibrium_derivative(self, theta: np.ndarray, fun: Callable[[np.ndarray], np.ndarray],
+                                eps: float = 1e-6) -> np.ndarray:
+        """d fun(theta) / d theta_c for the corrected drives c, central differences: (.., nc)."""
+        cols = []
+        for col in self.columns:
+            e = np.zeros_like(theta)
+            e[col] = eps
+            cols.append((fun(theta + e) - fun(theta - e)) / (2 * eps))
+        return np.stack(cols, axis=-1)
+
     def metrics(self, sim: Simulation, motion_end: float | None = None) -> dict[str, float]:
         """The paper's F (eq. 8), the RMS 3D error over [0, t_k]; after the motion ends
         (``motion_end``, default t_k) the peak residual deflection of the end of link 3 about its
@@ -623,19 +705,26 @@ def plan(model: RfeModel, motion: Motion | Reference, settings: PlanSettings = P
                                 "fatol": settings.tolerance * f_scale})
         x = res.x
     else:
-        latest: dict[bytes, np.ndarray] = {}
+        latest: dict[bytes, tuple[np.ndarray, Simulation]] = {}
 
         def fun_r(x: np.ndarray) -> np.ndarray:
-            r = problem.residuals(x)
+            sim = problem.simulate(x)
+            r = problem.residual_vector(sim)
+            problem._record(float(r @ r))
             latest.clear()
-            latest[x.tobytes()] = r
+            latest[x.tobytes()] = (r, sim)
             report()
             return r
 
         def jac(x: np.ndarray) -> np.ndarray:
             # least_squares has just evaluated fun_r at this x: reuse it as the base point
-            f0 = latest.get(x.tobytes())
-            J = _fd_jacobian(problem, x, fun_r(x) if f0 is None else f0, settings.workers)
+            if x.tobytes() not in latest:
+                fun_r(x)
+            f0, sim = latest[x.tobytes()]
+            if settings.jacobian == "sensitivities" and sim.variant == "nonlinear":
+                J = problem.jacobian(x, sim)
+            else:
+                J = _fd_jacobian(problem, x, f0, settings.workers)
             report()
             return J
         res = least_squares(fun_r, x0, jac=jac, method="trf", x_scale="jac",

@@ -25,9 +25,10 @@ derivative of a slightly different map). The derivatives with respect to the dri
 (dtau_f/dtheta, dtau_f/dtheta' by the same differences; dtau_f/dtheta'' = A_f,theta exactly from
 the mass matrix) are always included.
 
-The output is dP/dx along the trajectory (nonlinear variant: P = P(theta, phi); each revolute
-joint j upstream of P contributes z_j x (P - p_j) dq_j), the quantity the planner's residuals
-are made of. Verified against finite differences of whole simulations in test_sensitivities.py.
+The output is dP/dx along the trajectory (nonlinear variant: P = P(theta, phi); each joint j
+that moves P's body contributes z_j x (P - p_j) dq_j, or z_j dq_j if prismatic), the quantity
+the planner's residuals are made of. Verified against central differences of whole simulations
+(test_planner.py, test_sensitivity_jacobian_matches_central_differences_of_whole_simulations).
 """
 
 from __future__ import annotations
@@ -195,7 +196,7 @@ def point_sensitivities(K, drive_idx, flex_idx, c_f, d_f, gravity, h, alpha, exa
     nc = cols.shape[0]
     m = U.shape[3]
     steps = theta.shape[0] - 1
-    nj = K[0].shape[0]
+    nj = K.qidx.shape[0]
     beta = 0.25 * (1.0 - alpha) ** 2
     gamma = 0.5 - alpha
     R = np.empty((nj, 3, 3))
@@ -309,8 +310,11 @@ def point_sensitivities(K, drive_idx, flex_idx, c_f, d_f, gravity, h, alpha, exa
             fidx, didx = flex_of[j], drive_of[j]
             if fidx < 0 and didx < 0:
                 continue
-            cx, cy, cz = kernels._cross(z[j, 0], z[j, 1], z[j, 2], Pk[0] - p[j, 0],
-                                        Pk[1] - p[j, 1], Pk[2] - p[j, 2])
+            if K.prismatic[j]:  # translation along z_j
+                cx, cy, cz = z[j, 0], z[j, 1], z[j, 2]
+            else:  # rotation about z_j through p_j
+                cx, cy, cz = kernels._cross(z[j, 0], z[j, 1], z[j, 2], Pk[0] - p[j, 0],
+                                            Pk[1] - p[j, 1], Pk[2] - p[j, 2])
             for c in range(m):
                 dq = Phi[fidx, c] if fidx >= 0 else U[0, k, didx, c]
                 dP[k, 0, c] += cx * dq
@@ -344,7 +348,7 @@ def trajectory_sensitivities(model, sim, cols: np.ndarray, U: np.ndarray, Phi0: 
     cfg = model.config
     if sim.variant != "nonlinear":
         raise ValueError("sensitivities: only the nonlinear variant (use finite differences)")
-    alpha = cfg.integrator.alpha if cfg.integrator.method == "hht" else 0.0
+    alpha = cfg.integrator.hht_alpha if cfg.integrator.method == "hht" else 0.0
     h = float(sim.t[1] - sim.t[0])
     f = model.flex_index
     q = np.zeros(model.nq)
@@ -357,9 +361,13 @@ def trajectory_sensitivities(model, sim, cols: np.ndarray, U: np.ndarray, Phi0: 
         + model.damping * sim.phi_d[0]
     a0 = np.linalg.solve(mass_matrix(model, q)[np.ix_(f, f)], -f0)
     phi_dd = newmark_accelerations(sim.phi_d, a0, h, alpha)
-    qidx = np.asarray(model.kernel[0])
+    qidx = np.asarray(model.kernel.qidx)
     nj = qidx.size
-    upstream = np.arange(nj) <= model.p_body  # serial chain: every joint before P's body
+    upstream = np.zeros(nj, dtype=np.bool_)  # the joints that move P's body: its ancestors
+    j = model.p_body
+    while j >= 0:
+        upstream[j] = True
+        j = int(model.kernel.parent[j])
     flex_of = np.full(nj, -1, dtype=np.int64)
     drive_of = np.full(nj, -1, dtype=np.int64)
     for j, qi in enumerate(qidx):
@@ -370,7 +378,7 @@ def trajectory_sensitivities(model, sim, cols: np.ndarray, U: np.ndarray, Phi0: 
                 drive_of[j] = c
     dP = np.zeros((len(sim.t), 3, U.shape[3]))
     ok = point_sensitivities(
-        model.kernel, model.drive_index, f, model.stiffness, model.damping, cfg.gravity, h,
+        model.kernel, model.drive_index, f, model.stiffness, model.damping, model.gravity, h,
         alpha, exact, max(1, int(refresh)), sim.theta, sim.theta_d, sim.theta_dd, sim.phi, sim.phi_d, phi_dd,
         np.asarray(cols, dtype=np.int64), np.ascontiguousarray(U), np.ascontiguousarray(Phi0),
         model.p_body, model.p_offset, upstream, flex_of, drive_of, dP)

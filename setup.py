@@ -38,10 +38,12 @@ setup(
         ("share/" + PACKAGE + "/config", _files("config", "*.yaml")),
         ("share/" + PACKAGE + "/config/motions", _files("config/motions", "*.yaml")),
         ("share/" + PACKAGE + "/config/tasks", _files("config/tasks", "*.yaml")),
+        *[("share/" + PACKAGE + "/" + str(d.relative_to(HERE)), _files(str(d.relative_to(HERE))))
+          for d in sorted((HERE / "config" / "robots").iterdir()) if d.is_dir()],
         ("lib/" + PACKAGE, [f"scripts/ros/{name}" for name in ROS_EXECUTABLES]),
     ],
     package_data={PACKAGE: ["recorder/interfaces/share/*/msg/*.msg"]},
-    install_requires=["numpy", "scipy", "pyyaml", "mcap", "matplotlib", "numba"],
+    install_requires=["numpy", "scipy", "pyyaml", "mcap", "matplotlib", "numba", "urdf-parser-py"],
     zip_safe=False,
     maintainer="flexarm_ros developers",
     maintainer_email="flexarm@example.org",

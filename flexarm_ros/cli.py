@@ -18,9 +18,48 @@ import numpy as np
 from flexarm_ros.config import DRIVES, ConfigError, load_manipulator, load_motion
 from flexarm_ros.recorder.bag import BagError
 
+EMPTY_SPEC = {"flexible_links": {}}
+
+
+def _spec_and_urdf(args: argparse.Namespace) -> tuple[Path | None, str | None]:
+    """(flexible spec, URDF file) from --robot DIR-or-URDF and --flexible SPEC: a directory
+    holds flexible.yaml (naming its URDF); a URDF without a spec is a rigid robot."""
+    spec = getattr(args, "flexible", None) or getattr(args, "config", None)
+    robot = getattr(args, "robot", None)
+    urdf = None
+    if robot:
+        r = Path(robot)
+        if r.is_dir():
+            if spec is None:
+                spec = r / "flexible.yaml"
+        elif r.suffix == ".yaml":
+            spec = spec or r
+        else:
+            urdf = str(r)
+            if spec is None:
+                import tempfile
+
+                import yaml
+
+                tmp = Path(tempfile.mkdtemp(prefix="flexarm_")) / "rigid.yaml"
+                tmp.write_text(yaml.safe_dump(EMPTY_SPEC))
+                spec = tmp
+    return (Path(spec) if spec else None), urdf
+
+
+def _default_motion(args: argparse.Namespace) -> Path | None:
+    """--motion, else motion.yaml next to the robot's spec (the paper arm: paper_90.yaml)."""
+    if getattr(args, "motion", None):
+        return Path(args.motion)
+    spec, _ = _spec_and_urdf(args)
+    if spec is not None and (spec.parent / "motion.yaml").is_file():
+        return spec.parent / "motion.yaml"
+    return None
+
 
 def _model_config(args: argparse.Namespace):
-    cfg = load_manipulator(args.config)
+    spec, urdf = _spec_and_urdf(args)
+    cfg = load_manipulator(spec, urdf=urdf)
     changes = {}
     if getattr(args, "n", None) is not None:
         changes["n"] = args.n
@@ -47,18 +86,19 @@ def cmd_model(args: argparse.Namespace) -> int:
     return 0
 
 
-SIM_COLUMNS = (
-    ["t_s"] + [f"{d}_rad" for d in DRIVES]
-    + ["P_x_m", "P_y_m", "P_z_m", "P_rigid_x_m", "P_rigid_y_m", "P_rigid_z_m",
-       "r_P_m", "r_P_rigid_m", "tip_defl_x_m", "tip_defl_y_m", "tip_defl_z_m"]
-    + [f"M_{d}_Nm" for d in DRIVES]
-)
+def simulation_columns(drives: Sequence[str]) -> list[str]:
+    """CSV columns before the flexible coordinates (drives by URDF joint name)."""
+    return (["t_s"] + [f"{d}_rad" for d in drives]
+            + ["P_x_m", "P_y_m", "P_z_m", "P_rigid_x_m", "P_rigid_y_m", "P_rigid_z_m",
+               "r_P_m", "r_P_rigid_m", "tip_defl_x_m", "tip_defl_y_m", "tip_defl_z_m"]
+            + [f"M_{d}_Nm" for d in drives])
 
 
 def write_simulation_csv(sim, path: str | Path) -> None:
-    """One row per output step: time, drive angles, P, rigid P, radii, tip deflection (in the
-    undeformed link-3 frame), drive moments, then the flexible coordinates (rad)."""
-    header = SIM_COLUMNS + [f"{n}_rad" for n in sim.flex_names]
+    """One row per output step: time, drive angles, P, rigid P, radii, tip deflection (of the
+    first flexible link, in its undeformed frame), drive moments, then the flexible coordinates
+    (rad; prismatic drives in m and N)."""
+    header = simulation_columns(sim.drive_names) + [f"{n}_rad" for n in sim.flex_names]
     rows = np.column_stack([sim.t, sim.theta, sim.P, sim.P_rigid, sim.radius, sim.radius_rigid,
                             sim.tip_deflection, sim.moments, sim.phi])
     Path(path).parent.mkdir(parents=True, exist_ok=True)
@@ -74,8 +114,8 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     cfg = _model_config(args)
     if args.step:
         cfg = cfg.with_integrator(step=args.step)
-    motion = load_motion(args.motion)
     model = build_model(cfg)
+    motion = load_motion(_default_motion(args), drives=model.drive_names)
     sim = simulate(model, motion, t_end=args.duration)
     s = sim.summary()
     if args.out:
@@ -128,7 +168,7 @@ def cmd_plan(args: argparse.Namespace) -> int:
 
     settings = plan_settings(args)
     model = build_model(_model_config(args))
-    motion = load_motion(args.motion)
+    motion = load_motion(_default_motion(args), drives=model.drive_names)
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
 
@@ -169,7 +209,7 @@ def cmd_plan(args: argparse.Namespace) -> int:
 
 def cmd_urdf(args: argparse.Namespace) -> int:
     from flexarm_ros.model import build_model
-    from flexarm_ros.urdf import build_urdf
+    from flexarm_ros.model.urdf import build_urdf
 
     text = build_urdf(build_model(_model_config(args)))
     if args.out:
@@ -196,8 +236,12 @@ def build_parser() -> argparse.ArgumentParser:
     sub = p.add_subparsers(dest="command", required=True)
 
     def common(sp: argparse.ArgumentParser) -> None:
-        sp.add_argument("--config", help="manipulator YAML (default: the shipped paper data)")
-        sp.add_argument("--n", type=int, help="number of spring-damping elements of link 3")
+        sp.add_argument("--robot", help="robot directory (with flexible.yaml), URDF file or spec "
+                        "(default: config/robots/paper_arm, the paper's arm)")
+        sp.add_argument("--flexible", help="flexible-link spec YAML (which URDF links are beams)")
+        sp.add_argument("--config", help=argparse.SUPPRESS)  # the old name of --flexible
+        sp.add_argument("--n", type=int, help="number of spring-damping elements of every "
+                        "flexible link")
         sp.add_argument("--variant", choices=["nonlinear", "linear"], help="eq. 2 or eq. 3 model")
 
     m = sub.add_parser("model", help="print the discretised model (bodies, joints, stiffness)")

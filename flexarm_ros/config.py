@@ -1,12 +1,15 @@
 """Configuration of the manipulator and of its motions: loading, defaults, validation.
 
-Two YAML files describe a run (both under ``config/``; installed copies under
+Three files describe a run (shipped under ``config/``; installed copies under
 ``share/flexarm_ros/config``):
 
-* ``manipulator.yaml``: geometry, material and discretisation of the arm of fig. 1, defaulting to
-  the data of section 2 of Adamiec-Wójcik (2010). SI units throughout.
-* ``motions/*.yaml``: one drive function per drive (eq. 6). **Angles in degrees** (the only place
-  degrees appear, converted to radians on load), times in seconds.
+* a URDF: the rigid chain (joints, origins, axes, limits, inertials), as robot_state_publisher and
+  MoveIt use it; e.g. ``robots/paper_arm/paper_arm.urdf``, the arm of fig. 1 (section 2 of
+  Adamiec-Wójcik, 2010);
+* a flexible-link spec (``robots/*/flexible.yaml``): which URDF links are flexible and their beam
+  data, discretisation, gravity vector, payload, end point P, integrator. SI units throughout;
+* ``motions/*.yaml``: one drive function per drive (eq. 6), by URDF joint name. **Angles in
+  degrees** (the only place degrees appear, converted to radians on load), times in seconds.
 
 Every key is checked: unknown keys, wrong types and non-physical values raise :class:`ConfigError`
 whose message names the field (as a dotted path), the value and the fix.
@@ -31,8 +34,9 @@ FLEX_COORDINATES: tuple[str, ...] = ("phi1", "phi2", "phi3")
 
 VARIANTS: tuple[str, ...] = ("nonlinear", "linear")
 INTEGRATORS: tuple[str, ...] = ("newmark", "hht")
-SHAPES: tuple[str, ...] = ("box", "tube")
-LAWS: tuple[str, ...] = ("cycloidal", "trapezoidal", "quintic", "bang_bang", "constant", "table")
+SHAPES: tuple[str, ...] = ("box", "tube", "rectangle", "circle")
+LAWS: tuple[str, ...] = ("cycloidal", "trapezoidal", "quintic", "bang_bang", "constant", "table",
+                         "spin_up")
 
 
 class ConfigError(ValueError):
@@ -40,15 +44,15 @@ class ConfigError(ValueError):
 
 
 # --------------------------------------------------------------------------------------------
-# Manipulator description
+# Manipulator description: a URDF (the rigid chain) + a flexible-link spec (this module)
 # --------------------------------------------------------------------------------------------
 @dataclass(frozen=True)
 class Material:
     """Isotropic linear-elastic material. ``shear_modulus`` defaults to E / (2 (1 + nu))."""
 
-    density: float = 7801.0  # kg/m^3 (paper, section 2)
-    youngs_modulus: float = 2.1e11  # Pa (paper, section 2)
-    poisson_ratio: float = 0.3  # steel; the paper does not state it
+    density: float  # kg/m^3
+    youngs_modulus: float  # Pa
+    poisson_ratio: float = 0.3
     shear_modulus: float | None = None  # Pa; None -> E / (2 (1 + nu))
 
     @property
@@ -61,35 +65,45 @@ class Material:
 
 @dataclass(frozen=True)
 class Section:
-    """Constant cross-section of a link.
+    """Constant cross-section of a beam whose axis is x, in its y-z plane.
 
-    ``box``: square hollow section, ``outer``/``inner`` are the side lengths a_e/a_i.
-    ``tube``: circular hollow section, ``outer``/``inner`` are the radii r_e/r_i.
+    ``box``: square hollow section, ``outer``/``inner`` are the side lengths a_e/a_i;
+    ``tube``: circular hollow section, ``outer``/``inner`` are the radii r_e/r_i;
+    ``rectangle``: solid, ``width`` along y, ``height`` along z; ``circle``: solid, radius ``outer``.
     """
 
-    shape: str = "box"
-    outer: float = 0.06
-    inner: float = 0.0598
+    shape: str
+    outer: float = 0.0
+    inner: float = 0.0
+    width: float = 0.0
+    height: float = 0.0
 
 
 @dataclass(frozen=True)
-class Link:
-    """One link of fig. 1: length along its x axis, section, material, optional mass override."""
+class BeamProperties:
+    """What the RFE discretisation needs of a uniform beam (SI): bending stiffnesses E I_y, E I_z
+    (N m^2), torsional stiffness G J (N m^2), mass per length rho A (kg/m) and rotary inertia per
+    length about y, z and x (rho I_y, rho I_z, rho I_p; kg m)."""
 
-    length: float
-    section: Section
-    material: Material = field(default_factory=Material)
-    mass: float | None = None  # kg; None -> density * area * length
+    EI_y: float
+    EI_z: float
+    GJ: float
+    rhoA: float
+    rhoI_y: float = 0.0
+    rhoI_z: float = 0.0
+    rhoI_p: float = 0.0
 
 
 @dataclass(frozen=True)
 class FlexibleLink:
-    """Discretisation of link 3 by the modified RFE method (fig. 2, eqs. 1-3).
+    """Discretisation settings of a flexible link (fig. 2, eqs. 1-3); the spec's ``flexible:``
+    block gives the defaults of every link.
 
     ``n`` spring-damping elements (sde) split the link into n + 1 rfes; n = 0 is the rigid link.
     ``coordinates`` selects which relative rotations of fig. 3 each rfe has.
     ``damping`` is the stiffness-proportional (Rayleigh) coefficient mu_d (s): each sde's damping
     is d = mu_d * c, giving a modal damping ratio zeta = mu_d * omega / 2 (the paper states none).
+    ``variant`` (nonlinear eq. 2 or linear eq. 3) holds for the whole model.
     """
 
     n: int = 5
@@ -99,13 +113,54 @@ class FlexibleLink:
 
 
 @dataclass(frozen=True)
+class BeamLink:
+    """One flexible URDF link: its beam data and optional per-link discretisation.
+
+    The beam runs from the link's frame (the origin of its parent joint) to the origin of the
+    joint ``end`` (default: the link's only movable child joint, else its only child joint) or,
+    without a child joint, ``length`` metres along ``direction`` (unit vector in the link frame,
+    default x). ``n``/``damping``/``coordinates`` None take the spec's ``flexible:`` defaults.
+    ``section`` is kept for drawing (URDF visuals) when the beam came from a section.
+    """
+
+    name: str
+    beam: BeamProperties
+    length: float | None = None
+    end: str | None = None
+    direction: tuple[float, float, float] | None = None
+    n: int | None = None
+    damping: float | None = None
+    coordinates: tuple[str, ...] | None = None
+    section: Section | None = None
+
+
+@dataclass(frozen=True)
+class Payload:
+    """A rigid payload fixed to a URDF frame: mass (kg), centre of mass (m, in that frame) and
+    inertia about the centre of mass (kg m^2, frame axes, 3x3 as nested tuples)."""
+
+    frame: str
+    mass: float
+    com: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    inertia: tuple[tuple[float, ...], ...] = ((0.0, 0.0, 0.0), (0.0, 0.0, 0.0), (0.0, 0.0, 0.0))
+
+
+@dataclass(frozen=True)
+class EndPoint:
+    """The end point P: a point ``offset`` (m) in the URDF frame ``frame``."""
+
+    frame: str
+    offset: tuple[float, float, float] = (0.0, 0.0, 0.0)
+
+
+@dataclass(frozen=True)
 class Integrator:
-    """Time integration of eq. (5): Newmark (trapezoidal, beta = 1/4, gamma = 1/2) or HHT-alpha.
+    """Integration of eq. (5): Newmark (trapezoidal, beta_N = 1/4, gamma_N = 1/2) or HHT-alpha.
 
     HHT-alpha with ``hht_alpha`` in [-1/3, 0] uses the Newmark constants beta_N = (1 - alpha_H)^2 / 4,
     gamma_N = 1/2 - alpha_H (alpha_H, beta_N: not the drive functions alpha^(i) of eq. 6 nor the
-    damping coefficient); it damps
-    the kHz modes of the rfe chain that a step sized for the ~1 Hz arm modes cannot resolve.
+    damping coefficient); it damps the kHz modes of the rfe chain that a step sized for the ~1 Hz
+    arm modes cannot resolve.
     """
 
     method: str = "hht"
@@ -117,19 +172,30 @@ class Integrator:
 
 @dataclass(frozen=True)
 class ManipulatorConfig:
-    """The whole arm of fig. 1 (section 2 of the paper by default)."""
+    """A robot: its URDF (the rigid chain: joints, origins, axes, limits, inertials) and the
+    flexible-link spec (which links are beams, their data, gravity, payload, P, integrator).
 
-    column: Link
-    link2: Link
-    link3: Link
-    link4: Link
+    ``urdf`` is the URDF text (as in a ``robot_description`` parameter), ``urdf_source`` where it
+    came from (for messages). ``drives`` orders the movable URDF joints (all of them are drives;
+    default: URDF chain order). See docs/model.md for the format and conventions.
+    """
+
+    urdf: str
+    links: tuple[BeamLink, ...] = ()
     flexible: FlexibleLink = field(default_factory=FlexibleLink)
     integrator: Integrator = field(default_factory=Integrator)
     gravity: tuple[float, float, float] = (0.0, 0.0, -9.81)  # m/s^2, the vector g in {0}
+    end_point: EndPoint | None = None
+    payload: Payload | None = None
+    drives: tuple[str, ...] = ()
+    urdf_source: str = "<string>"
 
     def with_flexible(self, **changes: Any) -> ManipulatorConfig:
-        """A copy with fields of :class:`FlexibleLink` replaced (e.g. ``n=10``), validated."""
-        cfg = replace(self, flexible=replace(self.flexible, **changes))
+        """A copy with the ``flexible:`` defaults replaced (e.g. ``n=10``) for every link (the
+        per-link values of the changed fields are dropped), validated."""
+        links = tuple(replace(b, **{k: None for k in changes if k in ("n", "damping", "coordinates")})
+                      for b in self.links)
+        cfg = replace(self, flexible=replace(self.flexible, **changes), links=links)
         validate(cfg)
         return cfg
 
@@ -139,16 +205,25 @@ class ManipulatorConfig:
         validate(cfg)
         return cfg
 
+    def with_payload(self, payload: Payload | None) -> ManipulatorConfig:
+        """A copy carrying ``payload`` (None: none), e.g. for one motion or goal."""
+        return replace(self, payload=payload)
+
+    def link_settings(self, link: BeamLink) -> FlexibleLink:
+        """n, damping and coordinates of ``link`` (its own or the defaults) and the variant."""
+        d = self.flexible
+        return FlexibleLink(n=d.n if link.n is None else link.n, variant=d.variant,
+                            coordinates=d.coordinates if link.coordinates is None else link.coordinates,
+                            damping=d.damping if link.damping is None else link.damping)
+
+
+PAPER_ARM = "robots/paper_arm/flexible.yaml"
+"""The manipulator of Adamiec-Wójcik (2010), section 2, under the config directory."""
+
 
 def paper_config() -> ManipulatorConfig:
-    """The manipulator of section 2, built in (``config/manipulator.yaml`` says the same)."""
-    box23 = Section("box", 0.06, 0.0598)
-    return ManipulatorConfig(
-        column=Link(0.58, Section("tube", 0.04, 0.03), mass=14.8),
-        link2=Link(1.0, box23),
-        link3=Link(2.5, box23),
-        link4=Link(0.6, Section("box", 0.1, 0.08)),
-    )
+    """The manipulator of section 2 (``config/robots/paper_arm``: its URDF and flexible spec)."""
+    return load_manipulator(default_config_dir() / PAPER_ARM)
 
 
 # --------------------------------------------------------------------------------------------
@@ -160,6 +235,8 @@ class DriveSpec:
 
     ``law`` is one of :data:`LAWS`; ``start``/``end`` are the angles before and after the move,
     which lasts ``duration`` seconds from ``t0``. ``table`` laws give ``samples`` (t, angle) instead.
+    ``spin_up`` ramps the rate from 0 to ``speed`` (rad/s) in ``duration`` and keeps it (no end).
+    For a prismatic drive "angle" reads "position" (m), and the YAML gives metres, not degrees.
     """
 
     law: str = "constant"
@@ -168,40 +245,26 @@ class DriveSpec:
     t0: float = 0.0
     duration: float | None = None
     samples: tuple[tuple[float, float], ...] = ()
+    speed: float | None = None
 
 
 @dataclass(frozen=True)
 class Motion:
-    """A motion of the arm: drive functions for all six drives, the motion time t_k and the total
-    simulated time (>= t_k, to watch the residual vibration)."""
+    """A motion of the arm: one drive function per drive (by URDF joint name), the motion time
+    t_k and the total simulated time (>= t_k, to watch the residual vibration)."""
 
     duration: float
     drives: dict[str, DriveSpec]
     simulated_time: float
 
-    def __post_init__(self) -> None:
-        missing = [d for d in DRIVES if d not in self.drives]
-        if missing:
-            raise ConfigError(f"motion.drives: missing {missing}; give every drive of {DRIVES}")
-
 
 def paper_motion(theta1_end_deg: float = 90.0) -> Motion:
-    """The motion of section 2: t = 5 s, theta1 0 -> 90 deg, theta2 45 -> 50 deg, theta3 = 0,
-    theta4 = (0, 135, 0) deg, cycloidal drives (fig. 4). ``theta1_end_deg=180`` gives section 3's
-    second case."""
-    r = math.radians
-    return Motion(
-        duration=5.0,
-        simulated_time=5.0,
-        drives={
-            "theta1": DriveSpec("cycloidal", 0.0, r(theta1_end_deg), duration=5.0),
-            "theta2": DriveSpec("cycloidal", r(45.0), r(50.0), duration=5.0),
-            "theta3": DriveSpec("constant", 0.0),
-            "theta4x": DriveSpec("constant", 0.0),
-            "theta4y": DriveSpec("constant", r(135.0)),
-            "theta4z": DriveSpec("constant", 0.0),
-        },
-    )
+    """The motion of section 2 (``config/motions/paper_90.yaml``: t = 5 s, theta1 0 -> 90 deg,
+    theta2 45 -> 50 deg, cycloidal drives, fig. 4) with theta1 ending at ``theta1_end_deg``
+    (180 gives section 3's second case, ``paper_180.yaml``)."""
+    motion = load_motion()
+    theta1 = replace(motion.drives["theta1"], end=math.radians(theta1_end_deg))
+    return replace(motion, drives={**motion.drives, "theta1": theta1})
 
 
 # --------------------------------------------------------------------------------------------
@@ -215,7 +278,7 @@ def default_config_dir() -> Path:
         if prefix:
             candidates.append(Path(prefix) / "share" / "flexarm_ros" / "config")
     for c in candidates:
-        if (c / "manipulator.yaml").is_file():
+        if (c / PAPER_ARM).is_file():
             return c
     raise ConfigError(
         "config directory not found (looked in " + ", ".join(map(str, candidates)) + "); "
@@ -303,59 +366,136 @@ class _Fields:
         return v
 
 
-def _material(data: Any, path: str, base: Material) -> Material:
+def _material(data: Any, path: str) -> Material:
     f = _Fields(data, path, ("density", "youngs_modulus", "poisson_ratio", "shear_modulus"))
-    g = f.number("shear_modulus", -1.0) if f.has("shear_modulus") else None
-    if g is not None and g <= 0:
-        raise ConfigError(f"{path}.shear_modulus: {g!r} must be > 0")
-    nu = f.number("poisson_ratio", base.poisson_ratio)
+    g = f.number("shear_modulus", positive=True) if f.has("shear_modulus") else None
+    nu = f.number("poisson_ratio", 0.3)
     if not -1.0 < nu < 0.5:
         raise ConfigError(f"{path}.poisson_ratio: {nu!r} must lie in (-1, 0.5)")
-    return Material(
-        density=f.number("density", base.density, positive=True),
-        youngs_modulus=f.number("youngs_modulus", base.youngs_modulus, positive=True),
-        poisson_ratio=nu,
-        shear_modulus=g if g is not None else base.shear_modulus,
-    )
+    return Material(density=f.number("density", positive=True),
+                    youngs_modulus=f.number("youngs_modulus", positive=True),
+                    poisson_ratio=nu, shear_modulus=g)
 
 
-def _link(data: Any, path: str, base: Link, material: Material) -> Link:
-    f = _Fields(data, path, ("length", "section", "material", "mass"))
-    s = _Fields(f.sub("section"), path + ".section", ("shape", "outer", "inner"))
-    section = Section(
-        shape=s.choice("shape", base.section.shape, SHAPES),
-        outer=s.number("outer", base.section.outer, positive=True),
-        inner=s.number("inner", base.section.inner, nonneg=True),
-    )
-    mat = _material(f.sub("material"), path + ".material", material) if f.has("material") else material
-    mass = f.number("mass", positive=True) if f.has("mass") else base.mass
-    return Link(f.number("length", base.length, positive=True), section, mat, mass)
+def _section(data: Any, path: str) -> Section:
+    shape = _Fields(data, path, ("shape", "outer", "inner", "width", "height", "radius")).choice(
+        "shape", "", SHAPES)
+    keys = {"box": ("outer", "inner"), "tube": ("outer", "inner"), "rectangle": ("width", "height"),
+            "circle": ("radius",)}[shape]
+    f = _Fields(data, path, ("shape", *keys))
+    if shape == "rectangle":
+        return Section(shape, width=f.number("width", positive=True),
+                       height=f.number("height", positive=True))
+    if shape == "circle":
+        return Section(shape, outer=f.number("radius", positive=True))
+    s = Section(shape, outer=f.number("outer", positive=True), inner=f.number("inner", 0.0, nonneg=True))
+    if not s.inner < s.outer:
+        raise ConfigError(f"{path}: inner ({s.inner}) must be smaller than outer ({s.outer})")
+    return s
+
+
+def _coordinates(value: Any, path: str) -> tuple[str, ...]:
+    if (not isinstance(value, list) or not value or len(set(value)) != len(value)
+            or any(c not in FLEX_COORDINATES for c in value)):
+        raise ConfigError(f"{path}: {value!r} must be a non-empty list of distinct names from "
+                          f"{list(FLEX_COORDINATES)}, like [phi1, phi2]")
+    return tuple(value)
+
+
+def _beam_link(name: str, data: Any, path: str, material: Material | None) -> tuple[BeamLink, Any]:
+    from flexarm_ros.model.sections import beam_properties  # the section formulas live there
+
+    f = _Fields(data, path, ("section", "material", "stiffness", "length", "end", "direction", "n",
+                             "damping", "coordinates", "attach"))
+    if f.has("section") == f.has("stiffness"):
+        raise ConfigError(f"{path}: give either section (with material) or stiffness "
+                          "(EI, GJ, rhoA directly)")
+    section = None
+    if f.has("section"):
+        section = _section(f.sub("section"), path + ".section")
+        mat = _material(f.sub("material"), path + ".material") if f.has("material") else material
+        if mat is None:
+            raise ConfigError(f"{path}.material: missing; give density and youngs_modulus (or a "
+                              "top-level material)")
+        beam = beam_properties(section, mat)
+    else:
+        s = _Fields(f.sub("stiffness"), path + ".stiffness",
+                    ("EI", "EI_y", "EI_z", "GJ", "rhoA", "rhoI_y", "rhoI_z", "rhoI_p"))
+        EI = s.number("EI", positive=True) if s.has("EI") else None
+        EI_y = s.number("EI_y", EI, positive=True)
+        beam = BeamProperties(
+            EI_y=EI_y, EI_z=s.number("EI_z", EI if EI is not None else EI_y, positive=True),
+            GJ=s.number("GJ", positive=True) if s.has("GJ") else math.nan,
+            rhoA=s.number("rhoA", positive=True), rhoI_y=s.number("rhoI_y", 0.0, nonneg=True),
+            rhoI_z=s.number("rhoI_z", 0.0, nonneg=True), rhoI_p=s.number("rhoI_p", 0.0, nonneg=True))
+    end = f.data.get("end")
+    if end is not None and not isinstance(end, str):
+        raise ConfigError(f"{path}.end: {end!r} must be the name of a child joint of {name}")
+    link = BeamLink(
+        name=name, beam=beam, section=section, end=end,
+        length=f.number("length", positive=True) if f.has("length") else None,
+        direction=f.vector("direction", (1.0, 0.0, 0.0)) if f.has("direction") else None,
+        n=f.integer("n", 0, minimum=0) if f.has("n") else None,
+        damping=f.number("damping", nonneg=True) if f.has("damping") else None,
+        coordinates=_coordinates(f.data["coordinates"], path + ".coordinates")
+        if f.has("coordinates") else None)
+    return link, f.data.get("attach")
+
+
+def _attach(urdf: str, name: str, data: Any, path: str) -> str:
+    """Add link ``name`` to the URDF text, fixed to the frame ``parent`` at xyz/rpy (a tool or
+    extension the robot's own URDF does not have)."""
+    import xml.etree.ElementTree as ET
+
+    f = _Fields(data, path, ("parent", "xyz", "rpy"))
+    parent = f.data.get("parent")
+    root = ET.fromstring(urdf)
+    links = {el.get("name") for el in root.iter("link")}
+    if parent not in links:
+        raise ConfigError(f"{path}.parent: {parent!r} is not a link of the URDF; one of {sorted(links)}")
+    if name in links:
+        raise ConfigError(f"{path}: the URDF has a link {name!r} already; attach adds a new link")
+    xyz, rpy = f.vector("xyz", (0.0, 0.0, 0.0)), f.vector("rpy", (0.0, 0.0, 0.0))
+    ET.SubElement(root, "link", name=name)
+    joint = ET.SubElement(root, "joint", name=f"{name}_joint", type="fixed")
+    ET.SubElement(joint, "parent", link=parent)
+    ET.SubElement(joint, "child", link=name)
+    ET.SubElement(joint, "origin", xyz=" ".join(map(repr, xyz)), rpy=" ".join(map(repr, rpy)))
+    return ET.tostring(root, encoding="unicode")
+
+
+def _urdf_text(value: Any, spec_dir: Path, path: str) -> tuple[str, str]:
+    """The URDF named by the spec: a path relative to the spec, or a file inside an installed
+    Python distribution ({distribution: NAME, path: PATH}); returns (text, source)."""
+    if isinstance(value, dict):
+        from importlib import metadata
+
+        f = _Fields(value, path, ("distribution", "path"))
+        dist = f.data.get("distribution")
+        try:
+            file = Path(str(metadata.distribution(dist).locate_file(f.data.get("path", ""))))
+        except metadata.PackageNotFoundError as exc:
+            raise ConfigError(f"{path}.distribution: {dist!r} is not installed; pip install {dist}") from exc
+    elif isinstance(value, str):
+        file = (spec_dir / value).expanduser()
+    else:
+        raise ConfigError(f"{path}: give the URDF file (relative to the spec) or "
+                          "{distribution: NAME, path: PATH}")
+    if not file.is_file():
+        raise ConfigError(f"{path}: URDF file {str(file)!r} does not exist")
+    return file.read_text(), str(file)
 
 
 def validate(cfg: ManipulatorConfig) -> None:
     """Check cross-field constraints that single fields cannot (raises :class:`ConfigError`)."""
-    for name in ("column", "link2", "link3", "link4"):
-        link: Link = getattr(cfg, name)
-        if link.length <= 0:
-            raise ConfigError(f"links.{name}.length: {link.length!r} must be > 0")
-        if not 0 <= link.section.inner < link.section.outer:
-            raise ConfigError(
-                f"links.{name}.section: inner ({link.section.inner}) must be >= 0 and smaller "
-                f"than outer ({link.section.outer})"
-            )
     fl = cfg.flexible
     if not isinstance(fl.n, int) or fl.n < 0:
-        raise ConfigError(f"flexible_link.n: {fl.n!r} must be an integer >= 0 (0 = rigid link)")
+        raise ConfigError(f"flexible.n: {fl.n!r} must be an integer >= 0 (0 = rigid link)")
     if fl.variant not in VARIANTS:
-        raise ConfigError(f"flexible_link.variant: {fl.variant!r} is not one of {list(VARIANTS)}")
-    bad = [c for c in fl.coordinates if c not in FLEX_COORDINATES]
-    if bad or len(set(fl.coordinates)) != len(fl.coordinates) or not fl.coordinates:
-        raise ConfigError(
-            f"flexible_link.coordinates: {list(fl.coordinates)!r} must be a non-empty subset of "
-            f"{list(FLEX_COORDINATES)} without repeats"
-        )
+        raise ConfigError(f"flexible.variant: {fl.variant!r} is not one of {list(VARIANTS)}")
+    _coordinates(list(fl.coordinates), "flexible.coordinates")
     if fl.damping < 0:
-        raise ConfigError(f"flexible_link.damping: {fl.damping!r} must be >= 0 (seconds)")
+        raise ConfigError(f"flexible.damping: {fl.damping!r} must be >= 0 (seconds)")
     it = cfg.integrator
     if it.method not in INTEGRATORS:
         raise ConfigError(f"integrator.method: {it.method!r} is not one of {list(INTEGRATORS)}")
@@ -368,47 +508,86 @@ def validate(cfg: ManipulatorConfig) -> None:
                           "vector g in the base frame, e.g. [0, 0, -9.81])")
 
 
-def load_manipulator(path: str | Path | None = None) -> ManipulatorConfig:
-    """Load ``manipulator.yaml`` (default: the shipped one); missing keys take the paper's values."""
-    data = _read_yaml(path or default_config_dir() / "manipulator.yaml", "manipulator config")
-    base = paper_config()
-    f = _Fields(data, "manipulator", ("gravity", "material", "links", "flexible_link", "integrator"))
-    material = _material(f.sub("material"), "material", Material())
-    links = _Fields(f.sub("links"), "links", ("column", "link2", "link3", "link4"))
-    fl = _Fields(f.sub("flexible_link"), "flexible_link", ("n", "variant", "coordinates", "damping"))
-    coords = fl.data.get("coordinates", list(FLEX_COORDINATES))
-    if not isinstance(coords, list):
-        raise ConfigError(f"flexible_link.coordinates: {coords!r} must be a list like [phi1, phi2]")
+def load_manipulator(path: str | Path | None = None, *, urdf: str | None = None) -> ManipulatorConfig:
+    """Load a flexible-link spec (default: the paper's arm, ``config/robots/paper_arm``) and the
+    URDF it names; ``urdf`` (URDF text, e.g. a ``robot_description``, or a file path) replaces the
+    spec's ``urdf:``. Missing keys take the defaults of the dataclasses above."""
+    p = Path(path) if path else default_config_dir() / PAPER_ARM
+    data = _read_yaml(p, "flexible-link spec")
+    f = _Fields(data, "spec", ("description", "urdf", "gravity", "drives", "end_point", "payload",
+                               "material", "flexible", "flexible_links", "integrator"))
+    if urdf is not None:
+        text, source = (urdf, "<robot_description>") if urdf.lstrip().startswith("<") else \
+            _urdf_text(urdf, Path.cwd(), "urdf")
+    elif f.has("urdf"):
+        text, source = _urdf_text(f.data["urdf"], p.parent, "urdf")
+    else:
+        raise ConfigError(f"urdf: {p} names no URDF; add `urdf: FILE` or pass --robot URDF")
+    material = _material(f.sub("material"), "material") if f.has("material") else None
+    fl = _Fields(f.sub("flexible"), "flexible", ("n", "variant", "coordinates", "damping"))
+    base = FlexibleLink()
+    flexible = FlexibleLink(
+        n=fl.integer("n", base.n, minimum=0), variant=fl.choice("variant", base.variant, VARIANTS),
+        coordinates=_coordinates(fl.data["coordinates"], "flexible.coordinates")
+        if fl.has("coordinates") else base.coordinates,
+        damping=fl.number("damping", base.damping, nonneg=True))
+    links_data = f.data.get("flexible_links") or {}
+    if not isinstance(links_data, dict):
+        raise ConfigError("flexible_links: give a mapping URDF link name -> beam data")
+    links = []
+    for name, entry in links_data.items():
+        link, attach = _beam_link(str(name), entry, f"flexible_links.{name}", material)
+        if attach is not None:
+            text = _attach(text, link.name, attach, f"flexible_links.{name}.attach")
+        links.append(link)
+    end_point = None
+    if f.has("end_point"):
+        e = _Fields(f.sub("end_point"), "end_point", ("frame", "offset"))
+        end_point = EndPoint(str(e.data.get("frame", "")), e.vector("offset", (0.0, 0.0, 0.0)))
+    payload = _payload(f.sub("payload"), "payload") if f.has("payload") else None
+    drives = f.data.get("drives", [])
+    if not isinstance(drives, list) or not all(isinstance(d, str) for d in drives):
+        raise ConfigError(f"drives: {drives!r} must be a list of URDF joint names")
+    b = Integrator()
     it = _Fields(f.sub("integrator"), "integrator",
                  ("method", "step", "hht_alpha", "tolerance", "max_iterations"))
     cfg = ManipulatorConfig(
-        column=_link(links.sub("column"), "links.column", base.column, material),
-        link2=_link(links.sub("link2"), "links.link2", base.link2, material),
-        link3=_link(links.sub("link3"), "links.link3", base.link3, material),
-        link4=_link(links.sub("link4"), "links.link4", base.link4, material),
-        flexible=FlexibleLink(
-            n=fl.integer("n", base.flexible.n, minimum=0),
-            variant=fl.choice("variant", base.flexible.variant, VARIANTS),
-            coordinates=tuple(coords),
-            damping=fl.number("damping", base.flexible.damping, nonneg=True),
-        ),
+        urdf=text, links=tuple(links), flexible=flexible,
         integrator=Integrator(
-            method=it.choice("method", base.integrator.method, INTEGRATORS),
-            step=it.number("step", base.integrator.step, positive=True),
-            hht_alpha=it.number("hht_alpha", base.integrator.hht_alpha),
-            tolerance=it.number("tolerance", base.integrator.tolerance, positive=True),
-            max_iterations=it.integer("max_iterations", base.integrator.max_iterations, minimum=1),
-        ),
-        gravity=f.vector("gravity", base.gravity),
-    )
+            method=it.choice("method", b.method, INTEGRATORS),
+            step=it.number("step", b.step, positive=True),
+            hht_alpha=it.number("hht_alpha", b.hht_alpha),
+            tolerance=it.number("tolerance", b.tolerance, positive=True),
+            max_iterations=it.integer("max_iterations", b.max_iterations, minimum=1)),
+        gravity=f.vector("gravity", (0.0, 0.0, -9.81)), end_point=end_point, payload=payload,
+        drives=tuple(drives), urdf_source=source)
     validate(cfg)
     return cfg
+
+
+def _payload(data: Any, path: str) -> Payload:
+    """A payload mapping {frame, mass, com, inertia: [ixx, iyy, izz, ixy, ixz, iyz] or 3x3}."""
+    f = _Fields(data, path, ("frame", "mass", "com", "inertia"))
+    I = f.data.get("inertia", [0.0] * 6)
+    try:
+        a = [float(v) for v in (I if len(I) == 6 else [])] or None
+        if a is not None:
+            M = ((a[0], a[3], a[4]), (a[3], a[1], a[5]), (a[4], a[5], a[2]))
+        else:
+            M = tuple(tuple(float(v) for v in row) for row in I)
+            if len(M) != 3 or any(len(r) != 3 for r in M):
+                raise ValueError
+    except (TypeError, ValueError) as exc:
+        raise ConfigError(f"{path}.inertia: {I!r} must be [ixx, iyy, izz, ixy, ixz, iyz] or a 3x3 "
+                          "list (kg m^2, about the centre of mass)") from exc
+    return Payload(frame=str(f.data.get("frame", "")), mass=f.number("mass", nonneg=True),
+                   com=f.vector("com", (0.0, 0.0, 0.0)), inertia=M)
 
 
 def _drive(data: Any, path: str, duration: float) -> DriveSpec:
     if isinstance(data, (int, float)) and not isinstance(data, bool):
         data = {"start": data}
-    f = _Fields(data, path, ("law", "start", "end", "t0", "duration", "samples"))
+    f = _Fields(data, path, ("law", "start", "end", "t0", "duration", "samples", "speed"))
     law = f.choice("law", "table" if f.has("samples") else
                    ("cycloidal" if f.has("end") else "constant"), LAWS)
     if law == "table":
@@ -429,30 +608,39 @@ def _drive(data: Any, path: str, duration: float) -> DriveSpec:
         if f.has("end"):
             raise ConfigError(f"{path}.end: a constant drive has no end angle; use law: cycloidal")
         return DriveSpec("constant", start)
-    end = math.radians(f.number("end"))
     t0 = f.number("t0", 0.0, nonneg=True)
     dur = f.number("duration", duration, positive=True)
+    if law == "spin_up":
+        if f.has("end"):
+            raise ConfigError(f"{path}.end: a spin_up drive has no end angle; give speed (deg/s)")
+        return DriveSpec(law, start, None, t0, dur, speed=math.radians(f.number("speed")))
+    end = math.radians(f.number("end"))
     return DriveSpec(law, start, end, t0, dur)
 
 
-def parse_motion(data: dict[str, Any], where: str = "motion") -> Motion:
-    """Build a :class:`Motion` from a mapping as found in ``config/motions/*.yaml``."""
+def parse_motion(data: dict[str, Any], where: str = "motion",
+                 drives: tuple[str, ...] = DRIVES) -> Motion:
+    """Build a :class:`Motion` from a mapping as found in ``config/motions/*.yaml`` for a robot
+    whose drives (URDF joint names) are ``drives`` (default: the paper arm's); a drive the
+    mapping does not name holds 0."""
     f = _Fields(data, where, ("duration", "simulated_time", "drives", "description"))
     duration = f.number("duration", positive=True)
     sim = f.number("simulated_time", duration, positive=True)
     if sim < duration:
         raise ConfigError(f"{where}.simulated_time: {sim} must be >= duration ({duration})")
-    drives = f.data.get("drives")
-    if not isinstance(drives, dict):
-        raise ConfigError(f"{where}.drives: give a mapping drive -> drive function, drives {DRIVES}")
-    unknown = sorted(set(drives) - set(DRIVES))
+    names = tuple(drives)
+    given = f.data.get("drives")
+    if not isinstance(given, dict):
+        raise ConfigError(f"{where}.drives: give a mapping drive -> drive function, drives "
+                          f"{list(names)}")
+    unknown = sorted(set(given) - set(names))
     if unknown:
-        raise ConfigError(f"{where}.drives: unknown drive(s) {unknown}; the drives are {list(DRIVES)}")
-    specs = {d: _drive(drives.get(d, 0.0), f"{where}.drives.{d}", duration) for d in DRIVES}
+        raise ConfigError(f"{where}.drives: unknown drive(s) {unknown}; the drives are {list(names)}")
+    specs = {d: _drive(given.get(d, 0.0), f"{where}.drives.{d}", duration) for d in names}
     return Motion(duration=duration, drives=specs, simulated_time=sim)
 
 
-def load_motion(path: str | Path | None = None) -> Motion:
+def load_motion(path: str | Path | None = None, drives: tuple[str, ...] = DRIVES) -> Motion:
     """Load a motion YAML (default: the paper's 90 deg motion, ``config/motions/paper_90.yaml``)."""
     p = path or default_config_dir() / "motions" / "paper_90.yaml"
-    return parse_motion(_read_yaml(p, "motion file"), where=f"motion({Path(p).name})")
+    return parse_motion(_read_yaml(p, "motion file"), where=f"motion({Path(p).name})", drives=drives)

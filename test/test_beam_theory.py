@@ -78,7 +78,7 @@ def test_free_vibration_period_matches_first_bending_mode():
 
     model = build_model(cfg)
     t = time_grid(5.0 / f1, cfg.integrator.step)
-    zeros = np.zeros((len(t), 6))
+    zeros = np.zeros((len(t), len(model.drive_names)))
     # initial shape: the static deflection shape of a tip load (close to mode 1)
     x = (np.arange(1, 21) - 0.5) / 20
     phi0 = 1e-3 * (1 - x)

@@ -15,8 +15,8 @@ from flexarm_ros.cli import main
 def test_model_json_lists_bodies_and_flexible_coordinates(capsys):
     assert main(["model", "--n", "4", "--json"]) == 0
     data = json.loads(capsys.readouterr().out)
-    assert [b["name"] for b in data["bodies"]][:3] == ["column", "link2", "rfe0"]
-    assert len(data["bodies"]) == 3 + 4 + 1  # column, link2, 5 rfes, link4
+    assert [b["name"] for b in data["bodies"]][:3] == ["column", "link2", "link3"]  # link3: rfe 0
+    assert len(data["bodies"]) == 2 + 5 + 3  # column, link2, 5 rfes, wrist_z, wrist_y, link4
     assert len(data["flexible_coordinates"]) == 12
     assert all(f["stiffness"] > 0 for f in data["flexible_coordinates"])
 
@@ -29,7 +29,7 @@ def test_simulate_writes_csv_with_units(tmp_path, capsys):
     rows = list(csv.DictReader(out.open()))
     assert len(rows) == 201
     assert float(rows[-1]["t_s"]) == pytest.approx(1.0)
-    assert {"P_x_m", "r_P_rigid_m", "tip_defl_z_m", "M_theta2_Nm", "sde3_phi2_rad"} <= set(rows[0])
+    assert {"P_x_m", "r_P_rigid_m", "tip_defl_z_m", "M_theta2_Nm", "link3_sde3_phi2_rad"} <= set(rows[0])
 
 
 @pytest.mark.parametrize("args", [["simulate", "--motion", "missing.yaml"],

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import numpy as np
 import pytest
 import yaml
@@ -9,6 +11,7 @@ import yaml
 from flexarm_ros.config import (
     ConfigError,
     DriveSpec,
+    default_config_dir,
     load_manipulator,
     load_motion,
     paper_config,
@@ -18,27 +21,68 @@ from flexarm_ros.config import (
 from flexarm_ros.model.drives import evaluate_drive
 
 
-def test_shipped_yaml_equals_built_in_paper_data():
-    assert load_manipulator() == paper_config()
+def test_paper_motion_is_the_shipped_yaml():
     assert load_motion() == paper_motion()
+    assert load_motion(Path(default_config_dir()) / "motions" / "paper_180.yaml") == paper_motion(180.0)
+
+
+def test_paper_spec_loads_its_urdf_and_beam():
+    cfg = load_manipulator()
+    assert cfg == paper_config()
+    assert cfg.urdf_source.endswith("paper_arm.urdf") and [b.name for b in cfg.links] == ["link3"]
+    # E I of the 0.06/0.0598 m box: E (a_e^4 - a_i^4) / 12
+    assert cfg.links[0].beam.EI_y == pytest.approx(2.1e11 * (0.06**4 - 0.0598**4) / 12, rel=1e-12)
+
+
+PAPER = {"urdf": "paper_arm.urdf",
+         "flexible_links": {"link3": {"section": {"shape": "box", "outer": 0.06, "inner": 0.0598},
+                                      "material": {"density": 7801, "youngs_modulus": 2.1e11}}}}
+
+
+def _spec(tmp_path, patch):
+    import shutil
+
+    shutil.copy(Path(default_config_dir()) / "robots" / "paper_arm" / "paper_arm.urdf", tmp_path)
+    data = {**PAPER, **patch}
+    path = tmp_path / "flexible.yaml"
+    path.write_text(yaml.safe_dump(data))
+    return path
 
 
 @pytest.mark.parametrize("patch, field", [
-    ({"links": {"link3": {"length": -1.0}}}, "links.link3.length"),
-    ({"links": {"link2": {"section": {"inner": 0.07}}}}, "links.link2.section"),
-    ({"flexible_link": {"n": -1}}, "flexible_link.n"),
-    ({"flexible_link": {"variant": "quadratic"}}, "flexible_link.variant"),
-    ({"links": {"link3": {"lenght": 2.0}}}, "links.link3"),
+    ({"flexible_links": {"link3": {"section": {"shape": "box", "outer": 0.06, "inner": 0.07},
+                                   "material": {"density": 1, "youngs_modulus": 1}}}},
+     "flexible_links.link3.section"),
+    ({"flexible": {"n": -1}}, "flexible.n"),
+    ({"flexible": {"variant": "quadratic"}}, "flexible.variant"),
+    ({"flexible_links": {"link3": {"lenght": 2.0}}}, "flexible_links.link3"),
     ({"integrator": {"hht_alpha": 0.3}}, "integrator.hht_alpha"),
+    ({"material": {"density": "heavy"}}, "material.density"),
     ({"gravity": 9.81}, "gravity"),
     ({"gravity": [0, 0, "down"]}, "gravity.2"),
-    ({"material": {"density": "heavy"}}, "material.density"),
+    ({"urdf": "missing.urdf"}, "urdf"),
+    ({"flexible_links": {"link3": {"stiffness": {"EI": 1.0}}}}, "flexible_links.link3.stiffness.rhoA"),
 ])
-def test_bad_manipulator_values_name_the_field(tmp_path, patch, field):
-    path = tmp_path / "m.yaml"
-    path.write_text(yaml.safe_dump(patch))
+def test_bad_spec_values_name_the_field(tmp_path, patch, field):
     with pytest.raises(ConfigError, match=field.replace(".", r"\.")):
-        load_manipulator(path)
+        load_manipulator(_spec(tmp_path, patch))
+
+
+@pytest.mark.parametrize("patch, field", [
+    ({"flexible_links": {"link9": {"stiffness": {"EI": 1.0, "GJ": 1.0, "rhoA": 1.0}}}},
+     "flexible_links.link9"),
+    ({"end_point": {"frame": "nowhere"}}, "end_point.frame"),
+    ({"drives": ["theta1"]}, "drives"),
+    ({"payload": {"frame": "hand", "mass": 1.0}}, "payload.frame"),
+    ({"flexible_links": {"link3": {"stiffness": {"EI": 1.0, "rhoA": 1.0}}}},
+     "flexible_links.link3.stiffness.GJ"),
+])
+def test_spec_that_does_not_fit_the_urdf_names_the_field(tmp_path, patch, field):
+    from flexarm_ros.model import build_model
+
+    cfg = load_manipulator(_spec(tmp_path, patch))
+    with pytest.raises(ConfigError, match=field.replace(".", r"\.")):
+        build_model(cfg)
 
 
 @pytest.mark.parametrize("motion, field", [

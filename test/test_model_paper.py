@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from flexarm_ros.config import paper_motion
+from flexarm_ros.config import Section, paper_motion
 from flexarm_ros.model import build_model, simulate
 from flexarm_ros.model.dynamics import points
 from flexarm_ros.model.sections import section_properties
@@ -23,10 +23,12 @@ def test_link4_hangs_vertically_in_the_paper_configuration(paper_cfg):
 
 
 def test_masses_follow_the_sections(paper_cfg):
+    """Section 2: column 14.8 kg; links 2, 3 steel boxes 0.06/0.0598 m (1.0 m, 2.5 m), link 4 a
+    box 0.1/0.08 m (0.6 m); rho = 7801 kg/m^3 (the URDF's inertials and link 3's beam)."""
     model = build_model(paper_cfg.with_flexible(n=7))
-    rho = paper_cfg.link3.material.density
-    m = lambda link: rho * section_properties(link.section).A * link.length
-    expected = 14.8 + m(paper_cfg.link2) + m(paper_cfg.link3) + m(paper_cfg.link4)
+    rho = 7801.0
+    box = lambda a_e, a_i: a_e**2 - a_i**2
+    expected = 14.8 + rho * (box(0.06, 0.0598) * (1.0 + 2.5) + box(0.1, 0.08) * 0.6)
     assert model.total_mass == pytest.approx(expected, rel=1e-12)
 
 
@@ -38,9 +40,10 @@ def test_linear_and_nonlinear_agree_for_small_motions(paper_cfg):
     """A stiff link (E x 100) and a 2-degree turn: deflections are tiny, so are the differences."""
     from dataclasses import replace
 
-    stiff = replace(paper_cfg.link3, material=replace(paper_cfg.link3.material,
-                                                      youngs_modulus=2.1e13))
-    cfg = replace(paper_cfg, link3=stiff)
+    link3 = paper_cfg.links[0]
+    b = link3.beam
+    stiff = replace(link3, beam=replace(b, EI_y=100 * b.EI_y, EI_z=100 * b.EI_z, GJ=100 * b.GJ))
+    cfg = replace(paper_cfg, links=(stiff,))
     motion = paper_motion(theta1_end_deg=2.0)
     nl = simulate(build_model(cfg), motion)
     li = simulate(build_model(cfg.with_flexible(variant="linear")), motion)
@@ -63,11 +66,10 @@ def test_linear_model_misses_the_centrifugal_deflection(paper_cfg):
     extra = (nl.tip_deflection[k, 2] - nl.tip_deflection[0, 2]) - (
         li.tip_deflection[k, 2] - li.tip_deflection[0, 2])
     omega = nl.theta_d[k, 0]
-    link4 = paper_cfg.link4
-    m4 = link4.material.density * section_properties(link4.section).A * link4.length
+    m4 = 7801.0 * (0.1**2 - 0.08**2) * 0.6  # link 4: steel box 0.1/0.08 m, 0.6 m
     r = np.hypot(*nl.P_rigid[k, :2])
-    EI = paper_cfg.link3.material.youngs_modulus * section_properties(paper_cfg.link3.section).I_y
-    estimate = m4 * omega**2 * r * np.sin(np.pi / 4) * paper_cfg.link3.length**3 / (3 * EI)
+    EI = 2.1e11 * section_properties(Section("box", 0.06, 0.0598)).I_y
+    estimate = m4 * omega**2 * r * np.sin(np.pi / 4) * 2.5**3 / (3 * EI)
     assert extra < 0, extra  # more sag in the nonlinear model
     assert 0.3 * estimate < -extra < 3.0 * estimate, (extra, estimate)
 

@@ -14,7 +14,9 @@ which starts and ends with zero velocity *and* zero acceleration. The usual alte
 * ``quintic``: the minimum-jerk polynomial 10 tau^3 - 15 tau^4 + 6 tau^5;
 * ``constant``: the drive holds its angle;
 * ``table``: (t, angle) samples, interpolated by a C2 cubic spline with zero end slopes
-  (clamped: the drive starts and ends at rest), for measured or externally planned motions.
+  (clamped: the drive starts and ends at rest), for measured or externally planned motions;
+* ``spin_up``: Kane, Ryan and Banerjee's (1987) ramp of the rate to a constant ``speed``, which
+  then holds (the drive does not stop).
 
 All return arrays (theta, theta', theta'') on a time grid; outside [t0, t0 + T] the drive rests.
 """
@@ -26,7 +28,7 @@ import math
 import numpy as np
 from scipy.interpolate import CubicSpline
 
-from flexarm_ros.config import DRIVES, DriveSpec, Motion
+from flexarm_ros.config import DRIVES, ConfigError, DriveSpec, Motion
 
 
 def _profile(law: str, tau: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -57,6 +59,20 @@ def _profile(law: str, tau: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndar
     raise ValueError(f"drive law {law!r} is not one of cycloidal, quintic, bang_bang, trapezoidal")
 
 
+def _spin_up(start: float, speed: float, t0: float, T: float, t: np.ndarray,
+             ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Kane, Ryan and Banerjee's spin-up: rate Omega(t) = (Omega_s / T)(t - (T / 2 pi)
+    sin(2 pi t / T)) for 0 <= t - t0 <= T, then Omega_s; angle and acceleration by integration
+    and differentiation (theta(t0 + T) = start + Omega_s T / 2)."""
+    tau = np.clip(t - t0, 0.0, T)
+    w = 2.0 * math.pi / T
+    theta = start + speed / T * (0.5 * tau**2 + (np.cos(w * tau) - 1.0) / w**2)
+    rate = speed / T * (tau - np.sin(w * tau) / w)
+    acc = np.where((t >= t0) & (t <= t0 + T), speed / T * (1.0 - np.cos(w * tau)), 0.0)
+    after = np.maximum(t - t0 - T, 0.0)
+    return theta + speed * after, np.where(t > t0 + T, speed, rate), acc
+
+
 def evaluate_drive(spec: DriveSpec, t: np.ndarray, duration: float | None = None,
                    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """theta, theta', theta'' (rad, rad/s, rad/s^2) of one drive on the times ``t`` (s);
@@ -72,6 +88,8 @@ def evaluate_drive(spec: DriveSpec, t: np.ndarray, duration: float | None = None
         inside = (t >= ts[0]) & (t <= ts[-1])
         return spline(tc), np.where(inside, spline(tc, 1), 0.0), np.where(inside, spline(tc, 2), 0.0)
     T = float(spec.duration if spec.duration is not None else duration)
+    if spec.law == "spin_up":
+        return _spin_up(spec.start, float(spec.speed), spec.t0, T, t)
     delta = float(spec.end) - spec.start
     tau = np.clip((t - spec.t0) / T, 0.0, 1.0)
     s, v, a = _profile(spec.law, tau)
@@ -79,8 +97,12 @@ def evaluate_drive(spec: DriveSpec, t: np.ndarray, duration: float | None = None
     return spec.start + delta * s, delta / T * v * moving, delta / T**2 * a * moving
 
 
-def drive_arrays(motion: Motion, t: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Drive angles, rates and accelerations of all six drives, each of shape (len(t), 6),
-    columns in the order of :data:`flexarm_ros.config.DRIVES`."""
-    cols = [evaluate_drive(motion.drives[d], t, motion.duration) for d in DRIVES]
+def drive_arrays(motion: Motion, t: np.ndarray, drives: tuple[str, ...] = DRIVES,
+                 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Drive angles, rates and accelerations of the drives ``drives`` (URDF joint names; default
+    the paper arm's six), each of shape (len(t), len(drives)), columns in that order."""
+    missing = [d for d in drives if d not in motion.drives]
+    if missing:
+        raise ConfigError(f"motion.drives: missing {missing}; the robot's drives are {list(drives)}")
+    cols = [evaluate_drive(motion.drives[d], t, motion.duration) for d in drives]
     return tuple(np.stack([c[k] for c in cols], axis=1) for k in range(3))  # type: ignore[return-value]

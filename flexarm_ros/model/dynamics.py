@@ -12,7 +12,9 @@ from flexarm_ros.model import kernels
 from flexarm_ros.model.rfe import RfeModel
 
 
-def _frames(model: RfeModel, q: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def body_frames(model: RfeModel, q: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Forward kinematics: rotation R[j], origin p[j] of every kernel body and joint axes z[j]
+    in {0} at the coordinates q (eq. 4 order)."""
     nj = model.kernel.qidx.shape[0]
     R, p, z = np.empty((nj, 3, 3)), np.empty((nj, 3)), np.empty((nj, 3))
     kernels.fk(model.kernel, np.ascontiguousarray(q, dtype=float), R, p, z)
@@ -21,7 +23,7 @@ def _frames(model: RfeModel, q: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.
 
 def mass_matrix(model: RfeModel, q: np.ndarray) -> np.ndarray:
     """A(q) of eq. (5), symmetric positive definite, shape (m, m)."""
-    R, p, z = _frames(model, q)
+    R, p, z = body_frames(model, q)
     A = np.zeros((model.nq, model.nq))
     kernels.crba(model.kernel, R, p, z, A)
     return A
@@ -32,7 +34,7 @@ def inverse_dynamics(model: RfeModel, q: np.ndarray, qd: np.ndarray, qdd: np.nda
     """tau = A(q) q'' + B(q, q') q' + G(q): the generalised forces the motion needs, without the
     sde springs and dampers (C q, D q'). On the drive coordinates, adding nothing else, these are
     the drive moments M of eq. (5). ``gravity``: the vector g in {0} (default: the model's)."""
-    R, p, z = _frames(model, q)
+    R, p, z = body_frames(model, q)
     tau = np.zeros(model.nq)
     g = model.gravity if gravity is None else np.asarray(gravity, float)
     kernels.rnea(model.kernel, np.asarray(q, float), np.asarray(qd, float),
@@ -54,21 +56,34 @@ def elastic_forces(model: RfeModel, q: np.ndarray, qd: np.ndarray) -> np.ndarray
     return out
 
 
+def frame_pose(model: RfeModel, frame: str, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(rotation, position) in {0} of a frame of the model (a URDF link, rfe or sde frame)."""
+    R, p, _ = body_frames(model, q)
+    f = model.frames[frame]
+    if f.body < 0:
+        return f.rotation.copy(), f.offset.copy()
+    return R[f.body] @ f.rotation, p[f.body] + R[f.body] @ f.offset
+
+
 def points(model: RfeModel, q: np.ndarray) -> dict[str, np.ndarray]:
-    """Positions in {0} of P (end of link 4), of the end of link 3 ('tip') and the rotation of
-    the undeformed link-3 frame ('R3', the frame of rfe_0)."""
-    R, p, z = _frames(model, q)
+    """Positions in {0} of P, of the end of the first flexible link ('tip', the paper's link 3)
+    and the rotation of that link's undeformed frame ('R3': the URDF link frame, rfe 0's)."""
+    R, p, z = body_frames(model, q)
     P, tip = np.empty(3), np.empty(3)
     kernels.point(R, p, model.p_body, model.p_offset, P)
     kernels.point(R, p, model.tip_body, model.tip_offset, tip)
-    return {"P": P, "tip": tip, "R3": R[model.frame3_body].copy()}
+    out = {"P": P, "tip": tip}
+    if model.flexible_links:
+        f = model.frames[model.flexible_links[0].frame]
+        out["R3"] = R[f.body] @ f.rotation if f.body >= 0 else f.rotation.copy()
+    return out
 
 
 def energy(model: RfeModel, q: np.ndarray, qd: np.ndarray) -> dict[str, float]:
     """Kinetic T = 1/2 q'^T A q', gravitational V_g and elastic V_e = 1/2 phi^T C phi energies."""
     q = np.asarray(q, float)
     qd = np.asarray(qd, float)
-    R, p, z = _frames(model, q)
+    R, p, z = body_frames(model, q)
     A = np.zeros((model.nq, model.nq))
     kernels.crba(model.kernel, R, p, z, A)
     T = 0.5 * qd @ A @ qd

@@ -12,7 +12,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from flexarm_ros.config import DRIVES, Motion
+from flexarm_ros.config import Motion
 from flexarm_ros.model import kernels
 from flexarm_ros.model.drives import drive_arrays
 from flexarm_ros.model.rfe import RfeModel
@@ -30,8 +30,10 @@ class Simulation:
     t (K,); theta, theta_d, theta_dd (K, 6) drive angles/rates/accelerations (eq. 6);
     phi, phi_d (K, nf) flexible coordinates; moments (K, 6) drive moments M (eq. 5);
     P, P_rigid (K, 3) end point and the rigid arm's end point at the same drive angles, in {0};
-    tip_deflection (K, 3) end of link 3 minus its rigid position, in the undeformed link-3 frame
-    (x along the link, y horizontal, z up-normal: gravity sag is negative z).
+    tip_deflection (K, 3) end of the first flexible link (the paper's link 3) minus its rigid
+    position, in its undeformed frame (for link 3: x along the link, y horizontal, z up-normal:
+    gravity sag is negative z); tip_deflections (K, links, 3) the same for every flexible link.
+    Drive columns are ordered as ``drive_names`` (the paper arm: DRIVES).
     """
 
     t: np.ndarray
@@ -48,6 +50,8 @@ class Simulation:
     variant: str
     wall_time: float
     flex_names: tuple[str, ...] = field(default=())
+    drive_names: tuple[str, ...] = field(default=())
+    tip_deflections: np.ndarray | None = None  # (K, links, 3): every flexible link's end
 
     @property
     def radius(self) -> np.ndarray:
@@ -82,7 +86,7 @@ def simulate_drives(model: RfeModel, t: np.ndarray, theta: np.ndarray, theta_d: 
                     moments: bool = True) -> Simulation:
     """Integrate eq. (5) for prescribed drive histories on the uniform grid ``t``.
 
-    theta, theta_d, theta_dd: (K, 6) arrays, columns ordered as :data:`~flexarm_ros.config.DRIVES`.
+    theta, theta_d, theta_dd: (K, nd) arrays, columns ordered as ``model.drive_names``.
     The flexible coordinates start from ``phi0`` (default: static equilibrium at theta[0]) at rest.
     ``moments=False`` skips the drive moments (left zero), which an optimiser does not need.
     """
@@ -95,9 +99,11 @@ def simulate_drives(model: RfeModel, t: np.ndarray, theta: np.ndarray, theta_d: 
     t = np.ascontiguousarray(t, dtype=float)
     arrays = [np.ascontiguousarray(a, dtype=float) for a in (theta, theta_d, theta_dd)]
     K = t.shape[0]
+    nd = len(model.drive_names)
     for name, a in zip(("theta", "theta_d", "theta_dd"), arrays):
-        if a.shape != (K, len(DRIVES)):
-            raise ValueError(f"{name}: shape {a.shape} must be ({K}, {len(DRIVES)})")
+        if a.shape != (K, nd):
+            raise ValueError(f"{name}: shape {a.shape} must be ({K}, {nd}), drives "
+                             f"{list(model.drive_names)}")
         if not np.all(np.isfinite(a)):
             raise ValueError(f"{name}: contains NaN or inf")
     h = float(t[1] - t[0]) if K > 1 else cfg.integrator.step
@@ -111,7 +117,7 @@ def simulate_drives(model: RfeModel, t: np.ndarray, theta: np.ndarray, theta_d: 
     phi_d = np.zeros((K, nf))
     phi_dd = np.zeros((K, nf))
     with_moments = moments
-    moments = np.zeros((K, len(DRIVES)))
+    moments = np.zeros((K, nd))
     iterations = np.zeros(K, dtype=np.int64)
     hht_alpha = cfg.integrator.hht_alpha if cfg.integrator.method == "hht" else 0.0
     if nf:
@@ -136,25 +142,32 @@ def simulate_drives(model: RfeModel, t: np.ndarray, theta: np.ndarray, theta_d: 
             q[model.drive_index], qd[model.drive_index] = arrays[0][k], arrays[1][k]
             qdd[model.drive_index] = arrays[2][k]
             moments[k] = inverse_dynamics(model, q, qd, qdd)[model.drive_index]
-    bodies = np.array([model.p_body, model.tip_body], dtype=np.int64)
-    offsets = np.array([model.p_offset, model.tip_offset])
-    X, X_rigid = np.empty((K, 2, 3)), np.empty((K, 2, 3))
-    R_rigid = np.empty((K, 1, 3, 3))
+    fls = model.flexible_links
+    bodies = np.array([model.p_body] + [f.tip_body for f in fls], dtype=np.int64)
+    offsets = np.array([model.p_offset] + [f.tip_offset for f in fls]).reshape(-1, 3)
+    refs = [model.frames[f.frame] for f in fls]
+    X, X_rigid = np.empty((K, len(bodies), 3)), np.empty((K, len(bodies), 3))
+    R_rigid = np.empty((K, len(refs), 3, 3))
     kernels.trajectory_points(model.kernel, model.coordinates, arrays[0], phi, bodies, offsets,
-                              np.array([model.frame3_body], dtype=np.int64), linear, X, X_rigid,
-                              R_rigid)
+                              np.array([max(f.body, 0) for f in refs], dtype=np.int64), linear, X,
+                              X_rigid, R_rigid)
     P, P_rigid = X[:, 0].copy(), X_rigid[:, 0].copy()
-    # end of link 3 minus its rigid position, in the undeformed link-3 frame (rfe_0's)
-    tip = np.einsum("kji,kj->ki", R_rigid[:, 0], X[:, 1] - X_rigid[:, 1])
+    # end of each flexible link minus its rigid position, in the link's undeformed frame
+    deflections = np.zeros((K, len(fls), 3))
+    for i, f in enumerate(refs):
+        R_ref = R_rigid[:, i] @ f.rotation if f.body >= 0 else np.broadcast_to(f.rotation, (K, 3, 3))
+        deflections[:, i] = np.einsum("kji,kj->ki", R_ref, X[:, i + 1] - X_rigid[:, i + 1])
+    tip = deflections[:, 0] if fls else np.zeros((K, 3))
     return Simulation(t=t, theta=arrays[0], theta_d=arrays[1], theta_dd=arrays[2], phi=phi,
                       phi_d=phi_d, moments=moments, P=P, P_rigid=P_rigid, tip_deflection=tip,
                       iterations=iterations, variant=variant,
-                      wall_time=time.perf_counter() - start, flex_names=model.flex_names)
+                      wall_time=time.perf_counter() - start, flex_names=model.flex_names,
+                      drive_names=model.drive_names, tip_deflections=deflections)
 
 
 def simulate(model: RfeModel, motion: Motion, *, t_end: float | None = None,
              step: float | None = None, variant: str | None = None) -> Simulation:
     """Simulate ``motion`` for ``t_end`` (default ``motion.simulated_time``) seconds."""
     t = time_grid(t_end or motion.simulated_time, step or model.config.integrator.step)
-    theta, theta_d, theta_dd = drive_arrays(motion, t)
+    theta, theta_d, theta_dd = drive_arrays(motion, t, model.drive_names)
     return simulate_drives(model, t, theta, theta_d, theta_dd, variant=variant)

@@ -66,6 +66,7 @@ from flexarm_ros.config import DRIVES, ConfigError
 from flexarm_ros.execution.validation import StartState, TrajectoryRejectedError, msg_to_trajectory
 from flexarm_ros.model import Simulation, SimulationError, build_model, simulate_drives
 from flexarm_ros.model.simulate import time_grid
+from flexarm_ros.model.urdf import build_urdf, tf_transforms
 from flexarm_ros.nodes.lifecycle import run_node
 from flexarm_ros.nodes.messages import (
     clock_msg,
@@ -85,7 +86,6 @@ from flexarm_ros.nodes.parameters import (
 from flexarm_ros.nodes.recording import LATCHED, DuplicateFilter, NodeRecorder
 from flexarm_ros.planner.trajectory import JointTrajectory, sample
 from flexarm_ros.recorder.cdr import tf_message
-from flexarm_ros.urdf import build_urdf, link_poses
 
 TRAJECTORY_QOS = ("both", "transient_local", "volatile")
 FAST_TICK_S = 0.001
@@ -432,24 +432,35 @@ class SimulatorNode(Node):
 
     # -- the arm for RViz / Foxglove -------------------------------------------------------
     def _setup_tf(self, rec: NodeRecorder) -> None:
-        """``/robot_description`` (the URDF, latched) and ``/tf`` of every URDF link: published
-        where tf2_msgs is installed, always recorded (so the bag alone shows the arm bending)."""
+        """``/robot_description`` (the URDF with the flexible joints, latched), ``/tf`` (each
+        moving frame from its URDF parent, as robot_state_publisher) and ``/tf_static`` (the
+        fixed joints, latched): published where tf2_msgs is installed, always recorded (so the
+        bag alone shows the arm bending)."""
         rec.publisher(String, "/robot_description", LATCHED).publish(
             String(data=build_urdf(self._model)))
         qos = QoSProfile(depth=100)
         rec.add_bag_topic("/tf", "tf2_msgs/msg/TFMessage", qos)
+        rec.add_bag_topic("/tf_static", "tf2_msgs/msg/TFMessage", LATCHED)
         try:
             from tf2_msgs.msg import TFMessage
         except ImportError:
             self._tf_pub = None
+            tf_static_pub = None
         else:
             self._tf_pub = self.create_publisher(TFMessage, "/tf", qos)
+            tf_static_pub = self.create_publisher(TFMessage, "/tf_static", LATCHED)
+        stamp = self.get_clock().now().to_msg()
+        static = tf_transforms(self._model, np.zeros(self._model.nq), fixed=True)
+        data = tf_message(stamp.sec, stamp.nanosec, None, static)
+        self.recorder.write_raw("/tf_static", data)
+        if tf_static_pub is not None:
+            tf_static_pub.publish(data)
 
     def _publish_tf(self, stamp, f: Frame) -> None:
         q = np.zeros(self._model.nq)
         q[self._model.drive_index] = f.theta
         q[self._model.flex_index] = f.phi
-        data = tf_message(stamp.sec, stamp.nanosec, self._base_frame, link_poses(self._model, q))
+        data = tf_message(stamp.sec, stamp.nanosec, None, tf_transforms(self._model, q, fixed=False))
         self.recorder.write_raw("/tf", data)
         if self._tf_pub is not None:
             self._tf_pub.publish(data)

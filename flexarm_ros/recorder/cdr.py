@@ -9,8 +9,6 @@ from __future__ import annotations
 import struct
 from collections.abc import Iterable
 
-import numpy as np
-
 
 class _Writer:
     def __init__(self) -> None:
@@ -38,17 +36,19 @@ class _Writer:
             self.buf += struct.pack("<d", float(v))
 
 
-def tf_message(sec: int, nanosec: int, parent: str,
-               poses: Iterable[tuple[str, np.ndarray, np.ndarray]]) -> bytes:
-    """A TFMessage with one TransformStamped (header stamp, ``parent`` -> child) per pose
-    (child frame, translation xyz, rotation quaternion xyzw)."""
+def tf_message(sec: int, nanosec: int, parent: str | None,
+               poses: Iterable[tuple]) -> bytes:
+    """A TFMessage with one TransformStamped (header stamp, parent -> child) per pose: (child,
+    translation xyz, rotation quaternion xyzw) with the common ``parent``, or (parent, child,
+    xyz, quaternion) with its own parent (a TF tree, as robot_state_publisher sends)."""
     poses = list(poses)
     w = _Writer()
     w.u32(len(poses))
-    for child, xyz, quat in poses:
+    for pose in poses:
+        frame, (child, xyz, quat) = (pose[0], pose[1:]) if len(pose) == 4 else (parent, pose)
         w.i32(sec)
         w.u32(nanosec)
-        w.string(parent)
+        w.string(frame)
         w.string(child)
         w.f64s(xyz)
         w.f64s(quat)

@@ -1,0 +1,229 @@
+"""URDF in and out: read the user's URDF (urdfdom's Python parser, ``urdf_parser_py``) and write
+the URDF of the discretised robot, so RViz or Foxglove can show it bending from ``/joint_states``.
+
+The published URDF is the user's with every flexible link replaced by its rfe chain: the link
+keeps its name and frame (the undeformed link frame; it carries rfe 0), each sde becomes one
+revolute joint per flexible coordinate named as in ``/joint_states`` (``<link>_sde<i>_<phi>``)
+with massless frame links ``<joint>_frame`` between them, rfe i is the link ``<link>_rfe<i>``, and
+the link's children are re-attached to the rfe that holds them. Masses and inertia tensors are the
+model's. Frame links carry tiny inertials (:data:`FRAME_MASS`) so MuJoCo accepts them.
+:func:`tf_transforms` gives every frame's transform from its URDF parent (what /tf carries).
+"""
+
+from __future__ import annotations
+
+import copy
+import math
+import xml.etree.ElementTree as ET
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+
+from flexarm_ros.config import ConfigError
+
+if TYPE_CHECKING:
+    from flexarm_ros.model.rfe import RfeModel
+
+FRAME_MASS, FRAME_INERTIA = 1e-12, 1e-14
+"""Inertial of massless frame links in the published URDF (kg, kg m^2): MuJoCo rejects moving
+bodies below mjMINVAL = 1e-15; 1e-12 kg changes no figure by more than 1e-12 relative."""
+
+
+def parse_urdf(text: str, source: str = "<string>"):
+    """The URDF text parsed by urdfdom's Python parser (``urdf_parser_py.urdf.URDF``); unknown
+    tags (gazebo, transmission) are ignored silently; a malformed URDF raises ConfigError."""
+    from urdf_parser_py import urdf as _urdf
+    from urdf_parser_py.xml_reflection import core
+
+    saved = core.on_error
+    core.on_error = lambda *args, **kwargs: None
+    try:
+        robot = _urdf.URDF.from_xml_string(text.encode() if isinstance(text, str) else text)
+    except Exception as exc:  # the parser raises assorted types for bad XML/URDF
+        raise ConfigError(f"{source}: not a valid URDF ({exc})") from exc
+    finally:
+        core.on_error = saved
+    return robot
+
+
+def rpy_matrix(rpy) -> np.ndarray:
+    """URDF's fixed-axis roll-pitch-yaw: R = Rz(yaw) Ry(pitch) Rx(roll)."""
+    r, p, y = (float(v) for v in rpy)
+    cr, sr, cp, sp, cy, sy = math.cos(r), math.sin(r), math.cos(p), math.sin(p), math.cos(y), math.sin(y)
+    return np.array([[cy * cp, cy * sp * sr - sy * cr, cy * sp * cr + sy * sr],
+                     [sy * cp, sy * sp * sr + cy * cr, sy * sp * cr - cy * sr],
+                     [-sp, cp * sr, cp * cr]])
+
+
+def matrix_rpy(R: np.ndarray) -> tuple[float, float, float]:
+    """Inverse of :func:`rpy_matrix` (pitch in [-pi/2, pi/2])."""
+    pitch = math.asin(max(-1.0, min(1.0, -R[2, 0])))
+    if abs(R[2, 0]) < 1.0 - 1e-12:
+        return math.atan2(R[2, 1], R[2, 2]), pitch, math.atan2(R[1, 0], R[0, 0])
+    return math.atan2(-R[1, 2], R[1, 1]), pitch, 0.0
+
+
+def joint_origin(element: Any) -> tuple[np.ndarray, np.ndarray]:
+    """(rotation, position) of the ``origin`` of a parsed URDF joint or inertial (identity if
+    absent)."""
+    o = getattr(element, "origin", None)
+    if o is None:
+        return np.eye(3), np.zeros(3)
+    xyz = np.array(o.xyz if o.xyz is not None else [0.0, 0.0, 0.0], float)
+    return rpy_matrix(o.rpy if o.rpy is not None else [0.0, 0.0, 0.0]), xyz
+
+
+def _f(values) -> str:
+    return " ".join(f"{float(v):.17g}" for v in np.atleast_1d(values))
+
+
+def _origin(parent: ET.Element, R: np.ndarray, p: np.ndarray) -> None:
+    ET.SubElement(parent, "origin", xyz=_f(p), rpy=_f(matrix_rpy(R)))
+
+
+def _set_inertial(link: ET.Element, mass: float, com: np.ndarray, inertia: np.ndarray,
+                  R: np.ndarray | None = None) -> None:
+    """Replace the link's inertial by (mass, com, inertia) given in a frame rotated by R."""
+    for old in link.findall("inertial"):
+        link.remove(old)
+    R = np.eye(3) if R is None else R
+    if mass <= 0.0:
+        mass, inertia, com = FRAME_MASS, FRAME_INERTIA * np.eye(3), np.zeros(3)
+        R = np.eye(3)
+    inertial = ET.Element("inertial")
+    link.insert(0, inertial)
+    c, I = R @ com, R @ inertia @ R.T
+    _origin(inertial, np.eye(3), c)
+    ET.SubElement(inertial, "mass", value=f"{mass:.17g}")
+    ET.SubElement(inertial, "inertia", ixx=f"{I[0, 0]:.17g}", ixy=f"{I[0, 1]:.17g}",
+                  ixz=f"{I[0, 2]:.17g}", iyy=f"{I[1, 1]:.17g}", iyz=f"{I[1, 2]:.17g}",
+                  izz=f"{I[2, 2]:.17g}")
+
+
+def _rfe_visual(link: ET.Element, length: float, section: Any, R: np.ndarray) -> None:
+    side = 0.04
+    if section is not None:
+        side = section.outer * (2.0 if section.shape in ("tube", "circle") else 1.0) or \
+            max(section.width, section.height)
+    visual = ET.SubElement(link, "visual")
+    _origin(visual, R, R @ np.array([0.5 * length, 0.0, 0.0]))
+    geom = ET.SubElement(visual, "geometry")
+    ET.SubElement(geom, "box", size=_f([max(length, 1e-4), side, side]))
+    material = ET.SubElement(visual, "material", name="rfe")
+    ET.SubElement(material, "color", rgba="0.85 0.45 0.1 1")
+
+
+def build_urdf(model: RfeModel, robot_name: str | None = None) -> str:
+    """The URDF text of the discretised ``model``: the user's URDF with the flexible links'
+    rfe chains (joint names as in ``/joint_states``); loads in MuJoCo, urdf_parser_py, yourdfpy."""
+    root = ET.fromstring(model.config.urdf)
+    if robot_name:
+        root.set("name", robot_name)
+    links = {el.get("name"): el for el in root.findall("link")}
+    joints = {el.get("name"): el for el in root.findall("joint")}
+    K = model.kernel
+    poses0 = frame_poses(model, np.zeros(model.nq))  # at q = 0 a joint's origin is its child's pose
+
+    def relative(parent: str, child: str) -> tuple[np.ndarray, np.ndarray]:
+        (Rp, pp), (Rc, pc) = poses0[parent], poses0[child]
+        return Rp.T @ Rc, Rp.T @ (pc - pp)
+
+    def body_of(frame: str) -> int:
+        f = model.frames[frame]
+        return -1 if f.fixed else f.body
+
+    for fl in model.flexible_links:
+        link = links[fl.name]
+        Rb = fl.beam_rotation
+        for v in link.findall("visual") + link.findall("collision"):
+            link.remove(v)
+        j0 = body_of(fl.name)  # rfe 0 (merged into the parent body if the link is fixed to it)
+        if j0 >= 0:
+            _set_inertial(link, float(K.mass[j0]), K.com[j0], K.inertia[j0], Rb)
+        else:
+            _set_inertial(link, 0.0, np.zeros(3), np.zeros((3, 3)))
+        _rfe_visual(link, float(fl.lengths[0]), fl.section, Rb)
+        for name, frame in model.frames.items():  # sde joints and rfe links, in chain order
+            if frame.joint is None or not frame.joint.startswith(f"{fl.name}_sde"):
+                continue
+            new = ET.SubElement(root, "link", name=name)
+            kj = frame.body
+            _set_inertial(new, float(K.mass[kj]), K.com[kj], K.inertia[kj])
+            if name.startswith(f"{fl.name}_rfe"):
+                _rfe_visual(new, float(fl.lengths[int(name.rsplit("rfe", 1)[1])]), fl.section,
+                            np.eye(3))
+            el = ET.SubElement(root, "joint", name=frame.joint, type="revolute")
+            ET.SubElement(el, "parent", link=frame.parent)
+            ET.SubElement(el, "child", link=name)
+            _origin(el, *relative(frame.parent, name))
+            ET.SubElement(el, "axis", xyz=_f(K.axis[kj]))
+            ET.SubElement(el, "limit", lower="-0.5", upper="0.5", effort="10000", velocity="10")
+        for el in joints.values():  # re-attach the link's children to the rfe holding them
+            child = el.find("child").get("link")
+            f = model.frames.get(child)
+            if el.find("parent").get("link") != fl.name or f is None or f.parent == fl.name:
+                continue
+            el.find("parent").set("link", f.parent)
+            for o in el.findall("origin"):
+                el.remove(o)
+            origin = ET.Element("origin")
+            R, p = relative(f.parent, child)
+            origin.set("xyz", _f(p))
+            origin.set("rpy", _f(matrix_rpy(R)))
+            el.insert(0, origin)
+    # frame links without an inertial get the tiny one (MuJoCo: moving bodies need mass)
+    for name, el in links.items():
+        f = model.frames.get(name)
+        if el.find("inertial") is None and f is not None and f.body >= 0 and not f.fixed:
+            _set_inertial(el, 0.0, np.zeros(3), np.zeros((3, 3)))
+    ET.indent(root)
+    return '<?xml version="1.0"?>\n' + ET.tostring(copy.deepcopy(root), encoding="unicode") + "\n"
+
+
+def quaternion(R: np.ndarray) -> np.ndarray:
+    """Unit quaternion (x, y, z, w) of a rotation matrix (Shepperd's method)."""
+    t = np.trace(R)
+    if t > 0:
+        s = 2.0 * np.sqrt(1.0 + t)
+        q = [(R[2, 1] - R[1, 2]) / s, (R[0, 2] - R[2, 0]) / s, (R[1, 0] - R[0, 1]) / s, 0.25 * s]
+    else:
+        i = int(np.argmax(np.diag(R)))
+        j, k = (i + 1) % 3, (i + 2) % 3
+        s = 2.0 * np.sqrt(1.0 + R[i, i] - R[j, j] - R[k, k])
+        q = [0.0, 0.0, 0.0, (R[k, j] - R[j, k]) / s]
+        q[i] = 0.25 * s
+        q[j] = (R[j, i] + R[i, j]) / s
+        q[k] = (R[k, i] + R[i, k]) / s
+    q = np.asarray(q)
+    return q / np.linalg.norm(q)
+
+
+def frame_poses(model: RfeModel, q: np.ndarray) -> dict[str, tuple[np.ndarray, np.ndarray]]:
+    """(rotation, position) in the base frame {0} of every frame of the published URDF at the
+    coordinates ``q`` (eq. 4 order)."""
+    from flexarm_ros.model.dynamics import body_frames
+
+    R, p, _ = body_frames(model, q)
+    out = {}
+    for name, f in model.frames.items():
+        if f.body < 0:
+            out[name] = (f.rotation.copy(), f.offset.copy())
+        else:
+            out[name] = (R[f.body] @ f.rotation, p[f.body] + R[f.body] @ f.offset)
+    return out
+
+
+def tf_transforms(model: RfeModel, q: np.ndarray, *, fixed: bool | None = None,
+                  ) -> list[tuple[str, str, np.ndarray, np.ndarray]]:
+    """(parent, child, translation, quaternion xyzw) of every joint of the published URDF: the
+    child frame in its URDF parent's frame, as robot_state_publisher sends on /tf.
+    ``fixed``: True only fixed joints (/tf_static), False only moving ones, None all."""
+    poses = frame_poses(model, q)
+    out = []
+    for name, f in model.frames.items():
+        if f.parent is None or (fixed is not None and f.fixed != fixed):
+            continue
+        Rp, pp = poses[f.parent]
+        Rc, pc = poses[name]
+        out.append((f.parent, name, Rp.T @ (pc - pp), quaternion(Rp.T @ Rc)))
+    return out

@@ -2,7 +2,7 @@
 # SI units; angles in degrees only in parameters ending in _deg. Floats need a decimal point.
 simulator:
   ros__parameters:
-    manipulator_config: ""        # manipulator YAML; "" = the shipped config/manipulator.yaml (use the planner's)
+    manipulator_config: ""        # flexible-link spec (names its URDF); "" = config/robots/paper_arm/flexible.yaml (use the planner's)
     n: -1                         # sdes of link 3; -1 = the manipulator file's
     variant: ""                   # nonlinear | linear; "" = the manipulator file's
     trajectory_topic: /flexarm/trajectory

@@ -149,24 +149,44 @@ def test_bad_bags_fail_with_one_clear_line(recorded, tmp_path):
 
 
 def test_simulator_bag_carries_the_urdf_and_tf_for_a_3d_view(recorded):
-    """Foxglove draws a URDF from TF: the bag has /robot_description and /tf of every link,
-    decoded strictly by rosbags and by mcap_ros2, and the TF of link 'P' is the published P."""
+    """Foxglove draws a URDF from TF: the bag has /robot_description, /tf (each moving link from
+    its URDF parent, as robot_state_publisher) and /tf_static (fixed joints), decoded strictly by
+    rosbags and by mcap_ros2; composing the transforms to P gives the published P."""
     urdf = pytest.importorskip("urdf_parser_py.urdf")
     _, simulator_bag, _ = recorded
     bag = read_bag(simulator_bag)
     robot = urdf.URDF.from_xml_string(bag["/robot_description"][0].data)
     states = bag["/joint_states"]
-    assert sorted(j.name for j in robot.joints if j.type == "revolute") == sorted(states[0].name)
+    movable = [j for j in robot.joints if j.type in ("revolute", "continuous", "prismatic")]
+    assert sorted(j.name for j in movable) == sorted(states[0].name)
+    parent_of = {j.child: j.parent for j in robot.joints}
+    (static,) = bag["/tf_static"]
+    fixed = {t.child_frame_id: t for t in static.transforms}
+    assert set(fixed) == {j.child for j in robot.joints if j.type == "fixed"}
     tf = bag["/tf"]
     assert len(tf) == len(bag["/simulator/end_effector_pose"])
-    links = {link.name for link in robot.links} - {"base"}
+
+    def matrix(t) -> np.ndarray:
+        x, y, z, w = t.rotation.x, t.rotation.y, t.rotation.z, t.rotation.w
+        T = np.eye(4)
+        T[:3, :3] = [[1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
+                     [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
+                     [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)]]
+        T[:3, 3] = t.translation.x, t.translation.y, t.translation.z
+        return T
+
     for msg, pose in zip(tf[::25], bag["/simulator/end_effector_pose"][::25]):
         frames = {t.child_frame_id: t for t in msg.transforms}
-        assert set(frames) == links and all(t.header.frame_id == "base" for t in msg.transforms)
-        p = frames["P"].transform.translation
+        assert set(frames) == {j.child for j in movable}
+        assert all(t.header.frame_id == parent_of[c] for c, t in {**frames, **fixed}.items())
+        T, link = np.eye(4), "P"
+        while link in parent_of:  # P <- link4 <- ... <- base
+            T = matrix((frames.get(link) or fixed[link]).transform) @ T
+            link = parent_of[link]
+        assert link == "base"
         assert (msg.transforms[0].header.stamp.sec, msg.transforms[0].header.stamp.nanosec) == (
             pose.header.stamp.sec, pose.header.stamp.nanosec)
-        assert np.allclose([p.x, p.y, p.z], [pose.pose.position.x, pose.pose.position.y,
-                                             pose.pose.position.z], atol=1e-9)
+        assert np.allclose(T[:3, 3], [pose.pose.position.x, pose.pose.position.y,
+                                      pose.pose.position.z], atol=1e-9)
         r = frames["link4"].transform.rotation
         assert np.isclose(r.x**2 + r.y**2 + r.z**2 + r.w**2, 1.0)

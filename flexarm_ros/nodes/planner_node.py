@@ -73,7 +73,7 @@ MATCH_POLL_S = 0.1
 """How often the controller topic is checked for a newly matched subscription."""
 
 PARAMETERS = (
-    Param("manipulator_config", "", "manipulator YAML file; '' = the shipped config/manipulator.yaml"),
+    Param("manipulator_config", "", "flexible-link spec YAML (names its URDF); '' = the paper arm's"),
     Param("n", -1, "number of spring-damping elements of link 3; -1 = the manipulator file's",
           low=-1, high=200),
     Param("variant", "", "'nonlinear' or 'linear' model of link 3; '' = the manipulator file's"),

@@ -92,7 +92,7 @@ FAST_TICK_S = 0.001
 """Timer period while a trajectory runs with real_time_factor 0 (one frame per tick)."""
 
 PARAMETERS = (
-    Param("manipulator_config", "", "manipulator YAML file; '' = the shipped config/manipulator.yaml",
+    Param("manipulator_config", "", "flexible-link spec YAML (names its URDF); '' = the paper arm's",
           read_only=True),
     Param("n", -1, "number of spring-damping elements of link 3; -1 = the manipulator file's",
           read_only=True, low=-1, high=200),

@@ -21,10 +21,12 @@ def model():
     return build_model(paper_config().with_flexible(n=3))
 
 
+COLUMN, LINK2, LINK3, LINK4 = 0.58, 1.0, 2.5, 0.6  # m, section 2 of the paper (docs/model.md)
+
+
 def _closed_form_P(theta: np.ndarray) -> np.ndarray:
     """P of the paper arm from its geometry alone (docs/model.md: theta2/theta3 raise the links
     about -y; the wrist is Rz(theta4z) Ry(theta4y) Rx(theta4x); link 4 along its x)."""
-    cfg = paper_config()
     t1, t2, t3, t4x, t4y, t4z = theta
 
     def Ry(a):
@@ -38,10 +40,9 @@ def _closed_form_P(theta: np.ndarray) -> np.ndarray:
     R2 = Rz(t1) @ Ry(-t2)
     R3 = R2 @ Ry(-t3)
     ex = np.array([1.0, 0, 0])
-    wrist = (np.array([0, 0, cfg.column.length]) + R2 @ ex * cfg.link2.length
-             + R3 @ ex * cfg.link3.length)
+    wrist = np.array([0, 0, COLUMN]) + R2 @ ex * LINK2 + R3 @ ex * LINK3
     R4 = R3 @ Rz(t4z) @ Ry(t4y)  # Rx(theta4x) turns link 4 about its own x axis
-    return wrist + R4 @ ex * cfg.link4.length
+    return wrist + R4 @ ex * LINK4
 
 
 def test_forward_kinematics_matches_the_closed_form_geometry(model):
@@ -75,10 +76,9 @@ def test_ik_with_an_orientation_reaches_pose_and_rotation(model):
 
 
 def test_unreachable_target_is_refused_with_its_distance(model):
-    cfg = paper_config()
-    reach = cfg.link2.length + cfg.link3.length  # shoulder to wrist, stretched
+    reach = LINK2 + LINK3  # shoulder to wrist, stretched
     # a point straight out at the shoulder's height + link 4: the wrist would be 5 m out
-    x = np.array([5.0, 0.0, cfg.column.length - cfg.link4.length])
+    x = np.array([5.0, 0.0, COLUMN - LINK4])
     with pytest.raises(ik.UnreachableError, match="unreachable") as err:
         ik.solve(model, x)
     stated = float(str(err.value).split("P stays ")[1].split(" m")[0])

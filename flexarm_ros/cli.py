@@ -159,7 +159,64 @@ def plan_settings(args: argparse.Namespace):
     return replace(settings, **changes)
 
 
+def cmd_plan_task(args: argparse.Namespace) -> int:
+    """``flexarm plan --task FILE``: a task in space, uncompensated / static / full."""
+    from dataclasses import replace
+
+    from flexarm_ros.model import build_model
+    from flexarm_ros.planner import Limits
+    from flexarm_ros.planner.path_compensation import plan_path, task_settings
+    from flexarm_ros.planner.tasks import build_reference, load_task
+    from flexarm_ros.planner.trajectory import validate
+    from flexarm_ros.plots import plot_task
+
+    task = load_task(args.task)
+    model = build_model(_model_config(args))
+    reference = build_reference(model, task).reference()
+    settings = task_settings(reference, task.hold)
+    lim = settings.limits
+    vel = args.max_velocity or (task.max_velocity if np.isfinite(task.max_velocity) else None)
+    acc = args.max_acceleration or (task.max_acceleration if np.isfinite(task.max_acceleration)
+                                    else None)
+    changes = {k: v for k, v in {"knots": args.knots, "max_evaluations": args.max_evaluations,
+                                  "step": args.step, "sample_rate": args.rate}.items()
+               if v is not None}
+    if args.drives:
+        changes["drives"] = tuple(d.strip() for d in args.drives.split(",") if d.strip())
+    changes["limits"] = Limits((vel,) * len(DRIVES) if vel else lim.velocity,
+                               (acc,) * len(DRIVES) if acc else lim.acceleration)
+    settings = replace(settings, **changes)
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    print(f"planning task {args.task}: {reference.duration:.2f} s + {task.hold:g} s hold, drives "
+          f"{','.join(settings.drives)}, n3 = {settings.knots}, n = {model.n}", file=sys.stderr)
+    p = plan_path(model, reference, hold=task.hold, settings=settings, progress=lambda e, f, t:
+                  print(f"  evaluation {e:5d}  F = {f:.6e}  {t:6.1f} s", file=sys.stderr,
+                        flush=True))
+    validate(p.full.trajectory, settings.limits)
+    summary = {"task": args.task, "description": task.description, "n": model.n,
+               "duration_s": reference.duration, "hold_s": task.hold,
+               "approach_s": settings.approach_time, **p.summary()}
+    (out / "result.json").write_text(json.dumps(summary, indent=2))
+    p.full.trajectory.to_csv(out / "trajectory.csv")
+    p.uncompensated.trajectory.to_csv(out / "nominal_trajectory.csv")
+    p.static.trajectory.to_csv(out / "static_trajectory.csv")
+    fig = plot_task(p, out, task.description)
+    for v in (p.uncompensated, p.static, p.full):
+        m = v.metrics
+        print(f"{v.name:>13}: P vs the path max {1e3 * m['max_3d_error_m']:8.2f} mm, RMS "
+              f"{1e3 * m['rms_3d_error_m']:8.2f} mm; residual vibration "
+              f"{1e3 * m['peak_residual_P_vibration_m']:7.3f} mm; rests "
+              f"{1e3 * m['final_P_offset_m']:7.2f} mm from the goal (h = {1e3 * m['step_s']:g} ms)")
+    print(f"planned in {p.planning_time:.1f} s ({p.result.evaluations} simulations); written: "
+          f"{out / 'result.json'}, trajectory.csv, nominal_trajectory.csv, static_trajectory.csv, "
+          f"{fig.name}")
+    return 0
+
+
 def cmd_plan(args: argparse.Namespace) -> int:
+    if args.task:
+        return cmd_plan_task(args)
     from flexarm_ros.model import build_model
     from flexarm_ros.planner import plan
     from flexarm_ros.planner.compensation import shaped_baseline
@@ -261,6 +318,8 @@ def build_parser() -> argparse.ArgumentParser:
     pl = sub.add_parser("plan", help="plan the drive corrections that compensate the flexibility")
     common(pl)
     pl.add_argument("--motion", help="motion YAML (default: config/motions/paper_90.yaml)")
+    pl.add_argument("--task", help="task YAML in space (config/tasks/*.yaml: PTP, LIN, CIRC); "
+                    "plans uncompensated, static and full compensation of P along its path")
     pl.add_argument("--preset", default="paper", help="paper (section 3 as published) | full")
     pl.add_argument("--method", choices=["nelder-mead", "least-squares"])
     pl.add_argument("--knots", type=int, help="n3: decisive values per corrected drive")

@@ -10,7 +10,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt
 import numpy as np
 
-__all__ = ["plot_plan", "plot_simulation", "plt"]
+__all__ = ["plot_plan", "plot_simulation", "plot_task", "plt"]
 
 
 def plot_simulation(sim, path: str | Path, title: str | None = None) -> None:
@@ -102,3 +102,59 @@ def plot_plan(result, out_dir: str | Path) -> list[Path]:
     ax.legend(fontsize=8)
     save(fig, "fig11_deflection.png")
     return paths
+
+
+def plot_task(path_plan, out_dir: str | Path, title: str = "") -> Path:
+    """The 3-D figure of a task (:class:`flexarm_ros.planner.path_compensation.PathPlan`): P of
+    the rigid arm on the task's path, and of the flexible arm uncompensated, with static
+    compensation only and fully compensated (each its published trajectory executed again,
+    step-converged), with the hold after the motion; beside it the 3-D distance of P from the
+    path over time (approach, motion, hold)."""
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    ref = path_plan.reference
+    ta = path_plan.result.settings.approach_time
+    fig = plt.figure(figsize=(13, 5.2))
+    ax = fig.add_subplot(1, 2, 1, projection="3d")
+    t = np.linspace(0.0, ref.duration, 400)
+    path = ref.path(t)
+    ax.plot(*path.T, "k--", lw=2, label="task path (rigid arm)")
+    err = fig.add_subplot(1, 2, 2)
+    shown = []
+    for v, shift, color in ((path_plan.uncompensated, 0.0, "C3"), (path_plan.static, 0.0, "C1"),
+                            (path_plan.full, ta, "C0")):
+        sim = v.simulation
+        tm = sim.t - shift  # motion time: 0 at the start of the motion
+        ax.plot(*sim.P[tm >= 0].T, color, lw=1.2,
+                label=f"{v.name}: RMS {1e3 * v.metrics['rms_3d_error_m']:.3g} mm")
+        shown.append(sim.P[tm >= 0])
+        e = np.linalg.norm(sim.P - ref.path(tm), axis=1)
+        err.semilogy(tm, np.maximum(1e3 * e, 1e-4), color, label=v.name)
+    pts = np.vstack(shown + [path])
+    # equal scale on every axis (an axis shorter than a third of the longest is drawn longer)
+    span = np.ptp(pts, axis=0)
+    box = np.maximum(span, span.max() / 3)
+    mid = 0.5 * (pts.max(axis=0) + pts.min(axis=0))
+    for k, setter in enumerate((ax.set_xlim, ax.set_ylim, ax.set_zlim)):
+        setter(mid[k] - 0.55 * box[k], mid[k] + 0.55 * box[k])
+    ax.set_box_aspect(box)
+    from matplotlib.ticker import MaxNLocator
+
+    for axis in (ax.xaxis, ax.yaxis, ax.zaxis):
+        axis.set_major_locator(MaxNLocator(4))
+    ax.set(xlabel="X0 [m]", ylabel="Y0 [m]", zlabel="Z0 [m]",
+           title="P in space, motion and hold (equal scale)")
+    ax.legend(loc="upper left", fontsize=8)
+    err.axvline(0.0, color="0.5", lw=0.8)
+    err.axvline(ref.duration, color="0.5", lw=0.8)
+    err.set(xlabel="t [s] (0: start of the motion; before it the approach)",
+            ylabel="|P - path| [mm]", title="3-D distance of P from the task's path")
+    err.grid(alpha=0.3, which="both")
+    err.legend(fontsize=8)
+    if title:
+        fig.suptitle(title)
+    fig.tight_layout()
+    name = out / "task_path_3d.png"
+    fig.savefig(name, dpi=110)
+    plt.close(fig)
+    return name

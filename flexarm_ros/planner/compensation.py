@@ -45,7 +45,7 @@ from scipy.optimize import least_squares, minimize
 from flexarm_ros.config import DRIVES, ConfigError, Motion
 from flexarm_ros.model.drives import drive_arrays
 from flexarm_ros.model.rfe import RfeModel, build_model
-from flexarm_ros.model.simulate import Simulation, simulate_drives, time_grid
+from flexarm_ros.model.simulate import Simulation, SimulationError, simulate_drives, time_grid
 from flexarm_ros.model.statics import static_equilibrium
 from flexarm_ros.planner.trajectory import JointTrajectory, Limits, sample
 
@@ -460,10 +460,19 @@ class Problem:
 
     def residual_vector(self, sim: Simulation) -> np.ndarray:
         """Errors and limit penalties: the objective is its squared norm."""
-        return np.r_[self.errors(sim), self.limit_penalty(sim)]
+        r = np.r_[self.errors(sim), self.limit_penalty(sim)]
+        self._residual_size = r.size
+        return r
 
     def residuals(self, x: np.ndarray) -> np.ndarray:
-        r = self.residual_vector(self.simulate(x))
+        try:
+            r = self.residual_vector(self.simulate(x))
+        except SimulationError:
+            # a trial step the integrator cannot follow (a wild candidate of the solver): score
+            # it worse than anything simulated, so the trust region / simplex shrinks away
+            if not getattr(self, "_residual_size", 0):
+                raise
+            r = np.full(self._residual_size, 1e3)
         self._record(float(r @ r))
         return r
 

@@ -34,6 +34,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from functools import lru_cache
 
 import numpy as np
 
@@ -50,13 +51,32 @@ class UnreachableError(ValueError):
 
 def drive_names(model: RfeModel) -> tuple[str, ...]:
     """Names of the model's drives, in the order of the drive vectors used everywhere."""
-    return tuple(model.q_names[i] for i in model.drive_index)
+    return tuple(model.drive_names)
 
 
 def default_joint_limits(model: RfeModel) -> np.ndarray:
-    """(6, 2) lower/upper drive angles (rad). The paper gives no joint ranges; these are the
-    URDF's (+-180 deg on every revolute joint, ``flexarm urdf``). A task can narrow them."""
-    return np.tile([-math.pi, math.pi], (len(model.drive_index), 1))
+    """(drives, 2) lower/upper drive angles (rad) from the robot's URDF ``<limit>`` (a
+    ``continuous`` joint, or one without a range, is unlimited). A task can narrow them. (The
+    paper gives no ranges; the shipped paper_arm.urdf has +-180 deg on theta2/theta3, +-360 deg on
+    the wrist and a continuous column.)"""
+    return np.array(_urdf_limits(model.config.urdf, model.config.urdf_source,
+                                 drive_names(model)))
+
+
+@lru_cache(maxsize=8)
+def _urdf_limits(urdf: str, source: str, names: tuple[str, ...]) -> tuple[tuple[float, float], ...]:
+    from flexarm_ros.model.urdf import parse_urdf
+
+    joints = {j.name: j for j in parse_urdf(urdf, source).joints}
+    out = []
+    for name in names:
+        j = joints.get(name)
+        lo = hi = None
+        if j is not None and j.type != "continuous" and j.limit is not None:
+            lo, hi = getattr(j.limit, "lower", None), getattr(j.limit, "upper", None)
+        out.append((lo, hi) if lo is not None and hi is not None and lo < hi
+                   else (-math.inf, math.inf))
+    return tuple(out)
 
 
 @dataclass(frozen=True)

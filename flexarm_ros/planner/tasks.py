@@ -227,20 +227,14 @@ def _goal(data: Any, path: str) -> Goal:
             raise TaskError(f"{path}.orientation: a zero quaternion; give [x, y, z, w] of norm 1")
         quat = quat / np.linalg.norm(quat)
     if joints is not None:
-        j = _Map(joints, path + ".joints_deg", ik_drive_names())
+        j = _Map(joints, path + ".joints_deg", tuple(map(str, joints))
+                 if isinstance(joints, dict) else ())
         if pos is not None:
             raise TaskError(f"{path}: give either position or joints_deg, not both")
         return Goal(joints={k: math.radians(j.number(k)) for k in j.data})
     if pos is None:
         raise TaskError(f"{path}: give position: [x, y, z] (m, base frame) or joints_deg")
     return Goal(position=pos, orientation=quat)
-
-
-def ik_drive_names() -> tuple[str, ...]:
-    """The drive names a task may use (the paper arm's)."""
-    from flexarm_ros.config import DRIVES
-
-    return DRIVES
 
 
 def parse_task(data: Any, where: str = "task") -> Task:
@@ -254,7 +248,9 @@ def parse_task(data: Any, where: str = "task") -> Task:
               ("max_trans_vel", "max_trans_acc"))
     dl = _Map(f.data.get("drive_limits", {}), where + ".drive_limits",
               ("max_velocity", "max_acceleration"))
-    jl = _Map(f.data.get("joint_limits_deg", {}), where + ".joint_limits_deg", ik_drive_names())
+    limits_deg = f.data.get("joint_limits_deg", {})
+    jl = _Map(limits_deg, where + ".joint_limits_deg",
+              tuple(map(str, limits_deg)) if isinstance(limits_deg, dict) else ())
     joint_limits = {}
     for name in jl.data:
         lo_hi = jl.vector(name, 2)
@@ -452,9 +448,17 @@ class TaskReference:
 def _limits(model: RfeModel, task: Task) -> np.ndarray:
     lim = ik.default_joint_limits(model)
     names = ik.drive_names(model)
+    _known(names, task.joint_limits, "task.joint_limits_deg")
     for name, (lo, hi) in task.joint_limits.items():
         lim[names.index(name)] = (lo, hi)
     return lim
+
+
+def _known(names: tuple[str, ...], given: dict, where: str) -> None:
+    unknown = sorted(set(given) - set(names))
+    if unknown:
+        raise TaskError(f"{where}: {unknown} are not drives of the robot; its drives are "
+                        f"{list(names)}")
 
 
 def _drive_peaks(seg_theta: CubicSpline, law: TimeLaw, step: float = 1e-3,
@@ -486,6 +490,7 @@ def build_reference(model: RfeModel, task: Task) -> TaskReference:
     # the start pose
     if task.start.joints is not None:
         theta = np.zeros(len(names))  # drives not named start at 0, as in motion files
+        _known(names, task.start.joints, "task.start.joints_deg")
         for name, v in task.start.joints.items():
             theta[names.index(name)] = v
         if np.any(theta < lim[:, 0]) or np.any(theta > lim[:, 1]):
@@ -506,6 +511,7 @@ def build_reference(model: RfeModel, task: Task) -> TaskReference:
         if cmd.type == "PTP":
             if cmd.goal.joints is not None:
                 goal = theta.copy()
+                _known(names, cmd.goal.joints, where + ".goal.joints_deg")
                 for name, v in cmd.goal.joints.items():
                     goal[names.index(name)] = v
                 if np.any(goal < lim[:, 0]) or np.any(goal > lim[:, 1]):

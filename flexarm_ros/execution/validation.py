@@ -12,8 +12,18 @@ from bags. :func:`msg_to_trajectory` accepts a message with these rules:
 * ``time_from_start``: non-negative and strictly increasing. If the first point is later than 0,
   the current commanded state (``start``) is prepended at t = 0, as the controller interpolates
   from its current state; a trajectory that starts at t = 0 starts exactly at its first point.
-* every number finite; the duration at most ``max_duration``; velocities and accelerations
-  (given or derived) within ``limits``.
+* at most ``max_points`` points (checked first, before any array is built); every number
+  finite; the duration at most ``max_duration``; velocities and accelerations (given or
+  derived) within ``limits``, positions within ``position_limits`` (the URDF's joint limits,
+  :func:`urdf_position_limits`), both at the points and between them on the interpolation;
+* given velocities agree with the positions (``velocity_tolerance``, rad/s): on every segment
+  the mean rate (p[k+1] - p[k]) / dt equals the rate the points imply, (v[k] + v[k+1]) / 2
+  + (a[k] - a[k+1]) dt / 12 (the trapezoid rule with its end correction, exact for the quintic
+  the drives follow when accelerations are given; without them the last term is dropped).
+  A controller does not check this (it interpolates whatever it gets); the simulator does,
+  because a dense sampled trajectory whose rates contradict its positions is a bug (degrees
+  for radians, swapped columns). Sparse waypoints whose rates are meant to shape the path
+  need ``velocity_tolerance: 0`` (not checked).
 * missing derivatives: positions only -> a C2 cubic spline through the positions (velocity at
   t = 0 that of ``start``, or 0; velocity 0 at the end, i.e. it ends at rest) gives velocities
   and accelerations; velocities without accelerations -> accelerations by central differences
@@ -29,6 +39,7 @@ and the joint.
 from __future__ import annotations
 
 import math
+import xml.etree.ElementTree as ET
 from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import TYPE_CHECKING
@@ -53,6 +64,29 @@ if TYPE_CHECKING:
 def _seconds(d: object) -> float:
     """A ``builtin_interfaces/Duration`` in seconds."""
     return d.sec + d.nanosec * 1e-9  # type: ignore[attr-defined]
+
+
+@dataclass(frozen=True)
+class PositionLimits:
+    """Lower and upper drive angles (rad) in :data:`JOINT_NAMES` order; ``inf`` = unlimited."""
+
+    lower: tuple[float, ...] = (-math.inf,) * len(JOINT_NAMES)
+    upper: tuple[float, ...] = (math.inf,) * len(JOINT_NAMES)
+
+
+def urdf_position_limits(urdf: str) -> PositionLimits:
+    """The drives' ``<limit lower upper>`` of a URDF (the one the simulator publishes on
+    ``/robot_description``, so that it refuses what robot_state_publisher's model forbids). A
+    drive that is missing, ``continuous`` or without bounds is unlimited."""
+    lower, upper = [-math.inf] * len(JOINT_NAMES), [math.inf] * len(JOINT_NAMES)
+    for joint in ET.fromstring(urdf).iter("joint"):
+        name, limit = joint.get("name"), joint.find("limit")
+        if name not in JOINT_NAMES or limit is None or joint.get("type") == "continuous":
+            continue
+        j = JOINT_NAMES.index(name)
+        if limit.get("lower") is not None and limit.get("upper") is not None:
+            lower[j], upper[j] = float(limit.get("lower")), float(limit.get("upper"))
+    return PositionLimits(tuple(lower), tuple(upper))
 
 
 class TrajectoryRejectedError(ValueError):
@@ -96,7 +130,10 @@ def _field(points: Sequence[JointTrajectoryPoint], name: str, nj: int,
 def msg_to_trajectory(msg: JointTrajectoryMsg, *, limits: Limits | None = None,
                       max_duration: float = math.inf,
                       start: StartState | None = None,
-                      start_tolerance: float = math.inf) -> JointTrajectory:
+                      start_tolerance: float = math.inf,
+                      max_points: int | None = None,
+                      position_limits: PositionLimits | None = None,
+                      velocity_tolerance: float = 0.0) -> JointTrajectory:
     """Validate an incoming trajectory and convert it to the core's :class:`JointTrajectory`
     (columns in :data:`JOINT_NAMES` order, t[0] = 0). See the module docstring for the rules.
     A first point at time 0 farther than ``start_tolerance`` (rad) from the ``start`` positions
@@ -116,6 +153,10 @@ def msg_to_trajectory(msg: JointTrajectoryMsg, *, limits: Limits | None = None,
     if missing:
         raise TrajectoryRejectedError(
             f"joint_names: missing joint(s) {missing}; give all of {list(JOINT_NAMES)} (any order)")
+    if max_points is not None and len(msg.points) > max_points:
+        raise TrajectoryRejectedError(
+            f"points: {len(msg.points)} points exceed max_points ({max_points}); send the "
+            "trajectory at a lower sample rate (the drives interpolate between points)")
     points = list(msg.points)
     if not points:
         raise TrajectoryRejectedError("points: the trajectory has no points")
@@ -142,7 +183,8 @@ def msg_to_trajectory(msg: JointTrajectoryMsg, *, limits: Limits | None = None,
     vel = None if vel is None else vel[:, order]
     acc = None if acc is None else acc[:, order]
     eff = None if eff is None else eff[:, order]
-    if t[0] > 0:  # start from the current commanded state, as the controller does
+    prepended = bool(t[0] > 0)
+    if prepended:  # start from the current commanded state, as the controller does
         s = start or StartState(pos[0], np.zeros(nj), np.zeros(nj))
         t = np.r_[0.0, t]
         pos = np.vstack([s.positions, pos])
@@ -170,6 +212,8 @@ def msg_to_trajectory(msg: JointTrajectoryMsg, *, limits: Limits | None = None,
         vel = spline(t, 1)
         if acc is None:
             acc = spline(t, 2)
+    elif velocity_tolerance > 0:
+        _check_rates(t, pos, vel, acc, velocity_tolerance, given_t0=not prepended)
     if acc is None:
         acc = np.gradient(vel, t, axis=0)
     if eff is None:
@@ -179,6 +223,8 @@ def msg_to_trajectory(msg: JointTrajectoryMsg, *, limits: Limits | None = None,
         if limits is not None:
             validate(traj, limits)
             check_limits(traj, limits)
+        if position_limits is not None:
+            check_positions(traj, position_limits)
     except TrajectoryError as err:
         raise TrajectoryRejectedError(str(err)) from None
     return traj
@@ -198,3 +244,40 @@ def check_limits(traj: JointTrajectory, limits: Limits, per_segment: int = 16) -
             raise TrajectoryError(
                 f"{name} of joint {traj.joint_names[j]} at t = {t[i]:.3f} s (between the "
                 f"points): {values[i, j]:.4g} exceeds the limit {lim[j]:.4g}")
+
+
+def _check_rates(t: np.ndarray, pos: np.ndarray, vel: np.ndarray, acc: np.ndarray | None,
+                 tolerance: float, given_t0: bool) -> None:
+    """Given velocities against the positions (see the module docstring); the segment from a
+    prepended start state is skipped unless the message gave its first point at t = 0."""
+    dt = np.diff(t)[:, None]
+    implied = 0.5 * (vel[:-1] + vel[1:])
+    if acc is not None:
+        implied = implied + (acc[:-1] - acc[1:]) * dt / 12.0
+    mismatch = np.abs(np.diff(pos, axis=0) / dt - implied)
+    if not given_t0:
+        mismatch[0] = 0.0
+    k, j = np.unravel_index(np.argmax(mismatch), mismatch.shape)
+    if mismatch[k, j] > tolerance:
+        first = k if given_t0 else k - 1  # index in the message
+        raise TrajectoryRejectedError(
+            f"points[{first}..{first + 1}].velocities ({JOINT_NAMES[j]}): the positions move at "
+            f"{(pos[k + 1, j] - pos[k, j]) / dt[k, 0]:.4g} rad/s on average but the velocities "
+            f"imply {implied[k, j]:.4g} rad/s (velocity_tolerance {tolerance:g} rad/s); give "
+            "velocities in rad/s that match the positions, or omit them")
+
+
+def check_positions(traj: JointTrajectory, limits: PositionLimits, per_segment: int = 16) -> None:
+    """Drive angles within ``limits`` at the points and between them, on the quintic the drives
+    follow; raises TrajectoryRejectedError naming the joint, the time and the limit."""
+    lower, upper = np.asarray(limits.lower), np.asarray(limits.upper)
+    s = np.arange(per_segment) / per_segment
+    t = np.r_[(traj.t[:-1, None] + s[None, :] * np.diff(traj.t)[:, None]).ravel(), traj.t[-1]]
+    pos = sample(traj, t)[0]
+    excess = np.maximum(lower[None, :] - pos, pos - upper[None, :])
+    i, j = np.unravel_index(np.argmax(excess), excess.shape)
+    if excess[i, j] > 1e-9:
+        raise TrajectoryRejectedError(
+            f"positions of joint {traj.joint_names[j]} at t = {t[i]:.3f} s: {pos[i, j]:.4g} rad "
+            f"({math.degrees(pos[i, j]):.4g} deg) is outside the joint limits [{lower[j]:.4g}, "
+            f"{upper[j]:.4g}] rad of the URDF (position_min_deg / position_max_deg)")

@@ -144,17 +144,26 @@ class NodeRecorder:
 
     def subscription(self, msg_type: type, topic: str, callback: Callable[[Any], None],
                      qos: QoSProfile, *, bag_qos: QoSProfile | None = None,
-                     duplicates: DuplicateFilter | None = None, **kwargs: Any) -> Subscription:
+                     duplicates: DuplicateFilter | None = None, max_bytes: int | None = None,
+                     on_oversize: Callable[[int], None] | None = None,
+                     **kwargs: Any) -> Subscription:
         """A raw subscription: the bytes are recorded as received, then ``callback(msg)`` runs.
 
         ``bag_qos``: the QoS stored for the topic in the bag (what a player should offer;
         default ``qos``). ``duplicates``: a filter shared by several subscriptions of one topic,
-        so that a sample received by two of them is recorded and handled once. Other keyword
-        arguments go to ``create_subscription`` (e.g. ``event_callbacks``).
+        so that a sample received by two of them is recorded and handled once. A sample of more
+        than ``max_bytes`` is neither decoded (seconds of
+        executor time for tens of MB) nor recorded:
+        ``on_oversize(size)`` reports it instead. Other keyword arguments go to
+        ``create_subscription`` (e.g. ``event_callbacks``).
         """
         def on_raw(data: bytes, info: dict[str, Any]) -> None:
             """Record as received, then hand the message to the node."""
             if duplicates is not None and not duplicates.first(info):
+                return
+            if max_bytes is not None and len(data) > max_bytes:
+                if on_oversize is not None:
+                    on_oversize(len(data))
                 return
             self.write_raw(sub.topic_name, data, info.get("source_timestamp"))
             callback(deserialize_message(data, msg_type))

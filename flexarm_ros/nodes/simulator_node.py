@@ -4,22 +4,37 @@
 
 It plays the role of the arm plus its ``joint_trajectory_controller``:
 
-* Subscribes ``trajectory_msgs/JointTrajectory`` on ``trajectory_topic``. With
+* Subscribes ``trajectory_msgs/JointTrajectory`` on ``trajectory_topic`` ('' = none) and, with
+  ``controller_name`` set, on ``/<controller_name>/joint_trajectory`` (reliable, volatile, as
+  ``joint_trajectory_controller`` subscribes), so that it stands in for a controller of that
+  name (use ``trajectory_topic: ''`` then, or it executes both copies). On ``trajectory_topic``, with
   ``trajectory_qos: both`` (default) through two reliable subscriptions, one transient local
   (gets a latched trajectory published before the simulator started) and one volatile (the only
   kind a volatile publisher can talk to: a transient-local subscription is incompatible with a
   volatile publisher); a sample reaching both is handled once. A volatile publisher logs one
   "incompatible QoS" warning about the transient-local subscription; ``transient_local`` or
   ``volatile`` keep only one subscription.
-* Validates every message (:func:`flexarm_ros.execution.validation.msg_to_trajectory`: joint names a
-  permutation of the six drives, consistent lengths, strictly increasing times, finite values,
-  ``max_duration``, ``max_velocity``/``max_acceleration``). A bad one is rejected: a logged
-  reason and a JSON ``{"reason", ...}`` on ``~/rejections``; the node keeps running.
-* Executes an accepted trajectory at once with the core (``simulate_drives``): the drives follow
-  the trajectory (``sample()``, quintic Hermite like the controller), then stay at its last point
-  for ``hold_time`` s; the flexible coordinates start from the static equilibrium for the first
-  trajectory, and from the current flexible state for later ones. A new trajectory replaces the
-  running one from the current instant (the running one is reported as ``preempted``).
+* Validates every message (:func:`flexarm_ros.execution.validation.msg_to_trajectory`: at most
+  ``max_message_bytes`` before decoding and ``max_points``, joint names a permutation of the six
+  drives, consistent lengths, strictly increasing times, finite values, ``max_duration``,
+  ``max_velocity``/``max_acceleration``, positions within the URDF's joint limits narrowed by
+  ``position_min_deg``/``position_max_deg``, velocities consistent with the positions within
+  ``velocity_tolerance``). A bad one is rejected: a logged reason and a JSON ``{"reason", ...}``
+  on ``~/rejections``; the node keeps running.
+* Executes an accepted trajectory with the core (:mod:`flexarm_ros.execution.run`): the drives
+  follow the trajectory (``sample()``, quintic Hermite like the controller), then stay at its last
+  point for ``hold_time`` s; the flexible coordinates start from the static equilibrium for the
+  first trajectory, and from the flexible state at its start for later ones. The integration
+  runs in a worker thread, so the executor keeps publishing: the trajectory starts at the next
+  frame (``real_time_factor: 0``: the simulated clock waits for the integration) or, paced,
+  after a lead of three times the predicted integration time plus 50 ms (the prediction is
+  calibrated at start and follows the last runs; if the integration is late anyway, the
+  trajectory joins at the instant it should have reached by then,
+  with a warning). A new trajectory replaces the
+  running one from its start (the running one is reported as ``preempted``) and one that was
+  still waiting to start (``preempted`` with ``executed_s`` 0).
+* Every trajectory received gets exactly one outcome: a rejection on ``~/rejections``, or a
+  summary with ``status`` ``completed`` or ``preempted`` on ``~/tracking_summary``.
 * Publishes on a timer at ``publish_rate`` the state interpolated (linearly) in the precomputed
   run: ``/joint_states`` (drives + flexible coordinates ``model.flex_names``; efforts = drive
   moments, 0 for the flexible ones), ``~/end_effector_pose`` (P in ``base_frame``, identity
@@ -48,7 +63,9 @@ Everything published and received is recorded into one bag (:mod:`.recording`).
 from __future__ import annotations
 
 import math
+import threading
 import time
+from collections import deque
 from dataclasses import dataclass
 from typing import Any
 
@@ -63,9 +80,22 @@ from std_msgs.msg import String
 from trajectory_msgs.msg import JointTrajectory as JointTrajectoryMsg
 
 from flexarm_ros.config import DRIVES, ConfigError
-from flexarm_ros.execution.validation import StartState, TrajectoryRejectedError, msg_to_trajectory
-from flexarm_ros.model import Simulation, SimulationError, build_model, simulate_drives
-from flexarm_ros.model.simulate import time_grid
+from flexarm_ros.execution.run import (
+    ArmState,
+    Execution,
+    reference_path,
+    resting_state,
+    simulate_run,
+    simulated_steps,
+)
+from flexarm_ros.execution.validation import (
+    PositionLimits,
+    StartState,
+    TrajectoryRejectedError,
+    msg_to_trajectory,
+    urdf_position_limits,
+)
+from flexarm_ros.model import SimulationError, build_model
 from flexarm_ros.model.urdf import build_urdf, tf_transforms
 from flexarm_ros.nodes.lifecycle import run_node
 from flexarm_ros.nodes.messages import (
@@ -84,12 +114,15 @@ from flexarm_ros.nodes.parameters import (
     radians_from_deg_list,
 )
 from flexarm_ros.nodes.recording import LATCHED, DuplicateFilter, NodeRecorder
-from flexarm_ros.planner.trajectory import JointTrajectory, sample
+from flexarm_ros.planner.trajectory import JointTrajectory
 from flexarm_ros.recorder.cdr import tf_message
 
 TRAJECTORY_QOS = ("both", "transient_local", "volatile")
 FAST_TICK_S = 0.001
 """Timer period while a trajectory runs with real_time_factor 0 (one frame per tick)."""
+
+LEAD_MARGIN_S = 0.05
+"""Wall time added to the predicted integration time before a paced trajectory starts (s)."""
 
 PARAMETERS = (
     Param("manipulator_config", "", "flexible-link spec YAML (names its URDF); '' = the paper arm's",
@@ -98,25 +131,39 @@ PARAMETERS = (
           read_only=True, low=-1, high=200),
     Param("variant", "", "'nonlinear' or 'linear' model of link 3; '' = the manipulator file's",
           read_only=True),
-    Param("trajectory_topic", "/flexarm/trajectory", "JointTrajectory input", read_only=True),
+    Param("trajectory_topic", "/flexarm/trajectory", "JointTrajectory input; '' = none",
+          read_only=True),
     Param("trajectory_qos", "both", "input durability: 'both' (transient local + volatile "
           "subscriptions), 'transient_local' or 'volatile'", read_only=True),
+    Param("controller_name", "", "also listen on /<controller_name>/joint_trajectory (reliable, "
+          "volatile) like a joint_trajectory_controller of that name; '' = no", read_only=True),
+    Param("queue_depth", 100, "depth of the trajectory subscriptions (a larger burst from one "
+          "sender may be dropped by the middleware)", read_only=True, low=1, high=100_000),
     Param("joint_states_topic", "/joint_states", "JointState output", read_only=True),
     Param("publish_rate", 50.0, "state messages per second of simulated time (Hz)",
           read_only=True, low=0.1, high=1000.0),
     Param("real_time_factor", 1.0, "simulated seconds per wall second; 0 = as fast as possible, "
           "with /clock", read_only=True, low=0.0, high=1000.0),
     Param("hold_time", 2.0, "s the drives are held at the end of a trajectory (residual vibration)",
-          low=0.0, high=3600.0),
+          low=0.0, high=60.0),
     Param("initial_positions_deg", [0.0, 45.0, 0.0, 0.0, 135.0, 0.0],
           "drive angles before the first trajectory, degrees, order " + ", ".join(DRIVES),
           read_only=True),
     Param("max_velocity", 0.0, "drive velocity limit in rad/s; 0 = unlimited", low=0.0, high=1e6),
     Param("max_acceleration", 0.0, "drive acceleration limit in rad/s^2; 0 = unlimited",
           low=0.0, high=1e9),
+    Param("position_min_deg", [-360.0] * 6, "lower drive angles, deg, order " + ", ".join(DRIVES)
+          + "; the URDF's joint limits apply too (the narrower wins)"),
+    Param("position_max_deg", [360.0] * 6, "upper drive angles, deg; the URDF's apply too"),
+    Param("velocity_tolerance", 0.01, "largest mismatch between a segment's mean rate from the "
+          "positions and the rate its velocities imply, rad/s; 0 = not checked", low=0.0,
+          high=1e3),
     Param("reference_topic", "/flexarm/nominal_trajectory", "JointTrajectory whose rigid-arm "
           "path the tracking summary also measures against (latched); '' = none", read_only=True),
-    Param("max_duration", 600.0, "longest trajectory accepted, s", low=0.0, high=1e5),
+    Param("max_duration", 600.0, "longest trajectory accepted, s", low=0.0, high=1e4),
+    Param("max_points", 20_000, "most points per trajectory accepted", low=2, high=10_000_000),
+    Param("max_message_bytes", 8_000_000, "largest trajectory message decoded (bytes); larger "
+          "ones are refused unread", read_only=True, low=1000, high=2_000_000_000),
     Param("start_tolerance_deg", 0.5, "largest jump of a drive at a trajectory's first point "
           "(time 0) from the current commanded angle, deg; larger ones are rejected",
           low=0.0, high=360.0),
@@ -127,87 +174,21 @@ PARAMETERS = (
 )
 
 
-@dataclass(frozen=True)
-class Frame:
-    """The arm's state at one instant (SI units, drives in DRIVES order)."""
+@dataclass
+class _Next:
+    """An accepted trajectory waiting to start at simulated time ``start_at`` from ``state``;
+    the worker fills ``execution`` (or ``error``)."""
 
-    theta: np.ndarray
-    theta_d: np.ndarray
-    theta_dd: np.ndarray
-    moments: np.ndarray
-    phi: np.ndarray
-    phi_d: np.ndarray
-    P: np.ndarray
-    P_rigid: np.ndarray
-    tip: np.ndarray
-
-
-class Execution:
-    """One accepted trajectory and its precomputed simulation (trajectory + hold)."""
-
-    FIELDS = ("theta", "theta_d", "theta_dd", "moments", "phi", "phi_d", "P", "P_rigid",
-              "tip_deflection")
-
-    def __init__(self, number: int, traj: JointTrajectory, sim: Simulation, start: float,
-                 start_stamp: float, path: np.ndarray | None = None) -> None:
-        """Tabulate the simulation for fast interpolation; ``path``: the reference P path."""
-        self.number, self.traj, self.sim, self.path = number, traj, sim, path
-        self.start = start  # simulated time at tau = 0
-        self.start_stamp = start_stamp  # header stamp (s) at tau = 0
-        self.duration = traj.duration
-        self.end = float(sim.t[-1])
-        self.h = float(sim.t[1] - sim.t[0])
-        blocks = [np.asarray(getattr(sim, f), dtype=float).reshape(len(sim.t), -1)
-                  for f in self.FIELDS]
-        self._table = np.hstack(blocks)
-        edges = np.cumsum([0] + [b.shape[1] for b in blocks])
-        self._slices = [slice(a, b) for a, b in zip(edges[:-1], edges[1:])]
-
-    def frame(self, tau: float) -> Frame:
-        """The state at ``tau`` s after the start, linear between integrator steps."""
-        x = min(max(tau, 0.0), self.end) / self.h
-        i = min(int(x), len(self._table) - 2)
-        w = x - i
-        row = (1.0 - w) * self._table[i] + w * self._table[i + 1]
-        return Frame(*(row[s] for s in self._slices))
-
-    def summary(self, status: str, executed: float) -> dict[str, Any]:
-        """Tracking figures over what was executed (``executed`` s from the start)."""
-        sim = self.sim
-        t = sim.t
-        motion = t <= min(self.duration, executed) + 1e-12
-        hold = (t > self.duration + 1e-12) & (t <= executed + 1e-12)
-        residual = None
-        if hold.any():
-            d = sim.tip_deflection[hold]
-            residual = float(np.linalg.norm(d - d[-1], axis=1).max())
-
-        def errors(reference: np.ndarray) -> dict[str, float | None]:
-            radial = sim.radius[motion] - np.hypot(reference[motion, 0], reference[motion, 1])
-            err3 = np.linalg.norm(sim.P - reference, axis=1)
-            return {
-                "max_radial_error_m": float(np.abs(radial).max()),
-                "rms_radial_error_m": float(np.sqrt(np.mean(radial**2))),
-                "max_P_error_m": float(err3[motion].max()),
-                "peak_residual_P_error_m": float(err3[hold].max()) if hold.any() else None,
-            }
-        return {
-            "trajectory": self.number,
-            "status": status,
-            "duration_s": self.duration,
-            "executed_s": min(executed, self.end),
-            "hold_time_s": self.end - self.duration,
-            "points": len(self.traj.t),
-            "start_stamp_s": self.start_stamp,
-            **errors(sim.P_rigid),
-            "nominal": None if self.path is None else errors(self.path),
-            "peak_residual_deflection_m": residual,
-            "max_tip_deflection_m": float(np.linalg.norm(sim.tip_deflection[t <= executed + 1e-12],
-                                                         axis=1).max()),
-            "max_abs_moment_Nm": dict(zip(DRIVES, np.abs(sim.moments[t <= executed + 1e-12])
-                                          .max(axis=0).tolist())),
-            "simulation_wall_time_s": sim.wall_time,
-        }
+    number: int
+    traj: JointTrajectory
+    start_at: float
+    hold_time: float
+    state: ArmState
+    moved: bool
+    msg_points: int
+    joint_names: list[str]
+    execution: Execution | None = None
+    error: str | None = None
 
 
 class SimulatorNode(Node):
@@ -215,39 +196,60 @@ class SimulatorNode(Node):
 
     def __init__(self, **kwargs: Any) -> None:
         """Declare parameters, build the model and the resting state, wire subscriptions,
-        publishers and the publish timer. ``kwargs`` go to :class:`rclpy.node.Node`."""
+        publishers, the integration worker and the publish timer. ``kwargs`` go to
+        :class:`rclpy.node.Node`."""
         super().__init__("simulator", **kwargs)
         declare(self, PARAMETERS)
         p = {q.name: self.get_parameter(q.name).value for q in PARAMETERS}
         if p["trajectory_qos"] not in TRAJECTORY_QOS:
             raise ConfigError(f"trajectory_qos: {p['trajectory_qos']!r} is not one of {list(TRAJECTORY_QOS)}")
         self._model = build_model(manipulator_from(p))
+        self._urdf_limits = urdf_position_limits(build_urdf(self._model))
+        self._position_limits(p)  # fail at start on bad limits
+        self.add_on_set_parameters_callback(self._check_parameters)
         self._rate = float(p["publish_rate"])
         self._rtf = float(p["real_time_factor"])
+        self._max_points = int(p["max_points"])
         self._base_frame, self._link3_frame = p["base_frame"], p["link3_frame"]
         self._names = (*DRIVES, *self._model.flex_names)
-        self._rest = self._resting_frame(radians_from_deg_list(p["initial_positions_deg"],
-                                                               "initial_positions_deg"))
+        self._rest = resting_state(self._model, radians_from_deg_list(
+            p["initial_positions_deg"], "initial_positions_deg"))
         self._active: Execution | None = None
-        self._moved = False  # has any trajectory been accepted (then the flexible state carries on)
+        self._active_start = 0.0  # simulated time at tau = 0 of the active execution
+        self._active_stamp = 0.0  # its header stamp (s) at tau = 0
+        self._moved = False  # has any trajectory started (then the flexible state carries on)
         self._reference: JointTrajectory | None = None
         self._count = 0
         self._ticks = 0
         self._mono0 = time.monotonic()
+        self._seconds_per_step = self._calibrate()
+        self._lock = threading.Condition()
+        self._next: _Next | None = None
+        self._jobs: deque[Any] = deque()
+        self._closing = False
 
         self.recorder = rec = NodeRecorder(self, p["bag_dir"])
-        sensor = QoSProfile(depth=10)
+        sensor = QoSProfile(depth=100)  # 0.1 s of slack at 1 kHz (real_time_factor 0)
+        depth = int(p["queue_depth"])
         self._joint_pub = rec.publisher(JointState, p["joint_states_topic"], sensor)
         self._pose_pub = rec.publisher(PoseStamped, "~/end_effector_pose", sensor)
         self._reference_pub = rec.publisher(PoseStamped, "~/reference_pose", sensor)
         self._tip_pub = rec.publisher(Vector3Stamped, "~/tip_deflection", sensor)
         self._clock_pub = rec.publisher(Clock, "/clock", sensor) if self._rtf == 0 else None
-        self._rejection_pub = rec.publisher(String, "~/rejections", QoSProfile(depth=10))
+        self._rejection_pub = rec.publisher(String, "~/rejections", QoSProfile(depth=depth))
         self._summary_pub = rec.publisher(String, "~/tracking_summary", LATCHED)
         self._setup_tf(rec)
-        self._subscribe(p["trajectory_topic"], p["trajectory_qos"])
+        if p["trajectory_topic"]:
+            self._subscribe(p["trajectory_topic"], p["trajectory_qos"], depth)
+        controller = p["controller_name"].strip("/")
+        if controller:
+            self._subscribe(f"/{controller}/joint_trajectory", "volatile", depth)
         if p["reference_topic"]:
-            rec.subscription(JointTrajectoryMsg, p["reference_topic"], self._on_reference, LATCHED)
+            rec.subscription(JointTrajectoryMsg, p["reference_topic"], self._on_reference, LATCHED,
+                             max_bytes=int(p["max_message_bytes"]),
+                             on_oversize=self._on_oversize_reference)
+        self._worker = threading.Thread(target=self._work, daemon=True, name="simulator-worker")
+        self._worker.start()
         self._timer = self.create_timer(1.0 / self._rate, self._on_tick)
         self.get_logger().info(
             f"simulator ready: n = {self._model.n}, {len(self._names)} joints, idle at "
@@ -255,27 +257,59 @@ class SimulatorNode(Node):
             f"real_time_factor {self._rtf:g}")
 
     # -- wiring ----------------------------------------------------------------------------
-    def _subscribe(self, topic: str, kind: str) -> None:
+    def _subscribe(self, topic: str, kind: str, depth: int) -> None:
         """The trajectory subscription(s) for ``trajectory_qos`` (see the module docstring)."""
-        latched = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE,
+        latched = QoSProfile(depth=depth, reliability=ReliabilityPolicy.RELIABLE,
                              durability=DurabilityPolicy.TRANSIENT_LOCAL)
-        volatile = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE,
+        volatile = QoSProfile(depth=depth, reliability=ReliabilityPolicy.RELIABLE,
                               durability=DurabilityPolicy.VOLATILE)
         bag_qos = volatile if kind == "volatile" else LATCHED
         duplicates = DuplicateFilter() if kind == "both" else None
+        bound = {"max_bytes": int(self.get_parameter("max_message_bytes").value),
+                 "on_oversize": self._on_oversize}
         if kind in ("both", "transient_local"):
             quiet = SubscriptionEventCallbacks(incompatible_qos=self._on_incompatible_qos)
             self.recorder.subscription(JointTrajectoryMsg, topic, self._on_trajectory, latched,
                                        bag_qos=bag_qos, duplicates=duplicates,
-                                       event_callbacks=quiet if kind == "both" else None)
+                                       event_callbacks=quiet if kind == "both" else None, **bound)
         if kind in ("both", "volatile"):
             self.recorder.subscription(JointTrajectoryMsg, topic, self._on_trajectory, volatile,
-                                       bag_qos=bag_qos, duplicates=duplicates)
+                                       bag_qos=bag_qos, duplicates=duplicates, **bound)
 
     def _on_incompatible_qos(self, _event: Any) -> None:
         """Expected with trajectory_qos 'both': a volatile publisher cannot serve the
         transient-local subscription; the volatile one receives its messages."""
         self.get_logger().debug("volatile trajectory publisher: served by the volatile subscription")
+
+    def _position_limits(self, values: dict[str, Any]) -> PositionLimits:
+        """The URDF's joint limits narrowed by ``position_min_deg`` / ``position_max_deg``."""
+        low = radians_from_deg_list(values["position_min_deg"], "position_min_deg")
+        high = radians_from_deg_list(values["position_max_deg"], "position_max_deg")
+        if np.any(low > high):
+            raise ConfigError("position_min_deg: each lower limit must be <= its upper limit "
+                              "in position_max_deg")
+        lim = self._urdf_limits
+        return PositionLimits(tuple(np.maximum(low, lim.lower)), tuple(np.minimum(high, lim.upper)))
+
+    def _check_parameters(self, params: list[Any]) -> Any:
+        """Refuse position limits that are not six finite, ordered angles."""
+        from rcl_interfaces.msg import SetParametersResult
+
+        values = {q: self.get_parameter(q).value for q in ("position_min_deg", "position_max_deg")}
+        values.update({q.name: q.value for q in params if q.name in values})
+        try:
+            self._position_limits(values)
+        except ConfigError as err:
+            return SetParametersResult(successful=False, reason=str(err))
+        return SetParametersResult(successful=True)
+
+    def _calibrate(self, steps: int = 200) -> float:
+        """Integration wall time per step (s), from a short run at rest (also compiles)."""
+        h = self._model.config.integrator.step
+        still = JointTrajectory(np.array([0.0, steps * h]), np.tile(self._rest.theta, (2, 1)),
+                                np.zeros((2, 6)), np.zeros((2, 6)), np.zeros((2, 6)))
+        sim = simulate_run(self._model, still, 0.0, self._rest)
+        return sim.wall_time / len(sim.t)
 
     # -- time ------------------------------------------------------------------------------
     def _now(self) -> float:
@@ -288,38 +322,57 @@ class SimulatorNode(Node):
         """The header stamp (s) of the frame at simulated time ``sim_time``."""
         if self._rtf == 0:
             return sim_time
-        return self.get_clock().now().nanoseconds * 1e-9
+        return self.get_clock().now().nanoseconds * 1e-9 + (sim_time - self._now()) / self._rtf
+
+    def _start_time(self, duration: float, hold: float) -> float:
+        """When a trajectory received now starts (simulated time): the next frame, or (paced)
+        after a lead of three times its predicted integration time plus LEAD_MARGIN_S."""
+        if self._rtf == 0:
+            return (self._ticks + 1) / self._rate
+        predicted = simulated_steps(self._model, duration, hold) * self._seconds_per_step
+        return self._now() + max(1.0 / self._rate, (3.0 * predicted + LEAD_MARGIN_S) * self._rtf)
 
     # -- states ----------------------------------------------------------------------------
-    def _resting_frame(self, theta: np.ndarray) -> Frame:
-        """The arm at rest at ``theta`` in static equilibrium (a two-step core simulation)."""
-        h = self._model.config.integrator.step
-        still = np.tile(theta, (2, 1))
-        zero = np.zeros_like(still)
-        sim = simulate_drives(self._model, np.array([0.0, h]), still, zero, zero)
-        return Execution(0, JointTrajectory(sim.t, still, zero, zero, zero), sim, 0.0, 0.0).frame(0.0)
-
-    def _current(self) -> Frame:
-        """The state being published now (running trajectory or rest)."""
+    def _state_at(self, sim_time: float) -> ArmState:
+        """The state the arm will be in at ``sim_time`` if nothing else arrives."""
         if self._active is None:
             return self._rest
-        return self._active.frame(self._now() - self._active.start)
+        return self._active.state(sim_time - self._active_start)
 
     # -- trajectories in -------------------------------------------------------------------
     def _on_reference(self, msg: JointTrajectoryMsg) -> None:
         """Keep the latest reference (nominal) trajectory for the tracking summary."""
         try:
-            self._reference = msg_to_trajectory(msg)
+            reference = msg_to_trajectory(msg, max_points=self._max_points)
         except TrajectoryRejectedError as err:
             self.get_logger().warning(f"reference trajectory ignored: {err}")
             return
-        ex = self._active
-        if ex is not None and ex.path is None:  # it came just after its trajectory
-            ex.path = self._reference_path(ex.traj, ex.sim.t)
+        with self._lock:
+            self._reference = reference
+            ex = self._active
+            if ex is not None and ex.path is None:  # it came just after its trajectory
+                self._jobs.append(("path", ex))
+                self._lock.notify_all()
+
+    def _on_oversize_reference(self, size: int) -> None:
+        self.get_logger().warning(f"reference trajectory ignored: {size} bytes exceed "
+                                  "max_message_bytes")
+
+    def _on_oversize(self, size: int) -> None:
+        """A trajectory sample larger than ``max_message_bytes``: refused without decoding."""
+        limit = self.get_parameter("max_message_bytes").value
+        self._reject(f"message: {size} bytes exceed max_message_bytes ({limit}); send the "
+                     "trajectory at a lower sample rate", [], None)
 
     def _on_trajectory(self, msg: JointTrajectoryMsg) -> None:
-        """Validate, simulate and start a trajectory (replacing a running one), or reject it."""
-        now = self._current()
+        """Validate a trajectory against the state at its start and queue it for the worker
+        (replacing one still waiting), or reject it."""
+        hold = float(self.get_parameter("hold_time").value)
+        last = msg.points[-1].time_from_start if len(msg.points) else None
+        duration = 0.0 if last is None else last.sec + last.nanosec * 1e-9
+        start_at = self._start_time(min(duration, 1e4), hold)
+        with self._lock:
+            state = self._state_at(start_at)
         try:
             traj = msg_to_trajectory(
                 msg,
@@ -327,58 +380,89 @@ class SimulatorNode(Node):
                                    self.get_parameter("max_acceleration").value),
                 max_duration=self.get_parameter("max_duration").value,
                 start_tolerance=math.radians(self.get_parameter("start_tolerance_deg").value),
-                start=StartState(now.theta, now.theta_d, now.theta_dd))
-            sim = self._simulate(traj, now)
-            path = self._reference_path(traj, sim.t)
-        except (TrajectoryRejectedError, SimulationError, ValueError) as err:
-            self._reject(str(err), msg)
+                start=StartState(state.theta, state.theta_d, state.theta_dd),
+                max_points=self._max_points,
+                position_limits=self._position_limits(
+                    {q: self.get_parameter(q).value for q in ("position_min_deg",
+                                                              "position_max_deg")}),
+                velocity_tolerance=float(self.get_parameter("velocity_tolerance").value))
+        except (TrajectoryRejectedError, ConfigError, ValueError) as err:
+            self._reject(str(err), list(msg.joint_names), len(msg.points))
             return
-        if self._active is not None:
-            self._finish(self._active, "preempted", self._now() - self._active.start)
-        self._count += 1
-        self._moved = True
-        start = self._now() + (1.0 / self._rate if self._rtf == 0 else 0.0)  # next frame is tau 0
-        self._active = Execution(self._count, traj, sim, start, self._stamp_seconds(start), path)
+        with self._lock:
+            self._count += 1
+            job = _Next(self._count, traj, start_at, hold, state, self._moved, len(msg.points),
+                        list(msg.joint_names))
+            replaced, self._next = self._next, job
+            self._jobs.append(("simulate", job))
+            self._lock.notify_all()
+        if replaced is not None:
+            self._outcome_unstarted(replaced, f"replaced by trajectory {job.number} before it started")
         if self._rtf == 0:
             self._timer.timer_period_ns = int(FAST_TICK_S * 1e9)
-        self.get_logger().info(
-            f"trajectory {self._count} accepted: {len(traj.t)} points, {traj.duration:g} s + "
-            f"{self._active.end - traj.duration:g} s hold, simulated in {sim.wall_time * 1e3:.0f} ms")
 
-    def _simulate(self, traj: JointTrajectory, now: Frame) -> Simulation:
-        """Run the core over the trajectory plus the hold (drives at rest at its last point)."""
-        hold = float(self.get_parameter("hold_time").value)
-        t = time_grid(traj.duration + hold, self._model.config.integrator.step)
-        pos, vel, acc, _ = sample(traj, t)
-        after = t > traj.duration
-        vel[after] = 0.0
-        acc[after] = 0.0
-        if self._moved:
-            return simulate_drives(self._model, t, pos, vel, acc, phi0=now.phi, phid0=now.phi_d)
-        return simulate_drives(self._model, t, pos, vel, acc)
-
-    def _reference_path(self, traj: JointTrajectory, t: np.ndarray) -> np.ndarray | None:
-        """P of the rigid arm at the reference angles on the grid ``t`` (held after its end),
-        if the latest reference trajectory has the duration of ``traj``."""
-        ref = self._reference
-        if ref is None or abs(ref.duration - traj.duration) > 1e-6:
-            return None
-        pos, vel, acc, _ = sample(ref, t)
-        after = t > ref.duration
-        vel[after] = 0.0
-        acc[after] = 0.0
-        return simulate_drives(self._model, t, pos, vel, acc, moments=False).P_rigid
-
-    def _reject(self, reason: str, msg: JointTrajectoryMsg) -> None:
+    def _reject(self, reason: str, joint_names: list[str], points: int | None) -> None:
         """Log a rejected trajectory and publish the reason on ``~/rejections``."""
         self.get_logger().warning(f"trajectory rejected: {reason}")
         self._rejection_pub.publish(String(data=to_json({
-            "reason": reason, "source": "trajectory", "joint_names": list(msg.joint_names),
-            "points": len(msg.points)})))
+            "reason": reason, "source": "trajectory", "joint_names": joint_names[:20],
+            "points": points})))
+
+    def _outcome_unstarted(self, job: _Next, reason: str) -> None:
+        """The outcome of an accepted trajectory that never started."""
+        self.get_logger().info(f"trajectory {job.number} preempted: {reason}")
+        self._summary_pub.publish(String(data=to_json({
+            "trajectory": job.number, "status": "preempted", "reason": reason,
+            "duration_s": job.traj.duration, "executed_s": 0.0, "points": job.msg_points})))
+
+    # -- the integration worker ------------------------------------------------------------
+    def _work(self) -> None:
+        """Worker thread: integrate the latest queued trajectory; reference paths."""
+        while True:
+            with self._lock:
+                while not self._jobs and not self._closing:
+                    self._lock.wait()
+                if self._closing:
+                    return
+                kind, item = self._jobs.popleft()
+                if kind == "simulate" and item is not self._next:
+                    continue  # replaced before it was integrated: its outcome is given
+                reference = self._reference
+            try:
+                if kind == "path":
+                    path = self._path(reference, item.traj, item.sim.t)
+                    with self._lock:
+                        item.path = item.path if item.path is not None else path
+                    continue
+                sim = simulate_run(self._model, item.traj, item.hold_time,
+                                   item.state if item.moved else None)
+                execution = Execution(item.number, item.traj, sim,
+                                      self._path(reference, item.traj, sim.t))
+            except (SimulationError, ValueError) as err:
+                with self._lock:
+                    item.error = str(err)
+                continue
+            except Exception as err:  # never let the worker die
+                with self._lock:
+                    item.error = f"simulation failed: {err}"
+                continue
+            with self._lock:
+                item.execution = execution
+                steps = len(sim.t)
+                self._seconds_per_step = max(0.5 * self._seconds_per_step,
+                                             sim.wall_time / steps)  # fast to rise, slow to fall
+
+    def _path(self, reference: JointTrajectory | None, traj: JointTrajectory,
+              t: np.ndarray) -> np.ndarray | None:
+        """The reference P path on ``t`` if the reference has the duration of ``traj``."""
+        if reference is None or abs(reference.duration - traj.duration) > 1e-6:
+            return None
+        return reference_path(self._model, reference, t)
 
     def _finish(self, ex: Execution, status: str, executed: float) -> None:
         """Log and publish the tracking summary of ``ex``."""
         summary = ex.summary(status, executed)
+        summary["start_stamp_s"] = self._active_stamp
         residual = summary["peak_residual_deflection_m"]
         nominal = summary["nominal"]
         self.get_logger().info(
@@ -394,8 +478,45 @@ class SimulatorNode(Node):
         self._summary_pub.publish(String(data=to_json(summary)))
 
     # -- states out ------------------------------------------------------------------------
+    def _switch(self, job: _Next) -> bool:
+        """Start ``job`` if its integration is done and its time has come; a failed one is
+        rejected. Returns False while the clock must wait for it (real_time_factor 0)."""
+        if job.error is not None:
+            with self._lock:
+                if self._next is job:
+                    self._next = None
+            self._reject(job.error, job.joint_names, job.msg_points)
+            return True
+        if job.execution is None:
+            return self._rtf != 0  # paced: the old state carries on; fast: the clock waits
+        with self._lock:
+            if self._next is not job:
+                return True
+            self._next = None
+        if self._active is not None:
+            self._finish(self._active, "preempted", job.start_at - self._active_start)
+        late = self._now() - job.start_at
+        if late > 1.0 / self._rate:
+            self.get_logger().warning(f"trajectory {job.number} started {late:.3f} s late (the "
+                                      "integration took longer than predicted)")
+        with self._lock:
+            self._active, self._active_start = job.execution, job.start_at
+            self._moved = True
+        self._active_stamp = self._stamp_seconds(job.start_at)
+        self.get_logger().info(
+            f"trajectory {job.number} accepted: {len(job.traj.t)} points, {job.traj.duration:g} s "
+            f"+ {job.execution.end - job.traj.duration:g} s hold, simulated in "
+            f"{job.execution.sim.wall_time * 1e3:.0f} ms")
+        return True
+
     def _on_tick(self) -> None:
-        """Advance the simulated time and publish the state; end a finished trajectory."""
+        """Advance the simulated time and publish the state; start a queued trajectory whose
+        time has come, end a finished one."""
+        upcoming = (self._ticks + 1) / self._rate if self._rtf == 0 else self._now()
+        with self._lock:
+            job = self._next
+        if job is not None and upcoming >= job.start_at - 1e-9 and not self._switch(job):
+            return  # real_time_factor 0: the clock waits for the integration
         if self._rtf == 0:
             self._ticks += 1
         now = self._now()
@@ -403,20 +524,21 @@ class SimulatorNode(Node):
         if ex is None:
             self._publish(self._rest, now)
             return
-        tau = now - ex.start
+        tau = now - self._active_start
         if tau < ex.end - 1e-9:
-            self._publish(ex.frame(tau), now)
+            self._publish(ex.state(tau), now)
             return
-        final = ex.frame(ex.end)
+        final = ex.state(ex.end)
         self._publish(final, now)
-        self._active = None
-        self._rest = final
+        with self._lock:
+            self._active = None
+            self._rest = final
         self._finish(ex, "completed", ex.end)
-        if self._rtf == 0:
+        if self._rtf == 0 and self._next is None:
             self._timer.timer_period_ns = int(1e9 / self._rate)
 
-    def _publish(self, f: Frame, sim_time: float) -> None:
-        """Publish one frame (and /clock with real_time_factor 0), all with one stamp."""
+    def _publish(self, f: ArmState, sim_time: float) -> None:
+        """Publish one state (and /clock with real_time_factor 0), all with one stamp."""
         if self._rtf == 0:
             stamp = seconds_to_time(sim_time)
             self._clock_pub.publish(clock_msg(stamp))
@@ -456,7 +578,7 @@ class SimulatorNode(Node):
         if tf_static_pub is not None:
             tf_static_pub.publish(data)
 
-    def _publish_tf(self, stamp, f: Frame) -> None:
+    def _publish_tf(self, stamp, f: ArmState) -> None:
         q = np.zeros(self._model.nq)
         q[self._model.drive_index] = f.theta
         q[self._model.flex_index] = f.phi
@@ -467,7 +589,11 @@ class SimulatorNode(Node):
 
     # -- shutdown --------------------------------------------------------------------------
     def destroy_node(self) -> None:
-        """Close the bag, then destroy the node."""
+        """Stop the worker (an integration in progress is abandoned), close the bag, destroy."""
+        with self._lock:
+            self._closing = True
+            self._lock.notify_all()
+        self._worker.join(timeout=10.0)
         self.recorder.close()
         super().destroy_node()
 
@@ -480,4 +606,3 @@ def main(args: list[str] | None = None) -> None:
 
 if __name__ == "__main__":
     main()
-

@@ -1,0 +1,257 @@
+"""The simulator node under load and with wrong-but-well-formed trajectories, and as a stand-in
+for a joint_trajectory_controller.
+
+* a burst of 100 valid trajectories: 100 recorded, 100 outcomes (each preempted or completed,
+  one summary per trajectory number);
+* the integration runs beside the executor: during a 60 s hold's integration the joint states
+  keep coming at the publish rate;
+* a 1e6-point trajectory (24 MB of CDR) is refused unread by ``max_message_bytes``, a message
+  over ``max_points`` by its count, both within deadlines;
+* positions beyond the URDF's joint limits (read from the URDF the node publishes) or beyond
+  ``position_max_deg``, and velocities that contradict the positions, are refused with a reason;
+  the same motion with consistent velocities runs;
+* with ``controller_name`` the simulator executes what arrives on
+  ``/<controller_name>/joint_trajectory`` from a publisher with joint_trajectory_controller's
+  QoS (system default: reliable, volatile).
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import struct
+import time
+import xml.etree.ElementTree as ET
+from pathlib import Path
+
+import numpy as np
+import pytest
+import rclpy
+from builtin_interfaces.msg import Duration
+from rclpy.executors import SingleThreadedExecutor
+from rclpy.qos import QoSProfile, qos_profile_system_default
+from sensor_msgs.msg import JointState
+from std_msgs.msg import String
+from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
+
+from flexarm_ros.config import DRIVES
+from flexarm_ros.nodes.messages import time_to_seconds
+from flexarm_ros.nodes.recording import LATCHED
+from flexarm_ros.nodes.simulator_node import SimulatorNode
+
+pytest.register_assert_rewrite("ros_helpers")
+from ros_helpers import Inbox, only_bag, overrides, read_bag, spin_until
+
+pytest_plugins = ["ros_helpers"]  # the ros_context fixture
+
+N = 3
+INITIAL = [0.0, math.radians(45.0), 0.0, 0.0, math.radians(135.0), 0.0]
+SUMMARIES = QoSProfile(depth=200, reliability=LATCHED.reliability, durability=LATCHED.durability)
+
+
+def _executor(context, *nodes) -> SingleThreadedExecutor:
+    executor = SingleThreadedExecutor(context=context)
+    for node in nodes:
+        executor.add_node(node)
+    return executor
+
+
+def _duration(t: float) -> Duration:
+    sec = math.floor(t)
+    return Duration(sec=int(sec), nanosec=round((t - sec) * 1e9))
+
+
+def _move(theta1_deg: float, t: float = 0.5) -> JointTrajectory:
+    """A positions-only move of theta1 from the current state, reached at ``t`` s."""
+    target = list(INITIAL)
+    target[0] = math.radians(theta1_deg)
+    return JointTrajectory(joint_names=list(DRIVES), points=[
+        JointTrajectoryPoint(positions=target, time_from_start=_duration(t))])
+
+
+def _sampled(theta1_deg: float, duration: float = 1.0, rate: float = 100.0,
+             velocity_scale: float = 1.0) -> JointTrajectory:
+    """A dense cycloidal move of theta1 from INITIAL with exact velocities and accelerations
+    (times ``velocity_scale`` on the velocities: 0 contradicts the positions)."""
+    span = math.radians(theta1_deg)
+    points = []
+    for t in np.linspace(0.0, duration, int(duration * rate) + 1):
+        s = t / duration
+        pos, vel, acc = list(INITIAL), [0.0] * 6, [0.0] * 6
+        pos[0] = span * (s - math.sin(2 * math.pi * s) / (2 * math.pi))
+        vel[0] = velocity_scale * span / duration * (1 - math.cos(2 * math.pi * s))
+        acc[0] = span / duration**2 * 2 * math.pi * math.sin(2 * math.pi * s)
+        points.append(JointTrajectoryPoint(positions=pos, velocities=vel, accelerations=acc,
+                                           time_from_start=_duration(float(t))))
+    return JointTrajectory(joint_names=list(DRIVES), points=points)
+
+
+def _big_cdr(names: list[str], n: int) -> bytes:
+    """CDR (little endian) of a JointTrajectory with ``n`` points with empty fields, written
+    by hand: building 1e6 rclpy points would take minutes."""
+    body = bytearray(struct.pack("<iI", 0, 0))  # header.stamp
+
+    def align() -> None:
+        body.extend(b"\0" * (-len(body) % 4))
+
+    def string(s: str) -> None:
+        align()
+        data = s.encode() + b"\0"
+        body.extend(struct.pack("<I", len(data)) + data)
+
+    string("")  # header.frame_id
+    align()
+    body.extend(struct.pack("<I", len(names)))
+    for name in names:
+        string(name)
+    align()
+    body.extend(struct.pack("<I", n))
+    point = struct.pack("<IIIIiI", 0, 0, 0, 0, 1, 0)  # four empty arrays, time_from_start 1 s
+    return b"\x00\x01\x00\x00" + bytes(body) + point * n
+
+
+def _simulator(context, bags: Path | None = None, **values) -> SimulatorNode:
+    params = {"n": N, "real_time_factor": 0.0, "hold_time": 0.2,
+              "bag_dir": "" if bags is None else str(bags), **values}
+    return SimulatorNode(context=context, parameter_overrides=overrides(**params))
+
+
+def _json(inbox: Inbox) -> list[dict]:
+    return [json.loads(m.data) for m in inbox.messages]
+
+
+def test_a_burst_of_100_trajectories_gives_100_records_and_100_outcomes(ros_context, tmp_path):
+    bags = tmp_path / "bags"
+    simulator = _simulator(ros_context, bags)
+    probe = rclpy.create_node("probe", context=ros_context)
+    executor = _executor(ros_context, simulator, probe)
+    tracking = Inbox(probe, String, "/simulator/tracking_summary", SUMMARIES)
+    rejections = Inbox(probe, String, "/simulator/rejections")
+    pub = probe.create_publisher(JointTrajectory, "/flexarm/trajectory", QoSProfile(depth=100))
+    try:
+        spin_until(executor, lambda: pub.get_subscription_count() == 1, 10, "matching")
+        for k in range(100):
+            pub.publish(_move(0.1 * (k + 1)))
+        spin_until(executor, lambda: any(s["status"] == "completed" for s in _json(tracking)),
+                   60, "the last trajectory's completion")
+    finally:
+        simulator.destroy_node()
+        probe.destroy_node()
+    assert not rejections.messages
+    bag = read_bag(only_bag(bags, "simulator"))
+    assert len(bag["/flexarm/trajectory"]) == 100
+    outcomes = [json.loads(m.data) for m in bag["/simulator/tracking_summary"]]
+    assert sorted(o["trajectory"] for o in outcomes) == list(range(1, 101))  # one each
+    assert [o["trajectory"] for o in outcomes if o["status"] == "completed"] == [100]
+    assert all(o["status"] == "preempted" for o in outcomes if o["trajectory"] != 100)
+
+
+def test_states_keep_coming_while_a_long_run_is_integrated(ros_context):
+    simulator = _simulator(ros_context, real_time_factor=1.0, hold_time=60.0)
+    probe = rclpy.create_node("probe", context=ros_context)
+    executor = _executor(ros_context, simulator, probe)
+    states = Inbox(probe, JointState, "/joint_states")
+    pub = probe.create_publisher(JointTrajectory, "/flexarm/trajectory", QoSProfile(depth=10))
+    try:
+        spin_until(executor, lambda: pub.get_subscription_count() == 1 and len(states) > 3, 10,
+                   "matching")
+        start = len(states)
+        pub.publish(_move(10.0, t=1.0))  # 61 s of simulated time: 12201 integrator steps
+        spin_until(executor, lambda: abs(states.last.position[0]) > 1e-6, 60,
+                   "the motion to start after the integration")
+        integration = simulator._active.sim.wall_time  # how long the worker integrated
+        stamps = np.array([time_to_seconds(m.header.stamp) for m in states.messages[start:]])
+        gaps = np.diff(stamps)
+        assert len(gaps) > 5  # states were published while the worker integrated
+        assert gaps.max() < 0.15, "the integration starved the publishers"
+        assert integration > 2 * gaps.max()  # a blocking integration would leave a gap this long
+    finally:
+        simulator.destroy_node()
+        probe.destroy_node()
+
+
+def test_oversized_and_overlong_trajectories_are_refused_quickly(ros_context):
+    simulator = _simulator(ros_context, max_points=50)
+    probe = rclpy.create_node("probe", context=ros_context)
+    executor = _executor(ros_context, simulator, probe)
+    rejections = Inbox(probe, String, "/simulator/rejections")
+    tracking = Inbox(probe, String, "/simulator/tracking_summary", SUMMARIES)
+    pub = probe.create_publisher(JointTrajectory, "/flexarm/trajectory", QoSProfile(depth=10))
+    try:
+        spin_until(executor, lambda: pub.get_subscription_count() == 1
+                   and rejections.subscription.get_publisher_count() == 1, 10, "matching")
+        start = time.monotonic()
+        pub.publish(_big_cdr(list(DRIVES), 1_000_000))
+        spin_until(executor, lambda: len(rejections) >= 1, 20, "the refusal of 1e6 points")
+        assert time.monotonic() - start < 20
+        assert "bytes exceed max_message_bytes" in _json(rejections)[0]["reason"]
+        pub.publish(_sampled(10.0, duration=1.0, rate=100.0))  # 101 points > max_points 50
+        spin_until(executor, lambda: len(rejections) >= 2, 10, "the refusal of 101 points")
+        assert "101 points exceed max_points (50)" in _json(rejections)[1]["reason"]
+        pub.publish(_move(5.0))  # alive: the next valid trajectory runs
+        spin_until(executor, lambda: len(tracking) >= 1, 20, "the valid trajectory")
+        assert _json(tracking)[0]["status"] == "completed"
+    finally:
+        simulator.destroy_node()
+        probe.destroy_node()
+
+
+def test_positions_beyond_the_limits_and_contradicting_velocities_are_refused(ros_context,
+                                                                              tmp_path):
+    bags = tmp_path / "bags"
+    simulator = _simulator(ros_context, bags, position_max_deg=[30.0, 180.0, 180.0, 180.0, 180.0, 180.0])
+    probe = rclpy.create_node("probe", context=ros_context)
+    executor = _executor(ros_context, simulator, probe)
+    rejections = Inbox(probe, String, "/simulator/rejections")
+    tracking = Inbox(probe, String, "/simulator/tracking_summary", SUMMARIES)
+    description = Inbox(probe, String, "/robot_description", LATCHED)
+    pub = probe.create_publisher(JointTrajectory, "/flexarm/trajectory", QoSProfile(depth=10))
+    try:
+        spin_until(executor, lambda: pub.get_subscription_count() == 1 and len(description)
+                   and rejections.subscription.get_publisher_count() == 1, 10, "matching")
+        joint = next(j for j in ET.fromstring(description.last.data).iter("joint")
+                     if j.get("name") == "theta2")
+        upper = float(joint.find("limit").get("upper"))  # what robot_state_publisher's model says
+        beyond_urdf = list(INITIAL)
+        beyond_urdf[1] = upper + math.radians(5.0)
+        pub.publish(JointTrajectory(joint_names=list(DRIVES), points=[
+            JointTrajectoryPoint(positions=beyond_urdf, time_from_start=_duration(2.0))]))
+        pub.publish(_move(40.0, t=2.0))  # beyond position_max_deg (30 deg)
+        pub.publish(_sampled(20.0, velocity_scale=0.0))  # moves 20 deg with zero velocities
+        pub.publish(_sampled(20.0, velocity_scale=math.degrees(1.0)))  # deg/s for rad/s
+        spin_until(executor, lambda: len(rejections) >= 4, 10, "four refusals")
+        reasons = [r["reason"] for r in _json(rejections)]
+        assert "theta2" in reasons[0] and "outside the joint limits" in reasons[0]
+        assert f"{upper:.4g}" in reasons[0]
+        assert "theta1" in reasons[1] and "outside the joint limits" in reasons[1]
+        assert "velocities (theta1)" in reasons[2] and "velocity_tolerance" in reasons[2]
+        assert "velocities (theta1)" in reasons[3]
+        pub.publish(_sampled(20.0))  # the same motion with its true velocities runs
+        spin_until(executor, lambda: len(tracking) >= 1, 20, "the consistent trajectory")
+        assert _json(tracking)[0]["status"] == "completed" and len(rejections) == 4
+    finally:
+        simulator.destroy_node()
+        probe.destroy_node()
+    bag = read_bag(only_bag(bags, "simulator"))
+    assert len(bag["/flexarm/trajectory"]) == 5 and len(bag["/simulator/rejections"]) == 4
+
+
+def test_stands_in_for_a_controller_by_name(ros_context):
+    simulator = _simulator(ros_context, controller_name="arm_controller", trajectory_topic="")
+    probe = rclpy.create_node("probe", context=ros_context)
+    executor = _executor(ros_context, simulator, probe)
+    tracking = Inbox(probe, String, "/simulator/tracking_summary", SUMMARIES)
+    states = Inbox(probe, JointState, "/joint_states")
+    pub = probe.create_publisher(JointTrajectory, "/arm_controller/joint_trajectory",
+                                 qos_profile_system_default)
+    try:
+        assert not probe.get_publishers_info_by_topic("/flexarm/trajectory")
+        spin_until(executor, lambda: pub.get_subscription_count() == 1, 10, "matching")
+        assert not probe.get_subscriptions_info_by_topic("/flexarm/trajectory")
+        pub.publish(_sampled(15.0))
+        spin_until(executor, lambda: len(tracking) >= 1, 20, "the execution")
+        assert _json(tracking)[0]["status"] == "completed"
+        assert states.last.position[0] == pytest.approx(math.radians(15.0), abs=1e-9)
+    finally:
+        simulator.destroy_node()
+        probe.destroy_node()

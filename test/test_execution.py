@@ -1,0 +1,117 @@
+"""The ROS-free execution core: URDF joint limits, positions between the points, rate
+consistency, and a run on the model against the offline simulation.
+
+Truths used: the URDF text itself (limits as written; ``continuous`` = unlimited, as urdfdom
+reads it), the analytic cycloid (exact rates, and the error of the trapezoid rule:
+dt^2/12 * p''' without the end correction, O(dt^4) with it), and ``simulate_drives`` run directly
+on the same drive histories.
+"""
+
+from __future__ import annotations
+
+import math
+from types import SimpleNamespace
+
+import numpy as np
+import pytest
+
+from flexarm_ros.config import DRIVES, load_manipulator
+from flexarm_ros.execution.run import Execution, drive_histories, resting_state, simulate_run
+from flexarm_ros.execution.validation import (
+    PositionLimits,
+    TrajectoryRejectedError,
+    msg_to_trajectory,
+    urdf_position_limits,
+)
+from flexarm_ros.model import build_model, simulate_drives
+from flexarm_ros.model.simulate import time_grid
+
+INITIAL = [0.0, math.radians(45.0), 0.0, 0.0, math.radians(135.0), 0.0]
+
+
+def _msg(t, positions, velocities=None, accelerations=None):
+    """A duck-typed JointTrajectory message (what validation reads)."""
+    def point(k):
+        sec = math.floor(t[k])
+        return SimpleNamespace(
+            positions=list(positions[k]),
+            velocities=[] if velocities is None else list(velocities[k]),
+            accelerations=[] if accelerations is None else list(accelerations[k]),
+            effort=[], time_from_start=SimpleNamespace(sec=int(sec),
+                                                       nanosec=round((t[k] - sec) * 1e9)))
+    return SimpleNamespace(joint_names=list(DRIVES), points=[point(k) for k in range(len(t))])
+
+
+def _cycloid(rate: float, span: float = math.radians(20.0), duration: float = 1.0):
+    t = np.linspace(0.0, duration, int(round(duration * rate)) + 1)
+    s = t / duration
+    pos = np.tile(INITIAL, (len(t), 1))
+    vel = np.zeros_like(pos)
+    acc = np.zeros_like(pos)
+    pos[:, 0] = span * (s - np.sin(2 * np.pi * s) / (2 * np.pi))
+    vel[:, 0] = span / duration * (1 - np.cos(2 * np.pi * s))
+    acc[:, 0] = span / duration**2 * 2 * np.pi * np.sin(2 * np.pi * s)
+    return t, pos, vel, acc
+
+
+def test_urdf_limits_as_written_and_continuous_or_missing_unlimited():
+    urdf = """<robot name="r">
+      <joint name="theta1" type="continuous"><limit effort="1" velocity="1"/></joint>
+      <joint name="theta2" type="revolute"><limit lower="-0.5" upper="2.0" effort="1" velocity="1"/></joint>
+      <joint name="theta3" type="revolute"><limit effort="1" velocity="1"/></joint>
+      <joint name="sde1_phi1" type="revolute"><limit lower="-0.1" upper="0.1"/></joint>
+    </robot>"""
+    lim = urdf_position_limits(urdf)
+    assert lim.lower[1] == -0.5 and lim.upper[1] == 2.0
+    for j in (0, 2, 3, 4, 5):  # continuous, no bounds, or not in the URDF
+        assert lim.lower[j] == -math.inf and lim.upper[j] == math.inf
+
+
+def test_positions_are_checked_between_the_points_too():
+    upper = (math.inf, math.radians(50.0), *(math.inf,) * 4)
+    limits = PositionLimits(upper=upper)
+    t = np.array([0.0, 1.0])
+    pos = np.tile(INITIAL, (2, 1))
+    pos[:, 1] = math.radians(49.0)  # both points inside the limit ...
+    vel = np.zeros_like(pos)
+    vel[0, 1] = 0.5  # ... but the quintic overshoots between them: 49 deg + ~5 deg
+    with pytest.raises(TrajectoryRejectedError, match="theta2 at t = 0.[0-9]+ s.*outside"):
+        msg_to_trajectory(_msg(t, pos, vel, np.zeros_like(pos)), position_limits=limits)
+    vel[0, 1] = 0.0
+    msg_to_trajectory(_msg(t, pos, vel, np.zeros_like(pos)), position_limits=limits)
+
+
+def test_rate_consistency_is_the_trapezoid_rule_with_its_end_correction():
+    t, pos, vel, acc = _cycloid(rate=10.0)
+    # with accelerations: exact to O(dt^4) -> passes a 1e-3 rad/s tolerance at 10 Hz
+    msg_to_trajectory(_msg(t, pos, vel, acc), velocity_tolerance=1e-3)
+    # without them the plain trapezoid errs by dt^2/12 * p''' (0.0115 rad/s here)
+    pppmax = math.radians(20.0) * (2 * math.pi) ** 2
+    assert (0.1**2 / 12) * pppmax > 1e-3
+    with pytest.raises(TrajectoryRejectedError, match="velocity_tolerance"):
+        msg_to_trajectory(_msg(t, pos, vel), velocity_tolerance=1e-3)
+    msg_to_trajectory(_msg(t, pos, vel), velocity_tolerance=0.02)
+    with pytest.raises(TrajectoryRejectedError, match=r"points\[[0-9]+\.\.[0-9]+\]\.velocities \(theta1\)"):
+        msg_to_trajectory(_msg(t, pos, np.zeros_like(vel), acc), velocity_tolerance=0.01)
+    msg_to_trajectory(_msg(t, pos, np.zeros_like(vel), acc), velocity_tolerance=0.0)  # off
+
+
+def test_a_run_equals_simulate_drives_on_the_same_histories():
+    model = build_model(load_manipulator(None).with_flexible(n=3))
+    t, pos, vel, acc = _cycloid(rate=100.0)
+    traj = msg_to_trajectory(_msg(t, pos, vel, acc))
+    rest = resting_state(model, np.array(INITIAL))
+    sim = simulate_run(model, traj, 0.5)
+    grid = time_grid(traj.duration + 0.5, model.config.integrator.step)
+    offline = simulate_drives(model, grid, *drive_histories(traj, grid))
+    assert np.array_equal(sim.P, offline.P)
+    ex = Execution(1, traj, sim)
+    assert np.allclose(ex.state(0.0).phi, rest.phi, atol=1e-12)  # starts at equilibrium
+    k = 37
+    assert np.allclose(ex.state(float(grid[k])).P, offline.P[k], atol=1e-12)
+    half = 0.5 * (grid[k] + grid[k + 1])
+    assert np.allclose(ex.state(float(half)).P, 0.5 * (offline.P[k] + offline.P[k + 1]))
+    summary = ex.summary("completed", ex.end)
+    assert summary["max_radial_error_m"] == pytest.approx(
+        np.abs(offline.radius - offline.radius_rigid)[grid <= traj.duration + 1e-12].max())
+    assert summary["hold_time_s"] == pytest.approx(0.5)

@@ -269,3 +269,26 @@ def p_ref(model, traj):
     from flexarm_ros.planner.path_compensation import reference_from_trajectory
 
     return reference_from_trajectory(model, traj)
+
+
+@pytest.mark.parametrize("objective", ["p3d", "radial"])
+def test_exact_jacobian_of_a_task_problem_matches_central_differences(coarse, objective):
+    from dataclasses import replace
+
+    from flexarm_ros.planner.compensation import Problem
+    from flexarm_ros.planner.path_compensation import TASK_SETTINGS
+
+    task = parse_task({"start": {"position": [2.6, -0.1, 1.8]}, "hold": 0.3, "motions": [
+        {"type": "LIN", "goal": {"position": [2.6, 0.1, 1.8]}, "duration": 0.8,
+         "profile": "cycloidal"}]})
+    ref = build_reference(coarse, task).reference()
+    settings = replace(TASK_SETTINGS, knots=3, residual_time=0.3, approach_time=0.5,
+                       objective=objective, limits=TASK_SETTINGS.limits.uniform())
+    problem = Problem(coarse, ref, settings)
+    x = np.random.default_rng(1).normal(0.0, 0.01, problem.size)
+    J = problem.jacobian(x)
+    h = 1e-6
+    fd = np.column_stack([(problem.residual_vector(problem.simulate(x + h * e))
+                           - problem.residual_vector(problem.simulate(x - h * e))) / (2 * h)
+                          for e in np.eye(problem.size)])
+    assert np.abs(J - fd).max() <= 1e-4 * np.abs(fd).max()

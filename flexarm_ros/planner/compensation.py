@@ -443,7 +443,8 @@ class Problem:
                       else self.rest_state(sim.theta[-1])[0])
             sr = np.sqrt(self.settings.residual_weight * self.residual_weights)
             if self.settings.objective == "radial":
-                e.append(sr * (np.hypot(sim.P[r, 0], sim.P[r, 1]) - np.hypot(*target[:2])))
+                e.append(sr * (np.hypot(sim.P[r, 0], sim.P[r, 1])
+                               - np.hypot(target[..., 0], target[..., 1])))
             else:
                 e.append((sr[:, None] * (sim.P[r] - target)).ravel())
         return np.concatenate(e)
@@ -520,15 +521,19 @@ class Problem:
         rows = [sw[:, None] * d_radius(sim.P[mm], dP[mm]) if radial
                 else (sw[:, None, None] * dP[mm]).reshape(-1, m)]
         if r.any():
-            target = self.rest_state(sim.theta[-1])[0]
-            dtarget = self._equilibrium_derivative(sim.theta[-1], self._rest_P) @ U[0, -1]
             sr = np.sqrt(self.settings.residual_weight * self.residual_weights)
-            if radial:
-                rt = np.hypot(*target[:2])
-                d_rt = (target[0] * dtarget[0] + target[1] * dtarget[1]) / rt
-                rows.append(sr[:, None] * (d_radius(sim.P[r], dP[r]) - d_rt[None, :]))
+            if isinstance(self.motion, Reference):  # the target is the path's end: fixed
+                rows.append(sr[:, None] * d_radius(sim.P[r], dP[r]) if radial
+                            else (sr[:, None, None] * dP[r]).reshape(-1, m))
             else:
-                rows.append((sr[:, None, None] * (dP[r] - dtarget[None])).reshape(-1, m))
+                target = self.rest_state(sim.theta[-1])[0]
+                dtarget = self._equilibrium_derivative(sim.theta[-1], self._rest_P) @ U[0, -1]
+                if radial:
+                    rt = np.hypot(*target[:2])
+                    d_rt = (target[0] * dtarget[0] + target[1] * dtarget[1]) / rt
+                    rows.append(sr[:, None] * (d_radius(sim.P[r], dP[r]) - d_rt[None, :]))
+                else:
+                    rows.append((sr[:, None, None] * (dP[r] - dtarget[None])).reshape(-1, m))
         lim = self.settings.limits
         if not all(math.isinf(v) for v in lim.velocity + lim.acceleration):
             pen = np.zeros((2, len(DRIVES), m))

@@ -30,3 +30,7 @@ planner:
     queue_depth: 100              # ~/goal and service request queues
     bag_dir: bags                 # one bag per run in here; "" = do not record
     plan_on_start: true
+    filter_hold: 2.0              # s at rest after a ~/rigid_trajectory or ~/path (residual vibration window)
+    filter_approach_time: 2.0     # s of approach before a ~/rigid_trajectory, ~/path or ~/task
+    path_max_velocity: 0.5        # m/s, speed of P along a ~/path (nav_msgs/Path)
+    path_max_acceleration: 0.5    # m/s^2, acceleration of P along a ~/path

@@ -34,14 +34,28 @@ breaks a bound (``max_goal_bytes``, ``max_goal_depth``, ``max_goal_aliases``, du
 10^4 s, see :mod:`flexarm_ros.nodes.motions`) is refused: a logged reason and a JSON
 ``{"reason", "source", "data"}`` on ``~/rejections`` (``data`` cut to 200 characters).
 Everything is recorded (:mod:`flexarm_ros.nodes.recording`).
+
+Tasks in space and filter mode (:mod:`flexarm_ros.planner.path_compensation`): the node also
+compensates a rigid ``trajectory_msgs/JointTrajectory`` from an upstream planner (MoveIt, ...)
+received on ``~/rigid_trajectory``: it publishes its compensated version on ``trajectory_topic``
+(and to the controller) with the same joint names, in the same order, at the same times shifted
+by ``filter_approach_time`` (the approach from rest at its first point, whose samples come
+first); the rigid one (with the approach, at rest) goes on ``nominal_topic``. Goals in space: a
+``nav_msgs/Path`` on ``~/path`` (positions of P in the base frame; LINs through them,
+``path_max_velocity``/``path_max_acceleration``), a task YAML (``config/tasks/*.yaml``) as
+``std_msgs/String`` on ``~/task``. These requests share the worker, preemption and outcomes with
+the motion goals; their summary adds ``path_metrics`` (max/RMS 3-D error of P against the path,
+residual vibration) for uncompensated, static-only and full compensation.
 """
 
 from __future__ import annotations
 
 import threading
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Any
 
+import numpy as np
+from nav_msgs.msg import Path as PathMsg
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.node import Node
 from rclpy.parameter import Parameter
@@ -51,12 +65,14 @@ from std_srvs.srv import Trigger
 from trajectory_msgs.msg import JointTrajectory as JointTrajectoryMsg
 
 from flexarm_ros.config import ConfigError, ManipulatorConfig, Motion
+from flexarm_ros.execution.validation import TrajectoryRejectedError, msg_to_trajectory
 from flexarm_ros.model import build_model
 from flexarm_ros.nodes.lifecycle import run_node
 from flexarm_ros.nodes.messages import to_json, trajectory_to_msg
 from flexarm_ros.nodes.motions import (
     MAX_DURATION_S,
     InputBounds,
+    load_mapping,
     motion_from,
     motion_from_text,
     quote,
@@ -64,6 +80,15 @@ from flexarm_ros.nodes.motions import (
 from flexarm_ros.nodes.parameters import Param, declare, manipulator_from, settings_from
 from flexarm_ros.nodes.recording import LATCHED, NodeRecorder
 from flexarm_ros.planner import PlanResult, PlanSettings, plan
+from flexarm_ros.planner.path_compensation import (
+    TASK_SETTINGS,
+    compensate_trajectory,
+    plan_path,
+    reference_from_trajectory,
+    task_settings,
+)
+from flexarm_ros.planner.tasks import TaskError, build_reference, parse_task, task_from_points
+from flexarm_ros.planner.trajectory import JointTrajectory, Limits
 
 CONTROLLER_QOS = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
                             durability=DurabilityPolicy.VOLATILE)
@@ -122,6 +147,14 @@ PARAMETERS = (
           read_only=True, low=1, high=100_000),
     Param("bag_dir", "bags", "directory for this run's bag; '' = do not record", read_only=True),
     Param("plan_on_start", True, "plan the parameters' motion once at start", read_only=True),
+    Param("filter_hold", 2.0, "s at rest after a ~/rigid_trajectory or ~/path in the objective "
+          "(residual vibration)", low=0.0, high=MAX_DURATION_S),
+    Param("filter_approach_time", 2.0, "s of approach before a ~/rigid_trajectory, ~/path or "
+          "~/task (the arm moves from rest to the pre-compensated start)", low=0.0,
+          high=MAX_DURATION_S),
+    Param("path_max_velocity", 0.5, "speed limit of P along a ~/path, m/s", low=1e-6, high=1e3),
+    Param("path_max_acceleration", 0.5, "acceleration limit of P along a ~/path, m/s^2",
+          low=1e-6, high=1e4),
 )
 
 
@@ -138,6 +171,7 @@ class PlanRequest:
     label: str
     settings: PlanSettings
     source: str
+    spatial: Any = None  # (model, progress) -> (PlanResult, summary extras): a task or filter job
 
 
 @dataclass
@@ -197,6 +231,10 @@ class PlannerNode(Node):
                 JointTrajectoryMsg, self.get_parameter("feedforward_topic").value, CONTROLLER_QOS)
             self._match_timer = self.create_timer(MATCH_POLL_S, self._deliver_when_matched)
         rec.subscription(String, "~/goal", self._on_goal, QoSProfile(depth=depth))
+        rec.subscription(JointTrajectoryMsg, "~/rigid_trajectory", self._on_rigid_trajectory,
+                         QoSProfile(depth=depth))
+        rec.subscription(PathMsg, "~/path", self._on_path, QoSProfile(depth=depth))
+        rec.subscription(String, "~/task", self._on_task, QoSProfile(depth=depth))
         services = QoSProfile(depth=depth)
         self.create_service(Trigger, "~/replan", self._on_replan, qos_profile=services)
         self.create_service(Trigger, "~/cancel", self._on_cancel, qos_profile=services)
@@ -273,12 +311,101 @@ class PlannerNode(Node):
             return
         self._submit(req)
 
-    def _reject(self, reason: str, data: str) -> None:
+    def _reject(self, reason: str, data: str, source: str = "goal") -> None:
         """Log a refused goal and publish the reason on ``~/rejections``."""
         reason = quote(reason, 500)
-        self.get_logger().warning(f"goal rejected: {reason}")
+        self.get_logger().warning(f"{source} rejected: {reason}")
         self._rejection_pub.publish(String(data=to_json(
-            {"reason": reason, "source": "goal", "data": quote(data)})))
+            {"reason": reason, "source": source, "data": quote(data)})))
+
+    # -- tasks in space and filter mode ---------------------------------------------------
+    def _spatial_settings(self, values: dict[str, Any], reference: Any, hold: float,
+                          task_limits: tuple[float, float] | None = None) -> PlanSettings:
+        """The task preset for ``reference`` with the parameters that are set (drive limits:
+        the task's, else the node's, else the preset's)."""
+        base = replace(TASK_SETTINGS, approach_time=float(values["filter_approach_time"]))
+        vel, acc = task_limits or (0.0, 0.0)
+        vel = vel if 0 < vel < float("inf") else values["max_velocity"]
+        acc = acc if 0 < acc < float("inf") else values["max_acceleration"]
+        changes: dict[str, Any] = {"limits": Limits(
+            (float(vel),) * len(base.limits.velocity) if vel > 0 else base.limits.velocity,
+            (float(acc),) * len(base.limits.acceleration) if acc > 0
+            else base.limits.acceleration)}
+        for key in ("max_evaluations", "sample_rate"):
+            if values[key] > 0:
+                changes[key] = values[key]
+        settings = task_settings(reference, hold, replace(base, **changes))
+        return replace(settings, knots=int(values["knots"])) if values["knots"] > 0 else settings
+
+    def _submit_spatial(self, source: str, label: str, work: Any) -> None:
+        """Queue a task/filter job; ``work(model, values, progress)`` -> (result, extras)."""
+        values = self._values()
+        try:
+            req = PlanRequest(manipulator_from(values), None, label, settings_from(values),
+                              source, spatial=lambda model, progress: work(model, values,
+                                                                          progress))
+        except ConfigError as err:
+            self._reject(str(err), label, source)
+            return
+        self._submit(req)
+
+    def _on_rigid_trajectory(self, msg: JointTrajectoryMsg) -> None:
+        """``~/rigid_trajectory``: compensate an upstream rigid trajectory (filter mode)."""
+        try:
+            traj = msg_to_trajectory(msg, max_duration=MAX_DURATION_S)
+        except TrajectoryRejectedError as err:
+            self._reject(str(err), f"JointTrajectory with {len(msg.points)} points",
+                         "rigid_trajectory")
+            return
+        names = list(msg.joint_names)
+
+        def work(model: Any, values: dict[str, Any], progress: Any) -> tuple[PlanResult, dict]:
+            hold = float(values["filter_hold"])
+            settings = self._spatial_settings(values, reference_from_trajectory(model, traj), hold)
+            out, p = compensate_trajectory(model, traj, hold=hold, settings=settings,
+                                           progress=progress)
+            order = [list(out.joint_names).index(n) for n in names]  # the message's order
+            out = JointTrajectory(out.t, out.positions[:, order], out.velocities[:, order],
+                                  out.accelerations[:, order], out.efforts[:, order],
+                                  tuple(names))
+            return replace(p.result, trajectory=out), p.summary()["path_metrics"]
+
+        self._submit_spatial("rigid_trajectory", f"rigid trajectory, {len(msg.points)} points, "
+                             f"{traj.duration:.3g} s", work)
+
+    def _on_path(self, msg: PathMsg) -> None:
+        """``~/path``: P through the poses' positions (LINs), compensated."""
+        values = self._values()
+        points = np.array([[p.pose.position.x, p.pose.position.y, p.pose.position.z]
+                           for p in msg.poses], dtype=float).reshape(-1, 3)
+        try:
+            task = task_from_points(points, max_trans_vel=values["path_max_velocity"],
+                                    max_trans_acc=values["path_max_acceleration"],
+                                    hold=float(values["filter_hold"]))
+        except TaskError as err:
+            self._reject(str(err), f"Path with {len(msg.poses)} poses", "path")
+            return
+        self._submit_task(task, "path", f"path of {len(points)} waypoints")
+
+    def _on_task(self, msg: String) -> None:
+        """``~/task``: a task YAML (as ``config/tasks/*.yaml``), compensated."""
+        try:
+            data = load_mapping(msg.data, "task", self._bounds)
+            task = parse_task(data, "task")
+        except (ConfigError, TaskError) as err:
+            self._reject(str(err), msg.data, "task")
+            return
+        self._submit_task(task, "task", task.description or f"task of {len(task.commands)} motions")
+
+    def _submit_task(self, task: Any, source: str, label: str) -> None:
+        def work(model: Any, values: dict[str, Any], progress: Any) -> tuple[PlanResult, dict]:
+            reference = build_reference(model, task).reference()
+            settings = self._spatial_settings(values, reference, task.hold,
+                                              (task.max_velocity, task.max_acceleration))
+            p = plan_path(model, reference, hold=task.hold, settings=settings, progress=progress)
+            return p.result, p.summary()["path_metrics"]
+
+        self._submit_spatial(source, label, work)
 
     # -- the plan worker -------------------------------------------------------------------
     def _submit(self, req: PlanRequest) -> tuple[bool, str]:
@@ -338,8 +465,12 @@ class PlannerNode(Node):
         req = job.request
         self.get_logger().info(f"plan {job.number} ({req.source}) started: {req.label}")
         try:
-            result = plan(build_model(req.cfg), req.motion, req.settings,
-                          progress=self._progress(job))
+            extras = None
+            if req.spatial is not None:  # a task in space or a rigid trajectory to compensate
+                result, extras = req.spatial(build_model(req.cfg), self._progress(job))
+            else:
+                result = plan(build_model(req.cfg), req.motion, req.settings,
+                              progress=self._progress(job))
         except PlanCancelledError:
             if not self._closing:
                 status = "cancelled" if "cancel" in (job.stopped or "") else "preempted"
@@ -355,7 +486,7 @@ class PlannerNode(Node):
                 status = "cancelled" if "cancel" in (job.stopped or "") else "preempted"
                 self._outcome(job, status, job.stopped or status)
             return
-        self._publish(job, result)
+        self._publish(job, result, extras)
 
     def _outcome(self, job: _Job, status: str, reason: str) -> None:
         """Publish the summary of a plan that did not finish (``status`` and why)."""
@@ -365,8 +496,9 @@ class PlannerNode(Node):
             {"plan": job.number, "ok": False, "status": status, "source": job.request.source,
              "motion": job.request.label, ("error" if status == "failed" else "reason"): reason})))
 
-    def _publish(self, job: _Job, result: PlanResult) -> None:
-        """Publish the trajectories (latched; to the controller if matched), then the summary."""
+    def _publish(self, job: _Job, result: PlanResult, extras: dict | None = None) -> None:
+        """Publish the trajectories (latched; to the controller if matched), then the summary
+        (with ``extras``: the path metrics of a task or filter job)."""
         req, number = job.request, job.number
         # the nominal first: a simulator pairs the trajectory with the latest nominal
         self._nominal_pub.publish(trajectory_to_msg(result.nominal_trajectory))
@@ -388,6 +520,8 @@ class PlannerNode(Node):
                         "nominal_topic": self._nominal_pub.topic,
                         "controller_topic": (None if self._controller_pub is None
                                              else self._controller_pub.topic)})
+        if extras is not None:
+            summary["path_metrics"] = extras
         self._summary_pub.publish(String(data=to_json(summary)))
 
     # -- delivery to a joint_trajectory_controller -----------------------------------------

@@ -581,3 +581,30 @@ def build_reference(model: RfeModel, task: Task) -> TaskReference:
         t0 += law.duration
         theta = goal
     return TaskReference(model, task, segments, start)
+
+
+def task_from_points(points: np.ndarray, *, max_trans_vel: float, max_trans_acc: float,
+                     hold: float = 2.0, max_velocity: float = math.inf,
+                     max_acceleration: float = math.inf, where: str = "path") -> Task:
+    """Waypoints of P (K >= 2, m, {0}; e.g. the poses of a ``nav_msgs/Path``) as a task: start
+    at the first, a LIN to each next one (from rest to rest, cycloidal law, as fast as the
+    Cartesian and drive limits allow), then ``hold``. Orientations are not used (link 4 kept
+    vertical)."""
+    pts = np.asarray(points, float)
+    if pts.ndim != 2 or pts.shape[1] != 3 or len(pts) < 2:
+        raise TaskError(f"{where}: give at least two positions of P (got {len(pts)})")
+    if not np.all(np.isfinite(pts)):
+        k = int(np.argwhere(~np.isfinite(pts))[0, 0])
+        raise TaskError(f"{where}.poses[{k}].pose.position: not finite")
+    for k in range(1, len(pts)):
+        if np.linalg.norm(pts[k] - pts[k - 1]) < 1e-6:
+            raise TaskError(f"{where}.poses[{k}]: the same position as poses[{k - 1}] (a LIN of "
+                            "zero length); drop repeated waypoints")
+    for name, v in (("max_trans_vel", max_trans_vel), ("max_trans_acc", max_trans_acc)):
+        if not v > 0:
+            raise TaskError(f"{where}: {name} {v!r} must be > 0")
+    commands = tuple(Command("LIN", Goal(position=p), profile="cycloidal") for p in pts[1:])
+    return Task(start=Goal(position=pts[0]), commands=commands, hold=hold,
+                max_trans_vel=max_trans_vel, max_trans_acc=max_trans_acc,
+                max_velocity=max_velocity, max_acceleration=max_acceleration,
+                description=f"{where}: {len(pts)} waypoints")

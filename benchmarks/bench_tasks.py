@@ -7,7 +7,8 @@ the filter-mode core (:func:`~flexarm_ros.planner.path_compensation.compensate_t
 For each: max / RMS 3-D error of P against the path, residual vibration of P over the 2 s hold,
 distance of P's rest position from the goal -- uncompensated, static compensation only, full
 compensation -- each the published trajectory re-executed with a step-converged integrator
-(halved from 5 ms until < 1 % change), and the planning time. Prints a Markdown table.
+(halved from 5 ms until < 1 % change), and the planning time (static compensation + the
+search; and with the scoring). Prints a Markdown table.
 """
 
 from __future__ import annotations
@@ -60,8 +61,10 @@ def main() -> None:
             _, p = compensate_trajectory(model, quintic_ptp(), hold=2.0)
         for v in (p.uncompensated, p.static, p.full):
             m = v.metrics
-            when = (f"{p.planning_time:.1f} s ({p.result.evaluations} simulations; static "
-                    f"{p.static_time:.1f} s)" if v is p.full else "-")
+            when = (f"{p.static_time + p.result.search_time:.1f} s (static {p.static_time:.1f} s"
+                    f" + search {p.result.search_time:.1f} s, {p.result.evaluations} "
+                    f"simulations); with the step-converged scoring {p.planning_time:.1f} s"
+                    if v is p.full else "-")
             print(f"| {name} | {v.name} | {1e3 * m['max_3d_error_m']:.2f} mm "
                   f"| {1e3 * m['rms_3d_error_m']:.2f} mm "
                   f"| {1e3 * m['peak_residual_P_vibration_m']:.3f} mm "

@@ -115,3 +115,16 @@ def test_a_run_equals_simulate_drives_on_the_same_histories():
     assert summary["max_radial_error_m"] == pytest.approx(
         np.abs(offline.radius - offline.radius_rigid)[grid <= traj.duration + 1e-12].max())
     assert summary["hold_time_s"] == pytest.approx(0.5)
+
+
+def test_many_joint_names_are_refused_quickly_in_a_short_line():
+    import time
+
+    t, pos, _, _ = _cycloid(rate=10.0)
+    for names in (["x" * 1000] * 100_000, [*DRIVES] * 20_000):
+        msg = _msg(t, pos)
+        msg.joint_names = names
+        start = time.perf_counter()
+        with pytest.raises(TrajectoryRejectedError) as err:
+            msg_to_trajectory(msg)
+        assert time.perf_counter() - start < 1.0 and len(str(err.value)) < 500

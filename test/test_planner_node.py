@@ -176,9 +176,11 @@ def test_cancel_stops_a_running_plan_and_a_goal_preempts_one(ros_context, tmp_pa
         probe.destroy_node()
 
 
-def test_controller_delivery_when_matched_and_on_execute(ros_context, tmp_path):
+@pytest.mark.parametrize("include_effort", [False, True])
+def test_controller_delivery_when_matched_and_on_execute(ros_context, tmp_path, include_effort):
     bags = tmp_path / "bags"
-    planner = _planner(ros_context, bags, controller_name="arm_controller")
+    planner = _planner(ros_context, bags, controller_name="arm_controller",
+                       include_effort=include_effort)
     probe = rclpy.create_node("probe", context=ros_context)
     executor = _executor(ros_context, planner, probe)
     plans = Inbox(probe, String, "/planner/plan_summary", SUMMARIES)
@@ -202,7 +204,8 @@ def test_controller_delivery_when_matched_and_on_execute(ros_context, tmp_path):
         assert len(msg.points) == _json(plans)[0]["points"] > 10
         for p, m in zip(msg.points, moments.points):
             assert len(p.positions) == len(p.velocities) == len(p.accelerations) == 6
-            assert len(p.effort) == 0  # JTC with position/velocity interfaces refuses effort
+            # JTC with position/velocity interfaces refuses effort; the effort interface takes it
+            assert list(p.effort) == (list(m.effort) if include_effort else [])
             assert len(m.effort) == 6 and not m.positions and not m.velocities
             assert p.time_from_start == m.time_from_start
         assert max(abs(m.effort[1]) for m in moments.points) > 10  # the feedforward moments

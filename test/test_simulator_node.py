@@ -255,3 +255,17 @@ def test_stands_in_for_a_controller_by_name(ros_context):
     finally:
         simulator.destroy_node()
         probe.destroy_node()
+
+
+def test_an_hour_of_hold_is_refused_at_start_and_at_set_time(ros_context):
+    from rclpy.exceptions import InvalidParameterValueException
+    from rclpy.parameter import Parameter
+
+    with pytest.raises(InvalidParameterValueException, match="hold_time"):
+        _simulator(ros_context, hold_time=3600.0)
+    simulator = _simulator(ros_context)
+    try:
+        (result,) = simulator.set_parameters([Parameter("hold_time", value=3600.0)])
+        assert not result.successful and simulator.get_parameter("hold_time").value == 0.2
+    finally:
+        simulator.destroy_node()

@@ -40,6 +40,7 @@ from __future__ import annotations
 
 import math
 import xml.etree.ElementTree as ET
+from collections import Counter
 from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import TYPE_CHECKING
@@ -87,6 +88,12 @@ def urdf_position_limits(urdf: str) -> PositionLimits:
         if limit.get("lower") is not None and limit.get("upper") is not None:
             lower[j], upper[j] = float(limit.get("lower")), float(limit.get("upper"))
     return PositionLimits(tuple(lower), tuple(upper))
+
+
+def _few(items: Sequence[str], count: int = 3, chars: int = 40) -> str:
+    """At most ``count`` names, each cut to ``chars`` characters, for a one-line reason."""
+    shown = [n if len(n) <= chars else n[:chars] + "..." for n in items[:count]]
+    return str(shown) + (f" and {len(items) - count} more" if len(items) > count else "")
 
 
 class TrajectoryRejectedError(ValueError):
@@ -145,8 +152,8 @@ def msg_to_trajectory(msg: JointTrajectoryMsg, *, limits: Limits | None = None,
     unknown = [n for n in names if n not in JOINT_NAMES]
     if unknown:
         raise TrajectoryRejectedError(
-            f"joint_names: unknown joint(s) {unknown}; the joints are {list(JOINT_NAMES)}")
-    repeated = sorted({n for n in names if names.count(n) > 1})
+            f"joint_names: unknown joint(s) {_few(unknown)}; the joints are {list(JOINT_NAMES)}")
+    repeated = sorted(n for n, k in Counter(names).items() if k > 1)
     if repeated:
         raise TrajectoryRejectedError(f"joint_names: {repeated} given more than once")
     missing = [n for n in JOINT_NAMES if n not in names]

@@ -403,9 +403,10 @@ class SimulatorNode(Node):
 
     def _reject(self, reason: str, joint_names: list[str], points: int | None) -> None:
         """Log a rejected trajectory and publish the reason on ``~/rejections``."""
+        reason = reason if len(reason) <= 500 else reason[:500] + "..."
         self.get_logger().warning(f"trajectory rejected: {reason}")
         self._rejection_pub.publish(String(data=to_json({
-            "reason": reason, "source": "trajectory", "joint_names": joint_names[:20],
+            "reason": reason, "source": "trajectory", "joint_names": [n[:40] for n in joint_names[:20]],
             "points": points})))
 
     def _outcome_unstarted(self, job: _Next, reason: str) -> None:

@@ -78,7 +78,9 @@ def load_run(bag: str | Path) -> dict:
             run["tip_t"].append(_stamp(msg.header))
             run["tip"].append([msg.vector.x, msg.vector.y, msg.vector.z])
         elif m.topic in summary_topics:
-            run["summaries"].append(json.loads(msg.data))
+            summary = json.loads(msg.data)
+            if "start_stamp_s" in summary:  # not one replaced before it started (nothing ran)
+                run["summaries"].append(summary)
         elif m.topic in param_topics:
             run["parameters"] = json.loads(msg.data)
         elif m.topic in nominal_topics:

@@ -144,6 +144,10 @@ def test_a_burst_of_100_trajectories_gives_100_records_and_100_outcomes(ros_cont
     assert sorted(o["trajectory"] for o in outcomes) == list(range(1, 101))  # one each
     assert [o["trajectory"] for o in outcomes if o["status"] == "completed"] == [100]
     assert all(o["status"] == "preempted" for o in outcomes if o["trajectory"] != 100)
+    from flexarm_ros.report import write_report
+
+    report = write_report(only_bag(bags, "simulator"), tmp_path / "report")  # reads that bag
+    assert "trajectory 100 (completed)" in report.text
 
 
 def test_states_keep_coming_while_a_long_run_is_integrated(ros_context):

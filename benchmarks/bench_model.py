@@ -1,5 +1,7 @@
-"""Benchmark of the model core: one 5 s simulation of the paper's 90-degree motion and one
-evaluation of the equations of motion (5). Run: ``python benchmarks/bench_model.py``.
+"""Benchmark of the model core: one 5 s simulation of the paper's 90-degree motion (the paper
+arm read from config/robots/paper_arm, URDF + flexible spec), of the UR5 with two flexible links
+(config/robots/ur5_flexible, needs example-robot-data) and one evaluation of the equations of
+motion (5). Run: ``python benchmarks/bench_model.py``.
 
 Prints a Markdown table (median of repeats, after a warm-up call that loads the compiled
 kernels) to paste into docs/BENCHMARKS.md.
@@ -18,7 +20,14 @@ from pathlib import Path
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))  # the source tree, not an install
-from flexarm_ros.config import paper_config, paper_motion
+from flexarm_ros.config import (
+    ConfigError,
+    default_config_dir,
+    load_manipulator,
+    load_motion,
+    paper_config,
+    paper_motion,
+)
 from flexarm_ros.model import build_model, kernels, simulate
 
 
@@ -53,6 +62,17 @@ def main() -> None:
             steps = round(motion.simulated_time / cfg.integrator.step)
             rows.append((f"5 s simulation, paper 90 deg, n = {n}, {variant}, h = "
                          f"{cfg.integrator.step * 1e3:g} ms ({steps} steps)", t))
+    robot = Path(default_config_dir()) / "robots" / "ur5_flexible"
+    try:
+        ur5 = build_model(load_manipulator(robot / "flexible.yaml"))
+    except ConfigError as exc:
+        print(f"skipping the UR5: {exc}", file=sys.stderr)
+    else:
+        ur5_motion = load_motion(robot / "motion.yaml", drives=ur5.drive_names)
+        t = _median_time(lambda: simulate(ur5, ur5_motion, t_end=5.0), args.repeats)
+        rows.append((f"5 s simulation, UR5 (example-robot-data) with flexible forearm + 1 m "
+                     f"extension, n = 5 each ({len(ur5.flex_index)} flexible coordinates), "
+                     f"h = {ur5.config.integrator.step * 1e3:g} ms", t))
     for n in (5, 10):
         model = build_model(paper_config().with_flexible(n=n))
         nj = model.kernel.qidx.shape[0]

@@ -115,7 +115,8 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     if args.step:
         cfg = cfg.with_integrator(step=args.step)
     model = build_model(cfg)
-    motion = load_motion(_default_motion(args), drives=model.drive_names)
+    motion = load_motion(_default_motion(args), drives=model.drive_names,
+                         prismatic=model.prismatic_drives)
     sim = simulate(model, motion, t_end=args.duration)
     s = sim.summary()
     if args.out:
@@ -225,7 +226,8 @@ def cmd_plan(args: argparse.Namespace) -> int:
 
     settings = plan_settings(args)
     model = build_model(_model_config(args))
-    motion = load_motion(_default_motion(args), drives=model.drive_names)
+    motion = load_motion(_default_motion(args), drives=model.drive_names,
+                         prismatic=model.prismatic_drives)
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
 

@@ -584,7 +584,9 @@ def _payload(data: Any, path: str) -> Payload:
                    com=f.vector("com", (0.0, 0.0, 0.0)), inertia=M)
 
 
-def _drive(data: Any, path: str, duration: float) -> DriveSpec:
+def _drive(data: Any, path: str, duration: float, linear: bool = False) -> DriveSpec:
+    """One drive function; angles in degrees (``linear``: a prismatic drive, metres)."""
+    to_si = (lambda v: v) if linear else math.radians
     if isinstance(data, (int, float)) and not isinstance(data, bool):
         data = {"start": data}
     f = _Fields(data, path, ("law", "start", "end", "t0", "duration", "samples", "speed"))
@@ -596,14 +598,14 @@ def _drive(data: Any, path: str, duration: float) -> DriveSpec:
                 or not all(isinstance(s, (list, tuple)) and len(s) == 2 for s in samples)):
             raise ConfigError(f"{path}.samples: give a list of at least two [t_s, angle_deg] pairs")
         try:
-            pts = tuple((float(t), math.radians(float(a))) for t, a in samples)
+            pts = tuple((float(t), to_si(float(a))) for t, a in samples)
         except (TypeError, ValueError) as exc:
             raise ConfigError(f"{path}.samples: entries must be numbers ({exc})") from exc
         ts = [t for t, _ in pts]
         if any(b <= a for a, b in zip(ts, ts[1:])) or not all(map(math.isfinite, ts)):
             raise ConfigError(f"{path}.samples: times must be finite and strictly increasing")
         return DriveSpec("table", pts[0][1], pts[-1][1], samples=pts)
-    start = math.radians(f.number("start", 0.0))
+    start = to_si(f.number("start", 0.0))
     if law == "constant":
         if f.has("end"):
             raise ConfigError(f"{path}.end: a constant drive has no end angle; use law: cycloidal")
@@ -613,16 +615,16 @@ def _drive(data: Any, path: str, duration: float) -> DriveSpec:
     if law == "spin_up":
         if f.has("end"):
             raise ConfigError(f"{path}.end: a spin_up drive has no end angle; give speed (deg/s)")
-        return DriveSpec(law, start, None, t0, dur, speed=math.radians(f.number("speed")))
-    end = math.radians(f.number("end"))
+        return DriveSpec(law, start, None, t0, dur, speed=to_si(f.number("speed")))
+    end = to_si(f.number("end"))
     return DriveSpec(law, start, end, t0, dur)
 
 
 def parse_motion(data: dict[str, Any], where: str = "motion",
-                 drives: tuple[str, ...] = DRIVES) -> Motion:
+                 drives: tuple[str, ...] = DRIVES, prismatic: tuple[str, ...] = ()) -> Motion:
     """Build a :class:`Motion` from a mapping as found in ``config/motions/*.yaml`` for a robot
     whose drives (URDF joint names) are ``drives`` (default: the paper arm's); a drive the
-    mapping does not name holds 0."""
+    mapping does not name holds 0. Values of the ``prismatic`` drives are metres, not degrees."""
     f = _Fields(data, where, ("duration", "simulated_time", "drives", "description"))
     duration = f.number("duration", positive=True)
     sim = f.number("simulated_time", duration, positive=True)
@@ -636,11 +638,15 @@ def parse_motion(data: dict[str, Any], where: str = "motion",
     unknown = sorted(set(given) - set(names))
     if unknown:
         raise ConfigError(f"{where}.drives: unknown drive(s) {unknown}; the drives are {list(names)}")
-    specs = {d: _drive(given.get(d, 0.0), f"{where}.drives.{d}", duration) for d in names}
+    specs = {d: _drive(given.get(d, 0.0), f"{where}.drives.{d}", duration, d in prismatic)
+             for d in names}
     return Motion(duration=duration, drives=specs, simulated_time=sim)
 
 
-def load_motion(path: str | Path | None = None, drives: tuple[str, ...] = DRIVES) -> Motion:
-    """Load a motion YAML (default: the paper's 90 deg motion, ``config/motions/paper_90.yaml``)."""
+def load_motion(path: str | Path | None = None, drives: tuple[str, ...] = DRIVES,
+                prismatic: tuple[str, ...] = ()) -> Motion:
+    """Load a motion YAML (default: the paper's 90 deg motion, ``config/motions/paper_90.yaml``)
+    for the drives ``drives`` (``prismatic`` ones in metres)."""
     p = path or default_config_dir() / "motions" / "paper_90.yaml"
-    return parse_motion(_read_yaml(p, "motion file"), where=f"motion({Path(p).name})", drives=drives)
+    return parse_motion(_read_yaml(p, "motion file"), where=f"motion({Path(p).name})", drives=drives,
+                        prismatic=prismatic)

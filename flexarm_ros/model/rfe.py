@@ -105,6 +105,7 @@ class FlexibleLinkModel:
     tip_offset: np.ndarray  # the beam's end in that body's frame
     section: Any = None
     end_joint: str | None = None
+    rfe_inertials: tuple[tuple[float, np.ndarray, np.ndarray], ...] = ()  # own (m, com, I), beam axes
 
 
 @dataclass(frozen=True)
@@ -142,6 +143,12 @@ class RfeModel:
     def n(self) -> int:
         """Number of spring-damping elements of the first flexible link (0 without one)."""
         return self.flexible_links[0].n if self.flexible_links else 0
+
+    @property
+    def prismatic_drives(self) -> tuple[str, ...]:
+        """Drives that translate (m, N) rather than rotate (rad, N m)."""
+        moving = {j.coordinate for j in self.joints if j.prismatic}
+        return tuple(d for d in self.drive_names if d in moving)
 
     @property
     def nq(self) -> int:
@@ -387,7 +394,8 @@ def build_model(cfg: ManipulatorConfig | None = None) -> RfeModel:
         flex_models.append(FlexibleLinkModel(
             name=name, n=n, length=L, lengths=lengths, coordinates=flex_q[name], beam_rotation=Rb,
             frame=name, tip_body=tip_body, tip_offset=tp + tR @ np.array([lengths[-1], 0.0, 0.0]),
-            section=beam.section, end_joint=end))
+            section=beam.section, end_joint=end,
+            rfe_inertials=tuple(rfe_inertial(float(l)) for l in lengths)))
 
     stiff_of: dict[str, float] = {}
     damp_of: dict[str, float] = {}
@@ -397,9 +405,13 @@ def build_model(cfg: ManipulatorConfig | None = None) -> RfeModel:
         if pl.frame not in frames:
             raise ConfigError(f"payload.frame: {pl.frame!r} is not a frame of the model; one of "
                               f"{sorted(frames)}")
-        f = frames[pl.frame]
-        chain.lump(f.body, pl.mass, np.array(pl.com, float), np.array(pl.inertia, float),
-                   f.rotation, f.offset)
+        com = np.array(pl.com, float)
+        if pl.frame in segments:  # on a flexible link: carried by the rfe that holds its centre
+            body, Rp, pp, _ = placement_of_child(pl.frame, _Origin(com))
+            chain.lump(body, pl.mass, np.zeros(3), np.array(pl.inertia, float), Rp, pp)
+        else:
+            f = frames[pl.frame]
+            chain.lump(f.body, pl.mass, com, np.array(pl.inertia, float), f.rotation, f.offset)
     if not movable:
         raise ConfigError(f"{cfg.urdf_source}: the URDF has no revolute, continuous or prismatic "
                           "joint to drive")
@@ -412,10 +424,15 @@ def build_model(cfg: ManipulatorConfig | None = None) -> RfeModel:
     if p_frame not in frames:
         raise ConfigError(f"end_point.frame: {p_frame!r} is not a frame of the model; one of "
                           f"{sorted(frames)}")
-    pf = frames[p_frame]
-    if pf.body < 0:
+    offset = np.array(ep.offset if ep is not None else (0.0, 0.0, 0.0), float)
+    if p_frame in segments:  # a point on a flexible link moves with the rfe that holds it
+        p_body, Rp, pp, _ = placement_of_child(p_frame, _Origin(offset))
+        p_offset = pp
+    else:
+        pf = frames[p_frame]
+        p_body, p_offset = pf.body, pf.offset + pf.rotation @ offset
+    if p_body < 0:
         raise ConfigError(f"end_point.frame: {p_frame!r} is fixed to the base; choose a moving frame")
-    p_offset = pf.offset + pf.rotation @ np.array(ep.offset if ep is not None else (0.0, 0.0, 0.0))
 
     q_names = tuple(chain.q_names)
     pos = {name: k for k, name in enumerate(q_names)}
@@ -446,8 +463,23 @@ def build_model(cfg: ManipulatorConfig | None = None) -> RfeModel:
         drive_index=drive_index, flex_index=flex_index, stiffness=c_f, damping=d_f, kernel=kernel,
         coordinates=Coordinates(drive_index, flex_index, c_f, d_f),
         gravity=np.array(cfg.gravity, dtype=float), frames=frames,
-        flexible_links=tuple(flex_models), root=root, p_frame=p_frame, p_body=pf.body,
+        flexible_links=tuple(flex_models), root=root, p_frame=p_frame, p_body=p_body,
         p_offset=p_offset)
+
+
+@dataclass(frozen=True)
+class _Origin:
+    """A point as a URDF origin (for placing it like a child joint's origin)."""
+
+    xyz: np.ndarray
+
+    @property
+    def origin(self) -> _Origin:
+        return self
+
+    @property
+    def rpy(self) -> tuple[float, float, float]:
+        return (0.0, 0.0, 0.0)
 
 
 def _deepest_frame(frames: dict[str, Frame]) -> str:

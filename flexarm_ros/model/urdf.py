@@ -26,7 +26,9 @@ if TYPE_CHECKING:
 
 FRAME_MASS, FRAME_INERTIA = 1e-12, 1e-14
 """Inertial of massless frame links in the published URDF (kg, kg m^2): MuJoCo rejects moving
-bodies below mjMINVAL = 1e-15; 1e-12 kg changes no figure by more than 1e-12 relative."""
+bodies below mjMINVAL = 1e-15; 1e-12 kg changes no figure by more than 1e-12 relative. A link
+whose inertia tensor has a zero principal moment (a beam given without rotary inertia) gets
+FRAME_INERTIA added on the diagonal for the same reason."""
 
 
 def parse_urdf(text: str, source: str = "<string>"):
@@ -93,11 +95,29 @@ def _set_inertial(link: ET.Element, mass: float, com: np.ndarray, inertia: np.nd
     inertial = ET.Element("inertial")
     link.insert(0, inertial)
     c, I = R @ com, R @ inertia @ R.T
+    if np.linalg.eigvalsh(I).min() < FRAME_INERTIA:  # a beam without rotary inertia: MuJoCo
+        I = I + FRAME_INERTIA * np.eye(3)  # needs positive principal moments
     _origin(inertial, np.eye(3), c)
     ET.SubElement(inertial, "mass", value=f"{mass:.17g}")
     ET.SubElement(inertial, "inertia", ixx=f"{I[0, 0]:.17g}", ixy=f"{I[0, 1]:.17g}",
                   ixz=f"{I[0, 2]:.17g}", iyy=f"{I[1, 1]:.17g}", iyz=f"{I[1, 2]:.17g}",
                   izz=f"{I[2, 2]:.17g}")
+
+
+def _read_inertial(link: ET.Element) -> tuple[float, np.ndarray, np.ndarray]:
+    """(mass, com, inertia about it in link axes) of a URDF link element."""
+    el = link.find("inertial")
+    if el is None:
+        return 0.0, np.zeros(3), np.zeros((3, 3))
+    o = el.find("origin")
+    xyz = np.array([float(v) for v in (o.get("xyz", "0 0 0") if o is not None else "0 0 0").split()])
+    R = rpy_matrix([float(v) for v in (o.get("rpy", "0 0 0") if o is not None else "0 0 0").split()])
+    mass = float(el.find("mass").get("value")) if el.find("mass") is not None else 0.0
+    i = el.find("inertia")
+    g = (lambda k: float(i.get(k, 0.0))) if i is not None else (lambda k: 0.0)
+    I = np.array([[g("ixx"), g("ixy"), g("ixz")], [g("ixy"), g("iyy"), g("iyz")],
+                  [g("ixz"), g("iyz"), g("izz")]])
+    return mass, xyz, R @ I @ R.T
 
 
 def _rfe_visual(link: ET.Element, length: float, section: Any, R: np.ndarray) -> None:
@@ -128,30 +148,24 @@ def build_urdf(model: RfeModel, robot_name: str | None = None) -> str:
         (Rp, pp), (Rc, pc) = poses0[parent], poses0[child]
         return Rp.T @ Rc, Rp.T @ (pc - pp)
 
-    def body_of(frame: str) -> int:
-        f = model.frames[frame]
-        return -1 if f.fixed else f.body
-
     for fl in model.flexible_links:
         link = links[fl.name]
         Rb = fl.beam_rotation
         for v in link.findall("visual") + link.findall("collision"):
             link.remove(v)
-        j0 = body_of(fl.name)  # rfe 0 (merged into the parent body if the link is fixed to it)
-        if j0 >= 0:
-            _set_inertial(link, float(K.mass[j0]), K.com[j0], K.inertia[j0], Rb)
-        else:
-            _set_inertial(link, 0.0, np.zeros(3), np.zeros((3, 3)))
+        _set_inertial(link, *fl.rfe_inertials[0], Rb)  # the link carries rfe 0 (beam axes)
         _rfe_visual(link, float(fl.lengths[0]), fl.section, Rb)
         for name, frame in model.frames.items():  # sde joints and rfe links, in chain order
             if frame.joint is None or not frame.joint.startswith(f"{fl.name}_sde"):
                 continue
             new = ET.SubElement(root, "link", name=name)
             kj = frame.body
-            _set_inertial(new, float(K.mass[kj]), K.com[kj], K.inertia[kj])
             if name.startswith(f"{fl.name}_rfe"):
-                _rfe_visual(new, float(fl.lengths[int(name.rsplit("rfe", 1)[1])]), fl.section,
-                            np.eye(3))
+                i = int(name.rsplit("rfe", 1)[1])
+                _set_inertial(new, *fl.rfe_inertials[i])
+                _rfe_visual(new, float(fl.lengths[i]), fl.section, np.eye(3))
+            else:
+                _set_inertial(new, 0.0, np.zeros(3), np.zeros((3, 3)))
             el = ET.SubElement(root, "joint", name=frame.joint, type="revolute")
             ET.SubElement(el, "parent", link=frame.parent)
             ET.SubElement(el, "child", link=name)
@@ -171,6 +185,16 @@ def build_urdf(model: RfeModel, robot_name: str | None = None) -> str:
             origin.set("xyz", _f(p))
             origin.set("rpy", _f(matrix_rpy(R)))
             el.insert(0, origin)
+    pl = model.config.payload
+    if pl is not None:  # the payload joins its frame's link
+        el = next(e for e in root.findall("link") if e.get("name") == pl.frame)
+        m0, c0, I0 = _read_inertial(el)
+        m = m0 + pl.mass
+        pc = np.array(pl.com, float)
+        c = (m0 * c0 + pl.mass * pc) / m if m > 0 else c0
+        steiner = lambda d: d @ d * np.eye(3) - np.outer(d, d)
+        I = I0 + m0 * steiner(c0 - c) + np.array(pl.inertia, float) + pl.mass * steiner(pc - c)
+        _set_inertial(el, m, c, I)
     # frame links without an inertial get the tiny one (MuJoCo: moving bodies need mass)
     for name, el in links.items():
         f = model.frames.get(name)

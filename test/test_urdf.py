@@ -141,3 +141,18 @@ def test_cli_urdf_writes_a_file(tmp_path, capsys):
     out = tmp_path / "arm.urdf"
     assert main(["urdf", "--n", "2", "--out", str(out)]) == 0
     assert out.read_text().startswith("<?xml") and "link3_sde2_phi3" in out.read_text()
+
+
+def test_nodes_take_the_urdf_as_a_robot_description_string(paper_cfg):
+    """The nodes' ``robot_description`` parameter (a URDF string, as robot_state_publisher takes
+    it) replaces the URDF the spec names: here the paper arm with 1 kg more on link 4."""
+    pytest.importorskip("rclpy")
+    from flexarm_ros.nodes.parameters import manipulator_from
+
+    text = PAPER_URDF.read_text().replace('<mass value="16.850160000000006"/>',
+                                          '<mass value="17.850160000000006"/>')
+    values = {"manipulator_config": "", "robot_description": text, "n": 2, "variant": ""}
+    heavier = build_model(manipulator_from(values))
+    shipped = build_model(manipulator_from({**values, "robot_description": ""}))
+    assert heavier.total_mass - shipped.total_mass == pytest.approx(1.0, rel=1e-12)
+    assert heavier.config.urdf_source == "<robot_description>"

@@ -51,10 +51,12 @@ def declare(node: Node, params: Sequence[Param]) -> None:
 
 
 def manipulator_from(values: Mapping[str, Any]) -> ManipulatorConfig:
-    """The manipulator of ``manipulator_config`` ("" = shipped) with ``n`` (-1 = the file's) and
-    ``variant`` ("" = the file's)."""
+    """The manipulator of ``manipulator_config`` ("" = shipped) and ``robot_description`` (the
+    URDF text as robot_state_publisher takes it; "" = the spec's URDF) with ``n`` (-1 = the
+    file's) and ``variant`` ("" = the file's)."""
     path = values["manipulator_config"] or None
-    cfg = load_manipulator(Path(path).expanduser() if path else None)
+    cfg = load_manipulator(Path(path).expanduser() if path else None,
+                           urdf=values.get("robot_description") or None)
     changes: dict[str, Any] = {}
     if values["n"] >= 0:
         changes["n"] = int(values["n"])

@@ -100,6 +100,8 @@ MATCH_POLL_S = 0.1
 
 PARAMETERS = (
     Param("manipulator_config", "", "flexible-link spec YAML (names its URDF); '' = the paper arm's"),
+    Param("robot_description", "", "the robot's URDF text (as robot_state_publisher takes it); '' "
+          "= the URDF the flexible-link spec names"),
     Param("n", -1, "number of spring-damping elements of link 3; -1 = the manipulator file's",
           low=-1, high=200),
     Param("variant", "", "'nonlinear' or 'linear' model of link 3; '' = the manipulator file's"),

@@ -127,6 +127,8 @@ LEAD_MARGIN_S = 0.05
 PARAMETERS = (
     Param("manipulator_config", "", "flexible-link spec YAML (names its URDF); '' = the paper arm's",
           read_only=True),
+    Param("robot_description", "", "the robot's URDF text (as robot_state_publisher takes it); '' "
+          "= the URDF the flexible-link spec names", read_only=True),
     Param("n", -1, "number of spring-damping elements of link 3; -1 = the manipulator file's",
           read_only=True, low=-1, high=200),
     Param("variant", "", "'nonlinear' or 'linear' model of link 3; '' = the manipulator file's",
@@ -211,7 +213,7 @@ class SimulatorNode(Node):
         self._rtf = float(p["real_time_factor"])
         self._max_points = int(p["max_points"])
         self._base_frame, self._link3_frame = p["base_frame"], p["link3_frame"]
-        self._names = (*DRIVES, *self._model.flex_names)
+        self._names = (*self._model.drive_names, *self._model.flex_names)  # URDF joints + flexible
         self._rest = resting_state(self._model, radians_from_deg_list(
             p["initial_positions_deg"], "initial_positions_deg"))
         self._active: Execution | None = None

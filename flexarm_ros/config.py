@@ -256,6 +256,7 @@ class Motion:
     duration: float
     drives: dict[str, DriveSpec]
     simulated_time: float
+    payload: Payload | None = None  # carried during this motion (None: the spec's)
 
 
 def paper_motion(theta1_end_deg: float = 90.0) -> Motion:
@@ -625,7 +626,7 @@ def parse_motion(data: dict[str, Any], where: str = "motion",
     """Build a :class:`Motion` from a mapping as found in ``config/motions/*.yaml`` for a robot
     whose drives (URDF joint names) are ``drives`` (default: the paper arm's); a drive the
     mapping does not name holds 0. Values of the ``prismatic`` drives are metres, not degrees."""
-    f = _Fields(data, where, ("duration", "simulated_time", "drives", "description"))
+    f = _Fields(data, where, ("duration", "simulated_time", "drives", "description", "payload"))
     duration = f.number("duration", positive=True)
     sim = f.number("simulated_time", duration, positive=True)
     if sim < duration:
@@ -640,7 +641,8 @@ def parse_motion(data: dict[str, Any], where: str = "motion",
         raise ConfigError(f"{where}.drives: unknown drive(s) {unknown}; the drives are {list(names)}")
     specs = {d: _drive(given.get(d, 0.0), f"{where}.drives.{d}", duration, d in prismatic)
              for d in names}
-    return Motion(duration=duration, drives=specs, simulated_time=sim)
+    payload = _payload(f.sub("payload"), f"{where}.payload") if f.has("payload") else None
+    return Motion(duration=duration, drives=specs, simulated_time=sim, payload=payload)
 
 
 def load_motion(path: str | Path | None = None, drives: tuple[str, ...] = DRIVES,

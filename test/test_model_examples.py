@@ -181,3 +181,22 @@ def test_two_flexible_links_drive_work_equals_energy_change_plus_damping_loss():
     change = total(len(sim.t) - 1) - total(0)
     assert abs(work) > 10.0  # the run does real work (J)
     assert work == pytest.approx(change + dissipated, rel=2e-3), (work, change, dissipated)
+
+
+def test_payload_per_motion_adds_its_weight_to_the_lift():
+    """A motion file's payload (2 kg at the tool) replaces the spec's (1 kg): holding still, the
+    vertical prismatic lift carries exactly the extra 1 kg times g (static equilibrium of the
+    flexible links included); the yaw joint, about the vertical, feels nothing."""
+    from flexarm_ros.config import Payload, parse_motion
+
+    model = build_model(_robot("two_flexible_links"))
+    still = {"duration": 1.0, "drives": {"lift": 0.1, "yaw": 30.0, "shoulder": 20.0, "elbow": -40.0}}
+    kw = {"drives": model.drive_names, "prismatic": model.prismatic_drives}
+    base = simulate(model, parse_motion(still, **kw))
+    heavy = simulate(model, parse_motion({**still, "payload": {"frame": "tool", "mass": 2.0,
+                                                               "com": [0.0, 0.0, 0.05]}}, **kw))
+    assert parse_motion({**still, "payload": {"frame": "tool", "mass": 2.0}}, **kw).payload == \
+        Payload("tool", 2.0)
+    lift, yaw = model.drive_names.index("lift"), model.drive_names.index("yaw")
+    assert heavy.moments[-1, lift] - base.moments[-1, lift] == pytest.approx(9.81, rel=1e-9)
+    assert abs(heavy.moments[-1, yaw] - base.moments[-1, yaw]) < 1e-9

@@ -167,7 +167,12 @@ def simulate_drives(model: RfeModel, t: np.ndarray, theta: np.ndarray, theta_d: 
 
 def simulate(model: RfeModel, motion: Motion, *, t_end: float | None = None,
              step: float | None = None, variant: str | None = None) -> Simulation:
-    """Simulate ``motion`` for ``t_end`` (default ``motion.simulated_time``) seconds."""
+    """Simulate ``motion`` for ``t_end`` (default ``motion.simulated_time``) seconds; a motion
+    that carries its own payload runs on the model rebuilt with it."""
+    if motion.payload is not None and motion.payload != model.config.payload:
+        from flexarm_ros.model.rfe import build_model
+
+        model = build_model(model.config.with_payload(motion.payload))
     t = time_grid(t_end or motion.simulated_time, step or model.config.integrator.step)
     theta, theta_d, theta_dd = drive_arrays(motion, t, model.drive_names)
     return simulate_drives(model, t, theta, theta_d, theta_dd, variant=variant)

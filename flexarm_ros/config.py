@@ -424,11 +424,14 @@ def _beam_link(name: str, data: Any, path: str, material: Material | None) -> tu
                     ("EI", "EI_y", "EI_z", "GJ", "rhoA", "rhoI_y", "rhoI_z", "rhoI_p"))
         EI = s.number("EI", positive=True) if s.has("EI") else None
         EI_y = s.number("EI_y", EI, positive=True)
+        rho_p = s.number("rhoI_p", 0.0, nonneg=True)
         beam = BeamProperties(
             EI_y=EI_y, EI_z=s.number("EI_z", EI if EI is not None else EI_y, positive=True),
             GJ=s.number("GJ", positive=True) if s.has("GJ") else math.nan,
-            rhoA=s.number("rhoA", positive=True), rhoI_y=s.number("rhoI_y", 0.0, nonneg=True),
-            rhoI_z=s.number("rhoI_z", 0.0, nonneg=True), rhoI_p=s.number("rhoI_p", 0.0, nonneg=True))
+            rhoA=s.number("rhoA", positive=True), rhoI_p=rho_p,
+            # a section's polar moment is I_y + I_z: without them, half of rho I_p each
+            rhoI_y=s.number("rhoI_y", 0.5 * rho_p, nonneg=True),
+            rhoI_z=s.number("rhoI_z", 0.5 * rho_p, nonneg=True))
     end = f.data.get("end")
     if end is not None and not isinstance(end, str):
         raise ConfigError(f"{path}.end: {end!r} must be the name of a child joint of {name}")

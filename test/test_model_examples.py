@@ -200,3 +200,35 @@ def test_payload_per_motion_adds_its_weight_to_the_lift():
     lift, yaw = model.drive_names.index("lift"), model.drive_names.index("yaw")
     assert heavy.moments[-1, lift] - base.moments[-1, lift] == pytest.approx(9.81, rel=1e-9)
     assert abs(heavy.moments[-1, yaw] - base.moments[-1, yaw]) < 1e-9
+
+
+@pytest.mark.parametrize("name", EXAMPLES)
+def test_published_urdf_puts_P_where_the_model_does(name, tmp_path):
+    """The published URDF of each example (flexible joints included) read by yourdfpy and by
+    MuJoCo: P of the model at two deformed poses (P is a point in a frame: its frame's pose in
+    the readers, plus the offset)."""
+    mujoco = pytest.importorskip("mujoco")
+    yourdfpy = pytest.importorskip("yourdfpy")
+    model = build_model(_robot(name))
+    text = _geometry_free(build_urdf(model))
+    path = tmp_path / "robot.urdf"
+    path.write_text(text)
+    reader = yourdfpy.URDF.load(str(path), load_meshes=False, build_collision_scene_graph=False)
+    m = mujoco.MjModel.from_xml_string(text)
+    d = mujoco.MjData(m)
+    rng = np.random.default_rng(4)
+    for _ in range(2):
+        q = rng.uniform(-0.5, 0.5, model.nq)
+        q[model.flex_index] *= 0.05
+        P = points(model, q)["P"]
+        # the frame holding P in the model: the kernel body's URDF link, then the offset in it
+        link = next(n for n, f in model.frames.items() if f.body == model.p_body and not f.fixed
+                    and np.allclose(f.rotation, np.eye(3)) and not np.any(f.offset))
+        reader.update_cfg({n: float(v) for n, v in zip(model.q_names, q)})
+        T = reader.get_transform(link, reader.base_link)
+        assert np.allclose(T[:3, :3] @ model.p_offset + T[:3, 3], P, atol=1e-9), name
+        for k in range(m.njnt):
+            d.qpos[m.jnt_qposadr[k]] = q[model.q_names.index(m.joint(k).name)]
+        mujoco.mj_kinematics(m, d)
+        b = m.body(link).id
+        assert np.allclose(d.xmat[b].reshape(3, 3) @ model.p_offset + d.xpos[b], P, atol=1e-9), name

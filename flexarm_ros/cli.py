@@ -15,35 +15,24 @@ from pathlib import Path
 
 import numpy as np
 
-from flexarm_ros.config import DRIVES, ConfigError, load_manipulator, load_motion
+from flexarm_ros.config import DRIVES, ConfigError, ManipulatorConfig, load_manipulator, load_motion
 from flexarm_ros.recorder.bag import BagError
-
-EMPTY_SPEC = {"flexible_links": {}}
 
 
 def _spec_and_urdf(args: argparse.Namespace) -> tuple[Path | None, str | None]:
-    """(flexible spec, URDF file) from --robot DIR-or-URDF and --flexible SPEC: a directory
-    holds flexible.yaml (naming its URDF); a URDF without a spec is a rigid robot."""
+    """(flexible spec, URDF file) from --robot DIR-or-URDF-or-SPEC and --flexible SPEC: a
+    directory holds flexible.yaml (naming its URDF); a URDF without a spec is a rigid robot."""
     spec = getattr(args, "flexible", None) or getattr(args, "config", None)
     robot = getattr(args, "robot", None)
     urdf = None
     if robot:
         r = Path(robot)
         if r.is_dir():
-            if spec is None:
-                spec = r / "flexible.yaml"
-        elif r.suffix == ".yaml":
+            spec = spec or r / "flexible.yaml"
+        elif r.suffix in (".yaml", ".yml"):
             spec = spec or r
         else:
             urdf = str(r)
-            if spec is None:
-                import tempfile
-
-                import yaml
-
-                tmp = Path(tempfile.mkdtemp(prefix="flexarm_")) / "rigid.yaml"
-                tmp.write_text(yaml.safe_dump(EMPTY_SPEC))
-                spec = tmp
     return (Path(spec) if spec else None), urdf
 
 
@@ -59,7 +48,13 @@ def _default_motion(args: argparse.Namespace) -> Path | None:
 
 def _model_config(args: argparse.Namespace):
     spec, urdf = _spec_and_urdf(args)
-    cfg = load_manipulator(spec, urdf=urdf)
+    if urdf is not None and spec is None:  # a URDF alone: every link rigid
+        path = Path(urdf)
+        if not path.is_file():
+            raise ConfigError(f"--robot: URDF file {urdf!r} does not exist")
+        cfg = ManipulatorConfig(urdf=path.read_text(), urdf_source=str(path))
+    else:
+        cfg = load_manipulator(spec, urdf=urdf)
     changes = {}
     if getattr(args, "n", None) is not None:
         changes["n"] = args.n

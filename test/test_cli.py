@@ -40,3 +40,22 @@ def test_errors_exit_nonzero_with_one_line(args):
     assert run.returncode != 0
     assert run.stderr.strip().splitlines()[-1].startswith(("flexarm: error:", "usage:")) or \
         "error" in run.stderr.strip().splitlines()[-1]
+
+
+def test_simulate_and_model_take_any_robot(tmp_path, capsys):
+    """--robot DIR (its flexible.yaml and motion.yaml), --robot URDF alone (every link rigid):
+    columns and names are the URDF's joints and the flexible coordinates."""
+    from flexarm_ros.config import default_config_dir
+
+    robot = default_config_dir() / "robots" / "two_flexible_links"
+    out = tmp_path / "run.csv"
+    assert main(["simulate", "--robot", str(robot), "--duration", "0.2", "--out", str(out)]) == 0
+    header = next(csv.reader(out.open()))
+    assert {"lift_rad", "M_lift_Nm", "M_elbow_Nm", "upper_arm_sde1_phi2_rad",
+            "forearm_sde4_phi3_rad"} <= set(header)
+    capsys.readouterr()
+    assert main(["model", "--robot", str(robot / "arm.urdf"), "--json"]) == 0
+    data = json.loads(capsys.readouterr().out)
+    assert data["drives"] == ["lift", "yaw", "shoulder", "elbow"] and data["flexible_coordinates"] == []
+    with pytest.raises(SystemExit):
+        main(["model", "--robot", str(tmp_path / "missing.urdf")])

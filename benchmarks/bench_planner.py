@@ -1,8 +1,10 @@
 """Benchmark of the planner on the paper's two cases and the full formulation.
 
 Run: ``python benchmarks/bench_planner.py`` (add ``--quick`` for the paper's 90-degree case only).
-Prints a Markdown table for docs/BENCHMARKS.md: wall time, evaluations, objective reduction, and
-the quality metrics (paper's F, RMS 3D error of P, peak residual deflection after t_k).
+Prints a Markdown table for docs/BENCHMARKS.md: search time (the optimisation alone), simulations,
+objective reduction, and the quality metrics (paper's F, RMS 3D error of P, peak residual
+deflection after t_k) of the *published* trajectory executed again with a step-converged
+integrator (the step it converged at is printed).
 """
 
 from __future__ import annotations
@@ -26,7 +28,9 @@ def main() -> None:
     model = build_model(paper_config())  # n = 5, nonlinear, h = 5 ms
     full = PRESETS["full"]
     cases = [("paper 90 deg: Nelder-Mead, theta2, n3 = 5 (paper's settings)", 90, PAPER),
-             ("same, integrator step 10 ms during the search", 90, replace(PAPER, step=0.01))]
+             ("same, integrator step 10 ms during the search", 90, replace(PAPER, step=0.01)),
+             ("same problem, least squares with exact Jacobians (sensitivities)", 90,
+              replace(PAPER, method="least-squares"))]
     if not args.quick:
         cases += [
             ("paper 180 deg: Nelder-Mead, theta2, n3 = 7 (paper's settings)", 180,
@@ -36,27 +40,36 @@ def main() -> None:
                      approach_time=0.0, limits=PAPER.limits)),
             ("90 deg: full preset (theta1-3, n3 = 12, 3D error, 2 s residual x100, limits, "
              "2 s approach from the resting pose)", 90, full),
+            ("same, finite-difference Jacobians (2 threads)", 90,
+             replace(full, jacobian="finite-differences")),
             ("90 deg: full preset without approach (the arm must rest at the corrected start)", 90,
              replace(full, approach_time=0.0)),
             ("180 deg: full preset", 180, full),
             ("90 deg: full preset + theta4y", 90,
              replace(full, drives=("theta1", "theta2", "theta3", "theta4y"))),
         ]
-    print("| case | wall time | evaluations | objective reduction | paper's F before -> after "
-          "| RMS 3D error of P before -> after | peak residual deflection after t_k |")
-    print("|---|---|---|---|---|---|---|")
+    print("| case | search time | simulations | objective reduction | paper's F before -> after "
+          "| RMS 3D error of P before -> after | peak residual deflection after t_k | step |")
+    print("|---|---|---|---|---|---|---|---|")
     for name, end, settings in cases:
         r = plan(model, paper_motion(end), settings)
         b, a = r.metrics_before, r.metrics_after
         res = a.get("peak_residual_deflection_m")
         res_b = b.get("peak_residual_deflection_m")
-        print(f"| {name} | {r.wall_time:.2f} s | {r.evaluations} | {100 * r.reduction:.1f} % "
+        print(f"| {name} | {r.search_time:.2f} s | {r.evaluations} | {100 * r.reduction:.1f} % "
               f"| {b['F_paper_m2']:.3e} -> {a['F_paper_m2']:.3e} m² "
               f"({100 * (1 - a['F_paper_m2'] / b['F_paper_m2']):.1f} %) "
               f"| {1e3 * b['rms_3d_error_m']:.1f} -> {1e3 * a['rms_3d_error_m']:.1f} mm "
               f"({100 * (1 - a['rms_3d_error_m'] / b['rms_3d_error_m']):.1f} %) "
-              f"| {'-' if res is None else f'{1e3 * res_b:.3f} -> {1e3 * res:.3f} mm'} |",
-              flush=True)
+              f"| {'-' if res is None else f'{1e3 * res_b:.3f} -> {1e3 * res:.3f} mm'} "
+              f"| {1e3 * a['step_s']:g} ms |", flush=True)
+        if settings.boundary == "natural":
+            o = r.optimised_metrics
+            print(f"| (the optimised natural spline itself, before blending to rest) | | | | "
+                  f"{b['F_paper_m2']:.3e} -> {o['F_paper_m2']:.3e} m² "
+                  f"({100 * (1 - o['F_paper_m2'] / b['F_paper_m2']):.1f} %) "
+                  f"| {1e3 * b['rms_3d_error_m']:.1f} -> {1e3 * o['rms_3d_error_m']:.1f} mm | - "
+                  f"| {1e3 * o['step_s']:g} ms |", flush=True)
         if settings is full:
             for kind in ("zv", "zvd"):
                 s = shaped_baseline(model, paper_motion(end), kind, settings)
@@ -65,7 +78,8 @@ def main() -> None:
                       f"zeta {s['mode_damping']:.4f}) | - | - | - | {b['F_paper_m2']:.3e} -> "
                       f"{m['F_paper_m2']:.3e} m² | {1e3 * b['rms_3d_error_m']:.1f} -> "
                       f"{1e3 * m['rms_3d_error_m']:.1f} mm | {1e3 * res_b:.3f} -> "
-                      f"{1e3 * m['peak_residual_deflection_m']:.3f} mm |", flush=True)
+                      f"{1e3 * m['peak_residual_deflection_m']:.3f} mm | {1e3 * m['step_s']:g} ms |",
+                      flush=True)
 
 
 if __name__ == "__main__":

@@ -232,7 +232,11 @@ def cmd_plan(args: argparse.Namespace) -> int:
 
     print(f"planning: {settings.method}, drives {','.join(settings.drives)}, n3 = {settings.knots},"
           f" objective {settings.objective}, n = {model.n}", file=sys.stderr)
-    result = plan(model, motion, settings, progress=progress)
+    robust = ()
+    if args.robust:
+        from flexarm_ros.planner.robust import ROBUST_SET, vary
+        robust = tuple(vary(model.config, v) for v in ROBUST_SET)
+    result = plan(model, motion, settings, progress=progress, robust=robust)
     validate(result.trajectory, settings.limits)
     summary = result.summary()
     summary["motion"] = args.motion or "config/motions/paper_90.yaml"
@@ -330,6 +334,9 @@ def build_parser() -> argparse.ArgumentParser:
     pl.add_argument("--max-velocity", type=float, help="drive velocity limit (rad/s)")
     pl.add_argument("--max-acceleration", type=float, help="drive acceleration limit (rad/s^2)")
     pl.add_argument("--no-baseline", action="store_true", help="skip the input-shaping baseline")
+    pl.add_argument("--robust", action="store_true",
+                    help="also minimise the residual vibration at payload +-20 %% and EI +-10 %% "
+                         "(least squares, a residual window; docs/planner.md)")
     pl.add_argument("--out", default="out/plan", help="output directory (default out/plan)")
     pl.set_defaults(func=cmd_plan)
 

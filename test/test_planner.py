@@ -206,3 +206,47 @@ def test_sensitivity_jacobian_matches_central_differences_of_whole_simulations(c
     # the tangent the integrator's Newton iteration uses is not enough for an exact Jacobian
     J_tangent = problem.jacobian(x, exact=False)
     assert np.linalg.norm(J_tangent - J_fd) > 10 * np.linalg.norm(J - J_fd)
+
+
+def test_payload_at_P_adds_its_weight_to_the_drive_moments():
+    """A point mass dm at P (merged into link 4) holds the arm with dm g times P's horizontal
+    lever arm about the theta2 axis more moment on theta2 (statics of a point mass)."""
+    from flexarm_ros.model.dynamics import gravity_forces, points
+    from flexarm_ros.planner.robust import with_payload
+
+    model = build_model(paper_config().with_flexible(n=2))
+    heavy = with_payload(model, 0.2)
+    dm = 0.2 * model.kernel.mass[model.p_body]
+    assert heavy.total_mass == pytest.approx(model.total_mass + dm)
+    q = np.zeros(model.nq)
+    q[model.drive_index] = np.radians([30.0, 40.0, -10.0, 0.0, 120.0, 0.0])
+    P = points(model, q)["P"]
+    axis_point = np.array([0.0, 0.0, model.config.column.length])  # theta2 at the column's top
+    lever = np.hypot(*(P - axis_point)[:2])
+    i2 = model.drive_index[1]
+    extra = gravity_forces(heavy, q)[i2] - gravity_forces(model, q)[i2]
+    assert abs(extra) == pytest.approx(dm * 9.81 * lever, rel=1e-9)
+    with pytest.raises(ValueError, match="payload"):
+        with_payload(model, -1.5)
+
+
+def test_robust_plan_lowers_the_residual_vibration_on_the_other_models(cheap):
+    """The robust mode adds the other models' residual vibration to the objective: executed on
+    them, its trajectory leaves less vibration than the nominal plan's (which knew one model),
+    while on the nominal model it cannot beat the nominal plan's objective."""
+    from flexarm_ros.planner.compensation import step_converged
+    from flexarm_ros.planner.robust import Variation, vary
+
+    model, motion = cheap
+    settings = PlanSettings(knots=3, residual_time=1.0, residual_weight=100.0, max_evaluations=200)
+    others = tuple(vary(model.config, v) for v in (Variation("heavy", payload=0.3),
+                                                   Variation("soft", stiffness=0.8)))
+    nominal = plan(model, motion, settings)
+    robust = plan(model, motion, settings, robust=others)
+
+    def vibration(traj) -> float:
+        return sum(step_converged(m, motion, settings, traj)[0]["peak_residual_P_vibration_m"]
+                   for m in others)
+
+    assert vibration(robust.trajectory) < 0.7 * vibration(nominal.trajectory)
+    assert robust.objective_after >= nominal.objective_after * 0.999

@@ -449,6 +449,14 @@ class Problem:
                 e.append((sr[:, None] * (sim.P[r] - target)).ravel())
         return np.concatenate(e)
 
+    @property
+    def vibration_rows(self) -> slice:
+        """The entries of :meth:`residual_vector` (and rows of :meth:`jacobian`) of the residual
+        window: the residual vibration after the motion."""
+        per = 1 if self.settings.objective == "radial" else 3
+        start = per * int(self.motion_mask.sum())
+        return slice(start, start + per * int(self.residual_mask.sum()))
+
     def limit_penalty(self, sim: Simulation) -> np.ndarray:
         """Violations of the velocity/acceleration limits by the simulated drives, scaled to
         dominate F when violated."""
@@ -679,9 +687,47 @@ def initial_guess(problem: Problem) -> np.ndarray:
     return x
 
 
+class Ensemble:
+    """The robust objective: the nominal problem's objective plus the mean, over further models
+    of the arm, of their residual vibration (the residual-window part of their objective: P's
+    distance from where *that* model settles),
+
+        F = |r_0(x)|^2 + 1/N sum_i |r_i,vib(x)|^2,
+
+    as one stacked residual vector for least squares. The path error is left to the nominal
+    model: a payload or a stiffness error moves the static sag, which no trajectory planned
+    without knowing it can take out, and would otherwise dominate. The models' simulations and
+    Jacobians run in ``workers`` threads."""
+
+    def __init__(self, problems: list[Problem], workers: int = 2) -> None:
+        self.problems = problems
+        self.scale = 1.0 / math.sqrt(max(1, len(problems) - 1))
+        self.workers = max(1, min(workers, len(problems)))
+
+    def _map(self, fun: Callable, items: list) -> list:
+        if self.workers == 1 or len(items) == 1:
+            return [fun(i) for i in items]
+        with ThreadPoolExecutor(self.workers) as pool:
+            return list(pool.map(fun, items))
+
+    def simulate(self, x: np.ndarray) -> list[Simulation]:
+        return self._map(lambda p: p.simulate(x), self.problems)
+
+    def residual_vector(self, sims: list[Simulation]) -> np.ndarray:
+        first, *rest = zip(self.problems, sims)
+        return np.concatenate([first[0].residual_vector(first[1])] + [
+            self.scale * p.residual_vector(s)[p.vibration_rows] for p, s in rest])
+
+    def jacobian(self, x: np.ndarray, sims: list[Simulation]) -> np.ndarray:
+        J = self._map(lambda ps: ps[0].jacobian(x, ps[1]), list(zip(self.problems, sims)))
+        return np.vstack([J[0]] + [self.scale * j[p.vibration_rows]
+                                   for p, j in zip(self.problems[1:], J[1:])])
+
+
 def plan(model: RfeModel, motion: Motion | Reference, settings: PlanSettings = PAPER, *,
          progress: Callable[[int, float, float], None] | None = None,
-         initial: Callable[[Problem], np.ndarray] | None = None) -> PlanResult:
+         initial: Callable[[Problem], np.ndarray] | None = None,
+         robust: tuple[RfeModel, ...] = ()) -> PlanResult:
     """Solve the compensation problem (see the module docstring) and score what is published.
 
     The objective and metrics of the result (``objective_before/after``, ``metrics_before/after``)
@@ -691,10 +737,15 @@ def plan(model: RfeModel, motion: Motion | Reference, settings: PlanSettings = P
     optimiser's own final value on its grid, and ``optimised_metrics`` scores the optimised
     spline itself (for the paper's natural spline: the reproduction, before it is blended to
     rest). ``progress(evaluation, best objective, elapsed s)`` is called about once a second.
-    ``initial(problem)`` gives the starting decision vector (default :func:`initial_guess`)."""
+    ``initial(problem)`` gives the starting decision vector (default :func:`initial_guess`).
+    ``robust``: further models of the arm (see :mod:`flexarm_ros.planner.robust`); the search
+    then also minimises their mean residual vibration (:class:`Ensemble`; needs a residual
+    window); the result is scored on ``model``."""
     start = time.perf_counter()
     rigid = rigid_model(model)
     problem = Problem(model, motion, settings, rigid=rigid)
+    ensemble = Ensemble([problem] + [Problem(m, motion, settings, rigid=rigid) for m in robust],
+                        settings.workers) if robust else None
     last = [0.0]
 
     def report() -> None:
@@ -707,7 +758,12 @@ def plan(model: RfeModel, motion: Motion | Reference, settings: PlanSettings = P
     f_scale = float(np.sum(problem.residual_vector(problem.simulate(zero)) ** 2))
     if settings.method == "nelder-mead":
         def fun(x: np.ndarray) -> float:
-            f = problem.objective(x)
+            if ensemble is None:
+                f = problem.objective(x)
+            else:
+                r = ensemble.residual_vector(ensemble.simulate(x))
+                f = float(r @ r)
+                problem._record(f)
             report()
             return f
         # initial simplex: 0.5 deg steps on every decisive value
@@ -719,11 +775,15 @@ def plan(model: RfeModel, motion: Motion | Reference, settings: PlanSettings = P
                                 "fatol": settings.tolerance * f_scale})
         x = res.x
     else:
-        latest: dict[bytes, tuple[np.ndarray, Simulation]] = {}
+        latest: dict[bytes, tuple[np.ndarray, Simulation | list[Simulation]]] = {}
 
         def fun_r(x: np.ndarray) -> np.ndarray:
-            sim = problem.simulate(x)
-            r = problem.residual_vector(sim)
+            if ensemble is None:
+                sim = problem.simulate(x)
+                r = problem.residual_vector(sim)
+            else:
+                sim = ensemble.simulate(x)
+                r = ensemble.residual_vector(sim)
             problem._record(float(r @ r))
             latest.clear()
             latest[x.tobytes()] = (r, sim)
@@ -735,7 +795,9 @@ def plan(model: RfeModel, motion: Motion | Reference, settings: PlanSettings = P
             if x.tobytes() not in latest:
                 fun_r(x)
             f0, sim = latest[x.tobytes()]
-            if settings.jacobian == "sensitivities" and sim.variant == "nonlinear":
+            if ensemble is not None:
+                J = ensemble.jacobian(x, sim)
+            elif settings.jacobian == "sensitivities" and sim.variant == "nonlinear":
                 J = problem.jacobian(x, sim)
             else:
                 J = _fd_jacobian(problem, x, f0, settings.workers)
@@ -789,12 +851,12 @@ approach to the pre-compensated start, least squares stopped at a relative chang
 3 rad/s^2 — the nominal 180-degree motion peaks at 1.26 rad/s and 0.79 rad/s^2)."""
 
 
-def shaped_baseline(model: RfeModel, motion: Motion, kind: str,
-                    settings: PlanSettings = PAPER) -> dict:
+def shaped_trajectory(model: RfeModel, motion: Motion, kind: str, settings: PlanSettings = PAPER,
+                      ) -> tuple[JointTrajectory, PlanSettings, float, dict]:
     """The nominal motion input-shaped (``"zv"``/``"zvd"``) for the arm's first mode at the start
-    pose, scored like a plan with ``settings`` (the residual window is stretched to cover the
-    shaper's extra duration): its trajectory (the shaped drive functions, exact, sampled at
-    ``sample_rate``) executed with a step-converged integrator."""
+    pose: its trajectory (the shaped drive functions, exact, sampled at ``sample_rate``), the
+    settings to score it with (the residual window stretched to cover the shaper's extra
+    duration), the time its motion ends, and the shaper."""
     from flexarm_ros.planner.shaping import first_mode, shaper
 
     omega, zeta = first_mode(model, drive_arrays(motion, np.zeros(1))[0][0])
@@ -802,13 +864,20 @@ def shaped_baseline(model: RfeModel, motion: Motion, kind: str,
     extra = float(times[-1])
     s = replace(settings, residual_time=max(settings.residual_time, extra))
     ta = s.approach_time
-    rate = s.sample_rate
-    t = np.arange(int(np.floor((ta + motion.duration + extra) * rate + 1e-9)) + 1) / rate
-    t = np.append(t, ta + motion.duration + extra) if ta + motion.duration + extra - t[-1] > 1e-9 else t
+    end = ta + motion.duration + extra
+    t = np.arange(int(np.floor(end * s.sample_rate + 1e-9)) + 1) / s.sample_rate
+    t = np.append(t, end) if end - t[-1] > 1e-9 else t
     arrays = [sum(a * d for a, d in zip(amps, dd)) for dd in
               zip(*[drive_arrays(motion, t - ta - ti) for ti in times])]
-    traj = JointTrajectory(t, *arrays, np.zeros_like(arrays[0]))
-    m, _ = step_converged(model, motion, s, traj, motion_end=ta + motion.duration + extra)
-    return {"kind": kind, "mode_frequency_hz": omega / (2 * np.pi), "mode_damping": zeta,
-            "impulse_times_s": times.tolist(), "impulse_amplitudes": amps.tolist(),
-            "objective": m["objective"], "metrics": m}
+    info = {"kind": kind, "mode_frequency_hz": omega / (2 * np.pi), "mode_damping": zeta,
+            "impulse_times_s": times.tolist(), "impulse_amplitudes": amps.tolist()}
+    return JointTrajectory(t, *arrays, np.zeros_like(arrays[0])), s, end, info
+
+
+def shaped_baseline(model: RfeModel, motion: Motion, kind: str,
+                    settings: PlanSettings = PAPER) -> dict:
+    """The input-shaped nominal motion (:func:`shaped_trajectory`) scored like a plan with
+    ``settings``, executed with a step-converged integrator."""
+    traj, s, end, info = shaped_trajectory(model, motion, kind, settings)
+    m, _ = step_converged(model, motion, s, traj, motion_end=end)
+    return {**info, "objective": m["objective"], "metrics": m}

@@ -1,0 +1,84 @@
+"""Robust mode: the models of the arm a plan should work on, not only the nominal one.
+
+A plan optimised on one model (n = 5 sdes, the paper's data) cancels the residual vibration of
+*that* model; the real arm differs (a payload at P, the stiffness EI of link 3, its damping, and
+the discretisation itself: n = 20 is closer to the continuous beam). :func:`vary` builds such a
+model from the nominal configuration; :data:`ROBUST_SET` is the default set the robust mode of
+:func:`flexarm_ros.planner.compensation.plan` averages its objective over (``robust=``).
+
+The payload is a point mass at P, a fraction of link 4's mass (negative: lighter), added to
+link 4's body: its mass, centre of mass and inertia about the new centre (parallel axes).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, replace
+
+import numpy as np
+
+from flexarm_ros.config import ManipulatorConfig
+from flexarm_ros.model.rfe import RfeModel, build_model
+
+
+@dataclass(frozen=True)
+class Variation:
+    """One model of the arm relative to the nominal configuration.
+
+    n: sdes of link 3 (None: the nominal's); payload: point mass at P as a fraction of link 4's
+    mass; stiffness: factor on EI (Young's modulus) of link 3; damping: factor on its sdes'
+    damping coefficient.
+    """
+
+    name: str
+    n: int | None = None
+    payload: float = 0.0
+    stiffness: float = 1.0
+    damping: float = 1.0
+
+
+ROBUST_SET: tuple[Variation, ...] = (
+    Variation("payload +20 %", payload=0.2),
+    Variation("payload -20 %", payload=-0.2),
+    Variation("EI +10 %", stiffness=1.1),
+    Variation("EI -10 %", stiffness=0.9),
+)
+"""The models the robust mode adds to the nominal one: all n = 5 (a model at n = 20 costs 6x per
+simulation and more per Jacobian; its first mode is 0.8 % below n = 5's, inside the +-5 % that
+EI +-10 % spans), payload +-20 %, EI +-10 %."""
+
+
+def vary(config: ManipulatorConfig, variation: Variation) -> RfeModel:
+    """The model of ``config`` changed by ``variation``."""
+    cfg = config
+    if variation.n is not None:
+        cfg = cfg.with_flexible(n=variation.n)
+    if variation.damping != 1.0:
+        cfg = cfg.with_flexible(damping=cfg.flexible.damping * variation.damping)
+    if variation.stiffness != 1.0:
+        mat = cfg.link3.material
+        cfg = replace(cfg, link3=replace(cfg.link3, material=replace(
+            mat, youngs_modulus=mat.youngs_modulus * variation.stiffness)))
+    model = build_model(cfg)
+    return with_payload(model, variation.payload) if variation.payload else model
+
+
+def with_payload(model: RfeModel, fraction: float) -> RfeModel:
+    """``model`` with a point mass ``fraction`` x (link 4's mass) at P, merged into link 4."""
+    K = model.kernel
+    b = model.p_body
+    m, c, inertia = float(K.mass[b]), K.com[b], K.inertia[b]
+    dm = fraction * m
+    m_new = m + dm
+    if not m_new > 0:
+        raise ValueError(f"payload: {fraction!r} would leave link 4 without mass")
+    c_new = (m * c + dm * model.p_offset) / m_new
+
+    def shift(mass: float, r: np.ndarray) -> np.ndarray:  # parallel axes
+        return mass * (float(r @ r) * np.eye(3) - np.outer(r, r))
+
+    I_new = inertia + shift(m, c - c_new) + shift(dm, model.p_offset - c_new)
+    if np.linalg.eigvalsh(I_new).min() <= 0:
+        raise ValueError(f"payload: {fraction!r} makes link 4's inertia indefinite")
+    mass, com, inert = K.mass.copy(), K.com.copy(), K.inertia.copy()
+    mass[b], com[b], inert[b] = m_new, c_new, I_new
+    return replace(model, kernel=K._replace(mass=mass, com=com, inertia=inert))

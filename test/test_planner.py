@@ -209,8 +209,8 @@ def test_sensitivity_jacobian_matches_central_differences_of_whole_simulations(c
 
 
 def test_payload_at_P_adds_its_weight_to_the_drive_moments():
-    """A point mass dm at P (merged into link 4) holds the arm with dm g times P's horizontal
-    lever arm about the theta2 axis more moment on theta2 (statics of a point mass)."""
+    """A point mass dm at P (merged into P's body) needs, by virtual work, dm g dP_z/dtheta more
+    moment on every drive to hold the arm still (P_z: the height of P from the kinematics)."""
     from flexarm_ros.model.dynamics import gravity_forces, points
     from flexarm_ros.planner.robust import with_payload
 
@@ -220,12 +220,12 @@ def test_payload_at_P_adds_its_weight_to_the_drive_moments():
     assert heavy.total_mass == pytest.approx(model.total_mass + dm)
     q = np.zeros(model.nq)
     q[model.drive_index] = np.radians([30.0, 40.0, -10.0, 0.0, 120.0, 0.0])
-    P = points(model, q)["P"]
-    axis_point = np.array([0.0, 0.0, model.config.column.length])  # theta2 at the column's top
-    lever = np.hypot(*(P - axis_point)[:2])
-    i2 = model.drive_index[1]
-    extra = gravity_forces(heavy, q)[i2] - gravity_forces(model, q)[i2]
-    assert abs(extra) == pytest.approx(dm * 9.81 * lever, rel=1e-9)
+    extra = gravity_forces(heavy, q) - gravity_forces(model, q)
+    for i in model.drive_index[:3]:
+        e = np.zeros(model.nq)
+        e[i] = 1e-6
+        dPz = (points(model, q + e)["P"][2] - points(model, q - e)["P"][2]) / 2e-6
+        assert extra[i] == pytest.approx(dm * 9.81 * dPz, rel=1e-6, abs=1e-6)
     with pytest.raises(ValueError, match="payload"):
         with_payload(model, -1.5)
 

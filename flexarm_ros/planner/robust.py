@@ -6,8 +6,10 @@ the discretisation itself: n = 20 is closer to the continuous beam). :func:`vary
 model from the nominal configuration; :data:`ROBUST_SET` is the default set the robust mode of
 :func:`flexarm_ros.planner.compensation.plan` averages its objective over (``robust=``).
 
-The payload is a point mass at P, a fraction of link 4's mass (negative: lighter), added to
-link 4's body: its mass, centre of mass and inertia about the new centre (parallel axes).
+The payload is a point mass at P, a fraction of the mass of the body carrying P (link 4 on the
+paper's arm; negative: lighter, which a :class:`~flexarm_ros.config.Payload` cannot express),
+merged into that body: its mass, centre of mass and inertia about the new centre (parallel
+axes).
 """
 
 from __future__ import annotations
@@ -24,9 +26,9 @@ from flexarm_ros.model.rfe import RfeModel, build_model
 class Variation:
     """One model of the arm relative to the nominal configuration.
 
-    n: sdes of link 3 (None: the nominal's); payload: point mass at P as a fraction of link 4's
-    mass; stiffness: factor on EI (Young's modulus) of link 3; damping: factor on its sdes'
-    damping coefficient.
+    n: sdes per flexible link (None: the nominal's); payload: point mass at P as a fraction of
+    the mass of P's body (link 4); stiffness: factor on the bending stiffness EI of the flexible
+    links; damping: factor on their sdes' damping coefficient (the spec's default).
     """
 
     name: str
@@ -52,18 +54,19 @@ def vary(config: ManipulatorConfig, variation: Variation) -> RfeModel:
     cfg = config
     if variation.n is not None:
         cfg = cfg.with_flexible(n=variation.n)
-    if variation.damping != 1.0:
-        cfg = cfg.with_flexible(damping=cfg.flexible.damping * variation.damping)
-    if variation.stiffness != 1.0:
-        mat = cfg.link3.material
-        cfg = replace(cfg, link3=replace(cfg.link3, material=replace(
-            mat, youngs_modulus=mat.youngs_modulus * variation.stiffness)))
+    if variation.damping != 1.0:  # every flexible link's own or default coefficient
+        cfg = replace(cfg, links=tuple(replace(b, damping=cfg.link_settings(b).damping
+                                               * variation.damping) for b in cfg.links))
+    if variation.stiffness != 1.0:  # EI of every flexible link (GJ unchanged)
+        k = variation.stiffness
+        cfg = replace(cfg, links=tuple(replace(b, beam=replace(
+            b.beam, EI_y=b.beam.EI_y * k, EI_z=b.beam.EI_z * k)) for b in cfg.links))
     model = build_model(cfg)
     return with_payload(model, variation.payload) if variation.payload else model
 
 
 def with_payload(model: RfeModel, fraction: float) -> RfeModel:
-    """``model`` with a point mass ``fraction`` x (link 4's mass) at P, merged into link 4."""
+    """``model`` with a point mass ``fraction`` x (the mass of P's body) at P, merged into it."""
     K = model.kernel
     b = model.p_body
     m, c, inertia = float(K.mass[b]), K.com[b], K.inertia[b]

@@ -27,6 +27,8 @@ planner:
     max_goal_depth: 16            # deeper YAML/JSON nesting is refused
     max_goal_aliases: 8           # more YAML aliases (*name) are refused
     max_file_bytes: 1048576       # motion_file larger than this is refused
+    max_points: 20000             # most points of a ~/rigid_trajectory / poses of a ~/path
+    max_message_bytes: 8000000    # larger ~/rigid_trajectory / ~/path messages are refused unread
     queue_depth: 100              # ~/goal and service request queues
     bag_dir: bags                 # one bag per run in here; "" = do not record
     plan_on_start: true

@@ -6,6 +6,7 @@
 * :func:`spin_until`: spin an executor until a predicate holds; every wait has a deadline and a
   timeout fails the test with a message saying what was awaited.
 * :class:`Inbox`: a subscription that keeps every message it receives.
+* :func:`big_trajectory_cdr`: the CDR bytes of a huge JointTrajectory, fast (publish them raw).
 * :func:`read_bag`: read a bag with two independent readers (rosbags, strict CDR; mcap_ros2,
   from the schema text in the file) and check they agree.
 
@@ -15,6 +16,7 @@ Use the fixture with ``pytest_plugins = ["ros_helpers"]`` in the test module.
 from __future__ import annotations
 
 import os
+import struct
 import time
 from collections.abc import Callable, Iterator
 from pathlib import Path
@@ -110,3 +112,27 @@ def only_bag(root: Path, node_name: str) -> Path:
     found = sorted(Path(root).glob(f"{node_name}_*"))
     assert len(found) == 1, f"expected one bag of {node_name} in {root}, found {found}"
     return found[0]
+
+
+def big_trajectory_cdr(names: list[str], n: int) -> bytes:
+    """CDR (little endian) of a JointTrajectory with ``n`` points with empty fields, written
+    by hand: building 1e6 rclpy points would take minutes."""
+    body = bytearray(struct.pack("<iI", 0, 0))  # header.stamp
+
+    def align() -> None:
+        body.extend(b"\0" * (-len(body) % 4))
+
+    def string(s: str) -> None:
+        align()
+        data = s.encode() + b"\0"
+        body.extend(struct.pack("<I", len(data)) + data)
+
+    string("")  # header.frame_id
+    align()
+    body.extend(struct.pack("<I", len(names)))
+    for name in names:
+        string(name)
+    align()
+    body.extend(struct.pack("<I", n))
+    point = struct.pack("<IIIIiI", 0, 0, 0, 0, 1, 0)  # four empty arrays, time_from_start 1 s
+    return b"\x00\x01\x00\x00" + bytes(body) + point * n

@@ -21,17 +21,21 @@ from pathlib import Path
 
 import pytest
 import rclpy
+from builtin_interfaces.msg import Duration
+from geometry_msgs.msg import PoseStamped
+from nav_msgs.msg import Path as PathMsg
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy, qos_profile_system_default
 from rclpy.serialization import serialize_message
 from std_msgs.msg import String
 from std_srvs.srv import Trigger
-from trajectory_msgs.msg import JointTrajectory
+from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
+from flexarm_ros.config import DRIVES
 from flexarm_ros.nodes.planner_node import PlannerNode
 
 pytest.register_assert_rewrite("ros_helpers")
-from ros_helpers import Inbox, only_bag, overrides, read_bag, spin_until
+from ros_helpers import Inbox, big_trajectory_cdr, only_bag, overrides, read_bag, spin_until
 
 pytest_plugins = ["ros_helpers"]  # the ros_context fixture
 
@@ -214,6 +218,37 @@ def test_controller_delivery_when_matched_and_on_execute(ros_context, tmp_path, 
         assert answer.result().success and "1 subscriber" in answer.result().message
         assert len(controller.messages[1].points) == len(msg.points)
         assert len(controller) == 2 and len(feedforward) == 2  # once matched, once on execute
+    finally:
+        planner.destroy_node()
+        probe.destroy_node()
+
+
+def test_oversized_rigid_trajectories_and_paths_are_refused(ros_context, tmp_path):
+    planner = _planner(ros_context, tmp_path / "bags", max_points=50)
+    probe = rclpy.create_node("probe", context=ros_context)
+    executor = _executor(ros_context, planner, probe)
+    rejections = Inbox(probe, String, "/planner/rejections")
+    rigid = probe.create_publisher(JointTrajectory, "/planner/rigid_trajectory", 10)
+    path = probe.create_publisher(PathMsg, "/planner/path", 10)
+    long = JointTrajectory(joint_names=list(DRIVES), points=[
+        JointTrajectoryPoint(positions=[0.0] * 6, time_from_start=Duration(sec=k + 1))
+        for k in range(51)])
+    poses = PathMsg(poses=[PoseStamped() for _ in range(51)])
+    try:
+        spin_until(executor, lambda: rigid.get_subscription_count() == 1
+                   and path.get_subscription_count() == 1
+                   and rejections.subscription.get_publisher_count() == 1, 10, "matching")
+        start = time.monotonic()
+        rigid.publish(big_trajectory_cdr(list(DRIVES), 1_000_000))  # 24 MB: refused unread
+        rigid.publish(long)
+        path.publish(poses)
+        spin_until(executor, lambda: len(rejections) >= 3, 20, "three refusals")
+        assert time.monotonic() - start < 20
+        reasons = sorted(r["reason"] for r in _json(rejections))
+        assert "path: 51 poses exceed max_points (50)" in reasons
+        assert "points: 51 points exceed max_points (50)" in " ".join(reasons)
+        assert any("bytes exceed max_message_bytes" in r for r in reasons)
+        assert planner._running is None and planner._pending is None  # nothing was queued
     finally:
         planner.destroy_node()
         probe.destroy_node()

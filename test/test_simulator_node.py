@@ -19,7 +19,6 @@ from __future__ import annotations
 
 import json
 import math
-import struct
 import time
 import xml.etree.ElementTree as ET
 from pathlib import Path
@@ -40,7 +39,7 @@ from flexarm_ros.nodes.recording import LATCHED
 from flexarm_ros.nodes.simulator_node import SimulatorNode
 
 pytest.register_assert_rewrite("ros_helpers")
-from ros_helpers import Inbox, only_bag, overrides, read_bag, spin_until
+from ros_helpers import Inbox, big_trajectory_cdr, only_bag, overrides, read_bag, spin_until
 
 pytest_plugins = ["ros_helpers"]  # the ros_context fixture
 
@@ -84,30 +83,6 @@ def _sampled(theta1_deg: float, duration: float = 1.0, rate: float = 100.0,
         points.append(JointTrajectoryPoint(positions=pos, velocities=vel, accelerations=acc,
                                            time_from_start=_duration(float(t))))
     return JointTrajectory(joint_names=list(DRIVES), points=points)
-
-
-def _big_cdr(names: list[str], n: int) -> bytes:
-    """CDR (little endian) of a JointTrajectory with ``n`` points with empty fields, written
-    by hand: building 1e6 rclpy points would take minutes."""
-    body = bytearray(struct.pack("<iI", 0, 0))  # header.stamp
-
-    def align() -> None:
-        body.extend(b"\0" * (-len(body) % 4))
-
-    def string(s: str) -> None:
-        align()
-        data = s.encode() + b"\0"
-        body.extend(struct.pack("<I", len(data)) + data)
-
-    string("")  # header.frame_id
-    align()
-    body.extend(struct.pack("<I", len(names)))
-    for name in names:
-        string(name)
-    align()
-    body.extend(struct.pack("<I", n))
-    point = struct.pack("<IIIIiI", 0, 0, 0, 0, 1, 0)  # four empty arrays, time_from_start 1 s
-    return b"\x00\x01\x00\x00" + bytes(body) + point * n
 
 
 def _simulator(context, bags: Path | None = None, **values) -> SimulatorNode:
@@ -185,7 +160,7 @@ def test_oversized_and_overlong_trajectories_are_refused_quickly(ros_context):
         spin_until(executor, lambda: pub.get_subscription_count() == 1
                    and rejections.subscription.get_publisher_count() == 1, 10, "matching")
         start = time.monotonic()
-        pub.publish(_big_cdr(list(DRIVES), 1_000_000))
+        pub.publish(big_trajectory_cdr(list(DRIVES), 1_000_000))
         spin_until(executor, lambda: len(rejections) >= 1, 20, "the refusal of 1e6 points")
         assert time.monotonic() - start < 20
         assert "bytes exceed max_message_bytes" in _json(rejections)[0]["reason"]

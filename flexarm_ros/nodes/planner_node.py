@@ -145,6 +145,10 @@ PARAMETERS = (
           low=0, high=1000),
     Param("max_file_bytes", 1 << 20, "largest motion_file read, bytes", read_only=True,
           low=64, high=1 << 30),
+    Param("max_points", 20_000, "most points of a ~/rigid_trajectory or poses of a ~/path",
+          read_only=True, low=2, high=10_000_000),
+    Param("max_message_bytes", 8_000_000, "largest ~/rigid_trajectory or ~/path message decoded "
+          "(bytes); larger ones are refused unread", read_only=True, low=1000, high=2_000_000_000),
     Param("queue_depth", 100, "depth of the ~/goal subscription and the service request queues "
           "(a burst larger than this from one sender may be dropped by the middleware)",
           read_only=True, low=1, high=100_000),
@@ -234,9 +238,13 @@ class PlannerNode(Node):
                 JointTrajectoryMsg, self.get_parameter("feedforward_topic").value, CONTROLLER_QOS)
             self._match_timer = self.create_timer(MATCH_POLL_S, self._deliver_when_matched)
         rec.subscription(String, "~/goal", self._on_goal, QoSProfile(depth=depth))
-        rec.subscription(JointTrajectoryMsg, "~/rigid_trajectory", self._on_rigid_trajectory,
-                         QoSProfile(depth=depth))
-        rec.subscription(PathMsg, "~/path", self._on_path, QoSProfile(depth=depth))
+        self._max_points = int(self.get_parameter("max_points").value)
+        max_bytes = int(self.get_parameter("max_message_bytes").value)
+        for topic, msg_type, callback in (
+                ("~/rigid_trajectory", JointTrajectoryMsg, self._on_rigid_trajectory),
+                ("~/path", PathMsg, self._on_path)):
+            rec.subscription(msg_type, topic, callback, QoSProfile(depth=depth),
+                             max_bytes=max_bytes, on_oversize=self._oversize(topic, max_bytes))
         rec.subscription(String, "~/task", self._on_task, QoSProfile(depth=depth))
         services = QoSProfile(depth=depth)
         self.create_service(Trigger, "~/replan", self._on_replan, qos_profile=services)
@@ -314,6 +322,15 @@ class PlannerNode(Node):
             return
         self._submit(req)
 
+    def _oversize(self, topic: str, limit: int) -> Any:
+        """The refusal of a ``topic`` sample larger than ``max_message_bytes`` (not decoded)."""
+        source = topic.removeprefix("~/")
+
+        def refuse(size: int) -> None:
+            self._reject(f"{source}: {size} bytes exceed max_message_bytes ({limit})",
+                         f"{size} bytes", source)
+        return refuse
+
     def _reject(self, reason: str, data: str, source: str = "goal") -> None:
         """Log a refused goal and publish the reason on ``~/rejections``."""
         reason = quote(reason, 500)
@@ -355,7 +372,7 @@ class PlannerNode(Node):
     def _on_rigid_trajectory(self, msg: JointTrajectoryMsg) -> None:
         """``~/rigid_trajectory``: compensate an upstream rigid trajectory (filter mode)."""
         try:
-            traj = msg_to_trajectory(msg, max_duration=MAX_DURATION_S)
+            traj = msg_to_trajectory(msg, max_duration=MAX_DURATION_S, max_points=self._max_points)
         except TrajectoryRejectedError as err:
             self._reject(str(err), f"JointTrajectory with {len(msg.points)} points",
                          "rigid_trajectory")
@@ -378,6 +395,10 @@ class PlannerNode(Node):
 
     def _on_path(self, msg: PathMsg) -> None:
         """``~/path``: P through the poses' positions (LINs), compensated."""
+        if len(msg.poses) > self._max_points:
+            self._reject(f"path: {len(msg.poses)} poses exceed max_points ({self._max_points})",
+                         f"Path with {len(msg.poses)} poses", "path")
+            return
         values = self._values()
         points = np.array([[p.pose.position.x, p.pose.position.y, p.pose.position.z]
                            for p in msg.poses], dtype=float).reshape(-1, 3)

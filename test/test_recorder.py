@@ -3,7 +3,8 @@
 The readers are rosbags (``rosbags.rosbag2.Reader`` on the bag directory, strict
 ``deserialize_cdr`` with the Jazzy type store) and mcap + mcap_ros2 (``make_reader`` on the
 ``.mcap`` with mcap_ros2's ``DecoderFactory``, which decodes from the schema text in the file).
-Killed and signalled recorders run in subprocesses.
+Killed recorders run in subprocesses; storage faults on a small tmpfs (as root); signals at the
+process level in ``test_process.py``.
 """
 
 from __future__ import annotations
@@ -18,8 +19,8 @@ import subprocess
 import sys
 import textwrap
 import threading
-import time
 import types
+import zlib
 from pathlib import Path
 from typing import Any
 
@@ -49,7 +50,8 @@ from flexarm_ros.recorder import (
     DefinitionError,
     DefinitionStore,
     QosSpec,
-    close_on_signals,
+    StorageError,
+    check_bag,
     new_bag_path,
     offered_qos_profiles_yaml,
     recover_bag,
@@ -584,14 +586,8 @@ def test_errors_name_the_problem_and_the_fix(tmp_path: Path) -> None:
     with pytest.raises(BagError, match=r"is closed; a bag cannot be reopened"):
         bag.write_message("/status", String(), log_time_ns=1)
 
-    with pytest.raises(BagError, match=r"exists already; .* overwrite=True"):
+    with pytest.raises(BagError, match=r"exists already; a bag is never overwritten"):
         BagRecorder(path)
-    with BagRecorder(path, overwrite=True) as again:  # a bag directory may be replaced
-        again.add_topic("/clock", "rosgraph_msgs/msg/Clock")
-    assert [t for t, *_ in _read_rosbags(path)] == []
-    (path / "notes.txt").write_text("mine")
-    with pytest.raises(BagError, match=r"refusing to overwrite .*\(notes.txt\)"):
-        BagRecorder(path, overwrite=True)
 
 
 def test_new_bag_path_is_timestamped_and_unique(
@@ -617,32 +613,6 @@ def test_new_bag_path_is_timestamped_and_unique(
     assert new_bag_path(tmp_path, "sim").name == "sim_20261213T012346_000000"
     with pytest.raises(BagError, match="node_name"):
         new_bag_path(tmp_path, "a/b")
-
-
-def test_signal_during_an_operation_closes_right_after_it(tmp_path: Path) -> None:
-    calls: list[int] = []
-
-    def recording(signum: int, _frame: Any) -> None:
-        calls.append(signum)
-
-    previous = signal.signal(signal.SIGUSR1, recording)
-    try:
-        bag = BagRecorder(tmp_path / "bag").open()
-        restore = close_on_signals(bag, signals=(signal.SIGUSR1,))
-        try:
-            bag.add_topic("/status", "std_msgs/msg/String")
-            with bag._guard():  # as if the signal hit the main thread inside write()
-                signal.raise_signal(signal.SIGUSR1)
-                assert bag.is_open
-                assert calls == []
-            assert bag.closed
-            assert calls == [signal.SIGUSR1]  # chained to the previous handler
-        finally:
-            restore()
-        assert signal.getsignal(signal.SIGUSR1) is recording
-        assert len(_read_mcap(bag.mcap_path)) == 0
-    finally:
-        signal.signal(signal.SIGUSR1, previous)
 
 
 def test_concurrent_writers(tmp_path: Path) -> None:
@@ -708,7 +678,7 @@ def test_recover_bag_at_any_truncation_point(tmp_path: Path) -> None:
 CHILD_PRELUDE = """\
 import os, signal, sys, time
 from std_msgs.msg import String
-from flexarm_ros.recorder import BagRecorder, close_on_signals
+from flexarm_ros.recorder import BagRecorder
 bag = BagRecorder(sys.argv[1]).open()
 bag.add_topic("/count", "std_msgs/msg/String")
 """
@@ -774,98 +744,195 @@ def test_killed_process_leaves_a_recoverable_bag(tmp_path: Path) -> None:
     assert recover_bag(bag_dir) == 5  # complete now: left as it is
 
 
-LOOP = """\
-close_on_signals(bag)
-i = 0
-try:
-    while True:
-        bag.write_message("/count", String(data=str(i)), log_time_ns=1000 + i)
-        i += 1
-        if i == 20:
-            print("ready", flush=True)
-        time.sleep(0.001)
-except KeyboardInterrupt:
-    bag.close()   # what the nodes do in `finally`; a no-op here
-    print("interrupted", i, bag.closed, flush=True)
-    sys.exit(130)
-"""
+# -- type hashes ------------------------------------------------------------------------------
 
 
-@pytest.mark.parametrize(
-    ("signum", "returncode"),
-    [(signal.SIGTERM, -signal.SIGTERM), (signal.SIGINT, 130)],
-    ids=["SIGTERM", "SIGINT"],
-)
-def test_signal_closes_the_bag_cleanly(tmp_path: Path, signum: int, returncode: int) -> None:
-    bag_dir = tmp_path / "signalled"
-    child = _child(LOOP, bag_dir)
-    assert child.stdout is not None
-    assert child.stdout.readline().strip() == "ready"
-    time.sleep(0.05)
-    child.send_signal(signum)
-    out, err = child.communicate(timeout=30)
-    assert child.returncode == returncode, err
-    if signum == signal.SIGINT:
-        assert out.split()[0::2] == ["interrupted", "True"]  # closed before KeyboardInterrupt
-
-    from_rosbags = _read_rosbags(bag_dir)
-    count = len(from_rosbags)
-    assert count >= 20
-    assert _counts([d for *_, d, _ in from_rosbags]) == list(range(count))
-    assert _counts([d for *_, d in _read_mcap(bag_dir / "signalled_0.mcap")]) == list(range(count))
-    info = yaml.safe_load((bag_dir / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
-    assert info["message_count"] == count
+def test_type_hash_is_computed_as_rosidl_does() -> None:
+    """Our RIHS01 computation from the .msg files reproduces the hash rosidl stored in every
+    installed ``<Type>.json``, so it is right for the TFMessage we ship without one."""
+    share = Path(os.environ["AMENT_PREFIX_PATH"].split(os.pathsep)[0]) / "share"
+    store = DefinitionStore()
+    checked = 0
+    for path in sorted(share.glob("*/msg/*.json")):
+        name = f"{path.parts[-3]}/msg/{path.stem}"
+        hashes = {h["type_name"]: h["hash_string"]
+                  for h in yaml.safe_load(path.read_text())["type_hashes"]}
+        assert store.type_description_hash(name) == hashes[name], name
+        checked += 1
+    assert checked > 100  # std_msgs, geometry_msgs, sensor_msgs, trajectory_msgs, rcl_interfaces...
+    tf_hash = DEFAULT_STORE.type_hash("tf2_msgs/msg/TFMessage")
+    assert tf_hash == TYPESTORE.hash_rihs01("tf2_msgs/msg/TFMessage")  # rosbags, independently
+    assert tf_hash.startswith("RIHS01_e369d0f0")  # the value issue 9 quotes from a ROS install
 
 
-NODE = """\
-import rclpy
-from rclpy.node import Node
-if sys.argv[2] == "before":
-    close_on_signals(bag)
-rclpy.init()
-if sys.argv[2] == "after":
-    close_on_signals(bag)
-node = Node("recorder_test")
-count = [0]
+def test_tf_channel_carries_its_type_hash(tmp_path: Path) -> None:
+    with BagRecorder(tmp_path / "bag") as bag:
+        bag.add_topic("/tf", "tf2_msgs/msg/TFMessage")
+    with bag.mcap_path.open("rb") as stream:
+        (channel,) = make_reader(stream).get_summary().channels.values()
+    assert channel.metadata["topic_type_hash"] == TYPESTORE.hash_rihs01("tf2_msgs/msg/TFMessage")
 
-def tick():
-    bag.write_message("/count", String(data=str(count[0])), log_time_ns=1000 + count[0])
-    count[0] += 1
-    if count[0] == 20:
-        print("ready", flush=True)
 
-node.create_timer(0.002, tick)
-try:
-    rclpy.spin(node)
-except KeyboardInterrupt:
-    print("KeyboardInterrupt", bag.closed, rclpy.ok(), flush=True)
-finally:
+# -- broken records, storage faults ---------------------------------------------------------
+
+
+def test_recover_bag_finds_a_half_record_in_a_chunk_with_a_valid_crc(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    """What a KeyboardInterrupt inside mcap's add_message used to leave: the record's start in
+    the chunk builder, sealed by close() into a chunk whose CRC is valid."""
+    import mcap.records
+
+    bag = BagRecorder(tmp_path / "bag").open()
+    bag.add_topic("/count", "std_msgs/msg/String")
+    for i in range(5):
+        bag.write_message("/count", String(data=str(i)), log_time_ns=100 + i)
+    original = mcap.records.Message.write
+
+    def half_then_interrupt(self: Any, stream: Any) -> None:
+        stream.start_record(mcap.records.Opcode.MESSAGE)
+        stream.write2(self.channel_id)
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(mcap.records.Message, "write", half_then_interrupt)
+    with pytest.raises(KeyboardInterrupt):
+        bag.write_message("/count", String(data="5"), log_time_ns=105)
+    monkeypatch.setattr(mcap.records.Message, "write", original)
     bag.close()
-    node.destroy_node()
-    rclpy.try_shutdown()
-"""
+    with bag.mcap_path.open("rb") as stream:  # the summary says all is well ...
+        assert make_reader(stream).get_summary().statistics.message_count == 6
+    check = check_bag(bag.path)  # ... but the chunk holds a broken record
+    assert not check.complete and "chunk at byte" in check.defect, check.defect
+    assert recover_bag(bag.path) == 5
+    assert _counts([d for *_, d, _ in _read_rosbags(bag.path)]) == [0, 1, 2, 3, 4]
+    assert _counts([d for *_, d in _read_mcap(bag.mcap_path)]) == [0, 1, 2, 3, 4]
+    assert check_bag(bag.path).complete
+    assert sorted(p.name for p in bag.path.iterdir()) == ["bag_0.mcap", "metadata.yaml"]
 
 
-@pytest.mark.parametrize("order", ["before", "after"])
-def test_sigint_in_a_spinning_rclpy_node(tmp_path: Path, order: str) -> None:
-    bag_dir = tmp_path / "node"
-    env = dict(os.environ)
-    env["PYTHONPATH"] = os.pathsep.join([str(REPO), env.get("PYTHONPATH", "")])
-    child = subprocess.Popen(
-        [sys.executable, "-c", CHILD_PRELUDE + NODE, str(bag_dir), order],
-        env=env,
-        stdout=subprocess.PIPE,
-        stderr=subprocess.PIPE,
-        text=True,
-    )
-    assert child.stdout is not None
-    assert child.stdout.readline().strip() == "ready"
-    child.send_signal(signal.SIGINT)
-    out, err = child.communicate(timeout=30)
-    assert child.returncode == 0, err
-    # The bag is closed before KeyboardInterrupt leaves spin(); rclpy's own handler ran too
-    # (rclpy.ok() is False) only when close_on_signals() came before rclpy.init().
-    assert out.split() == ["KeyboardInterrupt", "True", "False" if order == "before" else "True"]
-    count = len(_read_rosbags(bag_dir))
-    assert count >= 20
-    assert _counts([d for *_, d in _read_mcap(bag_dir / "node_0.mcap")]) == list(range(count))
+def _small_tmpfs(tmp_path: Path, size_kib: int) -> Path:
+    if os.geteuid() != 0:
+        pytest.skip("mounting a small tmpfs to fill needs root (CI runs as root)")
+    mount = tmp_path / "tmpfs"
+    mount.mkdir()
+    done = subprocess.run(["mount", "-t", "tmpfs", "-o", f"size={size_kib}k", "tmpfs", str(mount)],
+                          capture_output=True, text=True)
+    if done.returncode != 0:
+        pytest.skip(f"cannot mount a tmpfs here: {done.stderr.strip()}")
+    return mount
+
+
+@pytest.fixture
+def full_disk(tmp_path: Path):
+    """A 512 KiB tmpfs, unmounted afterwards."""
+    mount = _small_tmpfs(tmp_path, 512)
+    try:
+        yield mount
+    finally:
+        subprocess.run(["umount", "-l", str(mount)], check=False)
+
+
+def test_disk_full_stops_recording_and_leaves_a_readable_bag(full_disk: Path) -> None:
+    bag = BagRecorder(full_disk / "bag").open()
+    bag.add_topic("/count", "std_msgs/msg/String")
+    bag.FLUSH_INTERVAL_S = 0.0  # every write flushes: faults in flush and chunk seal both
+    text = "x" * 2000
+    with pytest.raises(StorageError, match=r"No space left on device \(errno 28\)"):
+        for i in range(10_000):
+            bag.write_message("/count", String(data=f"{i} {text}"), log_time_ns=1000 + i)
+    assert bag.failed and not bag.is_open
+    with pytest.raises(StorageError, match="stopped after"):
+        bag.write_message("/count", String(data="late"), log_time_ns=1)
+    summary = bag.abandon()  # finishes in place, on the full disk
+    assert "kept in" in summary, summary
+    counts = [int(d.data.split()[0]) for *_, d, _ in _read_rosbags(bag.path)]
+    assert counts == list(range(len(counts))) and len(counts) > 20
+    assert [int(d.data.split()[0]) for *_, d in _read_mcap(bag.mcap_path)] == counts
+    assert sorted(p.name for p in bag.path.iterdir()) == ["bag_0.mcap", "metadata.yaml"]
+    info = yaml.safe_load(bag.metadata_path.read_text())["rosbag2_bagfile_information"]
+    assert info["message_count"] == len(counts)
+
+
+def test_recover_bag_works_on_a_full_disk(full_disk: Path, tmp_path: Path) -> None:
+    """A killed recording on a disk that is then filled: no room for a copy, so recover_bag
+    finishes the file in place; it leaves no temporary file."""
+    with BagRecorder(tmp_path / "src") as source:
+        source.add_topic("/count", "std_msgs/msg/String")
+        for i in range(30):
+            source.write_message("/count", String(data=str(i)), log_time_ns=100 + i)
+            if i % 10 == 9:
+                source.flush()
+    data = source.mcap_path.read_bytes()
+    bag = full_disk / "killed"
+    bag.mkdir()
+    (bag / "killed_0.mcap").write_bytes(data[: len(data) - 200])  # footer and summary lost
+    shutil.copy(source.metadata_path, bag / "metadata.yaml")
+    with (full_disk / "filler").open("wb", buffering=0) as filler:
+        with pytest.raises(OSError):
+            while True:
+                filler.write(b"\0" * 4096)
+    count = recover_bag(bag)
+    assert count == 30
+    assert _counts([d for *_, d, _ in _read_rosbags(bag)]) == list(range(30))
+    assert _counts([d for *_, d in _read_mcap(bag / "killed_0.mcap")]) == list(range(30))
+    assert sorted(p.name for p in bag.iterdir()) == ["killed_0.mcap", "metadata.yaml"]
+
+
+def test_any_os_error_of_the_file_is_a_storage_fault(tmp_path: Path) -> None:
+    """An fd that stops accepting writes (as after a revoked permission or an I/O error)."""
+    bag = BagRecorder(tmp_path / "bag").open()
+    bag.add_topic("/count", "std_msgs/msg/String")
+    bag.write_message("/count", String(data="0"), log_time_ns=1)
+    bag.flush()
+    read_only = os.open(bag.mcap_path, os.O_RDONLY)
+    os.dup2(read_only, bag._file.fileno())  # writes to the bag's fd now fail with EBADF
+    os.close(read_only)
+    bag.write_message("/count", String(data="1"), log_time_ns=2)
+    with pytest.raises(StorageError, match=r"flushing bag .* failed: .*\(errno 9\)"):
+        bag.flush()
+    assert "kept in" in bag.abandon()
+    assert _counts([d for *_, d, _ in _read_rosbags(bag.path)]) == [0]
+
+
+# -- replay refuses altered bags ---------------------------------------------------------------
+
+
+def test_verify_bag_refuses_flipped_bytes_in_chunk_data(tmp_path: Path) -> None:
+    from flexarm_ros.recorder.reader import verify_bag
+
+    with BagRecorder(tmp_path / "good") as bag:
+        bag.add_topic("/count", "std_msgs/msg/String")
+        for i in range(40):
+            bag.write_message("/count", String(data=f"message {i}"), log_time_ns=100 + i)
+            if i % 10 == 9:
+                bag.flush()  # four chunks
+    good = verify_bag(bag.path)
+    assert [m.data for m in good.messages] == [bytes(serialize_message(String(data=f"message {i}")))
+                                               [:len(m.data)] for i, m in enumerate(good.messages)]
+    data = bag.mcap_path.read_bytes()
+    with bag.mcap_path.open("rb") as stream:
+        chunks = sorted(make_reader(stream).get_summary().chunk_indexes,
+                        key=lambda c: c.chunk_start_offset)
+    assert len(chunks) == 4
+    for number, chunk in enumerate(chunks, start=1):
+        for where in (0.1, 0.5, 0.9):  # header fields, records, message data
+            offset = chunk.chunk_start_offset + 9 + int(where * (chunk.chunk_length - 9))
+            flipped = bytearray(data)
+            flipped[offset] ^= 0x5A
+            target = tmp_path / f"flip_{offset}"
+            target.mkdir()
+            (target / "flip_0.mcap").write_bytes(bytes(flipped))
+            with pytest.raises(BagError, match=rf"chunk {number} of 4 at byte "
+                                               rf"{chunk.chunk_start_offset} is damaged"):
+                verify_bag(target)
+            skipped = verify_bag(target, on_corrupt="skip")
+            assert len(skipped.skipped) == 1
+            assert len(skipped.messages) == 30
+            assert {m.data for m in skipped.messages} <= {m.data for m in good.messages}
+    summary_byte = bytearray(data)
+    summary_byte[-60] ^= 0x01  # inside the summary section
+    (tmp_path / "summary").mkdir()
+    (tmp_path / "summary" / "s_0.mcap").write_bytes(bytes(summary_byte))
+    with pytest.raises(BagError, match="summary section's CRC"):
+        verify_bag(tmp_path / "summary")
+    assert zlib.crc32(b"") == 0

@@ -68,7 +68,6 @@ from trajectory_msgs.msg import JointTrajectory as JointTrajectoryMsg
 from flexarm_ros.config import ConfigError, ManipulatorConfig, Motion
 from flexarm_ros.execution.validation import TrajectoryRejectedError, msg_to_trajectory
 from flexarm_ros.model import build_model
-from flexarm_ros.nodes.lifecycle import run_node
 from flexarm_ros.nodes.messages import to_json, trajectory_to_msg
 from flexarm_ros.nodes.motions import (
     MAX_DURATION_S,
@@ -79,6 +78,7 @@ from flexarm_ros.nodes.motions import (
     quote,
 )
 from flexarm_ros.nodes.parameters import Param, declare, manipulator_from, settings_from
+from flexarm_ros.nodes.process import run_node
 from flexarm_ros.nodes.recording import LATCHED, NodeRecorder
 from flexarm_ros.planner import PlanResult, PlanSettings, plan
 from flexarm_ros.planner.path_compensation import (

@@ -1,7 +1,14 @@
 """The ``replay`` node: plays a recorded bag back onto its topics, like ``ros2 bag play``.
 
 ``ros2 run flexarm_ros replay --ros-args -p bag:=bags/planner_... [-p rate:=2.0] [-p loop:=true]
-[-p topics:="['/flexarm/trajectory']"] [-p clock:=true]``
+[-p topics:="['/flexarm/trajectory']"] [-p clock:=true] [-p on_corrupt:=skip]``
+
+* Verifies the bag before publishing anything (:func:`~flexarm_ros.recorder.reader.verify_bag`):
+  footer, summary CRC, data CRC (when stored), and every chunk: position and length as indexed,
+  CRC, every record inside parsed; the messages come from the verified chunk bytes. A damaged
+  bag is refused with one line naming the bad chunk (exit 2); with ``on_corrupt: skip`` the bad
+  chunks are left out with one warning each and the others play. Altered data is never
+  republished silently.
 
 * Publishes every message of the bag (or of ``topics``) on its recorded topic with its recorded
   type, as the recorded CDR bytes (no decoding, so any type installed here plays), at the
@@ -22,18 +29,16 @@ from __future__ import annotations
 import time
 from typing import Any
 
-import rclpy
-import yaml
 from builtin_interfaces.msg import Time
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from rosgraph_msgs.msg import Clock
 
 from flexarm_ros.config import ConfigError
-from flexarm_ros.nodes.lifecycle import run_node
 from flexarm_ros.nodes.parameters import Param, declare
+from flexarm_ros.nodes.process import run_node
 from flexarm_ros.recorder.bag import BagError
-from flexarm_ros.recorder.reader import BagMessage, mcap_file, message_class, read_bag
+from flexarm_ros.recorder.reader import BagMessage, message_class, verify_bag
 
 SKIPPED = ("/rosout", "/parameter_events", "/clock")
 
@@ -49,22 +54,9 @@ PARAMETERS = (
           read_only=True),
     Param("linger", 2.0, "s to stay up after the last message (latched topics stay available)",
           read_only=True, low=0.0, high=3600.0),
+    Param("on_corrupt", "refuse", "a damaged chunk: 'refuse' the bag (exit 2) or 'skip' the "
+          "chunk with a warning", read_only=True),
 )
-
-
-def _latched_topics(path) -> set[str]:
-    """Topics whose recorded offered QoS was transient local."""
-    from mcap.reader import make_reader
-
-    out = set()
-    with mcap_file(path).open("rb") as fh:
-        summary = make_reader(fh).get_summary()
-        for channel in summary.channels.values():
-            profiles = yaml.safe_load(channel.metadata.get("offered_qos_profiles", "") or "[]")
-            if any(str(p.get("durability", "")).lower() in ("transient_local", "1")
-                   for p in profiles or [] if isinstance(p, dict)):
-                out.add(channel.topic)
-    return out
 
 
 class ReplayNode(Node):
@@ -78,12 +70,16 @@ class ReplayNode(Node):
         if not p["bag"]:
             raise ConfigError("replay: parameter 'bag' is empty; pass -p bag:=bags/<run>")
         wanted = [t for t in p["topics"] if t]
+        verified = verify_bag(p["bag"], p["on_corrupt"])
+        for line in verified.skipped:
+            self.get_logger().warning(f"skipping {line}")
         self._messages: list[BagMessage] = [
-            m for m in read_bag(p["bag"], wanted or None) if m.topic not in SKIPPED]
+            m for m in verified.messages
+            if m.topic not in SKIPPED and (not wanted or m.topic in wanted)]
         if not self._messages:
             raise BagError(f"bag {p['bag']!r} has no messages to play"
                            + (f" on {wanted}" if wanted else ""))
-        latched = _latched_topics(p["bag"])
+        latched = verified.latched
         self._pubs = {}
         for m in self._messages:
             if m.topic not in self._pubs:
@@ -125,16 +121,14 @@ class ReplayNode(Node):
                 self.get_logger().info(f"replay finished: {len(self._messages)} messages")
 
 
-def _spin_until_played(node: ReplayNode) -> None:
-    """Spin until the bag has played and ``linger`` s have passed (unless looping)."""
-    while rclpy.ok() and not (node.done and node.exit_when_done
-                              and time.monotonic() - node.finished_at >= node.linger):
-        rclpy.spin_once(node, timeout_sec=0.05)
+def _played(node: ReplayNode) -> bool:
+    """The bag has played and ``linger`` s have passed (never when looping)."""
+    return node.done and node.exit_when_done and time.monotonic() - node.finished_at >= node.linger
 
 
 def main(args: list[str] | None = None) -> None:
     """Run the replay until the bag is played (or Ctrl-C); exit 2 on a bad bag or parameter."""
-    run_node("replay", __doc__, PARAMETERS, ReplayNode, args, spin=_spin_until_played)
+    run_node("replay", __doc__, PARAMETERS, ReplayNode, args, done=_played)
 
 
 if __name__ == "__main__":

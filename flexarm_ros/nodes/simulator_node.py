@@ -97,7 +97,6 @@ from flexarm_ros.execution.validation import (
 )
 from flexarm_ros.model import SimulationError, build_model
 from flexarm_ros.model.urdf import build_urdf, tf_transforms
-from flexarm_ros.nodes.lifecycle import run_node
 from flexarm_ros.nodes.messages import (
     clock_msg,
     joint_state_msg,
@@ -113,6 +112,7 @@ from flexarm_ros.nodes.parameters import (
     manipulator_from,
     radians_from_deg_list,
 )
+from flexarm_ros.nodes.process import run_node
 from flexarm_ros.nodes.recording import LATCHED, DuplicateFilter, NodeRecorder
 from flexarm_ros.planner.trajectory import JointTrajectory
 from flexarm_ros.recorder.cdr import tf_message

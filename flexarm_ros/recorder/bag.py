@@ -10,7 +10,6 @@ normal rosbag2 bag directory that ``ros2 bag info/play``, rosbags and the MCAP t
 Usage::
 
     with BagRecorder(new_bag_path("bags", "planner")) as bag:
-        close_on_signals(bag)  # best before rclpy.init(), see close_on_signals()
         bag.add_topic("/joint_trajectory", "trajectory_msgs/msg/JointTrajectory")
         bag.write_message("/joint_trajectory", msg, log_time_ns=time.time_ns())
         bag.write("/joint_trajectory", cdr_bytes, log_time_ns=time.time_ns())
@@ -66,24 +65,32 @@ What reads that:
 * :func:`recover_bag` rewrites such a file into a complete one plus a final ``metadata.yaml``,
   after which every reader above reads it.
 
-SIGINT/SIGTERM: :func:`close_on_signals` installs handlers that close the bag, then pass the
-signal on to the previous handler (so Ctrl-C still raises ``KeyboardInterrupt``, a default
-SIGTERM still ends the process with that signal). The nodes also call ``close()`` in
-``finally``; ``close()`` is idempotent.
+Operations are serialized by one lock, so a record is always complete in its chunk before
+another operation (or ``close``) starts. What no recorder survives is an exception raised
+*inside* one of its operations by someone else (``KeyboardInterrupt`` from Python's default
+SIGINT handler landing in the middle of mcap's ``add_message``: the half record would be sealed
+into the next chunk with a valid CRC). The nodes therefore never let a signal raise once a bag
+is open (:mod:`flexarm_ros.nodes.process`: the handler only asks the executor to stop, and the
+bag is closed from the main thread after the spin), and :func:`recover_bag` parses every record
+inside every chunk, so such a broken record is found even in a chunk whose CRC is valid.
+
+Storage faults: an ``OSError`` from any write, flush, chunk seal or close (``ENOSPC``,
+``EACCES``, ``EIO``) raises :class:`StorageError` and marks the recorder failed: nothing more
+goes through the mcap writer, whose state is then unknown. :meth:`BagRecorder.abandon` closes
+the file and finishes the bag in place with :func:`recover_bag`, which needs no free space for
+that (it cuts the file after its last complete record and appends a footer).
 """
 
 from __future__ import annotations
 
-import atexit
+import mmap
 import os
-import shutil
-import signal
 import struct
 import threading
 import time
-import weakref
-from collections.abc import Callable, Iterator, Sequence
-from contextlib import contextmanager, suppress
+import zlib
+from collections.abc import Sequence
+from contextlib import suppress
 from dataclasses import dataclass, field
 from datetime import UTC, datetime, timedelta
 from pathlib import Path
@@ -92,20 +99,19 @@ from typing import IO, TYPE_CHECKING, Any, ClassVar, Final, Self
 import yaml
 from mcap.exceptions import McapError
 from mcap.reader import make_reader
-from mcap.records import Channel, Footer, Header, Message, Metadata, Schema
-from mcap.stream_reader import StreamReader
+from mcap.records import Channel, Header, Message, Metadata, Schema
 from mcap.writer import LIBRARY_IDENTIFIER, CompressionType, Writer
 
 from .msgdefs import DEFAULT_STORE, DefinitionError, DefinitionStore, split_type
 
 if TYPE_CHECKING:
-    from types import FrameType, TracebackType
+    from types import TracebackType
 
 __all__ = [
     "BagError",
     "BagRecorder",
     "QosSpec",
-    "close_on_signals",
+    "StorageError",
     "new_bag_path",
     "recover_bag",
 ]
@@ -117,11 +123,14 @@ INFINITE: Final = (9223372036, 854775807)
 #: rosbag2's "no messages yet" starting time (INT64_MAX nanoseconds).
 NO_START: Final = 2**63 - 1
 _UINT64_LIMIT: Final = 2**63  # rosbag2 stores times as int64 nanoseconds
-_BAG_FILE_SUFFIXES: Final = (".mcap", ".db3", ".yaml", ".tmp", ".zstd")
 
 
 class BagError(Exception):
     """Raised for every recorder misuse or failure; the message names the problem and the fix."""
+
+
+class StorageError(BagError):
+    """Writing the bag failed in the file system (disk full, permission, I/O error)."""
 
 
 # -- QoS ---------------------------------------------------------------------------------------
@@ -363,12 +372,28 @@ def _serialized_metadata(metadata: dict[str, Any]) -> dict[str, str]:
 def _write_atomically(path: Path, text: str, *, fsync: bool) -> None:
     """Replace ``path`` by ``text`` so that readers see either the old or the new file."""
     tmp = path.with_name(path.name + ".tmp")
-    with tmp.open("w", encoding="utf-8") as out:
-        out.write(text)
+    try:
+        with tmp.open("w", encoding="utf-8") as out:
+            out.write(text)
+            out.flush()
+            if fsync:
+                os.fsync(out.fileno())
+        tmp.replace(path)
+    except BaseException:
+        with suppress(OSError):
+            tmp.unlink()
+        raise
+
+
+def _write_in_place(path: Path, text: str) -> None:
+    """Overwrite ``path`` with ``text`` in its own blocks (no second file: works on a full disk
+    when the new text is not longer than the old)."""
+    data = text.encode("utf-8")
+    with path.open("r+b" if path.exists() else "wb") as out:
+        out.write(data)
+        out.truncate(len(data))
         out.flush()
-        if fsync:
-            os.fsync(out.fileno())
-    tmp.replace(path)
+        os.fsync(out.fileno())
 
 
 def _check_time(name: str, value: object) -> int:
@@ -401,17 +426,16 @@ def _message_type_name(msg: object) -> str:
 class BagRecorder:
     """Writes one rosbag2 bag directory with one MCAP file (see the module docstring).
 
-    Thread-safe: writes may come from several executor threads. Use as a context manager, or
-    call :meth:`open` and (in ``finally``) :meth:`close`.
+    Thread-safe: writes may come from several executor threads; one lock serializes every
+    operation. Use as a context manager, or call :meth:`open` and (in ``finally``)
+    :meth:`close`.
 
     Args:
         directory: The bag directory to create, e.g. ``bags/planner_20261213T012345_000001``
             (see :func:`new_bag_path`). Its parents are created as needed.
-        overwrite: Replace the directory if it exists. Only directories that hold nothing but
-            bag files (``metadata.yaml``, ``*.mcap``, ``*.db3``, ...) are replaced.
 
     Raises:
-        BagError: The directory exists (and ``overwrite`` is false), or is not a directory.
+        BagError: The directory exists already (a bag is never overwritten).
     """
 
     #: Chunk size of the MCAP writer in bytes (a chunk is also closed by every flush).
@@ -421,29 +445,26 @@ class BagRecorder:
     #: MCAP header ``library`` string.
     LIBRARY: ClassVar[str] = f"flexarm_ros.recorder ({LIBRARY_IDENTIFIER})"
 
-    def __init__(self, directory: str | Path, *, overwrite: bool = False) -> None:
+    def __init__(self, directory: str | Path) -> None:
         """Check the target; nothing is created before :meth:`open`."""
         self.path = Path(directory)
         if not self.path.name or self.path.name in {".", ".."}:
             msg = f"bag directory {str(directory)!r} has no name; pass e.g. bags/planner_<time>"
             raise BagError(msg)
-        self.overwrite = overwrite
         #: The MCAP file, named like rosbag2 names its first file.
         self.mcap_path = self.path / f"{self.path.name}_0.mcap"
         self.metadata_path = self.path / "metadata.yaml"
         self._check_target()
         self._store: DefinitionStore = DEFAULT_STORE
         self._lock = threading.RLock()
-        self._owner: int | None = None
-        self._depth = 0
-        self._pending: list[Callable[[], None]] = []
-        self._state = "new"  # new -> open -> closed
+        self._state = "new"  # new -> open -> closed, or open -> failed -> closed (abandon)
         self._file: IO[bytes] | None = None
         self._writer: Writer | None = None
         self._schemas: dict[str, int] = {}
         self._stats = _Stats()
         self._last_flush = 0.0
-        self._atexit: Callable[[], None] | None = None
+        #: The storage fault that stopped the recorder, if any.
+        self.fault: OSError | None = None
 
     def __repr__(self) -> str:
         """Show directory and state."""
@@ -453,13 +474,18 @@ class BagRecorder:
 
     @property
     def is_open(self) -> bool:
-        """True between :meth:`open` and :meth:`close`."""
+        """True between :meth:`open` and :meth:`close` (and not failed)."""
         return self._state == "open"
 
     @property
     def closed(self) -> bool:
-        """True once :meth:`close` has finished the bag."""
+        """True once :meth:`close` (or :meth:`abandon`) has ended the recording."""
         return self._state == "closed"
+
+    @property
+    def failed(self) -> bool:
+        """True once a storage fault stopped the recorder (see :meth:`abandon`)."""
+        return self.fault is not None
 
     @property
     def message_count(self) -> int:
@@ -472,67 +498,13 @@ class BagRecorder:
         return {name: t.msg_type for name, t in self._stats.topics.items()}
 
     def _check_target(self) -> None:
-        if not self.path.exists() and not self.path.is_symlink():
-            return
-        if not self.path.is_dir():
-            msg = f"bag path {self.path} exists and is not a directory; choose another path"
-            raise BagError(msg)
-        if not self.overwrite:
+        if self.path.exists() or self.path.is_symlink():
+            kind = "directory" if self.path.is_dir() else "path"
             msg = (
-                f"bag directory {self.path} exists already; choose a new one (new_bag_path() "
-                "makes a unique name) or pass overwrite=True to replace it"
+                f"bag {kind} {self.path} exists already; a bag is never overwritten: choose a "
+                "new one (new_bag_path() makes a unique name)"
             )
             raise BagError(msg)
-        foreign = sorted(
-            p.name
-            for p in self.path.iterdir()
-            if p.is_dir() or not p.name.endswith(_BAG_FILE_SUFFIXES)
-        )
-        if foreign:
-            msg = (
-                f"refusing to overwrite {self.path}: it holds entries that are not bag files "
-                f"({', '.join(foreign[:5])}); remove them or pick another directory"
-            )
-            raise BagError(msg)
-
-    @contextmanager
-    def _guard(self) -> Iterator[None]:
-        """Serialize operations; run signal-requested closes once the operation is done.
-
-        A signal handler runs in the main thread between two bytecodes; if it interrupted
-        this very thread inside an operation, closing there would corrupt the MCAP writer.
-        Such closes are queued in ``_pending`` (only ever by the thread owning the lock) and
-        run by that thread right after its outermost operation, also when it raised.
-        """
-        pending: list[Callable[[], None]] = []
-        try:
-            with self._lock:
-                self._depth += 1
-                self._owner = threading.get_ident()
-                try:
-                    yield
-                finally:
-                    self._depth -= 1
-                    if self._depth == 0:
-                        self._owner = None
-                        pending, self._pending = self._pending, []
-        finally:
-            for callback in pending:
-                callback()
-
-    def _close_when_safe(self, then: Callable[[], None]) -> None:
-        """Close now, or right after the interrupted operation; then call ``then``."""
-
-        def close_then() -> None:
-            try:
-                self.close()
-            finally:
-                then()
-
-        if self._owner == threading.get_ident():
-            self._pending.append(close_then)
-        else:
-            close_then()
 
     def _require_open(self, action: str) -> Writer:
         if self._state == "new":
@@ -541,6 +513,9 @@ class BagRecorder:
                 "'with BagRecorder(...) as bag:'"
             )
             raise BagError(msg)
+        if self._state == "failed":
+            msg = f"cannot {action}: recording into {self.path} stopped after {self.fault}"
+            raise StorageError(msg)
         if self._state == "closed" or self._writer is None:
             msg = (
                 f"cannot {action}: bag {self.path} is closed; a bag cannot be reopened, "
@@ -548,6 +523,13 @@ class BagRecorder:
             )
             raise BagError(msg)
         return self._writer
+
+    def _storage_fault(self, action: str, err: OSError) -> StorageError:
+        """Mark the recorder failed by ``err`` (under the lock) and describe it."""
+        self.fault = err
+        self._state = "failed"
+        msg = f"{action} bag {self.path} failed: {err.strerror or err} (errno {err.errno})"
+        return StorageError(msg)
 
     # -- lifecycle -------------------------------------------------------------------------
 
@@ -561,7 +543,7 @@ class BagRecorder:
             BagError: Already opened, the directory appeared meanwhile, or it cannot be
                 created.
         """
-        with self._guard():
+        with self._lock:
             if self._state != "new":
                 msg = (
                     f"bag {self.path} was opened before; open() works once per BagRecorder, "
@@ -570,8 +552,6 @@ class BagRecorder:
                 raise BagError(msg)
             self._check_target()
             try:
-                if self.overwrite and self.path.is_dir():
-                    shutil.rmtree(self.path)
                 self.path.mkdir(parents=True)
                 self._file = self.mcap_path.open("xb")
             except FileExistsError:
@@ -582,59 +562,76 @@ class BagRecorder:
                 raise BagError(msg) from None
             except OSError as err:
                 msg = f"cannot create bag {self.path}: {err}; check the path and permissions"
-                raise BagError(msg) from err
+                raise StorageError(msg) from err
             self._writer = Writer(
                 self._file,
                 chunk_size=self.CHUNK_SIZE,
                 compression=CompressionType.NONE,
             )
-            self._writer.start(profile="ros2", library=self.LIBRARY)
             self._state = "open"
-            metadata = _bag_metadata(self.mcap_path.name, self._stats)
-            self._writer.add_metadata("rosbag2", _serialized_metadata(metadata))
+            try:
+                self._writer.start(profile="ros2", library=self.LIBRARY)
+                metadata = _bag_metadata(self.mcap_path.name, self._stats)
+                self._writer.add_metadata("rosbag2", _serialized_metadata(metadata))
+            except OSError as err:
+                raise self._storage_fault("writing", err) from err
             self._flush_locked()
-            ref = weakref.ref(self)
-            self._atexit = lambda: _close_at_exit(ref)
-            atexit.register(self._atexit)
         return self
 
     def close(self) -> None:
         """Finish the MCAP (summary, indexes, footer), fsync it, write the final metadata.
 
-        Idempotent; a no-op for a recorder that was never opened.
+        Idempotent; a no-op for a recorder that was never opened or has failed (see
+        :meth:`abandon`).
 
         Raises:
-            BagError: Writing failed (e.g. disk full); the bag is marked closed anyway and
-                :func:`recover_bag` may rescue what reached the disk.
+            StorageError: Writing failed (e.g. disk full); then call :meth:`abandon`, which
+                finishes in place what reached the disk.
         """
-        with self._guard():
+        with self._lock:
             if self._state != "open":
                 return
-            self._state = "closed"
             writer, stream = self._writer, self._file
-            self._writer = self._file = None
-            if self._atexit is not None:
-                atexit.unregister(self._atexit)
-                self._atexit = None
             assert writer is not None
             assert stream is not None
             try:
-                try:
-                    writer.flush()
-                    metadata = _bag_metadata(self.mcap_path.name, self._stats)
-                    writer.add_metadata("rosbag2", _serialized_metadata(metadata))
-                    writer.finish()
-                    stream.flush()
-                    os.fsync(stream.fileno())
-                finally:
-                    stream.close()
+                writer.flush()
+                metadata = _bag_metadata(self.mcap_path.name, self._stats)
+                writer.add_metadata("rosbag2", _serialized_metadata(metadata))
+                writer.finish()
+                stream.flush()
+                os.fsync(stream.fileno())
+                stream.close()
                 _write_atomically(self.metadata_path, _dump_yaml(metadata), fsync=True)
             except OSError as err:
-                msg = (
-                    f"closing bag {self.path} failed: {err}; free disk space, then run "
-                    f"recover_bag({str(self.path)!r}) to rescue the flushed data"
-                )
-                raise BagError(msg) from err
+                raise self._storage_fault("closing", err) from err
+            self._writer = self._file = None
+            self._state = "closed"
+
+    def abandon(self) -> str:
+        """End a recording that cannot go on (after a :class:`StorageError`, or any time):
+        close the file without writing through the mcap writer again, then finish the bag in
+        place with :func:`recover_bag`. Idempotent.
+
+        Returns:
+            One sentence saying what is left on disk (for the node's single error line).
+        """
+        with self._lock:
+            if self._state in ("new", "closed"):
+                return f"bag {self.path} is closed"
+            stream, self._writer, self._file = self._file, None, None
+            self._state = "closed"
+            if stream is not None:
+                with suppress(OSError, ValueError):
+                    stream.close()  # may flush a partial record: recover_bag cuts it off
+            try:
+                count = recover_bag(self.path)
+            except BagError as err:
+                return f"the bag is left as it is ({err})"
+            return (
+                f"{count} messages recorded before the fault are kept in {self.path} "
+                "(finished in place)"
+            )
 
     def __enter__(self) -> Self:
         """Open (if not open yet) and return the recorder."""
@@ -649,7 +646,10 @@ class BagRecorder:
         exc_tb: TracebackType | None,
     ) -> None:
         """Close, also when the block raised: the data written so far is kept."""
-        self.close()
+        if self.failed:
+            self.abandon()
+        else:
+            self.close()
 
     # -- topics and messages ---------------------------------------------------------------
 
@@ -662,6 +662,7 @@ class BagRecorder:
         Raises:
             BagError: Bad topic or type name, the definition cannot be found, or the topic is
                 registered with another type or another QoS.
+            StorageError: Writing failed.
         """
         if not isinstance(topic, str) or not topic.startswith("/") or topic.endswith("/"):
             msg = (
@@ -681,7 +682,7 @@ class BagRecorder:
                 "'pkg/msg/Type'; e.g. 'trajectory_msgs/msg/JointTrajectory'"
             )
             raise BagError(msg)
-        with self._guard():
+        with self._lock:
             writer = self._require_open(f"add topic {topic}")
             if (known := self._stats.topics.get(topic)) is not None:
                 if known.msg_type != msg_type:
@@ -705,22 +706,25 @@ class BagRecorder:
                 msg = f"cannot add topic {topic}: {err}"
                 raise BagError(msg) from None
             spec = qos if qos is not None else QosSpec()
-            if (schema_id := self._schemas.get(msg_type)) is None:
-                schema_id = writer.register_schema(
-                    name=msg_type,
-                    encoding="ros2msg",
-                    data=definition.encode("utf-8"),
+            try:
+                if (schema_id := self._schemas.get(msg_type)) is None:
+                    schema_id = writer.register_schema(
+                        name=msg_type,
+                        encoding="ros2msg",
+                        data=definition.encode("utf-8"),
+                    )
+                    self._schemas[msg_type] = schema_id
+                channel_id = writer.register_channel(
+                    topic=topic,
+                    message_encoding="cdr",
+                    schema_id=schema_id,
+                    metadata={
+                        "offered_qos_profiles": offered_qos_profiles_yaml([spec]),
+                        "topic_type_hash": type_hash,
+                    },
                 )
-                self._schemas[msg_type] = schema_id
-            channel_id = writer.register_channel(
-                topic=topic,
-                message_encoding="cdr",
-                schema_id=schema_id,
-                metadata={
-                    "offered_qos_profiles": offered_qos_profiles_yaml([spec]),
-                    "topic_type_hash": type_hash,
-                },
-            )
+            except OSError as err:
+                raise self._storage_fault("writing", err) from err
             self._stats.topics[topic] = _Topic(
                 name=topic,
                 msg_type=msg_type,
@@ -749,6 +753,7 @@ class BagRecorder:
 
         Raises:
             BagError: Bag not open, topic not added, data not CDR bytes, bad times.
+            StorageError: Writing failed (the recorder is failed from then on).
         """
         log_time = _check_time("log_time_ns", log_time_ns)
         publish_time = (
@@ -768,7 +773,7 @@ class BagRecorder:
                 "rclpy.serialization.serialize_message() or use write_message()"
             )
             raise BagError(msg)
-        with self._guard():
+        with self._lock:
             writer = self._require_open(f"write to {topic}")
             if (info := self._stats.topics.get(topic)) is None:
                 msg = (
@@ -776,13 +781,16 @@ class BagRecorder:
                     f"add_topic({topic!r}, 'pkg/msg/Type') before writing to it"
                 )
                 raise BagError(msg)
-            writer.add_message(
-                channel_id=info.channel_id,
-                log_time=log_time,
-                data=bytes(data),
-                publish_time=publish_time,
-                sequence=info.count,
-            )
+            try:
+                writer.add_message(
+                    channel_id=info.channel_id,
+                    log_time=log_time,
+                    data=bytes(data),
+                    publish_time=publish_time,
+                    sequence=info.count,
+                )
+            except OSError as err:  # a full chunk was sealed and its write failed
+                raise self._storage_fault("writing", err) from err
             self._stats.add(info, log_time)
             if time.monotonic() - self._last_flush >= self.FLUSH_INTERVAL_S:
                 self._flush_locked()
@@ -802,7 +810,7 @@ class BagRecorder:
                 rclpy is not importable, or the type has a ``wstring`` field.
         """
         msg_type = _message_type_name(msg)
-        with self._guard():
+        with self._lock:
             self._require_open(f"write to {topic}")
             if (info := self._stats.topics.get(topic)) is None:
                 text = (
@@ -839,9 +847,9 @@ class BagRecorder:
         :func:`recover_bag`). It does not fsync. A no-op on a closed bag.
 
         Raises:
-            BagError: The bag was never opened, or writing failed.
+            BagError: The bag was never opened. StorageError: writing failed.
         """
-        with self._guard():
+        with self._lock:
             if self._state == "closed":
                 return
             self._require_open("flush")
@@ -854,16 +862,8 @@ class BagRecorder:
             metadata = _bag_metadata(self.mcap_path.name, self._stats)
             _write_atomically(self.metadata_path, _dump_yaml(metadata), fsync=False)
         except OSError as err:
-            msg = f"flushing bag {self.path} failed: {err}; check free disk space"
-            raise BagError(msg) from err
+            raise self._storage_fault("flushing", err) from err
         self._last_flush = time.monotonic()
-
-
-def _close_at_exit(ref: weakref.ReferenceType[BagRecorder]) -> None:
-    """Finish a bag the program forgot to close when the interpreter exits normally."""
-    if (recorder := ref()) is not None:
-        with suppress(BagError):
-            recorder.close()
 
 
 # -- helpers -----------------------------------------------------------------------------------
@@ -890,79 +890,225 @@ def new_bag_path(root: str | Path, node_name: str) -> Path:
         stamp += timedelta(microseconds=1)
 
 
-def close_on_signals(
-    recorder: BagRecorder,
-    signals: Sequence[int] = (signal.SIGINT, signal.SIGTERM),
-) -> Callable[[], None]:
-    """Close ``recorder`` on SIGINT/SIGTERM, then hand the signal to the previous handler.
+# -- checking and recovering a bag ------------------------------------------------------------
 
-    The previous handler then does what it did before: Python's default SIGINT handler raises
-    ``KeyboardInterrupt``; a default (``SIG_DFL``) SIGTERM is re-raised, so the process still
-    ends by that signal (right after the bag is complete; ``finally`` blocks do not run, as
-    without this helper); ``SIG_IGN`` stays ignored; a Python handler is called. If the signal
-    interrupts the recorder itself (a ``write`` in the main thread), the close runs right after
-    that call returns. Several recorders chain. Must be called from the main thread (Python
-    only lets it set handlers there).
+_MAGIC: Final = b"\x89MCAP0\r\n"
+_OP_HEADER, _OP_FOOTER, _OP_SCHEMA, _OP_CHANNEL, _OP_MESSAGE, _OP_CHUNK = 1, 2, 3, 4, 5, 6
+_OP_METADATA, _OP_DATA_END = 0x0C, 0x0F
+_RECORD_HEAD: Final = struct.Struct("<BQ")  # opcode, length
+_MESSAGE_HEAD: Final = struct.Struct("<HIQQ")  # channel id, sequence, log time, publish time
+_CHUNK_HEAD: Final = struct.Struct("<QQQI")  # start time, end time, uncompressed size, crc
 
-    With rclpy (checked with Jazzy's rclpy in a node spinning a timer that records): called
-    *before* ``rclpy.init()``, rclpy's own (C-level) handlers run first, shut rclpy down and
-    then chain to this one. Called *after* ``rclpy.init()``, Python's ``signal.signal``
-    replaces rclpy's handlers: Ctrl-C still raises ``KeyboardInterrupt`` out of ``spin`` but
-    rclpy is not shut down by it (call ``rclpy.try_shutdown()`` in ``finally``). Either way the
-    bag is closed completely. Prefer calling it before ``rclpy.init()``.
 
-    Returns:
-        A function that restores the previous handlers (for tests, or before re-installing).
+class _DefectError(Exception):
+    """Where and why an MCAP stops being valid; ``good``: the valid records of a broken
+    chunk that came before its defect."""
 
-    Raises:
-        BagError: Not called from the main thread.
+    def __init__(self, text: str, good: list[Any] | None = None) -> None:
+        super().__init__(text)
+        self.good = good or []
+
+
+@dataclass
+class BagCheck:
+    """The valid prefix of an MCAP file, record by record.
+
+    ``records``: the data-section records in order (Header, Schema, Channel, Message, Metadata;
+    messages from inside chunks); ``end``: the offset just after the last valid record (before
+    the first defect); ``defect``: why the scan stopped early (``None`` when the file ended with
+    a valid footer); ``complete``: a valid footer was reached and nothing was wrong before it.
     """
-    if threading.current_thread() is not threading.main_thread():
-        msg = (
-            "close_on_signals() must be called from the main thread (Python sets signal "
-            "handlers only there); call it right after creating the recorder in main()"
-        )
-        raise BagError(msg)
-    previous: dict[int, Any] = {}
 
-    def handler(signum: int, frame: FrameType | None) -> None:
-        def chain() -> None:
-            prev = previous.get(signum)
-            if callable(prev):
-                prev(signum, frame)
-            elif prev == signal.SIG_DFL:
-                signal.signal(signum, signal.SIG_DFL)
-                os.kill(os.getpid(), signum)
-
-        recorder._close_when_safe(chain)
-
-    for signum in signals:
-        previous[signum] = signal.signal(signum, handler)
-
-    def restore() -> None:
-        for signum, prev in previous.items():
-            if signal.getsignal(signum) is handler:
-                signal.signal(signum, prev if prev is not None else signal.SIG_DFL)
-
-    return restore
+    records: list[Any] = field(default_factory=list)
+    end: int = 0
+    defect: str | None = None
+    complete: bool = False
+    chunks: int = 0
 
 
-def recover_bag(directory: str | Path) -> int:
-    """Finish a bag whose process died before :meth:`BagRecorder.close`.
+def _read_string(body: memoryview, pos: int) -> tuple[str, int]:
+    (length,) = struct.unpack_from("<I", body, pos)
+    end = pos + 4 + length
+    if end > len(body):
+        raise _DefectError("a string runs past the end of its record")
+    return bytes(body[pos + 4:end]).decode("utf-8"), end
 
-    Reads the MCAP linearly up to the last complete record (chunk CRCs are checked, so a
-    half-written chunk is dropped), writes a complete MCAP (summary, indexes, footer) in its
-    place and a final ``metadata.yaml`` from what was found. A bag that is already complete
-    (valid footer and summary) is left unchanged. Only call it when the recording process is
-    gone: the file is replaced.
 
-    Returns:
-        The number of messages in the bag afterwards.
+def _read_map(body: memoryview, pos: int) -> tuple[dict[str, str], int]:
+    (length,) = struct.unpack_from("<I", body, pos)
+    end = pos + 4 + length
+    if end > len(body):
+        raise _DefectError("a map runs past the end of its record")
+    out: dict[str, str] = {}
+    pos += 4
+    while pos < end:
+        key, pos = _read_string(body, pos)
+        out[key], pos = _read_string(body, pos)
+    if pos != end:
+        raise _DefectError("a map's entries do not fill it")
+    return out, end
 
-    Raises:
-        BagError: No single ``.mcap`` file in the directory, or it is not an MCAP.
-    """
-    path = Path(directory)
+
+def _parse_record(op: int, body: memoryview, channels: dict[int, Channel],
+                  schemas: set[int]) -> Any:
+    """One data record, checked field by field (``None`` for records that are only skipped)."""
+    try:
+        if op == _OP_MESSAGE:
+            if len(body) < _MESSAGE_HEAD.size:
+                raise _DefectError(f"a message record of {len(body)} bytes is shorter than its header")
+            channel_id, sequence, log_time, publish_time = _MESSAGE_HEAD.unpack_from(body, 0)
+            if channel_id not in channels:
+                raise _DefectError(f"a message refers to channel {channel_id}, never defined")
+            return Message(channel_id=channel_id, sequence=sequence, log_time=log_time,
+                           publish_time=publish_time, data=bytes(body[_MESSAGE_HEAD.size:]))
+        if op == _OP_SCHEMA:
+            (schema_id,) = struct.unpack_from("<H", body, 0)
+            name, pos = _read_string(body, 2)
+            encoding, pos = _read_string(body, pos)
+            (length,) = struct.unpack_from("<I", body, pos)
+            if pos + 4 + length != len(body):
+                raise _DefectError(f"schema {name!r} does not fill its record")
+            schemas.add(schema_id)
+            return Schema(id=schema_id, name=name, encoding=encoding,
+                          data=bytes(body[pos + 4:]))
+        if op == _OP_CHANNEL:
+            channel_id, schema_id = struct.unpack_from("<HH", body, 0)
+            topic, pos = _read_string(body, 4)
+            encoding, pos = _read_string(body, pos)
+            metadata, pos = _read_map(body, pos)
+            if pos != len(body):
+                raise _DefectError(f"channel {topic!r} does not fill its record")
+            if schema_id and schema_id not in schemas:
+                raise _DefectError(f"channel {topic!r} refers to schema {schema_id}, never defined")
+            channel = Channel(id=channel_id, schema_id=schema_id, topic=topic,
+                              message_encoding=encoding, metadata=metadata)
+            channels[channel_id] = channel
+            return channel
+        if op == _OP_METADATA:
+            name, pos = _read_string(body, 0)
+            metadata, pos = _read_map(body, pos)
+            return Metadata(name=name, metadata=metadata)
+    except (struct.error, UnicodeDecodeError) as err:
+        raise _DefectError(f"a record (opcode {op:#04x}) is malformed ({err})") from None
+    return None
+
+
+def _scan_mcap(data: memoryview) -> BagCheck:
+    """Check an MCAP file record by record, and every record inside every chunk."""
+    scan = BagCheck()
+    channels: dict[int, Channel] = {}
+    schemas: set[int] = set()
+    if bytes(data[:8]) != _MAGIC:
+        scan.defect = "the file does not start with the MCAP magic"
+        return scan
+    pos = scan.end = 8
+    started = False
+    while True:
+        if pos + _RECORD_HEAD.size > len(data):
+            scan.defect = f"the file ends at byte {len(data)} without a footer"
+            return scan
+        op, length = _RECORD_HEAD.unpack_from(data, pos)
+        body_start = pos + _RECORD_HEAD.size
+        if body_start + length > len(data):
+            scan.defect = f"the record at byte {pos} (opcode {op:#04x}) is cut off"
+            return scan
+        body = data[body_start:body_start + length]
+        try:
+            if not started and op != _OP_HEADER:
+                raise _DefectError("the first record is not a header")
+            if op == _OP_HEADER:
+                profile, at = _read_string(body, 0)
+                library, _ = _read_string(body, at)
+                scan.records.append(Header(profile=profile, library=library))
+                started = True
+            elif op == _OP_CHUNK:
+                scan.records += _scan_chunk(body, pos, channels, schemas)
+                scan.chunks += 1
+            elif op in (_OP_DATA_END, _OP_FOOTER):
+                break  # the summary after DataEnd is rebuilt, not trusted
+            else:
+                record = _parse_record(op, body, channels, schemas)
+                if record is not None:
+                    scan.records.append(record)
+        except _DefectError as err:
+            scan.records += err.good  # a rewrite keeps them; finishing in place cuts before
+            scan.defect = f"{err} (record at byte {pos})"
+            return scan
+        except struct.error as err:
+            scan.defect = f"{err} (record at byte {pos})"
+            return scan
+        pos = scan.end = body_start + length
+    scan.complete = _footer_is_valid(data)
+    if not scan.complete:
+        scan.defect = "the summary or footer is damaged"
+    return scan
+
+
+def _scan_chunk(body: memoryview, offset: int, channels: dict[int, Channel],
+                schemas: set[int]) -> list[Any]:
+    """The records of the chunk at ``offset``: CRC checked, then parsed one by one."""
+    start, end, size, crc = _CHUNK_HEAD.unpack_from(body, 0)
+    compression, pos = _read_string(body, _CHUNK_HEAD.size)
+    (records_length,) = struct.unpack_from("<Q", body, pos)
+    records = body[pos + 8:pos + 8 + records_length]
+    if pos + 8 + records_length != len(body):
+        raise _DefectError(f"chunk at byte {offset}: its records do not fill it")
+    if compression:
+        raise _DefectError(f"chunk at byte {offset} is compressed ({compression}), which the "
+                      "recorder never writes")
+    if size != len(records):
+        raise _DefectError(f"chunk at byte {offset}: {len(records)} bytes of records, header says {size}")
+    if crc and zlib.crc32(records) != crc:
+        raise _DefectError(f"chunk at byte {offset}: CRC mismatch (its data was altered)")
+    out: list[Any] = []
+    at = 0
+    while at < len(records):
+        if at + _RECORD_HEAD.size > len(records):
+            raise _DefectError(f"chunk at byte {offset} ends inside a record header", out)
+        op, length = _RECORD_HEAD.unpack_from(records, at)
+        if op not in (_OP_SCHEMA, _OP_CHANNEL, _OP_MESSAGE):
+            raise _DefectError(f"chunk at byte {offset} holds a record with opcode {op:#04x} at "
+                               f"{at}, which a chunk cannot hold (a half-written record?)", out)
+        body_start = at + _RECORD_HEAD.size
+        if body_start + length > len(records):
+            raise _DefectError(f"chunk at byte {offset}: the record at {at} runs past the chunk "
+                               "(a half-written record)", out)
+        try:
+            out.append(_parse_record(op, records[body_start:body_start + length], channels,
+                                     schemas))
+        except _DefectError as err:
+            raise _DefectError(f"chunk at byte {offset}: {err}", out) from None
+        at = body_start + length
+    return out
+
+
+def _footer_is_valid(data: memoryview) -> bool:
+    """The file ends with a footer whose summary mcap's own reader accepts."""
+    import io
+
+    try:
+        summary = make_reader(io.BytesIO(bytes(data))).get_summary()
+    except (McapError, ValueError, struct.error, EOFError):
+        return False
+    return summary is not None and summary.statistics is not None
+
+
+def check_bag(directory: str | Path) -> BagCheck:
+    """Parse every record of the bag's MCAP (see :func:`recover_bag`); nothing is changed."""
+    source = _single_mcap(Path(directory))
+    with source.open("rb") as infile:
+        size = os.fstat(infile.fileno()).st_size
+        if size == 0:
+            return BagCheck(defect="the file is empty")
+        with mmap.mmap(infile.fileno(), 0, access=mmap.ACCESS_READ) as mapped:
+            view = memoryview(mapped)
+            try:
+                return _scan_mcap(view)
+            finally:
+                view.release()
+
+
+def _single_mcap(path: Path) -> Path:
     files = sorted(path.glob("*.mcap"))
     if len(files) != 1:
         msg = (
@@ -970,89 +1116,133 @@ def recover_bag(directory: str | Path) -> int:
             f"found {len(files)}; pass the bag directory the recorder created"
         )
         raise BagError(msg)
-    source = files[0]
-    with source.open("rb") as infile:
-        try:
-            summary = make_reader(infile).get_summary()
-        except (McapError, ValueError, struct.error):
-            summary = None  # no valid footer: the file needs recovering
-    if summary is not None and summary.statistics is not None:
-        return summary.statistics.message_count  # complete already
+    return files[0]
+
+
+def recover_bag(directory: str | Path) -> int:
+    """Finish (or repair) a bag whose recording did not end with :meth:`BagRecorder.close`.
+
+    Every record of the MCAP is parsed, and every record inside every chunk (after checking
+    the chunk's CRC), so a half-written record is found even inside a chunk with a valid CRC.
+    A bag that is complete and valid is left unchanged. Otherwise everything before the first
+    defect is kept:
+
+    * rewritten as a complete MCAP (summary, indexes, footer) in place of the old file, plus a
+      final ``metadata.yaml``, when the disk has room for the copy;
+    * else (disk full) finished in place: the file is cut after its last valid record (which
+      frees space) and a DataEnd and a footer without summary are appended (readers then scan
+      the file linearly: mcap's readers, mcap_ros2 and rosbags do); ``metadata.yaml`` is
+      rewritten in its own blocks.
+
+    No temporary file is left behind. Only call it when the recording process is gone.
+
+    Returns:
+        The number of messages in the bag afterwards.
+
+    Raises:
+        BagError: No single ``.mcap`` file in the directory, no valid MCAP header, or the
+            bag could be finished neither way (the message says why).
+    """
+    path = Path(directory)
+    source = _single_mcap(path)
+    scan = check_bag(path)
+    messages = [r for r in scan.records if isinstance(r, Message)]
+    if scan.complete:
+        return len(messages)
+    if not scan.records or not isinstance(scan.records[0], Header):
+        msg = f"{source} has no MCAP header; it is empty or not a bag file ({scan.defect})"
+        raise BagError(msg)
+    stats, metadata = _recovered_metadata(source.name, scan.records)
     tmp = source.with_name(source.name + ".tmp")
-    stats = _Stats()
-    schema_map: dict[int, tuple[int, str]] = {}  # old schema id -> (new id, type name)
-    channel_map: dict[int, _Topic] = {}  # old channel id -> topic with new channel id
-    complete = False
-    with source.open("rb") as infile, tmp.open("wb") as outfile:
-        writer = Writer(
-            outfile,
-            chunk_size=BagRecorder.CHUNK_SIZE,
-            compression=CompressionType.NONE,
-        )
-        records = StreamReader(infile, validate_crcs=True).records
-        started = False
-        try:
-            for record in records:
-                if isinstance(record, Header):
-                    writer.start(profile=record.profile, library=record.library)
-                    started = True
-                elif not started:
-                    break
-                elif isinstance(record, Schema) and record.id not in schema_map:
-                    new_id = writer.register_schema(record.name, record.encoding, record.data)
-                    schema_map[record.id] = (new_id, record.name)
-                elif isinstance(record, Channel) and record.id not in channel_map:
-                    new_schema, type_name = schema_map.get(record.schema_id, (0, ""))
-                    new_channel = writer.register_channel(
-                        record.topic,
-                        record.message_encoding,
-                        new_schema,
-                        dict(record.metadata),
-                    )
-                    qos_text = record.metadata.get("offered_qos_profiles", "")
-                    try:
-                        qos = yaml.safe_load(qos_text) if qos_text else []
-                    except yaml.YAMLError:
-                        qos = []
-                    topic = _Topic(
-                        name=record.topic,
-                        msg_type=type_name,
-                        qos=qos if isinstance(qos, list) else [],
-                        qos_spec=None,
-                        type_hash=record.metadata.get("topic_type_hash", ""),
-                        channel_id=new_channel,
-                    )
-                    channel_map[record.id] = topic
-                    stats.topics.setdefault(record.topic, topic)
-                elif isinstance(record, Message) and record.channel_id in channel_map:
-                    topic = channel_map[record.channel_id]
-                    writer.add_message(
-                        topic.channel_id,
-                        record.log_time,
-                        record.data,
-                        record.publish_time,
-                        record.sequence,
-                    )
-                    stats.add(topic, record.log_time)
-                elif isinstance(record, Metadata) and record.name != "rosbag2":
-                    writer.add_metadata(record.name, dict(record.metadata))
-                elif isinstance(record, Footer):
-                    complete = True
-        except (McapError, ValueError, struct.error, EOFError):
-            pass  # the file ends inside (or right after) the last complete record
-        if not started:
-            tmp.unlink()
-            msg = f"{source} has no MCAP header; it is empty or not a bag file"
-            raise BagError(msg)
-        if not complete:
-            metadata = _bag_metadata(source.name, stats)
-            writer.add_metadata("rosbag2", _serialized_metadata(metadata))
-            writer.finish()
-            outfile.flush()
-            os.fsync(outfile.fileno())
-    if complete:
-        tmp.unlink()
+    try:
+        _rewrite(tmp, scan.records, stats, metadata)
+        tmp.replace(source)
+        _write_atomically(path / "metadata.yaml", _dump_yaml(metadata), fsync=True)
         return stats.count
-    tmp.replace(source)
-    _write_atomically(path / "metadata.yaml", _dump_yaml(metadata), fsync=True)
+    except OSError as err:
+        with suppress(OSError):
+            tmp.unlink()
+        copy_error = err
+    try:
+        _finish_in_place(source, scan.end)
+        _write_in_place(path / "metadata.yaml", _dump_yaml(metadata))
+    except OSError as err:
+        msg = (
+            f"cannot recover {path}: a rewritten copy failed ({copy_error.strerror}) and "
+            f"finishing the file in place failed too ({err.strerror}); free some space (a few "
+            "kB are enough) and run recover_bag again"
+        )
+        raise BagError(msg) from err
     return stats.count
+
+
+def _recovered_metadata(file_name: str, records: list[Any]) -> tuple[_Stats, dict[str, Any]]:
+    """Statistics and ``metadata.yaml`` content of the valid records."""
+    stats = _Stats()
+    schema_names: dict[int, str] = {}
+    channel_topics: dict[int, _Topic] = {}
+    for record in records:
+        if isinstance(record, Schema):
+            schema_names[record.id] = record.name
+        elif isinstance(record, Channel) and record.id not in channel_topics:
+            qos_text = record.metadata.get("offered_qos_profiles", "")
+            try:
+                qos = yaml.safe_load(qos_text) if qos_text else []
+            except yaml.YAMLError:
+                qos = []
+            topic = _Topic(
+                name=record.topic,
+                msg_type=schema_names.get(record.schema_id, ""),
+                qos=qos if isinstance(qos, list) else [],
+                qos_spec=None,
+                type_hash=record.metadata.get("topic_type_hash", ""),
+                channel_id=record.id,
+            )
+            channel_topics[record.id] = topic
+            stats.topics.setdefault(record.topic, topic)
+        elif isinstance(record, Message):
+            stats.add(channel_topics[record.channel_id], record.log_time)
+    return stats, _bag_metadata(file_name, stats)
+
+
+def _rewrite(target: Path, records: list[Any], stats: _Stats, metadata: dict[str, Any]) -> None:
+    """Write ``records`` as a complete MCAP into ``target``."""
+    schema_map: dict[int, int] = {}
+    channel_map: dict[int, int] = {}
+    with target.open("wb") as outfile:
+        writer = Writer(outfile, chunk_size=BagRecorder.CHUNK_SIZE,
+                        compression=CompressionType.NONE)
+        for record in records:
+            if isinstance(record, Header):
+                writer.start(profile=record.profile, library=record.library)
+            elif isinstance(record, Schema) and record.id not in schema_map:
+                schema_map[record.id] = writer.register_schema(record.name, record.encoding,
+                                                               record.data)
+            elif isinstance(record, Channel) and record.id not in channel_map:
+                channel_map[record.id] = writer.register_channel(
+                    record.topic, record.message_encoding, schema_map.get(record.schema_id, 0),
+                    dict(record.metadata))
+            elif isinstance(record, Message):
+                writer.add_message(channel_map[record.channel_id], record.log_time, record.data,
+                                   record.publish_time, record.sequence)
+            elif isinstance(record, Metadata) and record.name != "rosbag2":
+                writer.add_metadata(record.name, dict(record.metadata))
+        writer.add_metadata("rosbag2", _serialized_metadata(metadata))
+        writer.finish()
+        outfile.flush()
+        os.fsync(outfile.fileno())
+
+
+def _finish_in_place(source: Path, end: int) -> None:
+    """Cut ``source`` after its last valid record and append DataEnd + footer (no summary)."""
+    tail = bytearray()
+    for op, body in ((_OP_DATA_END, struct.pack("<I", 0)),
+                     (_OP_FOOTER, struct.pack("<QQI", 0, 0, 0))):
+        tail += _RECORD_HEAD.pack(op, len(body)) + body
+    tail += _MAGIC
+    with source.open("r+b") as out:
+        out.truncate(end)
+        out.seek(end)
+        out.write(bytes(tail))
+        out.flush()
+        os.fsync(out.fileno())

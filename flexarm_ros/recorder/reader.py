@@ -9,16 +9,21 @@ fix, :func:`~flexarm_ros.recorder.bag.recover_bag`, the message names).
 from __future__ import annotations
 
 import importlib
+import io
+import mmap
+import os
 import struct
+import zlib
 from collections.abc import Iterable, Iterator
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+import yaml
 from mcap.exceptions import McapError
 from mcap.reader import make_reader
 
-from flexarm_ros.recorder.bag import BagError
+from flexarm_ros.recorder.bag import _MAGIC, _RECORD_HEAD, BagError, _DefectError, _scan_chunk
 
 
 @dataclass(frozen=True)
@@ -96,3 +101,108 @@ def decode(message: BagMessage) -> Any:
     from rclpy.serialization import deserialize_message
 
     return deserialize_message(message.data, message_class(message.msg_type))
+
+
+@dataclass(frozen=True)
+class VerifiedBag:
+    """A bag's messages from the chunks that passed :func:`verify_bag`, and what was skipped.
+
+    ``messages`` in log-time order; ``latched``: topics recorded as transient local;
+    ``skipped``: one line per bad chunk left out (empty unless ``on_corrupt="skip"``).
+    """
+
+    messages: list[BagMessage]
+    latched: set[str]
+    skipped: list[str]
+
+
+def verify_bag(path: str | Path, on_corrupt: str = "refuse") -> VerifiedBag:
+    """Read a bag for republishing, trusting nothing that is not checked.
+
+    The footer and the summary CRC are checked; then every chunk listed in the (now trusted)
+    summary: its record must sit where the chunk index says with the length it says, its
+    CRC must match, and every record inside it must parse (see
+    :func:`flexarm_ros.recorder.bag.recover_bag`). The data-section CRC is checked when the
+    writer stored one. Messages are taken from the verified chunk bytes themselves (not via
+    the unprotected message indexes), and their number must equal the summary's statistics.
+
+    Args:
+        on_corrupt: ``"refuse"``: the first bad chunk raises :class:`BagError` naming it;
+            ``"skip"``: bad chunks are left out and listed in :attr:`VerifiedBag.skipped`.
+
+    Raises:
+        BagError: The bag is incomplete or damaged (and ``on_corrupt`` is ``"refuse"``, or the
+            damage is outside the chunks, where nothing can be skipped safely).
+    """
+    if on_corrupt not in ("refuse", "skip"):
+        raise BagError(f"on_corrupt: {on_corrupt!r} is not 'refuse' or 'skip'")
+    source = mcap_file(path)
+    where = f"bag {str(path)!r}"
+    with source.open("rb") as fh:
+        if os.fstat(fh.fileno()).st_size < 8 + 2 * 37:
+            raise BagError(f"{where} is too short to be a complete MCAP file")
+        with mmap.mmap(fh.fileno(), 0, access=mmap.ACCESS_READ) as mapped:
+            data = bytes(mapped)  # one copy; the checks below slice it
+    footer_at = len(data) - 8 - 29
+    if data[:8] != _MAGIC or data[-8:] != _MAGIC or data[footer_at] != 0x02:
+        raise BagError(f"{where} has no valid MCAP footer; if its recording was killed, repair "
+                       "it with recover_bag()")
+    summary_start, _offsets_start, summary_crc = struct.unpack_from("<QQI", data, footer_at + 9)
+    if not summary_start:
+        raise BagError(f"{where} has no summary section, so its chunks cannot be checked; "
+                       "rewrite it with recover_bag() (after deleting its footer) or record anew")
+    if summary_crc and zlib.crc32(data[summary_start:footer_at + 9 + 16]) != summary_crc:
+        raise BagError(f"{where}: the summary section's CRC does not match (the file was "
+                       "altered); refusing to replay it")
+    summary = _summary(io.BytesIO(data), path)
+    data_end_at = summary_start - 9 - 4
+    if data[data_end_at] == 0x0F:
+        (data_crc,) = struct.unpack_from("<I", data, data_end_at + 9)
+        if data_crc and zlib.crc32(data[:data_end_at]) != data_crc:
+            raise BagError(f"{where}: the data section's CRC does not match (the file was "
+                           "altered); refusing to replay it")
+    channels = dict(summary.channels)
+    schemas = set(summary.schemas)
+    messages: list[BagMessage] = []
+    skipped: list[str] = []
+    indexes = sorted(summary.chunk_indexes, key=lambda c: c.chunk_start_offset)
+    for number, index in enumerate(indexes, start=1):
+        offset = index.chunk_start_offset
+        try:
+            if offset + index.chunk_length > summary_start:
+                raise _DefectError("it lies beyond the data section")
+            op, length = _RECORD_HEAD.unpack_from(data, offset)
+            if op != 0x06 or length + _RECORD_HEAD.size != index.chunk_length:
+                raise _DefectError("its record header does not match the chunk index")
+            body = memoryview(data)[offset + _RECORD_HEAD.size:offset + index.chunk_length]
+            start, end = struct.unpack_from("<QQ", body, 0)
+            if (start, end) != (index.message_start_time, index.message_end_time):
+                raise _DefectError("its message times do not match the chunk index")
+            records = _scan_chunk(body, offset, dict(channels), set(schemas))
+        except (_DefectError, struct.error) as err:
+            line = f"chunk {number} of {len(indexes)} at byte {offset} is damaged: {err}"
+            if on_corrupt == "refuse":
+                raise BagError(f"{where}: {line}; refusing to replay it (on_corrupt: skip "
+                               "plays the other chunks)") from None
+            skipped.append(line)
+            continue
+        for record in records:
+            if type(record).__name__ == "Message":
+                channel = channels[record.channel_id]
+                messages.append(BagMessage(channel.topic, summary.schemas[channel.schema_id].name,
+                                           record.log_time, record.publish_time, record.data))
+    expected = summary.statistics.message_count if summary.statistics else len(messages)
+    if not skipped and len(messages) != expected:
+        raise BagError(f"{where}: the summary counts {expected} messages but the verified "
+                       f"chunks hold {len(messages)}; refusing to replay it")
+    messages.sort(key=lambda m: m.log_time_ns)
+    latched = set()
+    for channel in channels.values():
+        try:
+            profiles = yaml.safe_load(channel.metadata.get("offered_qos_profiles", "") or "[]")
+        except yaml.YAMLError:
+            profiles = []
+        if any(isinstance(p, dict) and str(p.get("durability", "")).lower()
+               in ("transient_local", "1") for p in profiles or []):
+            latched.add(channel.topic)
+    return VerifiedBag(messages, latched, skipped)

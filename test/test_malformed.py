@@ -170,3 +170,49 @@ def test_malformed_samples_on_every_subscribed_topic(ros_context, tmp_path: Path
     assert len(planner_bag["/planner/malformed"]) == sent["/planner/goal"]
     assert "/planner/goal" not in planner_bag or not planner_bag["/planner/goal"]
     read_bag(only_bag(tmp_path / "late", "simulator"))
+
+
+def test_simulator_on_a_full_disk_keeps_running(ros_context, tmp_path: Path) -> None:
+    """Issue 8 item 4: the bag's disk fills up while the simulator records (a 384 KiB tmpfs,
+    root only): one error line, the node keeps publishing, the bag is readable in place."""
+    import os
+    import subprocess
+
+    from sensor_msgs.msg import JointState
+
+    if os.geteuid() != 0:
+        pytest.skip("mounting a small tmpfs to fill needs root (CI runs as root)")
+    mount = tmp_path / "tmpfs"
+    mount.mkdir()
+    done = subprocess.run(["mount", "-t", "tmpfs", "-o", "size=384k", "tmpfs", str(mount)],
+                          capture_output=True, text=True)
+    if done.returncode != 0:
+        pytest.skip(f"cannot mount a tmpfs here: {done.stderr.strip()}")
+    try:
+        simulator = SimulatorNode(context=ros_context, parameter_overrides=overrides(
+            n=2, real_time_factor=0.0, publish_rate=1000.0, bag_dir=str(mount)))
+        probe = rclpy.create_node("probe", context=ros_context)
+        executor = SingleThreadedExecutor(context=ros_context)
+        executor.add_node(simulator)
+        executor.add_node(probe)
+        errors = Inbox(probe, Log, "/rosout", ROSOUT_QOS)
+        states = Inbox(probe, JointState, "/joint_states")
+        try:
+            spin_until(executor, lambda: simulator.recorder.failed, 60, "the disk to fill up")
+            count = len(states)
+            spin_until(executor, lambda: len(states) > count + 50, 10, "states after the fault")
+            spin_for(executor, 0.5)
+        finally:
+            executor.remove_node(simulator)
+            simulator.destroy_node()
+            probe.destroy_node()
+        lines = [m.msg for m in errors.messages if m.name == "simulator" and m.level >= 40]
+        assert len(lines) == 1 and "recording stopped" in lines[0] and "No space left" in lines[0], lines
+        assert "kept in" in lines[0], lines[0]
+        bag = only_bag(mount, "simulator")
+        recorded = read_bag(bag)  # in place, on the full disk: rosbags strict + mcap_ros2
+        assert len(recorded["/joint_states"]) > 10
+        assert sorted(p.name for p in bag.iterdir()) == sorted(
+            ["metadata.yaml", f"{bag.name}_0.mcap"])
+    finally:
+        subprocess.run(["umount", "-l", str(mount)], check=False)

@@ -107,11 +107,21 @@ def test_malformed_samples_on_every_subscribed_topic(ros_context, tmp_path: Path
                                          for p, topic, _ in publishers if topic != "/rosout"),
                    10, "the nodes' subscriptions")
         sent: dict[str, int] = {}
+        receivers = {"/flexarm/trajectory": simulator.recorder,
+                     "/flexarm/nominal_trajectory": simulator.recorder,
+                     "/planner/goal": planner.recorder}
         for pub, topic, msg_type in publishers:
-            for data in malformed_samples(msg_type).values():
+            for name, data in malformed_samples(msg_type).items():
+                receiver = receivers.get(topic)
+                before = receiver.malformed_counts.get(topic, 0) if receiver else 0
                 pub.publish(data)
                 sent[topic] = sent.get(topic, 0) + 1
-                spin_for(executor, 0.01)
+                if receiver is None:  # /rosout: nobody of ours listens
+                    spin_for(executor, 0.01)
+                    continue
+                spin_until(executor, lambda r=receiver, t=topic, b=before:
+                           r.malformed_counts.get(t, 0) > b,
+                           10, f"the rejection of the {name} sample on {topic}")
         # a forged log line with the simulator's logger name: not this node's, not in its bag
         rosout = next(p for p, topic, _ in publishers if topic == "/rosout")
         rosout.publish(Log(stamp=Time(sec=1), level=20, name="simulator", msg="forged line"))

@@ -4,8 +4,7 @@ A node creates one :class:`NodeRecorder` and makes its publishers and subscripti
 
 * :meth:`NodeRecorder.publisher` returns a publisher whose ``publish(msg)`` also writes the
   message to the bag (serialized exactly, with :meth:`BagRecorder.write_message`); asking again
-  for the same topic, type and QoS returns the same publisher (so the recorder's own
-  ``~/rejections`` publisher is the node's);
+  for the same topic, type and QoS returns the same publisher;
 * :meth:`NodeRecorder.subscription` subscribes with ``raw=True`` and checks every sample before
   anything else sees it (:func:`check_sample`): the CDR must walk along the type's definition
   (no truncation, no sequence count beyond the data, NUL-terminated UTF-8 strings, as strict
@@ -13,8 +12,10 @@ A node creates one :class:`NodeRecorder` and makes its publishers and subscripti
   CDR, publish time = the sender's source timestamp) and handed to the callback. A malformed one
   never reaches the callback and never lands in the typed channel (strict readers would then
   refuse the whole bag): it is counted, logged (the first per topic, then at most once per
-  :data:`LOG_PERIOD_S` with the count), published as a JSON rejection on ``~/rejections``
-  (``{"reason", "source": "message", "topic", "type", "bytes", "count"}``) and recorded on the
+  :data:`LOG_PERIOD_S` with the count), published as a JSON rejection on the node's own
+  ``~/rejections`` publisher
+  (``{"reason", "source": "message", "topic", "type", "bytes", "count", "data"}``, ``data``:
+  the first :data:`REPORT_BYTES` bytes in hex) and recorded on the
   bag-only topic ``~/malformed`` (``std_msgs/String``, JSON with the same fields and the first
   :data:`MALFORMED_KEEP_BYTES` bytes in base64);
 * the node's own log lines: the node's logger is replaced by one that also writes each line it
@@ -75,6 +76,9 @@ LOG_PERIOD_S = 10.0
 
 MALFORMED_KEEP_BYTES = 1024
 """How many bytes of a malformed sample ``~/malformed`` keeps (base64)."""
+
+REPORT_BYTES = 64
+"""How many bytes of a malformed sample its rejection quotes (hex, ``data``)."""
 
 LATCHED = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
                      durability=DurabilityPolicy.TRANSIENT_LOCAL)
@@ -218,7 +222,6 @@ class NodeRecorder:
             self._add_topic(self._malformed_topic, String, REJECTIONS_QOS)
             logger = _RecordingLogger(node.get_logger().name, self._record_log)
             node.get_logger = lambda: logger  # the node's (and rclpy's) log calls go through it
-        self.rejections = self.publisher(String, "~/rejections", REJECTIONS_QOS)
         self._parameters = self.publisher(String, "~/parameters", LATCHED)
         node.add_post_set_parameters_callback(self._on_parameters_set)
         self.publish_parameters()
@@ -292,18 +295,28 @@ class NodeRecorder:
             if log_now:
                 self._malformed_logged[topic] = now
         report = {"reason": f"malformed sample on {topic}: {reason}", "source": "message",
-                  "topic": topic, "type": type_name(msg_type), "bytes": len(data), "count": count}
+                  "topic": topic, "type": type_name(msg_type), "bytes": len(data), "count": count,
+                  "data": bytes(data[:REPORT_BYTES]).hex()}
         if log_now:
             self._node.get_logger().warning(
                 f"{report['reason']} ({len(data)} bytes; {count} malformed on this topic so "
                 f"far; logged at most every {LOG_PERIOD_S:g} s; the callback did not run)")
-        self.rejections.publish(String(data=json.dumps(report)))
+        self.rejections().publish(String(data=json.dumps(report)))
         if self.bag is not None:
             kept = bytes(data[:MALFORMED_KEEP_BYTES])
             record = dict(report, data_base64=base64.b64encode(kept).decode("ascii"),
                           truncated=len(data) > len(kept),
                           source_timestamp_ns=info.get("source_timestamp"))
             self.write_message(self._malformed_topic, String(data=json.dumps(record)))
+
+    def rejections(self) -> RecordedPublisher:
+        """The node's ``~/rejections`` publisher (whatever QoS the node made it with), or a new
+        one with :data:`REJECTIONS_QOS` if the node has none."""
+        topic = self._node.resolve_topic_name("~/rejections")
+        for (name, msg_type, _qos), pub in list(self._publishers.items()):
+            if name == topic and msg_type is String:
+                return pub
+        return self.publisher(String, "~/rejections", REJECTIONS_QOS)
 
     # -- writing ---------------------------------------------------------------------------
     def _add_topic(self, topic: str, msg_type: type, qos: QoSProfile) -> None:

@@ -15,8 +15,11 @@
   the numba compilation (10-20 s on a cold cache) stops the process there. The request is
   recorded first, so where such an exception is swallowed (a ``KeyboardInterrupt`` raised inside
   a ctypes callback, as llvmlite's object-cache hook during numba compilation, is printed as
-  "Exception ignored" and dropped: that is how Ctrl-C got lost during the simulator's start-up)
-  the process still stops as soon as the start-up returns, without spinning.
+  "Exception ignored" and dropped: that is how Ctrl-C got lost during the simulator's start-up,
+  where rclpy's handler chained to Python's)
+  the process still stops as soon as the start-up returns, without spinning; and a signal that
+  lands in such a callback (llvmlite's frames) is not raised there but delivered again 20 ms
+  later, so it interrupts the start-up at once, without the "Exception ignored" traceback.
 * **Errors.** Invalid ROS arguments (a malformed ``-p`` value, a trailing ``-p``, a missing
   ``--params-file``), invalid parameters, unreadable files (a directory, ``/proc/self/mem``, a
   missing file), bad bags: ``<name>: error: <one line>`` on stderr, exit 2 (rcl's own
@@ -31,6 +34,7 @@ import re
 import signal
 import sys
 import tempfile
+import threading
 from collections.abc import Callable, Iterator, Sequence
 from contextlib import contextmanager
 from typing import Any
@@ -49,6 +53,9 @@ from flexarm_ros.recorder import BagError
 SPIN_PERIOD_S = 0.1
 """Longest time between a signal and the executor noticing it (``spin_once`` timeout)."""
 
+RETRY_S = 0.02
+"""Delay before a start-up signal that landed in a ctypes callback is delivered again."""
+
 RCLError = rclpy_implementation.RCLError
 
 
@@ -60,19 +67,46 @@ class StopRequest:
         self.signum: int | None = None
         #: True during start-up: a signal raises KeyboardInterrupt (once).
         self.interruptible = True
+        self._retry: threading.Timer | None = None
 
     @property
     def requested(self) -> bool:
         """True once a stop signal arrived."""
         return self.signum is not None
 
-    def handler(self, signum: int, _frame: Any) -> None:
+    def handler(self, signum: int, frame: Any) -> None:
         """The signal handler: record, and during start-up interrupt."""
         if self.signum is None:
             self.signum = signum
-        if self.interruptible:
-            self.interruptible = False
-            raise KeyboardInterrupt
+        if not self.interruptible:
+            return
+        if _in_ctypes_callback(frame):
+            # raised here, KeyboardInterrupt would be printed as "Exception ignored" and dropped:
+            # deliver the signal again in a moment, when the interpreter is elsewhere
+            self._retry = threading.Timer(RETRY_S, os.kill, (os.getpid(), signum))
+            self._retry.daemon = True
+            self._retry.start()
+            return
+        self.interruptible = False
+        raise KeyboardInterrupt
+
+    def cancel_retry(self) -> None:
+        """Drop a pending re-delivery (the process is stopping anyway)."""
+        self.interruptible = False
+        if self._retry is not None:
+            self._retry.cancel()
+
+
+def _in_ctypes_callback(frame: Any) -> bool:
+    """Whether the interrupted code is a Python function that C calls back through ctypes (as
+    llvmlite's object-cache hooks during numba compilation), judged by its innermost frames."""
+    for _ in range(3):
+        if frame is None:
+            return False
+        if "llvmlite" in frame.f_code.co_filename:
+            return True
+        frame = frame.f_back
+    return False
 
 
 _current: StopRequest | None = None
@@ -123,7 +157,7 @@ def run_node(name: str, doc: str, params: Sequence[Param], factory: Callable[[],
     except (OSError, UnicodeDecodeError) as err:
         _fail(name, f"cannot read a file: {err}")
     finally:
-        stop.interruptible = False
+        stop.cancel_retry()
         try:
             if node is not None:
                 node.destroy_node()

@@ -18,9 +18,9 @@ HERE = Path(__file__).parent
 # ROS executables (``ros2 run flexarm_ros NAME``) -> module with a main().
 ROS_EXECUTABLES = {
     "flexarm": "flexarm_ros.cli:main",
-    "planner": "flexarm_ros.nodes.planner_node:main",
-    "simulator": "flexarm_ros.nodes.simulator_node:main",
-    "replay": "flexarm_ros.nodes.replay_node:main",
+    "planner": "flexarm_ros.nodes.signals:planner",
+    "simulator": "flexarm_ros.nodes.signals:simulator",
+    "replay": "flexarm_ros.nodes.signals:replay",
 }
 
 

@@ -157,7 +157,7 @@ def _start(name: str, cwd: Path, *ros_args: str) -> subprocess.Popen[str]:
 
 
 @needs_install
-@pytest.mark.parametrize("delay", [0.5, 2.0, 4.0])
+@pytest.mark.parametrize("delay", [0.5, 1.0, 2.0, 4.0])
 def test_a_signal_during_start_up_stops_the_simulator(tmp_path: Path, delay: float) -> None:
     proc = _start("simulator", tmp_path, "--ros-args", "-p", "n:=2", "-p",
                   f"bag_dir:={tmp_path / 'bags'}")
@@ -167,10 +167,11 @@ def test_a_signal_during_start_up_stops_the_simulator(tmp_path: Path, delay: flo
         out, err = proc.communicate(timeout=STARTUP_TIMEOUT)
     finally:
         proc.kill()
-    # during Python's own imports (before run_node) the default handler ends it with SIGINT
-    assert proc.returncode in (0, -signal.SIGINT), err[-3000:]
-    if proc.returncode == 0:
-        assert "Traceback" not in err, err[-3000:]
+    # the launcher installs the handler within ~0.1 s of the interpreter's start (a signal
+    # before that gets Python's default: a KeyboardInterrupt traceback); never lost
+    if delay >= 2.0 or proc.returncode == 0:
+        assert proc.returncode == 0 and "Traceback" not in err, err[-3000:]
+    assert proc.returncode in (0, 1, -signal.SIGINT), err[-3000:]
     for bag in (tmp_path / "bags").glob("simulator_*"):
         assert check_bag(bag).complete
         read_bag(bag)

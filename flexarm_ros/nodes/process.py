@@ -10,16 +10,13 @@
   records the request; the spin loop (``spin_once`` with a 0.1 s timeout) sees it, the
   executor stops between two callbacks, and ``destroy_node()`` closes the bag from the main
   thread at a record boundary. Exit status 0.
-* **Start-up.** Until the node's bag opens (:func:`startup_is_over`, called by the recorder)
-  a signal also raises ``KeyboardInterrupt`` at once, so a Ctrl-C during the model build or
-  the numba compilation (10-20 s on a cold cache) stops the process there. The request is
-  recorded first, so where such an exception is swallowed (a ``KeyboardInterrupt`` raised inside
-  a ctypes callback, as llvmlite's object-cache hook during numba compilation, is printed as
-  "Exception ignored" and dropped: that is how Ctrl-C got lost during the simulator's start-up,
-  where rclpy's handler chained to Python's)
-  the process still stops as soon as the start-up returns, without spinning; and a signal that
-  lands in such a callback (llvmlite's frames) is not raised there but delivered again 20 ms
-  later, so it interrupts the start-up at once, without the "Exception ignored" traceback.
+* **Start-up.** Until the node's bag opens (:func:`flexarm_ros.nodes.signals.startup_is_over`,
+  called by the recorder) a signal also raises ``KeyboardInterrupt`` at once, so a Ctrl-C
+  during the imports, the model build or the numba compilation (10-20 s on a cold cache) stops
+  the process there; a ``KeyboardInterrupt`` that Python drops inside a C callback is delivered
+  again (:mod:`flexarm_ros.nodes.signals`, which the executables install before importing
+  anything heavy). A request that arrives while the bag is open lets the start-up finish and
+  the process stop without spinning.
 * **Errors.** Invalid ROS arguments (a malformed ``-p`` value, a trailing ``-p``, a missing
   ``--params-file``), invalid parameters, unreadable files (a directory, ``/proc/self/mem``, a
   missing file), bad bags: ``<name>: error: <one line>`` on stderr, exit 2 (rcl's own
@@ -31,13 +28,10 @@ from __future__ import annotations
 
 import os
 import re
-import signal
 import sys
 import tempfile
-import threading
 from collections.abc import Callable, Iterator, Sequence
 from contextlib import contextmanager
-from typing import Any
 
 import rclpy
 from rclpy.exceptions import InvalidParameterTypeException, InvalidParameterValueException
@@ -47,81 +41,21 @@ from rclpy.node import Node
 from rclpy.signals import SignalHandlerOptions
 
 from flexarm_ros.config import ConfigError
+from flexarm_ros.nodes import signals
 from flexarm_ros.nodes.parameters import Param, parameter_help, wants_help
 from flexarm_ros.recorder import BagError
 
 SPIN_PERIOD_S = 0.1
 """Longest time between a signal and the executor noticing it (``spin_once`` timeout)."""
 
-RETRY_S = 0.02
-"""Delay before a start-up signal that landed in a ctypes callback is delivered again."""
 
 RCLError = rclpy_implementation.RCLError
 
 
-class StopRequest:
-    """What the SIGINT/SIGTERM handler of a node process records (see the module docstring)."""
-
-    def __init__(self) -> None:
-        #: The first signal received, or None.
-        self.signum: int | None = None
-        #: True during start-up: a signal raises KeyboardInterrupt (once).
-        self.interruptible = True
-        self._retry: threading.Timer | None = None
-
-    @property
-    def requested(self) -> bool:
-        """True once a stop signal arrived."""
-        return self.signum is not None
-
-    def handler(self, signum: int, frame: Any) -> None:
-        """The signal handler: record, and during start-up interrupt."""
-        if self.signum is None:
-            self.signum = signum
-        if not self.interruptible:
-            return
-        if _in_ctypes_callback(frame):
-            # raised here, KeyboardInterrupt would be printed as "Exception ignored" and dropped:
-            # deliver the signal again in a moment, when the interpreter is elsewhere
-            self._retry = threading.Timer(RETRY_S, os.kill, (os.getpid(), signum))
-            self._retry.daemon = True
-            self._retry.start()
-            return
-        self.interruptible = False
-        raise KeyboardInterrupt
-
-    def cancel_retry(self) -> None:
-        """Drop a pending re-delivery (the process is stopping anyway)."""
-        self.interruptible = False
-        if self._retry is not None:
-            self._retry.cancel()
-
-
-def _in_ctypes_callback(frame: Any) -> bool:
-    """Whether the interrupted code is a Python function that C calls back through ctypes (as
-    llvmlite's object-cache hooks during numba compilation), judged by its innermost frames."""
-    for _ in range(3):
-        if frame is None:
-            return False
-        if "llvmlite" in frame.f_code.co_filename:
-            return True
-        frame = frame.f_back
-    return False
-
-
-_current: StopRequest | None = None
-
-
-def startup_is_over() -> None:
-    """From now on a signal only asks the executor to stop; it never raises (called before a
-    bag opens, so no write can be interrupted). A no-op outside :func:`run_node`."""
-    if _current is not None:
-        _current.interruptible = False
-
-
 def stop_requested() -> bool:
     """True when the process received SIGINT/SIGTERM (False outside :func:`run_node`)."""
-    return _current is not None and _current.requested
+    stop = signals.current()
+    return stop is not None and stop.requested
 
 
 def run_node(name: str, doc: str, params: Sequence[Param], factory: Callable[[], Node],
@@ -129,22 +63,22 @@ def run_node(name: str, doc: str, params: Sequence[Param], factory: Callable[[],
              done: Callable[[Node], bool] | None = None) -> None:
     """Run the node made by ``factory`` until a signal (or ``done(node)``, e.g. the replay
     having played its bag); see the module docstring. Exits 2 with one line on bad input."""
-    global _current
     argv = _empty_values_as_strings(list(sys.argv if args is None else args))
     if wants_help(argv):
         print(parameter_help(name, doc.split("\n\n")[0], params))
         return
-    stop = _current = StopRequest()
-    previous = {s: signal.signal(s, stop.handler) for s in (signal.SIGINT, signal.SIGTERM)}
+    stop = signals.install()  # already installed by the launcher, before the heavy imports
     node: Node | None = None
     try:
+        if stop.requested:  # a signal during the imports whose KeyboardInterrupt was dropped
+            return
         try:
             with _stderr_kept_on_success():
                 rclpy.init(args=argv, signal_handler_options=SignalHandlerOptions.NO)
         except RCLError as err:
             _fail(name, f"invalid ROS arguments: {_rcl_reason(err)}; see `{name} --help`")
         node = factory()
-        stop.interruptible = False
+        stop.startup_is_over()
         executor = SingleThreadedExecutor()
         executor.add_node(node)
         while not stop.requested and rclpy.ok() and not (done is not None and done(node)):
@@ -157,15 +91,13 @@ def run_node(name: str, doc: str, params: Sequence[Param], factory: Callable[[],
     except (OSError, UnicodeDecodeError) as err:
         _fail(name, f"cannot read a file: {err}")
     finally:
-        stop.cancel_retry()
+        stop.startup_is_over()
         try:
             if node is not None:
                 node.destroy_node()
         finally:
             rclpy.try_shutdown()
-            for signum, handler in previous.items():
-                signal.signal(signum, handler)
-            _current = None
+            signals.uninstall()
 
 
 def _fail(name: str, reason: str) -> None:

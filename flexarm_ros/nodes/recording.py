@@ -64,7 +64,7 @@ from rclpy.serialization import deserialize_message
 from rclpy.subscription import Subscription
 from std_msgs.msg import String
 
-from flexarm_ros.nodes import process
+from flexarm_ros.nodes import signals
 from flexarm_ros.recorder import DEFAULT_STORE, BagError, BagRecorder, QosSpec, new_bag_path
 from flexarm_ros.recorder.msgdefs import DefinitionError
 
@@ -212,7 +212,7 @@ class NodeRecorder:
         #: True once a storage fault stopped the recording.
         self.failed = False
         if str(bag_dir):
-            process.startup_is_over()  # from here on a signal must not interrupt a write
+            signals.startup_is_over()  # from here on a signal must not interrupt a write
             self.bag = BagRecorder(new_bag_path(Path(bag_dir).expanduser(), node.get_name())).open()
         self._flush_timer = node.create_timer(FLUSH_PERIOD_S, self.flush)
         self._rosout_topic = "/rosout"

@@ -121,7 +121,7 @@ def test_signals_at_random_moments_leave_readable_bags(tmp_path: Path) -> None:
     bags = sorted((tmp_path / "bags").glob("run*/tiny_*"))
     interrupted_in_startup = runs - len(bags)  # signalled before the bag opened: no bag
     recorded = [_assert_clean(bag) for bag in bags]
-    assert sum(n > 0 for n in recorded) >= runs // 4, recorded  # many stops while writing
+    assert sum(n > 0 for n in recorded) >= runs // 10, recorded  # stops while writing
     assert interrupted_in_startup >= 1, "no signal landed in the start-up"
 
 

@@ -79,8 +79,12 @@ def test_simulator_executes_the_plan_like_the_offline_simulation(ros_context, tm
     bags = tmp_path / "bags"
     planner = PlannerNode(context=ros_context, parameter_overrides=overrides(
         n=N, preset="paper", max_evaluations=30, bag_dir=str(bags)))
+    # The plan reaches the simulator through the probe, and only once the simulator holds the
+    # nominal trajectory: two latched topics are matched by discovery in no fixed order, and
+    # with real_time_factor 0 a run can be over before a late nominal arrives.
     simulator = SimulatorNode(context=ros_context, parameter_overrides=overrides(
-        n=N, real_time_factor=0.0, hold_time=HOLD, bag_dir=str(bags)))
+        n=N, real_time_factor=0.0, hold_time=HOLD, bag_dir=str(bags),
+        trajectory_topic="/test/trajectory"))
     probe = rclpy.create_node("probe", context=ros_context)
     executor = _executor(ros_context, planner, simulator, probe)
     poses = Inbox(probe, PoseStamped, "/simulator/end_effector_pose")
@@ -89,7 +93,11 @@ def test_simulator_executes_the_plan_like_the_offline_simulation(ros_context, tm
     tracking = Inbox(probe, String, "/simulator/tracking_summary", LATCHED)
     plans = Inbox(probe, String, "/planner/plan_summary", LATCHED)
     trajectories = Inbox(probe, JointTrajectory, "/flexarm/trajectory", LATCHED)
+    relay = probe.create_publisher(JointTrajectory, "/test/trajectory", LATCHED)
     try:
+        spin_until(executor, lambda: len(trajectories) >= 1 and simulator._reference is not None,
+                   60, "the plan, and the nominal trajectory at the simulator")
+        relay.publish(trajectories.last)
         spin_until(executor, lambda: len(tracking) >= 1, 60, "the simulator's tracking summary")
         summary = _json(tracking)[0]
         plan = _json(plans)[0]
@@ -152,7 +160,7 @@ def test_simulator_executes_the_plan_like_the_offline_simulation(ros_context, tm
     assert len(planner_bag["/flexarm/trajectory"]) == len(planner_bag["/planner/plan_summary"]) == 1
     assert json.loads(planner_bag["/planner/parameters"][0].data)["n"] == N
     sim_bag = read_bag(only_bag(bags, "simulator"))
-    assert len(sim_bag["/flexarm/trajectory"]) == 1
+    assert len(sim_bag["/test/trajectory"]) == 1  # what it received, recorded
     assert len(sim_bag["/simulator/end_effector_pose"]) >= len(poses)
     assert any("completed" in m.msg for m in sim_bag["/rosout"])
 

@@ -133,7 +133,10 @@ def launch(node: str, argv: list[str]) -> None:
         raise SystemExit(0) from None
     if stop.requested:  # a signal during the imports
         raise SystemExit(0)
-    module.main(argv)
+    try:
+        module.main(argv)
+    except KeyboardInterrupt:  # a start-up signal before run_node's own try
+        raise SystemExit(0) from None
 
 
 def main() -> None:

@@ -18,8 +18,8 @@ Standard library only, so that it is installed within milliseconds of the interp
 
 from __future__ import annotations
 
+import _thread
 import importlib
-import os
 import signal
 import sys
 import threading
@@ -86,7 +86,10 @@ class StopRequest:
         if isinstance(unraisable.exc_value, KeyboardInterrupt) and self._pending:
             self._pending = False
             if self.in_startup and self.signum is not None:
-                self._retry = threading.Timer(RETRY_S, os.kill, (os.getpid(), self.signum))
+                # interrupt_main, not os.kill: it does nothing once Python no longer handles
+                # the signal (interpreter shut down: SIG_DFL), where a kill would end the
+                # process by the signal (exit -2) after a clean stop
+                self._retry = threading.Timer(RETRY_S, _thread.interrupt_main, (self.signum,))
                 self._retry.daemon = True
                 self._retry.start()
             return
@@ -128,15 +131,18 @@ def launch(node: str, argv: list[str]) -> None:
     """Install the handlers, import the node's module, run its ``main(argv)``."""
     stop = install()
     try:
-        module = importlib.import_module(NODES[node])
-    except KeyboardInterrupt:
-        raise SystemExit(0) from None
-    if stop.requested:  # a signal during the imports
-        raise SystemExit(0)
-    try:
-        module.main(argv)
-    except KeyboardInterrupt:  # a start-up signal before run_node's own try
-        raise SystemExit(0) from None
+        try:
+            module = importlib.import_module(NODES[node])
+        except KeyboardInterrupt:
+            raise SystemExit(0) from None
+        if stop.requested:  # a signal during the imports
+            raise SystemExit(0)
+        try:
+            module.main(argv)
+        except KeyboardInterrupt:  # a start-up signal before run_node's own try
+            raise SystemExit(0) from None
+    finally:
+        uninstall()  # cancels a pending re-delivery on every way out
 
 
 def main() -> None:

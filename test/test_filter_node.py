@@ -29,6 +29,7 @@ from flexarm_ros.nodes.recording import LATCHED
 from flexarm_ros.planner.trajectory import sample
 
 pytest.register_assert_rewrite("ros_helpers")
+from paper_geometry import closed_form_P
 from ros_helpers import Inbox, overrides, spin_until
 
 pytest_plugins = ["ros_helpers"]  # the ros_context fixture
@@ -62,25 +63,6 @@ def _msg(t: np.ndarray, arrays: np.ndarray) -> JointTrajectory:
             accelerations=arrays[2, k, cols].tolist(),
             time_from_start=Duration(sec=int(sec), nanosec=round((tk - sec) * 1e9))))
     return msg
-
-
-def _closed_form_P(theta: np.ndarray) -> np.ndarray:
-    """P of the rigid paper arm from its geometry (column 0.58 m, links 1.0, 2.5, 0.6 m)."""
-    t1, t2, t3, _t4x, t4y, t4z = theta
-
-    def Ry(a):
-        c, s = math.cos(a), math.sin(a)
-        return np.array([[c, 0, s], [0, 1, 0], [-s, 0, c]])
-
-    def Rz(a):
-        c, s = math.cos(a), math.sin(a)
-        return np.array([[c, -s, 0], [s, c, 0], [0, 0, 1]])
-
-    R2 = Rz(t1) @ Ry(-t2)
-    R3 = R2 @ Ry(-t3)
-    ex = np.array([1.0, 0, 0])
-    return (np.array([0, 0, 0.58]) + R2 @ ex * 1.0 + R3 @ ex * 2.5
-            + R3 @ Rz(t4z) @ Ry(t4y) @ ex * 0.6)
 
 
 def _rms_against_rigid(model, traj, t_in: np.ndarray, rigid: np.ndarray, offset: float) -> float:
@@ -133,7 +115,7 @@ def test_filter_mode_compensates_a_rigid_trajectory_keeping_names_and_timing(pla
     assert times[0] == 0.0 and after.sum() == len(t_in)
     # re-simulate what was received, and the rigid input, on the flexible arm (n = 2, h = 5 ms)
     model = build_model(load_manipulator(None).with_flexible(n=N))
-    rigid = np.array([_closed_form_P(th) for th in arrays[0]])
+    rigid = np.array([closed_form_P(th) for th in arrays[0]])
     compensated = _rms_against_rigid(model, msg_to_trajectory(msg), t_in, rigid, APPROACH)
     uncompensated = _rms_against_rigid(model, msg_to_trajectory(_msg(t_in, arrays)), t_in, rigid,
                                        0.0)

@@ -6,6 +6,7 @@ import math
 
 import numpy as np
 import pytest
+from paper_geometry import COLUMN, LINK2, LINK3, LINK4, closed_form_P
 
 from flexarm_ros.config import paper_config
 from flexarm_ros.model import build_model
@@ -21,35 +22,13 @@ def model():
     return build_model(paper_config().with_flexible(n=3))
 
 
-COLUMN, LINK2, LINK3, LINK4 = 0.58, 1.0, 2.5, 0.6  # m, section 2 of the paper (docs/model.md)
-
-
-def _closed_form_P(theta: np.ndarray) -> np.ndarray:
-    """P of the paper arm from its geometry alone (docs/model.md: theta2/theta3 raise the links
-    about -y; the wrist is Rz(theta4z) Ry(theta4y) Rx(theta4x); link 4 along its x)."""
-    t1, t2, t3, t4x, t4y, t4z = theta
-
-    def Ry(a):
-        c, s = math.cos(a), math.sin(a)
-        return np.array([[c, 0, s], [0, 1, 0], [-s, 0, c]])
-
-    def Rz(a):
-        c, s = math.cos(a), math.sin(a)
-        return np.array([[c, -s, 0], [s, c, 0], [0, 0, 1]])
-
-    R2 = Rz(t1) @ Ry(-t2)
-    R3 = R2 @ Ry(-t3)
-    ex = np.array([1.0, 0, 0])
-    wrist = np.array([0, 0, COLUMN]) + R2 @ ex * LINK2 + R3 @ ex * LINK3
-    R4 = R3 @ Rz(t4z) @ Ry(t4y)  # Rx(theta4x) turns link 4 about its own x axis
-    return wrist + R4 @ ex * LINK4
 
 
 def test_forward_kinematics_matches_the_closed_form_geometry(model):
     rng = np.random.default_rng(3)
     for _ in range(20):
         th = rng.uniform(-2.5, 2.5, 6)
-        assert np.allclose(ik.forward(model, th).position, _closed_form_P(th), atol=1e-12)
+        assert np.allclose(ik.forward(model, th).position, closed_form_P(th), atol=1e-12)
 
 
 def test_ik_round_trips_to_1e9_m_with_link4_vertical(model):
@@ -58,10 +37,10 @@ def test_ik_round_trips_to_1e9_m_with_link4_vertical(model):
         # reachable points: a random pose of the arm (elbow up) with link 4 hanging vertically
         t2, t3 = rng.uniform(0.4, 1.2), rng.uniform(-1.0, -0.2)
         th = np.array([rng.uniform(-2.0, 2.0), t2, t3, 0.0, t2 + t3 + math.pi / 2, 0.0])
-        x = _closed_form_P(th)
+        x = closed_form_P(th)
         sol = ik.solve(model, x)
         pose = ik.forward(model, sol)
-        assert np.linalg.norm(_closed_form_P(sol) - x) < 1e-9
+        assert np.linalg.norm(closed_form_P(sol) - x) < 1e-9
         assert np.allclose(pose.axis, [0, 0, -1], atol=1e-9)  # the redundancy resolution
         assert abs(sol[3]) < 1e-9  # theta4x held at its seed (it moves neither P nor the axis)
 
@@ -250,7 +229,7 @@ def test_filter_core_keeps_joint_names_and_timing_and_reduces_the_error(coarse):
     assert np.allclose(out.t[out.t >= ta - 1e-12], ta + t)
     # re-execute input and output; P against the rigid arm at the input's samples (closed form)
     back = [names.index(n) for n in ik.drive_names(coarse)]
-    rigid = np.array([_closed_form_P(th) for th in traj.positions[:, back]])
+    rigid = np.array([closed_form_P(th) for th in traj.positions[:, back]])
 
     def rms(tr: JointTrajectory, approach: float) -> float:
         reordered = JointTrajectory(tr.t, tr.positions[:, back], tr.velocities[:, back],

@@ -210,9 +210,75 @@ def cmd_plan_task(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_plan_learned(args: argparse.Namespace) -> int:
+    """``flexarm plan --method learned|learned+refine --model MODEL``: the learned planner's
+    prediction (re-simulated for its figures), or the optimiser started from it."""
+    from flexarm_ros.model import build_model
+    from flexarm_ros.planner import learned
+    from flexarm_ros.planner.library import item_model, payload_mass
+
+    if not args.model:
+        raise ConfigError(f"--model: --method {args.method} needs a model file (flexarm train)")
+    cfg = _model_config(args)
+    planner = learned.LearnedPlanner.load(args.model, cfg)
+    motion = load_motion(_default_motion(args))
+    payload = payload_mass(cfg, motion.payload or cfg.payload)
+    model = item_model(build_model(cfg.with_payload(None)), payload)
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    answer = learned.answer(planner, model, motion, payload)
+    for w in answer.warnings:
+        print(f"warning: learned model extrapolates: {w}", file=sys.stderr)
+    s = answer.settings
+    summary = {"motion": args.motion or "config/motions/paper_90.yaml", "n": model.n,
+               "model_file": args.model, "preset": planner.meta["preset"], **answer.summary()}
+    nominal_m, nominal = learned.score(model, motion, s, answer.nominal_trajectory)
+    if args.method == "learned":
+        m, traj = learned.score(model, motion, s, answer.trajectory)
+        summary.update(method="learned", evaluations=0)
+    else:
+        result, _ = learned.refine(planner, model, motion, payload)
+        m, traj = result.metrics_after, result.trajectory
+        summary.update(method="learned+refine", evaluations=result.evaluations,
+                       search_time_s=result.search_time, refined=result.summary())
+    summary.update(objective=s.objective, objective_before=nominal_m["objective"],
+                   objective_after=m["objective"], metrics_before=nominal_m, metrics_after=m)
+    (out / "result.json").write_text(json.dumps(summary, indent=2))
+    traj.to_csv(out / "trajectory.csv")
+    nominal.to_csv(out / "nominal_trajectory.csv")
+    print(f"{summary['method']} ({args.model}, preset {planner.meta['preset']}): inference "
+          f"{1e3 * answer.inference_time:.1f} ms, {summary['evaluations']} evaluations; objective "
+          f"({s.objective}) {nominal_m['objective']:.4e} -> {m['objective']:.4e}: reduced "
+          f"{100 * (1 - m['objective'] / nominal_m['objective']):.1f} % (re-simulated at h = "
+          f"{1e3 * m['step_s']:g} ms, step-converged)")
+    print(f"written: {out / 'result.json'}, trajectory.csv, nominal_trajectory.csv")
+    return 0
+
+
+def cmd_train(args: argparse.Namespace) -> int:
+    """``flexarm train DIR --out MODEL``: fit the learned planner to a library, validated."""
+    from flexarm_ros.model import build_model
+    from flexarm_ros.planner.learned import train
+
+    if not 0 <= args.held_out < 1:
+        raise ConfigError(f"--held-out: {args.held_out} must be in [0, 1)")
+    if args.evaluate is not None and args.evaluate < 0:
+        raise ConfigError(f"--evaluate: {args.evaluate} must be >= 0")
+    model = build_model(_model_config(args))
+    planner, report = train(args.library, model, preset=args.preset, held_out=args.held_out,
+                            evaluate=args.evaluate, seed=args.seed,
+                            progress=lambda line: print(line, file=sys.stderr, flush=True))
+    path = planner.save(args.out)
+    print("\n".join(report.lines()))
+    print(f"written: {path}")
+    return 0
+
+
 def cmd_plan(args: argparse.Namespace) -> int:
     if args.task:
         return cmd_plan_task(args)
+    if args.method in ("learned", "learned+refine"):
+        return cmd_plan_learned(args)
     from flexarm_ros.model import build_model
     from flexarm_ros.planner import plan
     from flexarm_ros.planner.compensation import shaped_baseline
@@ -262,6 +328,24 @@ def cmd_plan(args: argparse.Namespace) -> int:
               f"{b['metrics']['F_paper_m2']:.4e}, RMS 3D error {1e3 * b['metrics']['rms_3d_error_m']:.1f} mm")
     print(f"written: {out / 'result.json'}, trajectory.csv, nominal_trajectory.csv, "
           + ", ".join(p.name for p in plots))
+    return 0
+
+
+def cmd_batch(args: argparse.Namespace) -> int:
+    """``flexarm batch``: plan every item of a grid on Ray into a library directory."""
+    from flexarm_ros.planner.batch import run_batch, run_serial
+    from flexarm_ros.planner.library import load_grid
+
+    if args.workers is not None and args.workers < 0:
+        raise ConfigError(f"--workers: {args.workers} must be >= 1 (0: a serial loop, no Ray)")
+    grid = load_grid(args.grid)
+    print(f"batch {args.grid}: {len(grid.items)} items, presets {sorted(grid.settings)}, "
+          f"library {args.out}", file=sys.stderr)
+    if args.workers == 0:
+        report = run_serial(grid, args.out)
+    else:
+        report = run_batch(grid, args.out, address=args.address, workers=args.workers)
+    print("\n".join(report.lines()))
     return 0
 
 
@@ -322,7 +406,10 @@ def build_parser() -> argparse.ArgumentParser:
     pl.add_argument("--task", help="task YAML in space (config/tasks/*.yaml: PTP, LIN, CIRC); "
                     "plans uncompensated, static and full compensation of P along its path")
     pl.add_argument("--preset", default="paper", help="paper (section 3 as published) | full")
-    pl.add_argument("--method", choices=["nelder-mead", "least-squares"])
+    pl.add_argument("--method", choices=["nelder-mead", "least-squares", "learned",
+                                         "learned+refine"],
+                    help="the optimiser, or the learned planner (--model) alone or as its start")
+    pl.add_argument("--model", help="learned-planner file (flexarm train) for --method learned")
     pl.add_argument("--knots", type=int, help="n3: decisive values per corrected drive")
     pl.add_argument("--drives", help="comma-separated drives to correct, e.g. theta1,theta2,theta3")
     pl.add_argument("--objective", choices=["radial", "p3d"], help="eq. 8 or the 3D error of P")
@@ -339,6 +426,26 @@ def build_parser() -> argparse.ArgumentParser:
                          "(least squares, a residual window; docs/planner.md)")
     pl.add_argument("--out", default="out/plan", help="output directory (default out/plan)")
     pl.set_defaults(func=cmd_plan)
+
+    b = sub.add_parser("batch", help="plan every motion of a grid on Ray into a trajectory library")
+    b.add_argument("--grid", required=True, help="grid YAML (config/grids/*.yaml; docs/planner.md)")
+    b.add_argument("--out", required=True, help="library directory (re-run: skips finished items)")
+    b.add_argument("--address", help="a running Ray cluster (default: a local Ray)")
+    b.add_argument("--workers", type=int, help="CPUs of the local Ray (default: all cores; "
+                   "0: a serial loop without Ray)")
+    b.set_defaults(func=cmd_batch)
+
+    t = sub.add_parser("train", help="train the learned planner on a trajectory library")
+    common(t)
+    t.add_argument("library", help="library directory (flexarm batch --out)")
+    t.add_argument("--out", required=True, help="model file to write (.npz)")
+    t.add_argument("--preset", help="which preset's items (default: the library's only one)")
+    t.add_argument("--held-out", type=float, default=0.2,
+                   help="fraction of the motions kept out of the fit for validation (default 0.2)")
+    t.add_argument("--evaluate", type=int, help="re-simulate at most this many held-out "
+                   "motions for the objective (default: all)")
+    t.add_argument("--seed", type=int, default=0, help="seed of the held-out split")
+    t.set_defaults(func=cmd_train)
 
     u = sub.add_parser("urdf", help="URDF of the discretised arm (joint names = /joint_states)")
     common(u)

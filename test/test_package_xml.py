@@ -5,7 +5,7 @@ the imports are found by parsing every module of ``flexarm_ros`` with :mod:`ast`
 package key must be a package the ament index of this install knows (the PyPI wheels register
 every ROS package there, as a ROS install does). The system keys (``python3-numpy``, ...) were
 checked against rosdistro's ``rosdep/python.yaml`` and ``jazzy/distribution.yaml``; a library
-without a rosdep key (``mcap``) must be named in the README's pip line instead.
+without a rosdep key (``mcap``, ``ray``) must be named in the README's pip line instead.
 """
 
 from __future__ import annotations
@@ -28,7 +28,7 @@ SYSTEM_KEYS = {
     "numba": "python3-numba",
     "urdf_parser_py": "urdfdom_py",
 }
-PIP_ONLY = {"mcap"}  # no rosdep key exists: the README says `pip install mcap`
+PIP_ONLY = {"mcap", "ray"}  # no rosdep key exists: the README says `pip install mcap ray`
 # ROS packages of Jazzy (geometry2) used where installed; the PyPI wheels lack them
 OPTIONAL_ROS = {"tf2_msgs"}
 

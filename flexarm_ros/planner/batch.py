@@ -1,0 +1,173 @@
+"""Batch planning on Ray: every item of a grid (:mod:`flexarm_ros.planner.library`) as a Ray
+task, on a local Ray with the machine's cores or on a running cluster.
+
+The model and the settings go into Ray's object store once (``ray.put``); each task gets the
+references and plans one item (:func:`flexarm_ros.planner.library.plan_item`). The driver writes
+every result as it arrives (:meth:`Library.add`: trajectory, then the journal line, flushed), so
+a killed run loses at most the items in flight and a re-run skips the finished ones. Ray is
+imported here only, when a batch runs: the rest of the package does not pay its import.
+"""
+
+from __future__ import annotations
+
+import os
+import sys
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from flexarm_ros.model.rfe import build_model
+from flexarm_ros.planner.library import Grid, ItemOutcome, Library, LibraryItem, plan_item
+
+
+@dataclass
+class BatchReport:
+    """What a batch run did: items of the grid, skipped (finished before), planned now, failed
+    now (with their reasons), the run's wall time, the library's columnar file."""
+
+    total: int
+    skipped: int
+    planned: int
+    failed: list[tuple[str, str]] = field(default_factory=list)
+    wall_time: float = 0.0
+    item_times: list[float] = field(default_factory=list)
+    reductions: list[float] = field(default_factory=list)
+    columns_file: Path | None = None
+
+    def lines(self) -> list[str]:
+        """The summary printed at the end of a run."""
+        out = [f"{self.total} items: {self.skipped} finished before, {self.planned} planned now "
+               f"({len(self.failed)} failed) in {self.wall_time:.1f} s"]
+        if self.item_times:
+            t = np.asarray(self.item_times)
+            out.append(f"item wall time: mean {t.mean():.2f} s, max {t.max():.2f} s; "
+                       f"{self.planned / max(self.wall_time, 1e-9):.2f} items/s")
+        if self.reductions:
+            r = np.asarray(self.reductions)
+            out.append(f"objective reduction (re-simulated, step-converged): median "
+                       f"{np.median(r):.1f} %, min {r.min():.1f} %")
+        out += [f"failed {k}: {why}" for k, why in self.failed[:10]]
+        if self.columns_file is not None:
+            out.append(f"written: {self.columns_file}")
+        return out
+
+
+class Progress:
+    """A progress line with rate and ETA, at most once a second (and at the end)."""
+
+    def __init__(self, total: int, write: Callable[[str], None]) -> None:
+        self.total, self.write = total, write
+        self.done = self.failed = 0
+        self.start = self.last = time.perf_counter()
+
+    def update(self, failed: bool, final: bool = False) -> None:
+        self.done += 1
+        self.failed += failed
+        now = time.perf_counter()
+        if now - self.last < 1.0 and self.done < self.total and not final:
+            return
+        self.last = now
+        elapsed = now - self.start
+        eta = elapsed / self.done * (self.total - self.done)
+        width = 30
+        bar = "#" * int(width * self.done / max(self.total, 1))
+        self.write(f"[{bar:<{width}}] {self.done}/{self.total} {100 * self.done / self.total:5.1f} %"
+                   f"  {self.failed} failed  elapsed {elapsed:6.1f} s  ETA {eta:6.1f} s")
+
+
+def _stderr(line: str) -> None:
+    print(line, file=sys.stderr, flush=True)
+
+
+def _record(report: BatchReport, lib: Library, outcome: ItemOutcome, progress: Progress) -> None:
+    lib.add(outcome)
+    r = outcome.record
+    report.planned += 1
+    report.item_times.append(r["wall_time_s"])
+    if r["status"] == "failed":
+        report.failed.append((r["key"], r["failure"]))
+    else:
+        report.reductions.append(r["summary"]["reduction_percent"])
+    progress.update(r["status"] == "failed")
+
+
+def run_serial(grid: Grid, out: str | Path, *, write: Callable[[str], None] = _stderr,
+               ) -> BatchReport:
+    """The same batch as :func:`run_batch`, in a plain loop in this process (the reference the
+    Ray run is compared with, and the benchmark's serial baseline)."""
+    start = time.perf_counter()
+    lib = Library.open(out, grid)
+    todo = [it for it in grid.items if it.key not in lib.finished]
+    report = BatchReport(len(grid.items), len(grid.items) - len(todo), 0)
+    model = build_model(grid.robot)
+    progress = Progress(len(todo), write)
+    for item in todo:
+        _record(report, lib, plan_item(model, grid.settings, item), progress)
+    report.columns_file = lib.write_columns()
+    report.wall_time = time.perf_counter() - start
+    return report
+
+
+def _failed_outcome(item: LibraryItem, exc: BaseException) -> ItemOutcome:
+    """The record of an item whose task itself died (worker crash, object lost)."""
+    return ItemOutcome({"key": item.key, "preset": item.preset, **item.parameters.degrees(),
+                        "status": "failed", "failure": f"{type(exc).__name__}: {exc}",
+                        "wall_time_s": float("nan")})
+
+
+def run_batch(grid: Grid, out: str | Path, *, address: str | None = None,
+              workers: int | None = None, write: Callable[[str], None] = _stderr,
+              ray_options: dict[str, Any] | None = None) -> BatchReport:
+    """Plan every item of ``grid`` not yet in the library at ``out``, as Ray tasks.
+
+    address: a running Ray cluster (``ray://host:10001`` or ``host:6379``; every node needs
+    this package installed); None starts a local Ray with ``workers`` CPUs (default: the
+    machine's cores). If Ray is already initialised in this process (a test, a notebook), that
+    Ray is used and left running. Each finished item is written at once; the columnar file is
+    rewritten at the end (also after Ctrl-C: the finished items are kept)."""
+    import ray  # lazily: only a batch pays Ray's import
+
+    start = time.perf_counter()
+    lib = Library.open(out, grid)
+    todo = [it for it in grid.items if it.key not in lib.finished]
+    report = BatchReport(len(grid.items), len(grid.items) - len(todo), 0)
+    if not todo:
+        report.columns_file = lib.write_columns()
+        report.wall_time = time.perf_counter() - start
+        return report
+    started = not ray.is_initialized()
+    if started:
+        options = {"include_dashboard": False, "log_to_driver": False,
+                   "logging_level": "ERROR", **(ray_options or {})}
+        if address:
+            ray.init(address=address, **options)
+        else:
+            ray.init(num_cpus=workers or os.cpu_count() or 1, **options)
+    progress = Progress(len(todo), write)
+    pending: dict[Any, LibraryItem] = {}
+    try:
+        model_ref = ray.put(build_model(grid.robot))  # shipped to the workers once
+        settings_ref = ray.put(grid.settings)
+        task = ray.remote(num_cpus=1, max_retries=0)(plan_item)
+        pending = {task.remote(model_ref, settings_ref, it): it for it in todo}
+        while pending:
+            ready, _ = ray.wait(list(pending), num_returns=1)
+            for ref in ready:
+                item = pending.pop(ref)
+                try:
+                    outcome = ray.get(ref)
+                except (ray.exceptions.RayError, OSError) as exc:
+                    outcome = _failed_outcome(item, exc)
+                _record(report, lib, outcome, progress)
+    finally:
+        for ref in pending:
+            ray.cancel(ref, force=True)
+        report.columns_file = lib.write_columns()
+        report.wall_time = time.perf_counter() - start
+        if started:
+            ray.shutdown()
+    return report

@@ -1,0 +1,411 @@
+"""The learned planner: a regression from the motion parameters to the decisive values of the
+compensation (eq. 9), trained on a trajectory library (:mod:`flexarm_ros.planner.library`) --
+the paper's closing proposal ("it can be used for training a neural network which then could be
+used for control problems").
+
+The map. Inputs: the theta1 travel, theta2's start and end angles, the motion time t_k and the
+payload at P (:data:`FEATURES`; theta1's start is not one: gravity is along the column axis, so
+the arm's dynamics do not change with it), scaled to [-1, 1] over the training ranges. Outputs:
+the decision vector of the library's formulation (the decisive values of every corrected drive
+at the knots, rad). The model is ridge regression on the monomials of the scaled inputs up to a
+total degree d, with d and the ridge weight chosen by k-fold cross-validation on the training
+motions: a few lines of numpy, solved in closed form, deterministic, evaluated in microseconds,
+and stored as plain arrays (no pickles) -- a 5-input smooth map sampled by a few hundred
+optimisations needs no network framework.
+
+Its limits: it knows one robot (the library's fingerprint: URDF, beams, discretisation,
+integrator), one formulation (the library's preset and settings), the motion family of
+:func:`flexarm_ros.planner.library.family_motion`, and the ranges it was trained on; outside
+them it extrapolates a polynomial (a warning says which input), and ``learned+refine`` (the
+optimiser started from the prediction) is the safe choice. See docs/planner.md.
+"""
+
+from __future__ import annotations
+
+import itertools
+import json
+import math
+import time
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from flexarm_ros.config import DRIVES, ConfigError, ManipulatorConfig, Motion
+from flexarm_ros.model.rfe import RfeModel
+from flexarm_ros.planner.compensation import (
+    PlanResult,
+    PlanSettings,
+    Problem,
+    plan,
+    rigid_model,
+    step_converged,
+)
+from flexarm_ros.planner.library import (
+    Library,
+    MotionParameters,
+    family_motion,
+    item_model,
+    read_columns,
+    robot_fingerprint,
+    settings_from_dict,
+    settings_to_dict,
+)
+from flexarm_ros.planner.trajectory import JointTrajectory
+
+LEARNED_VERSION = 1
+"""Format version of a learned-planner file; another version is refused."""
+
+FORMAT = "flexarm learned planner"
+FEATURES = ("theta1_travel_deg", "theta2_start_deg", "theta2_end_deg", "duration_s", "payload_kg")
+"""The regression's inputs, in the units of the library's columns."""
+
+DEGREES = (1, 2, 3, 4)
+RIDGE = (1e-8, 1e-6, 1e-4, 1e-2)
+
+
+def features(p: MotionParameters) -> np.ndarray:
+    """The inputs :data:`FEATURES` of one motion."""
+    d = p.degrees()
+    return np.array([d["theta1_end_deg"] - d["theta1_start_deg"], d["theta2_start_deg"],
+                     d["theta2_end_deg"], d["duration_s"], d["payload_kg"]])
+
+
+def _monomials(dim: int, degree: int) -> np.ndarray:
+    """Exponents (P, dim) of every monomial of total degree <= ``degree``, the constant first."""
+    rows = [e for total in range(degree + 1)
+            for e in itertools.product(range(total + 1), repeat=dim) if sum(e) == total]
+    return np.array(rows, dtype=np.int64)
+
+
+def _design(z: np.ndarray, exponents: np.ndarray) -> np.ndarray:
+    """The monomials of the scaled inputs z (N, dim): (N, P)."""
+    return np.prod(z[:, None, :] ** exponents[None, :, :], axis=2)
+
+
+def _ridge(A: np.ndarray, Y: np.ndarray, lam: float) -> np.ndarray:
+    """argmin |A W - Y|^2 + lam |W[1:]|^2 (the constant term unpenalised), by the normal
+    equations scaled to unit column norms."""
+    scale = np.linalg.norm(A, axis=0)
+    scale[scale == 0] = 1.0
+    As = A / scale
+    penalty = lam * np.eye(A.shape[1]) * len(A)
+    penalty[0, 0] = 0.0
+    W = np.linalg.solve(As.T @ As + penalty, As.T @ Y)
+    return W / scale[:, None]
+
+
+@dataclass
+class LearnedPlanner:
+    """A trained model (see the module docstring) and what it was trained for (``meta``:
+    format, version, robot fingerprint and source, preset, settings, training report)."""
+
+    coefficients: np.ndarray  # (P, outputs)
+    exponents: np.ndarray  # (P, len(FEATURES))
+    low: np.ndarray  # training ranges of the FEATURES
+    high: np.ndarray
+    meta: dict[str, Any] = field(default_factory=dict)
+
+    @property
+    def settings(self) -> PlanSettings:
+        """The formulation the library was planned with (what a prediction is a solution of)."""
+        return settings_from_dict(self.meta["settings"])
+
+    def scaled(self, X: np.ndarray) -> np.ndarray:
+        span = np.where(self.high > self.low, self.high - self.low, 1.0)
+        return 2.0 * (np.atleast_2d(X) - self.low) / span - 1.0
+
+    def predict_features(self, X: np.ndarray) -> np.ndarray:
+        """Decision vectors (N, outputs) for the inputs X (N, len(FEATURES))."""
+        return _design(self.scaled(X), self.exponents) @ self.coefficients
+
+    def predict(self, p: MotionParameters) -> np.ndarray:
+        """The decision vector (rad) for one motion."""
+        return self.predict_features(features(p))[0]
+
+    def extrapolation(self, p: MotionParameters) -> list[str]:
+        """One message per input outside the training range (empty inside)."""
+        x = features(p)
+        tol = 1e-9 * np.maximum(1.0, np.abs(self.high))
+        return [f"{name} = {v:g} outside the training range [{lo:g}, {hi:g}]"
+                for name, v, lo, hi in zip(FEATURES, x, self.low, self.high)
+                if v < lo - tol[FEATURES.index(name)] or v > hi + tol[FEATURES.index(name)]]
+
+    def save(self, path: str | Path) -> Path:
+        """Write the model as a numpy ``.npz`` (plain arrays and a JSON ``meta``; no pickles)."""
+        p = Path(path)
+        p.parent.mkdir(parents=True, exist_ok=True)
+        with open(p, "wb") as fh:
+            np.savez(fh, coefficients=self.coefficients, exponents=self.exponents, low=self.low,
+                     high=self.high, meta=np.array(json.dumps(self.meta)))
+        return p
+
+    @classmethod
+    def load(cls, path: str | Path, robot: ManipulatorConfig | None = None) -> LearnedPlanner:
+        """Read a model file; refuse (ConfigError, one line with the reason) a file that is not
+        one, of another format version, or -- with ``robot`` -- trained for another robot."""
+        p = Path(path)
+        try:
+            with np.load(p, allow_pickle=False) as data:
+                arrays = {k: data[k] for k in data.files}
+            meta = json.loads(str(arrays.pop("meta")))
+            model = cls(arrays["coefficients"], arrays["exponents"], arrays["low"],
+                        arrays["high"], meta)
+        except (OSError, ValueError, KeyError) as exc:
+            raise ConfigError(f"--model {p}: not a learned-planner file ({exc}); make one with "
+                              "flexarm train") from exc
+        if meta.get("format") != FORMAT:
+            raise ConfigError(f"--model {p}: not a learned-planner file (format "
+                              f"{meta.get('format')!r}); make one with flexarm train")
+        if meta.get("version") != LEARNED_VERSION:
+            raise ConfigError(f"--model {p}: format version {meta.get('version')!r}, this "
+                              f"flexarm reads version {LEARNED_VERSION}; retrain with flexarm train")
+        if robot is not None and meta.get("robot") != robot_fingerprint(robot):
+            raise ConfigError(f"--model {p}: trained for robot {meta.get('robot')} "
+                              f"({meta.get('robot_source')}, n = {meta.get('n')}), this robot is "
+                              f"{robot_fingerprint(robot)} ({robot.urdf_source}, n = "
+                              f"{robot.flexible.n}); train it on a library of this robot")
+        return model
+
+
+def fit(X: np.ndarray, Y: np.ndarray, *, folds: int = 5, seed: int = 0,
+        degrees: Sequence[int] = DEGREES, ridges: Sequence[float] = RIDGE,
+        ) -> tuple[LearnedPlanner, dict[str, Any]]:
+    """Fit the ridge polynomial to inputs X (N, len(FEATURES)) and decision vectors Y (N, m):
+    the degree and ridge weight with the least ``folds``-fold cross-validated RMS error, then
+    refitted on all of X. Returns the model and {degree, ridge, cv_rms_rad}."""
+    low, high = X.min(axis=0), X.max(axis=0)
+    model = LearnedPlanner(np.zeros((1, Y.shape[1])), _monomials(X.shape[1], 0), low, high)
+    Z = model.scaled(X)
+    order = np.random.default_rng(seed).permutation(len(X))
+    parts = np.array_split(order, max(2, min(folds, len(X))))
+    best: tuple[float, int, float] | None = None
+    for d in degrees:
+        E = _monomials(X.shape[1], d)
+        A = _design(Z, E)
+        if A.shape[1] >= len(X) * (1 - 1 / len(parts)):
+            continue  # as many terms as a fold's motions: nothing left to validate
+        for lam in ridges:
+            sq = 0.0
+            for k, test in enumerate(parts):
+                train = np.concatenate([q for j, q in enumerate(parts) if j != k])
+                W = _ridge(A[train], Y[train], lam)
+                sq += float(np.sum((A[test] @ W - Y[test]) ** 2))
+            rms = math.sqrt(sq / Y.size)
+            if best is None or rms < best[0]:
+                best = (rms, d, lam)
+    if best is None:
+        raise ConfigError(f"train: {len(X)} motions are too few to fit even a linear map")
+    rms, d, lam = best
+    E = _monomials(X.shape[1], d)
+    model.exponents, model.coefficients = E, _ridge(_design(Z, E), Y, lam)
+    return model, {"degree": d, "ridge": lam, "cv_rms_rad": rms}
+
+
+@dataclass
+class LearnedAnswer:
+    """A learned plan: the published trajectory of the predicted decision vector, the nominal
+    one, the decisive values, the inference time (prediction + trajectory) and the warnings
+    (extrapolation). Efforts are zero: the feedforward moments need a simulation (see
+    :func:`score`)."""
+
+    trajectory: JointTrajectory
+    nominal_trajectory: JointTrajectory
+    decision: np.ndarray
+    knot_times: np.ndarray
+    decisive_values: dict[str, np.ndarray]
+    inference_time: float
+    warnings: list[str]
+    settings: PlanSettings
+
+    def summary(self) -> dict[str, Any]:
+        return {"method": "learned", "inference_time_s": self.inference_time,
+                "warnings": self.warnings, "knot_times_s": self.knot_times.tolist(),
+                "decisive_values_deg": {d: np.degrees(v).tolist()
+                                        for d, v in self.decisive_values.items()},
+                "settings": settings_to_dict(self.settings)}
+
+
+def answer(planner: LearnedPlanner, model: RfeModel, motion: Motion, payload: float = 0.0,
+           ) -> LearnedAnswer:
+    """The learned plan of ``motion`` (one of the family, carrying ``payload`` kg at P) on
+    ``model`` (the robot the planner was trained for): predict the decisive values and sample
+    the trajectory the optimiser's result would be published as (:meth:`Problem.trajectory`)."""
+    from flexarm_ros.planner.library import parameters_of
+
+    start = time.perf_counter()
+    p = parameters_of(motion, payload)
+    x = planner.predict(p)
+    s = planner.settings
+    problem = Problem(model, motion, s, rigid=_rigid(model))
+    traj, nominal = problem.trajectory(x), problem.trajectory(np.zeros(problem.size))
+    values = {DRIVES[c]: x[k * s.knots:(k + 1) * s.knots].copy()
+              for k, c in enumerate(problem.columns)}
+    return LearnedAnswer(traj, nominal, x, problem.knot_times, values,
+                         time.perf_counter() - start, planner.extrapolation(p), s)
+
+
+_RIGID: dict[int, tuple[RfeModel, RfeModel]] = {}
+
+
+def _rigid(model: RfeModel) -> RfeModel:
+    """The rigid arm of ``model`` (the desired path, eq. 7), built once per model."""
+    found = _RIGID.get(id(model))
+    if found is None or found[0] is not model:
+        _RIGID.clear()
+        found = _RIGID[id(model)] = (model, rigid_model(model))
+    return found[1]
+
+
+def score(model: RfeModel, motion: Motion, settings: PlanSettings, traj: JointTrajectory,
+          ) -> tuple[dict[str, float], JointTrajectory]:
+    """Objective and metrics of executing ``traj``, step-converged as :func:`plan` scores its
+    results, and ``traj`` with the drive moments of that execution as efforts."""
+    m, sim = step_converged(model, motion, settings, traj, rigid=_rigid(model))
+    efforts = np.column_stack([np.interp(traj.t, sim.t, c) for c in sim.moments.T])
+    return m, JointTrajectory(traj.t, traj.positions, traj.velocities, traj.accelerations,
+                              efforts, traj.joint_names)
+
+
+def refine(planner: LearnedPlanner, model: RfeModel, motion: Motion, payload: float = 0.0, *,
+           settings: PlanSettings | None = None,
+           progress: Callable[[int, float, float], None] | None = None,
+           ) -> tuple[PlanResult, LearnedAnswer]:
+    """``learned+refine``: the optimiser (:func:`plan`, ``settings`` default the planner's)
+    started from the prediction instead of its cold start."""
+    a = answer(planner, model, motion, payload)
+    s = settings or planner.settings
+    result = plan(model, motion, s, progress=progress, initial=lambda problem: a.decision.copy())
+    return result, a
+
+
+# --------------------------------------------------------------------------------------------
+# Training
+# --------------------------------------------------------------------------------------------
+@dataclass
+class TrainReport:
+    """Validation of a trained planner on the held-out motions of the library."""
+
+    train: int
+    held_out: int
+    degree: int
+    ridge: float
+    cv_rms_deg: float
+    validation_rms_deg: float
+    evaluated: list[dict[str, float]] = field(default_factory=list)
+
+    def summary(self) -> dict[str, Any]:
+        out: dict[str, Any] = {k: getattr(self, k) for k in (
+            "train", "held_out", "degree", "ridge", "cv_rms_deg", "validation_rms_deg")}
+        if self.evaluated:
+            F0 = np.array([e["objective_nominal"] for e in self.evaluated])
+            Fo = np.array([e["objective_optimiser"] for e in self.evaluated])
+            Fl = np.array([e["objective_learned"] for e in self.evaluated])
+            share = (F0 - Fl) / (F0 - Fo)
+            out.update({
+                "evaluated": len(self.evaluated),
+                "reduction_optimiser_percent": 100 * float(np.median(1 - Fo / F0)),
+                "reduction_learned_percent": 100 * float(np.median(1 - Fl / F0)),
+                "share_of_optimiser_reduction_median_percent": 100 * float(np.median(share)),
+                "share_of_optimiser_reduction_min_percent": 100 * float(share.min()),
+                "share_of_optimiser_reduction_total_percent":
+                    100 * float((F0 - Fl).sum() / (F0 - Fo).sum()),
+                "better_than_no_correction": int(np.sum(Fl < F0))})
+        return out
+
+    def lines(self) -> list[str]:
+        s = self.summary()
+        out = [f"trained on {s['train']} motions (degree {s['degree']}, ridge {s['ridge']:g}; "
+               f"cross-validated RMS {s['cv_rms_deg']:.4f} deg); {s['held_out']} held out: "
+               f"RMS error of the decisive values {s['validation_rms_deg']:.4f} deg"]
+        if self.evaluated:
+            out.append(
+                f"held-out motions re-simulated (step-converged): {s['evaluated']}; objective "
+                f"reduced by the optimiser {s['reduction_optimiser_percent']:.1f} %, by the "
+                f"learned planner {s['reduction_learned_percent']:.1f} % (medians); the learned "
+                f"planner reaches {s['share_of_optimiser_reduction_median_percent']:.1f} % of the "
+                f"optimiser's reduction (median; worst "
+                f"{s['share_of_optimiser_reduction_min_percent']:.1f} %, total "
+                f"{s['share_of_optimiser_reduction_total_percent']:.1f} %); better than no "
+                f"correction on {s['better_than_no_correction']}/{s['evaluated']}")
+        return out
+
+
+def library_data(path: str | Path, preset: str | None = None,
+                 ) -> tuple[dict[str, np.ndarray], np.ndarray, str, dict[str, Any]]:
+    """The planned items of one preset of a library: its columns, the row mask, the preset and
+    the library's header. ``preset`` None: the library's only one."""
+    header = Library.open(path).header()
+    cols = read_columns(path)
+    presets = sorted(set(cols["preset"][cols["status"] == "done"].tolist()))
+    if preset is None:
+        if len(presets) != 1:
+            raise ConfigError(f"--preset: the library has items of {presets}; name one")
+        preset = presets[0]
+    if preset not in presets:
+        raise ConfigError(f"--preset: {preset!r} has no planned items in {path} (has {presets})")
+    rows = (cols["status"] == "done") & (cols["preset"] == preset)
+    return cols, rows, preset, header
+
+
+def _inputs(cols: dict[str, np.ndarray], rows: np.ndarray) -> np.ndarray:
+    return np.column_stack([cols["theta1_end_deg"][rows] - cols["theta1_start_deg"][rows],
+                            cols["theta2_start_deg"][rows], cols["theta2_end_deg"][rows],
+                            cols["duration_s"][rows], cols["payload_kg"][rows]])
+
+
+def _parameters(cols: dict[str, np.ndarray], i: int) -> MotionParameters:
+    return MotionParameters(*(math.radians(float(cols[k][i])) for k in (
+        "theta1_start_deg", "theta1_end_deg", "theta2_start_deg", "theta2_end_deg")),
+        float(cols["duration_s"][i]), float(cols["payload_kg"][i]))
+
+
+def train(path: str | Path, base: RfeModel, *, preset: str | None = None,
+          held_out: float = 0.2, evaluate: int | None = None, seed: int = 0,
+          progress: Callable[[str], None] | None = None) -> tuple[LearnedPlanner, TrainReport]:
+    """Train on a library of ``base``'s robot: a ``held_out`` fraction of its planned motions
+    (seeded) is kept out of the fit; on them the report gives the RMS error of the decisive
+    values and, for up to ``evaluate`` of them (None: all), the objective the prediction reaches
+    when its trajectory is executed (re-simulated, step-converged) next to the optimiser's and
+    no correction's (the library's, scored the same way)."""
+    cols, rows, preset, header = library_data(path, preset)
+    if header["robot"] != robot_fingerprint(base.config):
+        raise ConfigError(f"library {path}: planned for robot {header['robot']}, this robot is "
+                          f"{robot_fingerprint(base.config)}; train with its --robot and --n")
+    idx = np.flatnonzero(rows)
+    width = int(np.max(np.sum(np.isfinite(cols["knots_rad"][idx]), axis=1)))
+    X, Y = _inputs(cols, rows), cols["knots_rad"][idx, :width]
+    order = np.random.default_rng(seed).permutation(len(idx))
+    n_out = int(round(held_out * len(idx)))
+    if len(idx) - n_out < 2 or (held_out > 0 and n_out < 1):
+        raise ConfigError(f"library {path}: {len(idx)} planned motions of preset {preset!r} are "
+                          "too few to train and hold some out")
+    test, fit_rows = order[:n_out], order[n_out:]
+    planner, info = fit(X[fit_rows], Y[fit_rows], seed=seed)
+    settings = settings_from_dict(header["settings"][preset])
+    planner.meta = {"format": FORMAT, "version": LEARNED_VERSION, "robot": header["robot"],
+                    "robot_source": header.get("robot_source"), "n": base.config.flexible.n,
+                    "preset": preset, "settings": header["settings"][preset],
+                    "features": list(FEATURES), "library": str(path),
+                    "outputs": [f"{d}[{j}]" for d in settings.drives for j in range(settings.knots)]}
+    pred = planner.predict_features(X[test]) if n_out else np.zeros((0, width))
+    report = TrainReport(len(fit_rows), n_out, info["degree"], info["ridge"],
+                         math.degrees(info["cv_rms_rad"]),
+                         math.degrees(float(np.sqrt(np.mean((pred - Y[test]) ** 2))))
+                         if n_out else float("nan"))
+    for j, k in enumerate(test[:evaluate] if evaluate is not None else test):
+        i = idx[k]
+        p = _parameters(cols, i)
+        model = item_model(base, p.payload)
+        problem = Problem(model, family_motion(p), settings, rigid=rigid_model(model))
+        m, _ = score(model, family_motion(p), settings, problem.trajectory(pred[j]))
+        report.evaluated.append({"objective_nominal": float(cols["objective_before"][i]),
+                                 "objective_optimiser": float(cols["objective_after"][i]),
+                                 "objective_learned": m["objective"]})
+        if progress:
+            progress(f"  held-out motion {j + 1}: F nominal {cols['objective_before'][i]:.3e}, "
+                     f"optimiser {cols['objective_after'][i]:.3e}, learned {m['objective']:.3e}")
+    planner.meta["report"] = report.summary()
+    return planner, report

@@ -1,0 +1,521 @@
+"""A trajectory library: many compensation problems (eqs. 7-9) of the paper arm's motion family,
+planned once and stored for reuse and for training the learned planner (the paper's conclusion:
+the optimisation is too slow for control, but can train a network that is fast enough).
+
+ROS-free and Ray-free: a *grid* (``GRID.yaml``, :func:`load_grid`) lists the items; one item is
+a motion of the family of section 2 (:func:`family_motion`: cycloidal theta1 and theta2 over the
+motion time t_k, theta3 = 0, the wrist as in ``config/motions/paper_90.yaml``) with a payload at
+P and a planner preset; :func:`plan_item` plans it with :func:`flexarm_ros.planner.plan` and
+returns the record to store or the reason it failed. :class:`Library` is the directory on disk:
+
+* ``library.json``: what the library is (robot fingerprint, the settings of every preset, the
+  format version); a directory of another robot or other settings is refused;
+* ``items.jsonl``: the journal, one JSON record per finished item, appended and flushed to disk
+  as each finishes (a killed run loses at most the items in flight; a torn last line is ignored);
+* ``trajectories/<key>.csv``: the published trajectory of each planned item (written before
+  its journal line; the columns of ``flexarm plan``'s trajectory.csv);
+* ``library.npz``: the same records as one **columnar** file (numpy's zip of named arrays, no
+  pickles: ``numpy.load(path)`` reads it anywhere), rewritten from the journal at the end of a run.
+
+Items are keyed by a hash of their parameters, their preset's settings and the robot
+(:func:`item_key`): a re-run skips the finished ones. See docs/planner.md ("Trajectory library").
+"""
+
+from __future__ import annotations
+
+import hashlib
+import itertools
+import json
+import math
+import os
+import time
+from collections.abc import Iterable, Mapping, Sequence
+from dataclasses import asdict, dataclass, field, fields, replace
+from functools import lru_cache
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from flexarm_ros.config import (
+    ConfigError,
+    ManipulatorConfig,
+    Motion,
+    Payload,
+    _Fields,
+    _read_yaml,
+    load_motion,
+)
+from flexarm_ros.model.rfe import RfeModel, build_model
+from flexarm_ros.planner.compensation import PRESETS, PlanSettings, plan
+from flexarm_ros.planner.trajectory import JointTrajectory, Limits, validate
+
+LIBRARY_VERSION = 1
+"""Format version of a library directory (``library.json``, the journal's records)."""
+
+PARAMETERS = ("theta1_start", "theta1_end", "theta2_start", "theta2_end", "duration", "payload")
+"""The motion parameters of one item (angles in rad, duration t_k in s, payload in kg at P)."""
+
+OVERRIDES = ("method", "knots", "max_evaluations", "tolerance", "step", "sample_rate",
+             "max_velocity", "max_acceleration")
+"""What a grid may override for every preset: PlanSettings fields, and uniform drive limits
+(rad/s, rad/s^2) that the published trajectory must keep."""
+
+
+@dataclass(frozen=True)
+class MotionParameters:
+    """One motion of the family (:func:`family_motion`): theta1 and theta2 from ``*_start`` to
+    ``*_end`` (rad, cycloidal over t_k = ``duration`` s) carrying ``payload`` kg at P."""
+
+    theta1_start: float
+    theta1_end: float
+    theta2_start: float
+    theta2_end: float
+    duration: float
+    payload: float = 0.0
+
+    def degrees(self) -> dict[str, float]:
+        """The parameters as in a grid file: angles in degrees (``*_deg``), t_k in s, kg."""
+        return {"theta1_start_deg": math.degrees(self.theta1_start),
+                "theta1_end_deg": math.degrees(self.theta1_end),
+                "theta2_start_deg": math.degrees(self.theta2_start),
+                "theta2_end_deg": math.degrees(self.theta2_end),
+                "duration_s": self.duration, "payload_kg": self.payload}
+
+
+@dataclass(frozen=True)
+class LibraryItem:
+    """A motion and the preset that plans it; ``key`` identifies it in a library."""
+
+    parameters: MotionParameters
+    preset: str
+    key: str
+
+
+@dataclass(frozen=True)
+class Grid:
+    """A parsed grid file: the robot, the settings of each preset, and the items."""
+
+    robot: ManipulatorConfig
+    settings: dict[str, PlanSettings]
+    items: tuple[LibraryItem, ...]
+    source: str = "<grid>"
+
+
+# --------------------------------------------------------------------------------------------
+# The motion family and the robot
+# --------------------------------------------------------------------------------------------
+@lru_cache(maxsize=1)
+def _paper_motion() -> Motion:
+    return load_motion()  # config/motions/paper_90.yaml: the one source of the paper's motion
+
+
+def family_motion(p: MotionParameters) -> Motion:
+    """The paper's motion (section 2, ``paper_90.yaml``: cycloidal theta1 and theta2, fig. 4)
+    with its start and end angles and its motion time t_k replaced by ``p``'s (simulated time
+    = t_k). The payload is not part of the motion: :func:`item_model` puts it on the model."""
+    base = _paper_motion()
+    drives = dict(base.drives)
+    for name, start, end in (("theta1", p.theta1_start, p.theta1_end),
+                             ("theta2", p.theta2_start, p.theta2_end)):
+        drives[name] = replace(drives[name], start=float(start), end=float(end), t0=0.0,
+                               duration=float(p.duration))
+    return replace(base, duration=float(p.duration), simulated_time=float(p.duration),
+                   drives=drives, payload=None)
+
+
+def parameters_of(motion: Motion, payload: float = 0.0) -> MotionParameters:
+    """The inverse of :func:`family_motion`: the parameters of ``motion`` if it is one of the
+    family, else :class:`ConfigError` naming the drive that is not."""
+    params = MotionParameters(
+        motion.drives["theta1"].start, motion.drives["theta1"].end or 0.0,
+        motion.drives["theta2"].start, motion.drives["theta2"].end or 0.0,
+        motion.duration, payload)
+    expected = family_motion(params)
+    for name, spec in motion.drives.items():
+        if spec != expected.drives.get(name):
+            raise ConfigError(
+                f"motion.drives.{name}: {spec.law} from {math.degrees(spec.start):g} deg is not of "
+                "the learned planner's family (cycloidal theta1/theta2 from t = 0 over the motion "
+                "time, theta3 = 0, the wrist at (0, 135, 0) deg); plan it with --method "
+                "least-squares")
+    return params
+
+
+def payload_mass(cfg: ManipulatorConfig, payload: Payload | None) -> float:
+    """The payload as a point mass at P (kg), the only kind the family carries; 0 for none."""
+    if payload is None:
+        return 0.0
+    frame = cfg.end_point.frame if cfg.end_point else None
+    if (payload.frame != frame or any(payload.com)
+            or any(any(row) for row in payload.inertia)):
+        raise ConfigError(f"payload: a point mass at P (frame {frame!r}, com 0, inertia 0) is "
+                          f"what the library and the learned planner know; got {payload!r}")
+    return float(payload.mass)
+
+
+def item_model(base: RfeModel, payload: float) -> RfeModel:
+    """``base`` carrying a point mass of ``payload`` kg at P (the base itself for 0)."""
+    if payload == 0.0:
+        return base
+    cfg = base.config
+    frame = cfg.end_point.frame if cfg.end_point else None
+    if frame is None:
+        raise ConfigError("payload: the robot has no end point P to carry it (end_point)")
+    return build_model(cfg.with_payload(Payload(frame=frame, mass=float(payload))))
+
+
+def robot_fingerprint(cfg: ManipulatorConfig) -> str:
+    """A hash of everything that defines the arm's dynamics (URDF text, beams, discretisation,
+    integrator, gravity, P), without where the files were read from and without the payload
+    (a parameter of each item): a library or a learned model is for this fingerprint only."""
+    return hashlib.sha256(repr(replace(cfg, urdf_source="", payload=None)).encode()).hexdigest()[:16]
+
+
+def settings_to_dict(settings: PlanSettings) -> dict[str, Any]:
+    """PlanSettings as plain data (JSON: an unlimited drive is null); :func:`settings_from_dict`
+    is the inverse."""
+    s = asdict(settings)
+    s["limits"] = {k: [None if math.isinf(x) else float(x) for x in v]
+                   for k, v in s["limits"].items()}
+    return s
+
+
+def settings_from_dict(data: Mapping[str, Any]) -> PlanSettings:
+    """PlanSettings from :func:`settings_to_dict`'s data."""
+    d = dict(data)
+    lim = d.pop("limits")
+    unlimited = lambda v: tuple(math.inf if x is None else float(x) for x in v)
+    known = {f.name for f in fields(PlanSettings)}
+    d = {k: v for k, v in d.items() if k in known}
+    d["drives"] = tuple(d["drives"])
+    return PlanSettings(**d, limits=Limits(unlimited(lim["velocity"]),
+                                           unlimited(lim["acceleration"])))
+
+
+def settings_hash(settings: PlanSettings) -> str:
+    return hashlib.sha256(json.dumps(settings_to_dict(settings), sort_keys=True).encode()
+                          ).hexdigest()[:16]
+
+
+def item_key(p: MotionParameters, preset: str, settings: PlanSettings, robot: str) -> str:
+    """The identity of an item: a hash of its parameters (rounded to 1e-9), its preset's
+    settings and the robot fingerprint."""
+    data = {"parameters": [round(float(getattr(p, k)), 9) for k in PARAMETERS],
+            "preset": preset, "settings": settings_hash(settings), "robot": robot}
+    return hashlib.sha256(json.dumps(data, sort_keys=True).encode()).hexdigest()[:16]
+
+
+# --------------------------------------------------------------------------------------------
+# Grid files
+# --------------------------------------------------------------------------------------------
+def _degree_list(f: _Fields, key: str, default: Sequence[float] | None = None) -> list[float]:
+    where = f"{f.path}.{key}"
+    values = f.data.get(key, default)
+    if values is None:
+        raise ConfigError(f"{where}: missing; give a list of values")
+    if not isinstance(values, list):
+        values = [values]
+    if not values:
+        raise ConfigError(f"{where}: empty; give at least one value")
+    sub = _Fields(dict(enumerate(values)), where, tuple(range(len(values))))
+    return [sub.number(i) for i in range(len(values))]
+
+
+def _range(f: _Fields, key: str, default: tuple[float, float] | None = None) -> tuple[float, float]:
+    where = f"{f.path}.{key}"
+    values = f.data.get(key, list(default) if default is not None else None)
+    if not isinstance(values, list) or len(values) != 2:
+        raise ConfigError(f"{where}: {values!r} must be a range [low, high]")
+    low, high = (_Fields({0: values[0], 1: values[1]}, where, (0, 1)).number(i) for i in (0, 1))
+    if high < low:
+        raise ConfigError(f"{where}: {values!r} must have low <= high")
+    return low, high
+
+
+def _check(p: MotionParameters, where: str) -> MotionParameters:
+    if not p.duration > 0:
+        raise ConfigError(f"{where}.duration: {p.duration!r} must be > 0 s")
+    if p.payload < 0:
+        raise ConfigError(f"{where}.payload: {p.payload!r} must be >= 0 kg")
+    return p
+
+
+def _grid_motions(data: Any, where: str) -> list[MotionParameters]:
+    """The Cartesian product of the listed values (degrees, s, kg)."""
+    f = _Fields(data, where, ("theta1_start", "theta1_end", "theta2_start", "theta2_end",
+                              "duration", "payload"))
+    lists = [_degree_list(f, "theta1_start", [0.0]), _degree_list(f, "theta1_end"),
+             _degree_list(f, "theta2_start"), _degree_list(f, "theta2_end"),
+             _degree_list(f, "duration"), _degree_list(f, "payload", [0.0])]
+    return [_check(MotionParameters(math.radians(a), math.radians(b), math.radians(c),
+                                    math.radians(d), t, m), where)
+            for a, b, c, d, t, m in itertools.product(*lists)]
+
+
+def _sampled_motions(data: Any, where: str) -> list[MotionParameters]:
+    """``count`` motions drawn uniformly (seeded) from the ranges; theta1's end is its start
+    plus a travel drawn from ``theta1_travel``."""
+    f = _Fields(data, where, ("count", "seed", "theta1_start", "theta1_travel", "theta2_start",
+                              "theta2_end", "duration", "payload"))
+    count = f.integer("count", 0, minimum=1)
+    rng = np.random.default_rng(f.integer("seed", 0, minimum=0))
+    ranges = [_range(f, "theta1_start", (0.0, 0.0)), _range(f, "theta1_travel"),
+              _range(f, "theta2_start"), _range(f, "theta2_end"), _range(f, "duration"),
+              _range(f, "payload", (0.0, 0.0))]
+    draws = np.column_stack([rng.uniform(lo, hi, count) for lo, hi in ranges])
+    return [_check(MotionParameters(math.radians(a), math.radians(a + b), math.radians(c),
+                                    math.radians(d), float(t), float(m)), where)
+            for a, b, c, d, t, m in draws]
+
+
+def parse_grid(data: Any, where: str = "grid", base: Path | None = None) -> Grid:
+    """A :class:`Grid` from a grid mapping (see docs/planner.md, "Trajectory library"):
+    ``robot`` (directory or flexible spec; default the paper arm), ``n``, ``presets`` (list of
+    :data:`PRESETS` names), ``overrides`` (:data:`OVERRIDES` applied to every preset) and either
+    ``grid`` (lists: every combination) or ``sample`` (``count``, ``seed`` and ranges)."""
+    from flexarm_ros.config import load_manipulator
+
+    f = _Fields(data, where, ("description", "robot", "n", "presets", "overrides", "grid",
+                              "sample"))
+    robot = f.data.get("robot")
+    if robot is not None:
+        path = Path(str(robot))
+        path = path if path.is_absolute() or base is None else base / path
+        cfg = load_manipulator(path / "flexible.yaml" if path.is_dir() else path)
+    else:
+        cfg = load_manipulator(None)
+    if f.has("n"):
+        cfg = cfg.with_flexible(n=f.integer("n", 0, minimum=0))
+    presets = f.data.get("presets", ["paper"])
+    presets = [presets] if isinstance(presets, str) else presets
+    if not isinstance(presets, list) or not presets or any(p not in PRESETS for p in presets):
+        raise ConfigError(f"{where}.presets: {presets!r} must be a list of {sorted(PRESETS)}")
+    o = _Fields(f.sub("overrides") or {}, f"{where}.overrides", OVERRIDES)
+    changes: dict[str, Any] = {}
+    if o.has("method"):
+        changes["method"] = o.data["method"]
+    if o.has("knots"):
+        changes["knots"] = o.integer("knots", 0, minimum=2)
+    if o.has("max_evaluations"):
+        changes["max_evaluations"] = o.integer("max_evaluations", 0, minimum=1)
+    for name in ("tolerance", "step", "sample_rate"):
+        if o.has(name):
+            changes[name] = o.number(name, positive=True)
+
+    def limits(s: PlanSettings) -> Limits:
+        vel, acc = (o.number(k, positive=True) if o.has(k) else None
+                    for k in ("max_velocity", "max_acceleration"))
+        return Limits(s.limits.velocity if vel is None else (vel,) * len(s.limits.velocity),
+                      s.limits.acceleration if acc is None else (acc,) * len(s.limits.acceleration))
+    try:
+        settings = {p: replace(PRESETS[p], **changes, limits=limits(PRESETS[p])) for p in presets}
+    except ConfigError as exc:
+        raise ConfigError(f"{where}.overrides: {exc}") from exc
+    if f.has("grid") == f.has("sample"):
+        raise ConfigError(f"{where}: give either 'grid' (lists of values) or 'sample' (ranges)")
+    motions = (_grid_motions(f.sub("grid"), f"{where}.grid") if f.has("grid")
+               else _sampled_motions(f.sub("sample"), f"{where}.sample"))
+    fp = robot_fingerprint(cfg)
+    items = tuple(LibraryItem(m, p, item_key(m, p, settings[p], fp))
+                  for m, p in itertools.product(motions, presets))
+    return Grid(cfg, settings, items)
+
+
+def load_grid(path: str | Path) -> Grid:
+    """:func:`parse_grid` of a grid YAML file (a relative ``robot`` is relative to the file)."""
+    p = Path(path)
+    grid = parse_grid(_read_yaml(p, "grid file"), where=f"grid({p.name})", base=p.parent)
+    return replace(grid, source=str(p))
+
+
+# --------------------------------------------------------------------------------------------
+# One item
+# --------------------------------------------------------------------------------------------
+@dataclass
+class ItemOutcome:
+    """What planning one item gives: its record (plain data, see :func:`plan_item`) and the
+    published trajectory (None if it failed)."""
+
+    record: dict[str, Any]
+    trajectory: JointTrajectory | None = None
+
+
+def plan_item(base: RfeModel, settings: Mapping[str, PlanSettings], item: LibraryItem,
+              ) -> ItemOutcome:
+    """Plan ``item`` on ``base`` (with its payload at P) with ``settings[item.preset]`` and check
+    the published trajectory against the drive limits. Never raises for a bad item: the record
+    then has ``status: failed`` and the ``failure`` reason (exception type and message).
+
+    The record: ``key``, ``preset``, ``status``, ``failure``, the parameters in degrees/s/kg,
+    ``wall_time_s`` (of this item, planning and scoring), and for a planned item the
+    ``summary`` of :meth:`PlanResult.summary` (knot times, decisive values, objective and
+    metrics before/after, all of the step-converged, re-simulated published trajectories),
+    ``knots_rad`` (the decision vector: the decisive values drive by drive) and
+    ``knot_times_s``."""
+    start = time.perf_counter()
+    record: dict[str, Any] = {"key": item.key, "preset": item.preset,
+                              **item.parameters.degrees()}
+    try:
+        s = settings[item.preset]
+        result = plan(item_model(base, item.parameters.payload), family_motion(item.parameters), s)
+        validate(result.trajectory, s.limits)
+    except Exception as exc:  # a failed item is recorded, never ends the batch
+        record.update(status="failed", failure=f"{type(exc).__name__}: {exc}",
+                      wall_time_s=time.perf_counter() - start)
+        return ItemOutcome(record)
+    x = np.concatenate([result.decisive_values[d] for d in s.drives])
+    record.update(status="done", failure="", wall_time_s=time.perf_counter() - start,
+                  knots_rad=x.tolist(), knot_times_s=result.knot_times.tolist(),
+                  summary=result.summary())
+    return ItemOutcome(record, result.trajectory)
+
+
+# --------------------------------------------------------------------------------------------
+# The library directory
+# --------------------------------------------------------------------------------------------
+SCALAR_COLUMNS = ("theta1_start_deg", "theta1_end_deg", "theta2_start_deg", "theta2_end_deg",
+                  "duration_s", "payload_kg", "wall_time_s")
+SUMMARY_COLUMNS = ("objective_before", "objective_after", "reduction_percent", "evaluations",
+                   "search_time_s", "search_objective")
+
+
+@dataclass
+class Library:
+    """A library directory (see the module docstring): :meth:`open` it for a grid, :meth:`add`
+    each finished item, :meth:`write_columns` at the end; :meth:`records` reads the journal."""
+
+    path: Path
+    finished: dict[str, dict[str, Any]] = field(default_factory=dict)
+
+    @property
+    def journal(self) -> Path:
+        return self.path / "items.jsonl"
+
+    @property
+    def columns_file(self) -> Path:
+        return self.path / "library.npz"
+
+    @classmethod
+    def open(cls, path: str | Path, grid: Grid | None = None) -> Library:
+        """The library at ``path`` (created for ``grid`` if new). With a ``grid``, a library of
+        another robot, another format version or other settings for a preset is refused."""
+        p = Path(path)
+        header_file = p / "library.json"
+        if grid is not None:
+            header = {"format": "flexarm trajectory library", "version": LIBRARY_VERSION,
+                      "robot": robot_fingerprint(grid.robot),
+                      "robot_source": grid.robot.urdf_source,
+                      "settings": json.loads(json.dumps(
+                          {k: settings_to_dict(v) for k, v in grid.settings.items()}))}
+            if header_file.is_file():
+                old = json.loads(header_file.read_text())
+                for name in ("version", "robot"):
+                    if old.get(name) != header[name]:
+                        raise ConfigError(f"--out {p}: holds a library of {name} {old.get(name)!r}"
+                                          f", this grid's is {header[name]!r}; use another directory")
+                for preset, s in header["settings"].items():
+                    if preset in old.get("settings", {}) and old["settings"][preset] != s:
+                        raise ConfigError(f"--out {p}: its preset {preset!r} was planned with "
+                                          "other settings; use another directory")
+                header["settings"] = {**old.get("settings", {}), **header["settings"]}
+            p.mkdir(parents=True, exist_ok=True)
+            (p / "trajectories").mkdir(exist_ok=True)
+            tmp = header_file.with_suffix(".tmp")
+            tmp.write_text(json.dumps(header, indent=2))
+            os.replace(tmp, header_file)
+        elif not header_file.is_file():
+            raise ConfigError(f"library {p}: no library.json; make one with flexarm batch")
+        lib = cls(p)
+        lib.finished = {r["key"]: r for r in lib.records()}
+        return lib
+
+    def header(self) -> dict[str, Any]:
+        return json.loads((self.path / "library.json").read_text())
+
+    def records(self) -> list[dict[str, Any]]:
+        """The journal's records, in the order they finished (the last of equal keys wins); a
+        torn last line (a run killed while writing it) is skipped."""
+        if not self.journal.is_file():
+            return []
+        out: dict[str, dict[str, Any]] = {}
+        for line in self.journal.read_text().splitlines():
+            try:
+                r = json.loads(line)
+            except json.JSONDecodeError:
+                continue
+            out[r["key"]] = r
+        return list(out.values())
+
+    def trajectory_path(self, key: str) -> Path:
+        return self.path / "trajectories" / f"{key}.csv"
+
+    def add(self, outcome: ItemOutcome) -> None:
+        """Store a finished item: its trajectory (written to a temporary file and renamed),
+        then its journal line, flushed and synced to disk."""
+        r = dict(outcome.record)
+        if outcome.trajectory is not None:
+            final = self.trajectory_path(r["key"])
+            tmp = final.with_suffix(".tmp")
+            outcome.trajectory.to_csv(tmp)
+            os.replace(tmp, final)
+            r["trajectory"] = str(final.relative_to(self.path))
+        with open(self.journal, "a") as fh:
+            fh.write(json.dumps(r) + "\n")
+            fh.flush()
+            os.fsync(fh.fileno())
+        self.finished[r["key"]] = r
+
+    def write_columns(self) -> Path:
+        """Rewrite ``library.npz`` from the journal: one array per column, one row per item
+        (:func:`columns`)."""
+        cols = columns(self.records())
+        tmp = self.path / "library.tmp.npz"
+        np.savez_compressed(tmp, **cols)
+        os.replace(tmp, self.columns_file)
+        return self.columns_file
+
+
+def columns(records: Iterable[dict[str, Any]]) -> dict[str, np.ndarray]:
+    """The records as columns: strings ``key``, ``preset``, ``status``, ``failure``,
+    ``trajectory`` and ``summary_json``; floats :data:`SCALAR_COLUMNS`,
+    :data:`SUMMARY_COLUMNS` (NaN for a failed item) and ``before.<metric>``/``after.<metric>``
+    (the summary's metrics_before/after); ``knots_rad`` and ``knot_times_s`` as 2-D arrays padded
+    with NaN to the widest item."""
+    records = list(records)
+    n = len(records)
+    out: dict[str, np.ndarray] = {
+        k: np.array([str(r.get(k, "")) for r in records], dtype=str)
+        for k in ("key", "preset", "status", "failure", "trajectory")}
+    out["summary_json"] = np.array([json.dumps(r.get("summary")) for r in records], dtype=str)
+    for k in SCALAR_COLUMNS:
+        out[k] = np.array([float(r[k]) for r in records], dtype=float)
+    for k in SUMMARY_COLUMNS:
+        out[k] = np.array([float(r["summary"][k]) if r.get("summary") else np.nan
+                           for r in records], dtype=float)
+    for side in ("before", "after"):
+        names = sorted({m for r in records if r.get("summary")
+                        for m in r["summary"][f"metrics_{side}"]})
+        for m in names:
+            out[f"{side}.{m}"] = np.array(
+                [float(r["summary"][f"metrics_{side}"].get(m, np.nan)) if r.get("summary")
+                 else np.nan for r in records], dtype=float)
+    for k in ("knots_rad", "knot_times_s"):
+        width = max([len(r.get(k, [])) for r in records] + [0])
+        a = np.full((n, width), np.nan)
+        for i, r in enumerate(records):
+            v = r.get(k, [])
+            a[i, :len(v)] = v
+        out[k] = a
+    return out
+
+
+def read_columns(path: str | Path) -> dict[str, np.ndarray]:
+    """The columns of a library directory's ``library.npz`` (rebuilt first if the journal is
+    newer, e.g. after a killed run)."""
+    lib = Library.open(path)
+    if (not lib.columns_file.is_file()
+            or lib.columns_file.stat().st_mtime < lib.journal.stat().st_mtime):
+        lib.write_columns()
+    with np.load(lib.columns_file, allow_pickle=False) as data:
+        return {k: data[k] for k in data.files}

@@ -12,7 +12,8 @@ planner:
     theta2_end_deg: 50.0
     duration: 5.0                 # s, motion time t_k
     preset: full                  # full (drives 1-3, rest-to-rest, 3D error + residual vibration) | paper (section 3)
-    method: ""                    # nelder-mead | least-squares; "" = the preset's
+    method: ""                    # nelder-mead | least-squares | learned | learned+refine; "" = the preset's
+    learned_model: ""             # learned-planner file (flexarm train) for method learned / learned+refine
     knots: 0                      # decisive values per corrected drive; 0 = the preset's
     max_evaluations: 0            # simulations the optimiser may run; 0 = the preset's
     sample_rate: 100.0            # Hz, samples of the published trajectory; 0 = the preset's

@@ -28,7 +28,7 @@ SYSTEM_KEYS = {
     "numba": "python3-numba",
     "urdf_parser_py": "urdfdom_py",
 }
-PIP_ONLY = {"mcap", "ray"}  # no rosdep key exists: the README says `pip install mcap ray`
+PIP_ONLY = {"mcap", "ray"}  # no rosdep key exists: the README says `pip install mcap`, `pip install ray`
 # ROS packages of Jazzy (geometry2) used where installed; the PyPI wheels lack them
 OPTIONAL_ROS = {"tf2_msgs"}
 

@@ -252,3 +252,55 @@ def test_oversized_rigid_trajectories_and_paths_are_refused(ros_context, tmp_pat
     finally:
         planner.destroy_node()
         probe.destroy_node()
+
+
+def test_method_learned_publishes_the_prediction_and_refuses_another_robot(ros_context, tmp_path):
+    """``method: learned`` publishes the learned planner's trajectory of the parameters' motion
+    (the same as the planner computes it offline) and a summary; a model file of another
+    robot is refused when the parameters are set, with the reason."""
+    import math
+
+    import numpy as np
+    import yaml
+
+    from flexarm_ros.config import paper_config
+    from flexarm_ros.model import build_model
+    from flexarm_ros.planner.batch import run_serial
+    from flexarm_ros.planner.learned import answer, train
+    from flexarm_ros.planner.library import MotionParameters, family_motion, load_grid
+
+    (tmp_path / "grid.yaml").write_text(yaml.safe_dump({
+        "n": N, "presets": ["paper"], "overrides": {"method": "least-squares", "step": 0.01},
+        "sample": {"count": 8, "seed": 5, "theta1_travel": [60.0, 120.0],
+                   "theta2_start": [40.0, 50.0], "theta2_end": [45.0, 55.0],
+                   "duration": [4.0, 6.0]}}))
+    run_serial(load_grid(tmp_path / "grid.yaml"), tmp_path / "lib", write=lambda line: None)
+    model = build_model(paper_config().with_flexible(n=N))
+    learned, _ = train(tmp_path / "lib", model, held_out=0.0, evaluate=0)
+    path = learned.save(tmp_path / "model.npz")
+    expected = answer(learned, model, family_motion(MotionParameters(
+        0.0, math.radians(90.0), math.radians(45.0), math.radians(50.0), 5.0)))
+
+    bags = tmp_path / "bags"
+    planner = _planner(ros_context, bags, method="learned", learned_model=str(path))
+    probe = rclpy.create_node("probe", context=ros_context)
+    executor = _executor(ros_context, planner, probe)
+    plans = Inbox(probe, String, "/planner/plan_summary", SUMMARIES)
+    trajectories = Inbox(probe, JointTrajectory, "/flexarm/trajectory", SUMMARIES)
+    replan = probe.create_client(Trigger, "/planner/replan")
+    try:
+        spin_until(executor, replan.service_is_ready, 10, "the replan service")
+        future = replan.call_async(Trigger.Request())
+        spin_until(executor, lambda: future.done() and len(plans) >= 1 and len(trajectories) >= 1,
+                   20, "the learned plan")
+        summary = _json(plans)[0]
+        assert (summary["status"], summary["method"], summary["preset"]) == ("done", "learned",
+                                                                             "paper")
+        msg = trajectories.last
+        got = np.array([list(p.positions) for p in msg.points])
+        np.testing.assert_allclose(got, expected.trajectory.positions, rtol=0, atol=1e-12)
+        refused = planner.set_parameters([rclpy.parameter.Parameter("n", value=N + 1)])[0]
+        assert not refused.successful and "trained for robot" in refused.reason
+    finally:
+        planner.destroy_node()
+        probe.destroy_node()

@@ -23,6 +23,9 @@ from flexarm_ros.config import DRIVES, ConfigError, ManipulatorConfig, load_mani
 from flexarm_ros.planner import PRESETS, PlanSettings
 from flexarm_ros.planner.trajectory import Limits
 
+LEARNED_METHODS = ("learned", "learned+refine")
+"""Planner methods that answer with the learned planner of ``learned_model``."""
+
 
 @dataclass(frozen=True)
 class Param:
@@ -83,7 +86,7 @@ def settings_from(values: Mapping[str, Any]) -> PlanSettings:
     changes: dict[str, Any] = {"limits": Limits(
         (float(vmax),) * len(DRIVES) if vmax > 0 else base.velocity,
         (float(amax),) * len(DRIVES) if amax > 0 else base.acceleration)}
-    if values["method"]:
+    if values["method"] and values["method"] not in LEARNED_METHODS:  # the model's settings
         changes["method"] = values["method"]
     if values["knots"] > 0:
         changes["knots"] = int(values["knots"])

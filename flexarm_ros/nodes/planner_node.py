@@ -77,10 +77,17 @@ from flexarm_ros.nodes.motions import (
     motion_from_text,
     quote,
 )
-from flexarm_ros.nodes.parameters import Param, declare, manipulator_from, settings_from
+from flexarm_ros.nodes.parameters import (
+    LEARNED_METHODS,
+    Param,
+    declare,
+    manipulator_from,
+    settings_from,
+)
 from flexarm_ros.nodes.process import run_node
 from flexarm_ros.nodes.recording import LATCHED, NodeRecorder
 from flexarm_ros.planner import PlanResult, PlanSettings, plan
+from flexarm_ros.planner.library import robot_fingerprint
 from flexarm_ros.planner.path_compensation import (
     TASK_SETTINGS,
     compensate_trajectory,
@@ -116,7 +123,11 @@ PARAMETERS = (
     Param("preset", "full", "planner formulation: 'full' (drives 1-3, rest-to-rest, 3D error and "
           "residual vibration, least squares) or 'paper' (section 3; its spline jumps the drive "
           "velocity at t0)"),
-    Param("method", "", "'nelder-mead' or 'least-squares'; '' = the preset's"),
+    Param("method", "", "'nelder-mead' or 'least-squares'; 'learned' (the learned planner of "
+          "learned_model: a prediction, no optimisation; its settings, not the preset's) or "
+          "'learned+refine' (the optimiser started at the prediction); '' = the preset's"),
+    Param("learned_model", "", "learned-planner file (flexarm train) for method learned / "
+          "learned+refine; refused if trained for another robot"),
     Param("knots", 0, "decisive values per corrected drive (n3 >= 2); 0 = the preset's",
           low=0, high=100),
     Param("max_evaluations", 0, "simulations the optimiser may run; 0 = the preset's",
@@ -179,6 +190,7 @@ class PlanRequest:
     settings: PlanSettings
     source: str
     spatial: Any = None  # (model, progress) -> (PlanResult, summary extras): a task or filter job
+    learned: Any = None  # (LearnedPlanner, method, payload kg) for method learned / learned+refine
 
 
 @dataclass
@@ -196,7 +208,7 @@ class _Delivery:
     """The latest finished plan and whether the controller has had it."""
 
     number: int
-    result: PlanResult
+    result: Any  # a PlanResult, or a LearnedAnswer (method learned): both have .trajectory
     delivered: bool = False
 
 
@@ -210,6 +222,7 @@ class PlannerNode(Node):
         ``parameter_overrides``)."""
         super().__init__("planner", **kwargs)
         declare(self, PARAMETERS)
+        self._learned_cache: tuple[tuple[str, str], Any] | None = None
         self._bounds = InputBounds(*(int(self.get_parameter(name).value) for name in (
             "max_goal_bytes", "max_goal_depth", "max_goal_aliases", "max_file_bytes")))
         self._request(self._values(), "check")  # fail at start on bad parameters
@@ -268,7 +281,29 @@ class PlannerNode(Node):
         """Build (and so validate) a plan request; raises ConfigError naming the parameter."""
         if motion is None:
             motion, label = motion_from(values, self._bounds)
-        return PlanRequest(manipulator_from(values), motion, label, settings_from(values), source)
+        cfg = manipulator_from(values)
+        learned = None
+        if values["method"] in LEARNED_METHODS:
+            learned = self._learned_planner(values, cfg, motion)
+        return PlanRequest(cfg, motion, label, settings_from(values), source, learned=learned)
+
+    def _learned_planner(self, values: dict[str, Any], cfg: ManipulatorConfig, motion: Motion,
+                         ) -> tuple[Any, str, float]:
+        """The learned planner of ``learned_model`` (read once per file and robot), checked
+        against the robot and the motion (one of its family); raises ConfigError."""
+        from flexarm_ros.planner.learned import LearnedPlanner
+        from flexarm_ros.planner.library import parameters_of, payload_mass
+
+        path = values["learned_model"]
+        if not path:
+            raise ConfigError(f"learned_model: method {values['method']!r} needs a model file "
+                              "(flexarm train)")
+        key = (path, robot_fingerprint(cfg))
+        if self._learned_cache is None or self._learned_cache[0] != key:
+            self._learned_cache = (key, LearnedPlanner.load(path, cfg))
+        payload = payload_mass(cfg, motion.payload or cfg.payload)
+        parameters_of(motion, payload)  # refuse a motion outside the family at request time
+        return self._learned_cache[1], values["method"], payload
 
     def _check_parameters(self, params: list[Parameter]) -> SetParametersResult:
         """Refuse a change that would make the next plan fail to set up."""
@@ -492,6 +527,10 @@ class PlannerNode(Node):
             extras = None
             if req.spatial is not None:  # a task in space or a rigid trajectory to compensate
                 result, extras = req.spatial(build_model(req.cfg), self._progress(job))
+            elif req.learned is not None:
+                result = self._run_learned(job)
+                if result is None:
+                    return
             else:
                 result = plan(build_model(req.cfg), req.motion, req.settings,
                               progress=self._progress(job))
@@ -511,6 +550,38 @@ class PlannerNode(Node):
                 self._outcome(job, status, job.stopped or status)
             return
         self._publish(job, result, extras)
+
+    def _run_learned(self, job: _Job) -> PlanResult | None:
+        """``learned``: publish the prediction (no simulation; returns None); ``learned+refine``:
+        the optimiser from the prediction (returns its result, published as any plan's)."""
+        from flexarm_ros.planner.learned import answer, refine
+        from flexarm_ros.planner.library import item_model
+
+        req = job.request
+        planner, method, payload = req.learned
+        model = item_model(build_model(req.cfg.with_payload(None)), payload)
+        if method == "learned+refine":
+            result, a = refine(planner, model, req.motion, payload, progress=self._progress(job))
+        else:
+            a = answer(planner, model, req.motion, payload)
+        for w in a.warnings:
+            self.get_logger().warning(f"plan {job.number}: learned model extrapolates: {w}")
+        if method == "learned+refine":
+            return result
+        self._nominal_pub.publish(trajectory_to_msg(a.nominal_trajectory))
+        self._trajectory_pub.publish(trajectory_to_msg(a.trajectory))
+        with self._cond:
+            self._latest = _Delivery(job.number, a)
+        if self._controller_pub is not None:
+            self._deliver_when_matched()
+        self.get_logger().info(f"plan {job.number} ({req.source}) done: {req.label}: learned, "
+                               f"inference {1e3 * a.inference_time:.1f} ms")
+        self._summary_pub.publish(String(data=to_json({
+            **a.summary(), "plan": job.number, "ok": True, "status": "done",
+            "source": req.source, "motion": req.label, "preset": planner.meta["preset"],
+            "duration_s": a.trajectory.duration, "points": len(a.trajectory.t),
+            "trajectory_topic": self._trajectory_pub.topic})))
+        return None
 
     def _outcome(self, job: _Job, status: str, reason: str) -> None:
         """Publish the summary of a plan that did not finish (``status`` and why)."""

@@ -295,6 +295,7 @@ class TrainReport:
     cv_rms_deg: float
     validation_rms_deg: float
     evaluated: list[dict[str, float]] = field(default_factory=list)
+    held_out_rows: list[int] = field(default_factory=list)  # rows of the library's columns
 
     def summary(self) -> dict[str, Any]:
         out: dict[str, Any] = {k: getattr(self, k) for k in (
@@ -356,7 +357,8 @@ def _inputs(cols: dict[str, np.ndarray], rows: np.ndarray) -> np.ndarray:
                             cols["duration_s"][rows], cols["payload_kg"][rows]])
 
 
-def _parameters(cols: dict[str, np.ndarray], i: int) -> MotionParameters:
+def parameters_at(cols: dict[str, np.ndarray], i: int) -> MotionParameters:
+    """The motion parameters of row ``i`` of a library's columns."""
     return MotionParameters(*(math.radians(float(cols[k][i])) for k in (
         "theta1_start_deg", "theta1_end_deg", "theta2_start_deg", "theta2_end_deg")),
         float(cols["duration_s"][i]), float(cols["payload_kg"][i]))
@@ -394,10 +396,10 @@ def train(path: str | Path, base: RfeModel, *, preset: str | None = None,
     report = TrainReport(len(fit_rows), n_out, info["degree"], info["ridge"],
                          math.degrees(info["cv_rms_rad"]),
                          math.degrees(float(np.sqrt(np.mean((pred - Y[test]) ** 2))))
-                         if n_out else float("nan"))
+                         if n_out else float("nan"), held_out_rows=idx[test].tolist())
     for j, k in enumerate(test[:evaluate] if evaluate is not None else test):
         i = idx[k]
-        p = _parameters(cols, i)
+        p = parameters_at(cols, i)
         model = item_model(base, p.payload)
         problem = Problem(model, family_motion(p), settings, rigid=rigid_model(model))
         m, _ = score(model, family_motion(p), settings, problem.trajectory(pred[j]))

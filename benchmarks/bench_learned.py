@@ -1,0 +1,90 @@
+"""Benchmark of the learned planner on a library's held-out motions.
+
+Run: ``python benchmarks/bench_learned.py LIBRARY [--refine 20] [--nelder-mead 6]``
+(LIBRARY: a ``flexarm batch`` directory of the paper arm, n = 5, e.g. of
+``config/grids/paper_library.yaml``). Trains with 20 % of the motions held out, then prints for
+docs/BENCHMARKS.md, on the held-out motions:
+
+* the objective each reaches, every trajectory executed again step-converged: no correction,
+  the optimiser (the library's), the learned prediction; the learned planner's share of the
+  optimiser's reduction, (F_0 - F_learned) / (F_0 - F_optimiser);
+* the inference time of a learned answer (prediction + trajectory, in this process, warm);
+* simulations of the optimiser from its cold start vs from the prediction (``learned+refine``),
+  with least squares on ``--refine`` motions and with the paper's Nelder-Mead on
+  ``--nelder-mead`` motions.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from dataclasses import replace
+from pathlib import Path
+
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parent.parent))  # the source tree, not an install
+from flexarm_ros.config import paper_config
+from flexarm_ros.model import build_model
+from flexarm_ros.planner import plan
+from flexarm_ros.planner.learned import answer, library_data, parameters_at, refine, train
+from flexarm_ros.planner.library import family_motion, item_model
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("library")
+    ap.add_argument("--refine", type=int, default=20)
+    ap.add_argument("--nelder-mead", type=int, default=6)
+    args = ap.parse_args()
+    base = build_model(paper_config())
+    t0 = time.perf_counter()
+    planner, report = train(args.library, base, held_out=0.2, evaluate=None)
+    train_time = time.perf_counter() - t0
+    s = report.summary()
+    print("\n".join(report.lines()))
+    print(f"(training and re-simulating {s['evaluated']} held-out motions: {train_time:.1f} s)\n")
+
+    cols, _, _, _ = library_data(args.library)
+    motions = []
+    for i in report.held_out_rows:
+        p = parameters_at(cols, i)
+        motions.append((i, p, item_model(base, p.payload), family_motion(p)))
+
+    times = []
+    for _, p, model, motion in motions:
+        answer(planner, model, motion, p.payload)  # warm: the rigid model of this payload
+        t = time.perf_counter()
+        answer(planner, model, motion, p.payload)
+        times.append(time.perf_counter() - t)
+    times_ms = 1e3 * np.asarray(times)
+    print(f"inference (prediction + trajectory), {len(times)} held-out motions: median "
+          f"{np.median(times_ms):.2f} ms, max {times_ms.max():.2f} ms\n")
+
+    print("| optimiser | motions | simulations, cold start (median) | from the prediction "
+          "(median) | ratio (median) | objective cold / refined (median) |")
+    print("|---|---|---|---|---|---|")
+    settings = planner.settings
+    for name, s_, count in (("least squares (library's)", settings, args.refine),
+                            ("Nelder-Mead (paper's)", replace(settings, method="nelder-mead"),
+                             args.nelder_mead)):
+        cold, warm, ratio, fr = [], [], [], []
+        for i, p, model, motion in motions[:count]:
+            if s_.method == settings.method:
+                c_eval, c_obj = float(cols["evaluations"][i]), float(cols["objective_after"][i])
+            else:
+                r = plan(model, motion, s_)
+                c_eval, c_obj = r.evaluations, r.objective_after
+            w, _ = refine(planner, model, motion, p.payload, settings=s_)
+            cold.append(c_eval)
+            warm.append(w.evaluations)
+            ratio.append(w.evaluations / c_eval)
+            fr.append(c_obj / w.objective_after)
+        if cold:
+            print(f"| {name} | {len(cold)} | {np.median(cold):.0f} | {np.median(warm):.0f} | "
+                  f"{np.median(ratio):.2f} | {np.median(fr):.3f} |")
+
+
+if __name__ == "__main__":
+    main()

@@ -167,16 +167,35 @@ def test_a_signal_during_start_up_stops_the_simulator(tmp_path: Path, delay: flo
         out, err = proc.communicate(timeout=STARTUP_TIMEOUT)
     finally:
         proc.kill()
-    # the launcher installs the handler within ~0.1 s of the interpreter's start (a signal
-    # before that gets Python's default: a KeyboardInterrupt traceback); never lost (the
-    # communicate() deadline). Rarely (~1 in 20 under load, cause not yet found) the process
-    # ends by the signal itself (-SIGINT) instead of exit 0: stopped all the same, bag complete.
-    if delay >= 2.0 or proc.returncode == 0:
-        assert proc.returncode in (0, -signal.SIGINT) and "Traceback" not in err, err[-3000:]
-    assert proc.returncode in (0, 1, -signal.SIGINT), err[-3000:]
+    # the launcher installs the handler within ~0.1 s of the interpreter's start; a signal
+    # before that (possible only at the first delay, on a loaded machine) gets Python's default:
+    # a KeyboardInterrupt traceback and exit -SIGINT. Never lost (the communicate() deadline).
+    early = delay < 1.0 and proc.returncode == -signal.SIGINT and "KeyboardInterrupt" in err
+    assert early or (proc.returncode == 0 and "Traceback" not in err), (proc.returncode,
+                                                                         err[-3000:])
     for bag in (tmp_path / "bags").glob("simulator_*"):
         assert check_bag(bag).complete
         read_bag(bag)
+
+
+def test_a_start_up_interrupt_inside_generated_code_still_exits_0() -> None:
+    # CPython marks a KeyboardInterrupt that ends an exec() of a string (what dataclasses and
+    # numba do at import time) as unhandled, and kills the process by SIGINT at exit even when
+    # it was caught; the start-up interrupt must not be marked (the -2 exits of the simulator)
+    code = textwrap.dedent("""\
+        import os, signal
+        from flexarm_ros.nodes import signals
+        signals.install()
+        try:
+            exec("os.kill(os.getpid(), signal.SIGINT)\\nimport time\\ntime.sleep(5)",
+                 {"os": os, "signal": signal})
+        except KeyboardInterrupt:
+            print("stopped")
+        signals.uninstall()
+        """)
+    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                          timeout=60)
+    assert (proc.returncode, proc.stdout.strip()) == (0, "stopped"), proc.stderr[-2000:]
 
 
 @needs_install

@@ -5,7 +5,12 @@ The executables start here (``python -m flexarm_ros.nodes.signals simulator``, w
 handlers of a :class:`StopRequest`, then imports the node module (numpy, numba, rclpy: about a
 second) and runs its ``main()``, which is :func:`flexarm_ros.nodes.process.run_node`.
 
-During start-up a signal raises ``KeyboardInterrupt`` at once. Python drops an exception that
+During start-up a signal raises :class:`StartupInterrupt` (a ``KeyboardInterrupt``) at once.
+Not ``KeyboardInterrupt`` itself: CPython remembers a ``KeyboardInterrupt`` that ends any
+``exec``/``eval`` of a string (``dataclasses``, ``namedtuple`` and numba generate code that way
+at import time) as "unhandled" even when it is caught later, and then ends the process by
+SIGINT (exit -2) after a clean stop; it compares the exception's type by identity, so a
+subclass is not remembered. Python drops an exception that
 is raised inside a callback it calls from C (a weakref callback of importlib's module locks, a
 ctypes callback such as llvmlite's object-cache hook during numba compilation: "Exception
 ignored in ..."); that is how Ctrl-C got lost during the simulator's start-up. So a
@@ -35,6 +40,11 @@ NODES = {"planner": "flexarm_ros.nodes.planner_node",
          "replay": "flexarm_ros.nodes.replay_node"}
 
 
+class StartupInterrupt(KeyboardInterrupt):
+    """The ``KeyboardInterrupt`` a stop signal raises during start-up (see the module docstring
+    for why it is a subclass)."""
+
+
 class StopRequest:
     """What the SIGINT/SIGTERM handler of a node process records (see the module docstring)."""
 
@@ -43,6 +53,8 @@ class StopRequest:
         self.signum: int | None = None
         #: True until the node's bag opens: a signal raises KeyboardInterrupt.
         self.in_startup = True
+        #: True if the first signal arrived during the start-up.
+        self.during_startup = False
         self._pending = False  # a KeyboardInterrupt raised and not (yet) known to be dropped
         self._retry: threading.Timer | None = None
         self._previous: dict[int, Any] = {}
@@ -73,9 +85,10 @@ class StopRequest:
         """The signal handler: record, and during start-up interrupt."""
         if self.signum is None:
             self.signum = signum
+            self.during_startup = self.in_startup
         if self.in_startup and not self._pending:
             self._pending = True
-            raise KeyboardInterrupt
+            raise StartupInterrupt
 
     def startup_is_over(self) -> None:
         """From now on a signal only records the request."""
@@ -133,14 +146,17 @@ def launch(node: str, argv: list[str]) -> None:
     try:
         try:
             module = importlib.import_module(NODES[node])
-        except KeyboardInterrupt:
-            raise SystemExit(0) from None
-        if stop.requested:  # a signal during the imports
-            raise SystemExit(0)
-        try:
+            if stop.requested:  # a signal during the imports whose interrupt was dropped
+                raise SystemExit(0)
             module.main(argv)
         except KeyboardInterrupt:  # a start-up signal before run_node's own try
             raise SystemExit(0) from None
+        except Exception:
+            # the start-up interrupt turned into another error by the C code it landed in
+            # (an extension module's init: "ImportError: initialization failed")
+            if stop.during_startup:
+                raise SystemExit(0) from None
+            raise
     finally:
         uninstall()  # cancels a pending re-delivery on every way out
 

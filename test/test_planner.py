@@ -197,14 +197,17 @@ def test_sensitivity_jacobian_matches_central_differences_of_whole_simulations(c
     from flexarm_ros.planner.compensation import initial_guess
 
     x = initial_guess(problem) + np.radians(0.5) * np.cos(np.arange(problem.size))
-    J = problem.jacobian(x)
+    J = problem.jacobian(x, every=1)
     h = 1e-6
     J_fd = np.column_stack([(problem.residuals(x + h * e) - problem.residuals(x - h * e)) / (2 * h)
                             for e in np.eye(problem.size)])
     assert np.abs(J).max() > 0
     assert np.linalg.norm(J - J_fd) < 1e-6 * np.linalg.norm(J_fd)
+    # linearised every 4th step and interpolated (what the search uses): close, not exact
+    J_every = problem.jacobian(x, every=4)
+    assert 1e-9 * np.linalg.norm(J_fd) < np.linalg.norm(J_every - J_fd) < 1e-3 * np.linalg.norm(J_fd)
     # the tangent the integrator's Newton iteration uses is not enough for an exact Jacobian
-    J_tangent = problem.jacobian(x, exact=False)
+    J_tangent = problem.jacobian(x, exact=False, every=1)
     assert np.linalg.norm(J_tangent - J_fd) > 10 * np.linalg.norm(J - J_fd)
 
 

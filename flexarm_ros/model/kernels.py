@@ -416,6 +416,137 @@ def _cholesky_solve(S: np.ndarray, b: np.ndarray, x: np.ndarray) -> bool:
 
 
 @njit(**JIT)
+def lu_factor(M, piv) -> bool:
+    """In-place LU factorisation with partial pivoting (M = P L U); False if singular."""
+    n = M.shape[0]
+    for k in range(n):
+        m = k
+        big = abs(M[k, k])
+        for i in range(k + 1, n):
+            if abs(M[i, k]) > big:
+                big = abs(M[i, k])
+                m = i
+        if not big > 0.0:
+            return False
+        piv[k] = m
+        if m != k:
+            for c in range(n):
+                M[k, c], M[m, c] = M[m, c], M[k, c]
+        for i in range(k + 1, n):
+            M[i, k] /= M[k, k]
+            f = M[i, k]
+            if f != 0.0:
+                for c in range(k + 1, n):
+                    M[i, c] -= f * M[k, c]
+    return True
+
+
+@njit(**JIT)
+def lu_solve(M, piv, B) -> None:
+    """Solve (P L U) X = B in place for all columns of B (n, m)."""
+    n = M.shape[0]
+    m = B.shape[1]
+    for k in range(n):
+        if piv[k] != k:
+            for c in range(m):
+                B[k, c], B[piv[k], c] = B[piv[k], c], B[k, c]
+    for i in range(n):
+        for k in range(i):
+            f = M[i, k]
+            if f != 0.0:
+                for c in range(m):
+                    B[i, c] -= f * B[k, c]
+    for i in range(n - 1, -1, -1):
+        for k in range(i + 1, n):
+            f = M[i, k]
+            if f != 0.0:
+                for c in range(m):
+                    B[i, c] -= f * B[k, c]
+        d = M[i, i]
+        for c in range(m):
+            B[i, c] /= d
+
+
+@njit(**JIT)
+def _gravity_residual(K, coords, gravity, phi, q, R, p, z, zero, tau, r) -> None:
+    """r = C phi + G_f(theta, phi) at the drive angles already in q (the statics of eq. 5)."""
+    flex_idx = coords.flex_index
+    for i in range(flex_idx.shape[0]):
+        q[flex_idx[i]] = phi[i]
+    fk(K, q, R, p, z)
+    rnea(K, q, zero, zero, gravity, R, p, z, tau)
+    for i in range(flex_idx.shape[0]):
+        r[i] = coords.stiffness[i] * phi[i] + tau[flex_idx[i]]
+
+
+@njit(**JIT)
+def static_equilibrium(K: KernelModel, coords: Coordinates, gravity: np.ndarray,
+                       theta: np.ndarray, linear: bool, tol: float, max_iter: int,
+                       phi: np.ndarray) -> tuple[int, float]:
+    """phi solving C phi + G_f(theta, phi) = 0 (eq. 5 at rest, drives held at theta), by
+    Newton's method with a forward-difference tangent C + dG_f/dphi (step 1e-7 rad; the
+    geometric stiffness of gravity). ``linear`` (eq. 3): G_f at phi = 0, one division by C.
+    Writes phi; returns (Newton steps, or -1 if not converged in ``max_iter``; the last
+    residual's largest entry, N m). Converged: the largest step < ``tol`` (rad) or the largest
+    residual < ``tol`` x max C."""
+    drive_idx, flex_idx, c_f = coords.drive_index, coords.flex_index, coords.stiffness
+    nf = flex_idx.shape[0]
+    nq = nf + drive_idx.shape[0]
+    nj = K.qidx.shape[0]
+    R = np.empty((nj, 3, 3))
+    p = np.empty((nj, 3))
+    z = np.empty((nj, 3))
+    q = np.zeros(nq)
+    zero = np.zeros(nq)
+    tau = np.zeros(nq)
+    r = np.empty(nf)
+    r2 = np.empty(nf)
+    e = np.empty(nf)
+    J = np.empty((nf, nf))
+    step = np.empty((nf, 1))
+    piv = np.zeros(nf, dtype=np.int64)
+    for i in range(drive_idx.shape[0]):
+        q[drive_idx[i]] = theta[i]
+    c_max = 0.0
+    for i in range(nf):
+        phi[i] = 0.0
+        c_max = max(c_max, c_f[i])
+    _gravity_residual(K, coords, gravity, phi, q, R, p, z, zero, tau, r)
+    if linear:
+        for i in range(nf):
+            phi[i] = -r[i] / c_f[i]
+        return 0, 0.0
+    h = 1e-7
+    for it in range(max_iter):
+        for k in range(nf):
+            for i in range(nf):
+                e[i] = phi[i]
+            e[k] += h
+            _gravity_residual(K, coords, gravity, e, q, R, p, z, zero, tau, r2)
+            for i in range(nf):
+                J[i, k] = (r2[i] - r[i]) / h
+        for i in range(nf):
+            step[i, 0] = -r[i]
+        if not lu_factor(J, piv):
+            return -1, math.inf
+        lu_solve(J, piv, step)
+        big_step = 0.0
+        for i in range(nf):
+            phi[i] += step[i, 0]
+            big_step = max(big_step, abs(step[i, 0]))
+        _gravity_residual(K, coords, gravity, phi, q, R, p, z, zero, tau, r)
+        big_r = 0.0
+        for i in range(nf):
+            big_r = max(big_r, abs(r[i]))
+        if big_step < tol or big_r < tol * c_max:
+            return it + 1, big_r
+    big_r = 0.0
+    for i in range(nf):
+        big_r = max(big_r, abs(r[i]))
+    return -1, big_r
+
+
+@njit(**JIT)
 def integrate(K: KernelModel, coords: Coordinates, gravity: np.ndarray, settings: NewmarkSettings,
               theta, theta_d, theta_dd, phi0, phid0, phi, phi_d, phi_dd, moments, iterations):
     """Newmark / HHT-alpha integration of eq. (5) with the drives prescribed (eq. 6).

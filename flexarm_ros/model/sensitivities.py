@@ -38,88 +38,41 @@ import math
 import numpy as np
 
 from flexarm_ros.model import kernels
-from flexarm_ros.model.kernels import crba, fk, njit, rnea
+from flexarm_ros.model.kernels import crba, fk, lu_factor, lu_solve, njit, rnea
 
 JIT = kernels.JIT
 EPS = 1e-7  # rad, rad/s: forward-difference step of the RNEA derivatives
 
 
 @njit(**JIT)
-def _load(q, qd, qdd, drive_idx, flex_idx, th, thd, thdd, ph, phd, a):
-    for i in range(drive_idx.shape[0]):
-        q[drive_idx[i]] = th[i]
-        qd[drive_idx[i]] = thd[i]
-        qdd[drive_idx[i]] = thdd[i]
-    for i in range(flex_idx.shape[0]):
-        q[flex_idx[i]] = ph[i]
-        qd[flex_idx[i]] = phd[i]
-        qdd[flex_idx[i]] = a[i]
-
-
-@njit(**JIT)
-def _lu_factor(M, piv) -> bool:
-    """In-place LU factorisation with partial pivoting (M = P L U); False if singular."""
-    n = M.shape[0]
-    for k in range(n):
-        m = k
-        big = abs(M[k, k])
-        for i in range(k + 1, n):
-            if abs(M[i, k]) > big:
-                big = abs(M[i, k])
-                m = i
-        if not big > 0.0:
-            return False
-        piv[k] = m
-        if m != k:
-            for c in range(n):
-                M[k, c], M[m, c] = M[m, c], M[k, c]
-        for i in range(k + 1, n):
-            M[i, k] /= M[k, k]
-            f = M[i, k]
-            if f != 0.0:
-                for c in range(k + 1, n):
-                    M[i, c] -= f * M[k, c]
-    return True
-
-
-@njit(**JIT)
-def _lu_solve(M, piv, B) -> None:
-    """Solve (P L U) X = B in place for all columns of B (n, m)."""
-    n = M.shape[0]
-    m = B.shape[1]
-    for k in range(n):
-        if piv[k] != k:
-            for c in range(m):
-                B[k, c], B[piv[k], c] = B[piv[k], c], B[k, c]
-    for i in range(n):
-        for k in range(i):
-            f = M[i, k]
-            if f != 0.0:
-                for c in range(m):
-                    B[i, c] -= f * B[k, c]
-    for i in range(n - 1, -1, -1):
-        for k in range(i + 1, n):
-            f = M[i, k]
-            if f != 0.0:
-                for c in range(m):
-                    B[i, c] -= f * B[k, c]
-        d = M[i, i]
-        for c in range(m):
-            B[i, c] /= d
+def blocks(nf: int, nc: int) -> tuple[int, int, int, int, int, int, int, int, int]:
+    """Column offsets of the blocks of one linearisation (an (nf, W) array, see
+    :func:`_linearise`): F_q, F_q', H_q, A_ff (nf columns each), F_theta, F_theta', A_f,theta,
+    H_theta (nc each), and the width W."""
+    return (0, nf, 2 * nf, 3 * nf, 4 * nf, 4 * nf + nc, 4 * nf + 2 * nc, 4 * nf + 3 * nc,
+            4 * nf + 4 * nc)
 
 
 @njit(**JIT)
 def _linearise(K, drive_idx, flex_idx, gravity, th, thd, thdd, ph, phd, a, cols, exact,
-               R, p, z, q, qd, qdd, tau, tau2, A, zero,
-               Fq, Fqd, Fth, Fthd, Aff, Afth, Hq, Hth, tau0):
-    """At one state: tau0 = tau_f(q, q', [theta'', 0]); its derivatives with respect to phi (Fq),
-    phi' (Fqd) (only if ``exact``), the corrected drives' angles (Fth) and rates (Fthd); A_ff,
-    A_f,theta (corrected columns); and the derivatives of A_ff(q) a with respect to phi (Hq,
-    if ``exact``) and the corrected drive angles (Hth)."""
+               R, p, z, q, qd, qdd, qz, tau, tau2, A, zero, tau0, m0, L):
+    """At one state, into the blocks of L (:func:`blocks`): the derivatives of
+    tau_f(q, q', [theta'', 0]) with respect to phi (F_q) and phi' (F_q') (both only if
+    ``exact``), the corrected drives' angles (F_theta) and rates (F_theta'); A_ff and A_f,theta
+    (corrected columns); and the derivatives of A_ff(q) a with respect to phi (H_q, if
+    ``exact``) and the corrected drive angles (H_theta). Forward differences of the RNEA, step
+    EPS, one RNEA per velocity direction, kinematics and two RNEA per position direction."""
     nf = flex_idx.shape[0]
     nc = cols.shape[0]
-    za = np.zeros(nf)
-    _load(q, qd, qdd, drive_idx, flex_idx, th, thd, thdd, ph, phd, za)
+    o_fq, o_fqd, o_hq, o_aff, o_fth, o_fthd, o_afth, o_hth, _ = blocks(nf, nc)
+    for i in range(drive_idx.shape[0]):
+        q[drive_idx[i]] = th[i]
+        qd[drive_idx[i]] = thd[i]
+        qdd[drive_idx[i]] = thdd[i]
+    for i in range(nf):
+        q[flex_idx[i]] = ph[i]
+        qd[flex_idx[i]] = phd[i]
+        qdd[flex_idx[i]] = 0.0
     fk(K, q, R, p, z)
     rnea(K, q, qd, qdd, gravity, R, p, z, tau)
     for i in range(nf):
@@ -127,179 +80,179 @@ def _linearise(K, drive_idx, flex_idx, gravity, th, thd, thdd, ph, phd, a, cols,
     crba(K, R, p, z, A)
     for i in range(nf):
         for j in range(nf):
-            Aff[i, j] = A[flex_idx[i], flex_idx[j]]
+            L[i, o_aff + j] = A[flex_idx[i], flex_idx[j]]
         for c in range(nc):
-            Afth[i, c] = A[flex_idx[i], drive_idx[cols[c]]]
-    # A_ff a at the base point: rnea with q' = 0, q'' = [0, a], no gravity
-    qz = np.zeros(q.shape[0])
+            L[i, o_afth + c] = A[flex_idx[i], drive_idx[cols[c]]]
+    # A_ff a at the base point (rnea with q' = 0, q'' = [0, a], no gravity: qz, zero)
+    for i in range(qz.shape[0]):
+        qz[i] = 0.0
     for i in range(nf):
         qz[flex_idx[i]] = a[i]
-    m0 = np.empty(nf)
     for i in range(nf):
         acc = 0.0
         for j in range(nf):
-            acc += Aff[i, j] * a[j]
+            acc += L[i, o_aff + j] * a[j]
         m0[i] = acc
+    nfd = nf if exact else 0
     # velocity directions (no change of the kinematics)
-    if exact:
-        for j in range(nf):
-            k = flex_idx[j]
-            qd[k] += EPS
-            rnea(K, q, qd, qdd, gravity, R, p, z, tau2)
-            qd[k] -= EPS
-            for i in range(nf):
-                Fqd[i, j] = (tau2[flex_idx[i]] - tau0[i]) / EPS
-    for c in range(nc):
-        k = drive_idx[cols[c]]
+    for d in range(nfd + nc):
+        k = flex_idx[d] if d < nfd else drive_idx[cols[d - nfd]]
+        col = o_fqd + d if d < nfd else o_fthd + d - nfd
         qd[k] += EPS
         rnea(K, q, qd, qdd, gravity, R, p, z, tau2)
         qd[k] -= EPS
         for i in range(nf):
-            Fthd[i, c] = (tau2[flex_idx[i]] - tau0[i]) / EPS
+            L[i, col] = (tau2[flex_idx[i]] - tau0[i]) / EPS
     # position directions (kinematics recomputed)
-    ndir = (nf if exact else 0) + nc
-    for d in range(ndir):
-        k = flex_idx[d] if d < (nf if exact else 0) else drive_idx[cols[d - (nf if exact else 0)]]
+    for d in range(nfd + nc):
+        k = flex_idx[d] if d < nfd else drive_idx[cols[d - nfd]]
+        cf = o_fq + d if d < nfd else o_fth + d - nfd
+        ch = o_hq + d if d < nfd else o_hth + d - nfd
         q[k] += EPS
         fk(K, q, R, p, z)
         rnea(K, q, qd, qdd, gravity, R, p, z, tau2)
         rnea(K, q, zero, qz, 0.0 * gravity, R, p, z, tau)
         q[k] -= EPS
-        if d < (nf if exact else 0):
-            for i in range(nf):
-                Fq[i, d] = (tau2[flex_idx[i]] - tau0[i]) / EPS
-                Hq[i, d] = (tau[flex_idx[i]] - m0[i]) / EPS
-        else:
-            c = d - (nf if exact else 0)
-            for i in range(nf):
-                Fth[i, c] = (tau2[flex_idx[i]] - tau0[i]) / EPS
-                Hth[i, c] = (tau[flex_idx[i]] - m0[i]) / EPS
-    fk(K, q, R, p, z)  # leave the kinematics of the base point
+        for i in range(nf):
+            L[i, cf] = (tau2[flex_idx[i]] - tau0[i]) / EPS
+            L[i, ch] = (tau[flex_idx[i]] - m0[i]) / EPS
 
 
 @njit(**JIT)
-def point_sensitivities(K, drive_idx, flex_idx, c_f, d_f, gravity, h, alpha, exact, refresh,
+def point_sensitivities(K, drive_idx, flex_idx, c_f, d_f, gravity, h, alpha, exact, every,
                         theta, theta_d, theta_dd, phi, phi_d, phi_dd, cols, U, Phi0,
                         p_body, p_offset, upstream, flex_of, drive_of, dP):
     """Forward sensitivities of P along a converged simulation (see the module docstring).
 
     theta.. (K, nd) the drive inputs, phi, phi_d, phi_dd (K, nf) the simulated flexible state;
-    cols (nc,) the drives whose inputs depend on the parameters; U (3, K, nc, m): d theta,
-    d theta', d theta'' of those drives per parameter; Phi0 (nf, m): d phi_0 / dx (the start's
-    static equilibrium; phi'_0 = 0). upstream (nj,): the joints that move P's body; flex_of /
-    drive_of (nj,): joint j's position in flex_idx / cols, or -1. Writes dP (K, 3, m). Returns
-    False if a tangent is singular.
+    cols (nc,) the drives whose inputs depend on the parameters; U (K, 3 nc, m): per step the
+    d theta, d theta', d theta'' of those drives (rows d nc + c) per parameter; Phi0 (nf, m):
+    d phi_0 / dx (the start's static equilibrium; phi'_0 = 0). ``every``: the step's
+    linearisation (:func:`_linearise`) is evaluated at every ``every``-th step and at the last,
+    and interpolated linearly in between (1: at every step, exact). upstream (nj,): the joints
+    that move P's body; flex_of / drive_of (nj,): joint j's position in flex_idx / cols, or -1.
+    Writes dP (K, 3, m). Returns False if a tangent is singular.
+
+    Per step the propagation is two products of (nf, 2 nf + 3 nc) by (2 nf + 3 nc, m) matrices
+    (the step's right-hand side and d f_k / dx) and one LU solve with m right-hand sides.
     """
     nf = flex_idx.shape[0]
     nd = drive_idx.shape[0]
     nq = nf + nd
     nc = cols.shape[0]
-    m = U.shape[3]
+    m = U.shape[2]
     steps = theta.shape[0] - 1
     nj = K.qidx.shape[0]
     beta = 0.25 * (1.0 - alpha) ** 2
     gamma = 0.5 - alpha
+    o_fq, o_fqd, o_hq, o_aff, o_fth, o_fthd, o_afth, o_hth, width = blocks(nf, nc)
     R = np.empty((nj, 3, 3))
     p = np.empty((nj, 3))
     z = np.empty((nj, 3))
     q = np.zeros(nq)
     qd = np.zeros(nq)
     qdd = np.zeros(nq)
+    qz = np.zeros(nq)
     zero = np.zeros(nq)
     tau = np.zeros(nq)
     tau2 = np.zeros(nq)
     A = np.zeros((nq, nq))
-    Fq = np.zeros((nf, nf))
-    Fqd = np.zeros((nf, nf))
-    Fth = np.zeros((nf, nc))
-    Fthd = np.zeros((nf, nc))
-    Aff = np.zeros((nf, nf))
-    Afth = np.zeros((nf, nc))
-    Hq = np.zeros((nf, nf))
-    Hth = np.zeros((nf, nc))
     tau0 = np.zeros(nf)
+    m0 = np.zeros(nf)
+    L0 = np.zeros((nf, width))  # the linearisations at the nodes k0 <= k <= k1
+    L1 = np.zeros((nf, width))
+    Lk = np.zeros((nf, width))  # ... interpolated at step k
+    nz = 2 * nf + 3 * nc
+    G = np.zeros((nf, nz))  # d (step residual) / d [phi, phi', u]
+    Fz = np.zeros((nf, nz))  # d f / d [phi, phi', u]
+    Z = np.zeros((nz, m))  # [predicted Phi; predicted Phi'; U_k], then [Phi; Phi'; U_k]
+    rhs = np.empty((nf, m))
+    df = np.zeros((nf, m))  # d f_k / dx
+    dfz = np.empty((nf, m))
     T = np.empty((nf, nf))
     piv = np.zeros(nf, dtype=np.int64)
-    rhs = np.empty((nf, m))
     Phi = Phi0.copy()
     Phid = np.zeros((nf, m))
     Phidd = np.zeros((nf, m))
-    df = np.zeros((nf, m))  # d f_k / dx
-    Y = np.empty((nf, m))
-    Yd = np.empty((nf, m))
     Pk = np.empty(3)
-
-    Gq = np.empty((nf, nf))
-    Gqd = np.empty((nf, nf))
-    Gu = np.empty((nf, 3 * nc))
+    k0 = 0
+    k1 = 0
+    _linearise(K, drive_idx, flex_idx, gravity, theta[0], theta_d[0], theta_dd[0], phi[0],
+               phi_d[0], phi_dd[0], cols, exact, R, p, z, q, qd, qdd, qz, tau, tau2, A, zero,
+               tau0, m0, L1)
     for k in range(steps + 1):
-        full = exact and k % refresh == 0
-        _linearise(K, drive_idx, flex_idx, gravity, theta[k], theta_d[k], theta_dd[k], phi[k],
-                   phi_d[k], phi_dd[k], cols, full, R, p, z, q, qd, qdd,
-                   tau, tau2, A, zero, Fq, Fqd, Fth, Fthd, Aff, Afth, Hq, Hth, tau0)
-        # the input terms of the step equation: (H + s F)_theta, s F_theta', s A_f,theta
+        if k == k1:  # at a node: the next node's linearisation
+            L0[:, :] = L1
+            k0 = k
+            k1 = min(k + every, steps)
+            if k1 > k0:
+                _linearise(K, drive_idx, flex_idx, gravity, theta[k1], theta_d[k1],
+                           theta_dd[k1], phi[k1], phi_d[k1], phi_dd[k1], cols, exact, R, p, z,
+                           q, qd, qdd, qz, tau, tau2, A, zero, tau0, m0, L1)
+        w = (k - k0) / (k1 - k0) if k1 > k0 else 0.0
+        for i in range(nf):
+            for j in range(width):
+                Lk[i, j] = (1.0 - w) * L0[i, j] + w * L1[i, j]
+        # the step equation's derivatives: G = [H_q + s F_q + s C | s F_q' + s D |
+        # H_theta + s F_theta | s F_theta' | s A_f,theta], s = 1 + alpha (1 at the start)
         s_f = 1.0 if k == 0 else 1.0 + alpha
         for i in range(nf):
-            for cc in range(nc):
-                Gu[i, cc] = Hth[i, cc] + s_f * Fth[i, cc]
-                Gu[i, nc + cc] = s_f * Fthd[i, cc]
-                Gu[i, 2 * nc + cc] = s_f * Afth[i, cc]
             for j in range(nf):
-                Gq[i, j] = Hq[i, j] + s_f * Fq[i, j]
-                Gqd[i, j] = s_f * Fqd[i, j]
-            Gq[i, i] += s_f * c_f[i]
-            Gqd[i, i] += s_f * d_f[i]
-        if k == 0:
-            # A_ff a_0 = -f_0 at the start state (phi_0 moves with Phi0, phi'_0 = 0)
-            for i in range(nf):
-                for c in range(m):
-                    Y[i, c] = Phi[i, c]
-                    Yd[i, c] = 0.0
-                for j in range(nf):
-                    T[i, j] = Aff[i, j]
-        else:
-            for i in range(nf):
-                for c in range(m):
-                    Y[i, c] = Phi[i, c] + h * Phid[i, c] + h * h * (0.5 - beta) * Phidd[i, c]
-                    Yd[i, c] = Phid[i, c] + h * (1.0 - gamma) * Phidd[i, c]
-                for j in range(nf):
-                    T[i, j] = Aff[i, j] + beta * h * h * Gq[i, j] + gamma * h * Gqd[i, j]
-        # rhs = -(G_q Y + G_q' Yd + G_u u - alpha df_{k-1})
+                Fz[i, j] = Lk[i, o_fq + j]
+                Fz[i, nf + j] = Lk[i, o_fqd + j]
+            Fz[i, i] += c_f[i]
+            Fz[i, nf + i] += d_f[i]
+            for cc in range(nc):
+                Fz[i, 2 * nf + cc] = Lk[i, o_fth + cc]
+                Fz[i, 2 * nf + nc + cc] = Lk[i, o_fthd + cc]
+                Fz[i, 2 * nf + 2 * nc + cc] = Lk[i, o_afth + cc]
+            for j in range(nz):
+                G[i, j] = s_f * Fz[i, j]
+            for j in range(nf):
+                G[i, j] += Lk[i, o_hq + j]
+            for cc in range(nc):
+                G[i, 2 * nf + cc] += Lk[i, o_hth + cc]
+        # Z = [Y; Yd; U_k]: the Newmark predictor's part of Phi, Phi' at step k
         for i in range(nf):
             for c in range(m):
-                rhs[i, c] = alpha * df[i, c] if k > 0 else 0.0
+                if k == 0:  # phi_0 moves with Phi0, phi'_0 = 0
+                    Z[i, c] = Phi[i, c]
+                    Z[nf + i, c] = 0.0
+                else:
+                    Z[i, c] = Phi[i, c] + h * Phid[i, c] + h * h * (0.5 - beta) * Phidd[i, c]
+                    Z[nf + i, c] = Phid[i, c] + h * (1.0 - gamma) * Phidd[i, c]
+        for r in range(3 * nc):
+            for c in range(m):
+                Z[2 * nf + r, c] = U[k, r, c]
+        # T Phi''_k = -(G Z - alpha df_{k-1}), T = A_ff (+ beta h^2 G_q + gamma h G_q')
+        np.dot(G, Z, rhs)
+        for i in range(nf):
+            for c in range(m):
+                rhs[i, c] = (alpha * df[i, c] if k > 0 else 0.0) - rhs[i, c]
             for j in range(nf):
-                g, gd = Gq[i, j], Gqd[i, j]
-                for c in range(m):
-                    rhs[i, c] -= g * Y[j, c] + gd * Yd[j, c]
-            for cc in range(3 * nc):
-                g = Gu[i, cc]
-                d = cc // nc
-                col = cc % nc
-                for c in range(m):
-                    rhs[i, c] -= g * U[d, k, col, c]
-        if not _lu_factor(T, piv):
+                T[i, j] = Lk[i, o_aff + j]
+                if k > 0:
+                    T[i, j] += beta * h * h * G[i, j] + gamma * h * G[i, nf + j]
+        if not lu_factor(T, piv):
             return False
-        _lu_solve(T, piv, rhs)
+        lu_solve(T, piv, rhs)
         for i in range(nf):
             for c in range(m):
                 Phidd[i, c] = rhs[i, c]
                 if k > 0:
-                    Phi[i, c] = Y[i, c] + beta * h * h * rhs[i, c]
-                    Phid[i, c] = Yd[i, c] + gamma * h * rhs[i, c]
-        # f_k's sensitivity for the next step: (F_q + C) Phi + (F_q' + D) Phi' + F_u u
+                    Phi[i, c] = Z[i, c] + beta * h * h * rhs[i, c]
+                    Phid[i, c] = Z[nf + i, c] + gamma * h * rhs[i, c]
+                Z[i, c] = Phi[i, c]
+                Z[nf + i, c] = Phid[i, c]
+        # f_k's sensitivity for the next step: Fz [Phi; Phi'; U_k]
+        np.dot(Fz, Z, dfz)
+        df[:, :] = dfz
+        # dP/dx = sum over the joints upstream of P of z_j x (P - p_j) dq_j, at step k
+        for i in range(nd):
+            q[drive_idx[i]] = theta[k, i]
         for i in range(nf):
-            for c in range(m):
-                df[i, c] = c_f[i] * Phi[i, c] + d_f[i] * Phid[i, c]
-            for j in range(nf):
-                g, gd = Fq[i, j], Fqd[i, j]
-                for c in range(m):
-                    df[i, c] += g * Phi[j, c] + gd * Phid[j, c]
-            for cc in range(nc):
-                g0, g1, g2 = Fth[i, cc], Fthd[i, cc], Afth[i, cc]
-                for c in range(m):
-                    df[i, c] += g0 * U[0, k, cc, c] + g1 * U[1, k, cc, c] + g2 * U[2, k, cc, c]
-        # dP/dx = sum over the joints upstream of P of z_j x (P - p_j) dq_j
+            q[flex_idx[i]] = phi[k, i]
+        fk(K, q, R, p, z)
         kernels.point(R, p, p_body, p_offset, Pk)
         for c in range(m):
             for r in range(3):
@@ -316,7 +269,7 @@ def point_sensitivities(K, drive_idx, flex_idx, c_f, d_f, gravity, h, alpha, exa
                 cx, cy, cz = kernels._cross(z[j, 0], z[j, 1], z[j, 2], Pk[0] - p[j, 0],
                                             Pk[1] - p[j, 1], Pk[2] - p[j, 2])
             for c in range(m):
-                dq = Phi[fidx, c] if fidx >= 0 else U[0, k, didx, c]
+                dq = Phi[fidx, c] if fidx >= 0 else U[k, didx, c]
                 dP[k, 0, c] += cx * dq
                 dP[k, 1, c] += cy * dq
                 dP[k, 2, c] += cz * dq
@@ -327,7 +280,8 @@ def point_sensitivities(K, drive_idx, flex_idx, c_f, d_f, gravity, h, alpha, exa
 
 def newmark_accelerations(phi_d: np.ndarray, a0: np.ndarray, h: float, alpha: float) -> np.ndarray:
     """The flexible accelerations a_k of a Newmark run from its velocities, inverting
-    phi'_{k+1} = phi'_k + h ((1 - gamma) a_k + gamma a_{k+1}) (gamma = 1/2 - alpha), from a_0."""
+    phi'_{k+1} = phi'_k + h ((1 - gamma) a_k + gamma a_{k+1}) (gamma = 1/2 - alpha), from a_0
+    (for a simulation that did not keep its accelerations)."""
     gamma = 0.5 - alpha
     a = np.empty_like(phi_d)
     a[0] = a0
@@ -337,30 +291,33 @@ def newmark_accelerations(phi_d: np.ndarray, a0: np.ndarray, h: float, alpha: fl
 
 
 def trajectory_sensitivities(model, sim, cols: np.ndarray, U: np.ndarray, Phi0: np.ndarray,
-                             *, exact: bool = True, refresh: int = 1) -> np.ndarray:
+                             *, exact: bool = True, every: int = 1) -> np.ndarray:
     """dP/dx (K, 3, m) along the simulation ``sim`` (of :func:`~flexarm_ros.model.simulate.
     simulate_drives`, nonlinear variant) for parameters x that move the drives ``cols`` by
-    U (3, K, nc, m) = d(theta, theta', theta'')/dx and the start's flexible state by Phi0 (nf, m).
-    ``refresh``: the configuration-dependent tangent terms (``exact``) are re-evaluated every
-    ``refresh`` steps and held in between (1: every step)."""
-    from flexarm_ros.model.dynamics import inverse_dynamics, mass_matrix
-
+    U (K, 3, nc, m) = d(theta, theta', theta'')/dx and the start's flexible state by Phi0 (nf, m).
+    ``every``: the linearisation of the step is evaluated at every ``every``-th step and
+    interpolated linearly in between (1: at every step: the exact derivative of the discrete
+    map; larger: cheaper, see :func:`point_sensitivities`)."""
     cfg = model.config
     if sim.variant != "nonlinear":
         raise ValueError("sensitivities: only the nonlinear variant (use finite differences)")
     alpha = cfg.integrator.hht_alpha if cfg.integrator.method == "hht" else 0.0
     h = float(sim.t[1] - sim.t[0])
     f = model.flex_index
-    q = np.zeros(model.nq)
-    qd = np.zeros(model.nq)
-    qdd = np.zeros(model.nq)
-    q[model.drive_index], qd[model.drive_index] = sim.theta[0], sim.theta_d[0]
-    qdd[model.drive_index] = sim.theta_dd[0]
-    q[f], qd[f] = sim.phi[0], sim.phi_d[0]
-    f0 = inverse_dynamics(model, q, qd, qdd)[f] + model.stiffness * sim.phi[0] \
-        + model.damping * sim.phi_d[0]
-    a0 = np.linalg.solve(mass_matrix(model, q)[np.ix_(f, f)], -f0)
-    phi_dd = newmark_accelerations(sim.phi_d, a0, h, alpha)
+    phi_dd = sim.phi_dd
+    if phi_dd is None:
+        from flexarm_ros.model.dynamics import inverse_dynamics, mass_matrix
+
+        q = np.zeros(model.nq)
+        qd = np.zeros(model.nq)
+        qdd = np.zeros(model.nq)
+        q[model.drive_index], qd[model.drive_index] = sim.theta[0], sim.theta_d[0]
+        qdd[model.drive_index] = sim.theta_dd[0]
+        q[f], qd[f] = sim.phi[0], sim.phi_d[0]
+        f0 = inverse_dynamics(model, q, qd, qdd)[f] + model.stiffness * sim.phi[0] \
+            + model.damping * sim.phi_d[0]
+        a0 = np.linalg.solve(mass_matrix(model, q)[np.ix_(f, f)], -f0)
+        phi_dd = newmark_accelerations(sim.phi_d, a0, h, alpha)
     qidx = np.asarray(model.kernel.qidx)
     nj = qidx.size
     upstream = np.zeros(nj, dtype=np.bool_)  # the joints that move P's body: its ancestors
@@ -376,11 +333,13 @@ def trajectory_sensitivities(model, sim, cols: np.ndarray, U: np.ndarray, Phi0: 
         for c, col in enumerate(cols):
             if model.drive_index[col] == qi:
                 drive_of[j] = c
-    dP = np.zeros((len(sim.t), 3, U.shape[3]))
+    steps, _, nc, m = U.shape
+    dP = np.zeros((steps, 3, m))
     ok = point_sensitivities(
         model.kernel, model.drive_index, f, model.stiffness, model.damping, model.gravity, h,
-        alpha, exact, max(1, int(refresh)), sim.theta, sim.theta_d, sim.theta_dd, sim.phi, sim.phi_d, phi_dd,
-        np.asarray(cols, dtype=np.int64), np.ascontiguousarray(U), np.ascontiguousarray(Phi0),
+        alpha, exact, max(1, int(every)), sim.theta, sim.theta_d, sim.theta_dd, sim.phi,
+        sim.phi_d, np.ascontiguousarray(phi_dd), np.asarray(cols, dtype=np.int64),
+        np.ascontiguousarray(U).reshape(steps, 3 * nc, m), np.ascontiguousarray(Phi0),
         model.p_body, model.p_offset, upstream, flex_of, drive_of, dP)
     if not ok:
         raise RuntimeError("sensitivities: a step's tangent is singular or the result not finite")

@@ -52,6 +52,7 @@ class Simulation:
     flex_names: tuple[str, ...] = field(default=())
     drive_names: tuple[str, ...] = field(default=())
     tip_deflections: np.ndarray | None = None  # (K, links, 3): every flexible link's end
+    phi_dd: np.ndarray | None = None  # (K, nf): the integrator's flexible accelerations
 
     @property
     def radius(self) -> np.ndarray:
@@ -162,7 +163,8 @@ def simulate_drives(model: RfeModel, t: np.ndarray, theta: np.ndarray, theta_d: 
                       phi_d=phi_d, moments=moments, P=P, P_rigid=P_rigid, tip_deflection=tip,
                       iterations=iterations, variant=variant,
                       wall_time=time.perf_counter() - start, flex_names=model.flex_names,
-                      drive_names=model.drive_names, tip_deflections=deflections)
+                      drive_names=model.drive_names, tip_deflections=deflections,
+                      phi_dd=phi_dd)
 
 
 def simulate(model: RfeModel, motion: Motion, *, t_end: float | None = None,

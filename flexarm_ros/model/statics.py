@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from flexarm_ros.model.dynamics import gravity_forces
+from flexarm_ros.model import kernels
 from flexarm_ros.model.rfe import RfeModel
 
 
@@ -22,38 +22,21 @@ def static_equilibrium(model: RfeModel, theta: np.ndarray, *, linear: bool | Non
     """phi solving C phi + G_f(theta, phi) = 0 for the drive angles ``theta`` (rad, eq. 4 drives).
 
     Newton's method with a finite-difference tangent C + dG_f/dphi (the geometric stiffness of
-    gravity). The linear variant (eq. 3) evaluates G_f at phi = 0: one linear solve.
+    gravity), compiled (:func:`flexarm_ros.model.kernels.static_equilibrium`: the planner asks
+    for hundreds of equilibria). The linear variant (eq. 3) evaluates G_f at phi = 0: one
+    linear solve.
     """
     linear = model.config.flexible.variant == "linear" if linear is None else linear
     nf = len(model.flex_index)
     if nf == 0:
         return np.zeros(0)
-    q = np.zeros(model.nq)
-    q[model.drive_index] = theta
-    f = model.flex_index
-    C = model.stiffness
-
-    def residual(phi: np.ndarray) -> np.ndarray:
-        q[f] = 0.0 if linear else phi
-        return C * phi + gravity_forces(model, q)[f]
-
     phi = np.zeros(nf)
-    r = residual(phi)
-    if linear:
-        return -r / C
-    for _ in range(max_iter):
-        J = np.diag(C)
-        h = 1e-7
-        for k in range(nf):
-            e = phi.copy()
-            e[k] += h
-            J[:, k] = (residual(e) - r) / h
-        step = np.linalg.solve(J, -r)
-        phi = phi + step
-        r = residual(phi)
-        if np.max(np.abs(step)) < tol or np.max(np.abs(r)) < tol * np.max(C):
-            return phi
-    raise EquilibriumError(
-        f"static equilibrium not found in {max_iter} Newton steps (residual {np.max(np.abs(r)):.3g}"
-        " N m); the link may be too soft to carry its load: check E, the section and link 4's mass"
-    )
+    steps, residual = kernels.static_equilibrium(
+        model.kernel, model.coordinates, model.gravity, np.ascontiguousarray(theta, dtype=float),
+        bool(linear), float(tol), int(max_iter), phi)
+    if steps < 0:
+        raise EquilibriumError(
+            f"static equilibrium not found in {max_iter} Newton steps (residual {residual:.3g}"
+            " N m); the link may be too soft to carry its load: check E, the section and link "
+            "4's mass")
+    return phi

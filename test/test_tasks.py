@@ -265,7 +265,7 @@ def test_exact_jacobian_of_a_task_problem_matches_central_differences(coarse, ob
                        objective=objective, limits=TASK_SETTINGS.limits.uniform())
     problem = Problem(coarse, ref, settings)
     x = np.random.default_rng(1).normal(0.0, 0.01, problem.size)
-    J = problem.jacobian(x)
+    J = problem.jacobian(x, every=1)  # exact: the linearisation at every step
     h = 1e-6
     fd = np.column_stack([(problem.residual_vector(problem.simulate(x + h * e))
                            - problem.residual_vector(problem.simulate(x - h * e))) / (2 * h)

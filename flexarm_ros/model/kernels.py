@@ -468,6 +468,12 @@ def lu_solve(M, piv, B) -> None:
 
 
 @njit(**JIT)
+def frame_buffers(nj: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Uninitialised R (nj, 3, 3), p (nj, 3), z (nj, 3) for :func:`fk`."""
+    return np.empty((nj, 3, 3)), np.empty((nj, 3)), np.empty((nj, 3))
+
+
+@njit(**JIT)
 def _gravity_residual(K, coords, gravity, phi, q, R, p, z, zero, tau, r) -> None:
     """r = C phi + G_f(theta, phi) at the drive angles already in q (the statics of eq. 5)."""
     flex_idx = coords.flex_index
@@ -492,10 +498,7 @@ def static_equilibrium(K: KernelModel, coords: Coordinates, gravity: np.ndarray,
     drive_idx, flex_idx, c_f = coords.drive_index, coords.flex_index, coords.stiffness
     nf = flex_idx.shape[0]
     nq = nf + drive_idx.shape[0]
-    nj = K.qidx.shape[0]
-    R = np.empty((nj, 3, 3))
-    p = np.empty((nj, 3))
-    z = np.empty((nj, 3))
+    R, p, z = frame_buffers(K.qidx.shape[0])
     q = np.zeros(nq)
     zero = np.zeros(nq)
     tau = np.zeros(nq)

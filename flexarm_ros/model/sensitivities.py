@@ -146,9 +146,7 @@ def point_sensitivities(K, drive_idx, flex_idx, c_f, d_f, gravity, h, alpha, exa
     beta = 0.25 * (1.0 - alpha) ** 2
     gamma = 0.5 - alpha
     o_fq, o_fqd, o_hq, o_aff, o_fth, o_fthd, o_afth, o_hth, width = blocks(nf, nc)
-    R = np.empty((nj, 3, 3))
-    p = np.empty((nj, 3))
-    z = np.empty((nj, 3))
+    R, p, z = kernels.frame_buffers(nj)
     q = np.zeros(nq)
     qd = np.zeros(nq)
     qdd = np.zeros(nq)

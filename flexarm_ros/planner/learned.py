@@ -27,7 +27,7 @@ import json
 import math
 import time
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
@@ -239,7 +239,10 @@ def answer(planner: LearnedPlanner, model: RfeModel, motion: Motion, payload: fl
     p = parameters_of(motion, payload)
     x = planner.predict(p)
     s = planner.settings
-    problem = Problem(model, motion, s, rigid=_rigid(model))
+    # the published trajectory depends on the problem's time grid only through its end: a
+    # coarse grid (10 steps) skips the search's set-up (the desired path on the fine grid)
+    coarse = replace(s, step=(s.approach_time + motion.duration + s.residual_time) / 10)
+    problem = Problem(model, motion, coarse, rigid=_rigid(model))
     traj, nominal = problem.trajectory(x), problem.trajectory(np.zeros(problem.size))
     values = {DRIVES[c]: x[k * s.knots:(k + 1) * s.knots].copy()
               for k, c in enumerate(problem.columns)}

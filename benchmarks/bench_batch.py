@@ -11,6 +11,7 @@ scored (re-simulated, step-converged) as in the library.
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 import tempfile
 import time
@@ -42,7 +43,7 @@ def main() -> None:
         for workers in (1, 2):
             t0 = time.perf_counter()
             ray.init(num_cpus=workers, include_dashboard=False, log_to_driver=False,
-                     logging_level="ERROR")
+                     logging_level="ERROR", _system_config={"worker_niceness": os.nice(0)})
             started = time.perf_counter() - t0
             run_batch(replace(grid, items=grid.items[:workers]), Path(tmp) / f"warm{workers}",
                       write=quiet)  # the workers load the compiled kernels

@@ -19,11 +19,12 @@ import numpy as np
 import pytest
 import yaml
 
+from flexarm_ros.cli import main
 from flexarm_ros.config import ConfigError, Payload, paper_config
 from flexarm_ros.model import build_model
 from flexarm_ros.planner.batch import run_serial
 from flexarm_ros.planner.compensation import Problem
-from flexarm_ros.planner.learned import LearnedPlanner, answer, refine, score, train
+from flexarm_ros.planner.learned import LearnedPlanner, answer, refine, score
 from flexarm_ros.planner.library import MotionParameters, family_motion, item_model, load_grid
 
 N = 2
@@ -34,21 +35,23 @@ RANGES = {"theta1_travel": [60.0, 120.0], "theta2_start": [40.0, 50.0],
 @pytest.fixture(scope="module")
 def trained(tmp_path_factory):
     """A library of 16 sampled motions (n = 2, the paper's formulation by least squares), and
-    the planner trained on 12 of them."""
+    the planner trained on 12 of them by ``flexarm train``."""
     d = tmp_path_factory.mktemp("learned")
     (d / "grid.yaml").write_text(yaml.safe_dump({
         "n": N, "presets": ["paper"], "overrides": {"method": "least-squares", "step": 0.01},
         "sample": {"count": 16, "seed": 3, **RANGES}}))
     run_serial(load_grid(d / "grid.yaml"), d / "lib", write=lambda line: None)
     base = build_model(paper_config().with_flexible(n=N))
-    planner, report = train(d / "lib", base, held_out=0.25, evaluate=0)
-    path = planner.save(d / "model.npz")
-    return base, planner, report, path, d
+    path = d / "model.npz"
+    assert main(["train", str(d / "lib"), "--out", str(path), "--n", str(N), "--held-out", "0.25",
+                 "--evaluate", "2"]) == 0
+    planner = LearnedPlanner.load(path)
+    return base, planner, planner.meta["report"], path, d
 
 
 def test_predictions_beat_no_correction_on_new_motions(trained):
     base, planner, report, path, _ = trained
-    assert (report.train, report.held_out) == (12, 4)
+    assert (report["train"], report["held_out"], report["evaluated"]) == (12, 4, 2)
     loaded = LearnedPlanner.load(path, base.config)
     rng = np.random.default_rng(11)
     settings = loaded.settings
@@ -96,8 +99,6 @@ def test_a_model_of_another_robot_or_version_is_refused_with_a_reason(trained, t
 
 
 def test_cli_plan_learned_writes_the_trajectory_and_warns_when_extrapolating(trained, capsys):
-    from flexarm_ros.cli import main
-
     _, _, _, path, d = trained
     motion = {"duration": 6.0, "drives": {  # t_k = 6 s: outside the trained 3-4 s
         "theta1": {"law": "cycloidal", "start": 0.0, "end": 90.0},

@@ -145,7 +145,9 @@ def run_batch(grid: Grid, out: str | Path, *, address: str | None = None,
                    "logging_level": "ERROR", **(ray_options or {})}
         if address:
             ray.init(address=address, **options)
-        else:
+        else:  # workers at this process's priority (Ray's default is nice 15: starved on a
+            # busy machine; `nice -n 10 flexarm batch` runs them at 10)
+            options.setdefault("_system_config", {"worker_niceness": os.nice(0)})
             ray.init(num_cpus=workers or os.cpu_count() or 1, **options)
     progress = Progress(len(todo), write)
     pending: dict[Any, LibraryItem] = {}

@@ -114,8 +114,12 @@ class LearnedPlanner:
         return settings_from_dict(self.meta["settings"])
 
     def scaled(self, X: np.ndarray) -> np.ndarray:
-        span = np.where(self.high > self.low, self.high - self.low, 1.0)
-        return 2.0 * (np.atleast_2d(X) - self.low) / span - 1.0
+        """The inputs scaled to [-1, 1] over the training ranges (0 for an input the library
+        did not vary: the model knows nothing of it, and warns if it differs)."""
+        span = self.high - self.low
+        varied = span > 0
+        z = 2.0 * (np.atleast_2d(X) - self.low) / np.where(varied, span, 1.0) - 1.0
+        return np.where(varied, z, 0.0)
 
     def predict_features(self, X: np.ndarray) -> np.ndarray:
         """Decision vectors (N, outputs) for the inputs X (N, len(FEATURES))."""

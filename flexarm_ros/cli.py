@@ -226,7 +226,8 @@ def cmd_plan_learned(args: argparse.Namespace) -> int:
     model = item_model(build_model(cfg.with_payload(None)), payload)
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
-    answer = learned.answer(planner, model, motion, payload)
+    cold = learned.answer(planner, model, motion, payload)  # loads the compiled kernels
+    answer = learned.answer(planner, model, motion, payload)  # what a running process pays
     for w in answer.warnings:
         print(f"warning: learned model extrapolates: {w}", file=sys.stderr)
     s = answer.settings
@@ -247,7 +248,9 @@ def cmd_plan_learned(args: argparse.Namespace) -> int:
     traj.to_csv(out / "trajectory.csv")
     nominal.to_csv(out / "nominal_trajectory.csv")
     print(f"{summary['method']} ({args.model}, preset {planner.meta['preset']}): inference "
-          f"{1e3 * answer.inference_time:.1f} ms, {summary['evaluations']} evaluations; objective "
+          f"{1e3 * answer.inference_time:.1f} ms (the process's first: "
+          f"{1e3 * cold.inference_time:.0f} ms, loading the compiled kernels), "
+          f"{summary['evaluations']} evaluations; objective "
           f"({s.objective}) {nominal_m['objective']:.4e} -> {m['objective']:.4e}: reduced "
           f"{100 * (1 - m['objective'] / nominal_m['objective']):.1f} % (re-simulated at h = "
           f"{1e3 * m['step_s']:g} ms, step-converged)")

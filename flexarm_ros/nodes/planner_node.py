@@ -291,18 +291,22 @@ class PlannerNode(Node):
                          ) -> tuple[Any, str, float]:
         """The learned planner of ``learned_model`` (read once per file and robot), checked
         against the robot and the motion (one of its family); raises ConfigError."""
-        from flexarm_ros.planner.learned import LearnedPlanner
-        from flexarm_ros.planner.library import parameters_of, payload_mass
+        from flexarm_ros.planner.learned import LearnedPlanner, answer
+        from flexarm_ros.planner.library import item_model, parameters_of, payload_mass
 
         path = values["learned_model"]
         if not path:
             raise ConfigError(f"learned_model: method {values['method']!r} needs a model file "
                               "(flexarm train)")
         key = (path, robot_fingerprint(cfg))
-        if self._learned_cache is None or self._learned_cache[0] != key:
-            self._learned_cache = (key, LearnedPlanner.load(path, cfg))
         payload = payload_mass(cfg, motion.payload or cfg.payload)
         parameters_of(motion, payload)  # refuse a motion outside the family at request time
+        if self._learned_cache is None or self._learned_cache[0] != key:
+            planner = LearnedPlanner.load(path, cfg)
+            # one answer now loads the compiled kernels (~0.4 s): the requests answer warm
+            answer(planner, item_model(build_model(cfg.with_payload(None)), payload), motion,
+                   payload)
+            self._learned_cache = (key, planner)
         return self._learned_cache[1], values["method"], payload
 
     def _check_parameters(self, params: list[Parameter]) -> SetParametersResult:

@@ -21,6 +21,7 @@ import numpy as np
 
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))  # the source tree, not an install
+from flexarm_ros.config import DRIVES
 from flexarm_ros.model import build_model
 from flexarm_ros.planner.path_compensation import compensate_trajectory, plan_path
 from flexarm_ros.planner.tasks import build_reference, load_task
@@ -38,7 +39,7 @@ def quintic_ptp(duration: float = 4.0, rate: float = 50.0) -> JointTrajectory:
     a = np.radians([0, 60, -30, 0, 120, 0])
     d = np.radians([60, -10, 20, 0, 10, 0])
     pos = a + np.outer(b, d)
-    return JointTrajectory(t, pos, np.outer(bd, d), np.outer(bdd, d), np.zeros_like(pos))
+    return JointTrajectory(t, pos, np.outer(bd, d), np.outer(bdd, d), np.zeros_like(pos), DRIVES)
 
 
 def main() -> None:

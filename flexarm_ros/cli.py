@@ -15,7 +15,13 @@ from pathlib import Path
 
 import numpy as np
 
-from flexarm_ros.config import DRIVES, ConfigError, ManipulatorConfig, load_manipulator, load_motion
+from flexarm_ros.config import (
+    ConfigError,
+    ManipulatorConfig,
+    default_motion_file,
+    load_manipulator,
+    load_motion,
+)
 from flexarm_ros.recorder.bag import BagError
 
 
@@ -37,13 +43,19 @@ def _spec_and_urdf(args: argparse.Namespace) -> tuple[Path | None, str | None]:
 
 
 def _default_motion(args: argparse.Namespace) -> Path | None:
-    """--motion, else motion.yaml next to the robot's spec (the paper arm: paper_90.yaml)."""
+    """--motion, else the robot's default motion (:func:`~flexarm_ros.config.default_motion_file`:
+    motion.yaml next to its spec; the paper arm: paper_90.yaml)."""
     if getattr(args, "motion", None):
         return Path(args.motion)
-    spec, _ = _spec_and_urdf(args)
-    if spec is not None and (spec.parent / "motion.yaml").is_file():
-        return spec.parent / "motion.yaml"
-    return None
+    spec, urdf = _spec_and_urdf(args)
+    if spec is None and urdf is not None:
+        raise ConfigError("--motion: a URDF without a spec has no default motion; give --motion "
+                          "FILE naming its joints")
+    motion = default_motion_file(spec)
+    if motion is None:
+        raise ConfigError(f"--motion: {spec} has no motion.yaml beside it; give --motion FILE "
+                          "naming the robot's joints")
+    return motion
 
 
 def _model_config(args: argparse.Namespace):
@@ -147,11 +159,10 @@ def plan_settings(args: argparse.Namespace):
     if args.drives:
         changes["drives"] = tuple(d.strip() for d in args.drives.split(",") if d.strip())
     if args.max_velocity is not None or args.max_acceleration is not None:
-        lim = settings.limits
+        lim = settings.limits  # a value on the command line holds for every drive
         changes["limits"] = Limits(
-            (args.max_velocity,) * len(DRIVES) if args.max_velocity is not None else lim.velocity,
-            (args.max_acceleration,) * len(DRIVES) if args.max_acceleration is not None
-            else lim.acceleration)
+            (args.max_velocity,) if args.max_velocity is not None else lim.velocity,
+            (args.max_acceleration,) if args.max_acceleration is not None else lim.acceleration)
     return replace(settings, **changes)
 
 
@@ -179,8 +190,7 @@ def cmd_plan_task(args: argparse.Namespace) -> int:
                if v is not None}
     if args.drives:
         changes["drives"] = tuple(d.strip() for d in args.drives.split(",") if d.strip())
-    changes["limits"] = Limits((vel,) * len(DRIVES) if vel else lim.velocity,
-                               (acc,) * len(DRIVES) if acc else lim.acceleration)
+    changes["limits"] = Limits((vel,) if vel else lim.velocity, (acc,) if acc else lim.acceleration)
     settings = replace(settings, **changes)
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
@@ -308,7 +318,7 @@ def cmd_plan(args: argparse.Namespace) -> int:
     result = plan(model, motion, settings, progress=progress, robust=robust)
     validate(result.trajectory, settings.limits)
     summary = result.summary()
-    summary["motion"] = args.motion or "config/motions/paper_90.yaml"
+    summary["motion"] = str(_default_motion(args))
     summary["n"] = model.n
     if not args.no_baseline:
         summary["input_shaping"] = {k: shaped_baseline(model, motion, k, settings)
@@ -396,7 +406,8 @@ def build_parser() -> argparse.ArgumentParser:
 
     s = sub.add_parser("simulate", help="simulate a motion file (angles in degrees)")
     common(s)
-    s.add_argument("--motion", help="motion YAML (default: config/motions/paper_90.yaml)")
+    s.add_argument("--motion", help="motion YAML (default: motion.yaml beside the robot's spec; the "
+                   "paper arm: config/motions/paper_90.yaml)")
     s.add_argument("--duration", type=float, help="simulated time in s (default: the motion's)")
     s.add_argument("--step", type=float, help="integrator step in s (default: the config's)")
     s.add_argument("--out", help="CSV file for the time histories")
@@ -405,7 +416,8 @@ def build_parser() -> argparse.ArgumentParser:
 
     pl = sub.add_parser("plan", help="plan the drive corrections that compensate the flexibility")
     common(pl)
-    pl.add_argument("--motion", help="motion YAML (default: config/motions/paper_90.yaml)")
+    pl.add_argument("--motion", help="motion YAML (default: motion.yaml beside the robot's spec; the "
+                   "paper arm: config/motions/paper_90.yaml)")
     pl.add_argument("--task", help="task YAML in space (config/tasks/*.yaml: PTP, LIN, CIRC); "
                     "plans uncompensated, static and full compensation of P along its path")
     pl.add_argument("--preset", default="paper", help="paper (section 3 as published) | full")
@@ -414,7 +426,9 @@ def build_parser() -> argparse.ArgumentParser:
                     help="the optimiser, or the learned planner (--model) alone or as its start")
     pl.add_argument("--model", help="learned-planner file (flexarm train) for --method learned")
     pl.add_argument("--knots", type=int, help="n3: decisive values per corrected drive")
-    pl.add_argument("--drives", help="comma-separated drives to correct, e.g. theta1,theta2,theta3")
+    pl.add_argument("--drives", help="comma-separated drives to correct, by URDF joint name (the "
+                    "paper arm: theta1,theta2,theta3; default: the preset's, 'full' = the robot's "
+                    "first three drives)")
     pl.add_argument("--objective", choices=["radial", "p3d"], help="eq. 8 or the 3D error of P")
     pl.add_argument("--boundary", choices=["natural", "rest"], help="paper's spline or rest-to-rest")
     pl.add_argument("--residual-time", type=float, help="s after the motion in the objective")

@@ -27,7 +27,9 @@ from typing import Any
 import yaml
 
 DRIVES: tuple[str, ...] = ("theta1", "theta2", "theta3", "theta4x", "theta4y", "theta4z")
-"""The six drive coordinates of eq. (4), in that order: column, link 2, link 3, wrist x/y/z."""
+"""The paper arm's six drives of eq. (4) (its URDF joint names), in that order: column, link 2,
+link 3, wrist x/y/z; the default drives of :func:`parse_motion`. Everything above the model
+takes the drives of the robot at hand from ``RfeModel.drive_names``."""
 
 FLEX_COORDINATES: tuple[str, ...] = ("phi1", "phi2", "phi3")
 """The three relative rotations of an rfe (fig. 3): torsion about x, bending about y and z."""
@@ -224,6 +226,24 @@ PAPER_ARM = "robots/paper_arm/flexible.yaml"
 def paper_config() -> ManipulatorConfig:
     """The manipulator of section 2 (``config/robots/paper_arm``: its URDF and flexible spec)."""
     return load_manipulator(default_config_dir() / PAPER_ARM)
+
+
+def default_motion_file(spec: str | Path | None) -> Path | None:
+    """The motion a robot runs unless told otherwise: ``motion.yaml`` next to its spec, else
+    for the paper arm (``spec`` None or its shipped spec) ``motions/paper_90.yaml``; None for
+    another robot without one. The ``flexarm`` commands plan/simulate it by default and the
+    simulator node rests at its start pose."""
+    if spec is not None:
+        beside = Path(spec).expanduser().parent / "motion.yaml"
+        if beside.is_file():
+            return beside
+        try:
+            paper = Path(spec).expanduser().resolve() == (default_config_dir() / PAPER_ARM).resolve()
+        except ConfigError:
+            paper = False
+        if not paper:
+            return None
+    return default_config_dir() / "motions" / "paper_90.yaml"
 
 
 # --------------------------------------------------------------------------------------------

@@ -6,7 +6,11 @@ Reads a simulator bag (:mod:`flexarm_ros.recorder.reader`), and plots
   stamps the simulator reported) against the simulated ones (``/joint_states``);
 * ``P_path.png``: P (``~/end_effector_pose``) against the rigid arm (``~/reference_pose``),
   projected on X0-Y0, and the radial error r_P - r_P^0 over time;
-* ``deflection.png``: the deflection of the end of link 3 (``~/tip_deflection``).
+* ``deflection.png``: the deflection of the end of the first flexible link (the paper's link 3,
+  ``~/tip_deflection``).
+
+The robot (its drives, for the drive angles and the desired path) is the one the simulator ran:
+its recorded ``manipulator_config`` and ``robot_description`` parameters.
 
 The data drawn are returned too (:class:`Report`), so that tests can compare them with the bag.
 """
@@ -19,7 +23,6 @@ from pathlib import Path
 
 import numpy as np
 
-from flexarm_ros.config import DRIVES
 from flexarm_ros.recorder.bag import BagError
 from flexarm_ros.recorder.reader import bag_topics, decode, read_bag
 
@@ -66,9 +69,10 @@ def load_run(bag: str | Path) -> dict:
                             *param_topics]):
         msg = decode(m)
         if m.topic == js:
+            names = run.setdefault("joint_names", list(msg.name))
             index = {n: i for i, n in enumerate(msg.name)}
             run["joint_t"].append(_stamp(msg.header))
-            run["joint_pos"].append([msg.position[index[d]] for d in DRIVES])
+            run["joint_pos"].append([msg.position[index[d]] for d in names])
         elif m.topic in (pose, ref):
             key = "P" if m.topic == pose else "R"
             run[key + "_t"].append(_stamp(msg.header))
@@ -92,7 +96,24 @@ def load_run(bag: str | Path) -> dict:
         raise BagError(f"bag {str(bag)!r} has no JointState messages on {js}")
     for key in ("joint_t", "joint_pos", "P_t", "P", "R_t", "R", "tip_t", "tip"):
         run[key] = np.asarray(run[key], dtype=float)
+    run["model"] = _run_model(run["parameters"])
+    drives = list(run["model"].drive_names)
+    missing = [d for d in drives if d not in run["joint_names"]]
+    if missing:
+        raise BagError(f"bag {str(bag)!r}: {js} lacks the drive(s) {missing} of the recorded robot")
+    run["drives"] = drives
+    run["joint_pos"] = run["joint_pos"][:, [run["joint_names"].index(d) for d in drives]]
     return run
+
+
+def _run_model(parameters: dict):
+    """The rigid model (n = 0) of the robot a simulator ran, from its recorded parameters."""
+    from flexarm_ros.config import load_manipulator
+    from flexarm_ros.model import build_model
+
+    cfg = load_manipulator(parameters.get("manipulator_config") or None,
+                           urdf=parameters.get("robot_description") or None)
+    return build_model(cfg.with_flexible(n=0))
 
 
 def _commanded(run: dict) -> list[tuple[np.ndarray, np.ndarray]]:
@@ -103,7 +124,7 @@ def _commanded(run: dict) -> list[tuple[np.ndarray, np.ndarray]]:
     valid = []
     for msg in run["trajectories"]:
         try:
-            valid.append(msg_to_trajectory(msg))
+            valid.append(msg_to_trajectory(msg, joint_names=run["drives"]))
         except ValueError:
             continue  # rejected by the simulator as well
     out = []
@@ -117,20 +138,17 @@ def _commanded(run: dict) -> list[tuple[np.ndarray, np.ndarray]]:
 def _desired_path(run: dict) -> tuple[np.ndarray, np.ndarray] | None:
     """P of the rigid arm along the latest nominal trajectory (the desired path of eqs. 7-8),
     on the pose stamps of the first executed trajectory of the same duration, if there is one."""
-    from flexarm_ros.config import load_manipulator
     from flexarm_ros.execution.validation import msg_to_trajectory
-    from flexarm_ros.model import build_model
     from flexarm_ros.model.dynamics import points
     from flexarm_ros.planner.trajectory import sample
 
     if not run["nominal"] or not run["summaries"]:
         return None
-    nominal = msg_to_trajectory(run["nominal"][-1])
+    nominal = msg_to_trajectory(run["nominal"][-1], joint_names=run["drives"])
     s = run["summaries"][0]
     if abs(nominal.duration - s["duration_s"]) > 1e-6:
         return None
-    cfg = load_manipulator(run["parameters"].get("manipulator_config") or None).with_flexible(n=0)
-    model = build_model(cfg)
+    model = run["model"]
     tau = run["P_t"] - s["start_stamp_s"]
     keep = (tau >= 0) & (tau <= s["duration_s"] + s["hold_time_s"])
     pos = sample(nominal, tau[keep])[0]
@@ -163,14 +181,17 @@ def write_report(bag: str | Path, out_dir: str | Path) -> Report:
         report.files.append(out / name)
 
     t0 = run["joint_t"][0]
-    fig, axes = plt.subplots(2, 3, figsize=(14, 6.5), sharex=True)
+    rows = max(1, -(-len(run["drives"]) // 3))
+    fig, axes = plt.subplots(rows, 3, figsize=(14, 3.25 * rows), sharex=True, squeeze=False)
     commanded = _commanded(run)
-    for j, (ax, d) in enumerate(zip(axes.ravel(), DRIVES)):
+    for ax in axes.ravel()[len(run["drives"]):]:
+        ax.set_visible(False)
+    for j, (ax, d) in enumerate(zip(axes.ravel(), run["drives"])):
         ax.plot(run["joint_t"] - t0, np.degrees(run["joint_pos"][:, j]), "C0", label=f"{d} simulated")
         for k, (tc, pc) in enumerate(commanded):
             ax.plot(tc - t0, np.degrees(pc[:, j]), "k--", lw=1, label=f"{d} commanded {k + 1}")
         ax.set(title=d, ylabel="deg")
-    for ax in axes[1]:
+    for ax in axes[-1]:
         ax.set_xlabel("t [s]")
     save(fig, "drive_angles.png")
 

@@ -61,7 +61,7 @@ def test_urdf_limits_as_written_and_continuous_or_missing_unlimited():
       <joint name="theta3" type="revolute"><limit effort="1" velocity="1"/></joint>
       <joint name="sde1_phi1" type="revolute"><limit lower="-0.1" upper="0.1"/></joint>
     </robot>"""
-    lim = urdf_position_limits(urdf)
+    lim = urdf_position_limits(urdf, DRIVES)
     assert lim.lower[1] == -0.5 and lim.upper[1] == 2.0
     for j in (0, 2, 3, 4, 5):  # continuous, no bounds, or not in the URDF
         assert lim.lower[j] == -math.inf and lim.upper[j] == math.inf

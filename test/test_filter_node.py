@@ -116,9 +116,12 @@ def test_filter_mode_compensates_a_rigid_trajectory_keeping_names_and_timing(pla
     # re-simulate what was received, and the rigid input, on the flexible arm (n = 2, h = 5 ms)
     model = build_model(load_manipulator(None).with_flexible(n=N))
     rigid = np.array([closed_form_P(th) for th in arrays[0]])
-    compensated = _rms_against_rigid(model, msg_to_trajectory(msg), t_in, rigid, APPROACH)
-    uncompensated = _rms_against_rigid(model, msg_to_trajectory(_msg(t_in, arrays)), t_in, rigid,
-                                       0.0)
+    drives = model.drive_names  # the columns in the model's order, as the simulator reads them
+    compensated = _rms_against_rigid(model, msg_to_trajectory(msg, joint_names=drives), t_in,
+                                     rigid, APPROACH)
+    uncompensated = _rms_against_rigid(model, msg_to_trajectory(_msg(t_in, arrays),
+                                                                joint_names=drives),
+                                       t_in, rigid, 0.0)
     assert compensated < 0.3 * uncompensated
     # the received trajectory starts at rest at the input's first point
     first = msg.points[0]

@@ -117,7 +117,7 @@ def test_simulator_executes_the_plan_like_the_offline_simulation(ros_context, tm
 
         # the published P path equals the offline simulation of the same trajectory
         model = build_model(load_manipulator(None).with_flexible(n=N))
-        traj = msg_to_trajectory(msg)
+        traj = msg_to_trajectory(msg, joint_names=model.drive_names)
         t = time_grid(traj.duration + HOLD, model.config.integrator.step)
         pos, vel, acc, _ = sample(traj, t)
         vel[t > traj.duration] = 0.0

@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 from scipy.integrate import solve_ivp
 
-from flexarm_ros.config import ConfigError, paper_config, parse_motion
+from flexarm_ros.config import ConfigError, paper_config, paper_motion, parse_motion
 from flexarm_ros.model import build_model
 from flexarm_ros.model.simulate import simulate_drives
 from flexarm_ros.planner import PAPER, Limits, PlanSettings, plan
@@ -141,12 +141,19 @@ def test_input_shaper_cancels_the_residual_vibration_of_its_mode(kind):
 
 
 @pytest.mark.parametrize("change, field", [
-    ({"knots": 1}, "plan.knots"), ({"drives": ("theta7",)}, "plan.drives"),
+    ({"knots": 1}, "plan.knots"), ({"drives": ("theta2", "theta2")}, "plan.drives"),
     ({"method": "annealing"}, "plan.method"), ({"residual_time": -1.0}, "plan.residual_time"),
 ])
 def test_bad_plan_settings_name_the_field(change, field):
     with pytest.raises(ConfigError, match=field.replace(".", r"\.")):
         replace(PAPER, **change)
+
+
+def test_a_drive_the_robot_lacks_is_refused_naming_its_drives():
+    """Drives are URDF joint names: which exist is known once the robot is (at plan time)."""
+    model = build_model(paper_config().with_flexible(n=1))
+    with pytest.raises(ConfigError, match=r"plan\.drives: \['theta7'\].*theta4z"):
+        plan(model, paper_motion(90), replace(PAPER, drives=("theta7",)))
 
 
 def test_cli_plan_writes_results_and_figures(tmp_path, capsys):

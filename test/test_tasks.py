@@ -233,7 +233,8 @@ def test_filter_core_keeps_joint_names_and_timing_and_reduces_the_error(coarse):
 
     def rms(tr: JointTrajectory, approach: float) -> float:
         reordered = JointTrajectory(tr.t, tr.positions[:, back], tr.velocities[:, back],
-                                    tr.accelerations[:, back], tr.efforts[:, back])
+                                    tr.accelerations[:, back], tr.efforts[:, back],
+                                    ik.drive_names(coarse))
         problem = Problem(coarse, p.reference, replace(settings, approach_time=approach,
                                                        step=0.005))
         sim = problem.execute(reordered)

@@ -19,7 +19,6 @@ from typing import Any
 
 import numpy as np
 
-from flexarm_ros.config import DRIVES
 from flexarm_ros.model import Simulation, simulate_drives
 from flexarm_ros.model.simulate import time_grid
 from flexarm_ros.planner.trajectory import JointTrajectory, sample
@@ -27,9 +26,9 @@ from flexarm_ros.planner.trajectory import JointTrajectory, sample
 
 @dataclass(frozen=True)
 class ArmState:
-    """The arm's state at one instant (SI units, drives in DRIVES order): drive angles, rates,
-    accelerations and moments, flexible coordinates and rates, P, P of the rigid arm, and the tip
-    deflection of link 3."""
+    """The arm's state at one instant (SI units, drives in the model's ``drive_names`` order):
+    drive angles, rates, accelerations and moments, flexible coordinates and rates, P, P of the
+    rigid arm, and the tip deflection of the first flexible link (the paper's link 3)."""
 
     theta: np.ndarray
     theta_d: np.ndarray
@@ -53,13 +52,26 @@ def drive_histories(traj: JointTrajectory, t: np.ndarray
     return pos, vel, acc
 
 
+def in_model_order(model: Any, traj: JointTrajectory) -> JointTrajectory:
+    """``traj`` with its columns in the model's drive order (it must name every drive once)."""
+    names = tuple(model.drive_names)
+    if tuple(traj.joint_names) == names:
+        return traj
+    if sorted(traj.joint_names) != sorted(names):
+        raise ValueError(f"joint_names: {list(traj.joint_names)} must name each drive of the "
+                         f"robot once: {list(names)}")
+    k = [traj.joint_names.index(n) for n in names]
+    return JointTrajectory(traj.t, traj.positions[:, k], traj.velocities[:, k],
+                           traj.accelerations[:, k], traj.efforts[:, k], names)
+
+
 def simulate_run(model: Any, traj: JointTrajectory, hold_time: float,
                  start: ArmState | None = None) -> Simulation:
     """Integrate eq. (5) over the trajectory plus ``hold_time`` s at its last point. The flexible
     coordinates start from ``start`` (the state the arm is in), or from the static equilibrium
     at the first point when ``start`` is None (the arm has not moved yet)."""
     t = time_grid(traj.duration + hold_time, model.config.integrator.step)
-    pos, vel, acc = drive_histories(traj, t)
+    pos, vel, acc = drive_histories(in_model_order(model, traj), t)
     if start is None:
         return simulate_drives(model, t, pos, vel, acc)
     return simulate_drives(model, t, pos, vel, acc, phi0=start.phi, phid0=start.phi_d)
@@ -68,7 +80,7 @@ def simulate_run(model: Any, traj: JointTrajectory, hold_time: float,
 def reference_path(model: Any, reference: JointTrajectory, t: np.ndarray) -> np.ndarray:
     """P of the rigid arm at the ``reference`` angles on the grid ``t`` (held after its end):
     the desired path r_P^0 of eqs. (7)-(8) when the reference is the nominal trajectory."""
-    pos, vel, acc = drive_histories(reference, t)
+    pos, vel, acc = drive_histories(in_model_order(model, reference), t)
     return simulate_drives(model, t, pos, vel, acc, moments=False).P_rigid
 
 
@@ -78,7 +90,8 @@ def resting_state(model: Any, theta: np.ndarray) -> ArmState:
     still = np.tile(theta, (2, 1))
     zero = np.zeros_like(still)
     sim = simulate_drives(model, np.array([0.0, h]), still, zero, zero)
-    return Execution(0, JointTrajectory(sim.t, still, zero, zero, zero), sim).state(0.0)
+    still_traj = JointTrajectory(sim.t, still, zero, zero, zero, tuple(model.drive_names))
+    return Execution(0, still_traj, sim).state(0.0)
 
 
 def simulated_steps(model: Any, duration: float, hold_time: float) -> int:
@@ -147,6 +160,7 @@ class Execution:
             "nominal": None if self.path is None else errors(self.path),
             "peak_residual_deflection_m": residual,
             "max_tip_deflection_m": float(np.linalg.norm(sim.tip_deflection[done], axis=1).max()),
-            "max_abs_moment_Nm": dict(zip(DRIVES, np.abs(sim.moments[done]).max(axis=0).tolist())),
+            "max_abs_moment_Nm": dict(zip(sim.drive_names,
+                                          np.abs(sim.moments[done]).max(axis=0).tolist())),
             "simulation_wall_time_s": sim.wall_time,
         }

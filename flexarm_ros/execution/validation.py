@@ -5,8 +5,9 @@ The one place that says which rule a message breaks (like ``validate_trajectory_
 tested without a ROS graph and used by offline tools (``flexarm report``) on messages decoded
 from bags. :func:`msg_to_trajectory` accepts a message with these rules:
 
-* ``joint_names``: a permutation of all six drives :data:`JOINT_NAMES` (any order; columns are
-  reordered). Unknown, missing or repeated names are rejected.
+* ``joint_names``: a permutation of all the robot's drives (``joint_names`` of
+  :func:`msg_to_trajectory`: its URDF joint names, ``RfeModel.drive_names``; any order, columns
+  are reordered to the model's). Unknown, missing or repeated names are rejected.
 * ``points``: at least one. ``positions`` in every point, one value per joint. ``velocities``,
   ``accelerations`` and ``effort`` are each either empty in every point or full in every point.
 * ``time_from_start``: non-negative and strictly increasing. If the first point is later than 0,
@@ -49,7 +50,6 @@ import numpy as np
 from scipy.interpolate import CubicSpline
 
 from flexarm_ros.planner.trajectory import (
-    JOINT_NAMES,
     JointTrajectory,
     Limits,
     TrajectoryError,
@@ -69,22 +69,25 @@ def _seconds(d: object) -> float:
 
 @dataclass(frozen=True)
 class PositionLimits:
-    """Lower and upper drive angles (rad) in :data:`JOINT_NAMES` order; ``inf`` = unlimited."""
+    """Lower and upper drive positions (rad; m for a prismatic drive), one per drive in the
+    model's drive order (a single value applies to every drive); ``inf`` = unlimited."""
 
-    lower: tuple[float, ...] = (-math.inf,) * len(JOINT_NAMES)
-    upper: tuple[float, ...] = (math.inf,) * len(JOINT_NAMES)
+    lower: tuple[float, ...] = (-math.inf,)
+    upper: tuple[float, ...] = (math.inf,)
 
 
-def urdf_position_limits(urdf: str) -> PositionLimits:
-    """The drives' ``<limit lower upper>`` of a URDF (the one the simulator publishes on
-    ``/robot_description``, so that it refuses what robot_state_publisher's model forbids). A
-    drive that is missing, ``continuous`` or without bounds is unlimited."""
-    lower, upper = [-math.inf] * len(JOINT_NAMES), [math.inf] * len(JOINT_NAMES)
+def urdf_position_limits(urdf: str, drives: Sequence[str]) -> PositionLimits:
+    """The ``<limit lower upper>`` of the joints ``drives`` (in that order) of a URDF (the one
+    the simulator publishes on ``/robot_description``, so that it refuses what
+    robot_state_publisher's model forbids). A drive that is missing, ``continuous`` or without
+    bounds is unlimited."""
+    drives = list(drives)
+    lower, upper = [-math.inf] * len(drives), [math.inf] * len(drives)
     for joint in ET.fromstring(urdf).iter("joint"):
         name, limit = joint.get("name"), joint.find("limit")
-        if name not in JOINT_NAMES or limit is None or joint.get("type") == "continuous":
+        if name not in drives or limit is None or joint.get("type") == "continuous":
             continue
-        j = JOINT_NAMES.index(name)
+        j = drives.index(name)
         if limit.get("lower") is not None and limit.get("upper") is not None:
             lower[j], upper[j] = float(limit.get("lower")), float(limit.get("upper"))
     return PositionLimits(tuple(lower), tuple(upper))
@@ -102,7 +105,8 @@ class TrajectoryRejectedError(ValueError):
 
 @dataclass(frozen=True)
 class StartState:
-    """The commanded drive state a trajectory starts from (rad, rad/s, rad/s^2; DRIVES order)."""
+    """The commanded drive state a trajectory starts from (rad, rad/s, rad/s^2; the model's
+    drive order)."""
 
     positions: np.ndarray
     velocities: np.ndarray
@@ -134,7 +138,8 @@ def _field(points: Sequence[JointTrajectoryPoint], name: str, nj: int,
     return a
 
 
-def msg_to_trajectory(msg: JointTrajectoryMsg, *, limits: Limits | None = None,
+def msg_to_trajectory(msg: JointTrajectoryMsg, *, joint_names: Sequence[str] | None = None,
+                      limits: Limits | None = None,
                       max_duration: float = math.inf,
                       start: StartState | None = None,
                       start_tolerance: float = math.inf,
@@ -142,24 +147,30 @@ def msg_to_trajectory(msg: JointTrajectoryMsg, *, limits: Limits | None = None,
                       position_limits: PositionLimits | None = None,
                       velocity_tolerance: float = 0.0) -> JointTrajectory:
     """Validate an incoming trajectory and convert it to the core's :class:`JointTrajectory`
-    (columns in :data:`JOINT_NAMES` order, t[0] = 0). See the module docstring for the rules.
+    (columns in ``joint_names`` order, t[0] = 0). ``joint_names``: the robot's drives (the
+    model's ``drive_names``), which the message must name, each once; None: the message's own
+    names and order (an offline reader of a recorded trajectory). See the module docstring for
+    the rules.
     A first point at time 0 farther than ``start_tolerance`` (rad) from the ``start`` positions
     would make the drives jump: it is rejected.
 
     Raises :class:`TrajectoryRejectedError` naming the offending field, point and joint.
     """
     names = list(msg.joint_names)
-    unknown = [n for n in names if n not in JOINT_NAMES]
+    drives = tuple(names if joint_names is None else joint_names)
+    unknown = [n for n in names if n not in drives]
     if unknown:
         raise TrajectoryRejectedError(
-            f"joint_names: unknown joint(s) {_few(unknown)}; the joints are {list(JOINT_NAMES)}")
+            f"joint_names: unknown joint(s) {_few(unknown)}; the joints are {list(drives)}")
     repeated = sorted(n for n, k in Counter(names).items() if k > 1)
     if repeated:
-        raise TrajectoryRejectedError(f"joint_names: {repeated} given more than once")
-    missing = [n for n in JOINT_NAMES if n not in names]
+        raise TrajectoryRejectedError(f"joint_names: {_few(repeated)} given more than once")
+    missing = [n for n in drives if n not in names]
     if missing:
         raise TrajectoryRejectedError(
-            f"joint_names: missing joint(s) {missing}; give all of {list(JOINT_NAMES)} (any order)")
+            f"joint_names: missing joint(s) {missing}; give all of {list(drives)} (any order)")
+    if not drives:
+        raise TrajectoryRejectedError("joint_names: empty; name every drive of the robot")
     if max_points is not None and len(msg.points) > max_points:
         raise TrajectoryRejectedError(
             f"points: {len(msg.points)} points exceed max_points ({max_points}); send the "
@@ -185,7 +196,7 @@ def msg_to_trajectory(msg: JointTrajectoryMsg, *, limits: Limits | None = None,
     acc = _field(points, "accelerations", nj, names, required=False)
     eff = _field(points, "effort", nj, names, required=False)
     assert pos is not None
-    order = [names.index(j) for j in JOINT_NAMES]  # message column of each drive
+    order = [names.index(j) for j in drives]  # message column of each drive
     pos = pos[:, order]
     vel = None if vel is None else vel[:, order]
     acc = None if acc is None else acc[:, order]
@@ -206,7 +217,7 @@ def msg_to_trajectory(msg: JointTrajectoryMsg, *, limits: Limits | None = None,
             j = int(np.argmax(gap))
             if gap[j] > start_tolerance:
                 raise TrajectoryRejectedError(
-                    f"points[0] at time_from_start 0 puts {JOINT_NAMES[j]} "
+                    f"points[0] at time_from_start 0 puts {drives[j]} "
                     f"{math.degrees(gap[j]):.3g} deg from where it is (start_tolerance "
                     f"{math.degrees(start_tolerance):.3g} deg): the drive would jump; give the "
                     "first point a time > 0 to move there, or start at the current state")
@@ -220,13 +231,13 @@ def msg_to_trajectory(msg: JointTrajectoryMsg, *, limits: Limits | None = None,
         if acc is None:
             acc = spline(t, 2)
     elif velocity_tolerance > 0:
-        _check_rates(t, pos, vel, acc, velocity_tolerance, given_t0=not prepended)
+        _check_rates(t, pos, vel, acc, velocity_tolerance, drives, given_t0=not prepended)
     if acc is None:
         acc = np.gradient(vel, t, axis=0)
     if eff is None:
         eff = np.zeros_like(pos)
     try:
-        traj = JointTrajectory(t, pos, vel, acc, eff)
+        traj = JointTrajectory(t, pos, vel, acc, eff, drives)
         if limits is not None:
             validate(traj, limits)
             check_limits(traj, limits)
@@ -243,9 +254,9 @@ def check_limits(traj: JointTrajectory, limits: Limits, per_segment: int = 16) -
     s = np.arange(per_segment) / per_segment
     t = np.r_[(traj.t[:-1, None] + s[None, :] * np.diff(traj.t)[:, None]).ravel(), traj.t[-1]]
     _, vel, acc, _ = sample(traj, t)
-    for name, values, lim in (("velocities", vel, limits.velocity),
-                              ("accelerations", acc, limits.acceleration)):
-        excess = np.abs(values) - np.asarray(lim)[None, :]
+    for name, values, lim in zip(("velocities", "accelerations"), (vel, acc),
+                                 limits.per_drive(traj.joint_names)):
+        excess = np.abs(values) - lim[None, :]
         if np.any(excess > 1e-9):
             i, j = np.unravel_index(np.argmax(excess), excess.shape)
             raise TrajectoryError(
@@ -254,7 +265,7 @@ def check_limits(traj: JointTrajectory, limits: Limits, per_segment: int = 16) -
 
 
 def _check_rates(t: np.ndarray, pos: np.ndarray, vel: np.ndarray, acc: np.ndarray | None,
-                 tolerance: float, given_t0: bool) -> None:
+                 tolerance: float, drives: Sequence[str], given_t0: bool) -> None:
     """Given velocities against the positions (see the module docstring); the segment from a
     prepended start state is skipped unless the message gave its first point at t = 0."""
     dt = np.diff(t)[:, None]
@@ -268,7 +279,7 @@ def _check_rates(t: np.ndarray, pos: np.ndarray, vel: np.ndarray, acc: np.ndarra
     if mismatch[k, j] > tolerance:
         first = k if given_t0 else k - 1  # index in the message
         raise TrajectoryRejectedError(
-            f"points[{first}..{first + 1}].velocities ({JOINT_NAMES[j]}): the positions move at "
+            f"points[{first}..{first + 1}].velocities ({drives[j]}): the positions move at "
             f"{(pos[k + 1, j] - pos[k, j]) / dt[k, 0]:.4g} rad/s on average but the velocities "
             f"imply {implied[k, j]:.4g} rad/s (velocity_tolerance {tolerance:g} rad/s); give "
             "velocities in rad/s that match the positions, or omit them")
@@ -277,7 +288,9 @@ def _check_rates(t: np.ndarray, pos: np.ndarray, vel: np.ndarray, acc: np.ndarra
 def check_positions(traj: JointTrajectory, limits: PositionLimits, per_segment: int = 16) -> None:
     """Drive angles within ``limits`` at the points and between them, on the quintic the drives
     follow; raises TrajectoryRejectedError naming the joint, the time and the limit."""
-    lower, upper = np.asarray(limits.lower), np.asarray(limits.upper)
+    nj = len(traj.joint_names)
+    lower = np.broadcast_to(np.asarray(limits.lower, float), (nj,))
+    upper = np.broadcast_to(np.asarray(limits.upper, float), (nj,))
     s = np.arange(per_segment) / per_segment
     t = np.r_[(traj.t[:-1, None] + s[None, :] * np.diff(traj.t)[:, None]).ravel(), traj.t[-1]]
     pos = sample(traj, t)[0]

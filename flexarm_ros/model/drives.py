@@ -28,7 +28,7 @@ import math
 import numpy as np
 from scipy.interpolate import CubicSpline
 
-from flexarm_ros.config import DRIVES, ConfigError, DriveSpec, Motion
+from flexarm_ros.config import ConfigError, DriveSpec, Motion
 
 
 def _profile(law: str, tau: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -97,10 +97,12 @@ def evaluate_drive(spec: DriveSpec, t: np.ndarray, duration: float | None = None
     return spec.start + delta * s, delta / T * v * moving, delta / T**2 * a * moving
 
 
-def drive_arrays(motion: Motion, t: np.ndarray, drives: tuple[str, ...] = DRIVES,
+def drive_arrays(motion: Motion, t: np.ndarray, drives: tuple[str, ...] | None = None,
                  ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Drive angles, rates and accelerations of the drives ``drives`` (URDF joint names; default
-    the paper arm's six), each of shape (len(t), len(drives)), columns in that order."""
+    """Drive angles, rates and accelerations of the drives ``drives`` (URDF joint names, e.g.
+    ``model.drive_names``; default: the motion's drives in its order), each of shape
+    (len(t), len(drives)), columns in that order."""
+    drives = tuple(motion.drives) if drives is None else tuple(drives)
     missing = [d for d in drives if d not in motion.drives]
     if missing:
         raise ConfigError(f"motion.drives: missing {missing}; the robot's drives are {list(drives)}")

@@ -1,7 +1,8 @@
 """ROS 2 messages <-> the core's objects: times, trajectories out, states out, JSON payloads.
 
 Nothing here computes physics or decides anything: it maps the core's arrays (SI units, drives in
-``DRIVES`` order) onto ``builtin_interfaces``, ``trajectory_msgs``, ``sensor_msgs``,
+the model's ``drive_names`` order, named by the trajectory's ``joint_names``) onto
+``builtin_interfaces``, ``trajectory_msgs``, ``sensor_msgs``,
 ``geometry_msgs`` and ``rosgraph_msgs`` messages. Incoming trajectories are read (and checked) by
 :mod:`flexarm_ros.execution.validation`.
 """

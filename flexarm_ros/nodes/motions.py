@@ -32,7 +32,7 @@ from typing import Any
 
 import yaml
 
-from flexarm_ros.config import ConfigError, Motion, parse_motion
+from flexarm_ros.config import DRIVES, ConfigError, Motion, parse_motion
 
 MAX_DURATION_S = 1e4
 """Longest motion time t_k (and simulated time) a goal or the parameters may ask for, s."""
@@ -134,9 +134,11 @@ def read_text_file(path: Path, where: str, max_bytes: int) -> str:
         raise ConfigError(f"{where}: {str(path)!r} is not UTF-8 text (byte {exc.start})") from None
 
 
-def bounded_motion(data: dict[str, Any], where: str) -> Motion:
-    """:func:`parse_motion` with the durations within :data:`MAX_DURATION_S`."""
-    motion = parse_motion(data, where=where)
+def bounded_motion(data: dict[str, Any], where: str, drives: tuple[str, ...] = DRIVES,
+                   prismatic: tuple[str, ...] = ()) -> Motion:
+    """:func:`parse_motion` for the robot's ``drives`` (URDF joint names; ``prismatic`` ones in
+    metres; default: the paper arm's) with the durations within :data:`MAX_DURATION_S`."""
+    motion = parse_motion(data, where=where, drives=drives, prismatic=prismatic)
     for name in ("duration", "simulated_time"):
         value = getattr(motion, name)
         if value > MAX_DURATION_S:
@@ -145,11 +147,14 @@ def bounded_motion(data: dict[str, Any], where: str) -> Motion:
     return motion
 
 
-def motion_from_text(text: str, bounds: InputBounds = InputBounds()) -> tuple[Motion, str]:
-    """A motion from YAML or JSON text holding a mapping as in ``config/motions/*.yaml``
-    (angles in degrees), and its label. Raises :class:`ConfigError` naming the bad field."""
+def motion_from_text(text: str, bounds: InputBounds = InputBounds(),
+                     drives: tuple[str, ...] = DRIVES, prismatic: tuple[str, ...] = (),
+                     ) -> tuple[Motion, str]:
+    """A motion of the robot's ``drives`` from YAML or JSON text holding a mapping as in
+    ``config/motions/*.yaml`` (angles in degrees), and its label. Raises :class:`ConfigError`
+    naming the bad field."""
     data = load_mapping(text, "goal", bounds)
-    motion = bounded_motion(data, "goal")
+    motion = bounded_motion(data, "goal", drives, prismatic)
     return motion, motion_label(data, motion)
 
 
@@ -162,10 +167,13 @@ def motion_label(data: Mapping[str, Any] | None, motion: Motion) -> str:
     return (", ".join(moving) or "hold") + f" in {motion.duration:g} s"
 
 
-def motion_from(values: Mapping[str, Any], bounds: InputBounds = InputBounds()) -> tuple[Motion, str]:
-    """The motion of ``motion_file``, or (if "") the paper's motion with the inline parameters
-    ``theta{1,2}_{start,end}_deg`` and ``duration`` (cycloidal drives, theta3 = 0,
-    theta4 = (0, 135, 0) deg). Returns the motion and a label for logs."""
+def motion_from(values: Mapping[str, Any], bounds: InputBounds = InputBounds(),
+                drives: tuple[str, ...] = DRIVES, prismatic: tuple[str, ...] = (),
+                ) -> tuple[Motion, str]:
+    """The motion of ``motion_file`` for the robot's ``drives``, or (if "", the paper arm only)
+    the paper's motion with the inline parameters ``theta{1,2}_{start,end}_deg`` and
+    ``duration`` (cycloidal drives, theta3 = 0, theta4 = (0, 135, 0) deg). Returns the motion
+    and a label for logs."""
     path = values["motion_file"]
     if path:
         p = Path(path).expanduser()
@@ -173,8 +181,11 @@ def motion_from(values: Mapping[str, Any], bounds: InputBounds = InputBounds()) 
         data = load_mapping(text, f"motion_file({p.name})",
                             InputBounds(bounds.max_file_bytes, bounds.max_depth, bounds.max_aliases,
                                         bounds.max_file_bytes))
-        motion = bounded_motion(data, f"motion_file({p.name})")
+        motion = bounded_motion(data, f"motion_file({p.name})", drives, prismatic)
         return motion, f"{p.name}: {motion_label(data, motion)}"
+    if tuple(drives) != DRIVES:
+        raise ConfigError(f"motion_file: '' plans the paper arm's motion (theta1/theta2 "
+                          f"parameters); give a motion file for this robot's drives {list(drives)}")
     data = {
         "duration": values["duration"],
         "drives": {

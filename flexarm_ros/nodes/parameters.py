@@ -19,7 +19,7 @@ from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescri
 from rclpy.node import Node
 from rclpy.utilities import remove_ros_args
 
-from flexarm_ros.config import DRIVES, ConfigError, ManipulatorConfig, load_manipulator
+from flexarm_ros.config import ConfigError, ManipulatorConfig, load_manipulator
 from flexarm_ros.planner import PRESETS, PlanSettings
 from flexarm_ros.planner.trajectory import Limits
 
@@ -29,8 +29,9 @@ LEARNED_METHODS = ("learned", "learned+refine")
 
 @dataclass(frozen=True)
 class Param:
-    """A node parameter: name, default (its type is the parameter's), description, optional
-    inclusive range, and whether it can change after start."""
+    """A node parameter: name, default (its type is the parameter's; an empty list default
+    accepts a list of any number type), description, optional inclusive range, and whether it
+    can change after start."""
 
     name: str
     default: Any
@@ -43,7 +44,8 @@ class Param:
 def declare(node: Node, params: Sequence[Param]) -> None:
     """Declare ``params`` on ``node`` with descriptors (description, range, read_only)."""
     for p in params:
-        d = ParameterDescriptor(name=p.name, description=p.description, read_only=p.read_only)
+        d = ParameterDescriptor(name=p.name, description=p.description, read_only=p.read_only,
+                                dynamic_typing=isinstance(p.default, list) and not p.default)
         if p.low is not None and p.high is not None:
             if isinstance(p.default, int) and not isinstance(p.default, bool):
                 d.integer_range = [IntegerRange(from_value=int(p.low), to_value=int(p.high), step=1)]
@@ -83,9 +85,9 @@ def settings_from(values: Mapping[str, Any]) -> PlanSettings:
         raise ConfigError(f"preset: {preset!r} is not one of {sorted(PRESETS)}")
     base = PRESETS[preset].limits
     vmax, amax = values["max_velocity"], values["max_acceleration"]
-    changes: dict[str, Any] = {"limits": Limits(
-        (float(vmax),) * len(DRIVES) if vmax > 0 else base.velocity,
-        (float(amax),) * len(DRIVES) if amax > 0 else base.acceleration)}
+    changes: dict[str, Any] = {"limits": Limits(  # a parameter's limit holds for every drive
+        (float(vmax),) if vmax > 0 else base.velocity,
+        (float(amax),) if amax > 0 else base.acceleration)}
     if values["method"] and values["method"] not in LEARNED_METHODS:  # the model's settings
         changes["method"] = values["method"]
     if values["knots"] > 0:
@@ -97,12 +99,24 @@ def settings_from(values: Mapping[str, Any]) -> PlanSettings:
     return replace(PRESETS[preset], **changes)
 
 
-def radians_from_deg_list(values: Sequence[float], name: str) -> np.ndarray:
-    """Six drive angles given in degrees (a ``*_deg`` parameter) -> radians, DRIVES order."""
-    a = np.asarray(list(values), dtype=float)
-    if a.shape != (len(DRIVES),) or not np.all(np.isfinite(a)):
-        raise ConfigError(f"{name}: give {len(DRIVES)} finite angles in degrees for {list(DRIVES)}")
-    return np.radians(a)
+def drive_positions(values: Sequence[float] | None, name: str, drives: Sequence[str],
+                    prismatic: Sequence[str] = (), *, single: bool = False) -> np.ndarray:
+    """Drive positions given at the edge (a ``*_deg`` parameter: degrees, metres for a prismatic
+    drive) -> SI (rad, m), one per drive of ``drives`` (the model's drive order). ``single``:
+    one value may stand for every drive. Raises :class:`ConfigError` naming the parameter and
+    the joints it expects."""
+    try:
+        a = np.asarray([float(v) for v in (values or [])], dtype=float)
+    except (TypeError, ValueError):
+        a = np.full(0, np.nan)
+    if a.shape not in ((len(drives),),) + (((1,),) if single else ()) or not np.all(np.isfinite(a)):
+        one = "one value for every drive or " if single else ""
+        raise ConfigError(f"{name}: {list(values or [])!r}: give {one}{len(drives)} finite values "
+                          f"(deg; m for a prismatic drive) for the joints {list(drives)}")
+    a = np.broadcast_to(a, (len(drives),)).copy()
+    revolute = np.array([d not in prismatic for d in drives])
+    a[revolute] = np.radians(a[revolute])
+    return a
 
 
 def wants_help(args: Sequence[str] | None) -> bool:

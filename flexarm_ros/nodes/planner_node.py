@@ -87,6 +87,7 @@ from flexarm_ros.nodes.parameters import (
 from flexarm_ros.nodes.process import run_node
 from flexarm_ros.nodes.recording import LATCHED, NodeRecorder
 from flexarm_ros.planner import PlanResult, PlanSettings, plan
+from flexarm_ros.planner.compensation import corrected_drives
 from flexarm_ros.planner.library import robot_fingerprint
 from flexarm_ros.planner.path_compensation import (
     TASK_SETTINGS,
@@ -279,13 +280,17 @@ class PlannerNode(Node):
     def _request(self, values: dict[str, Any], source: str, motion: Motion | None = None,
                  label: str = "") -> PlanRequest:
         """Build (and so validate) a plan request; raises ConfigError naming the parameter."""
-        if motion is None:
-            motion, label = motion_from(values, self._bounds)
         cfg = manipulator_from(values)
+        model = build_model(cfg)  # ~10 ms: the drives a motion names, checked up front
+        if motion is None:
+            motion, label = motion_from(values, self._bounds, model.drive_names,
+                                        model.prismatic_drives)
+        settings = settings_from(values)
+        corrected_drives(model, settings)  # a preset's drive the robot lacks: refused here
         learned = None
         if values["method"] in LEARNED_METHODS:
             learned = self._learned_planner(values, cfg, motion)
-        return PlanRequest(cfg, motion, label, settings_from(values), source, learned=learned)
+        return PlanRequest(cfg, motion, label, settings, source, learned=learned)
 
     def _learned_planner(self, values: dict[str, Any], cfg: ManipulatorConfig, motion: Motion,
                          ) -> tuple[Any, str, float]:
@@ -354,8 +359,11 @@ class PlannerNode(Node):
     def _on_goal(self, msg: String) -> None:
         """``~/goal``: queue the motion in the message (YAML/JSON), or refuse it."""
         try:
-            motion, label = motion_from_text(msg.data, self._bounds)
-            req = self._request(self._values(), "goal", motion, label)
+            values = self._values()
+            model = build_model(manipulator_from(values))
+            motion, label = motion_from_text(msg.data, self._bounds, model.drive_names,
+                                             model.prismatic_drives)
+            req = self._request(values, "goal", motion, label)
         except ConfigError as err:
             self._reject(str(err), msg.data)
             return

@@ -15,8 +15,9 @@ It plays the role of the arm plus its ``joint_trajectory_controller``:
   "incompatible QoS" warning about the transient-local subscription; ``transient_local`` or
   ``volatile`` keep only one subscription.
 * Validates every message (:func:`flexarm_ros.execution.validation.msg_to_trajectory`: at most
-  ``max_message_bytes`` before decoding and ``max_points``, joint names a permutation of the six
-  drives, consistent lengths, strictly increasing times, finite values, ``max_duration``,
+  ``max_message_bytes`` before decoding and ``max_points``, joint names a permutation of the
+  robot's drives (its URDF's movable joints, ``RfeModel.drive_names``), consistent lengths,
+  strictly increasing times, finite values, ``max_duration``,
   ``max_velocity``/``max_acceleration``, positions within the URDF's joint limits narrowed by
   ``position_min_deg``/``position_max_deg``, velocities consistent with the positions within
   ``velocity_tolerance``). A bad one is rejected: a logged reason and a JSON ``{"reason", ...}``
@@ -39,9 +40,14 @@ It plays the role of the arm plus its ``joint_trajectory_controller``:
   run: ``/joint_states`` (drives + flexible coordinates ``model.flex_names``; efforts = drive
   moments, 0 for the flexible ones), ``~/end_effector_pose`` (P in ``base_frame``, identity
   orientation), ``~/reference_pose`` (P of the rigid arm at the same drive angles) and
-  ``~/tip_deflection`` (end of link 3 minus its rigid position, in the undeformed link-3 frame
-  ``link3_frame``: x along the link, z up-normal). While idle it publishes the resting state: at
-  start the static equilibrium at ``initial_positions_deg``.
+  ``~/tip_deflection`` (end of the first flexible link minus its rigid position, in its
+  undeformed frame ``link3_frame``, default that link's URDF frame; the paper's link 3: x along
+  the link, z up-normal). While idle it publishes the resting state: at start the static
+  equilibrium at ``initial_positions_deg`` -- one value per drive in the model's drive order
+  (the spec's ``drives:``, else the URDF's movable joints in chain order; degrees, metres for a
+  prismatic drive), or, if empty, the start pose of the robot's default motion (``motion.yaml``
+  beside its spec; the paper arm: ``config/motions/paper_90.yaml``), so that the planner's
+  first plan starts where the arm rests; without one, the URDF's zero pose.
 * Time: ``real_time_factor`` > 0 paces the simulated time to the wall clock (stamps from the
   node's clock). ``real_time_factor: 0`` runs trajectories as fast as possible (one frame per
   millisecond timer tick, frames ``1/publish_rate`` apart in simulated time), publishes
@@ -79,7 +85,7 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import String
 from trajectory_msgs.msg import JointTrajectory as JointTrajectoryMsg
 
-from flexarm_ros.config import DRIVES, ConfigError
+from flexarm_ros.config import ConfigError, default_motion_file, load_motion
 from flexarm_ros.execution.run import (
     ArmState,
     Execution,
@@ -96,6 +102,7 @@ from flexarm_ros.execution.validation import (
     urdf_position_limits,
 )
 from flexarm_ros.model import SimulationError, build_model
+from flexarm_ros.model.drives import drive_arrays
 from flexarm_ros.model.urdf import build_urdf, tf_transforms
 from flexarm_ros.nodes.messages import (
     clock_msg,
@@ -108,9 +115,9 @@ from flexarm_ros.nodes.messages import (
 from flexarm_ros.nodes.parameters import (
     Param,
     declare,
+    drive_positions,
     limits_from,
     manipulator_from,
-    radians_from_deg_list,
 )
 from flexarm_ros.nodes.process import run_node
 from flexarm_ros.nodes.recording import LATCHED, DuplicateFilter, NodeRecorder
@@ -129,10 +136,10 @@ PARAMETERS = (
           read_only=True),
     Param("robot_description", "", "the robot's URDF text (as robot_state_publisher takes it); '' "
           "= the URDF the flexible-link spec names", read_only=True),
-    Param("n", -1, "number of spring-damping elements of link 3; -1 = the manipulator file's",
-          read_only=True, low=-1, high=200),
-    Param("variant", "", "'nonlinear' or 'linear' model of link 3; '' = the manipulator file's",
-          read_only=True),
+    Param("n", -1, "number of spring-damping elements of every flexible link; -1 = the "
+          "manipulator file's", read_only=True, low=-1, high=200),
+    Param("variant", "", "'nonlinear' or 'linear' model of the flexible links; '' = the "
+          "manipulator file's", read_only=True),
     Param("trajectory_topic", "/flexarm/trajectory", "JointTrajectory input; '' = none",
           read_only=True),
     Param("trajectory_qos", "both", "input durability: 'both' (transient local + volatile "
@@ -148,15 +155,19 @@ PARAMETERS = (
           "with /clock", read_only=True, low=0.0, high=1000.0),
     Param("hold_time", 2.0, "s the drives are held at the end of a trajectory (residual vibration)",
           low=0.0, high=60.0),
-    Param("initial_positions_deg", [0.0, 45.0, 0.0, 0.0, 135.0, 0.0],
-          "drive angles before the first trajectory, degrees, order " + ", ".join(DRIVES),
-          read_only=True),
+    Param("initial_positions_deg", [], "drive positions before the first trajectory: one per "
+          "drive in the model's drive order (URDF joint names, e.g. the paper arm's theta1, "
+          "theta2, theta3, theta4x, theta4y, theta4z), degrees (m for a prismatic drive); [] = "
+          "the start of the robot's default motion (motion.yaml beside its spec; the paper arm: "
+          "paper_90.yaml, i.e. 0, 45, 0, 0, 135, 0), else the URDF's zero pose", read_only=True),
     Param("max_velocity", 0.0, "drive velocity limit in rad/s; 0 = unlimited", low=0.0, high=1e6),
     Param("max_acceleration", 0.0, "drive acceleration limit in rad/s^2; 0 = unlimited",
           low=0.0, high=1e9),
-    Param("position_min_deg", [-360.0] * 6, "lower drive angles, deg, order " + ", ".join(DRIVES)
-          + "; the URDF's joint limits apply too (the narrower wins)"),
-    Param("position_max_deg", [360.0] * 6, "upper drive angles, deg; the URDF's apply too"),
+    Param("position_min_deg", [-360.0], "lower drive positions, deg (m for a prismatic drive): "
+          "one for every drive, or one per drive in the model's drive order; the URDF's joint "
+          "limits apply too (the narrower wins)"),
+    Param("position_max_deg", [360.0], "upper drive positions, deg: one for every drive or one "
+          "per drive; the URDF's apply too"),
     Param("velocity_tolerance", 0.01, "largest mismatch between a segment's mean rate from the "
           "positions and the rate its velocities imply, rad/s; 0 = not checked", low=0.0,
           high=1e3),
@@ -170,8 +181,8 @@ PARAMETERS = (
           "(time 0) from the current commanded angle, deg; larger ones are rejected",
           low=0.0, high=360.0),
     Param("base_frame", "base", "frame_id of the poses (the base frame {0})", read_only=True),
-    Param("link3_frame", "link3", "frame_id of the tip deflection (undeformed link-3 frame)",
-          read_only=True),
+    Param("link3_frame", "", "frame_id of the tip deflection (the undeformed frame of the first "
+          "flexible link); '' = that link's URDF frame (the paper arm: link3)", read_only=True),
     Param("bag_dir", "bags", "directory for this run's bag; '' = do not record", read_only=True),
 )
 
@@ -206,16 +217,18 @@ class SimulatorNode(Node):
         if p["trajectory_qos"] not in TRAJECTORY_QOS:
             raise ConfigError(f"trajectory_qos: {p['trajectory_qos']!r} is not one of {list(TRAJECTORY_QOS)}")
         self._model = build_model(manipulator_from(p))
-        self._urdf_limits = urdf_position_limits(build_urdf(self._model))
+        self._drives = tuple(self._model.drive_names)
+        self._urdf_limits = urdf_position_limits(build_urdf(self._model), self._drives)
         self._position_limits(p)  # fail at start on bad limits
         self.add_on_set_parameters_callback(self._check_parameters)
         self._rate = float(p["publish_rate"])
         self._rtf = float(p["real_time_factor"])
         self._max_points = int(p["max_points"])
-        self._base_frame, self._link3_frame = p["base_frame"], p["link3_frame"]
+        flexible = self._model.flexible_links
+        self._base_frame = p["base_frame"]
+        self._link3_frame = p["link3_frame"] or (flexible[0].frame if flexible else p["base_frame"])
         self._names = (*self._model.drive_names, *self._model.flex_names)  # URDF joints + flexible
-        self._rest = resting_state(self._model, radians_from_deg_list(
-            p["initial_positions_deg"], "initial_positions_deg"))
+        self._rest = resting_state(self._model, self._initial_positions(p))
         self._active: Execution | None = None
         self._active_start = 0.0  # simulated time at tau = 0 of the active execution
         self._active_stamp = 0.0  # its header stamp (s) at tau = 0
@@ -283,10 +296,27 @@ class SimulatorNode(Node):
         transient-local subscription; the volatile one receives its messages."""
         self.get_logger().debug("volatile trajectory publisher: served by the volatile subscription")
 
+    def _initial_positions(self, values: dict[str, Any]) -> np.ndarray:
+        """The drive positions (SI) the arm rests at before the first trajectory: the parameter
+        ``initial_positions_deg``, or the start of the robot's default motion, or zero."""
+        prismatic = self._model.prismatic_drives
+        if values["initial_positions_deg"]:
+            return drive_positions(values["initial_positions_deg"], "initial_positions_deg",
+                                   self._drives, prismatic)
+        spec = values["manipulator_config"] or None
+        path = default_motion_file(spec)
+        if path is None:
+            return np.zeros(len(self._drives))
+        motion = load_motion(path, drives=self._drives, prismatic=prismatic)
+        return drive_arrays(motion, np.zeros(1), self._drives)[0][0]
+
     def _position_limits(self, values: dict[str, Any]) -> PositionLimits:
         """The URDF's joint limits narrowed by ``position_min_deg`` / ``position_max_deg``."""
-        low = radians_from_deg_list(values["position_min_deg"], "position_min_deg")
-        high = radians_from_deg_list(values["position_max_deg"], "position_max_deg")
+        prismatic = self._model.prismatic_drives
+        low = drive_positions(values["position_min_deg"], "position_min_deg", self._drives,
+                              prismatic, single=True)
+        high = drive_positions(values["position_max_deg"], "position_max_deg", self._drives,
+                               prismatic, single=True)
         if np.any(low > high):
             raise ConfigError("position_min_deg: each lower limit must be <= its upper limit "
                               "in position_max_deg")
@@ -294,7 +324,7 @@ class SimulatorNode(Node):
         return PositionLimits(tuple(np.maximum(low, lim.lower)), tuple(np.minimum(high, lim.upper)))
 
     def _check_parameters(self, params: list[Any]) -> Any:
-        """Refuse position limits that are not six finite, ordered angles."""
+        """Refuse position limits that are not finite, ordered and one (or one per drive)."""
         from rcl_interfaces.msg import SetParametersResult
 
         values = {q: self.get_parameter(q).value for q in ("position_min_deg", "position_max_deg")}
@@ -308,8 +338,9 @@ class SimulatorNode(Node):
     def _calibrate(self, steps: int = 200) -> float:
         """Integration wall time per step (s), from a short run at rest (also compiles)."""
         h = self._model.config.integrator.step
+        zero = np.zeros((2, len(self._drives)))
         still = JointTrajectory(np.array([0.0, steps * h]), np.tile(self._rest.theta, (2, 1)),
-                                np.zeros((2, 6)), np.zeros((2, 6)), np.zeros((2, 6)))
+                                zero, zero, zero, self._drives)
         sim = simulate_run(self._model, still, 0.0, self._rest)
         return sim.wall_time / len(sim.t)
 
@@ -345,7 +376,8 @@ class SimulatorNode(Node):
     def _on_reference(self, msg: JointTrajectoryMsg) -> None:
         """Keep the latest reference (nominal) trajectory for the tracking summary."""
         try:
-            reference = msg_to_trajectory(msg, max_points=self._max_points)
+            reference = msg_to_trajectory(msg, joint_names=self._drives,
+                                          max_points=self._max_points)
         except TrajectoryRejectedError as err:
             self.get_logger().warning(f"reference trajectory ignored: {err}")
             return
@@ -377,7 +409,7 @@ class SimulatorNode(Node):
             state = self._state_at(start_at)
         try:
             traj = msg_to_trajectory(
-                msg,
+                msg, joint_names=self._drives,
                 limits=limits_from(self.get_parameter("max_velocity").value,
                                    self.get_parameter("max_acceleration").value),
                 max_duration=self.get_parameter("max_duration").value,

@@ -42,7 +42,7 @@ import numpy as np
 from scipy.interpolate import CubicSpline, make_interp_spline
 from scipy.optimize import least_squares, minimize
 
-from flexarm_ros.config import DRIVES, ConfigError, Motion
+from flexarm_ros.config import ConfigError, Motion
 from flexarm_ros.model.drives import drive_arrays
 from flexarm_ros.model.rfe import RfeModel, build_model
 from flexarm_ros.model.simulate import Simulation, SimulationError, simulate_drives, time_grid
@@ -57,7 +57,7 @@ class Reference:
 
     duration: t_k (s); the reference rests outside [0, t_k].
     drives(t): the nominal drive angles, rates and accelerations alpha^(i,0) at the times ``t``
-      (three (K, 6) arrays in drive order).
+      (three (K, drives) arrays in the model's drive order).
     path(t): the desired path r_P^0(t) of P (K, 3) in {0} -- the task's line or arc, against
       which the objective measures the error (eq. 7 with r_P^0 on the task's path); after t_k
       it rests at the path's end, where P must settle.
@@ -68,10 +68,12 @@ class Reference:
     path: Callable[[np.ndarray], np.ndarray]
 
 
-def nominal_drives(motion: Motion | Reference, t: np.ndarray,
+def nominal_drives(motion: Motion | Reference, t: np.ndarray, drives: tuple[str, ...],
                    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """alpha^(i,0) and its rate and acceleration (K, 6) of a motion or a reference at ``t``."""
-    return motion.drives(t) if isinstance(motion, Reference) else drive_arrays(motion, t)
+    """alpha^(i,0) and its rate and acceleration (K, len(drives)) of a motion or a reference at
+    ``t``, columns in the order of ``drives`` (the model's drive names; a :class:`Reference`
+    gives them in that order already)."""
+    return motion.drives(t) if isinstance(motion, Reference) else drive_arrays(motion, t, drives)
 
 
 METHODS = ("nelder-mead", "least-squares")
@@ -84,7 +86,9 @@ BOUNDARIES = ("natural", "rest")
 class PlanSettings:
     """Everything that defines a compensation problem and its solver.
 
-    drives: which drives get a correction (the paper: theta2 only).
+    drives: which drives get a correction, by URDF joint name (the paper: theta2 only); empty:
+      the robot's first three drives in chain order (:func:`corrected_drives`; the paper arm:
+      theta1, theta2, theta3 -- the arm, not the wrist).
     knots: n3, the number of free decisive values per corrected drive.
     boundary: ``natural`` (paper: Delta alpha(t0) = 0 pinned, knots at j t_k / n3, j = 1..n3, free
       end slopes; published blended to rest, see ``blend_time``) or ``rest`` (quintic spline,
@@ -114,7 +118,7 @@ class PlanSettings:
     """
 
     method: str = "least-squares"
-    drives: tuple[str, ...] = ("theta1", "theta2", "theta3")
+    drives: tuple[str, ...] = ()
     knots: int = 8
     boundary: str = "rest"
     objective: str = "p3d"
@@ -138,8 +142,8 @@ class PlanSettings:
             (self.jacobian in JACOBIANS, "jacobian", f"one of {list(JACOBIANS)}"),
             (self.objective in OBJECTIVES, "objective", f"one of {list(OBJECTIVES)}"),
             (self.boundary in BOUNDARIES, "boundary", f"one of {list(BOUNDARIES)}"),
-            (bool(self.drives) and all(d in DRIVES for d in self.drives), "drives",
-             f"a non-empty subset of {list(DRIVES)}"),
+            (isinstance(self.drives, tuple) and len(set(self.drives)) == len(self.drives),
+             "drives", "distinct URDF joint names (empty: the robot's first three drives)"),
             (isinstance(self.knots, int) and self.knots >= 2, "knots", "an integer n3 >= 2"),
             (self.residual_time >= 0, "residual_time", ">= 0 s"),
             (self.approach_time >= 0 and (self.approach_time == 0 or self.boundary == "rest"),
@@ -153,6 +157,19 @@ class PlanSettings:
         for ok, name, need in checks:
             if not ok:
                 raise ConfigError(f"plan.{name}: {getattr(self, name)!r} must be {need}")
+
+
+def corrected_drives(model: RfeModel, settings: PlanSettings) -> tuple[str, ...]:
+    """The drives ``settings`` corrects on ``model`` (URDF joint names, as given; empty
+    ``settings.drives``: the model's first three drives in chain order). Raises
+    :class:`ConfigError` naming the drives the robot does not have."""
+    names = tuple(model.drive_names)
+    drives = settings.drives or names[:3]
+    unknown = [d for d in drives if d not in names]
+    if unknown:
+        raise ConfigError(f"plan.drives: {unknown} are not drives of this robot; name some of "
+                          f"{list(names)} (e.g. --drives {','.join(names[:3])})")
+    return tuple(drives)
 
 
 PAPER = PlanSettings(method="nelder-mead", drives=("theta2",), knots=5, boundary="natural",
@@ -305,8 +322,10 @@ class Problem:
         self.t_end = self.ta + self.tk
         h = settings.step or model.config.integrator.step
         self.t = time_grid(self.t_end + settings.residual_time, h)
-        self.theta0, self.theta0_d, self.theta0_dd = nominal_drives(motion, self.t - self.ta)
-        self.columns = [DRIVES.index(d) for d in settings.drives]
+        self.drive_names = tuple(model.drive_names)
+        self.theta0, self.theta0_d, self.theta0_dd = nominal_drives(motion, self.t - self.ta,
+                                                                    self.drive_names)
+        self.columns = [self.drive_names.index(d) for d in corrected_drives(model, settings)]
         n3 = settings.knots
         # a pinned zero at spline_start (the paper's t0, or the start of the approach)
         self.pinned = settings.boundary == "natural" or self.ta > 0
@@ -353,9 +372,9 @@ class Problem:
 
     def corrections(self, x: np.ndarray, basis: np.ndarray | None = None,
                     ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """Delta alpha, its rate and acceleration (K, 6) for the decision vector x (eq. 9)."""
+        """Delta alpha, its rate and acceleration (K, drives) for the decision vector x (eq. 9)."""
         B = self.basis if basis is None else basis
-        d = np.zeros((3, B.shape[1], len(DRIVES)))
+        d = np.zeros((3, B.shape[1], len(self.drive_names)))
         d[:, :, self.columns] = np.einsum("dkj,cj->dkc", B, self.values(x))
         return d[0], d[1], d[2]
 
@@ -384,7 +403,7 @@ class Problem:
     # --- the published trajectory and its execution
     def trajectory(self, x: np.ndarray, efforts: Callable[[np.ndarray], np.ndarray] | None = None,
                    *, as_optimised: bool = False) -> JointTrajectory:
-        """The trajectory to publish for the decision vector x: the six drives over [0, ta + t_k]
+        """The trajectory to publish for the decision vector x: every drive over [0, ta + t_k]
         sampled at ``settings.sample_rate`` from the drive functions themselves (eqs. 6 and 9).
         It starts and ends with zero rate and acceleration of every drive: the ``rest`` spline
         as optimised, or the paper's ``natural`` spline blended to rest over ``blend_time`` at
@@ -397,11 +416,11 @@ class Problem:
         t = np.arange(n + 1) / rate
         if self.t_end - t[-1] > 1e-9:
             t = np.append(t, self.t_end)
-        th, th_d, th_dd = nominal_drives(self.motion, t - self.ta)
+        th, th_d, th_dd = nominal_drives(self.motion, t - self.ta, self.drive_names)
         blend = 0.0 if as_optimised or self.settings.boundary == "rest" else self.settings.blend_time
         c, cd, cdd = self.corrections(x, self._basis(t, self.settings.boundary, blend))
         eff = np.zeros_like(th) if efforts is None else efforts(t)
-        return JointTrajectory(t, th + c, th_d + cd, th_dd + cdd, eff)
+        return JointTrajectory(t, th + c, th_d + cd, th_dd + cdd, eff, self.drive_names)
 
     def execute(self, traj: JointTrajectory, *, moments: bool = True) -> Simulation:
         """Simulate the arm executing ``traj`` on this problem's grid: between samples the
@@ -469,10 +488,11 @@ class Problem:
         """Violations of the velocity/acceleration limits by the simulated drives, scaled to
         dominate F when violated."""
         lim = self.settings.limits
-        if all(math.isinf(v) for v in lim.velocity + lim.acceleration):
+        if lim.unlimited:
             return np.zeros(0)
-        ev = np.maximum(np.abs(sim.theta_d) - np.asarray(lim.velocity), 0.0).max(axis=0)
-        ea = np.maximum(np.abs(sim.theta_dd) - np.asarray(lim.acceleration), 0.0).max(axis=0)
+        vel, acc = lim.per_drive(self.drive_names)
+        ev = np.maximum(np.abs(sim.theta_d) - vel, 0.0).max(axis=0)
+        ea = np.maximum(np.abs(sim.theta_dd) - acc, 0.0).max(axis=0)
         return 10.0 * np.r_[ev, ea]
 
     def residual_vector(self, sim: Simulation) -> np.ndarray:
@@ -553,11 +573,11 @@ class Problem:
                 else:
                     rows.append((sr[:, None, None] * (dP[r] - dtarget[None])).reshape(-1, m))
         lim = self.settings.limits
-        if not all(math.isinf(v) for v in lim.velocity + lim.acceleration):
-            pen = np.zeros((2, len(DRIVES), m))
-            for d, (values, limit) in enumerate(((sim.theta_d, lim.velocity),
-                                                 (sim.theta_dd, lim.acceleration))):
-                excess = np.abs(values) - np.asarray(limit)
+        if not lim.unlimited:
+            pen = np.zeros((2, len(self.drive_names), m))
+            for d, (values, limit) in enumerate(zip((sim.theta_d, sim.theta_dd),
+                                                    lim.per_drive(self.drive_names))):
+                excess = np.abs(values) - limit
                 for c, col in enumerate(self.columns):
                     k = int(np.argmax(excess[:, col]))
                     if excess[k, col] > 0:
@@ -682,22 +702,46 @@ def _fd_jacobian(problem: Problem, x: np.ndarray, f0: np.ndarray, workers: int) 
     return np.column_stack(cols)
 
 
+def lifting_drives(model: RfeModel, theta: np.ndarray, columns: list[int],
+                   count: int = 2) -> list[int]:
+    """Of the drive columns ``columns``, the (at most) ``count`` revolute drives carrying the
+    largest gravity moment |G_d| (eq. 5 at rest, flexible coordinates in static equilibrium)
+    at the drive angles ``theta``, in the order of ``columns``: the drives that hold the arm up
+    against gravity, so their offsets can lift a sagging P back onto the rigid path (two of
+    them match P's radius and height). A drive about the vertical (the paper's theta1) carries
+    none. For the paper arm and drives theta1-theta3: theta2 and theta3."""
+    from flexarm_ros.model.dynamics import gravity_forces
+
+    q = np.zeros(model.nq)
+    q[model.drive_index] = theta
+    q[model.flex_index] = static_equilibrium(model, theta)
+    moment = np.abs(gravity_forces(model, q)[model.drive_index])
+    prismatic = set(model.prismatic_drives)
+    revolute = [c for c in columns if model.drive_names[c] not in prismatic]
+    floor = 1e-6 * max((moment[c] for c in revolute), default=0.0)
+    carrying = [c for c in revolute if moment[c] > floor]
+    chosen = set(sorted(carrying, key=lambda c: -moment[c])[:count])
+    return [c for c in columns if c in chosen]
+
+
 def initial_guess(problem: Problem) -> np.ndarray:
-    """Zero corrections, except that with ``boundary="rest"`` the knot values of drives 2 and 3
-    start from the static pre-compensation: the offsets that put P on the rigid path at rest
-    (at the start and the end of the motion, interpolated linearly between; during an approach
-    they ramp up from zero)."""
+    """Zero corrections, except that with ``boundary="rest"`` the knot values of the corrected
+    drives that hold the arm against gravity (:func:`lifting_drives` at the start pose; the
+    paper arm: theta2 and theta3) start from the static pre-compensation: the offsets that put
+    P on the rigid path at rest (at the start and the end of the motion, interpolated linearly
+    between; during an approach they ramp up from zero)."""
     x = np.zeros(problem.size)
     s = problem.settings
     if s.boundary != "rest":
         return x
     from flexarm_ros.planner.statics import static_compensation
 
-    cols = [c for c in problem.columns if DRIVES[c] in ("theta2", "theta3")]
+    start = np.searchsorted(problem.t, problem.ta)
+    cols = lifting_drives(problem.model, problem.theta0[start], problem.columns)
     if not cols:
         return x
-    ends = [static_compensation(problem.model, problem.theta0[k], [DRIVES[c] for c in cols])
-            for k in (np.searchsorted(problem.t, problem.ta), -1)]
+    names = [problem.drive_names[c] for c in cols]
+    ends = [static_compensation(problem.model, problem.theta0[k], names) for k in (start, -1)]
     n3 = s.knots
     tk, ta = problem.tk, problem.ta
     frac = np.clip((problem.knot_times - ta) / tk, 0.0, 1.0)
@@ -763,6 +807,7 @@ def plan(model: RfeModel, motion: Motion | Reference, settings: PlanSettings = P
     then also minimises their mean residual vibration (:class:`Ensemble`; needs a residual
     window); the result is scored on ``model``."""
     start, cpu_start = time.perf_counter(), time.process_time()
+    settings = replace(settings, drives=corrected_drives(model, settings))
     rigid = rigid_model(model)
     problem = Problem(model, motion, settings, rigid=rigid)
     ensemble = Ensemble([problem] + [Problem(m, motion, settings, rigid=rigid) for m in robust],
@@ -849,7 +894,8 @@ def plan(model: RfeModel, motion: Motion | Reference, settings: PlanSettings = P
         optimised = step_converged(model, motion, settings,
                                    problem.trajectory(x, as_optimised=True), rigid=rigid)[0]
     n3 = settings.knots
-    values = {DRIVES[c]: x[k * n3:(k + 1) * n3].copy() for k, c in enumerate(problem.columns)}
+    values = {problem.drive_names[c]: x[k * n3:(k + 1) * n3].copy()
+              for k, c in enumerate(problem.columns)}
     return PlanResult(
         settings=settings, objective_before=m_before["objective"],
         objective_after=m_after["objective"], evaluations=problem.evaluations,
@@ -881,7 +927,8 @@ def shaped_trajectory(model: RfeModel, motion: Motion, kind: str, settings: Plan
     duration), the time its motion ends, and the shaper."""
     from flexarm_ros.planner.shaping import first_mode, shaper
 
-    omega, zeta = first_mode(model, drive_arrays(motion, np.zeros(1))[0][0])
+    names = tuple(model.drive_names)
+    omega, zeta = first_mode(model, drive_arrays(motion, np.zeros(1), names)[0][0])
     times, amps = shaper(kind, omega, zeta)
     extra = float(times[-1])
     s = replace(settings, residual_time=max(settings.residual_time, extra))
@@ -890,10 +937,10 @@ def shaped_trajectory(model: RfeModel, motion: Motion, kind: str, settings: Plan
     t = np.arange(int(np.floor(end * s.sample_rate + 1e-9)) + 1) / s.sample_rate
     t = np.append(t, end) if end - t[-1] > 1e-9 else t
     arrays = [sum(a * d for a, d in zip(amps, dd)) for dd in
-              zip(*[drive_arrays(motion, t - ta - ti) for ti in times])]
+              zip(*[drive_arrays(motion, t - ta - ti, names) for ti in times])]
     info = {"kind": kind, "mode_frequency_hz": omega / (2 * np.pi), "mode_damping": zeta,
             "impulse_times_s": times.tolist(), "impulse_amplitudes": amps.tolist()}
-    return JointTrajectory(t, *arrays, np.zeros_like(arrays[0])), s, end, info
+    return JointTrajectory(t, *arrays, np.zeros_like(arrays[0]), names), s, end, info
 
 
 def shaped_baseline(model: RfeModel, motion: Motion, kind: str,

@@ -33,7 +33,7 @@ from typing import Any
 
 import numpy as np
 
-from flexarm_ros.config import DRIVES, ConfigError, ManipulatorConfig, Motion
+from flexarm_ros.config import ConfigError, ManipulatorConfig, Motion
 from flexarm_ros.model.rfe import RfeModel
 from flexarm_ros.planner.compensation import (
     PlanResult,
@@ -248,7 +248,7 @@ def answer(planner: LearnedPlanner, model: RfeModel, motion: Motion, payload: fl
     coarse = replace(s, step=(s.approach_time + motion.duration + s.residual_time) / 10)
     problem = Problem(model, motion, coarse, rigid=_rigid(model))
     traj, nominal = problem.trajectory(x), problem.trajectory(np.zeros(problem.size))
-    values = {DRIVES[c]: x[k * s.knots:(k + 1) * s.knots].copy()
+    values = {problem.drive_names[c]: x[k * s.knots:(k + 1) * s.knots].copy()
               for k, c in enumerate(problem.columns)}
     return LearnedAnswer(traj, nominal, x, problem.knot_times, values,
                          time.perf_counter() - start, planner.extrapolation(p), s)

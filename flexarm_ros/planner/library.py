@@ -47,7 +47,7 @@ from flexarm_ros.config import (
     load_motion,
 )
 from flexarm_ros.model.rfe import RfeModel, build_model
-from flexarm_ros.planner.compensation import PRESETS, PlanSettings, plan
+from flexarm_ros.planner.compensation import PRESETS, PlanSettings, corrected_drives, plan
 from flexarm_ros.planner.trajectory import JointTrajectory, Limits, validate
 
 LIBRARY_VERSION = 1
@@ -308,8 +308,13 @@ def parse_grid(data: Any, where: str = "grid", base: Path | None = None) -> Grid
                     for k in ("max_velocity", "max_acceleration"))
         return Limits(s.limits.velocity if vel is None else (vel,) * len(s.limits.velocity),
                       s.limits.acceleration if acc is None else (acc,) * len(s.limits.acceleration))
+    from flexarm_ros.model import build_model
+
+    robot_model = build_model(cfg)  # the drives each preset corrects, by name (stored so)
     try:
-        settings = {p: replace(PRESETS[p], **changes, limits=limits(PRESETS[p])) for p in presets}
+        settings = {p: replace(PRESETS[p], **changes, limits=limits(PRESETS[p]),
+                               drives=corrected_drives(robot_model, PRESETS[p]))
+                    for p in presets}
     except ConfigError as exc:
         raise ConfigError(f"{where}.overrides: {exc}") from exc
     if f.has("grid") == f.has("sample"):

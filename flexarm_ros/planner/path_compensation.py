@@ -128,15 +128,16 @@ def statically_compensated(reference: Reference, times: np.ndarray, offsets: np.
     return Reference(tk, drives, reference.path)
 
 
-def sampled(reference: Reference, rate: float) -> JointTrajectory:
-    """The reference's drives over [0, t_k] sampled at ``rate`` (exact values, rates and
-    accelerations; zero efforts): the trajectory a controller would get without compensation."""
+def sampled(reference: Reference, rate: float, joint_names: tuple[str, ...]) -> JointTrajectory:
+    """The reference's drives (``joint_names``: the model's drives, the reference's column
+    order) over [0, t_k] sampled at ``rate`` (exact values, rates and accelerations; zero
+    efforts): the trajectory a controller would get without compensation."""
     n = int(np.floor(reference.duration * rate + 1e-9))
     t = np.arange(n + 1) / rate
     if reference.duration - t[-1] > 1e-9:
         t = np.append(t, reference.duration)
     th, thd, thdd = reference.drives(t)
-    return JointTrajectory(t, th, thd, thdd, np.zeros_like(th))
+    return JointTrajectory(t, th, thd, thdd, np.zeros_like(th), joint_names)
 
 
 def plan_path(model: RfeModel, reference: Reference, *, hold: float,
@@ -165,7 +166,7 @@ def plan_path(model: RfeModel, reference: Reference, *, hold: float,
     variants = {}
     for name, ref in (("uncompensated", reference),
                       ("static", statically_compensated(reference, times, offsets))):
-        traj = sampled(ref, settings.sample_rate)
+        traj = sampled(ref, settings.sample_rate, ik.drive_names(model))
         m, sim = step_converged(model, reference, still, traj)
         variants[name] = Variant(name, sim, m, traj)
     full = Variant("full", result.executed, result.metrics_after, result.trajectory)

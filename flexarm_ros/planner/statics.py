@@ -5,7 +5,6 @@ from __future__ import annotations
 import numpy as np
 from scipy.optimize import least_squares
 
-from flexarm_ros.config import DRIVES
 from flexarm_ros.model.dynamics import points
 from flexarm_ros.model.rfe import RfeModel
 from flexarm_ros.model.statics import static_equilibrium
@@ -13,9 +12,16 @@ from flexarm_ros.model.statics import static_equilibrium
 
 def static_compensation(model: RfeModel, theta: np.ndarray, drives: list[str]) -> np.ndarray:
     """Offsets (rad) of ``drives`` such that, at rest in static equilibrium, P lies where the
-    rigid arm's P is at the drive angles ``theta``: radius and height of P are matched (drives 2
-    and 3 raise the arm; one drive matches them in the least-squares sense)."""
-    cols = [DRIVES.index(d) for d in drives]
+    rigid arm's P is at the drive angles ``theta`` (in the model's drive order): radius and
+    height of P are matched (two drives that hold the arm against gravity raise it, e.g. the
+    paper arm's theta2 and theta3, see
+    :func:`~flexarm_ros.planner.compensation.lifting_drives`; one drive matches them in the
+    least-squares sense). ``drives``: URDF joint names."""
+    names = list(model.drive_names)
+    unknown = [d for d in drives if d not in names]
+    if unknown:
+        raise ValueError(f"drives: {unknown} are not drives of the robot; its drives are {names}")
+    cols = [names.index(d) for d in drives]
     q = np.zeros(model.nq)
     q[model.drive_index] = theta
     target = points(model, q)["P"]

@@ -1,9 +1,10 @@
 """The sampled joint trajectory the planner produces and the ROS nodes publish and execute.
 
 One representation for all consumers (CSV, ``trajectory_msgs/JointTrajectory``, the simulator):
-times strictly increasing from 0, and for each of the six drive joints (names :data:`JOINT_NAMES`)
-positions (rad), velocities (rad/s), accelerations (rad/s^2) and feedforward efforts (drive moments
-M of eq. 5, N m). It starts and ends at rest.
+times strictly increasing from 0, and for each drive of the robot (``joint_names``: its URDF joint
+names, in the model's drive order ``RfeModel.drive_names``) positions (rad; m for a prismatic
+drive), velocities, accelerations and feedforward efforts (drive moments M of eq. 5, N m; N).
+It starts and ends at rest.
 """
 
 from __future__ import annotations
@@ -14,11 +15,6 @@ from pathlib import Path
 
 import numpy as np
 
-from flexarm_ros.config import DRIVES
-
-JOINT_NAMES: tuple[str, ...] = DRIVES
-"""Stable joint names of the six drives, as published in JointTrajectory and JointState."""
-
 
 class TrajectoryError(ValueError):
     """A trajectory is malformed or violates a limit; the message names the joint and sample."""
@@ -26,29 +22,51 @@ class TrajectoryError(ValueError):
 
 @dataclass(frozen=True)
 class Limits:
-    """Drive velocity and acceleration limits (rad/s, rad/s^2), the same for every drive unless
-    given per joint. ``inf`` means unlimited."""
+    """Drive velocity and acceleration limits (rad/s, rad/s^2; m/s, m/s^2 for a prismatic
+    drive): one value for every drive (a 1-tuple, e.g. :meth:`uniform`) or one per drive in the
+    model's drive order. ``inf`` means unlimited."""
 
-    velocity: tuple[float, ...] = (np.inf,) * len(DRIVES)
-    acceleration: tuple[float, ...] = (np.inf,) * len(DRIVES)
+    velocity: tuple[float, ...] = (np.inf,)
+    acceleration: tuple[float, ...] = (np.inf,)
 
     @staticmethod
     def uniform(velocity: float = np.inf, acceleration: float = np.inf) -> Limits:
-        return Limits((velocity,) * len(DRIVES), (acceleration,) * len(DRIVES))
+        """The same limits for every drive, whatever the robot."""
+        return Limits((velocity,), (acceleration,))
+
+    @property
+    def unlimited(self) -> bool:
+        """True if no drive has a finite limit."""
+        return all(np.isinf(v) for v in self.velocity + self.acceleration)
+
+    def per_drive(self, names: tuple[str, ...] | list[str]) -> tuple[np.ndarray, np.ndarray]:
+        """Velocity and acceleration limits as arrays of one value per drive of ``names``
+        (a single value applies to all); raises :class:`TrajectoryError` if a per-drive tuple
+        has another length."""
+        out = []
+        for kind, lim in (("velocity", self.velocity), ("acceleration", self.acceleration)):
+            a = np.asarray(lim, dtype=float)
+            if a.shape not in ((1,), (len(names),)):
+                raise TrajectoryError(f"limits.{kind}: {len(a)} values; give one, or one per "
+                                      f"drive {list(names)}")
+            out.append(np.broadcast_to(a, (len(names),)))
+        return out[0], out[1]
 
 
 @dataclass(frozen=True)
 class JointTrajectory:
-    """Samples of the six drives; arrays of shape (K,) for ``t`` and (K, 6) for the rest."""
+    """Samples of the drives ``joint_names`` (URDF joint names); arrays of shape (K,) for ``t``
+    and (K, len(joint_names)) for the rest, columns in ``joint_names`` order."""
 
     t: np.ndarray
     positions: np.ndarray
     velocities: np.ndarray
     accelerations: np.ndarray
     efforts: np.ndarray
-    joint_names: tuple[str, ...] = JOINT_NAMES
+    joint_names: tuple[str, ...]
 
     def __post_init__(self) -> None:
+        object.__setattr__(self, "joint_names", tuple(self.joint_names))
         validate(self)
 
     @property
@@ -85,6 +103,8 @@ def validate(traj: JointTrajectory, limits: Limits | None = None, *, rest_tol: f
     t = np.asarray(traj.t)
     k = t.shape[0]
     nj = len(traj.joint_names)
+    if not nj or len(set(traj.joint_names)) != nj:
+        raise TrajectoryError(f"joint_names: {list(traj.joint_names)} must be distinct drive names")
     if k < 2:
         raise TrajectoryError(f"t: {k} sample(s); a trajectory needs at least 2")
     for name in ("positions", "velocities", "accelerations", "efforts"):
@@ -98,8 +118,8 @@ def validate(traj: JointTrajectory, limits: Limits | None = None, *, rest_tol: f
     if not np.all(np.isfinite(t)) or t[0] != 0.0 or np.any(np.diff(t) <= 0):
         raise TrajectoryError("t: times must be finite, start at 0 and increase strictly")
     if limits is not None:
-        for name, lim in (("velocities", limits.velocity), ("accelerations", limits.acceleration)):
-            excess = np.abs(getattr(traj, name)) - np.asarray(lim)[None, :]
+        for name, lim in zip(("velocities", "accelerations"), limits.per_drive(traj.joint_names)):
+            excess = np.abs(getattr(traj, name)) - lim[None, :]
             if np.any(excess > 1e-9):
                 i, j = np.unravel_index(np.argmax(excess), excess.shape)
                 raise TrajectoryError(

@@ -294,7 +294,7 @@ def cmd_plan(args: argparse.Namespace) -> int:
         return cmd_plan_learned(args)
     from flexarm_ros.model import build_model
     from flexarm_ros.planner import plan
-    from flexarm_ros.planner.compensation import shaped_baseline
+    from flexarm_ros.planner.compensation import corrected_drives, shaped_baseline
     from flexarm_ros.planner.trajectory import validate
     from flexarm_ros.plots import plot_plan
 
@@ -309,7 +309,8 @@ def cmd_plan(args: argparse.Namespace) -> int:
         print(f"  evaluation {evaluation:5d}  F = {objective:.6e}  {elapsed:6.1f} s",
               file=sys.stderr, flush=True)
 
-    print(f"planning: {settings.method}, drives {','.join(settings.drives)}, n3 = {settings.knots},"
+    print(f"planning: {settings.method}, drives {','.join(corrected_drives(model, settings))}, "
+          f"n3 = {settings.knots},"
           f" objective {settings.objective}, n = {model.n}", file=sys.stderr)
     robust = ()
     if args.robust:

@@ -40,8 +40,8 @@ def plot_simulation(sim, path: str | Path, title: str | None = None) -> None:
 
 
 def plot_plan(result, out_dir: str | Path) -> list[Path]:
-    """The paper's figures 8-11 for a plan: P on X0-Y0 before/after (fig. 8), velocity of theta2
-    (fig. 9), the corrections Delta alpha (fig. 10), deflection of the end of link 3 (fig. 11):
+    """The paper's figures 8-11 for a plan: P on X0-Y0 before/after (fig. 8), velocity of the
+    second drive (the paper's theta2; fig. 9, file name kept), the corrections Delta alpha (fig. 10), deflection of the end of link 3 (fig. 11):
     the published trajectories as executed (step-converged); where the published one is blended
     to rest (the paper's natural spline) the optimised spline is drawn dashed in figs. 9-10."""
     out = Path(out_dir)
@@ -69,11 +69,13 @@ def plot_plan(result, out_dir: str | Path) -> list[Path]:
     save(fig, "fig8_trajectory_P.png")
 
     fig, ax = plt.subplots(figsize=(7, 4))
-    ax.plot(nom.t, nom.theta_d[:, 1], "k--", label="nominal")
-    ax.plot(com.t, com.theta_d[:, 1], "C2", label="compensated (published)")
+    j = min(1, nom.theta_d.shape[1] - 1)  # the second drive: the paper's theta2 (fig. 9)
+    name = result.trajectory.joint_names[j]
+    ax.plot(nom.t, nom.theta_d[:, j], "k--", label="nominal")
+    ax.plot(com.t, com.theta_d[:, j], "C2", label="compensated (published)")
     if blended:
-        ax.plot(opt.t, opt.theta_d[:, 1], "C1--", lw=0.8, label="optimised (before blending)")
-    ax.set(xlabel="t [s]", ylabel="d theta2/dt [rad/s]", title="fig. 9: velocity of theta2")
+        ax.plot(opt.t, opt.theta_d[:, j], "C1--", lw=0.8, label="optimised (before blending)")
+    ax.set(xlabel="t [s]", ylabel=f"d {name}/dt [rad/s]", title=f"fig. 9: velocity of {name}")
     ax.legend()
     save(fig, "fig9_velocity_theta2.png")
 

@@ -41,8 +41,9 @@ def plot_simulation(sim, path: str | Path, title: str | None = None) -> None:
 
 def plot_plan(result, out_dir: str | Path) -> list[Path]:
     """The paper's figures 8-11 for a plan: P on X0-Y0 before/after (fig. 8), velocity of the
-    second drive (the paper's theta2; fig. 9, file name kept), the corrections Delta alpha (fig. 10), deflection of the end of link 3 (fig. 11):
-    the published trajectories as executed (step-converged); where the published one is blended
+    second drive (the paper's theta2; fig. 9, file name kept), the corrections Delta alpha
+    (fig. 10), deflection of the end of the first flexible link (link 3; fig. 11): the published
+    trajectories as executed (step-converged); where the published one is blended
     to rest (the paper's natural spline) the optimised spline is drawn dashed in figs. 9-10."""
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)

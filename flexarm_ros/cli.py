@@ -313,7 +313,7 @@ def cmd_plan(args: argparse.Namespace) -> int:
           f"n3 = {settings.knots},"
           f" objective {settings.objective}, n = {model.n}", file=sys.stderr)
     robust = ()
-    if args.robust:
+    if args.robust or args.preset == "robust":
         from flexarm_ros.planner.robust import ROBUST_SET, vary
         robust = tuple(vary(model.config, v) for v in ROBUST_SET)
     result = plan(model, motion, settings, progress=progress, robust=robust)
@@ -421,7 +421,8 @@ def build_parser() -> argparse.ArgumentParser:
                    "paper arm: config/motions/paper_90.yaml)")
     pl.add_argument("--task", help="task YAML in space (config/tasks/*.yaml: PTP, LIN, CIRC); "
                     "plans uncompensated, static and full compensation of P along its path")
-    pl.add_argument("--preset", default="paper", help="paper (section 3 as published) | full")
+    pl.add_argument("--preset", default="paper", help="paper (section 3 as published) | full | "
+                    "robust (full with n3 = 20, planned with --robust)")
     pl.add_argument("--method", choices=["nelder-mead", "least-squares", "learned",
                                          "learned+refine"],
                     help="the optimiser, or the learned planner (--model) alone or as its start")

@@ -1,22 +1,33 @@
-"""PNG figures of simulations and plans (matplotlib, headless Agg backend)."""
+"""PNG figures of simulations and plans (matplotlib, headless Agg backend).
+
+The figures are matplotlib ``Figure`` objects on an Agg canvas (:func:`figure`), without
+pyplot: its import and figure manager cost start-up time that a command-line run does not need,
+and a figure without a manager needs no closing.
+"""
 
 from __future__ import annotations
 
 from pathlib import Path
 
-import matplotlib
-
-matplotlib.use("Agg")
-import matplotlib.pyplot as plt
 import numpy as np
+from matplotlib.backends.backend_agg import FigureCanvasAgg
+from matplotlib.figure import Figure
 
-__all__ = ["plot_plan", "plot_simulation", "plot_task", "plt"]
+__all__ = ["figure", "plot_plan", "plot_simulation", "plot_task"]
+
+
+def figure(figsize: tuple[float, float]) -> Figure:
+    """A new figure of ``figsize`` inches on its own Agg canvas (``fig.savefig`` writes PNG)."""
+    fig = Figure(figsize=figsize)
+    FigureCanvasAgg(fig)
+    return fig
 
 
 def plot_simulation(sim, path: str | Path, title: str | None = None) -> None:
     """Three panels: P projected on X0-Y0 (real vs rigid arm, as fig. 8), the radial error
     r_P - r_P^0, and the deflection of the end of link 3 (as fig. 5)."""
-    fig, ax = plt.subplots(1, 3, figsize=(15, 4.4))
+    fig = figure((15, 4.4))
+    ax = fig.subplots(1, 3)
     ax[0].plot(sim.P_rigid[:, 0], sim.P_rigid[:, 1], "k--", label="rigid arm")
     ax[0].plot(sim.P[:, 0], sim.P[:, 1], "C0", label=f"flexible ({sim.variant})")
     ax[0].set(xlabel="X0 [m]", ylabel="Y0 [m]", title="P projected on X0-Y0")
@@ -35,7 +46,6 @@ def plot_simulation(sim, path: str | Path, title: str | None = None) -> None:
     fig.tight_layout()
     Path(path).parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(path, dpi=110)
-    plt.close(fig)
 
 
 
@@ -55,12 +65,13 @@ def plot_plan(result, out_dir: str | Path) -> list[Path]:
     def save(fig, name: str) -> None:
         for a in fig.axes:
             a.grid(alpha=0.3)
-        fig.tight_layout()
+        # fixed margins: tight_layout would lay the text out once more (a third of the time)
+        fig.subplots_adjust(left=0.1, right=0.98, bottom=0.12, top=0.92, wspace=0.25)
         fig.savefig(out / name, dpi=110)
-        plt.close(fig)
         paths.append(out / name)
 
-    fig, ax = plt.subplots(1, 2, figsize=(11, 4.8))
+    fig = figure((11, 4.8))
+    ax = fig.subplots(1, 2)
     for a, sim, title in ((ax[0], nom, "before optimisation"), (ax[1], com, "after optimisation")):
         a.plot(nom.P_rigid[:, 0], nom.P_rigid[:, 1], "k--", label="rigid arm (desired path)")
         a.plot(sim.P[:, 0], sim.P[:, 1], "C0" if sim is nom else "C2", label="flexible arm")
@@ -69,7 +80,8 @@ def plot_plan(result, out_dir: str | Path) -> list[Path]:
         a.legend(loc="lower left")
     save(fig, "fig8_trajectory_P.png")
 
-    fig, ax = plt.subplots(figsize=(7, 4))
+    fig = figure((7, 4))
+    ax = fig.subplots()
     j = min(1, nom.theta_d.shape[1] - 1)  # the second drive: the paper's theta2 (fig. 9)
     name = result.trajectory.joint_names[j]
     ax.plot(nom.t, nom.theta_d[:, j], "k--", label="nominal")
@@ -80,7 +92,8 @@ def plot_plan(result, out_dir: str | Path) -> list[Path]:
     ax.legend()
     save(fig, "fig9_velocity_theta2.png")
 
-    fig, ax = plt.subplots(figsize=(7, 4))
+    fig = figure((7, 4))
+    ax = fig.subplots()
     tr, nt = result.trajectory, result.nominal_trajectory
     for k, d in enumerate(tr.joint_names):
         delta = tr.positions[:, k] - nt.positions[:, k]
@@ -95,7 +108,8 @@ def plot_plan(result, out_dir: str | Path) -> list[Path]:
     ax.legend()
     save(fig, "fig10_corrections.png")
 
-    fig, ax = plt.subplots(figsize=(7, 4))
+    fig = figure((7, 4))
+    ax = fig.subplots()
     for sim, style, lab in ((nom, "--", "before"), (com, "-", "after")):
         ax.plot(sim.t, 1e3 * sim.tip_deflection[:, 2], "C3" + style, label=f"z (normal), {lab}")
         ax.plot(sim.t, 1e3 * sim.tip_deflection[:, 1], "C0" + style, label=f"y (lateral), {lab}")
@@ -117,7 +131,7 @@ def plot_task(path_plan, out_dir: str | Path, title: str = "") -> Path:
     out.mkdir(parents=True, exist_ok=True)
     ref = path_plan.reference
     ta = path_plan.result.settings.approach_time
-    fig = plt.figure(figsize=(13, 5.2))
+    fig = figure((13, 5.2))
     ax = fig.add_subplot(1, 2, 1, projection="3d")
     t = np.linspace(0.0, ref.duration, 400)
     path = ref.path(t)
@@ -159,5 +173,4 @@ def plot_task(path_plan, out_dir: str | Path, title: str = "") -> Path:
     fig.tight_layout()
     name = out / "task_path_3d.png"
     fig.savefig(name, dpi=110)
-    plt.close(fig)
     return name

@@ -162,7 +162,7 @@ def _desired_path(run: dict) -> tuple[np.ndarray, np.ndarray] | None:
 
 def write_report(bag: str | Path, out_dir: str | Path) -> Report:
     """Write the three figures and ``summary.txt`` for ``bag`` into ``out_dir``."""
-    from flexarm_ros.plots import plt
+    from flexarm_ros.plots import figure
 
     run = load_run(bag)
     out = Path(out_dir)
@@ -177,12 +177,12 @@ def write_report(bag: str | Path, out_dir: str | Path) -> Report:
             ax.grid(alpha=0.3)
         fig.tight_layout()
         fig.savefig(out / name, dpi=100)
-        plt.close(fig)
         report.files.append(out / name)
 
     t0 = run["joint_t"][0]
     rows = max(1, -(-len(run["drives"]) // 3))
-    fig, axes = plt.subplots(rows, 3, figsize=(14, 3.25 * rows), sharex=True, squeeze=False)
+    fig = figure((14, 3.25 * rows))
+    axes = fig.subplots(rows, 3, sharex=True, squeeze=False)
     commanded = _commanded(run)
     for ax in axes.ravel()[len(run["drives"]):]:
         ax.set_visible(False)
@@ -195,7 +195,8 @@ def write_report(bag: str | Path, out_dir: str | Path) -> Report:
         ax.set_xlabel("t [s]")
     save(fig, "drive_angles.png")
 
-    fig, ax = plt.subplots(1, 2, figsize=(12, 4.8))
+    fig = figure((12, 4.8))
+    ax = fig.subplots(1, 2)
     desired = _desired_path(run)
     ax[0].plot(run["R"][:, 0], run["R"][:, 1], "k:", label="rigid arm at the commanded angles")
     if desired is not None:
@@ -216,7 +217,8 @@ def write_report(bag: str | Path, out_dir: str | Path) -> Report:
     ax[1].legend(fontsize=8)
     save(fig, "P_path.png")
 
-    fig, ax = plt.subplots(figsize=(8, 4))
+    fig = figure((8, 4))
+    ax = fig.subplots()
     for k, lab in enumerate(("x (along link)", "y (horizontal)", "z (normal, up)")):
         ax.plot(run["tip_t"] - t0, 1e3 * run["tip"][:, k], label=lab)
     ax.set(xlabel="t [s]", ylabel="mm", title="deflection of the end of the flexible link")

@@ -240,6 +240,34 @@ def test_payload_at_P_adds_its_weight_to_the_drive_moments():
         with_payload(model, -1.5)
 
 
+def test_robust_objective_is_the_p_norm_of_the_vibrations_and_its_jacobian_exact(cheap):
+    """The robust mode's stacked residuals have the squared norm |r_0|^2 + ((1/N) sum E_i^p)^(1/p)
+    (E_i: the other models' residual-window energies, from their own problems), and its exact
+    Jacobian (including the change of the p-norm's weights) matches central differences."""
+    from flexarm_ros.planner.compensation import Ensemble, initial_guess
+    from flexarm_ros.planner.robust import Variation, vary
+
+    model, motion = cheap
+    model = build_model(model.config.with_integrator(step=0.02))
+    settings = PlanSettings(knots=3, residual_time=1.0, residual_weight=100.0, tangent_interval=0.0)
+    others = [vary(model.config, v) for v in (Variation("heavy", payload=0.3),
+                                              Variation("soft", stiffness=0.8))]
+    problems = [Problem(m, motion, settings) for m in [model] + others]
+    x = initial_guess(problems[0]) + np.radians(0.5) * np.cos(np.arange(problems[0].size))
+    for power in (1.0, 4.0):
+        ensemble = Ensemble(problems, workers=1, power=power)
+        r = ensemble.residual_vector(ensemble.simulate(x))
+        r0 = problems[0].residual_vector(problems[0].simulate(x))
+        E = np.array([np.sum(p.residual_vector(p.simulate(x))[p.vibration_rows] ** 2)
+                      for p in problems[1:]])
+        assert r @ r == pytest.approx(r0 @ r0 + np.mean(E**power) ** (1 / power), rel=1e-12)
+        J = ensemble.jacobian(x, ensemble.simulate(x))
+        fd = np.column_stack([(ensemble.residual_vector(ensemble.simulate(x + 1e-6 * e))
+                               - ensemble.residual_vector(ensemble.simulate(x - 1e-6 * e))) / 2e-6
+                              for e in np.eye(x.size)])
+        assert np.linalg.norm(J - fd) < 1e-5 * np.linalg.norm(fd)
+
+
 def test_robust_plan_lowers_the_residual_vibration_on_the_other_models(cheap):
     """The robust mode adds the other models' residual vibration to the objective: executed on
     them, its trajectory leaves less vibration than the nominal plan's (which knew one model),

@@ -26,7 +26,6 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from scipy.interpolate import CubicSpline
 
 from flexarm_ros.config import ConfigError, DriveSpec, Motion
 
@@ -83,6 +82,8 @@ def evaluate_drive(spec: DriveSpec, t: np.ndarray, duration: float | None = None
     if spec.law == "table":
         ts = np.array([s[0] for s in spec.samples])
         ys = np.array([s[1] for s in spec.samples])
+        from scipy.interpolate import CubicSpline  # here: `flexarm simulate` need not load scipy
+
         spline = CubicSpline(ts, ys, bc_type="clamped")
         tc = np.clip(t, ts[0], ts[-1])
         inside = (t >= ts[0]) & (t <= ts[-1])

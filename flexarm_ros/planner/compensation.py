@@ -109,6 +109,8 @@ class PlanSettings:
       or ``finite-differences`` (one simulation per value, in ``workers`` threads; also used
       for the linear variant, which the sensitivities do not cover).
     step: integrator step during the optimisation (s); None: the manipulator config's.
+    robust_power: p of the robust mode's p-norm over the other models' residual vibration
+      (:class:`Ensemble`; 1: their mean, larger: nearer the worst case).
     tangent_interval: seconds between the steps at which the sensitivities linearise the
       integrator's step (interpolated linearly in between; 0: at every step, the exact
       Jacobian of the discrete map). 40 ms changes the Jacobians by < 1e-4 (relative) at a
@@ -132,6 +134,7 @@ class PlanSettings:
     jacobian: str = "sensitivities"
     step: float | None = None
     tangent_interval: float = 0.04
+    robust_power: float = 4.0
     workers: int = 2
     sample_rate: float = 100.0  # Hz, of the published trajectory
     blend_time: float = 0.25  # s, natural spline brought to rest at both ends for publishing
@@ -151,6 +154,7 @@ class PlanSettings:
             (self.max_evaluations >= 1, "max_evaluations", ">= 1"),
             (self.step is None or self.step > 0, "step", "> 0 s"),
             (self.tangent_interval >= 0, "tangent_interval", ">= 0 s"),
+            (self.robust_power >= 1, "robust_power", ">= 1"),
             (self.sample_rate > 0, "sample_rate", "> 0 Hz"),
             (self.blend_time > 0, "blend_time", "> 0 s"),
         ]
@@ -173,8 +177,10 @@ def corrected_drives(model: RfeModel, settings: PlanSettings) -> tuple[str, ...]
 
 
 PAPER = PlanSettings(method="nelder-mead", drives=("theta2",), knots=5, boundary="natural",
-                     objective="radial", residual_time=0.0)
-"""The paper's formulation (section 3); use ``replace(PAPER, knots=7)`` for the 180-degree case."""
+                     objective="radial", residual_time=0.0, step=0.01)
+"""The paper's formulation (section 3); use ``replace(PAPER, knots=7)`` for the 180-degree case.
+The search integrates at 10 ms (half the simulations' cost; the step-converged figures of the
+result change in the 4th digit against a 5 ms search, docs/BENCHMARKS.md)."""
 
 
 @dataclass
@@ -752,21 +758,41 @@ def initial_guess(problem: Problem) -> np.ndarray:
     return x
 
 
+def pnorm_weights(E: np.ndarray, power: float) -> tuple[np.ndarray, np.ndarray]:
+    """c_i = dF/dE_i of the p-norm F = ((1/N) sum_j E_j^p)^(1/p) of the energies E (N,), and
+    dc_i/dE_j (N, N). sum_i c_i E_i = F (F is homogeneous of degree 1), so least squares
+    minimises F through the rows sqrt(c_i) r_i (E_i = |r_i|^2). p = 1: c = 1/N, the mean."""
+    N = E.size
+    scale = float(E.max())
+    if not scale > 0:
+        return np.full(N, 1.0 / N), np.zeros((N, N))
+    e = E / scale  # c is homogeneous of degree 0: computed on E / max E
+    M = float(np.mean(e**power))
+    k = M ** (-(power - 1.0) / power) / N
+    c = k * e ** (power - 1.0)
+    dc = (power - 1.0) * k * (np.diag(e ** (power - 2.0))
+                              - np.outer(e ** (power - 1.0), e ** (power - 1.0)) / (N * M))
+    return c, dc / scale
+
+
 class Ensemble:
-    """The robust objective: the nominal problem's objective plus the mean, over further models
-    of the arm, of their residual vibration (the residual-window part of their objective: P's
-    distance from where *that* model settles),
+    """The robust objective: the nominal problem's objective plus the p-norm, over further
+    models of the arm, of their residual vibration energies E_i = |r_i,vib(x)|^2 (the
+    residual-window part of their objective: P's distance from where *that* model settles),
 
-        F = |r_0(x)|^2 + 1/N sum_i |r_i,vib(x)|^2,
+        F = |r_0(x)|^2 + ((1/N) sum_i E_i^p)^(1/p),
 
-    as one stacked residual vector for least squares. The path error is left to the nominal
-    model: a payload or a stiffness error moves the static sag, which no trajectory planned
-    without knowing it can take out, and would otherwise dominate. The models' simulations and
-    Jacobians run in ``workers`` threads."""
+    as one stacked residual vector for least squares (rows sqrt(c_i) r_i,vib, c_i =
+    dF/dE_i: :func:`pnorm_weights`; the Jacobian includes the change of c_i, so it is exact).
+    p = 1 is the mean over the models; larger p weights the worst ones more (p -> inf: the
+    worst case, minimax). The path error is left to the nominal model: a payload or a stiffness
+    error moves the static sag, which no trajectory planned without knowing it can take out,
+    and would otherwise dominate. The models' simulations and Jacobians run in ``workers``
+    threads."""
 
-    def __init__(self, problems: list[Problem], workers: int = 2) -> None:
+    def __init__(self, problems: list[Problem], workers: int = 2, power: float = 1.0) -> None:
         self.problems = problems
-        self.scale = 1.0 / math.sqrt(max(1, len(problems) - 1))
+        self.power = float(power)
         self.workers = max(1, min(workers, len(problems)))
 
     def _map(self, fun: Callable, items: list) -> list:
@@ -778,15 +804,26 @@ class Ensemble:
     def simulate(self, x: np.ndarray) -> list[Simulation]:
         return self._map(lambda p: p.simulate(x), self.problems)
 
+    def _vibrations(self, sims: list[Simulation]) -> list[np.ndarray]:
+        return [p.residual_vector(s)[p.vibration_rows] for p, s in zip(self.problems[1:], sims[1:])]
+
     def residual_vector(self, sims: list[Simulation]) -> np.ndarray:
-        first, *rest = zip(self.problems, sims)
-        return np.concatenate([first[0].residual_vector(first[1])] + [
-            self.scale * p.residual_vector(s)[p.vibration_rows] for p, s in rest])
+        r = self._vibrations(sims)
+        c, _ = pnorm_weights(np.array([v @ v for v in r]), self.power)
+        return np.concatenate([self.problems[0].residual_vector(sims[0])]
+                              + [math.sqrt(ci) * v for ci, v in zip(c, r)])
 
     def jacobian(self, x: np.ndarray, sims: list[Simulation]) -> np.ndarray:
         J = self._map(lambda ps: ps[0].jacobian(x, ps[1]), list(zip(self.problems, sims)))
-        return np.vstack([J[0]] + [self.scale * j[p.vibration_rows]
-                                   for p, j in zip(self.problems[1:], J[1:])])
+        r = self._vibrations(sims)
+        Jv = [j[p.vibration_rows] for p, j in zip(self.problems[1:], J[1:])]
+        c, dc = pnorm_weights(np.array([v @ v for v in r]), self.power)
+        grad_c = dc @ np.stack([2.0 * j.T @ v for j, v in zip(Jv, r)])  # (N, m): dc_i/dx
+        rows = [J[0]]
+        for ci, gi, v, j in zip(c, grad_c, r, Jv):
+            s = math.sqrt(max(ci, 1e-300))
+            rows.append(s * j + np.outer(v, gi / (2.0 * s)))
+        return np.vstack(rows)
 
 
 def plan(model: RfeModel, motion: Motion | Reference, settings: PlanSettings = PAPER, *,
@@ -811,7 +848,7 @@ def plan(model: RfeModel, motion: Motion | Reference, settings: PlanSettings = P
     rigid = rigid_model(model)
     problem = Problem(model, motion, settings, rigid=rigid)
     ensemble = Ensemble([problem] + [Problem(m, motion, settings, rigid=rigid) for m in robust],
-                        settings.workers) if robust else None
+                        settings.workers, settings.robust_power) if robust else None
     last = [0.0]
 
     def report() -> None:
@@ -910,13 +947,19 @@ def plan(model: RfeModel, motion: Motion | Reference, settings: PlanSettings = P
 PRESETS: dict[str, PlanSettings] = {
     "paper": PAPER,
     "full": PlanSettings(knots=12, residual_weight=100.0, approach_time=2.0, tolerance=1e-4,
-                         limits=Limits.uniform(velocity=2.0, acceleration=3.0)),
+                         limits=Limits.uniform(velocity=2.0, acceleration=3.0), step=0.01),
 }
+PRESETS["robust"] = replace(PRESETS["full"], knots=20)
 """Named formulations: ``paper`` (section 3 as published) and ``full`` (drives 1-3, n3 = 12, 3D
 error, 2 s of residual vibration weighted 100, rest-to-rest from the resting pose with a 2 s
 approach to the pre-compensated start, least squares stopped at a relative change of F of 1e-4
 (1e-6 takes 1.8x the simulations for the same metrics to 3 digits), drive limits 2 rad/s and
-3 rad/s^2 — the nominal 180-degree motion peaks at 1.26 rad/s and 0.79 rad/s^2)."""
+3 rad/s^2 — the nominal 180-degree motion peaks at 1.26 rad/s and 0.79 rad/s^2; the search at
+h = 10 ms, the published trajectory scored step-converged), and ``robust``: ``full`` with
+n3 = 20, for the robust mode (``plan(..., robust=...)``, ``flexarm plan --preset robust``): with
+12 knots per drive over 7 s (one per 0.64 s against the first mode's 1 s period) the corrections
+cannot shape the motion near the mode frequency finely enough to leave several models at rest
+(docs/planner.md)."""
 
 
 def shaped_trajectory(model: RfeModel, motion: Motion, kind: str, settings: PlanSettings = PAPER,

@@ -110,7 +110,8 @@ class PlanSettings:
       for the linear variant, which the sensitivities do not cover).
     step: integrator step during the optimisation (s); None: the manipulator config's.
     robust_power: p of the robust mode's p-norm over the other models' residual vibration
-      (:class:`Ensemble`; 1: their mean, larger: nearer the worst case).
+      (:class:`Ensemble`; 1: their mean, larger: nearer the worst case). The mean is the
+      default: with n3 = 20 it left every model less vibration than p = 4 (docs/planner.md).
     tangent_interval: seconds between the steps at which the sensitivities linearise the
       integrator's step (interpolated linearly in between; 0: at every step, the exact
       Jacobian of the discrete map). 40 ms changes the Jacobians by < 1e-4 (relative) at a
@@ -134,7 +135,7 @@ class PlanSettings:
     jacobian: str = "sensitivities"
     step: float | None = None
     tangent_interval: float = 0.04
-    robust_power: float = 4.0
+    robust_power: float = 1.0
     workers: int = 2
     sample_rate: float = 100.0  # Hz, of the published trajectory
     blend_time: float = 0.25  # s, natural spline brought to rest at both ends for publishing

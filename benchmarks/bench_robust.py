@@ -1,21 +1,22 @@
 """Robust mode: residual vibration of plans on models other than the one they were optimised on.
 
-Run: ``python benchmarks/bench_robust.py [--out docs/img/robust_insensitivity.png]``. The full
-preset (90-degree motion) is planned on the nominal model (n = 5) and in robust mode (mean
-objective over the nominal model plus the mean residual vibration over
-:data:`flexarm_ros.planner.robust.ROBUST_SET`); these two
-plans and the ZV / ZVD shaped nominal motion are then executed (step-converged) on: the nominal
-model, n = 10 and n = 20, payload +-20 %, EI +-10 %, damping x0.5 and x2. Prints a Markdown table
-(peak residual deflection of the end of link 3, RMS 3D error of P) and draws the insensitivity
-curves: peak residual deflection against the payload error and against the first-mode frequency
-error (EI scaled by (1 + error)^2).
+Run: ``python benchmarks/bench_robust.py [--out docs/img/robust_insensitivity.png]``. The 90-degree
+motion is planned on the nominal model (n = 5) with the full preset (n3 = 12) and with the
+robust preset's knots (n3 = 20), and in robust mode (preset ``robust``: n3 = 20, the nominal
+objective plus the mean residual vibration over :data:`flexarm_ros.planner.robust.ROBUST_SET`;
+``--power P``: the p-norm instead of the mean); these plans and the ZV / ZVD shaped nominal
+motion are then executed (step-converged) on: the nominal model, n = 10 and n = 20, payload
++-20 %, EI +-10 %, damping x0.5 and x2. Prints a Markdown table (peak residual deflection of the
+end of link 3, RMS 3D error of P) and draws the insensitivity curves: peak residual deflection
+against the payload error and against the first-mode frequency error (EI scaled by
+(1 + error)^2).
 """
 
 from __future__ import annotations
 
 import argparse
 import sys
-import time
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -37,21 +38,26 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--out", default="docs/img/robust_insensitivity.png")
     ap.add_argument("--points", type=int, default=7, help="points per insensitivity curve")
+    ap.add_argument("--power", type=float, default=None, help="robust_power (default: preset's)")
     args = ap.parse_args()
     cfg = paper_config()
     model = build_model(cfg)
     motion = paper_motion(90)
     settings = PRESETS["full"]
-    t0 = time.perf_counter()
+    robust_settings = PRESETS["robust"]
+    if args.power is not None:
+        robust_settings = replace(robust_settings, robust_power=args.power)
     nominal = plan(model, motion, settings)
-    t1 = time.perf_counter()
-    robust = plan(model, motion, settings, robust=tuple(vary(cfg, v) for v in ROBUST_SET))
-    t2 = time.perf_counter()
-    print(f"nominal plan: search {nominal.search_time:.2f} s ({t1 - t0:.2f} s with scoring); "
-          f"robust plan ({1 + len(ROBUST_SET)} models): search {robust.search_time:.2f} s "
-          f"({t2 - t1:.2f} s)", flush=True)
+    nominal20 = plan(model, motion, replace(robust_settings, robust_power=1.0))
+    robust = plan(model, motion, robust_settings, robust=tuple(vary(cfg, v) for v in ROBUST_SET))
+    for name, r in (("nominal plan (n3 = 12)", nominal), ("nominal plan (n3 = 20)", nominal20),
+                    (f"robust plan ({1 + len(ROBUST_SET)} models, n3 = 20, p = "
+                     f"{robust_settings.robust_power:g})", robust)):
+        print(f"{name}: search {r.search_time:.2f} s (CPU {r.search_cpu_time:.2f} s), "
+              f"{r.evaluations} simulations", flush=True)
     # each candidate: (trajectory, settings to score it with, end of its motion)
     candidates = {"nominal plan": (nominal.trajectory, settings, None),
+                  "nominal plan, n3 = 20": (nominal20.trajectory, settings, None),
                   "robust plan": (robust.trajectory, settings, None)}
     for kind in ("zv", "zvd"):
         traj, s, end, _ = shaped_trajectory(model, motion, kind, settings)
@@ -63,13 +69,22 @@ def main() -> None:
 
     print("| model | " + " | ".join(f"{c}: residual / RMS 3D" for c in candidates) + " |")
     print("|---|" + "---|" * len(candidates))
+    residual: dict[tuple[str, str], float] = {}
     for v in CHECKS:
         cells = []
         for name in candidates:
             m = score(v, name)
+            residual[v.name, name] = m["peak_residual_deflection_m"]
             cells.append(f"{1e3 * m['peak_residual_deflection_m']:.3f} mm / "
                          f"{1e3 * m['rms_3d_error_m']:.1f} mm")
         print(f"| {v.name} | " + " | ".join(cells) + " |", flush=True)
+    # the issue's test: n = 20 and payload +-20 % within 2x of the nominal figure
+    published = residual[CHECKS[0].name, "nominal plan"]
+    for name in candidates:
+        worst = max(residual[v, name] for v in ("n = 20", "payload +20 %", "payload -20 %"))
+        print(f"{name}: worst of n = 20, payload +-20 %: {1e3 * worst:.3f} mm = "
+              f"{worst / residual[CHECKS[0].name, name]:.2f}x its own nominal figure, "
+              f"{worst / published:.2f}x the nominal plan's ({1e3 * published:.3f} mm)")
 
     import matplotlib
 

@@ -178,10 +178,8 @@ def corrected_drives(model: RfeModel, settings: PlanSettings) -> tuple[str, ...]
 
 
 PAPER = PlanSettings(method="nelder-mead", drives=("theta2",), knots=5, boundary="natural",
-                     objective="radial", residual_time=0.0, step=0.01)
-"""The paper's formulation (section 3); use ``replace(PAPER, knots=7)`` for the 180-degree case.
-The search integrates at 10 ms (half the simulations' cost; the step-converged figures of the
-result change in the 4th digit against a 5 ms search, docs/BENCHMARKS.md)."""
+                     objective="radial", residual_time=0.0)
+"""The paper's formulation (section 3); use ``replace(PAPER, knots=7)`` for the 180-degree case."""
 
 
 @dataclass

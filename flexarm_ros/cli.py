@@ -247,6 +247,10 @@ def cmd_plan_learned(args: argparse.Namespace) -> int:
     if args.method == "learned":
         m, traj = learned.score(model, motion, s, answer.trajectory)
         summary.update(method="learned", evaluations=0)
+        if m["objective"] >= nominal_m["objective"]:
+            print(f"warning: the learned prediction is no better than no correction here (F "
+                  f"{m['objective']:.4e} >= {nominal_m['objective']:.4e}); use --method "
+                  "learned+refine", file=sys.stderr)
     else:
         result, _ = learned.refine(planner, model, motion, payload)
         m, traj = result.metrics_after, result.trajectory

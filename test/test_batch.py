@@ -112,7 +112,7 @@ def test_a_killed_batch_resumes_without_losing_a_finished_item(local_ray, tmp_pa
     from flexarm_ros.planner.batch import run_batch
 
     grid_file = write_grid(tmp_path / "g.yaml", {
-        "theta1_end": [30.0, 60.0, 90.0, 120.0, 150.0, 180.0], "theta2_start": [45.0],
+        "theta1_end": [30.0, 50.0, 70.0, 90.0, 110.0, 130.0, 150.0, 170.0], "theta2_start": [45.0],
         "theta2_end": [50.0], "duration": [3.0]})
     out = tmp_path / "lib"
     proc = subprocess.Popen(
@@ -137,13 +137,13 @@ def test_a_killed_batch_resumes_without_losing_a_finished_item(local_ray, tmp_pa
         except json.JSONDecodeError:  # torn by the kill: not finished
             continue
         before[r["key"]] = r
-    assert 2 <= len(before) < 6, "the kill came after 2 items and before the last"
+    assert 2 <= len(before) < 8, "the kill came after 2 items and before the last"
     for r in before.values():  # the trajectory is written before the journal line
         assert (out / r["trajectory"]).is_file()
 
     grid = load_grid(grid_file)
     report = run_batch(grid, out, write=lambda line: None)
-    assert report.skipped == len(before) and report.planned == 6 - len(before)
+    assert report.skipped == len(before) and report.planned == 8 - len(before)
     records = Library.open(out).records()
     assert sorted(r["key"] for r in records) == sorted(it.key for it in grid.items)
     for r in records:

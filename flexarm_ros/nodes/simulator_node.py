@@ -254,15 +254,17 @@ class SimulatorNode(Node):
         self._rejection_pub = rec.publisher(String, "~/rejections", QoSProfile(depth=depth))
         self._summary_pub = rec.publisher(String, "~/tracking_summary", LATCHED)
         self._setup_tf(rec)
+        # the reference first: a latched nominal published just before its trajectory is then
+        # matched (and delivered) first when the simulator joins late, in the usual case
+        if p["reference_topic"]:
+            rec.subscription(JointTrajectoryMsg, p["reference_topic"], self._on_reference, LATCHED,
+                             max_bytes=int(p["max_message_bytes"]),
+                             on_oversize=self._on_oversize_reference)
         if p["trajectory_topic"]:
             self._subscribe(p["trajectory_topic"], p["trajectory_qos"], depth)
         controller = p["controller_name"].strip("/")
         if controller:
             self._subscribe(f"/{controller}/joint_trajectory", "volatile", depth)
-        if p["reference_topic"]:
-            rec.subscription(JointTrajectoryMsg, p["reference_topic"], self._on_reference, LATCHED,
-                             max_bytes=int(p["max_message_bytes"]),
-                             on_oversize=self._on_oversize_reference)
         self._worker = threading.Thread(target=self._work, daemon=True, name="simulator-worker")
         self._worker.start()
         self._timer = self.create_timer(1.0 / self._rate, self._on_tick)

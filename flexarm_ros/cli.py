@@ -291,6 +291,27 @@ def cmd_train(args: argparse.Namespace) -> int:
     return 0
 
 
+def within_joint_limits(model, traj, what: str) -> None:
+    """Refuse a trajectory that leaves the URDF's joint limits of the robot's drives (raises
+    ConfigError naming ``what``, the joint, the time and the limits)."""
+    from flexarm_ros.execution.validation import check_positions, urdf_position_limits
+
+    try:
+        check_positions(traj, urdf_position_limits(model.config.urdf, model.drive_names))
+    except ValueError as err:
+        raise ConfigError(f"{what}: {err}") from None
+
+
+def nominal_samples(model, motion, rate: float = 100.0):
+    """The motion's drives sampled at ``rate`` over its duration, as a trajectory."""
+    from flexarm_ros.model.drives import drive_arrays
+    from flexarm_ros.planner.trajectory import JointTrajectory
+
+    t = np.linspace(0.0, motion.duration, max(2, int(round(motion.duration * rate)) + 1))
+    pos, vel, acc = drive_arrays(motion, t, model.drive_names)
+    return JointTrajectory(t, pos, vel, acc, np.zeros_like(pos), model.drive_names)
+
+
 def cmd_plan(args: argparse.Namespace) -> int:
     if args.task:
         return cmd_plan_task(args)
@@ -306,6 +327,7 @@ def cmd_plan(args: argparse.Namespace) -> int:
     model = build_model(_model_config(args))
     motion = load_motion(_default_motion(args), drives=model.drive_names,
                          prismatic=model.prismatic_drives)
+    within_joint_limits(model, nominal_samples(model, motion), "--motion")  # before the search
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
 
@@ -322,6 +344,7 @@ def cmd_plan(args: argparse.Namespace) -> int:
         robust = tuple(vary(model.config, v) for v in ROBUST_SET)
     result = plan(model, motion, settings, progress=progress, robust=robust)
     validate(result.trajectory, settings.limits)
+    within_joint_limits(model, result.trajectory, "plan: the compensated trajectory")
     summary = result.summary()
     summary["motion"] = str(_default_motion(args))
     summary["n"] = model.n

@@ -59,3 +59,16 @@ def test_simulate_and_model_take_any_robot(tmp_path, capsys):
     assert data["drives"] == ["lift", "yaw", "shoulder", "elbow"] and data["flexible_coordinates"] == []
     with pytest.raises(SystemExit):
         main(["model", "--robot", str(tmp_path / "missing.urdf")])
+
+
+def test_plan_refuses_a_motion_beyond_the_urdf_joint_limits(tmp_path):
+    """paper_arm.urdf limits theta2 to +-180 deg: a motion to 190 deg is refused before planning."""
+    motion = tmp_path / "far.yaml"
+    motion.write_text("duration: 2.0\ndrives: {theta2: {start: 45, end: 190}, theta4y: 135}\n")
+    run = subprocess.run([sys.executable, "-m", "flexarm_ros.cli", "plan", "--n", "1", "--motion",
+                          str(motion), "--out", str(tmp_path / "plan")], capture_output=True,
+                         text=True)
+    assert run.returncode == 2
+    last = run.stderr.strip().splitlines()[-1]
+    assert last.startswith("flexarm: error: --motion: positions of joint theta2")
+    assert "3.142" in last and not (tmp_path / "plan" / "result.json").exists()

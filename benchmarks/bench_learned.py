@@ -11,7 +11,8 @@ docs/BENCHMARKS.md, on the held-out motions:
 * the inference time of a learned answer (prediction + trajectory, in this process, warm);
 * simulations of the optimiser from its cold start vs from the prediction (``learned+refine``),
   with least squares on ``--refine`` motions and with the paper's Nelder-Mead on
-  ``--nelder-mead`` motions.
+  ``--nelder-mead`` motions: until the search ends (its tolerances), and until its best
+  objective is within 0.1 % of the cold start's final one (the same quality reached).
 """
 
 from __future__ import annotations
@@ -27,7 +28,7 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))  # the source tree, not an install
 from flexarm_ros.config import paper_config
 from flexarm_ros.model import build_model
-from flexarm_ros.planner import plan
+from flexarm_ros.planner import PlanResult, plan
 from flexarm_ros.planner.learned import answer, library_data, parameters_at, refine, train
 from flexarm_ros.planner.library import family_motion, item_model
 
@@ -62,29 +63,37 @@ def main() -> None:
     print(f"inference (prediction + trajectory), {len(times)} held-out motions: median "
           f"{np.median(times_ms):.2f} ms, max {times_ms.max():.2f} ms\n")
 
-    print("| optimiser | motions | simulations, cold start (median) | from the prediction "
-          "(median) | ratio (median) | objective cold / refined (median) |")
-    print("|---|---|---|---|---|---|")
+    print("| optimiser | motions | simulations to the end of the search: cold start / from "
+          "the prediction (median; ratio) | to reach the cold start's final objective + 0.1 %: "
+          "cold / from the prediction (median; ratio) | objective cold / refined (median) |")
+    print("|---|---|---|---|---|")
     settings = planner.settings
     for name, s_, count in (("least squares (library's)", settings, args.refine),
                             ("Nelder-Mead (paper's)", replace(settings, method="nelder-mead"),
                              args.nelder_mead)):
-        cold, warm, ratio, fr = [], [], [], []
-        for i, p, model, motion in motions[:count]:
-            if s_.method == settings.method:
-                c_eval, c_obj = float(cols["evaluations"][i]), float(cols["objective_after"][i])
-            else:
-                r = plan(model, motion, s_)
-                c_eval, c_obj = r.evaluations, r.objective_after
-            w, _ = refine(planner, model, motion, p.payload, settings=s_)
-            cold.append(c_eval)
-            warm.append(w.evaluations)
-            ratio.append(w.evaluations / c_eval)
-            fr.append(c_obj / w.objective_after)
-        if cold:
-            print(f"| {name} | {len(cold)} | {np.median(cold):.0f} | {np.median(warm):.0f} | "
-                  f"{np.median(ratio):.2f} | {np.median(fr):.3f} |")
+        ends, targets, fr = [], [], []
+        for _, p, model, motion in motions[:count]:
+            cold = plan(model, motion, s_)
+            warm, _ = refine(planner, model, motion, p.payload, settings=s_)
+            target = cold.search_objective * 1.001
+            ends.append((cold.evaluations, warm.evaluations))
+            targets.append((_evaluations_to(cold, target), _evaluations_to(warm, target)))
+            fr.append(cold.objective_after / warm.objective_after)
+        if ends:
+            e, t = np.asarray(ends, float), np.asarray(targets, float)
+            print(f"| {name} | {len(e)} | {np.median(e[:, 0]):.0f} / {np.median(e[:, 1]):.0f}; "
+                  f"{np.median(e[:, 1] / e[:, 0]):.2f} | {np.median(t[:, 0]):.0f} / "
+                  f"{np.median(t[:, 1]):.0f}; {np.median(t[:, 1] / t[:, 0]):.2f} | "
+                  f"{np.median(fr):.3f} |")
 
+
+def _evaluations_to(result: PlanResult, target: float) -> int:
+    """Simulations a search needed until its best objective was <= ``target`` (all of them if
+    it never got there)."""
+    for evaluation, best, _ in result.history:
+        if best <= target:
+            return evaluation
+    return result.evaluations
 
 if __name__ == "__main__":
     main()

@@ -825,9 +825,14 @@ class Ensemble:
         return np.vstack(rows)
 
 
+INITIAL_SIMPLEX_STEP = math.radians(0.5)
+"""rad: the edge of Nelder-Mead's initial simplex from a cold start (on every decisive value)."""
+
+
 def plan(model: RfeModel, motion: Motion | Reference, settings: PlanSettings = PAPER, *,
          progress: Callable[[int, float, float], None] | None = None,
          initial: Callable[[Problem], np.ndarray] | None = None,
+         initial_step: float = INITIAL_SIMPLEX_STEP,
          robust: tuple[RfeModel, ...] = ()) -> PlanResult:
     """Solve the compensation problem (see the module docstring) and score what is published.
 
@@ -838,7 +843,10 @@ def plan(model: RfeModel, motion: Motion | Reference, settings: PlanSettings = P
     optimiser's own final value on its grid, and ``optimised_metrics`` scores the optimised
     spline itself (for the paper's natural spline: the reproduction, before it is blended to
     rest). ``progress(evaluation, best objective, elapsed s)`` is called about once a second.
-    ``initial(problem)`` gives the starting decision vector (default :func:`initial_guess`).
+    ``initial(problem)`` gives the starting decision vector (default :func:`initial_guess`);
+    ``initial_step`` (rad) is the edge of Nelder-Mead's initial simplex on every decisive value:
+    a warm start that knows how far it is from the optimum (a learned prediction) starts with
+    a smaller simplex and has less to shrink.
     ``robust``: further models of the arm (see :mod:`flexarm_ros.planner.robust`); the search
     then also minimises their mean residual vibration (:class:`Ensemble`; needs a residual
     window); the result is scored on ``model``."""
@@ -868,8 +876,7 @@ def plan(model: RfeModel, motion: Motion | Reference, settings: PlanSettings = P
                 problem._record(f)
             report()
             return f
-        # initial simplex: 0.5 deg steps on every decisive value
-        simplex = np.vstack([x0] + [x0 + np.radians(0.5) * np.eye(problem.size)[k]
+        simplex = np.vstack([x0] + [x0 + initial_step * np.eye(problem.size)[k]
                                     for k in range(problem.size)])
         res = minimize(fun, x0, method="Nelder-Mead",
                        options={"maxfev": settings.max_evaluations, "initial_simplex": simplex,

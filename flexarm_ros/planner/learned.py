@@ -36,6 +36,7 @@ import numpy as np
 from flexarm_ros.config import ConfigError, ManipulatorConfig, Motion
 from flexarm_ros.model.rfe import RfeModel
 from flexarm_ros.planner.compensation import (
+    INITIAL_SIMPLEX_STEP,
     PlanResult,
     PlanSettings,
     Problem,
@@ -276,15 +277,27 @@ def score(model: RfeModel, motion: Motion, settings: PlanSettings, traj: JointTr
                               efforts, traj.joint_names)
 
 
+def warm_simplex_step(planner: LearnedPlanner) -> float:
+    """The edge (rad) of Nelder-Mead's initial simplex around a prediction: twice the RMS error
+    of the decisive values on the held-out motions (how far a prediction typically is from the
+    optimum), at most the cold start's :data:`INITIAL_SIMPLEX_STEP`."""
+    rms_deg = planner.meta.get("report", {}).get("validation_rms_deg")
+    if not rms_deg or not math.isfinite(rms_deg):
+        return INITIAL_SIMPLEX_STEP
+    return min(INITIAL_SIMPLEX_STEP, 2.0 * math.radians(rms_deg))
+
+
 def refine(planner: LearnedPlanner, model: RfeModel, motion: Motion, payload: float = 0.0, *,
            settings: PlanSettings | None = None,
            progress: Callable[[int, float, float], None] | None = None,
            ) -> tuple[PlanResult, LearnedAnswer]:
     """``learned+refine``: the optimiser (:func:`plan`, ``settings`` default the planner's)
-    started from the prediction instead of its cold start."""
+    started from the prediction instead of its cold start, Nelder-Mead with a simplex the size
+    of the prediction's error (:func:`warm_simplex_step`)."""
     a = answer(planner, model, motion, payload)
     s = settings or planner.settings
-    result = plan(model, motion, s, progress=progress, initial=lambda problem: a.decision.copy())
+    result = plan(model, motion, s, progress=progress, initial=lambda problem: a.decision.copy(),
+                  initial_step=warm_simplex_step(planner))
     return result, a
 
 

@@ -1,6 +1,9 @@
 """Benchmark of the planner on the paper's two cases and the full formulation.
 
-Run: ``python benchmarks/bench_planner.py`` (add ``--quick`` for the paper's 90-degree case only).
+Run: ``python benchmarks/bench_planner.py`` (add ``--quick`` for the paper's 90-degree case only;
+``--speed`` for the speed targets of issue 12 alone: the full preset and the paper's objective by
+least squares, each planned once to load the compiled kernels and then ``--runs`` times, search
+wall and CPU time per run).
 Prints a Markdown table for docs/BENCHMARKS.md: search time (the optimisation alone), simulations,
 objective reduction, and the quality metrics (paper's F, RMS 3D error of P, peak residual
 deflection after t_k) of the *published* trajectory executed again with a step-converged
@@ -11,6 +14,7 @@ from __future__ import annotations
 
 import argparse
 import sys
+import time
 from dataclasses import replace
 from pathlib import Path
 
@@ -24,9 +28,22 @@ from flexarm_ros.planner.compensation import shaped_baseline
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true")
+    ap.add_argument("--speed", action="store_true")
+    ap.add_argument("--runs", type=int, default=3)
     args = ap.parse_args()
     model = build_model(paper_config())  # n = 5, nonlinear, h = 5 ms
     full = PRESETS["full"]
+    if args.speed:
+        for name, settings in (("full preset, 90 deg", full), ("paper's objective by least "
+                               "squares, 90 deg", replace(PAPER, method="least-squares"))):
+            plan(model, paper_motion(90), settings)  # loads the compiled kernels
+            for _ in range(args.runs):
+                t0 = time.perf_counter()
+                r = plan(model, paper_motion(90), settings)
+                print(f"{name}: search {r.search_time:.3f} s (CPU {r.search_cpu_time:.3f} s), "
+                      f"{r.evaluations} simulations; whole plan() {time.perf_counter() - t0:.2f} s",
+                      flush=True)
+        return
     cases = [("paper 90 deg: Nelder-Mead, theta2, n3 = 5 (paper's settings)", 90, PAPER),
              ("same, integrator step 10 ms during the search", 90, replace(PAPER, step=0.01)),
              ("same problem, least squares with exact Jacobians (sensitivities)", 90,

@@ -86,33 +86,41 @@ def main() -> None:
               f"{worst / residual[CHECKS[0].name, name]:.2f}x its own nominal figure, "
               f"{worst / published:.2f}x the nominal plan's ({1e3 * published:.3f} mm)")
 
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
     errors = np.linspace(-0.2, 0.2, args.points)
-    fig, ax = plt.subplots(1, 2, figsize=(11, 4.2))
+    curves = {}
     for name in candidates:
         by_payload = [score(Variation("", payload=e), name)["peak_residual_deflection_m"]
                       for e in errors]
         by_freq = [score(Variation("", stiffness=(1 + 0.5 * e) ** 2), name)[
             "peak_residual_deflection_m"] for e in errors]
-        ax[0].plot(100 * errors, 1e3 * np.array(by_payload), "o-", label=name)
-        ax[1].plot(50 * errors, 1e3 * np.array(by_freq), "o-", label=name)  # f ~ sqrt(EI)
-        print(f"{name}: payload {np.round(1e3 * np.array(by_payload), 3).tolist()} mm; "
-              f"frequency {np.round(1e3 * np.array(by_freq), 3).tolist()} mm", flush=True)
+        curves[name] = (1e3 * np.array(by_payload), 1e3 * np.array(by_freq))
+        print(f"{name}: payload {np.round(curves[name][0], 3).tolist()} mm; "
+              f"frequency {np.round(curves[name][1], 3).tolist()} mm", flush=True)
+    draw_curves(errors, curves, args.out)
+    print(f"written: {args.out}")
+
+
+def draw_curves(errors: np.ndarray, curves: dict[str, tuple[np.ndarray, np.ndarray]],
+                out: str) -> None:
+    """The insensitivity curves (residual in mm against the payload error and the first-mode
+    frequency error, f ~ sqrt(EI)), log scale: the plans differ by three decades."""
+    from flexarm_ros.plots import figure
+
+    fig = figure((11, 4.2))
+    ax = fig.subplots(1, 2)
+    for name, (by_payload, by_freq) in curves.items():
+        ax[0].semilogy(100 * errors, by_payload, "o-", label=name)
+        ax[1].semilogy(50 * errors, by_freq, "o-", label=name)
     ax[0].set(xlabel="payload error [% of link 4's mass, at P]",
               ylabel="peak residual deflection [mm]", title="insensitivity to the payload")
     ax[1].set(xlabel="first-mode frequency error [%] (EI scaled)",
               ylabel="peak residual deflection [mm]", title="insensitivity to the frequency")
     for a in ax:
-        a.grid(alpha=0.3)
-        a.legend()
+        a.grid(alpha=0.3, which="both")
+        a.legend(fontsize=8)
     fig.tight_layout()
-    Path(args.out).parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(args.out, dpi=100)
-    print(f"written: {args.out}")
+    Path(out).parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(out, dpi=100)
 
 
 if __name__ == "__main__":

@@ -468,7 +468,7 @@ def build_parser() -> argparse.ArgumentParser:
     pl.add_argument("--max-acceleration", type=float, help="drive acceleration limit (rad/s^2)")
     pl.add_argument("--no-baseline", action="store_true", help="skip the input-shaping baseline")
     pl.add_argument("--robust", action="store_true",
-                    help="also minimise the residual vibration at payload +-20 %% and EI +-10 %% "
+                    help="also minimise the residual vibration at payload +-10/20 %% and EI +-5/10 %% "
                          "(least squares, a residual window; docs/planner.md)")
     pl.add_argument("--out", default="out/plan", help="output directory (default out/plan)")
     pl.set_defaults(func=cmd_plan)

@@ -40,13 +40,19 @@ class Variation:
 
 ROBUST_SET: tuple[Variation, ...] = (
     Variation("payload +20 %", payload=0.2),
+    Variation("payload +10 %", payload=0.1),
+    Variation("payload -10 %", payload=-0.1),
     Variation("payload -20 %", payload=-0.2),
     Variation("EI +10 %", stiffness=1.1),
+    Variation("EI +5 %", stiffness=1.05),
+    Variation("EI -5 %", stiffness=0.95),
     Variation("EI -10 %", stiffness=0.9),
 )
 """The models the robust mode adds to the nominal one: all n = 5 (a model at n = 20 costs 6x per
 simulation and more per Jacobian; its first mode is 0.8 % below n = 5's, inside the +-5 % that
-EI +-10 % spans), payload +-20 %, EI +-10 %."""
+EI +-10 % spans), payload +-10 and +-20 %, EI +-5 and +-10 %. The inner members matter: with
+the extremes alone, a 20-knot plan cancelled the vibration at the sampled models and left 3-10x
+more between them (docs/planner.md)."""
 
 
 def vary(config: ManipulatorConfig, variation: Variation) -> RfeModel:

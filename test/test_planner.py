@@ -288,3 +288,35 @@ def test_robust_plan_lowers_the_residual_vibration_on_the_other_models(cheap):
 
     assert vibration(robust.trajectory) < 0.7 * vibration(nominal.trajectory)
     assert robust.objective_after >= nominal.objective_after * 0.999
+
+
+def test_a_motion_payload_is_planned_with_as_the_simulator_runs_it(cheap):
+    """A payload given with the motion is what the planner plans with, as ``simulate`` (and the
+    simulator) run it: the feedforward moments at rest are the simulated ones of the loaded
+    arm; and for the rigid arm (n = 0) those exceed the unloaded ones by m g dP_z/dtheta on
+    each drive (virtual work)."""
+    from flexarm_ros.model.dynamics import points
+    from flexarm_ros.model.simulate import simulate
+
+    model, motion = cheap
+    mass = 5.0
+    loaded = replace(motion, payload=parse_motion(
+        {"duration": 1.0, "payload": {"frame": "P", "mass": mass}, "drives": {}}).payload)
+    settings = PlanSettings(knots=3, residual_time=0.2, max_evaluations=20)
+    planned = plan(model, loaded, settings)
+    on_loaded_model = plan(build_model(model.config.with_payload(loaded.payload)), motion,
+                           settings)
+    assert np.array_equal(planned.trajectory.efforts, on_loaded_model.trajectory.efforts)
+    at_rest = simulate(model, loaded).moments[0]
+    assert planned.nominal_trajectory.efforts[0] == pytest.approx(at_rest, rel=1e-6, abs=1e-6)
+    assert abs(plan(model, motion, settings).nominal_trajectory.efforts[0][1] - at_rest[1]) > 50
+
+    rigid = build_model(model.config.with_flexible(n=0))
+    extra = simulate(rigid, loaded).moments[0] - simulate(rigid, motion).moments[0]
+    q = np.zeros(rigid.nq)
+    q[rigid.drive_index] = np.radians([0.0, 45.0, 0.0, 0.0, 135.0, 0.0])
+    for k, i in enumerate(rigid.drive_index):
+        e = np.zeros(rigid.nq)
+        e[i] = 1e-6
+        dPz = (points(rigid, q + e)["P"][2] - points(rigid, q - e)["P"][2]) / 2e-6
+        assert extra[k] == pytest.approx(mass * 9.81 * dPz, rel=1e-6, abs=1e-6)

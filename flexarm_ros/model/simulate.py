@@ -167,14 +167,22 @@ def simulate_drives(model: RfeModel, t: np.ndarray, theta: np.ndarray, theta_d: 
                       phi_dd=phi_dd)
 
 
+def model_for(model: RfeModel, motion: Motion) -> RfeModel:
+    """The model that executes ``motion``: ``model``, rebuilt with the motion's own payload if
+    it carries one (a payload is changeable per motion; the simulator and the planner must
+    agree on it)."""
+    if motion.payload is None or motion.payload == model.config.payload:
+        return model
+    from flexarm_ros.model.rfe import build_model
+
+    return build_model(model.config.with_payload(motion.payload))
+
+
 def simulate(model: RfeModel, motion: Motion, *, t_end: float | None = None,
              step: float | None = None, variant: str | None = None) -> Simulation:
     """Simulate ``motion`` for ``t_end`` (default ``motion.simulated_time``) seconds; a motion
-    that carries its own payload runs on the model rebuilt with it."""
-    if motion.payload is not None and motion.payload != model.config.payload:
-        from flexarm_ros.model.rfe import build_model
-
-        model = build_model(model.config.with_payload(motion.payload))
+    that carries its own payload runs on the model rebuilt with it (:func:`model_for`)."""
+    model = model_for(model, motion)
     t = time_grid(t_end or motion.simulated_time, step or model.config.integrator.step)
     theta, theta_d, theta_dd = drive_arrays(motion, t, model.drive_names)
     return simulate_drives(model, t, theta, theta_d, theta_dd, variant=variant)

@@ -45,7 +45,13 @@ from scipy.optimize import least_squares, minimize
 from flexarm_ros.config import ConfigError, Motion
 from flexarm_ros.model.drives import drive_arrays
 from flexarm_ros.model.rfe import RfeModel, build_model
-from flexarm_ros.model.simulate import Simulation, SimulationError, simulate_drives, time_grid
+from flexarm_ros.model.simulate import (
+    Simulation,
+    SimulationError,
+    model_for,
+    simulate_drives,
+    time_grid,
+)
 from flexarm_ros.model.statics import static_equilibrium
 from flexarm_ros.planner.trajectory import JointTrajectory, Limits, sample
 
@@ -851,6 +857,8 @@ def plan(model: RfeModel, motion: Motion | Reference, settings: PlanSettings = P
     then also minimises their mean residual vibration (:class:`Ensemble`; needs a residual
     window); the result is scored on ``model``."""
     start, cpu_start = time.perf_counter(), time.process_time()
+    if isinstance(motion, Motion):
+        model = model_for(model, motion)  # the motion's own payload, as the simulator runs it
     settings = replace(settings, drives=corrected_drives(model, settings))
     rigid = rigid_model(model)
     problem = Problem(model, motion, settings, rigid=rigid)

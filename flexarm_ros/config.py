@@ -310,9 +310,19 @@ def default_config_dir() -> Path:
 def _read_yaml(path: str | Path, what: str) -> dict[str, Any]:
     p = Path(path)
     if not p.is_file():
-        raise ConfigError(f"{what}: file {str(p)!r} does not exist; give the path of a YAML file")
+        state = "is a directory" if p.is_dir() else "is not a regular file" if p.exists() \
+            else "does not exist"
+        raise ConfigError(f"{what}: {str(p)!r} {state}; give the path of a YAML file")
     try:
-        data = yaml.safe_load(p.read_text())
+        text = p.read_text(encoding="utf-8")
+    except UnicodeDecodeError as exc:
+        raise ConfigError(f"{what}: {p} is not a UTF-8 text file (byte {exc.start}); give the "
+                          "path of a YAML file") from exc
+    except OSError as exc:
+        raise ConfigError(f"{what}: cannot read {p} ({exc.strerror or exc}); give the path of a "
+                          "readable YAML file") from exc
+    try:
+        data = yaml.safe_load(text)
     except yaml.YAMLError as exc:
         raise ConfigError(f"{what}: {p} is not valid YAML ({exc})") from exc
     if not isinstance(data, dict):

@@ -127,3 +127,17 @@ def test_table_drive_interpolates_samples_and_starts_at_rest():
     th, thd, _ = evaluate_drive(spec, np.array([0.0, 1.0, 2.0]))
     assert np.allclose(np.degrees(th), [0, 30, 40])
     assert thd[0] == pytest.approx(0) and thd[-1] == pytest.approx(0)
+
+
+@pytest.mark.parametrize("content", [b"\x94\x00\xff binary", None], ids=["binary", "directory"])
+def test_an_unreadable_motion_file_is_one_line_naming_it(tmp_path, content):
+    path = tmp_path / "motion.yaml"
+    if content is None:
+        path.mkdir()
+        path = path / "."
+    else:
+        path.write_bytes(content)
+    with pytest.raises(ConfigError) as err:
+        load_motion(path)
+    text = str(err.value)
+    assert "\n" not in text and "motion" in text and str(path.parent) in text, text

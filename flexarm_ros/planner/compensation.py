@@ -34,9 +34,10 @@ from __future__ import annotations
 import math
 import threading
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 from concurrent.futures import ThreadPoolExecutor
-from dataclasses import asdict, dataclass, field, replace
+from dataclasses import asdict, dataclass, field, fields, replace
+from typing import Any
 
 import numpy as np
 from scipy.interpolate import CubicSpline, make_interp_spline
@@ -170,6 +171,28 @@ class PlanSettings:
                 raise ConfigError(f"plan.{name}: {getattr(self, name)!r} must be {need}")
 
 
+def settings_to_dict(settings: PlanSettings) -> dict[str, Any]:
+    """PlanSettings as plain data (JSON has no infinity: an unlimited drive is null);
+    :func:`settings_from_dict` is the inverse."""
+    s = asdict(settings)
+    s["limits"] = {k: [None if math.isinf(x) else float(x) for x in v]
+                   for k, v in s["limits"].items()}
+    return s
+
+
+def settings_from_dict(data: Mapping[str, Any]) -> PlanSettings:
+    """PlanSettings from :func:`settings_to_dict`'s data (fields this version does not know
+    are ignored)."""
+    d = dict(data)
+    lim = d.pop("limits")
+    unlimited = lambda v: tuple(math.inf if x is None else float(x) for x in v)
+    known = {f.name for f in fields(PlanSettings)}
+    d = {k: v for k, v in d.items() if k in known}
+    d["drives"] = tuple(d["drives"])
+    return PlanSettings(**d, limits=Limits(unlimited(lim["velocity"]),
+                                           unlimited(lim["acceleration"])))
+
+
 def corrected_drives(model: RfeModel, settings: PlanSettings) -> tuple[str, ...]:
     """The drives ``settings`` corrects on ``model`` (URDF joint names, as given; empty
     ``settings.drives``: the model's first three drives in chain order). Raises
@@ -228,10 +251,6 @@ class PlanResult:
         return 1.0 - self.objective_after / self.objective_before
 
     def summary(self) -> dict:
-        s = asdict(self.settings)
-        # JSON has no infinity: an unlimited drive is null
-        s["limits"] = {k: [None if math.isinf(x) else float(x) for x in v]
-                       for k, v in s["limits"].items()}
         return {
             "objective": self.settings.objective,
             "objective_before": self.objective_before,
@@ -245,7 +264,7 @@ class PlanResult:
             "scoring": "objective and metrics of the published trajectories, executed with "
                        "quintic interpolation and a step-converged integrator (step_s)",
             "method": self.settings.method,
-            "settings": s,
+            "settings": settings_to_dict(self.settings),
             "knot_times_s": self.knot_times.tolist(),
             "decisive_values_deg": {d: np.degrees(v).tolist() for d, v in self.decisive_values.items()},
             "metrics_before": self.metrics_before,
@@ -380,6 +399,10 @@ class Problem:
     def values(self, x: np.ndarray) -> np.ndarray:
         """The decisive values as (corrected drives, n3)."""
         return np.asarray(x, dtype=float).reshape(len(self.columns), self.settings.knots)
+
+    def decisive_values(self, x: np.ndarray) -> dict[str, np.ndarray]:
+        """The decisive values (rad, n3 each) by corrected drive name (URDF joint)."""
+        return {self.drive_names[c]: row.copy() for c, row in zip(self.columns, self.values(x))}
 
     def corrections(self, x: np.ndarray, basis: np.ndarray | None = None,
                     ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -944,9 +967,7 @@ def plan(model: RfeModel, motion: Motion | Reference, settings: PlanSettings = P
     else:
         optimised = step_converged(model, motion, settings,
                                    problem.trajectory(x, as_optimised=True), rigid=rigid)[0]
-    n3 = settings.knots
-    values = {problem.drive_names[c]: x[k * n3:(k + 1) * n3].copy()
-              for k, c in enumerate(problem.columns)}
+    values = problem.decisive_values(x)
     return PlanResult(
         settings=settings, objective_before=m_before["objective"],
         objective_after=m_after["objective"], evaluations=problem.evaluations,

@@ -42,6 +42,8 @@ from flexarm_ros.planner.compensation import (
     Problem,
     plan,
     rigid_model,
+    settings_from_dict,
+    settings_to_dict,
     step_converged,
 )
 from flexarm_ros.planner.library import (
@@ -51,8 +53,6 @@ from flexarm_ros.planner.library import (
     item_model,
     read_columns,
     robot_fingerprint,
-    settings_from_dict,
-    settings_to_dict,
 )
 from flexarm_ros.planner.trajectory import JointTrajectory
 
@@ -249,9 +249,7 @@ def answer(planner: LearnedPlanner, model: RfeModel, motion: Motion, payload: fl
     coarse = replace(s, step=(s.approach_time + motion.duration + s.residual_time) / 10)
     problem = Problem(model, motion, coarse, rigid=_rigid(model))
     traj, nominal = problem.trajectory(x), problem.trajectory(np.zeros(problem.size))
-    values = {problem.drive_names[c]: x[k * s.knots:(k + 1) * s.knots].copy()
-              for k, c in enumerate(problem.columns)}
-    return LearnedAnswer(traj, nominal, x, problem.knot_times, values,
+    return LearnedAnswer(traj, nominal, x, problem.knot_times, problem.decisive_values(x),
                          time.perf_counter() - start, planner.extrapolation(p), s)
 
 

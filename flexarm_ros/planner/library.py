@@ -30,7 +30,7 @@ import math
 import os
 import time
 from collections.abc import Iterable, Mapping, Sequence
-from dataclasses import asdict, dataclass, field, fields, replace
+from dataclasses import dataclass, field, replace
 from functools import lru_cache
 from pathlib import Path
 from typing import Any
@@ -47,7 +47,13 @@ from flexarm_ros.config import (
     load_motion,
 )
 from flexarm_ros.model.rfe import RfeModel, build_model
-from flexarm_ros.planner.compensation import PRESETS, PlanSettings, corrected_drives, plan
+from flexarm_ros.planner.compensation import (
+    PRESETS,
+    PlanSettings,
+    corrected_drives,
+    plan,
+    settings_to_dict,
+)
 from flexarm_ros.planner.trajectory import JointTrajectory, Limits, validate
 
 LIBRARY_VERSION = 1
@@ -170,27 +176,6 @@ def robot_fingerprint(cfg: ManipulatorConfig) -> str:
     integrator, gravity, P), without where the files were read from and without the payload
     (a parameter of each item): a library or a learned model is for this fingerprint only."""
     return hashlib.sha256(repr(replace(cfg, urdf_source="", payload=None)).encode()).hexdigest()[:16]
-
-
-def settings_to_dict(settings: PlanSettings) -> dict[str, Any]:
-    """PlanSettings as plain data (JSON: an unlimited drive is null); :func:`settings_from_dict`
-    is the inverse."""
-    s = asdict(settings)
-    s["limits"] = {k: [None if math.isinf(x) else float(x) for x in v]
-                   for k, v in s["limits"].items()}
-    return s
-
-
-def settings_from_dict(data: Mapping[str, Any]) -> PlanSettings:
-    """PlanSettings from :func:`settings_to_dict`'s data."""
-    d = dict(data)
-    lim = d.pop("limits")
-    unlimited = lambda v: tuple(math.inf if x is None else float(x) for x in v)
-    known = {f.name for f in fields(PlanSettings)}
-    d = {k: v for k, v in d.items() if k in known}
-    d["drives"] = tuple(d["drives"])
-    return PlanSettings(**d, limits=Limits(unlimited(lim["velocity"]),
-                                           unlimited(lim["acceleration"])))
 
 
 def settings_hash(settings: PlanSettings) -> str:

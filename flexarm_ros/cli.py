@@ -122,8 +122,8 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     if args.step:
         cfg = cfg.with_integrator(step=args.step)
     model = build_model(cfg)
-    motion = load_motion(_default_motion(args), drives=model.drive_names,
-                         prismatic=model.prismatic_drives)
+    motion_file = _default_motion(args)
+    motion = load_motion(motion_file, drives=model.drive_names, prismatic=model.prismatic_drives)
     sim = simulate(model, motion, t_end=args.duration)
     s = sim.summary()
     if args.out:
@@ -231,7 +231,8 @@ def cmd_plan_learned(args: argparse.Namespace) -> int:
         raise ConfigError(f"--model: --method {args.method} needs a model file (flexarm train)")
     cfg = _model_config(args)
     planner = learned.LearnedPlanner.load(args.model, cfg)
-    motion = load_motion(_default_motion(args))
+    motion_file = _default_motion(args)
+    motion = load_motion(motion_file)
     payload = payload_mass(cfg, motion.payload or cfg.payload)
     model = item_model(build_model(cfg.with_payload(None)), payload)
     out = Path(args.out)
@@ -241,7 +242,7 @@ def cmd_plan_learned(args: argparse.Namespace) -> int:
     for w in answer.warnings:
         print(f"warning: learned model extrapolates: {w}", file=sys.stderr)
     s = answer.settings
-    summary = {"motion": args.motion or "config/motions/paper_90.yaml", "n": model.n,
+    summary = {"motion": str(motion_file), "n": model.n,
                "model_file": args.model, "preset": planner.meta["preset"], **answer.summary()}
     nominal_m, nominal = learned.score(model, motion, s, answer.nominal_trajectory)
     if args.method == "learned":
@@ -325,8 +326,8 @@ def cmd_plan(args: argparse.Namespace) -> int:
 
     settings = plan_settings(args)
     model = build_model(_model_config(args))
-    motion = load_motion(_default_motion(args), drives=model.drive_names,
-                         prismatic=model.prismatic_drives)
+    motion_file = _default_motion(args)
+    motion = load_motion(motion_file, drives=model.drive_names, prismatic=model.prismatic_drives)
     within_joint_limits(model, nominal_samples(model, motion), "--motion")  # before the search
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
@@ -346,7 +347,7 @@ def cmd_plan(args: argparse.Namespace) -> int:
     validate(result.trajectory, settings.limits)
     within_joint_limits(model, result.trajectory, "plan: the compensated trajectory")
     summary = result.summary()
-    summary["motion"] = str(_default_motion(args))
+    summary["motion"] = str(motion_file)
     summary["n"] = model.n
     if not args.no_baseline:
         summary["input_shaping"] = {k: shaped_baseline(model, motion, k, settings)

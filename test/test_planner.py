@@ -71,6 +71,25 @@ def test_correction_splines_start_and_stop_at_rest_and_interpolate_the_knots(bou
     assert np.abs(cd[ends]).max() < 1e-9 and np.abs(cdd[ends]).max() < 1e-9
 
 
+def test_the_papers_natural_spline_is_scipys():
+    """The natural cubic spline of the paper's correction (written out to spare the planner the
+    import of scipy.interpolate) is scipy's ``CubicSpline(bc_type="natural")``: value, rate and
+    acceleration, inside and outside the nodes, for 2 to 9 uneven nodes and several columns."""
+    from scipy.interpolate import CubicSpline
+
+    from flexarm_ros.planner.compensation import NaturalCubicSpline
+
+    rng = np.random.default_rng(7)
+    for n in (2, 3, 6, 9):
+        x = np.sort(rng.uniform(0.0, 5.0, n))
+        y = rng.normal(size=(n, 4))
+        t = np.linspace(x[0] - 1.0, x[-1] + 1.0, 401)
+        ours, theirs = NaturalCubicSpline(x, y), CubicSpline(x, y, bc_type="natural")
+        for d in range(3):
+            assert np.abs(ours(t, d) - theirs(t, d)).max() < 1e-9 * (1 + np.abs(theirs(t, d)).max())
+            assert ours(x[1], d) == pytest.approx(theirs(x[1], d), abs=1e-9)
+
+
 def test_window_weights_sum_to_the_window_lengths(cheap):
     """Trapezoid rule: the motion window's weights sum to t_k, the residual window's to its
     length (both / t_k), with an approach before the motion."""
@@ -320,3 +339,42 @@ def test_a_motion_payload_is_planned_with_as_the_simulator_runs_it(cheap):
         e[i] = 1e-6
         dPz = (points(rigid, q + e)["P"][2] - points(rigid, q - e)["P"][2]) / 2e-6
         assert extra[k] == pytest.approx(mass * 9.81 * dPz, rel=1e-6, abs=1e-6)
+
+
+@pytest.mark.parametrize("case", ["rosenbrock", "budget", "non-smooth"])
+def test_nelder_mead_is_scipys_step_for_step(case):
+    """The planner's Nelder-Mead (numpy, to spare the start-up scipy.optimize's import) tries
+    the same points in the same order as scipy's ``minimize(method="Nelder-Mead")`` and ends at
+    the same vertex: on Rosenbrock's function (its search from here shrinks the simplex
+    twice), stopped by the tolerances or by the budget, and on a function with a kink at its
+    minimum."""
+    from scipy.optimize import minimize
+
+    from flexarm_ros.planner.nelder_mead import nelder_mead
+
+    def rosenbrock(x):
+        return float(np.sum(100.0 * (x[1:] - x[:-1] ** 2) ** 2 + (1.0 - x[:-1]) ** 2))
+
+    def kinked(x):
+        return float(np.sum(np.abs(x - 0.3)) + 0.1 * np.max(np.abs(x)))
+
+    fun = kinked if case == "non-smooth" else rosenbrock
+    x0 = np.array([-1.2, 1.0, 0.5, -0.3, 0.8])
+    simplex = np.vstack([x0] + [x0 + 0.1 * np.eye(5)[k] for k in range(5)])
+    budget = 60 if case == "budget" else 4000
+    seen = {"ours": [], "scipy": []}
+
+    def logged(who):
+        def f(x):
+            seen[who].append(x.copy())
+            return fun(x)
+        return f
+
+    ours = nelder_mead(logged("ours"), simplex, xatol=1e-8, fatol=1e-10, max_evaluations=budget)
+    ref = minimize(logged("scipy"), x0, method="Nelder-Mead",
+                   options={"initial_simplex": simplex, "xatol": 1e-8, "fatol": 1e-10,
+                            "maxfev": budget})
+    assert len(seen["ours"]) == len(seen["scipy"]) == ours.evaluations == ref.nfev
+    assert np.array_equal(np.array(seen["ours"]), np.array(seen["scipy"]))
+    assert np.array_equal(ours.x, ref.x) and ours.fun == ref.fun
+    assert ours.converged == (case != "budget") == ref.success

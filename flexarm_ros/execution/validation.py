@@ -47,7 +47,6 @@ from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
 import numpy as np
-from scipy.interpolate import CubicSpline
 
 from flexarm_ros.planner.trajectory import (
     JointTrajectory,
@@ -226,6 +225,8 @@ def msg_to_trajectory(msg: JointTrajectoryMsg, *, joint_names: Sequence[str] | N
             "points: a single point at time_from_start 0 is no motion; give its time > 0 "
             "(move there from the current state) or at least two points")
     if vel is None:
+        from scipy.interpolate import CubicSpline  # here: a plan need not load scipy.interpolate
+
         spline = CubicSpline(t, pos, axis=0, bc_type=((1, v_start), (1, np.zeros(nj))))
         vel = spline(t, 1)
         if acc is None:

@@ -14,7 +14,8 @@ would let an optimiser "reduce" F by moving the whole arm off the path.)
 Formulations (:class:`PlanSettings`):
 
 * the paper's (:data:`PAPER`): drive 2 only, n3 knots, natural spline with Delta alpha(t0) = 0
-  (free slopes: the drive velocity jumps at t0 and t_k), scipy's Nelder-Mead; what is
+  (free slopes: the drive velocity jumps at t0 and t_k), Nelder-Mead (scipy's algorithm,
+  :mod:`flexarm_ros.planner.nelder_mead`); what is
   *published* is that spline blended to rest over ``blend_time`` at both ends;
 * better ones: ``objective="p3d"`` (the full 3D error |P - P^0|^2, which also sees the lag along
   the arc and the height), a residual window after t_k (vibration after the motion), corrections
@@ -40,8 +41,6 @@ from dataclasses import asdict, dataclass, field, fields, replace
 from typing import Any
 
 import numpy as np
-from scipy.interpolate import CubicSpline, make_interp_spline
-from scipy.optimize import least_squares, minimize
 
 from flexarm_ros.config import ConfigError, Motion
 from flexarm_ros.model.drives import drive_arrays
@@ -54,6 +53,7 @@ from flexarm_ros.model.simulate import (
     time_grid,
 )
 from flexarm_ros.model.statics import static_equilibrium
+from flexarm_ros.planner.nelder_mead import nelder_mead
 from flexarm_ros.planner.trajectory import JointTrajectory, Limits, sample
 
 
@@ -273,6 +273,48 @@ class PlanResult:
         }
 
 
+class NaturalCubicSpline:
+    """The interpolating cubic spline with zero second derivative at both ends (the paper's
+    spline, fig. 7), for values of shape (len(nodes), m): the C2 piecewise cubic whose second
+    derivatives M at the nodes solve the tridiagonal system of continuity of the slope,
+    h_{i-1} M_{i-1} + 2 (h_{i-1} + h_i) M_i + h_i M_{i+1} = 6 (s_i - s_{i-1}), M_0 = M_n = 0
+    (s: the chords' slopes). Written out in numpy because ``scipy.interpolate`` alone costs
+    about 0.3 s of every planner start; outside the nodes it extends its end cubics, as scipy's
+    ``CubicSpline(..., bc_type="natural")`` does (the test compares the two)."""
+
+    def __init__(self, nodes: np.ndarray, values: np.ndarray) -> None:
+        x = np.asarray(nodes, dtype=float)
+        y = np.asarray(values, dtype=float)
+        if x.ndim != 1 or x.size < 2 or np.any(np.diff(x) <= 0):
+            raise ValueError("nodes: at least two, strictly increasing")
+        if y.shape[0] != x.size:
+            raise ValueError(f"values: {y.shape[0]} rows for {x.size} nodes")
+        h = np.diff(x)
+        chord = np.diff(y, axis=0) / h.reshape(-1, *([1] * (y.ndim - 1)))
+        M = np.zeros_like(y)
+        if x.size > 2:
+            T = (np.diag(2.0 * (h[:-1] + h[1:])) + np.diag(h[1:-1], 1) + np.diag(h[1:-1], -1))
+            M[1:-1] = np.linalg.solve(T, 6.0 * (chord[1:] - chord[:-1]))
+        self.x, self.y, self.h, self.M = x, y, h, M
+
+    def __call__(self, t: np.ndarray | float, nu: int = 0) -> np.ndarray:
+        """The spline (``nu`` = 0), its first or second derivative at ``t``."""
+        t = np.asarray(t, dtype=float)
+        i = np.clip(np.searchsorted(self.x, t, side="right") - 1, 0, self.x.size - 2)
+        shape = t.shape + (1,) * (self.y.ndim - 1)
+        h = self.h[i].reshape(shape)
+        a = (self.x[i + 1].reshape(shape) - t.reshape(shape)) / h  # 1 at node i, 0 at node i+1
+        b = 1.0 - a
+        y0, y1, m0, m1 = self.y[i], self.y[i + 1], self.M[i], self.M[i + 1]
+        if nu == 0:
+            return a * y0 + b * y1 + h * h / 6.0 * ((a**3 - a) * m0 + (b**3 - b) * m1)
+        if nu == 1:
+            return (y1 - y0) / h + h / 6.0 * ((1.0 - 3.0 * a * a) * m0 + (3.0 * b * b - 1.0) * m1)
+        if nu == 2:
+            return a * m0 + b * m1
+        raise ValueError(f"nu: {nu} is not 0, 1 or 2")
+
+
 def spline_basis(nodes: np.ndarray, t: np.ndarray, boundary: str, blend: float = 0.0,
                  ) -> np.ndarray:
     """Basis of the correction spline Delta alpha (eq. 9, fig. 7) through values at ``nodes``,
@@ -294,8 +336,10 @@ def spline_basis(nodes: np.ndarray, t: np.ndarray, boundary: str, blend: float =
     t = np.asarray(t, dtype=float)
     eye = np.eye(nodes.size)
     if boundary == "natural":
-        spline = CubicSpline(nodes, eye, bc_type="natural")
+        spline = NaturalCubicSpline(nodes, eye)
     elif boundary == "rest":
+        from scipy.interpolate import make_interp_spline  # ~0.3 s to import: only where used
+
         rest = [(1, np.zeros(nodes.size)), (2, np.zeros(nodes.size))]  # zero rate, acceleration
         spline = make_interp_spline(nodes, eye, k=5, bc_type=(rest, rest))
     else:
@@ -909,11 +953,9 @@ def plan(model: RfeModel, motion: Motion | Reference, settings: PlanSettings = P
             return f
         simplex = np.vstack([x0] + [x0 + initial_step * np.eye(problem.size)[k]
                                     for k in range(problem.size)])
-        res = minimize(fun, x0, method="Nelder-Mead",
-                       options={"maxfev": settings.max_evaluations, "initial_simplex": simplex,
-                                "xatol": settings.x_tolerance,
-                                "fatol": settings.tolerance * f_scale})
-        x = res.x
+        x = nelder_mead(fun, simplex, xatol=settings.x_tolerance,
+                        fatol=settings.tolerance * f_scale,
+                        max_evaluations=settings.max_evaluations).x
     else:
         latest: dict[bytes, tuple[np.ndarray, Simulation | list[Simulation]]] = {}
 
@@ -943,6 +985,8 @@ def plan(model: RfeModel, motion: Motion | Reference, settings: PlanSettings = P
                 J = _fd_jacobian(problem, x, f0, settings.workers)
             report()
             return J
+        from scipy.optimize import least_squares  # ~0.3 s to import: not for Nelder-Mead
+
         res = least_squares(fun_r, x0, jac=jac, method="trf", x_scale="jac",
                             ftol=settings.tolerance, xtol=settings.x_tolerance, gtol=1e-12,
                             max_nfev=max(1, settings.max_evaluations // (problem.size + 1)))

@@ -14,7 +14,6 @@ The shaped motion lasts T/2 (ZV) or T (ZVD) longer than the nominal one.
 from __future__ import annotations
 
 import numpy as np
-import scipy.linalg
 
 from flexarm_ros.model.dynamics import gravity_forces, mass_matrix
 from flexarm_ros.model.rfe import RfeModel
@@ -52,7 +51,10 @@ def first_mode(model: RfeModel, theta: np.ndarray) -> tuple[float, float]:
         e[f[k]] += 1e-7
         Kg[:, k] = (gravity_forces(model, e)[f] - g0) / 1e-7
     Kt = np.diag(model.stiffness) + 0.5 * (Kg + Kg.T)
-    w2 = scipy.linalg.eigh(Kt, A, eigvals_only=True)
+    # the generalised symmetric problem Kt v = w^2 A v as a standard one: A = L L^T,
+    # L^-1 Kt L^-T u = w^2 u (numpy; scipy.linalg's import would cost the planner's start-up)
+    L_inv = np.linalg.inv(np.linalg.cholesky(A))
+    w2 = np.linalg.eigvalsh(L_inv @ Kt @ L_inv.T)
     omega = float(np.sqrt(np.min(w2)))
     return omega, model.config.flexible.damping * omega / 2.0
 

@@ -33,7 +33,7 @@ class NelderMeadResult:
     converged: bool
 
 
-class _Budget(Exception):
+class _BudgetSpentError(Exception):
     """The evaluation budget is spent."""
 
 
@@ -49,7 +49,7 @@ def nelder_mead(fun: Callable[[np.ndarray], float], simplex: np.ndarray, *, xato
 
     def f(x: np.ndarray) -> float:
         if calls[0] >= max_evaluations:
-            raise _Budget
+            raise _BudgetSpentError
         calls[0] += 1
         return float(fun(np.copy(x)))
 
@@ -57,7 +57,7 @@ def nelder_mead(fun: Callable[[np.ndarray], float], simplex: np.ndarray, *, xato
     try:
         for k in range(n + 1):
             values[k] = f(sim[k])
-    except _Budget:
+    except _BudgetSpentError:
         pass
     order = np.argsort(values)
     sim, values = sim[order], values[order]
@@ -100,7 +100,7 @@ def nelder_mead(fun: Callable[[np.ndarray], float], simplex: np.ndarray, *, xato
                         sim[j] = sim[0] + SHRINK * (sim[j] - sim[0])
                         values[j] = f(sim[j])
             iterations += 1
-        except _Budget:
+        except _BudgetSpentError:
             pass
         order = np.argsort(values)
         sim, values = sim[order], values[order]

@@ -87,3 +87,26 @@ def test_discretisation_n5_n7_n10_agree(paper_cfg):
     print(f"peak tip deflection n=5,7,10: {peaks}, spread {spread:.2%}")
     assert spread < 0.02
     assert np.abs(curves[5] - curves[10]).max() < 0.05 * peaks[10]
+
+
+@pytest.mark.parametrize("variant", ["nonlinear", "linear"])
+def test_the_objectives_light_simulation_has_the_same_P(paper_cfg, variant):
+    """``simulate_drives(..., only_P=True)`` (the planner's search: one forward kinematics per
+    step) gives the P of the full simulation bit for bit, and for the nonlinear variant the P of
+    the forward kinematics at the simulated (theta, phi) of every 50th step."""
+    from flexarm_ros.model.drives import drive_arrays
+    from flexarm_ros.model.simulate import simulate_drives, time_grid
+
+    model = build_model(paper_cfg.with_flexible(variant=variant))
+    motion = paper_motion()
+    t = time_grid(motion.duration, 0.01)
+    arrays = drive_arrays(motion, t, model.drive_names)
+    full = simulate_drives(model, t, *arrays, moments=False)
+    light = simulate_drives(model, t, *arrays, moments=False, only_P=True)
+    assert light.P_rigid is None and light.tip_deflection is None
+    assert np.array_equal(light.P, full.P) and np.array_equal(light.phi, full.phi)
+    if variant == "nonlinear":
+        for k in range(0, len(t), 50):
+            q = np.zeros(model.nq)
+            q[model.drive_index], q[model.flex_index] = full.theta[k], full.phi[k]
+            assert np.allclose(points(model, q)["P"], light.P[k], rtol=0, atol=1e-12)

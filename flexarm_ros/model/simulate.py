@@ -44,8 +44,8 @@ class Simulation:
     phi_d: np.ndarray
     moments: np.ndarray
     P: np.ndarray
-    P_rigid: np.ndarray
-    tip_deflection: np.ndarray
+    P_rigid: np.ndarray | None  # None: not computed (simulate_drives(..., only_P=True))
+    tip_deflection: np.ndarray | None
     iterations: np.ndarray
     variant: str
     wall_time: float
@@ -84,12 +84,15 @@ def time_grid(t_end: float, step: float) -> np.ndarray:
 def simulate_drives(model: RfeModel, t: np.ndarray, theta: np.ndarray, theta_d: np.ndarray,
                     theta_dd: np.ndarray, *, variant: str | None = None,
                     phi0: np.ndarray | None = None, phid0: np.ndarray | None = None,
-                    moments: bool = True) -> Simulation:
+                    moments: bool = True, only_P: bool = False) -> Simulation:
     """Integrate eq. (5) for prescribed drive histories on the uniform grid ``t``.
 
     theta, theta_d, theta_dd: (K, nd) arrays, columns ordered as ``model.drive_names``.
     The flexible coordinates start from ``phi0`` (default: static equilibrium at theta[0]) at rest.
-    ``moments=False`` skips the drive moments (left zero), which an optimiser does not need.
+    ``moments=False`` skips the drive moments (left zero), which an optimiser does not need;
+    ``only_P=True`` computes of the points only P itself (``P_rigid``, ``tip_deflection`` and
+    ``tip_deflections`` are None): what the compensation objective reads, at half the forward
+    kinematics.
     """
     start = time.perf_counter()
     cfg = model.config
@@ -144,6 +147,16 @@ def simulate_drives(model: RfeModel, t: np.ndarray, theta: np.ndarray, theta_d: 
             qdd[model.drive_index] = arrays[2][k]
             moments[k] = inverse_dynamics(model, q, qd, qdd)[model.drive_index]
     fls = model.flexible_links
+    if only_P:
+        X = np.empty((K, 1, 3))
+        kernels.deformed_points(model.kernel, model.coordinates, arrays[0], phi,
+                                np.array([model.p_body], dtype=np.int64),
+                                np.asarray(model.p_offset, float).reshape(1, 3), linear, X)
+        return Simulation(t=t, theta=arrays[0], theta_d=arrays[1], theta_dd=arrays[2], phi=phi,
+                          phi_d=phi_d, moments=moments, P=X[:, 0], P_rigid=None,
+                          tip_deflection=None, iterations=iterations, variant=variant,
+                          wall_time=time.perf_counter() - start, flex_names=model.flex_names,
+                          drive_names=model.drive_names, phi_dd=phi_dd)
     bodies = np.array([model.p_body] + [f.tip_body for f in fls], dtype=np.int64)
     offsets = np.array([model.p_offset] + [f.tip_offset for f in fls]).reshape(-1, 3)
     refs = [model.frames[f.frame] for f in fls]

@@ -473,10 +473,12 @@ class Problem:
         return phi0
 
     def simulate(self, x: np.ndarray, *, moments: bool = False) -> Simulation:
-        """Simulate the corrected drives from the static equilibrium at their start pose."""
+        """Simulate the corrected drives from the static equilibrium at their start pose; for the
+        search (``moments=False``) with only what the objective reads (P, the drives)."""
         theta, theta_d, theta_dd = self.drives(x)
         return simulate_drives(self.model, self.t, theta, theta_d, theta_dd,
-                               phi0=self.start_equilibrium(theta[0]), moments=moments)
+                               phi0=self.start_equilibrium(theta[0]), moments=moments,
+                               only_P=not moments)
 
     # --- the published trajectory and its execution
     def trajectory(self, x: np.ndarray, efforts: Callable[[np.ndarray], np.ndarray] | None = None,

@@ -15,9 +15,9 @@ from setuptools import find_packages, setup
 
 PACKAGE = "flexarm_ros"
 HERE = Path(__file__).parent
-# ROS executables (``ros2 run flexarm_ros NAME``) -> module with a main().
+# ROS executables (``ros2 run flexarm_ros NAME``) -> the function that runs each.
 ROS_EXECUTABLES = {
-    "flexarm": "flexarm_ros.cli:main",
+    "flexarm": "flexarm_ros.cli:run",
     "planner": "flexarm_ros.nodes.signals:planner",
     "simulator": "flexarm_ros.nodes.signals:simulator",
     "replay": "flexarm_ros.nodes.signals:replay",

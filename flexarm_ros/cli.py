@@ -22,7 +22,6 @@ from flexarm_ros.config import (
     load_manipulator,
     load_motion,
 )
-from flexarm_ros.recorder.bag import BagError
 
 
 def _spec_and_urdf(args: argparse.Namespace) -> tuple[Path | None, str | None]:
@@ -318,11 +317,27 @@ def cmd_plan(args: argparse.Namespace) -> int:
         return cmd_plan_task(args)
     if args.method in ("learned", "learned+refine"):
         return cmd_plan_learned(args)
+    from flexarm_ros.figure_process import (
+        close_figure_processes,
+        draw_plan_figures,
+        start_figure_processes,
+    )
+
+    figure_processes = start_figure_processes()  # first: they import matplotlib meanwhile
+    try:
+        return _plan_with_figures(args, figure_processes, draw_plan_figures)
+    finally:
+        close_figure_processes(figure_processes)
+
+
+def _plan_with_figures(args: argparse.Namespace, figure_processes, draw_plan_figures) -> int:
+    """``flexarm plan`` with a motion: plan, score, write, draw (in ``figure_processes``)."""
+    from concurrent.futures import ThreadPoolExecutor
+
     from flexarm_ros.model import build_model
     from flexarm_ros.planner import plan
     from flexarm_ros.planner.compensation import corrected_drives, shaped_baseline
     from flexarm_ros.planner.trajectory import validate
-    from flexarm_ros.plots import plot_plan
 
     settings = plan_settings(args)
     model = build_model(_model_config(args))
@@ -343,19 +358,26 @@ def cmd_plan(args: argparse.Namespace) -> int:
     if args.robust or args.preset == "robust":
         from flexarm_ros.planner.robust import ROBUST_SET, vary
         robust = tuple(vary(model.config, v) for v in ROBUST_SET)
-    result = plan(model, motion, settings, progress=progress, robust=robust)
-    validate(result.trajectory, settings.limits)
-    within_joint_limits(model, result.trajectory, "plan: the compensated trajectory")
-    summary = result.summary()
-    summary["motion"] = str(motion_file)
-    summary["n"] = model.n
-    if not args.no_baseline:
-        summary["input_shaping"] = {k: shaped_baseline(model, motion, k, settings)
-                                    for k in ("zv", "zvd")}
-    (out / "result.json").write_text(json.dumps(summary, indent=2))
-    result.trajectory.to_csv(out / "trajectory.csv")
-    result.nominal_trajectory.to_csv(out / "nominal_trajectory.csv")
-    plots = plot_plan(result, out)
+    with ThreadPoolExecutor(1) as pool:
+        # the input-shaping baselines do not depend on the plan: scored meanwhile (the kernels
+        # release the GIL, so on the core the single-threaded search leaves free)
+        baselines = None if args.no_baseline else pool.submit(
+            lambda: {k: shaped_baseline(model, motion, k, settings) for k in ("zv", "zvd")})
+        result = plan(model, motion, settings, progress=progress, robust=robust)
+        validate(result.trajectory, settings.limits)
+        within_joint_limits(model, result.trajectory, "plan: the compensated trajectory")
+        summary = result.summary()
+        summary["motion"] = str(motion_file)
+        summary["n"] = model.n
+        if baselines is not None:
+            summary["input_shaping"] = baselines.result()
+
+    def files() -> None:  # while the figure processes draw
+        (out / "result.json").write_text(json.dumps(summary, indent=2))
+        result.trajectory.to_csv(out / "trajectory.csv")
+        result.nominal_trajectory.to_csv(out / "nominal_trajectory.csv")
+
+    plots, _ = draw_plan_figures(result, out, figure_processes, files)
     mb, ma = result.metrics_before, result.metrics_after
     print(f"objective ({settings.objective}) {result.objective_before:.4e} -> "
           f"{result.objective_after:.4e}: reduced {100 * result.reduction:.1f} % in "
@@ -513,10 +535,51 @@ def main(argv: Sequence[str] | None = None) -> int:
         parser.error(f"--n: {args.n} must be >= 0")
     try:
         return args.func(args)
-    except (ConfigError, ValueError, RuntimeError, OSError, BagError) as exc:
+    except Exception as exc:
+        if not isinstance(exc, (ConfigError, ValueError, RuntimeError, OSError)) and not _bag_error(exc):
+            raise
         parser.exit(2, f"flexarm: error: {exc}\n")
     return 0
 
 
+def _bag_error(exc: Exception) -> bool:
+    """A recorder error (BagError), without importing the recorder where no command used it:
+    its import (mcap) would cost every ``flexarm plan`` start-up."""
+    bag = sys.modules.get("flexarm_ros.recorder.bag")
+    return bag is not None and isinstance(exc, bag.BagError)
+
+
+def run() -> None:
+    """The ``flexarm`` command (console script, ``python -m flexarm_ros.cli``): :func:`main`,
+    then the process ends without the interpreter's teardown. With numba's compiled kernels
+    loaded, tearing the interpreter down takes about 0.2 s (docs/BENCHMARKS.md, start-up), a
+    tenth of a ``flexarm plan``; every file is closed by then (``main`` writes with context
+    managers or ``write_text``), so only the standard streams and logging are flushed first.
+    Ctrl-C ends it with one line and exit code 130; any other exception (a bug) takes Python's
+    normal way out, with its traceback."""
+    import logging
+    import os
+
+    try:
+        code = main()
+    except SystemExit as exc:  # argparse's usage errors and --help, parser.exit
+        code = exc.code
+    except KeyboardInterrupt:  # Ctrl-C: what was written stays, no traceback
+        print("flexarm: interrupted", file=sys.stderr)
+        code = 130
+    if code is None:
+        code = 0
+    elif not isinstance(code, int):
+        print(code, file=sys.stderr)
+        code = 1
+    logging.shutdown()
+    for stream in (sys.stdout, sys.stderr):
+        try:
+            stream.flush()
+        except (OSError, ValueError):  # a closed pipe (| head) or stream: nothing more to say
+            code = code or 1
+    os._exit(code)
+
+
 if __name__ == "__main__":
-    sys.exit(main())
+    run()

@@ -13,7 +13,7 @@ import numpy as np
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
-__all__ = ["figure", "plot_plan", "plot_simulation", "plot_task"]
+__all__ = ["figure", "plot_plan", "plot_simulation", "plot_task", "warm_up"]
 
 
 def figure(figsize: tuple[float, float]) -> Figure:
@@ -49,27 +49,33 @@ def plot_simulation(sim, path: str | Path, title: str | None = None) -> None:
 
 
 
-def plot_plan(result, out_dir: str | Path) -> list[Path]:
-    """The paper's figures 8-11 for a plan: P on X0-Y0 before/after (fig. 8), velocity of the
-    second drive (the paper's theta2; fig. 9, file name kept), the corrections Delta alpha
-    (fig. 10), deflection of the end of the first flexible link (link 3; fig. 11): the published
-    trajectories as executed (step-converged); where the published one is blended
-    to rest (the paper's natural spline) the optimised spline is drawn dashed in figs. 9-10."""
-    out = Path(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
+def warm_up() -> None:
+    """Draw a small figure with the text and lines of a plan's, into memory: the first figure of
+    a process loads fonts and caches text layout (about 0.1 s), which a figure process does
+    while it waits for its job (:mod:`flexarm_ros.figure_process`)."""
+    import io
+
+    fig = figure((2, 1.5))
+    ax = fig.subplots()
+    ax.plot([0.0, 1.0], [0.0, 1.0], "k--", label="rigid arm 0.5")
+    ax.plot([0.0, 1.0], [1.0, 0.0], "o", label="Delta alpha (theta2) [deg]")
+    ax.set(xlabel="t [s]", ylabel="d theta2/dt [rad/s]", title="fig. 9: velocity")
+    ax.legend(fontsize=8)
+    _save(fig, io.BytesIO())
+
+
+def _save(fig: Figure, path: Path) -> Path:
+    for a in fig.axes:
+        a.grid(alpha=0.3)
+    # fixed margins: tight_layout would lay the text out once more (a third of the time)
+    fig.subplots_adjust(left=0.1, right=0.98, bottom=0.12, top=0.92, wspace=0.25)
+    fig.savefig(path, dpi=110)
+    return path
+
+
+def _fig8(result, path: Path) -> Path:
+    """Fig. 8: P projected on X0-Y0 before and after the optimisation, with the rigid path."""
     nom, com = result.nominal, result.executed
-    blended = result.settings.boundary == "natural"
-    opt = result.compensated
-    paths = []
-
-    def save(fig, name: str) -> None:
-        for a in fig.axes:
-            a.grid(alpha=0.3)
-        # fixed margins: tight_layout would lay the text out once more (a third of the time)
-        fig.subplots_adjust(left=0.1, right=0.98, bottom=0.12, top=0.92, wspace=0.25)
-        fig.savefig(out / name, dpi=110)
-        paths.append(out / name)
-
     fig = figure((11, 4.8))
     ax = fig.subplots(1, 2)
     for a, sim, title in ((ax[0], nom, "before optimisation"), (ax[1], com, "after optimisation")):
@@ -78,20 +84,28 @@ def plot_plan(result, out_dir: str | Path) -> list[Path]:
         a.set(xlabel="X0 [m]", ylabel="Y0 [m]", title=f"fig. 8: P projected on X0-Y0, {title}")
         a.axis("equal")
         a.legend(loc="lower left")
-    save(fig, "fig8_trajectory_P.png")
+    return _save(fig, path)
 
+
+def _fig9(result, path: Path) -> Path:
+    """Fig. 9: the velocity of the second drive (the paper's theta2), nominal and compensated."""
+    nom, com, opt = result.nominal, result.executed, result.compensated
     fig = figure((7, 4))
     ax = fig.subplots()
-    j = min(1, nom.theta_d.shape[1] - 1)  # the second drive: the paper's theta2 (fig. 9)
+    j = min(1, nom.theta_d.shape[1] - 1)
     name = result.trajectory.joint_names[j]
     ax.plot(nom.t, nom.theta_d[:, j], "k--", label="nominal")
     ax.plot(com.t, com.theta_d[:, j], "C2", label="compensated (published)")
-    if blended:
+    if result.settings.boundary == "natural":
         ax.plot(opt.t, opt.theta_d[:, j], "C1--", lw=0.8, label="optimised (before blending)")
     ax.set(xlabel="t [s]", ylabel=f"d {name}/dt [rad/s]", title=f"fig. 9: velocity of {name}")
     ax.legend()
-    save(fig, "fig9_velocity_theta2.png")
+    return _save(fig, path)
 
+
+def _fig10(result, path: Path) -> Path:
+    """Fig. 10: the corrections Delta alpha (eq. 9) with their decisive values."""
+    opt = result.compensated
     fig = figure((7, 4))
     ax = fig.subplots()
     tr, nt = result.trajectory, result.nominal_trajectory
@@ -99,15 +113,19 @@ def plot_plan(result, out_dir: str | Path) -> list[Path]:
         delta = tr.positions[:, k] - nt.positions[:, k]
         if np.any(delta != 0):
             ax.plot(tr.t, np.degrees(delta), label=f"Delta alpha ({d})")
-            if blended:
+            if result.settings.boundary == "natural":
                 ax.plot(opt.t, np.degrees(opt.theta[:, k] - np.interp(opt.t, nt.t, nt.positions[:, k])),
                         "--", color="0.4", lw=0.8)
     for v in result.decisive_values.values():
         ax.plot(result.knot_times, np.degrees(v), "o", color="0.3")
     ax.set(xlabel="t [s]", ylabel="correction [deg]", title="fig. 10: corrections (eq. 9), knots o")
     ax.legend()
-    save(fig, "fig10_corrections.png")
+    return _save(fig, path)
 
+
+def _fig11(result, path: Path) -> Path:
+    """Fig. 11: the deflection of the end of the first flexible link, before and after."""
+    nom, com = result.nominal, result.executed
     fig = figure((7, 4))
     ax = fig.subplots()
     for sim, style, lab in ((nom, "--", "before"), (com, "-", "after")):
@@ -117,8 +135,26 @@ def plot_plan(result, out_dir: str | Path) -> list[Path]:
     ax.set(xlabel="t [s]", ylabel="deflection [mm]",
            title="fig. 11: deflection of the end of the flexible link")
     ax.legend(fontsize=8)
-    save(fig, "fig11_deflection.png")
-    return paths
+    return _save(fig, path)
+
+
+PLAN_FIGURES = {"fig8_trajectory_P.png": _fig8, "fig9_velocity_theta2.png": _fig9,
+                "fig10_corrections.png": _fig10, "fig11_deflection.png": _fig11}
+"""The files of :func:`plot_plan`, in order, each with the function that draws it."""
+
+
+def plot_plan(result, out_dir: str | Path, part: tuple[int, int] = (0, 1)) -> list[Path]:
+    """The paper's figures 8-11 for a plan: P on X0-Y0 before/after (fig. 8), velocity of the
+    second drive (the paper's theta2; fig. 9, file name kept), the corrections Delta alpha
+    (fig. 10), deflection of the end of the first flexible link (link 3; fig. 11): the published
+    trajectories as executed (step-converged); where the published one is blended
+    to rest (the paper's natural spline) the optimised spline is drawn dashed in figs. 9-10.
+    ``part`` = (i, count): only the figures i, i + count, ... of :data:`PLAN_FIGURES` (one of
+    ``count`` processes drawing them, :mod:`flexarm_ros.figure_process`)."""
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    i, count = part
+    return [draw(result, out / name) for name, draw in list(PLAN_FIGURES.items())[i::count]]
 
 
 def plot_task(path_plan, out_dir: str | Path, title: str = "") -> Path:

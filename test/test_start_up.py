@@ -1,0 +1,166 @@
+"""What makes ``flexarm plan`` start fast must not change what it computes or draws.
+
+The figures drawn in forked processes are the figures drawn in-process, pixel for pixel, and a
+figure process that dies loses no figure; numba's start-up without scipy.linalg still binds the
+BLAS of the sensitivities' kernels (their Jacobian against finite differences, from a fresh
+interpreter); the command's fast exit still delivers all of its output. Each runs in a fresh
+interpreter: pytest's own process has threads, and a process with threads forks no figure
+processes (by design).
+"""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+import textwrap
+
+import numpy as np
+import pytest
+
+CHEAP_PLAN = textwrap.dedent("""
+    from dataclasses import replace
+    from flexarm_ros.config import paper_config, parse_motion
+    from flexarm_ros.model import build_model
+    from flexarm_ros.planner import PAPER, plan
+
+    model = build_model(paper_config().with_flexible(n=2).with_integrator(step=0.01))
+    motion = parse_motion({"duration": 2.0, "drives": {
+        "theta1": {"law": "cycloidal", "start": 0, "end": 40},
+        "theta2": {"law": "cycloidal", "start": 45, "end": 48},
+        "theta4y": {"start": 135}}})
+    result = plan(model, motion, replace(PAPER, knots=3, max_evaluations=40))
+""")
+
+
+def _python(code: str, tmp_path) -> subprocess.CompletedProcess:
+    run = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                         cwd=tmp_path, timeout=600)
+    assert run.returncode == 0, run.stderr[-2000:]
+    return run
+
+
+@pytest.mark.parametrize("kill", [False, True])
+def test_figures_drawn_in_processes_are_those_drawn_here(tmp_path, kill):
+    """Two figure processes draw the plan's four figures, identical to the in-process ones; if
+    the first process is killed before its job, its figures (and its sibling's, if it had not
+    forked it yet) are drawn in-process after one line per part naming it, and still every
+    figure is there and identical."""
+    code = CHEAP_PLAN + textwrap.dedent(f"""
+        import json, os, signal
+        from flexarm_ros.figure_process import draw_plan_figures, start_figure_processes
+        from flexarm_ros.plots import plot_plan
+
+        procs = start_figure_processes(2)
+        assert len(procs) == 2, "a single-threaded process forks its figure processes"
+        if {kill}:
+            os.kill(procs[0]._pid, signal.SIGKILL)
+            os.waitpid(procs[0]._pid, 0)
+            procs[0]._pid = None
+        paths, side = draw_plan_figures(result, "forked", procs, lambda: 42)
+        here = plot_plan(result, "here")
+        print(json.dumps({{"forked": [str(p) for p in paths], "here": [str(p) for p in here],
+                          "side": side}}))
+    """)
+    run = _python(code, tmp_path)
+    out = json.loads(run.stdout.strip().splitlines()[-1])
+    assert out["side"] == 42
+    names = [p.split("/")[-1] for p in out["here"]]
+    assert [p.split("/")[-1] for p in out["forked"]] == names and len(names) == 4
+    from matplotlib.image import imread
+
+    for name in names:
+        a, b = imread(tmp_path / "forked" / name), imread(tmp_path / "here" / name)
+        assert a.shape == b.shape and np.array_equal(a, b), name
+    notes = [line for line in run.stderr.splitlines() if line.startswith("figures:")]
+    if kill:  # part 1's process is gone; part 2's too if it was killed before forking it
+        assert "part 1 of 2 drawn in this process" in notes[0] and len(notes) in (1, 2)
+        assert all("drawn in this process: the figure process failed" in n for n in notes)
+    else:
+        assert notes == []
+
+
+def test_numba_starts_without_scipy_linalg_and_the_sensitivities_still_use_blas(tmp_path):
+    """The compiled kernels run without importing scipy.linalg; the sensitivity Jacobian (its
+    kernels use np.dot, bound to scipy's BLAS when they first run) computed in such a process
+    matches central finite differences of the objective's residuals."""
+    code = CHEAP_PLAN.split("result = plan")[0] + textwrap.dedent("""
+        import json, sys
+        import numpy as np
+        from flexarm_ros.model.statics import static_equilibrium
+        from flexarm_ros.planner.compensation import PlanSettings, Problem
+
+        static_equilibrium(model, np.radians([0, 45, 0, 0, 135, 0]))
+        before = "scipy.linalg" in sys.modules
+        problem = Problem(model, motion, PlanSettings(knots=3, residual_time=0.5,
+                                                      tangent_interval=0.0))
+        x = np.radians(np.linspace(-0.3, 0.4, problem.size))
+        J = problem.jacobian(x)
+        h = 1e-6
+        fd = np.column_stack([(problem.residuals(x + h * e) - problem.residuals(x - h * e)) / (2 * h)
+                              for e in np.eye(problem.size)])
+        print(json.dumps({"scipy_linalg_at_start": before, "J": J.tolist(), "fd": fd.tolist()}))
+    """)
+    out = json.loads(_python(code, tmp_path).stdout.strip().splitlines()[-1])
+    assert out["scipy_linalg_at_start"] is False
+    J, fd = np.array(out["J"]), np.array(out["fd"])
+    assert np.abs(J).max() > 0 and np.linalg.norm(J - fd) < 1e-6 * np.linalg.norm(fd)
+
+
+def test_the_command_exits_fast_with_all_its_output(tmp_path):
+    """``flexarm`` leaves without the interpreter's teardown: its stdout, redirected to a file
+    (block-buffered), is complete, the exit code is 0, and --help and a bad option exit as
+    argparse says (0, 2)."""
+    out = tmp_path / "stdout.txt"
+    with out.open("w") as f:
+        run = subprocess.run([sys.executable, "-m", "flexarm_ros.cli", "simulate", "--n", "1",
+                              "--duration", "0.2"], stdout=f, stderr=subprocess.PIPE, text=True,
+                             cwd=tmp_path, timeout=600)
+    assert run.returncode == 0, run.stderr
+    assert "max tip deflection" in out.read_text()
+    helped = subprocess.run([sys.executable, "-m", "flexarm_ros.cli", "--help"],
+                            capture_output=True, text=True, timeout=120)
+    assert helped.returncode == 0 and helped.stdout.startswith("usage: flexarm")
+    bad = subprocess.run([sys.executable, "-m", "flexarm_ros.cli", "plan", "--preset", "nope"],
+                         capture_output=True, text=True, timeout=120)
+    assert bad.returncode == 2 and "--preset: 'nope'" in bad.stderr
+
+
+def test_ctrl_c_during_a_plan_ends_it_and_its_figure_processes(tmp_path):
+    """Ctrl-C (SIGINT to the process group, as a terminal sends it) once the search runs: exit
+    130 with one line, and no process of the group (the figure processes) is left."""
+    import os
+    import signal
+    import time
+
+    proc = subprocess.Popen([sys.executable, "-m", "flexarm_ros.cli", "plan", "--preset", "paper",
+                             "--out", str(tmp_path / "plan")], stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True, cwd=tmp_path,
+                            start_new_session=True)
+    seen = []
+    for line in proc.stderr:  # wait until the search has started
+        seen.append(line)
+        if line.startswith("planning:"):
+            break
+    os.killpg(proc.pid, signal.SIGINT)
+    _, rest = proc.communicate(timeout=120)
+    lines = (("".join(seen) + rest).strip().splitlines())
+    assert proc.returncode == 130, lines[-5:]
+    assert lines[-1] == "flexarm: interrupted" and not any("Traceback" in x for x in lines)
+
+    def group() -> list[int]:  # live processes of the command's process group (Linux /proc)
+        pids = []
+        for entry in os.listdir("/proc"):
+            try:
+                if entry.isdigit() and os.getpgid(int(entry)) == proc.pid:
+                    state = open(f"/proc/{entry}/stat").read().rsplit(")", 1)[1].split()[0]
+                    if state != "Z":
+                        pids.append(int(entry))
+            except (OSError, IndexError):
+                pass
+        return pids
+
+    deadline = time.monotonic() + 10
+    while group() and time.monotonic() < deadline:
+        time.sleep(0.1)
+    assert not group(), f"processes left in the group: {group()}"

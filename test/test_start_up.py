@@ -133,7 +133,12 @@ def test_ctrl_c_during_a_plan_ends_it_and_its_figure_processes(tmp_path):
     import signal
     import time
 
-    proc = subprocess.Popen([sys.executable, "-m", "flexarm_ros.cli", "plan", "--preset", "paper",
+    # as from a terminal: Python's SIGINT handler installed even where this test's own process
+    # was started with SIGINT ignored (a background job of a shell, as CI may run it), which a
+    # child would inherit
+    launcher = ("import signal, runpy; signal.signal(signal.SIGINT, signal.default_int_handler); "
+                "runpy.run_module('flexarm_ros.cli', run_name='__main__')")
+    proc = subprocess.Popen([sys.executable, "-c", launcher, "plan", "--preset", "paper",
                              "--out", str(tmp_path / "plan")], stdout=subprocess.PIPE,
                             stderr=subprocess.PIPE, text=True, cwd=tmp_path,
                             start_new_session=True)

@@ -248,3 +248,36 @@ def test_an_hour_of_hold_is_refused_at_start_and_at_set_time(ros_context):
         assert not result.successful and simulator.get_parameter("hold_time").value == 0.2
     finally:
         simulator.destroy_node()
+
+
+def test_a_nominal_that_comes_after_its_trajectory_ended_is_still_summarised(ros_context):
+    """The planner publishes the nominal (reference) and the compensated trajectory on separate
+    topics; a fast simulator may finish the trajectory before the nominal arrives. Then the
+    tracking summary goes out again with the nominal figures, and those are the errors of P
+    against the rigid arm at the nominal angles (here the reference is the trajectory itself:
+    the same figures as against the commanded angles)."""
+    simulator = _simulator(ros_context)
+    probe = rclpy.create_node("probe", context=ros_context)
+    executor = _executor(ros_context, simulator, probe)
+    tracking = Inbox(probe, String, "/simulator/tracking_summary", SUMMARIES)
+    traj_pub = probe.create_publisher(JointTrajectory, "/flexarm/trajectory", 10)
+    ref_pub = probe.create_publisher(JointTrajectory, "/flexarm/nominal_trajectory", LATCHED)
+    try:
+        spin_until(executor, lambda: traj_pub.get_subscription_count() == 1
+                   and ref_pub.get_subscription_count() == 1, 10, "matching")
+        motion = _sampled(15.0)
+        traj_pub.publish(motion)
+        spin_until(executor, lambda: len(tracking) >= 1, 20, "the execution")
+        first = _json(tracking)[0]
+        assert first["status"] == "completed" and first["nominal"] is None
+        ref_pub.publish(motion)
+        spin_until(executor, lambda: len(tracking) >= 2, 20, "the summary with the nominal")
+        again = _json(tracking)[1]
+        assert again["trajectory"] == first["trajectory"] and again["status"] == "completed"
+        nominal = again["nominal"]
+        assert nominal is not None
+        assert nominal["max_radial_error_m"] == pytest.approx(first["max_radial_error_m"], rel=1e-6)
+        assert nominal["rms_radial_error_m"] == pytest.approx(first["rms_radial_error_m"], rel=1e-6)
+    finally:
+        simulator.destroy_node()
+        probe.destroy_node()

@@ -61,7 +61,9 @@ It plays the role of the arm plus its ``joint_trajectory_controller``:
   that matter for it are against the *nominal* path: the simulator also listens (latched) to
   ``reference_topic`` (default the planner's nominal trajectory) and, when the latest reference
   has the same duration as the executed trajectory, adds the same figures against the rigid arm
-  at the reference angles under ``"nominal"`` (eq. 7-8 of the paper).
+  at the reference angles under ``"nominal"`` (eq. 7-8 of the paper). The two arrive on
+  separate topics in either order: a reference that comes after its trajectory's summary went
+  out (a fast run, real_time_factor 0) makes the summary go out again, with ``"nominal"``.
 
 Everything published and received is recorded into one bag (:mod:`.recording`).
 """
@@ -234,6 +236,10 @@ class SimulatorNode(Node):
         self._active_stamp = 0.0  # its header stamp (s) at tau = 0
         self._moved = False  # has any trajectory started (then the flexible state carries on)
         self._reference: JointTrajectory | None = None
+        # the last summary published (execution, status, executed s), and whether it must be
+        # published again because its reference (nominal) came after it
+        self._finished: tuple[Execution, str, float] | None = None
+        self._summarise_again = False
         self._count = 0
         self._ticks = 0
         self._mono0 = time.monotonic()
@@ -386,6 +392,8 @@ class SimulatorNode(Node):
         with self._lock:
             self._reference = reference
             ex = self._active
+            if ex is None and self._finished is not None:
+                ex = self._finished[0]  # it came after its trajectory had ended (a fast run)
             if ex is not None and ex.path is None:  # it came just after its trajectory
                 self._jobs.append(("path", ex))
                 self._lock.notify_all()
@@ -470,6 +478,9 @@ class SimulatorNode(Node):
                     path = self._path(reference, item.traj, item.sim.t)
                     with self._lock:
                         item.path = item.path if item.path is not None else path
+                        if path is not None and self._finished is not None \
+                                and self._finished[0] is item:
+                            self._summarise_again = True  # its summary went out without it
                     continue
                 sim = simulate_run(self._model, item.traj, item.hold_time,
                                    item.state if item.moved else None)
@@ -513,6 +524,8 @@ class SimulatorNode(Node):
             + ("-" if residual is None else f"{residual * 1e3:.2f} mm")
             + f" during the {summary['hold_time_s']:g} s hold")
         self._summary_pub.publish(String(data=to_json(summary)))
+        with self._lock:
+            self._finished = (ex, status, executed)
 
     # -- states out ------------------------------------------------------------------------
     def _switch(self, job: _Next) -> bool:
@@ -552,6 +565,10 @@ class SimulatorNode(Node):
         upcoming = (self._ticks + 1) / self._rate if self._rtf == 0 else self._now()
         with self._lock:
             job = self._next
+            again, self._summarise_again = self._summarise_again, False
+            finished = self._finished
+        if again and finished is not None:  # the nominal came late: the summary again, with it
+            self._finish(*finished)
         if job is not None and upcoming >= job.start_at - 1e-9 and not self._switch(job):
             return  # real_time_factor 0: the clock waits for the integration
         if self._rtf == 0:

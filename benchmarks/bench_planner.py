@@ -44,8 +44,9 @@ def main() -> None:
                       f"{r.evaluations} simulations; whole plan() {time.perf_counter() - t0:.2f} s",
                       flush=True)
         return
-    cases = [("paper 90 deg: Nelder-Mead, theta2, n3 = 5 (paper's settings)", 90, PAPER),
-             ("same, integrator step 10 ms during the search", 90, replace(PAPER, step=0.01)),
+    cases = [("paper 90 deg: Nelder-Mead, theta2, n3 = 5 (paper's settings; search at 10 ms)", 90,
+              PAPER),
+             ("same, integrator step 5 ms during the search", 90, replace(PAPER, step=0.005)),
              ("same problem, least squares with exact Jacobians (sensitivities)", 90,
               replace(PAPER, method="least-squares"))]
     if not args.quick:

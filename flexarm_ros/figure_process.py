@@ -20,9 +20,10 @@ import sys
 from multiprocessing import Pipe
 from multiprocessing.connection import Connection
 from pathlib import Path
+from types import SimpleNamespace
 from typing import Any
 
-__all__ = ["FigureProcess", "close_figure_processes", "draw_plan_figures",
+__all__ = ["FigureProcess", "close_figure_processes", "draw_plan_figures", "plan_figure_data",
            "start_figure_processes"]
 
 
@@ -50,8 +51,6 @@ def _figure_worker(conns: list[Connection]) -> None:
     (they inherit all that), serve the first pipe, wait for the siblings."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     try:
-        # the result's classes: unpickling the job must not import them (and numba) then
-        import flexarm_ros.planner.compensation  # noqa: F401
         from flexarm_ros.plots import plot_plan, warm_up
 
         warm_up()
@@ -80,6 +79,24 @@ def _figure_worker(conns: list[Connection]) -> None:
     _serve_one(conns[0], plot_plan, failure)
     for pid in siblings:
         os.waitpid(pid, 0)
+
+
+def plan_figure_data(result: Any) -> SimpleNamespace:
+    """What :func:`flexarm_ros.plots.plot_plan` reads of a ``PlanResult``, as plain arrays in
+    namespaces: unpickled in a figure process it imports nothing of the planner (whose import
+    brings numba: 0.3 s of CPU per process, for nothing)."""
+
+    def pick(obj: Any, *names: str) -> SimpleNamespace:
+        return SimpleNamespace(**{n: getattr(obj, n) for n in names})
+
+    return SimpleNamespace(
+        nominal=pick(result.nominal, "t", "P", "P_rigid", "theta_d", "tip_deflection"),
+        executed=pick(result.executed, "t", "P", "theta_d", "tip_deflection"),
+        compensated=pick(result.compensated, "t", "theta", "theta_d"),
+        trajectory=pick(result.trajectory, "t", "positions", "joint_names", "duration"),
+        nominal_trajectory=pick(result.nominal_trajectory, "t", "positions"),
+        settings=pick(result.settings, "boundary"),
+        decisive_values=dict(result.decisive_values), knot_times=result.knot_times)
 
 
 class FigureProcess:
@@ -180,9 +197,10 @@ def draw_plan_figures(result: Any, out_dir: str | Path, processes: list[FigurePr
     files (in plot_plan's order)."""
     count = len(processes)
     failed: dict[int, str] = {}
+    data = plan_figure_data(result) if processes else None
     for i, proc in enumerate(processes):
         try:
-            proc.submit(result, out_dir, (i, count))
+            proc.submit(data, out_dir, (i, count))
         except OSError as exc:  # the process is gone already
             failed[i] = f"{type(exc).__name__}: {exc}"
     done = while_drawing() if while_drawing is not None else None

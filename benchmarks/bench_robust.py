@@ -3,8 +3,9 @@
 Run: ``python benchmarks/bench_robust.py [--out docs/img/robust_insensitivity.png]``. The 90-degree
 motion is planned on the nominal model (n = 5) with the full preset (n3 = 12) and with the
 robust preset's knots (n3 = 20), and in robust mode (preset ``robust``: n3 = 20, the nominal
-objective plus the mean residual vibration over :data:`flexarm_ros.planner.robust.ROBUST_SET`;
-``--power P``: the p-norm instead of the mean); these plans and the ZV / ZVD shaped nominal
+objective plus ``robust_weight`` x the mean residual vibration over
+:data:`flexarm_ros.planner.robust.ROBUST_SET`; ``--power P``: the p-norm instead of the mean,
+``--weight W``: another weight); these plans and the ZV / ZVD shaped nominal
 motion are then executed (step-converged) on: the nominal model, n = 10 and n = 20, payload
 +-20 %, EI +-10 %, damping x0.5 and x2. Prints a Markdown table (peak residual deflection of the
 end of link 3, RMS 3D error of P) and draws the insensitivity curves: peak residual deflection
@@ -39,6 +40,8 @@ def main() -> None:
     ap.add_argument("--out", default="docs/img/robust_insensitivity.png")
     ap.add_argument("--points", type=int, default=7, help="points per insensitivity curve")
     ap.add_argument("--power", type=float, default=None, help="robust_power (default: preset's)")
+    ap.add_argument("--weight", type=float, default=None,
+                    help="robust_weight (default: preset's)")
     args = ap.parse_args()
     cfg = paper_config()
     model = build_model(cfg)
@@ -47,12 +50,15 @@ def main() -> None:
     robust_settings = PRESETS["robust"]
     if args.power is not None:
         robust_settings = replace(robust_settings, robust_power=args.power)
+    if args.weight is not None:
+        robust_settings = replace(robust_settings, robust_weight=args.weight)
     nominal = plan(model, motion, settings)
     nominal20 = plan(model, motion, replace(robust_settings, robust_power=1.0))
     robust = plan(model, motion, robust_settings, robust=tuple(vary(cfg, v) for v in ROBUST_SET))
     for name, r in (("nominal plan (n3 = 12)", nominal), ("nominal plan (n3 = 20)", nominal20),
                     (f"robust plan ({1 + len(ROBUST_SET)} models, n3 = 20, p = "
-                     f"{robust_settings.robust_power:g})", robust)):
+                     f"{robust_settings.robust_power:g}, w = {robust_settings.robust_weight:g})",
+                     robust)):
         print(f"{name}: search {r.search_time:.2f} s (CPU {r.search_cpu_time:.2f} s), "
               f"{r.evaluations} simulations", flush=True)
     # each candidate: (trajectory, settings to score it with, end of its motion)

@@ -260,7 +260,7 @@ def test_payload_at_P_adds_its_weight_to_the_drive_moments():
 
 
 def test_robust_objective_is_the_p_norm_of_the_vibrations_and_its_jacobian_exact(cheap):
-    """The robust mode's stacked residuals have the squared norm |r_0|^2 + ((1/N) sum E_i^p)^(1/p)
+    """The robust mode's stacked residuals have the squared norm |r_0|^2 + w ((1/N) sum E_i^p)^(1/p)
     (E_i: the other models' residual-window energies, from their own problems), and its exact
     Jacobian (including the change of the p-norm's weights) matches central differences."""
     from flexarm_ros.planner.compensation import Ensemble, initial_guess
@@ -273,18 +273,48 @@ def test_robust_objective_is_the_p_norm_of_the_vibrations_and_its_jacobian_exact
                                               Variation("soft", stiffness=0.8))]
     problems = [Problem(m, motion, settings) for m in [model] + others]
     x = initial_guess(problems[0]) + np.radians(0.5) * np.cos(np.arange(problems[0].size))
-    for power in (1.0, 4.0):
-        ensemble = Ensemble(problems, workers=1, power=power)
+    for power, weight in ((1.0, 1.0), (4.0, 30.0)):
+        ensemble = Ensemble(problems, workers=1, power=power, weight=weight)
         r = ensemble.residual_vector(ensemble.simulate(x))
         r0 = problems[0].residual_vector(problems[0].simulate(x))
         E = np.array([np.sum(p.residual_vector(p.simulate(x))[p.vibration_rows] ** 2)
                       for p in problems[1:]])
-        assert r @ r == pytest.approx(r0 @ r0 + np.mean(E**power) ** (1 / power), rel=1e-12)
+        assert r @ r == pytest.approx(r0 @ r0 + weight * np.mean(E**power) ** (1 / power),
+                                      rel=1e-12)
         J = ensemble.jacobian(x, ensemble.simulate(x))
         fd = np.column_stack([(ensemble.residual_vector(ensemble.simulate(x + 1e-6 * e))
                                - ensemble.residual_vector(ensemble.simulate(x - 1e-6 * e))) / 2e-6
                               for e in np.eye(x.size)])
         assert np.linalg.norm(J - fd) < 1e-5 * np.linalg.norm(fd)
+
+
+def test_robust_set_members_are_the_models_they_claim():
+    """Every member of the robust set is the nominal arm with only its named change: a payload
+    fraction f adds f x (link 4's mass) to the arm (the fractions spread evenly over +-20 %); an
+    EI factor k scales the bending sdes' stiffness and damping by k (torsion: GJ unchanged) and
+    moves the first mode by sqrt(k) (Euler-Bernoulli: omega ~ sqrt(EI)); a damping factor
+    scales the damping alone; the issue's damping range x0.5-2 is covered."""
+    from flexarm_ros.planner.robust import ROBUST_SET, vary
+    from flexarm_ros.planner.shaping import first_mode
+
+    cfg = paper_config()
+    nominal = build_model(cfg)
+    theta = np.radians([0.0, 45.0, 0.0, 0.0, 135.0, 0.0])
+    omega0 = first_mode(nominal, theta)[0]
+    link4 = nominal.kernel.mass[nominal.p_body]
+    bending = np.array(["phi1" not in nm for nm in nominal.flex_names])  # phi1: torsion
+    for v in ROBUST_SET:
+        m = vary(cfg, v)
+        assert m.total_mass == pytest.approx(nominal.total_mass + v.payload * link4, rel=1e-12)
+        k = np.where(bending, v.stiffness, 1.0)
+        np.testing.assert_allclose(m.stiffness, k * nominal.stiffness, rtol=1e-12)
+        np.testing.assert_allclose(m.damping, v.damping * k * nominal.damping, rtol=1e-12)
+        if v.payload == 0:
+            assert first_mode(m, theta)[0] / omega0 == pytest.approx(np.sqrt(v.stiffness),
+                                                                     rel=5e-3)
+    payloads = sorted(v.payload for v in ROBUST_SET if v.payload)
+    np.testing.assert_allclose(payloads, [i / 15 for i in (-3, -2, -1, 1, 2, 3)], rtol=1e-12)
+    assert {v.damping for v in ROBUST_SET} >= {0.5, 2.0}
 
 
 def test_robust_plan_lowers_the_residual_vibration_on_the_other_models(cheap):

@@ -54,6 +54,7 @@ from flexarm_ros.model.simulate import (
 )
 from flexarm_ros.model.statics import static_equilibrium
 from flexarm_ros.planner.nelder_mead import nelder_mead
+from flexarm_ros.planner.robust import ROBUST_SET
 from flexarm_ros.planner.trajectory import JointTrajectory, Limits, sample
 
 
@@ -119,6 +120,11 @@ class PlanSettings:
     robust_power: p of the robust mode's p-norm over the other models' residual vibration
       (:class:`Ensemble`; 1: their mean, larger: nearer the worst case). The mean is the
       default: with n3 = 20 it left every model less vibration than p = 4 (docs/planner.md).
+    robust_weight: w, the weight of that p-norm relative to the nominal model's objective,
+      F = |r_0|^2 + w M_p(E) (:class:`Ensemble`). 1: the other models together weigh as much
+      as the nominal model's own vibration, which the nominal path error (the larger part of
+      |r_0|^2, and one no plan can take out of the other models) then outweighs; the
+      ``robust`` preset's w = 7 N weighs each of its N models 7x the nominal's vibration.
     tangent_interval: seconds between the steps at which the sensitivities linearise the
       integrator's step (interpolated linearly in between; 0: at every step, the exact
       Jacobian of the discrete map). 40 ms changes the Jacobians by < 1e-4 (relative) at a
@@ -143,6 +149,7 @@ class PlanSettings:
     step: float | None = None
     tangent_interval: float = 0.04
     robust_power: float = 1.0
+    robust_weight: float = 1.0
     workers: int = 2
     sample_rate: float = 100.0  # Hz, of the published trajectory
     blend_time: float = 0.25  # s, natural spline brought to rest at both ends for publishing
@@ -163,6 +170,7 @@ class PlanSettings:
             (self.step is None or self.step > 0, "step", "> 0 s"),
             (self.tangent_interval >= 0, "tangent_interval", ">= 0 s"),
             (self.robust_power >= 1, "robust_power", ">= 1"),
+            (self.robust_weight > 0, "robust_weight", "> 0"),
             (self.sample_rate > 0, "sample_rate", "> 0 Hz"),
             (self.blend_time > 0, "blend_time", "> 0 s"),
         ]
@@ -854,23 +862,26 @@ def pnorm_weights(E: np.ndarray, power: float) -> tuple[np.ndarray, np.ndarray]:
 
 
 class Ensemble:
-    """The robust objective: the nominal problem's objective plus the p-norm, over further
-    models of the arm, of their residual vibration energies E_i = |r_i,vib(x)|^2 (the
+    """The robust objective: the nominal problem's objective plus w times the p-norm, over
+    further models of the arm, of their residual vibration energies E_i = |r_i,vib(x)|^2 (the
     residual-window part of their objective: P's distance from where *that* model settles),
 
-        F = |r_0(x)|^2 + ((1/N) sum_i E_i^p)^(1/p),
+        F = |r_0(x)|^2 + w ((1/N) sum_i E_i^p)^(1/p),
 
     as one stacked residual vector for least squares (rows sqrt(c_i) r_i,vib, c_i =
-    dF/dE_i: :func:`pnorm_weights`; the Jacobian includes the change of c_i, so it is exact).
+    dF/dE_i = w x :func:`pnorm_weights`; the Jacobian includes the change of c_i, so it is
+    exact).
     p = 1 is the mean over the models; larger p weights the worst ones more (p -> inf: the
     worst case, minimax). The path error is left to the nominal model: a payload or a stiffness
     error moves the static sag, which no trajectory planned without knowing it can take out,
     and would otherwise dominate. The models' simulations and Jacobians run in ``workers``
     threads."""
 
-    def __init__(self, problems: list[Problem], workers: int = 2, power: float = 1.0) -> None:
+    def __init__(self, problems: list[Problem], workers: int = 2, power: float = 1.0,
+                 weight: float = 1.0) -> None:
         self.problems = problems
         self.power = float(power)
+        self.weight = float(weight)
         self.workers = max(1, min(workers, len(problems)))
 
     def _map(self, fun: Callable, items: list) -> list:
@@ -885,9 +896,14 @@ class Ensemble:
     def _vibrations(self, sims: list[Simulation]) -> list[np.ndarray]:
         return [p.residual_vector(s)[p.vibration_rows] for p, s in zip(self.problems[1:], sims[1:])]
 
+    def _weights(self, r: list[np.ndarray]) -> tuple[np.ndarray, np.ndarray]:
+        """c_i = dF/dE_i and dc_i/dE_j of the weighted p-norm term."""
+        c, dc = pnorm_weights(np.array([v @ v for v in r]), self.power)
+        return self.weight * c, self.weight * dc
+
     def residual_vector(self, sims: list[Simulation]) -> np.ndarray:
         r = self._vibrations(sims)
-        c, _ = pnorm_weights(np.array([v @ v for v in r]), self.power)
+        c, _ = self._weights(r)
         return np.concatenate([self.problems[0].residual_vector(sims[0])]
                               + [math.sqrt(ci) * v for ci, v in zip(c, r)])
 
@@ -895,7 +911,7 @@ class Ensemble:
         J = self._map(lambda ps: ps[0].jacobian(x, ps[1]), list(zip(self.problems, sims)))
         r = self._vibrations(sims)
         Jv = [j[p.vibration_rows] for p, j in zip(self.problems[1:], J[1:])]
-        c, dc = pnorm_weights(np.array([v @ v for v in r]), self.power)
+        c, dc = self._weights(r)
         grad_c = dc @ np.stack([2.0 * j.T @ v for j, v in zip(Jv, r)])  # (N, m): dc_i/dx
         rows = [J[0]]
         for ci, gi, v, j in zip(c, grad_c, r, Jv):
@@ -927,8 +943,9 @@ def plan(model: RfeModel, motion: Motion | Reference, settings: PlanSettings = P
     a warm start that knows how far it is from the optimum (a learned prediction) starts with
     a smaller simplex and has less to shrink.
     ``robust``: further models of the arm (see :mod:`flexarm_ros.planner.robust`); the search
-    then also minimises their mean residual vibration (:class:`Ensemble`; needs a residual
-    window); the result is scored on ``model``."""
+    then also minimises their residual vibration (the p-norm ``robust_power`` weighted
+    ``robust_weight``: :class:`Ensemble`; needs a residual window); the result is scored on
+    ``model``."""
     start, cpu_start = time.perf_counter(), time.process_time()
     if isinstance(motion, Motion):
         model = model_for(model, motion)  # the motion's own payload, as the simulator runs it
@@ -936,7 +953,8 @@ def plan(model: RfeModel, motion: Motion | Reference, settings: PlanSettings = P
     rigid = rigid_model(model)
     problem = Problem(model, motion, settings, rigid=rigid)
     ensemble = Ensemble([problem] + [Problem(m, motion, settings, rigid=rigid) for m in robust],
-                        settings.workers, settings.robust_power) if robust else None
+                        settings.workers, settings.robust_power,
+                        settings.robust_weight) if robust else None
     last = [0.0]
 
     def report() -> None:
@@ -1046,8 +1064,13 @@ h = 10 ms, the published trajectory scored step-converged; the sensitivities lin
 ``flexarm plan --preset robust``): with 12 knots per drive over 7 s (one per 0.64 s against the
 first mode's 1 s period) the corrections cannot shape the motion near the mode frequency finely
 enough to leave several models at rest (docs/planner.md; its figures were measured with the
-linearisation every 40 ms, kept here)."""
-PRESETS["robust"] = replace(PRESETS["full"], knots=20, tangent_interval=0.04)
+linearisation every 40 ms, kept here), and the other models' vibration weighted
+``robust_weight`` = 7 x their number (:data:`~flexarm_ros.planner.robust.ROBUST_SET`'s 12: 84),
+each 7x the nominal's: with the mean alone (w = 1) the nominal path error outweighed them and
+the plan left 1.7-4.9x its nominal residual at payloads of +-7 to +-20 %; with w = 7 N, at most
+1.5x, its nominal residual itself lower, for 2 % more path error (docs/planner.md)."""
+PRESETS["robust"] = replace(PRESETS["full"], knots=20, tangent_interval=0.04,
+                            robust_weight=7.0 * len(ROBUST_SET))
 
 
 def shaped_trajectory(model: RfeModel, motion: Motion, kind: str, settings: PlanSettings = PAPER,

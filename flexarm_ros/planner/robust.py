@@ -40,19 +40,27 @@ class Variation:
 
 ROBUST_SET: tuple[Variation, ...] = (
     Variation("payload +20 %", payload=0.2),
-    Variation("payload +10 %", payload=0.1),
-    Variation("payload -10 %", payload=-0.1),
+    Variation("payload +13 %", payload=0.4 / 3),
+    Variation("payload +7 %", payload=0.2 / 3),
+    Variation("payload -7 %", payload=-0.2 / 3),
+    Variation("payload -13 %", payload=-0.4 / 3),
     Variation("payload -20 %", payload=-0.2),
     Variation("EI +10 %", stiffness=1.1),
     Variation("EI +5 %", stiffness=1.05),
     Variation("EI -5 %", stiffness=0.95),
     Variation("EI -10 %", stiffness=0.9),
+    Variation("damping x2", damping=2.0),
+    Variation("damping x0.5", damping=0.5),
 )
 """The models the robust mode adds to the nominal one: all n = 5 (a model at n = 20 costs 6x per
 simulation and more per Jacobian; its first mode is 0.8 % below n = 5's, inside the +-5 % that
-EI +-10 % spans), payload +-10 and +-20 %, EI +-5 and +-10 %. The inner members matter: with
-the extremes alone, a 20-knot plan cancelled the vibration at the sampled models and left 3-10x
-more between them (docs/planner.md)."""
+EI +-10 % spans), payload +-1/15, +-2/15 and +-3/15 of link 4's mass (+-7, 13, 20 %: evenly
+over the issue's +-20 %), EI +-5 and +-10 %, and the sdes' damping x0.5 and x2 (the issue's
+range). The inner members matter: with the extremes alone, a 20-knot plan cancelled the
+vibration at the sampled models and left 3-10x more between them; with payload +-10 and +-20 %
+only, it left its peak at +-13 % (0.13-0.27 mm, at every weight tried); the damping members
+about halve the nominal and n = 20 residual (docs/planner.md). The weight that makes the set
+count is the ``robust`` preset's ``robust_weight``."""
 
 
 def vary(config: ManipulatorConfig, variation: Variation) -> RfeModel:

@@ -214,9 +214,16 @@ def test_approach_starts_the_trajectory_where_the_arm_rests(cheap):
     PlanSettings(knots=3, residual_time=0.5, limits=Limits.uniform(0.3, 0.4)),  # free start,
     PlanSettings(knots=3, residual_time=0.5, approach_time=0.5),  # 3D error, residual window
 ], ids=["paper", "free-start-limits", "approach"])
-def test_sensitivity_jacobian_matches_central_differences_of_whole_simulations(cheap, settings):
+@pytest.mark.parametrize("threads, chunk", [(1, 128), (2, 8)], ids=["1-thread", "2-threads"])
+def test_sensitivity_jacobian_matches_central_differences_of_whole_simulations(
+        cheap, settings, threads, chunk, monkeypatch):
     """The forward sensitivities through the HHT step give the Jacobian of the residuals that
-    central differences of complete simulations give (independent: no sensitivity code)."""
+    central differences of complete simulations give (independent: no sensitivity code), in
+    one thread and in two (the steps' matrices computed ahead, in ranges of 8 steps)."""
+    from flexarm_ros.model import sensitivities
+
+    monkeypatch.setattr(sensitivities, "_threads", lambda: threads)
+    monkeypatch.setattr(sensitivities, "CHUNK_STEPS", chunk)
     model, motion = cheap
     model = build_model(model.config.with_integrator(step=0.02))
     problem = Problem(model, motion, settings)

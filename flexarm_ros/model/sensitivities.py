@@ -34,6 +34,9 @@ the planner's residuals are made of. Verified against central differences of who
 from __future__ import annotations
 
 import math
+import os
+import threading
+from collections.abc import Callable
 
 import numpy as np
 
@@ -42,6 +45,7 @@ from flexarm_ros.model.kernels import crba, fk, lu_factor, lu_solve, njit, rnea
 
 JIT = kernels.JIT
 EPS = 1e-7  # rad, rad/s: forward-difference step of the RNEA derivatives
+CHUNK_STEPS = 128  # steps per range of a pass (rounded to nodes): see trajectory_sensitivities
 
 
 @njit(**JIT)
@@ -119,28 +123,31 @@ def _linearise(K, drive_idx, flex_idx, gravity, th, thd, thdd, ph, phd, a, cols,
 
 
 @njit(**JIT)
-def point_sensitivities(K, drive_idx, flex_idx, c_f, d_f, gravity, h, alpha, exact, every,
-                        theta, theta_d, theta_dd, phi, phi_d, phi_dd, cols, U, Phi0,
-                        p_body, p_offset, upstream, flex_of, drive_of, dP):
-    """Forward sensitivities of P along a converged simulation (see the module docstring).
+def step_matrices(K, drive_idx, flex_idx, c_f, d_f, gravity, h, alpha, exact, every,
+                  theta, theta_d, theta_dd, phi, phi_d, phi_dd, cols, p_body, p_offset,
+                  upstream, flex_of, drive_of, k_start, k_stop, L, base, G, Fz, T, piv, C):
+    """The matrices of the sensitivity recursion at the steps k_start <= k < k_stop of a
+    converged simulation (see the module docstring), each step independent of the others.
 
     theta.. (K, nd) the drive inputs, phi, phi_d, phi_dd (K, nf) the simulated flexible state;
-    cols (nc,) the drives whose inputs depend on the parameters; U (K, 3 nc, m): per step the
-    d theta, d theta', d theta'' of those drives (rows d nc + c) per parameter; Phi0 (nf, m):
-    d phi_0 / dx (the start's static equilibrium; phi'_0 = 0). ``every``: the step's
-    linearisation (:func:`_linearise`) is evaluated at every ``every``-th step and at the last,
-    and interpolated linearly in between (1: at every step, exact). upstream (nj,): the joints
-    that move P's body; flex_of / drive_of (nj,): joint j's position in flex_idx / cols, or -1.
-    Writes dP (K, 3, m). Returns False if a tangent is singular.
-
-    Per step the propagation is two products of (nf, 2 nf + 3 nc) by (2 nf + 3 nc, m) matrices
-    (the step's right-hand side and d f_k / dx) and one LU solve with m right-hand sides.
-    """
+    cols (nc,) the corrected drives. ``every``: the step's linearisation (:func:`_linearise`) is
+    evaluated at the nodes k = 0, every, 2 every, .. and at the last step and interpolated
+    linearly in between (1: at every step, exact); they are kept in L (nodes, nf, W), node i
+    at step min(i every, K - 1): the one at k_start must be there already unless k_start = 0
+    (a pass computes its ranges in order, k_start a node). Writes, per step k:
+    G[k] (nf, 2 nf + 3 nc) = d (step residual) / d [phi, phi', theta, theta', theta''] =
+    [H_q + s F_q + s C | s F_q' + s D | H_theta + s F_theta | s F_theta' | s A_f,theta]
+    (s = 1 + alpha, 1 at the start); Fz[k] = d f / d [..] (the same with s = 1, without H);
+    T[k] (nf, nf) = A_ff + beta h^2 G_q + gamma h G_q' (A_ff at the start), LU-factorised in
+    place with its pivots piv[k]; and C[k] (3, nf + nc): dP = C[k] [dphi; dtheta] (each joint
+    j that moves P's body contributes z_j x (P - p_j), or z_j if prismatic; upstream (nj,): those
+    joints; flex_of / drive_of (nj,): joint j's position in flex_idx / cols, or -1).
+    Step k is written at index k - base of G, Fz, T, piv, C (arrays for the range alone, or
+    for all steps). Returns False if a tangent is singular."""
     nf = flex_idx.shape[0]
     nd = drive_idx.shape[0]
     nq = nf + nd
     nc = cols.shape[0]
-    m = U.shape[2]
     steps = theta.shape[0] - 1
     nj = K.qidx.shape[0]
     beta = 0.25 * (1.0 - alpha) ** 2
@@ -157,59 +164,109 @@ def point_sensitivities(K, drive_idx, flex_idx, c_f, d_f, gravity, h, alpha, exa
     A = np.zeros((nq, nq))
     tau0 = np.zeros(nf)
     m0 = np.zeros(nf)
-    L0 = np.zeros((nf, width))  # the linearisations at the nodes k0 <= k <= k1
-    L1 = np.zeros((nf, width))
-    Lk = np.zeros((nf, width))  # ... interpolated at step k
-    nz = 2 * nf + 3 * nc
-    G = np.zeros((nf, nz))  # d (step residual) / d [phi, phi', u]
-    Fz = np.zeros((nf, nz))  # d f / d [phi, phi', u]
-    Z = np.zeros((nz, m))  # [predicted Phi; predicted Phi'; U_k], then [Phi; Phi'; U_k]
-    rhs = np.empty((nf, m))
-    df = np.zeros((nf, m))  # d f_k / dx
-    dfz = np.empty((nf, m))
-    T = np.empty((nf, nf))
-    piv = np.zeros(nf, dtype=np.int64)
-    Phi = Phi0.copy()
-    Phid = np.zeros((nf, m))
-    Phidd = np.zeros((nf, m))
+    Lk = np.zeros((nf, width))  # the linearisation interpolated at step k
     Pk = np.empty(3)
-    k0 = 0
-    k1 = 0
-    _linearise(K, drive_idx, flex_idx, gravity, theta[0], theta_d[0], theta_dd[0], phi[0],
-               phi_d[0], phi_dd[0], cols, exact, R, p, z, q, qd, qdd, qz, tau, tau2, A, zero,
-               tau0, m0, L1)
-    for k in range(steps + 1):
-        if k == k1:  # at a node: the next node's linearisation
-            L0[:, :] = L1
-            k0 = k
-            k1 = min(k + every, steps)
-            if k1 > k0:
-                _linearise(K, drive_idx, flex_idx, gravity, theta[k1], theta_d[k1],
-                           theta_dd[k1], phi[k1], phi_d[k1], phi_dd[k1], cols, exact, R, p, z,
-                           q, qd, qdd, qz, tau, tau2, A, zero, tau0, m0, L1)
+    k0 = min((k_start // every) * every, steps)
+    k1 = min(k0 + every, steps)
+    if k_start == 0:
+        _linearise(K, drive_idx, flex_idx, gravity, theta[0], theta_d[0], theta_dd[0], phi[0],
+                   phi_d[0], phi_dd[0], cols, exact, R, p, z, q, qd, qdd, qz, tau, tau2, A, zero,
+                   tau0, m0, L[0])
+    if k1 > k0:
+        n1 = (k1 + every - 1) // every
+        _linearise(K, drive_idx, flex_idx, gravity, theta[k1], theta_d[k1], theta_dd[k1],
+                   phi[k1], phi_d[k1], phi_dd[k1], cols, exact, R, p, z, q, qd, qdd, qz, tau,
+                   tau2, A, zero, tau0, m0, L[n1])
+    for k in range(k_start, k_stop):
+        if k == k1 and k1 < steps:  # past a node: the next one's linearisation
+            k0 = k1
+            k1 = min(k0 + every, steps)
+            n1 = (k1 + every - 1) // every
+            _linearise(K, drive_idx, flex_idx, gravity, theta[k1], theta_d[k1], theta_dd[k1],
+                       phi[k1], phi_d[k1], phi_dd[k1], cols, exact, R, p, z, q, qd, qdd, qz,
+                       tau, tau2, A, zero, tau0, m0, L[n1])
         w = (k - k0) / (k1 - k0) if k1 > k0 else 0.0
+        L0, L1 = L[k0 // every], L[(k1 + every - 1) // every]
         for i in range(nf):
             for j in range(width):
                 Lk[i, j] = (1.0 - w) * L0[i, j] + w * L1[i, j]
-        # the step equation's derivatives: G = [H_q + s F_q + s C | s F_q' + s D |
-        # H_theta + s F_theta | s F_theta' | s A_f,theta], s = 1 + alpha (1 at the start)
         s_f = 1.0 if k == 0 else 1.0 + alpha
+        b = k - base
+        Fk, Gk, Tk = Fz[b], G[b], T[b]
         for i in range(nf):
             for j in range(nf):
-                Fz[i, j] = Lk[i, o_fq + j]
-                Fz[i, nf + j] = Lk[i, o_fqd + j]
-            Fz[i, i] += c_f[i]
-            Fz[i, nf + i] += d_f[i]
+                Fk[i, j] = Lk[i, o_fq + j]
+                Fk[i, nf + j] = Lk[i, o_fqd + j]
+            Fk[i, i] += c_f[i]
+            Fk[i, nf + i] += d_f[i]
             for cc in range(nc):
-                Fz[i, 2 * nf + cc] = Lk[i, o_fth + cc]
-                Fz[i, 2 * nf + nc + cc] = Lk[i, o_fthd + cc]
-                Fz[i, 2 * nf + 2 * nc + cc] = Lk[i, o_afth + cc]
-            for j in range(nz):
-                G[i, j] = s_f * Fz[i, j]
+                Fk[i, 2 * nf + cc] = Lk[i, o_fth + cc]
+                Fk[i, 2 * nf + nc + cc] = Lk[i, o_fthd + cc]
+                Fk[i, 2 * nf + 2 * nc + cc] = Lk[i, o_afth + cc]
+            for j in range(2 * nf + 3 * nc):
+                Gk[i, j] = s_f * Fk[i, j]
             for j in range(nf):
-                G[i, j] += Lk[i, o_hq + j]
+                Gk[i, j] += Lk[i, o_hq + j]
             for cc in range(nc):
-                G[i, 2 * nf + cc] += Lk[i, o_hth + cc]
+                Gk[i, 2 * nf + cc] += Lk[i, o_hth + cc]
+            for j in range(nf):
+                Tk[i, j] = Lk[i, o_aff + j]
+                if k > 0:
+                    Tk[i, j] += beta * h * h * Gk[i, j] + gamma * h * Gk[i, nf + j]
+        if not lu_factor(Tk, piv[b]):
+            return False
+        # dP/dx = sum over the joints upstream of P of z_j x (P - p_j) dq_j, at step k
+        for i in range(nd):
+            q[drive_idx[i]] = theta[k, i]
+        for i in range(nf):
+            q[flex_idx[i]] = phi[k, i]
+        fk(K, q, R, p, z)
+        kernels.point(R, p, p_body, p_offset, Pk)
+        for r in range(3):
+            for i in range(nf + nc):
+                C[b, r, i] = 0.0
+        for j in range(nj):
+            if not upstream[j]:
+                continue
+            fidx, didx = flex_of[j], drive_of[j]
+            if fidx < 0 and didx < 0:
+                continue
+            if K.prismatic[j]:  # translation along z_j
+                cx, cy, cz = z[j, 0], z[j, 1], z[j, 2]
+            else:  # rotation about z_j through p_j
+                cx, cy, cz = kernels._cross(z[j, 0], z[j, 1], z[j, 2], Pk[0] - p[j, 0],
+                                            Pk[1] - p[j, 1], Pk[2] - p[j, 2])
+            i = fidx if fidx >= 0 else nf + didx
+            C[b, 0, i] += cx
+            C[b, 1, i] += cy
+            C[b, 2, i] += cz
+    return True
+
+
+@njit(**JIT)
+def propagate(h, alpha, G, Fz, T, piv, C, base, U, k_start, k_stop, Phi, Phid, Phidd, df,
+              dP):
+    """Forward sensitivities of P along the steps k_start <= k < k_stop, with the matrices of
+    :func:`step_matrices` for those steps (step k at index k - base).
+
+    U (K, 3 nc, m): per step the d theta, d theta', d theta'' of the corrected drives (rows
+    d nc + c) per parameter. The state, carried from one range of steps to the next: Phi, Phid,
+    Phidd (nf, m) = d (phi, phi', phi'') / dx at step k_start - 1 (at the start: Phi = d phi_0
+    / dx, the start's static equilibrium, phi'_0 = 0) and df (nf, m) = d f / dx there.
+    Writes dP (K, 3, m) at those steps; returns False if the result is not finite.
+
+    Per step: two products of (nf, 2 nf + 3 nc) by (2 nf + 3 nc, m) matrices (the step's
+    right-hand side and d f_k / dx) and one LU solve with m right-hand sides,
+    T Phi''_k = -(G Z - alpha df_{k-1})."""
+    nf = T.shape[1]
+    nc = C.shape[2] - nf
+    m = U.shape[2]
+    beta = 0.25 * (1.0 - alpha) ** 2
+    gamma = 0.5 - alpha
+    nz = 2 * nf + 3 * nc
+    Z = np.zeros((nz, m))  # [predicted Phi; predicted Phi'; U_k], then [Phi; Phi'; U_k]
+    rhs = np.empty((nf, m))
+    for k in range(k_start, k_stop):
         # Z = [Y; Yd; U_k]: the Newmark predictor's part of Phi, Phi' at step k
         for i in range(nf):
             for c in range(m):
@@ -222,18 +279,12 @@ def point_sensitivities(K, drive_idx, flex_idx, c_f, d_f, gravity, h, alpha, exa
         for r in range(3 * nc):
             for c in range(m):
                 Z[2 * nf + r, c] = U[k, r, c]
-        # T Phi''_k = -(G Z - alpha df_{k-1}), T = A_ff (+ beta h^2 G_q + gamma h G_q')
-        np.dot(G, Z, rhs)
+        b = k - base
+        np.dot(G[b], Z, rhs)
         for i in range(nf):
             for c in range(m):
                 rhs[i, c] = (alpha * df[i, c] if k > 0 else 0.0) - rhs[i, c]
-            for j in range(nf):
-                T[i, j] = Lk[i, o_aff + j]
-                if k > 0:
-                    T[i, j] += beta * h * h * G[i, j] + gamma * h * G[i, nf + j]
-        if not lu_factor(T, piv):
-            return False
-        lu_solve(T, piv, rhs)
+        lu_solve(T[b], piv[b], rhs)
         for i in range(nf):
             for c in range(m):
                 Phidd[i, c] = rhs[i, c]
@@ -243,37 +294,108 @@ def point_sensitivities(K, drive_idx, flex_idx, c_f, d_f, gravity, h, alpha, exa
                 Z[i, c] = Phi[i, c]
                 Z[nf + i, c] = Phid[i, c]
         # f_k's sensitivity for the next step: Fz [Phi; Phi'; U_k]
-        np.dot(Fz, Z, dfz)
-        df[:, :] = dfz
-        # dP/dx = sum over the joints upstream of P of z_j x (P - p_j) dq_j, at step k
-        for i in range(nd):
-            q[drive_idx[i]] = theta[k, i]
-        for i in range(nf):
-            q[flex_idx[i]] = phi[k, i]
-        fk(K, q, R, p, z)
-        kernels.point(R, p, p_body, p_offset, Pk)
-        for c in range(m):
-            for r in range(3):
-                dP[k, r, c] = 0.0
-        for j in range(nj):
-            if not upstream[j]:
-                continue
-            fidx, didx = flex_of[j], drive_of[j]
-            if fidx < 0 and didx < 0:
-                continue
-            if K.prismatic[j]:  # translation along z_j
-                cx, cy, cz = z[j, 0], z[j, 1], z[j, 2]
-            else:  # rotation about z_j through p_j
-                cx, cy, cz = kernels._cross(z[j, 0], z[j, 1], z[j, 2], Pk[0] - p[j, 0],
-                                            Pk[1] - p[j, 1], Pk[2] - p[j, 2])
+        np.dot(Fz[b], Z, df)
+        for r in range(3):
             for c in range(m):
-                dq = Phi[fidx, c] if fidx >= 0 else U[k, didx, c]
-                dP[k, 0, c] += cx * dq
-                dP[k, 1, c] += cy * dq
-                dP[k, 2, c] += cz * dq
+                acc = 0.0
+                for i in range(nf):
+                    acc += C[b, r, i] * Phi[i, c]
+                for cc in range(nc):
+                    acc += C[b, r, nf + cc] * U[k, cc, c]
+                dP[k, r, c] = acc
         if not math.isfinite(dP[k, 0, 0]):
             return False
     return True
+
+
+_SPARE: list[tuple[tuple[int, int, int, int], tuple[np.ndarray, ...]]] = []
+_SPARE_LOCK = threading.Lock()
+_SPARE_KEPT = 4  # workspaces kept for reuse (one per pass running at once)
+
+
+def _workspace(samples: int, nf: int, nc: int, nodes: int) -> tuple[np.ndarray, ...]:
+    """Arrays for the steps' matrices of :func:`step_matrices` (G, Fz, T, piv, C for
+    ``samples`` steps, L for ``nodes`` linearisations) of a pass: a spare set of that size if
+    there is one (:func:`_give_back`), else new ones. First touching ~10 MB of fresh memory
+    (n = 5, 901 steps) costs as much as computing the matrices; the passes of a search reuse
+    it."""
+    key = (samples, nf, nc, nodes)
+    with _SPARE_LOCK:
+        for i, (k, _) in enumerate(_SPARE):
+            if k == key:
+                return _SPARE.pop(i)[1]
+    nz = 2 * nf + 3 * nc
+    return (np.empty((samples, nf, nz)), np.empty((samples, nf, nz)), np.empty((samples, nf, nf)),
+            np.zeros((samples, nf), dtype=np.int64), np.empty((samples, 3, nf + nc)),
+            np.zeros((nodes, nf, blocks(nf, nc)[-1])))
+
+
+def _give_back(arrays: tuple[np.ndarray, ...]) -> None:
+    """Keep a pass's workspace for the next pass (the most recent few, whatever their size)."""
+    samples, nf = arrays[3].shape
+    key = (samples, nf, arrays[4].shape[2] - nf, arrays[5].shape[0])
+    with _SPARE_LOCK:
+        _SPARE.append((key, arrays))
+        del _SPARE[:-_SPARE_KEPT]
+
+
+def _threads() -> int:
+    """How many threads a sensitivity pass runs in: 2 where this process has two CPUs or more,
+    the machine is not busy (load average of the last minute, this process included, below
+    the CPUs: on a busy machine the second thread would only take turns with the first; a
+    load of one other process still leaves the pass a third more CPU) and the caller is the main thread (a
+    caller that runs passes in its own thread pool, as the robust mode's ensemble does, keeps
+    the CPUs busy already); else 1."""
+    try:
+        cpus = len(os.sched_getaffinity(0))
+    except (AttributeError, OSError):  # not Linux
+        cpus = os.cpu_count() or 1
+    if cpus < 2 or threading.current_thread() is not threading.main_thread():
+        return 1
+    try:
+        load = os.getloadavg()[0]
+    except (AttributeError, OSError):  # no load average (Windows): assume a free CPU
+        load = 0.0
+    return 2 if load < cpus else 1
+
+
+def _pipeline(first: Callable[[tuple[int, int]], bool],
+              then: Callable[[tuple[int, int]], bool], ranges: list[tuple[int, int]],
+              threads: int) -> bool:
+    """first(r), then then(r), for the ranges r in order, stopping at the first False; with 2
+    threads first runs in a thread of its own (started here, joined before returning: no
+    thread outlives a pass), one range ahead or more, while this thread runs ``then`` behind it
+    (both are calls of GIL-free kernels). True if every call returned True."""
+    if threads < 2 or len(ranges) < 2:
+        return all(first(r) and then(r) for r in ranges)
+    done = [threading.Event() for _ in ranges]
+    results = [False] * len(ranges)
+    stop = threading.Event()
+
+    def ahead() -> None:
+        try:
+            for i, r in enumerate(ranges):
+                if stop.is_set() or not first(r):
+                    break
+                results[i] = True
+                done[i].set()
+        finally:
+            for e in done:  # what is left (a failure or stop) wakes the other thread
+                e.set()
+
+    worker = threading.Thread(target=ahead, name="sensitivities", daemon=True)
+    worker.start()
+    ok = True
+    try:
+        for i, r in enumerate(ranges):
+            done[i].wait()
+            if not (results[i] and then(r)):
+                ok = False
+                break
+    finally:
+        stop.set()
+        worker.join()
+    return ok
 
 
 def newmark_accelerations(phi_d: np.ndarray, a0: np.ndarray, h: float, alpha: float) -> np.ndarray:
@@ -289,13 +411,19 @@ def newmark_accelerations(phi_d: np.ndarray, a0: np.ndarray, h: float, alpha: fl
 
 
 def trajectory_sensitivities(model, sim, cols: np.ndarray, U: np.ndarray, Phi0: np.ndarray,
-                             *, exact: bool = True, every: int = 1) -> np.ndarray:
+                             *, exact: bool = True, every: int = 1,
+                             threads: int | None = None) -> np.ndarray:
     """dP/dx (K, 3, m) along the simulation ``sim`` (of :func:`~flexarm_ros.model.simulate.
     simulate_drives`, nonlinear variant) for parameters x that move the drives ``cols`` by
     U (K, 3, nc, m) = d(theta, theta', theta'')/dx and the start's flexible state by Phi0 (nf, m).
     ``every``: the linearisation of the step is evaluated at every ``every``-th step and
     interpolated linearly in between (1: at every step: the exact derivative of the discrete
-    map; larger: cheaper, see :func:`point_sensitivities`)."""
+    map; larger: cheaper, see :func:`step_matrices`). ``threads``: how many threads the pass
+    splits into (default: 2 on a machine with two CPUs for this process, called from the main
+    thread; else 1): the steps' matrices (linearisations, factorised tangents) are independent
+    of each other and computed in ranges of steps at once, then the recursion runs step by step
+    with the parameters' columns split among the threads (the kernels release the GIL). The
+    result does not depend on it beyond the rounding of the matrix products."""
     cfg = model.config
     if sim.variant != "nonlinear":
         raise ValueError("sensitivities: only the nonlinear variant (use finite differences)")
@@ -331,14 +459,41 @@ def trajectory_sensitivities(model, sim, cols: np.ndarray, U: np.ndarray, Phi0: 
         for c, col in enumerate(cols):
             if model.drive_index[col] == qi:
                 drive_of[j] = c
-    steps, _, nc, m = U.shape
-    dP = np.zeros((steps, 3, m))
-    ok = point_sensitivities(
-        model.kernel, model.drive_index, f, model.stiffness, model.damping, model.gravity, h,
-        alpha, exact, max(1, int(every)), sim.theta, sim.theta_d, sim.theta_dd, sim.phi,
-        sim.phi_d, np.ascontiguousarray(phi_dd), np.asarray(cols, dtype=np.int64),
-        np.ascontiguousarray(U).reshape(steps, 3 * nc, m), np.ascontiguousarray(Phi0),
-        model.p_body, model.p_offset, upstream, flex_of, drive_of, dP)
+    samples, _, nc, m = U.shape
+    nf = f.size
+    every = max(1, int(every))
+    threads = _threads() if threads is None else max(1, int(threads))
+    cols = np.asarray(cols, dtype=np.int64)
+    theta, theta_d, theta_dd = sim.theta, sim.theta_d, sim.theta_dd
+    phi, phi_d, phi_dd = sim.phi, sim.phi_d, np.ascontiguousarray(phi_dd)
+    U = np.ascontiguousarray(U).reshape(samples, 3 * nc, m)
+    Phi, Phid, Phidd, df = np.array(Phi0, dtype=float), *np.zeros((3, nf, m))
+    dP = np.empty((samples, 3, m))
+    # ranges of steps that start at nodes: the matrices of one range (independent of the
+    # other steps) while the sensitivities run through the previous one
+    chunk = every * max(1, round(CHUNK_STEPS / every))
+    ranges = [(a, min(a + chunk, samples)) for a in range(0, samples, chunk)]
+    # one thread: the matrices of one range at a time (in the cache when they are used);
+    # two: of all steps (the other thread runs ahead)
+    workspace = _workspace(samples if threads > 1 else chunk, nf, nc,
+                           (samples - 1 + every - 1) // every + 1)
+    G, Fz, T, piv, C, L = workspace
+    L.fill(0.0)  # the blocks a linearisation with exact=False leaves out
+    base = (lambda r: 0) if threads > 1 else (lambda r: r[0])
+
+    def matrices(r: tuple[int, int]) -> bool:
+        return step_matrices(
+            model.kernel, model.drive_index, f, model.stiffness, model.damping, model.gravity,
+            h, alpha, exact, every, theta, theta_d, theta_dd, phi, phi_d, phi_dd, cols,
+            model.p_body, model.p_offset, upstream, flex_of, drive_of, r[0], r[1], L, base(r),
+            G, Fz, T, piv, C)
+
+    def sensitivities(r: tuple[int, int]) -> bool:
+        return propagate(h, alpha, G, Fz, T, piv, C, base(r), U, r[0], r[1], Phi, Phid, Phidd,
+                         df, dP)
+
+    ok = _pipeline(matrices, sensitivities, ranges, threads)
     if not ok:
         raise RuntimeError("sensitivities: a step's tangent is singular or the result not finite")
+    _give_back(workspace)
     return dP

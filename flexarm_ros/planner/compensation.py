@@ -964,8 +964,10 @@ def plan(model: RfeModel, motion: Motion | Reference, settings: PlanSettings = P
 
     x0 = (initial or initial_guess)(problem)
     zero = np.zeros(problem.size)
-    f_scale = float(np.sum(problem.residual_vector(problem.simulate(zero)) ** 2))
     if settings.method == "nelder-mead":
+        # the objective's scale for Nelder-Mead's tolerance (least squares needs no simulation
+        # of the uncorrected motion: its tolerances are relative)
+        f_scale = float(np.sum(problem.residual_vector(problem.simulate(zero)) ** 2))
         def fun(x: np.ndarray) -> float:
             if ensemble is None:
                 f = problem.objective(x)

@@ -16,7 +16,10 @@ with respect to x gives one linear system per step for Phi''_{k+1} = d a_{k+1} /
     T = A_ff + beta h^2 (G_q + (1 + alpha) C) + gamma h (G_q' + (1 + alpha) D),
 
 whose matrix T is factorised once per step and back-substituted for all parameters at once
-(forward sensitivities; Phi and Phi' then follow from the Newmark relations). G_q, G_q' are the
+(forward sensitivities; Phi and Phi' then follow from the Newmark relations). Everything but the
+recursion itself (the linearisations, T's factorisation, P's lever arms) depends on the
+simulated state of its step alone: :func:`step_matrices` computes it for a range of steps,
+:func:`propagate` runs the recursion through them, in two threads where a CPU is free. G_q, G_q' are the
 configuration- and velocity-dependent parts of the tangent (geometric stiffness of gravity and of
 the motion, gyroscopic terms), which the integrator's Newton iteration leaves out; here they are
 included (``exact=True``) by forward differences of the recursive Newton-Euler algorithm per
@@ -341,22 +344,33 @@ def _give_back(arrays: tuple[np.ndarray, ...]) -> None:
 
 def _threads() -> int:
     """How many threads a sensitivity pass runs in: 2 where this process has two CPUs or more,
-    the machine is not busy (load average of the last minute, this process included, below
-    the CPUs: on a busy machine the second thread would only take turns with the first; a
-    load of one other process still leaves the pass a third more CPU) and the caller is the main thread (a
-    caller that runs passes in its own thread pool, as the robust mode's ensemble does, keeps
-    the CPUs busy already); else 1."""
+    the machine has one idle (:func:`_busy`) and the caller is the main thread (a caller that
+    runs passes in its own thread pool, as the robust mode's ensemble does, keeps the CPUs busy
+    already); else 1. On a busy machine the second thread would only take turns with the first
+    (and the pass wait for it): measured, a search then takes 5-10 % longer."""
     try:
         cpus = len(os.sched_getaffinity(0))
     except (AttributeError, OSError):  # not Linux
         cpus = os.cpu_count() or 1
     if cpus < 2 or threading.current_thread() is not threading.main_thread():
         return 1
+    return 1 if _busy(cpus) else 2
+
+
+def _busy(cpus: int) -> bool:
+    """Whether the machine has no CPU to spare: the threads running or ready to run now (this
+    one included; Linux: /proc/loadavg's current count) or the load average of the last minute
+    (this process included) reach ``cpus``. Where neither is known: not busy."""
     try:
         load = os.getloadavg()[0]
-    except (AttributeError, OSError):  # no load average (Windows): assume a free CPU
-        load = 0.0
-    return 2 if load < cpus else 1
+    except (AttributeError, OSError):  # Windows
+        return False
+    try:
+        with open("/proc/loadavg", encoding="ascii") as f:
+            runnable = int(f.read().split()[3].split("/")[0])
+    except (OSError, ValueError, IndexError):  # not Linux: the load average alone
+        runnable = 0
+    return runnable >= cpus or load >= cpus
 
 
 def _pipeline(first: Callable[[tuple[int, int]], bool],
@@ -418,12 +432,16 @@ def trajectory_sensitivities(model, sim, cols: np.ndarray, U: np.ndarray, Phi0: 
     U (K, 3, nc, m) = d(theta, theta', theta'')/dx and the start's flexible state by Phi0 (nf, m).
     ``every``: the linearisation of the step is evaluated at every ``every``-th step and
     interpolated linearly in between (1: at every step: the exact derivative of the discrete
-    map; larger: cheaper, see :func:`step_matrices`). ``threads``: how many threads the pass
-    splits into (default: 2 on a machine with two CPUs for this process, called from the main
-    thread; else 1): the steps' matrices (linearisations, factorised tangents) are independent
-    of each other and computed in ranges of steps at once, then the recursion runs step by step
-    with the parameters' columns split among the threads (the kernels release the GIL). The
-    result does not depend on it beyond the rounding of the matrix products."""
+    map; larger: cheaper, see :func:`step_matrices`).
+
+    The pass runs over ranges of ~:data:`CHUNK_STEPS` steps (starting at nodes): for each, the
+    steps' matrices (:func:`step_matrices`: linearisations, factorised tangents, P's lever
+    arms; independent of the other steps), then the recursion through them (:func:`propagate`).
+    ``threads`` = 2 (default: :func:`_threads`, where a CPU is idle) computes the matrices in a
+    second thread ahead of the recursion (both kernels release the GIL; the thread lives as
+    long as the pass); 1: one range after the other in this thread, the range's matrices still
+    in the cache when they are used. The
+    result does not depend on it (the same operations in the same order)."""
     cfg = model.config
     if sim.variant != "nonlinear":
         raise ValueError("sensitivities: only the nonlinear variant (use finite differences)")

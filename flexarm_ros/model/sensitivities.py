@@ -49,6 +49,7 @@ from flexarm_ros.model.kernels import crba, fk, lu_factor, lu_solve, njit, rnea
 JIT = kernels.JIT
 EPS = 1e-7  # rad, rad/s: forward-difference step of the RNEA derivatives
 CHUNK_STEPS = 128  # steps per range of a pass (rounded to nodes): see trajectory_sensitivities
+RING_SLOTS = 3  # ranges whose matrices are kept at once by a pass in two threads
 
 
 @njit(**JIT)
@@ -375,20 +376,24 @@ def _busy(cpus: int) -> bool:
 
 def _pipeline(first: Callable[[tuple[int, int]], bool],
               then: Callable[[tuple[int, int]], bool], ranges: list[tuple[int, int]],
-              threads: int) -> bool:
+              threads: int, slots: int) -> bool:
     """first(r), then then(r), for the ranges r in order, stopping at the first False; with 2
     threads first runs in a thread of its own (started here, joined before returning: no
-    thread outlives a pass), one range ahead or more, while this thread runs ``then`` behind it
-    (both are calls of GIL-free kernels). True if every call returned True."""
+    thread outlives a pass) up to ``slots`` ranges ahead (the workspace holds that many),
+    while this thread runs ``then`` behind it (both are calls of GIL-free kernels). True if
+    every call returned True."""
     if threads < 2 or len(ranges) < 2:
         return all(first(r) and then(r) for r in ranges)
     done = [threading.Event() for _ in ranges]
+    freed = [threading.Event() for _ in ranges]
     results = [False] * len(ranges)
     stop = threading.Event()
 
     def ahead() -> None:
         try:
             for i, r in enumerate(ranges):
+                if i >= slots:
+                    freed[i - slots].wait()
                 if stop.is_set() or not first(r):
                     break
                 results[i] = True
@@ -406,8 +411,11 @@ def _pipeline(first: Callable[[tuple[int, int]], bool],
             if not (results[i] and then(r)):
                 ok = False
                 break
+            freed[i].set()
     finally:
         stop.set()
+        for e in freed:
+            e.set()
         worker.join()
     return ok
 
@@ -491,13 +499,16 @@ def trajectory_sensitivities(model, sim, cols: np.ndarray, U: np.ndarray, Phi0: 
     # other steps) while the sensitivities run through the previous one
     chunk = every * max(1, round(CHUNK_STEPS / every))
     ranges = [(a, min(a + chunk, samples)) for a in range(0, samples, chunk)]
-    # one thread: the matrices of one range at a time (in the cache when they are used);
-    # two: of all steps (the other thread runs ahead)
-    workspace = _workspace(samples if threads > 1 else chunk, nf, nc,
+    # the matrices of a few ranges at a time (in the cache when they are used): one range in
+    # one thread, RING_SLOTS with two (the other thread runs ahead, as far as they reach)
+    slots = 1 if threads < 2 else RING_SLOTS
+    workspace = _workspace(min(samples, slots * chunk), nf, nc,
                            (samples - 1 + every - 1) // every + 1)
     G, Fz, T, piv, C, L = workspace
     L.fill(0.0)  # the blocks a linearisation with exact=False leaves out
-    base = (lambda r: 0) if threads > 1 else (lambda r: r[0])
+
+    def base(r: tuple[int, int]) -> int:  # the index of step 0 in the range's slot
+        return r[0] - (r[0] // chunk % slots) * chunk
 
     def matrices(r: tuple[int, int]) -> bool:
         return step_matrices(
@@ -510,7 +521,7 @@ def trajectory_sensitivities(model, sim, cols: np.ndarray, U: np.ndarray, Phi0: 
         return propagate(h, alpha, G, Fz, T, piv, C, base(r), U, r[0], r[1], Phi, Phid, Phidd,
                          df, dP)
 
-    ok = _pipeline(matrices, sensitivities, ranges, threads)
+    ok = _pipeline(matrices, sensitivities, ranges, threads, slots)
     if not ok:
         raise RuntimeError("sensitivities: a step's tangent is singular or the result not finite")
     _give_back(workspace)

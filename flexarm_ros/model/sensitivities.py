@@ -403,7 +403,10 @@ def _pipeline(first: Callable[[tuple[int, int]], bool],
                 e.set()
 
     worker = threading.Thread(target=ahead, name="sensitivities", daemon=True)
-    worker.start()
+    try:
+        worker.start()
+    except RuntimeError:  # no thread to be had (a process at its limit): one after the other
+        return all(first(r) and then(r) for r in ranges)
     ok = True
     try:
         for i, r in enumerate(ranges):

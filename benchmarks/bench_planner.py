@@ -44,7 +44,7 @@ def main() -> None:
                       f"{r.evaluations} simulations; whole plan() {time.perf_counter() - t0:.2f} s",
                       flush=True)
         return
-    cases = [("paper 90 deg: Nelder-Mead, theta2, n3 = 5 (paper's settings; search at 10 ms)", 90,
+    cases = [("paper 90 deg: Nelder-Mead, theta2, n3 = 5 (paper's settings; search at 20 ms)", 90,
               PAPER),
              ("same, integrator step 5 ms during the search", 90, replace(PAPER, step=0.005)),
              ("same problem, least squares with exact Jacobians (sensitivities)", 90,

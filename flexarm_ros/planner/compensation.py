@@ -215,11 +215,12 @@ def corrected_drives(model: RfeModel, settings: PlanSettings) -> tuple[str, ...]
 
 
 PAPER = PlanSettings(method="nelder-mead", drives=("theta2",), knots=5, boundary="natural",
-                     objective="radial", residual_time=0.0, step=0.01)
+                     objective="radial", residual_time=0.0, step=0.02)
 """The paper's formulation (section 3); use ``replace(PAPER, knots=7)`` for the 180-degree case.
-The search simulates at h = 10 ms: the same 197 evaluations and decisive values within 0.001 deg
-of a search at 5 ms, the published figures to 4 digits (they are scored step-converged from
-5 ms, :func:`step_converged`), in 0.6 of the time."""
+The search simulates at h = 20 ms (the objective has no residual window, whose vibration a coarse
+step would misjudge): decisive values within 0.002 deg of a search at 5 ms and the published
+figures the same to 4 digits (they are scored step-converged from 5 ms, :func:`step_converged`),
+in 0.55 of the time (225 evaluations of 251 steps against 197 of 1001; 10 ms: 197 of 501)."""
 
 
 @dataclass

@@ -281,3 +281,34 @@ def test_a_nominal_that_comes_after_its_trajectory_ended_is_still_summarised(ros
     finally:
         simulator.destroy_node()
         probe.destroy_node()
+
+
+def test_a_nominal_that_comes_during_the_integration_is_summarised(ros_context):
+    """The nominal arrives while its trajectory is still being integrated (before it runs): the
+    execution is scored against it all the same (the worker reads the latest nominal when the
+    integration ends)."""
+    simulator = _simulator(ros_context, n=10, hold_time=60.0, publish_rate=5.0)  # ~0.3 s
+    probe = rclpy.create_node("probe", context=ros_context)
+    executor = _executor(ros_context, simulator, probe)
+    tracking = Inbox(probe, String, "/simulator/tracking_summary", SUMMARIES)
+    traj_pub = probe.create_publisher(JointTrajectory, "/flexarm/trajectory", 10)
+    ref_pub = probe.create_publisher(JointTrajectory, "/flexarm/nominal_trajectory", LATCHED)
+    try:
+        spin_until(executor, lambda: traj_pub.get_subscription_count() == 1
+                   and ref_pub.get_subscription_count() == 1, 10, "matching")
+        motion = _sampled(15.0)
+        traj_pub.publish(motion)
+        spin_until(executor, lambda: simulator._next is not None, 10, "the trajectory accepted")
+        ref_pub.publish(motion)
+        spin_until(executor, lambda: simulator._reference is not None, 10, "the nominal")
+        with simulator._lock:
+            integrating = simulator._next is not None and simulator._next.execution is None
+        assert integrating, "the integration was over before the nominal came: lengthen the hold"
+        spin_until(executor, lambda: len(tracking) >= 1, 60, "the execution")
+        summary = _json(tracking)[-1]
+        assert summary["status"] == "completed" and summary["nominal"] is not None
+        assert summary["nominal"]["max_radial_error_m"] == pytest.approx(
+            summary["max_radial_error_m"], rel=1e-6)
+    finally:
+        simulator.destroy_node()
+        probe.destroy_node()

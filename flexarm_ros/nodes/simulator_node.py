@@ -236,6 +236,7 @@ class SimulatorNode(Node):
         self._active_stamp = 0.0  # its header stamp (s) at tau = 0
         self._moved = False  # has any trajectory started (then the flexible state carries on)
         self._reference: JointTrajectory | None = None
+        self._reference_count = 0  # references received: one that comes during an integration
         # the last summary published (execution, status, executed s), and whether it must be
         # published again because its reference (nominal) came after it
         self._finished: tuple[Execution, str, float] | None = None
@@ -391,12 +392,16 @@ class SimulatorNode(Node):
             return
         with self._lock:
             self._reference = reference
-            ex = self._active
-            if ex is None and self._finished is not None:
-                ex = self._finished[0]  # it came after its trajectory had ended (a fast run)
-            if ex is not None and ex.path is None:  # it came just after its trajectory
-                self._jobs.append(("path", ex))
-                self._lock.notify_all()
+            self._reference_count += 1
+            # every execution that still lacks its nominal path: the running one (it came just
+            # after its trajectory), the last one summarised (it came after the run ended: a fast
+            # run), one integrated and waiting to start; one being integrated picks it up itself
+            waiting = self._next.execution if self._next is not None else None
+            for ex in {id(e): e for e in (self._active, self._finished and self._finished[0],
+                                          waiting) if e is not None}.values():
+                if ex.path is None:
+                    self._jobs.append(("path", ex))
+            self._lock.notify_all()
 
     def _on_oversize_reference(self, size: int) -> None:
         self.get_logger().warning(f"reference trajectory ignored: {size} bytes exceed "
@@ -484,6 +489,8 @@ class SimulatorNode(Node):
                     continue
                 sim = simulate_run(self._model, item.traj, item.hold_time,
                                    item.state if item.moved else None)
+                with self._lock:  # the latest: it may have come during the integration
+                    reference, seen = self._reference, self._reference_count
                 execution = Execution(item.number, item.traj, sim,
                                       self._path(reference, item.traj, sim.t))
             except (SimulationError, ValueError) as err:
@@ -496,6 +503,8 @@ class SimulatorNode(Node):
                 continue
             with self._lock:
                 item.execution = execution
+                if execution.path is None and self._reference_count != seen:
+                    self._jobs.append(("path", execution))  # one came since: score against it
                 steps = len(sim.t)
                 self._seconds_per_step = max(0.5 * self._seconds_per_step,
                                              sim.wall_time / steps)  # fast to rise, slow to fall

@@ -250,21 +250,33 @@ def test_an_hour_of_hold_is_refused_at_start_and_at_set_time(ros_context):
         simulator.destroy_node()
 
 
-def test_a_nominal_that_comes_after_its_trajectory_ended_is_still_summarised(ros_context):
-    """The planner publishes the nominal (reference) and the compensated trajectory on separate
-    topics; a fast simulator may finish the trajectory before the nominal arrives. Then the
-    tracking summary goes out again with the nominal figures, and those are the errors of P
-    against the rigid arm at the nominal angles (here the reference is the trajectory itself:
-    the same figures as against the commanded angles)."""
-    simulator = _simulator(ros_context)
-    probe = rclpy.create_node("probe", context=ros_context)
-    executor = _executor(ros_context, simulator, probe)
+def _with_nominal_topic(context, **values):
+    """A simulator with a probe that publishes trajectories and nominals (the planner's two
+    topics) and collects the tracking summaries; returned once both publishers are matched."""
+    simulator = _simulator(context, **values)
+    probe = rclpy.create_node("probe", context=context)
+    executor = _executor(context, simulator, probe)
     tracking = Inbox(probe, String, "/simulator/tracking_summary", SUMMARIES)
     traj_pub = probe.create_publisher(JointTrajectory, "/flexarm/trajectory", 10)
     ref_pub = probe.create_publisher(JointTrajectory, "/flexarm/nominal_trajectory", LATCHED)
     try:
         spin_until(executor, lambda: traj_pub.get_subscription_count() == 1
                    and ref_pub.get_subscription_count() == 1, 10, "matching")
+    except BaseException:
+        simulator.destroy_node()
+        probe.destroy_node()
+        raise
+    return simulator, probe, executor, tracking, traj_pub, ref_pub
+
+
+def test_a_nominal_that_comes_after_its_trajectory_ended_is_still_summarised(ros_context):
+    """The planner publishes the nominal (reference) and the compensated trajectory on separate
+    topics; a fast simulator may finish the trajectory before the nominal arrives. Then the
+    tracking summary goes out again with the nominal figures, and those are the errors of P
+    against the rigid arm at the nominal angles (here the reference is the trajectory itself:
+    the same figures as against the commanded angles)."""
+    simulator, probe, executor, tracking, traj_pub, ref_pub = _with_nominal_topic(ros_context)
+    try:
         motion = _sampled(15.0)
         traj_pub.publish(motion)
         spin_until(executor, lambda: len(tracking) >= 1, 20, "the execution")
@@ -287,15 +299,9 @@ def test_a_nominal_that_comes_during_the_integration_is_summarised(ros_context):
     """The nominal arrives while its trajectory is still being integrated (before it runs): the
     execution is scored against it all the same (the worker reads the latest nominal when the
     integration ends)."""
-    simulator = _simulator(ros_context, n=10, hold_time=60.0, publish_rate=5.0)  # ~0.3 s
-    probe = rclpy.create_node("probe", context=ros_context)
-    executor = _executor(ros_context, simulator, probe)
-    tracking = Inbox(probe, String, "/simulator/tracking_summary", SUMMARIES)
-    traj_pub = probe.create_publisher(JointTrajectory, "/flexarm/trajectory", 10)
-    ref_pub = probe.create_publisher(JointTrajectory, "/flexarm/nominal_trajectory", LATCHED)
+    simulator, probe, executor, tracking, traj_pub, ref_pub = _with_nominal_topic(
+        ros_context, n=10, hold_time=60.0, publish_rate=5.0)  # an integration of ~0.3 s
     try:
-        spin_until(executor, lambda: traj_pub.get_subscription_count() == 1
-                   and ref_pub.get_subscription_count() == 1, 10, "matching")
         motion = _sampled(15.0)
         traj_pub.publish(motion)
         spin_until(executor, lambda: simulator._next is not None, 10, "the trajectory accepted")

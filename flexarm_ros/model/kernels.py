@@ -744,6 +744,16 @@ def integrate(K: KernelModel, coords: Coordinates, gravity: np.ndarray, settings
 
 
 @njit(**JIT)
+def _flex_positions(coords: Coordinates) -> np.ndarray:
+    """For each coordinate of q: its position in phi if it is flexible, else -1."""
+    nq = coords.drive_index.shape[0] + coords.flex_index.shape[0]
+    flex_of = np.full(nq, -1, dtype=np.int64)
+    for i in range(coords.flex_index.shape[0]):
+        flex_of[coords.flex_index[i]] = i
+    return flex_of
+
+
+@njit(**JIT)
 def _linear_points(qidx, parent, flex_of, phi_k, p, z, bodies, X_rigid_k, X_k) -> None:
     """The linear variant's (eq. 3) deformed points, first order in phi, from the rigid frames
     (p, z) and the rigid points: x = x_rigid + sum_j z_j x (x_rigid - p_j) phi_j over the
@@ -771,16 +781,11 @@ def deformed_points(K: KernelModel, coords: Coordinates, theta, phi, bodies, off
     position in {0} of ``offsets[i]`` in body ``bodies[i]`` at (theta_k, phi_k). What an
     objective needs (P), at one forward kinematics per step instead of two for the nonlinear
     variant."""
-    nj = K.qidx.shape[0]
     nq = coords.drive_index.shape[0] + coords.flex_index.shape[0]
     drive_idx, flex_idx = coords.drive_index, coords.flex_index
-    R = np.empty((nj, 3, 3))
-    p = np.empty((nj, 3))
-    z = np.empty((nj, 3))
+    R, p, z = frame_buffers(K.qidx.shape[0])
     q = np.zeros(nq)
-    flex_of = np.full(nq, -1, dtype=np.int64)
-    for i in range(flex_idx.shape[0]):
-        flex_of[flex_idx[i]] = i
+    flex_of = _flex_positions(coords)
     npt = bodies.shape[0]
     rigid = np.empty((npt, 3))
     for k in range(theta.shape[0]):
@@ -816,9 +821,7 @@ def trajectory_points(K: KernelModel, coords: Coordinates, theta, phi, bodies, o
     p = np.empty((nj, 3))
     z = np.empty((nj, 3))
     q = np.zeros(nq)
-    flex_of = np.full(nq, -1, dtype=np.int64)  # position in phi of a flexible coordinate
-    for i in range(flex_idx.shape[0]):
-        flex_of[flex_idx[i]] = i
+    flex_of = _flex_positions(coords)
     npt = bodies.shape[0]
     for k in range(theta.shape[0]):
         for i in range(drive_idx.shape[0]):

@@ -146,23 +146,34 @@ def simulate_drives(model: RfeModel, t: np.ndarray, theta: np.ndarray, theta_d: 
             q[model.drive_index], qd[model.drive_index] = arrays[0][k], arrays[1][k]
             qdd[model.drive_index] = arrays[2][k]
             moments[k] = inverse_dynamics(model, q, qd, qdd)[model.drive_index]
-    fls = model.flexible_links
     if only_P:
         X = np.empty((K, 1, 3))
         kernels.deformed_points(model.kernel, model.coordinates, arrays[0], phi,
                                 np.array([model.p_body], dtype=np.int64),
                                 np.asarray(model.p_offset, float).reshape(1, 3), linear, X)
-        return Simulation(t=t, theta=arrays[0], theta_d=arrays[1], theta_dd=arrays[2], phi=phi,
-                          phi_d=phi_d, moments=moments, P=X[:, 0], P_rigid=None,
-                          tip_deflection=None, iterations=iterations, variant=variant,
-                          wall_time=time.perf_counter() - start, flex_names=model.flex_names,
-                          drive_names=model.drive_names, phi_dd=phi_dd)
+        P, P_rigid, tip, deflections = X[:, 0], None, None, None
+    else:
+        P, P_rigid, tip, deflections = _points(model, arrays[0], phi, linear)
+    return Simulation(t=t, theta=arrays[0], theta_d=arrays[1], theta_dd=arrays[2], phi=phi,
+                      phi_d=phi_d, moments=moments, P=P, P_rigid=P_rigid, tip_deflection=tip,
+                      iterations=iterations, variant=variant,
+                      wall_time=time.perf_counter() - start, flex_names=model.flex_names,
+                      drive_names=model.drive_names, tip_deflections=deflections,
+                      phi_dd=phi_dd)
+
+
+def _points(model: RfeModel, theta: np.ndarray, phi: np.ndarray, linear: bool,
+            ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """P, the rigid arm's P, the deflection of the first flexible link's end and of every one
+    (in its undeformed frame) along a simulated trajectory."""
+    K = theta.shape[0]
+    fls = model.flexible_links
     bodies = np.array([model.p_body] + [f.tip_body for f in fls], dtype=np.int64)
     offsets = np.array([model.p_offset] + [f.tip_offset for f in fls]).reshape(-1, 3)
     refs = [model.frames[f.frame] for f in fls]
     X, X_rigid = np.empty((K, len(bodies), 3)), np.empty((K, len(bodies), 3))
     R_rigid = np.empty((K, len(refs), 3, 3))
-    kernels.trajectory_points(model.kernel, model.coordinates, arrays[0], phi, bodies, offsets,
+    kernels.trajectory_points(model.kernel, model.coordinates, theta, phi, bodies, offsets,
                               np.array([max(f.body, 0) for f in refs], dtype=np.int64), linear, X,
                               X_rigid, R_rigid)
     P, P_rigid = X[:, 0].copy(), X_rigid[:, 0].copy()
@@ -172,12 +183,7 @@ def simulate_drives(model: RfeModel, t: np.ndarray, theta: np.ndarray, theta_d: 
         R_ref = R_rigid[:, i] @ f.rotation if f.body >= 0 else np.broadcast_to(f.rotation, (K, 3, 3))
         deflections[:, i] = np.einsum("kji,kj->ki", R_ref, X[:, i + 1] - X_rigid[:, i + 1])
     tip = deflections[:, 0] if fls else np.zeros((K, 3))
-    return Simulation(t=t, theta=arrays[0], theta_d=arrays[1], theta_dd=arrays[2], phi=phi,
-                      phi_d=phi_d, moments=moments, P=P, P_rigid=P_rigid, tip_deflection=tip,
-                      iterations=iterations, variant=variant,
-                      wall_time=time.perf_counter() - start, flex_names=model.flex_names,
-                      drive_names=model.drive_names, tip_deflections=deflections,
-                      phi_dd=phi_dd)
+    return P, P_rigid, tip, deflections
 
 
 def model_for(model: RfeModel, motion: Motion) -> RfeModel:

@@ -1105,6 +1105,7 @@ def shaped_baseline(model: RfeModel, motion: Motion, kind: str,
                     settings: PlanSettings = PAPER) -> dict:
     """The input-shaped nominal motion (:func:`shaped_trajectory`) scored like a plan with
     ``settings``, executed with a step-converged integrator."""
+    model = model_for(model, motion)  # built once: shaped_trajectory then uses it as it is
     traj, s, end, info = shaped_trajectory(model, motion, kind, settings)
-    m, _ = step_converged(model_for(model, motion), motion, s, traj, motion_end=end)
+    m, _ = step_converged(model, motion, s, traj, motion_end=end)
     return {**info, "objective": m["objective"], "metrics": m}

@@ -317,23 +317,20 @@ def cmd_plan(args: argparse.Namespace) -> int:
         return cmd_plan_task(args)
     if args.method in ("learned", "learned+refine"):
         return cmd_plan_learned(args)
-    from flexarm_ros.figure_process import (
-        close_figure_processes,
-        draw_plan_figures,
-        start_figure_processes,
-    )
+    from flexarm_ros.figure_process import close_figure_processes, start_figure_processes
 
     figure_processes = start_figure_processes()  # first: they import matplotlib meanwhile
     try:
-        return _plan_with_figures(args, figure_processes, draw_plan_figures)
+        return _plan_with_figures(args, figure_processes)
     finally:
         close_figure_processes(figure_processes)
 
 
-def _plan_with_figures(args: argparse.Namespace, figure_processes, draw_plan_figures) -> int:
+def _plan_with_figures(args: argparse.Namespace, figure_processes) -> int:
     """``flexarm plan`` with a motion: plan, score, write, draw (in ``figure_processes``)."""
     from concurrent.futures import ThreadPoolExecutor
 
+    from flexarm_ros.figure_process import draw_plan_figures
     from flexarm_ros.model import build_model
     from flexarm_ros.planner import plan
     from flexarm_ros.planner.compensation import corrected_drives, shaped_baseline

@@ -17,6 +17,7 @@ from __future__ import annotations
 import os
 import signal
 import sys
+from collections.abc import Callable
 from multiprocessing import Pipe
 from multiprocessing.connection import Connection
 from pathlib import Path
@@ -25,6 +26,21 @@ from typing import Any
 
 __all__ = ["FigureProcess", "close_figure_processes", "draw_plan_figures", "plan_figure_data",
            "start_figure_processes"]
+
+
+def _fork(child: Callable[[], None]) -> int:
+    """Fork; the child runs ``child()`` and ends with ``os._exit`` (0, or 1 after an exception),
+    the parent gets its pid. OSError if no process can be forked."""
+    pid = os.fork()
+    if pid == 0:
+        code = 0
+        try:
+            child()
+        except BaseException:
+            code = 1
+        finally:
+            os._exit(code)
+    return pid
 
 
 def _serve_one(conn: Connection, plot_plan: Any, failure: str) -> None:
@@ -59,21 +75,16 @@ def _figure_worker(conns: list[Connection]) -> None:
         plot_plan, failure = None, f"{type(exc).__name__}: {exc}"
     siblings = []
     for k, conn in enumerate(conns[1:], start=1):
+
+        def sibling(k: int = k, conn: Connection = conn) -> None:
+            for other in conns[:k] + conns[k + 1:]:
+                other.close()
+            _serve_one(conn, plot_plan, failure)
+
         try:
-            pid = os.fork()
+            siblings.append(_fork(sibling))
         except OSError:
             continue  # that pipe gets EOF below: the command draws its part itself
-        if pid == 0:
-            code = 0
-            try:
-                for other in conns[:k] + conns[k + 1:]:
-                    other.close()
-                _serve_one(conn, plot_plan, failure)
-            except BaseException:
-                code = 1
-            finally:
-                os._exit(code)
-        siblings.append(pid)
     for conn in conns[1:]:
         conn.close()
     _serve_one(conns[0], plot_plan, failure)
@@ -167,24 +178,19 @@ def start_figure_processes(count: int = 2) -> list[FigureProcess]:
     pipes = [Pipe() for _ in range(count)]
     sys.stdout.flush()
     sys.stderr.flush()
+    def worker() -> None:
+        for ours, _ in pipes:
+            ours.close()
+        _figure_worker([theirs for _, theirs in pipes])
+
     try:
-        pid = os.fork()
+        pid = _fork(worker)
     except OSError as exc:  # no processes or memory left
         print(f"figures: drawn in this process (fork: {exc})", file=sys.stderr)
         for a, b in pipes:
             a.close()
             b.close()
         return []
-    if pid == 0:
-        code = 0
-        try:
-            for ours, _ in pipes:
-                ours.close()
-            _figure_worker([theirs for _, theirs in pipes])
-        except BaseException:
-            code = 1
-        finally:
-            os._exit(code)
     for _, theirs in pipes:
         theirs.close()
     return [FigureProcess(ours, pid if i == 0 else None) for i, (ours, _) in enumerate(pipes)]

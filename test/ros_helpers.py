@@ -25,7 +25,7 @@ from typing import Any
 import pytest
 import rclpy
 from rclpy.context import Context
-from rclpy.executors import Executor
+from rclpy.executors import Executor, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import QoSProfile
@@ -41,6 +41,14 @@ def ros_context() -> Iterator[Context]:
         yield context
     finally:
         context.try_shutdown()
+
+
+def executor_for(context: Context, *nodes: Node) -> SingleThreadedExecutor:
+    """A single-threaded executor of ``context`` spinning ``nodes``."""
+    executor = SingleThreadedExecutor(context=context)
+    for node in nodes:
+        executor.add_node(node)
+    return executor
 
 
 def spin_until(executor: Executor, predicate: Callable[[], bool], timeout: float, what: str) -> None:

@@ -16,7 +16,6 @@ import yaml
 from builtin_interfaces.msg import Duration
 from geometry_msgs.msg import PoseStamped
 from nav_msgs.msg import Path as PathMsg
-from rclpy.executors import SingleThreadedExecutor
 from std_msgs.msg import String
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
@@ -30,7 +29,7 @@ from flexarm_ros.planner.trajectory import sample
 
 pytest.register_assert_rewrite("ros_helpers")
 from paper_geometry import closed_form_P
-from ros_helpers import Inbox, overrides, spin_until
+from ros_helpers import Inbox, executor_for, overrides, spin_until
 
 pytest_plugins = ["ros_helpers"]  # the ros_context fixture
 
@@ -83,9 +82,7 @@ def planner(ros_context, tmp_path):
         n=N, plan_on_start=False, max_evaluations=150, filter_hold=HOLD,
         filter_approach_time=APPROACH, bag_dir=str(tmp_path / "bags")))
     probe = rclpy.create_node("probe", context=ros_context)
-    executor = SingleThreadedExecutor(context=ros_context)
-    executor.add_node(node)
-    executor.add_node(probe)
+    executor = executor_for(ros_context, node, probe)
     try:
         yield node, probe, executor
     finally:

@@ -20,7 +20,6 @@ import pytest
 import rclpy
 from builtin_interfaces.msg import Duration, Time
 from rcl_interfaces.msg import Log
-from rclpy.executors import SingleThreadedExecutor
 from rclpy.qos import QoSProfile
 from rclpy.serialization import serialize_message
 from std_msgs.msg import String
@@ -32,7 +31,7 @@ from flexarm_ros.nodes.recording import LATCHED, ROSOUT_QOS
 from flexarm_ros.nodes.simulator_node import SimulatorNode
 
 pytest.register_assert_rewrite("ros_helpers")
-from ros_helpers import Inbox, only_bag, overrides, read_bag, spin_for, spin_until
+from ros_helpers import Inbox, executor_for, only_bag, overrides, read_bag, spin_for, spin_until
 
 pytest_plugins = ["ros_helpers"]
 
@@ -88,9 +87,7 @@ def test_malformed_samples_on_every_subscribed_topic(ros_context, tmp_path: Path
     simulator = SimulatorNode(context=ros_context, parameter_overrides=overrides(
         n=2, real_time_factor=0.0, hold_time=0.2, bag_dir=str(bags)))
     attacker = rclpy.create_node("attacker", context=ros_context)
-    executor = SingleThreadedExecutor(context=ros_context)
-    for node in (planner, simulator, attacker):
-        executor.add_node(node)
+    executor = executor_for(ros_context, planner, simulator, attacker)
     sim_rejections = Inbox(attacker, String, "/simulator/rejections")
     plan_rejections = Inbox(attacker, String, "/planner/rejections")
     tracking = Inbox(attacker, String, "/simulator/tracking_summary", LATCHED)
@@ -202,9 +199,7 @@ def test_simulator_on_a_full_disk_keeps_running(ros_context, tmp_path: Path) -> 
         simulator = SimulatorNode(context=ros_context, parameter_overrides=overrides(
             n=2, real_time_factor=0.0, publish_rate=1000.0, bag_dir=str(mount)))
         probe = rclpy.create_node("probe", context=ros_context)
-        executor = SingleThreadedExecutor(context=ros_context)
-        executor.add_node(simulator)
-        executor.add_node(probe)
+        executor = executor_for(ros_context, simulator, probe)
         errors = Inbox(probe, Log, "/rosout", ROSOUT_QOS)
         states = Inbox(probe, JointState, "/joint_states")
         try:

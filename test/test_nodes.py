@@ -19,7 +19,6 @@ import pytest
 import rclpy
 from builtin_interfaces.msg import Duration
 from geometry_msgs.msg import PoseStamped
-from rclpy.executors import SingleThreadedExecutor
 from rclpy.parameter import Parameter
 from rclpy.parameter_client import AsyncParameterClient
 from rclpy.qos import QoSProfile
@@ -40,7 +39,7 @@ from flexarm_ros.nodes.simulator_node import SimulatorNode
 from flexarm_ros.planner.trajectory import sample
 
 pytest.register_assert_rewrite("ros_helpers")
-from ros_helpers import Inbox, only_bag, overrides, read_bag, spin_for, spin_until
+from ros_helpers import Inbox, executor_for, only_bag, overrides, read_bag, spin_for, spin_until
 
 pytest_plugins = ["ros_helpers"]  # the ros_context fixture
 
@@ -48,13 +47,6 @@ N = 3  # sdes: small and fast
 HOLD = 1.0
 INITIAL = [0.0, math.radians(45.0), 0.0, 0.0, math.radians(135.0), 0.0]
 VOLATILE = QoSProfile(depth=10)
-
-
-def _executor(context, *nodes) -> SingleThreadedExecutor:
-    executor = SingleThreadedExecutor(context=context)
-    for node in nodes:
-        executor.add_node(node)
-    return executor
 
 
 def _point(t: float, positions, **fields) -> JointTrajectoryPoint:
@@ -86,7 +78,7 @@ def test_simulator_executes_the_plan_like_the_offline_simulation(ros_context, tm
         n=N, real_time_factor=0.0, hold_time=HOLD, bag_dir=str(bags),
         trajectory_topic="/test/trajectory"))
     probe = rclpy.create_node("probe", context=ros_context)
-    executor = _executor(ros_context, planner, simulator, probe)
+    executor = executor_for(ros_context, planner, simulator, probe)
     poses = Inbox(probe, PoseStamped, "/simulator/end_effector_pose")
     states = Inbox(probe, JointState, "/joint_states")
     clock = Inbox(probe, Clock, "/clock")
@@ -207,7 +199,7 @@ def test_bad_trajectories_are_rejected_and_good_ones_from_any_publisher_run(ros_
     latched_pub.publish(_move(5.0))  # before the simulator exists: it must get it late
     simulator = SimulatorNode(context=ros_context, parameter_overrides=overrides(
         n=N, real_time_factor=0.0, hold_time=0.2, max_velocity=3.0, bag_dir=str(bags)))
-    executor = _executor(ros_context, simulator, probe)
+    executor = executor_for(ros_context, simulator, probe)
     tracking = Inbox(probe, String, "/simulator/tracking_summary", LATCHED)
     rejections = Inbox(probe, String, "/simulator/rejections")
     try:
@@ -252,7 +244,7 @@ def test_replan_service_after_parameter_change_and_goals(ros_context, tmp_path):
     planner = PlannerNode(context=ros_context, parameter_overrides=overrides(
         n=N, preset="paper", max_evaluations=20, plan_on_start=False, bag_dir=str(bags)))
     probe = rclpy.create_node("probe", context=ros_context)
-    executor = _executor(ros_context, planner, probe)
+    executor = executor_for(ros_context, planner, probe)
     plans = Inbox(probe, String, "/planner/plan_summary", LATCHED)
     trajectories = Inbox(probe, JointTrajectory, "/flexarm/trajectory", LATCHED)
     rejections = Inbox(probe, String, "/planner/rejections")
@@ -321,7 +313,7 @@ def test_real_time_pacing_idle_state_and_preemption(ros_context, tmp_path):
     simulator = SimulatorNode(context=ros_context, parameter_overrides=overrides(
         n=N, real_time_factor=1.0, hold_time=0.2, bag_dir=""))
     probe = rclpy.create_node("probe", context=ros_context)
-    executor = _executor(ros_context, simulator, probe)
+    executor = executor_for(ros_context, simulator, probe)
     states = Inbox(probe, JointState, "/joint_states")
     tracking = Inbox(probe, String, "/simulator/tracking_summary", LATCHED)
     pub = probe.create_publisher(JointTrajectory, "/flexarm/trajectory", VOLATILE)

@@ -22,13 +22,12 @@ from pathlib import Path
 import pytest
 import rclpy
 from geometry_msgs.msg import PoseStamped
-from rclpy.executors import SingleThreadedExecutor
 from std_msgs.msg import String
 
 from flexarm_ros.nodes.recording import LATCHED
 
 pytest.register_assert_rewrite("ros_helpers")
-from ros_helpers import Inbox, only_bag, read_bag, spin_until
+from ros_helpers import Inbox, executor_for, only_bag, read_bag, spin_until
 
 pytest_plugins = ["ros_helpers"]  # the ros_context fixture
 
@@ -85,8 +84,7 @@ def test_installed_nodes_talk_and_stop_cleanly_on_signals(ros_context, tmp_path)
     planner = Process("planner", tmp_path, {"n": "3", "max_evaluations": "30",
                                              "bag_dir": str(bags)})
     probe = rclpy.create_node("probe", context=ros_context)
-    executor = SingleThreadedExecutor(context=ros_context)
-    executor.add_node(probe)
+    executor = executor_for(ros_context, probe)
     tracking = Inbox(probe, String, "/simulator/tracking_summary", LATCHED)
     plans = Inbox(probe, String, "/planner/plan_summary", LATCHED)
     poses = Inbox(probe, PoseStamped, "/simulator/end_effector_pose")

@@ -24,7 +24,6 @@ import rclpy
 from builtin_interfaces.msg import Duration
 from geometry_msgs.msg import PoseStamped
 from nav_msgs.msg import Path as PathMsg
-from rclpy.executors import SingleThreadedExecutor
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy, qos_profile_system_default
 from rclpy.serialization import serialize_message
 from std_msgs.msg import String
@@ -35,7 +34,7 @@ from flexarm_ros.config import DRIVES
 from flexarm_ros.nodes.planner_node import PlannerNode
 
 pytest.register_assert_rewrite("ros_helpers")
-from ros_helpers import Inbox, big_trajectory_cdr, only_bag, overrides, read_bag, spin_until
+from ros_helpers import Inbox, big_trajectory_cdr, executor_for, only_bag, overrides, read_bag, spin_until
 
 pytest_plugins = ["ros_helpers"]  # the ros_context fixture
 
@@ -56,13 +55,6 @@ def _planner(context, bags: Path, **values) -> PlannerNode:
     return PlannerNode(context=context, parameter_overrides=overrides(**params))
 
 
-def _executor(context, *nodes) -> SingleThreadedExecutor:
-    executor = SingleThreadedExecutor(context=context)
-    for node in nodes:
-        executor.add_node(node)
-    return executor
-
-
 def _json(inbox: Inbox) -> list[dict]:
     return [json.loads(m.data) for m in inbox.messages]
 
@@ -75,7 +67,7 @@ def test_hostile_goals_are_refused_quickly_with_a_short_reason(ros_context, tmp_
     bags = tmp_path / "bags"
     planner = _planner(ros_context, bags)
     probe = rclpy.create_node("probe", context=ros_context)
-    executor = _executor(ros_context, planner, probe)
+    executor = executor_for(ros_context, planner, probe)
     rejections = Inbox(probe, String, "/planner/rejections")
     plans = Inbox(probe, String, "/planner/plan_summary", SUMMARIES)
     goal_pub = probe.create_publisher(String, "/planner/goal", QoSProfile(depth=100))
@@ -112,7 +104,7 @@ def test_fifty_concurrent_replans_get_fifty_answers_and_one_outcome_each(ros_con
     bags = tmp_path / "bags"
     planner = _planner(ros_context, bags)
     probe = rclpy.create_node("probe", context=ros_context)
-    executor = _executor(ros_context, planner, probe)
+    executor = executor_for(ros_context, planner, probe)
     plans = Inbox(probe, String, "/planner/plan_summary", SUMMARIES)
     clients = [probe.create_client(Trigger, "/planner/replan") for _ in range(10)]
     try:
@@ -138,7 +130,7 @@ def test_cancel_stops_a_running_plan_and_a_goal_preempts_one(ros_context, tmp_pa
     bags = tmp_path / "bags"
     planner = _planner(ros_context, bags, max_evaluations=1_000_000)  # minutes if not stopped
     probe = rclpy.create_node("probe", context=ros_context)
-    executor = _executor(ros_context, planner, probe)
+    executor = executor_for(ros_context, planner, probe)
     plans = Inbox(probe, String, "/planner/plan_summary", SUMMARIES)
     replan = probe.create_client(Trigger, "/planner/replan")
     cancel = probe.create_client(Trigger, "/planner/cancel")
@@ -186,7 +178,7 @@ def test_controller_delivery_when_matched_and_on_execute(ros_context, tmp_path, 
     planner = _planner(ros_context, bags, controller_name="arm_controller",
                        include_effort=include_effort)
     probe = rclpy.create_node("probe", context=ros_context)
-    executor = _executor(ros_context, planner, probe)
+    executor = executor_for(ros_context, planner, probe)
     plans = Inbox(probe, String, "/planner/plan_summary", SUMMARIES)
     replan = probe.create_client(Trigger, "/planner/replan")
     execute = probe.create_client(Trigger, "/planner/execute")
@@ -226,7 +218,7 @@ def test_controller_delivery_when_matched_and_on_execute(ros_context, tmp_path, 
 def test_oversized_rigid_trajectories_and_paths_are_refused(ros_context, tmp_path):
     planner = _planner(ros_context, tmp_path / "bags", max_points=50)
     probe = rclpy.create_node("probe", context=ros_context)
-    executor = _executor(ros_context, planner, probe)
+    executor = executor_for(ros_context, planner, probe)
     rejections = Inbox(probe, String, "/planner/rejections")
     rigid = probe.create_publisher(JointTrajectory, "/planner/rigid_trajectory", 10)
     path = probe.create_publisher(PathMsg, "/planner/path", 10)
@@ -284,7 +276,7 @@ def test_method_learned_publishes_the_prediction_and_refuses_another_robot(ros_c
     bags = tmp_path / "bags"
     planner = _planner(ros_context, bags, method="learned", learned_model=str(path))
     probe = rclpy.create_node("probe", context=ros_context)
-    executor = _executor(ros_context, planner, probe)
+    executor = executor_for(ros_context, planner, probe)
     plans = Inbox(probe, String, "/planner/plan_summary", SUMMARIES)
     trajectories = Inbox(probe, JointTrajectory, "/flexarm/trajectory", SUMMARIES)
     replan = probe.create_client(Trigger, "/planner/replan")

@@ -14,7 +14,6 @@ import sys
 
 import numpy as np
 import pytest
-from rclpy.executors import SingleThreadedExecutor
 from std_msgs.msg import String
 
 from flexarm_ros.nodes.planner_node import PlannerNode
@@ -25,7 +24,7 @@ from flexarm_ros.recorder.bag import BagError
 from flexarm_ros.recorder.reader import read_bag as read_raw
 
 pytest.register_assert_rewrite("ros_helpers")
-from ros_helpers import Inbox, only_bag, overrides, read_bag, spin_until
+from ros_helpers import Inbox, executor_for, only_bag, overrides, read_bag, spin_until
 
 pytest_plugins = ["ros_helpers"]
 
@@ -34,9 +33,7 @@ FAST = {"n": N, "real_time_factor": 0.0, "hold_time": 0.5}
 
 
 def _run(context, nodes, until, what, timeout=60):
-    executor = SingleThreadedExecutor(context=context)
-    for node in nodes:
-        executor.add_node(node)
+    executor = executor_for(context, *nodes)
     try:
         spin_until(executor, until, timeout, what)
     finally:

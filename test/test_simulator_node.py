@@ -27,7 +27,6 @@ import numpy as np
 import pytest
 import rclpy
 from builtin_interfaces.msg import Duration
-from rclpy.executors import SingleThreadedExecutor
 from rclpy.qos import QoSProfile, qos_profile_system_default
 from sensor_msgs.msg import JointState
 from std_msgs.msg import String
@@ -39,20 +38,13 @@ from flexarm_ros.nodes.recording import LATCHED
 from flexarm_ros.nodes.simulator_node import SimulatorNode
 
 pytest.register_assert_rewrite("ros_helpers")
-from ros_helpers import Inbox, big_trajectory_cdr, only_bag, overrides, read_bag, spin_until
+from ros_helpers import Inbox, big_trajectory_cdr, executor_for, only_bag, overrides, read_bag, spin_until
 
 pytest_plugins = ["ros_helpers"]  # the ros_context fixture
 
 N = 3
 INITIAL = [0.0, math.radians(45.0), 0.0, 0.0, math.radians(135.0), 0.0]
 SUMMARIES = QoSProfile(depth=200, reliability=LATCHED.reliability, durability=LATCHED.durability)
-
-
-def _executor(context, *nodes) -> SingleThreadedExecutor:
-    executor = SingleThreadedExecutor(context=context)
-    for node in nodes:
-        executor.add_node(node)
-    return executor
 
 
 def _duration(t: float) -> Duration:
@@ -99,7 +91,7 @@ def test_a_burst_of_100_trajectories_gives_100_records_and_100_outcomes(ros_cont
     bags = tmp_path / "bags"
     simulator = _simulator(ros_context, bags)
     probe = rclpy.create_node("probe", context=ros_context)
-    executor = _executor(ros_context, simulator, probe)
+    executor = executor_for(ros_context, simulator, probe)
     tracking = Inbox(probe, String, "/simulator/tracking_summary", SUMMARIES)
     rejections = Inbox(probe, String, "/simulator/rejections")
     pub = probe.create_publisher(JointTrajectory, "/flexarm/trajectory", QoSProfile(depth=100))
@@ -128,7 +120,7 @@ def test_a_burst_of_100_trajectories_gives_100_records_and_100_outcomes(ros_cont
 def test_states_keep_coming_while_a_long_run_is_integrated(ros_context):
     simulator = _simulator(ros_context, real_time_factor=1.0, hold_time=60.0)
     probe = rclpy.create_node("probe", context=ros_context)
-    executor = _executor(ros_context, simulator, probe)
+    executor = executor_for(ros_context, simulator, probe)
     states = Inbox(probe, JointState, "/joint_states")
     pub = probe.create_publisher(JointTrajectory, "/flexarm/trajectory", QoSProfile(depth=10))
     try:
@@ -152,7 +144,7 @@ def test_states_keep_coming_while_a_long_run_is_integrated(ros_context):
 def test_oversized_and_overlong_trajectories_are_refused_quickly(ros_context):
     simulator = _simulator(ros_context, max_points=50)
     probe = rclpy.create_node("probe", context=ros_context)
-    executor = _executor(ros_context, simulator, probe)
+    executor = executor_for(ros_context, simulator, probe)
     rejections = Inbox(probe, String, "/simulator/rejections")
     tracking = Inbox(probe, String, "/simulator/tracking_summary", SUMMARIES)
     pub = probe.create_publisher(JointTrajectory, "/flexarm/trajectory", QoSProfile(depth=10))
@@ -180,7 +172,7 @@ def test_positions_beyond_the_limits_and_contradicting_velocities_are_refused(ro
     bags = tmp_path / "bags"
     simulator = _simulator(ros_context, bags, position_max_deg=[30.0, 180.0, 180.0, 180.0, 180.0, 180.0])
     probe = rclpy.create_node("probe", context=ros_context)
-    executor = _executor(ros_context, simulator, probe)
+    executor = executor_for(ros_context, simulator, probe)
     rejections = Inbox(probe, String, "/simulator/rejections")
     tracking = Inbox(probe, String, "/simulator/tracking_summary", SUMMARIES)
     description = Inbox(probe, String, "/robot_description", LATCHED)
@@ -218,7 +210,7 @@ def test_positions_beyond_the_limits_and_contradicting_velocities_are_refused(ro
 def test_stands_in_for_a_controller_by_name(ros_context):
     simulator = _simulator(ros_context, controller_name="arm_controller", trajectory_topic="")
     probe = rclpy.create_node("probe", context=ros_context)
-    executor = _executor(ros_context, simulator, probe)
+    executor = executor_for(ros_context, simulator, probe)
     tracking = Inbox(probe, String, "/simulator/tracking_summary", SUMMARIES)
     states = Inbox(probe, JointState, "/joint_states")
     pub = probe.create_publisher(JointTrajectory, "/arm_controller/joint_trajectory",
@@ -255,7 +247,7 @@ def _with_nominal_topic(context, **values):
     topics) and collects the tracking summaries; returned once both publishers are matched."""
     simulator = _simulator(context, **values)
     probe = rclpy.create_node("probe", context=context)
-    executor = _executor(context, simulator, probe)
+    executor = executor_for(context, simulator, probe)
     tracking = Inbox(probe, String, "/simulator/tracking_summary", SUMMARIES)
     traj_pub = probe.create_publisher(JointTrajectory, "/flexarm/trajectory", 10)
     ref_pub = probe.create_publisher(JointTrajectory, "/flexarm/nominal_trajectory", LATCHED)

@@ -29,7 +29,6 @@ import numpy as np
 import pytest
 import rclpy
 from geometry_msgs.msg import PoseStamped
-from rclpy.executors import SingleThreadedExecutor
 from sensor_msgs.msg import JointState
 from std_msgs.msg import String
 from trajectory_msgs.msg import JointTrajectory as JointTrajectoryMsg
@@ -49,7 +48,7 @@ from flexarm_ros.nodes.simulator_node import SimulatorNode
 from flexarm_ros.planner.trajectory import JointTrajectory, sample
 
 pytest.register_assert_rewrite("ros_helpers")
-from ros_helpers import Inbox, overrides, spin_until
+from ros_helpers import Inbox, executor_for, overrides, spin_until
 
 pytest_plugins = ["ros_helpers"]  # the ros_context fixture
 
@@ -146,9 +145,7 @@ def test_planner_and_simulator_nodes_run_the_ur5_from_its_robot_description(cfg,
         **robot, real_time_factor=0.0, hold_time=1.0, bag_dir=bags,
         trajectory_topic="/test/trajectory"))
     probe = rclpy.create_node("probe", context=ros_context)
-    executor = SingleThreadedExecutor(context=ros_context)
-    for node in (planner, simulator, probe):
-        executor.add_node(node)
+    executor = executor_for(ros_context, planner, simulator, probe)
     states = Inbox(probe, JointState, "/joint_states")
     poses = Inbox(probe, PoseStamped, "/simulator/end_effector_pose")
     tracking = Inbox(probe, String, "/simulator/tracking_summary", LATCHED)

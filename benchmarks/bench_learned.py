@@ -26,7 +26,7 @@ from pathlib import Path
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))  # the source tree, not an install
-from flexarm_ros.config import paper_config
+from flexarm_ros.description.spec import paper_config
 from flexarm_ros.model import build_model
 from flexarm_ros.planner import PlanResult, plan
 from flexarm_ros.planner.learned import answer, library_data, parameters_at, refine, train

@@ -20,14 +20,10 @@ from pathlib import Path
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))  # the source tree, not an install
-from flexarm_ros.config import (
-    ConfigError,
-    default_config_dir,
-    load_manipulator,
-    load_motion,
-    paper_config,
-    paper_motion,
-)
+from flexarm_ros.description.motion import load_motion, paper_motion
+from flexarm_ros.description.paths import default_config_dir
+from flexarm_ros.description.spec import load_manipulator, paper_config
+from flexarm_ros.errors import ConfigError
 from flexarm_ros.model import build_model, kernels, simulate
 
 

@@ -23,7 +23,8 @@ from pathlib import Path
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))  # the source tree, not an install
-from flexarm_ros.config import paper_config, paper_motion
+from flexarm_ros.description.motion import paper_motion
+from flexarm_ros.description.spec import paper_config
 from flexarm_ros.model import build_model
 from flexarm_ros.planner import PRESETS, plan
 from flexarm_ros.planner.compensation import shaped_trajectory, step_converged

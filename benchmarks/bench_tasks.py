@@ -21,7 +21,7 @@ import numpy as np
 
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))  # the source tree, not an install
-from flexarm_ros.config import DRIVES
+from flexarm_ros.description.motion import DRIVES
 from flexarm_ros.model import build_model
 from flexarm_ros.planner.path_compensation import compensate_trajectory, plan_path
 from flexarm_ros.planner.tasks import build_reference, load_task

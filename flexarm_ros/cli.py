@@ -15,13 +15,10 @@ from pathlib import Path
 
 import numpy as np
 
-from flexarm_ros.config import (
-    ConfigError,
-    ManipulatorConfig,
-    default_motion_file,
-    load_manipulator,
-    load_motion,
-)
+from flexarm_ros.description.motion import load_motion
+from flexarm_ros.description.paths import default_motion_file
+from flexarm_ros.description.spec import ManipulatorConfig, load_manipulator
+from flexarm_ros.errors import ConfigError
 
 
 def _spec_and_urdf(args: argparse.Namespace) -> tuple[Path | None, str | None]:
@@ -42,7 +39,7 @@ def _spec_and_urdf(args: argparse.Namespace) -> tuple[Path | None, str | None]:
 
 
 def _default_motion(args: argparse.Namespace) -> Path | None:
-    """--motion, else the robot's default motion (:func:`~flexarm_ros.config.default_motion_file`:
+    """--motion, else the robot's default motion (:func:`~flexarm_ros.description.paths.default_motion_file`:
     motion.yaml next to its spec; the paper arm: paper_90.yaml)."""
     if getattr(args, "motion", None):
         return Path(args.motion)

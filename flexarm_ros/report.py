@@ -108,7 +108,7 @@ def load_run(bag: str | Path) -> dict:
 
 def _run_model(parameters: dict):
     """The rigid model (n = 0) of the robot a simulator ran, from its recorded parameters."""
-    from flexarm_ros.config import load_manipulator
+    from flexarm_ros.description.spec import load_manipulator
     from flexarm_ros.model import build_model
 
     cfg = load_manipulator(parameters.get("manipulator_config") or None,

@@ -12,16 +12,9 @@ from dataclasses import replace
 
 import numpy as np
 
-from flexarm_ros.config import (
-    BeamLink,
-    FlexibleLink,
-    ManipulatorConfig,
-    Material,
-    Section,
-    paper_config,
-)
+from flexarm_ros.description.sections import Material, Section, beam_properties
+from flexarm_ros.description.spec import BeamLink, FlexibleLink, ManipulatorConfig, paper_config
 from flexarm_ros.model.rfe import build_model
-from flexarm_ros.model.sections import beam_properties
 
 
 def cantilever_urdf(L: float, tip_mass: float) -> str:

@@ -17,6 +17,6 @@ os.environ.setdefault("AMENT_PREFIX_PATH", sys.prefix)
 
 @pytest.fixture(scope="session")
 def paper_cfg():
-    from flexarm_ros.config import paper_config
+    from flexarm_ros.description.spec import paper_config
 
     return paper_config()

@@ -45,7 +45,7 @@ def test_errors_exit_nonzero_with_one_line(args):
 def test_simulate_and_model_take_any_robot(tmp_path, capsys):
     """--robot DIR (its flexible.yaml and motion.yaml), --robot URDF alone (every link rigid):
     columns and names are the URDF's joints and the flexible coordinates."""
-    from flexarm_ros.config import default_config_dir
+    from flexarm_ros.description.paths import default_config_dir
 
     robot = default_config_dir() / "robots" / "two_flexible_links"
     out = tmp_path / "run.csv"

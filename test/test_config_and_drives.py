@@ -8,16 +8,10 @@ import numpy as np
 import pytest
 import yaml
 
-from flexarm_ros.config import (
-    ConfigError,
-    DriveSpec,
-    default_config_dir,
-    load_manipulator,
-    load_motion,
-    paper_config,
-    paper_motion,
-    parse_motion,
-)
+from flexarm_ros.description.motion import DriveSpec, load_motion, paper_motion, parse_motion
+from flexarm_ros.description.paths import default_config_dir
+from flexarm_ros.description.spec import load_manipulator, paper_config
+from flexarm_ros.errors import ConfigError
 from flexarm_ros.model.drives import evaluate_drive
 
 

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from flexarm_ros.config import paper_config
+from flexarm_ros.description.spec import paper_config
 from flexarm_ros.model.dynamics import energy
 from flexarm_ros.model.rfe import build_model
 from flexarm_ros.model.simulate import simulate_drives, time_grid
@@ -54,7 +54,7 @@ def test_damped_free_vibration_loses_energy_monotonically():
 def test_undamped_paper_motion_stays_bounded_at_a_step_sized_for_the_slow_modes():
     """No structural damping, h = 10 ms (ten times the kHz torsion periods): HHT-alpha keeps the
     unresolved modes bounded and the deflection stays near the static sag."""
-    from flexarm_ros.config import paper_motion
+    from flexarm_ros.description.motion import paper_motion
     from flexarm_ros.model import simulate
 
     cfg = paper_config().with_flexible(damping=0.0).with_integrator(method="hht", step=0.01)
@@ -66,7 +66,7 @@ def test_undamped_paper_motion_stays_bounded_at_a_step_sized_for_the_slow_modes(
 def test_a_failing_integration_stops_with_a_clear_error():
     import pytest
 
-    from flexarm_ros.config import paper_motion
+    from flexarm_ros.description.motion import paper_motion
     from flexarm_ros.model import SimulationError, simulate
 
     cfg = paper_config().with_integrator(max_iterations=1, tolerance=1e-16)
@@ -78,7 +78,7 @@ def test_drive_work_equals_energy_change_plus_damping_loss_during_the_paper_moti
     """Work-energy theorem for the flexible arm in motion: the work of the drive moments M
     (inverse dynamics output) equals the change of total energy plus what the sde dampers
     dissipate: int M . theta' dt = Delta(T + V_g + V_e) + int phi'^T D phi' dt."""
-    from flexarm_ros.config import paper_motion
+    from flexarm_ros.description.motion import paper_motion
     from flexarm_ros.model import simulate
 
     cfg = paper_config().with_integrator(method="newmark", step=0.001)

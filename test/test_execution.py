@@ -15,7 +15,8 @@ from types import SimpleNamespace
 import numpy as np
 import pytest
 
-from flexarm_ros.config import DRIVES, load_manipulator
+from flexarm_ros.description.motion import DRIVES
+from flexarm_ros.description.spec import load_manipulator
 from flexarm_ros.execution.run import Execution, drive_histories, resting_state, simulate_run
 from flexarm_ros.execution.validation import (
     PositionLimits,

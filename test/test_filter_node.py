@@ -19,7 +19,7 @@ from nav_msgs.msg import Path as PathMsg
 from std_msgs.msg import String
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
-from flexarm_ros.config import load_manipulator
+from flexarm_ros.description.spec import load_manipulator
 from flexarm_ros.execution.validation import msg_to_trajectory
 from flexarm_ros.model import build_model, simulate_drives
 from flexarm_ros.model.simulate import time_grid

@@ -14,7 +14,7 @@ from pathlib import Path
 
 import pytest
 
-from flexarm_ros.config import ConfigError
+from flexarm_ros.errors import ConfigError
 from flexarm_ros.nodes.motions import (
     MAX_DURATION_S,
     InputBounds,

@@ -36,7 +36,8 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
-from flexarm_ros.config import DRIVES, paper_config, paper_motion
+from flexarm_ros.description.motion import DRIVES, paper_motion
+from flexarm_ros.description.spec import paper_config
 from flexarm_ros.model import build_model
 from flexarm_ros.nodes.messages import trajectory_to_msg
 from flexarm_ros.planner import PRESETS, plan

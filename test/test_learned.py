@@ -20,7 +20,8 @@ import pytest
 import yaml
 
 from flexarm_ros.cli import main
-from flexarm_ros.config import ConfigError, Payload, paper_config
+from flexarm_ros.description.spec import Payload, paper_config
+from flexarm_ros.errors import ConfigError
 from flexarm_ros.model import build_model
 from flexarm_ros.planner.batch import run_serial
 from flexarm_ros.planner.compensation import Problem

@@ -25,7 +25,7 @@ from rclpy.serialization import serialize_message
 from std_msgs.msg import String
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
-from flexarm_ros.config import DRIVES
+from flexarm_ros.description.motion import DRIVES
 from flexarm_ros.nodes.planner_node import PlannerNode
 from flexarm_ros.nodes.recording import LATCHED, ROSOUT_QOS
 from flexarm_ros.nodes.simulator_node import SimulatorNode

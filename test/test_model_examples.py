@@ -18,15 +18,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from flexarm_ros.config import (
-    BeamLink,
-    ConfigError,
-    FlexibleLink,
-    ManipulatorConfig,
-    default_config_dir,
-    load_manipulator,
-    load_motion,
-)
+from flexarm_ros.description.motion import load_motion
+from flexarm_ros.description.paths import default_config_dir
+from flexarm_ros.description.spec import BeamLink, FlexibleLink, ManipulatorConfig, load_manipulator
+from flexarm_ros.errors import ConfigError
 from flexarm_ros.model import build_model, simulate
 from flexarm_ros.model.dynamics import inverse_dynamics, mass_matrix, points
 from flexarm_ros.model.statics import static_equilibrium
@@ -187,7 +182,8 @@ def test_payload_per_motion_adds_its_weight_to_the_lift():
     """A motion file's payload (2 kg at the tool) replaces the spec's (1 kg): holding still, the
     vertical prismatic lift carries exactly the extra 1 kg times g (static equilibrium of the
     flexible links included); the yaw joint, about the vertical, feels nothing."""
-    from flexarm_ros.config import Payload, parse_motion
+    from flexarm_ros.description.motion import parse_motion
+    from flexarm_ros.description.spec import Payload
 
     model = build_model(_robot("two_flexible_links"))
     still = {"duration": 1.0, "drives": {"lift": 0.1, "yaw": 30.0, "shoulder": 20.0, "elbow": -40.0}}

@@ -5,10 +5,10 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from flexarm_ros.config import Section, paper_motion
+from flexarm_ros.description.motion import paper_motion
+from flexarm_ros.description.sections import Section, section_properties
 from flexarm_ros.model import build_model, simulate
 from flexarm_ros.model.dynamics import points
-from flexarm_ros.model.sections import section_properties
 
 
 def test_link4_hangs_vertically_in_the_paper_configuration(paper_cfg):

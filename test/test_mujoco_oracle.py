@@ -11,7 +11,7 @@ import pytest
 
 mujoco = pytest.importorskip("mujoco")
 
-from flexarm_ros.config import paper_motion
+from flexarm_ros.description.motion import paper_motion
 from flexarm_ros.model import build_model, describe, simulate
 from flexarm_ros.model.dynamics import inverse_dynamics, mass_matrix
 

@@ -28,7 +28,8 @@ from std_msgs.msg import String
 from std_srvs.srv import Trigger
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
-from flexarm_ros.config import DRIVES, load_manipulator
+from flexarm_ros.description.motion import DRIVES
+from flexarm_ros.description.spec import load_manipulator
 from flexarm_ros.execution.validation import msg_to_trajectory
 from flexarm_ros.model import build_model, simulate_drives
 from flexarm_ros.model.simulate import time_grid

@@ -9,7 +9,9 @@ import numpy as np
 import pytest
 from scipy.integrate import solve_ivp
 
-from flexarm_ros.config import ConfigError, paper_config, paper_motion, parse_motion
+from flexarm_ros.description.motion import paper_motion, parse_motion
+from flexarm_ros.description.spec import paper_config
+from flexarm_ros.errors import ConfigError
 from flexarm_ros.model import build_model
 from flexarm_ros.model.simulate import simulate_drives
 from flexarm_ros.planner import PAPER, Limits, PlanSettings, plan

@@ -30,7 +30,7 @@ from std_msgs.msg import String
 from std_srvs.srv import Trigger
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
-from flexarm_ros.config import DRIVES
+from flexarm_ros.description.motion import DRIVES
 from flexarm_ros.nodes.planner_node import PlannerNode
 
 pytest.register_assert_rewrite("ros_helpers")
@@ -95,6 +95,51 @@ def test_hostile_goals_are_refused_quickly_with_a_short_reason(ros_context, tmp_
         spin_until(executor, lambda: any(p["status"] == "done" for p in _json(plans)), 30,
                    "the good goal's plan")
         assert _json(plans)[-1]["motion"] == "short turn"
+    finally:
+        planner.destroy_node()
+        probe.destroy_node()
+
+
+BIG_INT = "1" + "0" * 400  # a YAML integer beyond the float range
+NUMBER_TRAPS = {  # topic, text, the field the refusal must name
+    "goal duration": ("goal", f"duration: {BIG_INT}\ndrives: {{theta1: 5}}", "goal.duration"),
+    "goal end": ("goal", f"duration: 2\ndrives: {{theta1: {{start: 0, end: {BIG_INT}}}}}",
+                 "goal.drives.theta1.end"),
+    "goal keys": ("goal", "1: a\nfoo: b", "key 1"),
+    "goal drive keys": ("goal", "duration: 2\ndrives: {1: 0, theta1: 5}", "goal.drives"),
+    "goal inertia": ("goal", f"duration: 2\ndrives: {{theta1: 5}}\npayload: {{frame: link3, "
+                     f"mass: 1, inertia: [{BIG_INT}, 0, 0, 0, 0, 0]}}", "goal.payload.inertia"),
+    "task hold": ("task", f"start: {{joints_deg: {{theta2: 45}}}}\nhold: {BIG_INT}\n"
+                  "motions: [{type: PTP, goal: {joints_deg: {theta1: 30}}}]", "task.hold"),
+    "task keys": ("task", "1: a\nfoo: b", "key 1"),
+    "task position": ("task", f"start: {{position: [{BIG_INT}, 0, 1]}}\n"
+                      "motions: [{type: PTP, goal: {joints_deg: {theta1: 30}}}]",
+                      "task.start.position.0"),
+}
+
+
+def test_numbers_beyond_a_float_and_keys_of_mixed_types_are_refused(ros_context, tmp_path):
+    """A YAML integer too big for a float or a mapping whose keys mix types once killed the
+    planner (OverflowError, TypeError): each is one refusal naming the field; the node plans on."""
+    planner = _planner(ros_context, tmp_path / "bags")
+    probe = rclpy.create_node("probe", context=ros_context)
+    executor = executor_for(ros_context, planner, probe)
+    rejections = Inbox(probe, String, "/planner/rejections")
+    plans = Inbox(probe, String, "/planner/plan_summary", SUMMARIES)
+    pubs = {t: probe.create_publisher(String, f"/planner/{t}", QoSProfile(depth=100))
+            for t in ("goal", "task")}
+    try:
+        spin_until(executor, lambda: all(p.get_subscription_count() == 1 for p in pubs.values())
+                   and rejections.subscription.get_publisher_count() == 1, 10, "matching")
+        for k, (name, (topic, text, field)) in enumerate(NUMBER_TRAPS.items()):
+            pubs[topic].publish(String(data=text))  # one at a time: two topics keep no order
+            spin_until(executor, lambda k=k: len(rejections) > k, 10, f"the refusal of {name}")
+            refusal = _json(rejections)[k]
+            assert field in refusal["reason"], (name, refusal["reason"])
+            assert "\n" not in refusal["reason"] and len(refusal["reason"]) < 300, name
+        pubs["goal"].publish(String(data=GOAL))  # alive, and still planning good goals
+        spin_until(executor, lambda: any(p["status"] == "done" for p in _json(plans)), 30,
+                   "the good goal's plan")
     finally:
         planner.destroy_node()
         probe.destroy_node()
@@ -255,7 +300,7 @@ def test_method_learned_publishes_the_prediction_and_refuses_another_robot(ros_c
     import numpy as np
     import yaml
 
-    from flexarm_ros.config import paper_config
+    from flexarm_ros.description.spec import paper_config
     from flexarm_ros.model import build_model
     from flexarm_ros.planner.batch import run_serial
     from flexarm_ros.planner.learned import answer, train

@@ -32,7 +32,7 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import String
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
-from flexarm_ros.config import DRIVES
+from flexarm_ros.description.motion import DRIVES
 from flexarm_ros.nodes.messages import time_to_seconds
 from flexarm_ros.nodes.recording import LATCHED
 from flexarm_ros.nodes.simulator_node import SimulatorNode

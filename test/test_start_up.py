@@ -20,7 +20,8 @@ import pytest
 
 CHEAP_PLAN = textwrap.dedent("""
     from dataclasses import replace
-    from flexarm_ros.config import paper_config, parse_motion
+    from flexarm_ros.description.motion import parse_motion
+    from flexarm_ros.description.spec import paper_config
     from flexarm_ros.model import build_model
     from flexarm_ros.planner import PAPER, plan
 

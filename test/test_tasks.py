@@ -8,7 +8,8 @@ import numpy as np
 import pytest
 from paper_geometry import COLUMN, LINK2, LINK3, LINK4, closed_form_P
 
-from flexarm_ros.config import paper_config
+from flexarm_ros.description.spec import paper_config
+from flexarm_ros.errors import ConfigError
 from flexarm_ros.model import build_model
 from flexarm_ros.model.dynamics import points
 from flexarm_ros.model.statics import static_equilibrium
@@ -150,7 +151,7 @@ def test_task_reference_keeps_path_and_drive_limits_at_every_sample(model):
 ])
 def test_bad_tasks_are_refused_with_a_one_line_reason(model, change, reason):
     data = {**LINE, **change}
-    with pytest.raises(TaskError, match=reason) as err:
+    with pytest.raises(ConfigError, match=reason) as err:  # TaskError is one
         build_reference(model, parse_task(data))
     assert "\n" not in str(err.value)
 

@@ -33,7 +33,10 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import String
 from trajectory_msgs.msg import JointTrajectory as JointTrajectoryMsg
 
-from flexarm_ros.config import ConfigError, default_config_dir, load_manipulator, load_motion
+from flexarm_ros.description.motion import load_motion
+from flexarm_ros.description.paths import default_config_dir
+from flexarm_ros.description.spec import load_manipulator
+from flexarm_ros.errors import ConfigError
 from flexarm_ros.execution.run import simulate_run
 from flexarm_ros.execution.validation import (
     check_positions,

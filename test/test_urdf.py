@@ -12,7 +12,7 @@ import pytest
 urdf = pytest.importorskip("urdf_parser_py.urdf")
 
 from flexarm_ros.cli import main
-from flexarm_ros.config import default_config_dir
+from flexarm_ros.description.paths import default_config_dir
 from flexarm_ros.model import build_model
 from flexarm_ros.model.dynamics import frame_pose, points
 from flexarm_ros.model.urdf import build_urdf, tf_transforms

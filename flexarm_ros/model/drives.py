@@ -27,7 +27,8 @@ import math
 
 import numpy as np
 
-from flexarm_ros.config import ConfigError, DriveSpec, Motion
+from flexarm_ros.description.motion import DriveSpec, Motion
+from flexarm_ros.errors import ConfigError
 
 
 def _profile(law: str, tau: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:

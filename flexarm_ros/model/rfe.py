@@ -32,13 +32,8 @@ from typing import Any
 
 import numpy as np
 
-from flexarm_ros.config import (
-    FLEX_COORDINATES,
-    BeamLink,
-    ConfigError,
-    ManipulatorConfig,
-    paper_config,
-)
+from flexarm_ros.description.spec import FLEX_COORDINATES, BeamLink, ManipulatorConfig, paper_config
+from flexarm_ros.errors import ConfigError
 from flexarm_ros.model.kernels import Coordinates, KernelModel
 from flexarm_ros.model.urdf import joint_origin, parse_urdf
 
@@ -237,7 +232,7 @@ class _Chain:
 def build_model(cfg: ManipulatorConfig | None = None) -> RfeModel:
     """Discretise the robot of ``cfg`` (default: the paper's arm) into the chain described above.
 
-    Raises :class:`~flexarm_ros.config.ConfigError` naming the spec field when the spec does not
+    Raises :class:`~flexarm_ros.errors.ConfigError` naming the spec field when the spec does not
     fit the URDF (unknown link, joint or frame, a flexible link without an end, ...).
     """
     cfg = cfg or paper_config()

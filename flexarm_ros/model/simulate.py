@@ -1,6 +1,6 @@
 """Simulation of the arm under kinematic input (eqs. 5-6): the public entry point of the model.
 
-:func:`simulate` runs a :class:`~flexarm_ros.config.Motion`; :func:`simulate_drives` runs drive
+:func:`simulate` runs a :class:`~flexarm_ros.description.motion.Motion`; :func:`simulate_drives` runs drive
 angles given as arrays (what the planner and the simulator node use). Both start from the static
 equilibrium under gravity and integrate the flexible coordinates with Newmark / HHT-alpha.
 """
@@ -12,7 +12,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from flexarm_ros.config import Motion
+from flexarm_ros.description.motion import Motion
 from flexarm_ros.model import kernels
 from flexarm_ros.model.drives import drive_arrays
 from flexarm_ros.model.rfe import RfeModel

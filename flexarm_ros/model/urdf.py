@@ -19,7 +19,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from flexarm_ros.config import ConfigError
+from flexarm_ros.errors import ConfigError
 
 if TYPE_CHECKING:
     from flexarm_ros.model.rfe import RfeModel

@@ -1,7 +1,7 @@
 """Motions from text and files: goals (YAML/JSON mappings) and the planner's motion parameters.
 
 A motion mapping is the layout of ``config/motions/*.yaml`` (angles in degrees), parsed by
-:func:`flexarm_ros.config.parse_motion`. No ROS here.
+:func:`flexarm_ros.description.motion.parse_motion`. No ROS here.
 
 Everything read here may come from any process on the ROS domain, so it is bounded before it is
 parsed (:class:`InputBounds`, each bound a node parameter) and refused with one short line:
@@ -32,7 +32,8 @@ from typing import Any
 
 import yaml
 
-from flexarm_ros.config import DRIVES, ConfigError, Motion, parse_motion
+from flexarm_ros.description.motion import DRIVES, Motion, parse_motion
+from flexarm_ros.errors import ConfigError
 
 MAX_DURATION_S = 1e4
 """Longest motion time t_k (and simulated time) a goal or the parameters may ask for, s."""

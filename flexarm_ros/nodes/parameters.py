@@ -19,7 +19,8 @@ from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescri
 from rclpy.node import Node
 from rclpy.utilities import remove_ros_args
 
-from flexarm_ros.config import ConfigError, ManipulatorConfig, load_manipulator
+from flexarm_ros.description.spec import ManipulatorConfig, load_manipulator
+from flexarm_ros.errors import ConfigError
 from flexarm_ros.planner import PRESETS, PlanSettings
 from flexarm_ros.planner.trajectory import Limits
 

@@ -65,7 +65,9 @@ from std_msgs.msg import String
 from std_srvs.srv import Trigger
 from trajectory_msgs.msg import JointTrajectory as JointTrajectoryMsg
 
-from flexarm_ros.config import ConfigError, ManipulatorConfig, Motion
+from flexarm_ros.description.motion import Motion
+from flexarm_ros.description.spec import ManipulatorConfig
+from flexarm_ros.errors import ConfigError
 from flexarm_ros.execution.validation import TrajectoryRejectedError, msg_to_trajectory
 from flexarm_ros.model import build_model
 from flexarm_ros.nodes.messages import to_json, trajectory_to_msg

@@ -40,7 +40,7 @@ from rclpy.impl.implementation_singleton import rclpy_implementation
 from rclpy.node import Node
 from rclpy.signals import SignalHandlerOptions
 
-from flexarm_ros.config import ConfigError
+from flexarm_ros.errors import ConfigError
 from flexarm_ros.nodes import signals
 from flexarm_ros.nodes.parameters import Param, parameter_help, wants_help
 from flexarm_ros.recorder import BagError

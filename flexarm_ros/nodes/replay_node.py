@@ -34,7 +34,7 @@ from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from rosgraph_msgs.msg import Clock
 
-from flexarm_ros.config import ConfigError
+from flexarm_ros.errors import ConfigError
 from flexarm_ros.nodes.parameters import Param, declare
 from flexarm_ros.nodes.process import run_node
 from flexarm_ros.recorder.bag import BagError

@@ -87,7 +87,9 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import String
 from trajectory_msgs.msg import JointTrajectory as JointTrajectoryMsg
 
-from flexarm_ros.config import ConfigError, default_motion_file, load_motion
+from flexarm_ros.description.motion import load_motion
+from flexarm_ros.description.paths import default_motion_file
+from flexarm_ros.errors import ConfigError
 from flexarm_ros.execution.run import (
     ArmState,
     Execution,

@@ -42,7 +42,8 @@ from typing import Any
 
 import numpy as np
 
-from flexarm_ros.config import ConfigError, Motion
+from flexarm_ros.description.motion import Motion
+from flexarm_ros.errors import ConfigError
 from flexarm_ros.model.drives import drive_arrays
 from flexarm_ros.model.rfe import RfeModel, build_model
 from flexarm_ros.model.simulate import (

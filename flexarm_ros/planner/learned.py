@@ -33,7 +33,9 @@ from typing import Any
 
 import numpy as np
 
-from flexarm_ros.config import ConfigError, ManipulatorConfig, Motion
+from flexarm_ros.description.motion import Motion
+from flexarm_ros.description.spec import ManipulatorConfig
+from flexarm_ros.errors import ConfigError
 from flexarm_ros.model.rfe import RfeModel
 from flexarm_ros.planner.compensation import (
     INITIAL_SIMPLEX_STEP,

@@ -37,15 +37,10 @@ from typing import Any
 
 import numpy as np
 
-from flexarm_ros.config import (
-    ConfigError,
-    ManipulatorConfig,
-    Motion,
-    Payload,
-    _Fields,
-    _read_yaml,
-    load_motion,
-)
+from flexarm_ros.description.fields import Fields, finite_number, read_yaml
+from flexarm_ros.description.motion import Motion, load_motion
+from flexarm_ros.description.spec import ManipulatorConfig, Payload
+from flexarm_ros.errors import ConfigError
 from flexarm_ros.model.rfe import RfeModel, build_model
 from flexarm_ros.planner.compensation import (
     PRESETS,
@@ -194,7 +189,7 @@ def item_key(p: MotionParameters, preset: str, settings: PlanSettings, robot: st
 # --------------------------------------------------------------------------------------------
 # Grid files
 # --------------------------------------------------------------------------------------------
-def _degree_list(f: _Fields, key: str, default: Sequence[float] | None = None) -> list[float]:
+def _degree_list(f: Fields, key: str, default: Sequence[float] | None = None) -> list[float]:
     where = f"{f.path}.{key}"
     values = f.data.get(key, default)
     if values is None:
@@ -203,16 +198,15 @@ def _degree_list(f: _Fields, key: str, default: Sequence[float] | None = None) -
         values = [values]
     if not values:
         raise ConfigError(f"{where}: empty; give at least one value")
-    sub = _Fields(dict(enumerate(values)), where, tuple(range(len(values))))
-    return [sub.number(i) for i in range(len(values))]
+    return [finite_number(v, f"{where}.{i}") for i, v in enumerate(values)]
 
 
-def _range(f: _Fields, key: str, default: tuple[float, float] | None = None) -> tuple[float, float]:
+def _range(f: Fields, key: str, default: tuple[float, float] | None = None) -> tuple[float, float]:
     where = f"{f.path}.{key}"
     values = f.data.get(key, list(default) if default is not None else None)
     if not isinstance(values, list) or len(values) != 2:
         raise ConfigError(f"{where}: {values!r} must be a range [low, high]")
-    low, high = (_Fields({0: values[0], 1: values[1]}, where, (0, 1)).number(i) for i in (0, 1))
+    low, high = (finite_number(values[i], f"{where}.{i}") for i in (0, 1))
     if high < low:
         raise ConfigError(f"{where}: {values!r} must have low <= high")
     return low, high
@@ -228,7 +222,7 @@ def _check(p: MotionParameters, where: str) -> MotionParameters:
 
 def _grid_motions(data: Any, where: str) -> list[MotionParameters]:
     """The Cartesian product of the listed values (degrees, s, kg)."""
-    f = _Fields(data, where, ("theta1_start", "theta1_end", "theta2_start", "theta2_end",
+    f = Fields(data, where, ("theta1_start", "theta1_end", "theta2_start", "theta2_end",
                               "duration", "payload"))
     lists = [_degree_list(f, "theta1_start", [0.0]), _degree_list(f, "theta1_end"),
              _degree_list(f, "theta2_start"), _degree_list(f, "theta2_end"),
@@ -241,7 +235,7 @@ def _grid_motions(data: Any, where: str) -> list[MotionParameters]:
 def _sampled_motions(data: Any, where: str) -> list[MotionParameters]:
     """``count`` motions drawn uniformly (seeded) from the ranges; theta1's end is its start
     plus a travel drawn from ``theta1_travel``."""
-    f = _Fields(data, where, ("count", "seed", "theta1_start", "theta1_travel", "theta2_start",
+    f = Fields(data, where, ("count", "seed", "theta1_start", "theta1_travel", "theta2_start",
                               "theta2_end", "duration", "payload"))
     count = f.integer("count", 0, minimum=1)
     rng = np.random.default_rng(f.integer("seed", 0, minimum=0))
@@ -259,9 +253,9 @@ def parse_grid(data: Any, where: str = "grid", base: Path | None = None) -> Grid
     ``robot`` (directory or flexible spec; default the paper arm), ``n``, ``presets`` (list of
     :data:`PRESETS` names), ``overrides`` (:data:`OVERRIDES` applied to every preset) and either
     ``grid`` (lists: every combination) or ``sample`` (``count``, ``seed`` and ranges)."""
-    from flexarm_ros.config import load_manipulator
+    from flexarm_ros.description.spec import load_manipulator
 
-    f = _Fields(data, where, ("description", "robot", "n", "presets", "overrides", "grid",
+    f = Fields(data, where, ("description", "robot", "n", "presets", "overrides", "grid",
                               "sample"))
     robot = f.data.get("robot")
     if robot is not None:
@@ -276,7 +270,7 @@ def parse_grid(data: Any, where: str = "grid", base: Path | None = None) -> Grid
     presets = [presets] if isinstance(presets, str) else presets
     if not isinstance(presets, list) or not presets or any(p not in PRESETS for p in presets):
         raise ConfigError(f"{where}.presets: {presets!r} must be a list of {sorted(PRESETS)}")
-    o = _Fields(f.sub("overrides") or {}, f"{where}.overrides", OVERRIDES)
+    o = Fields(f.sub("overrides") or {}, f"{where}.overrides", OVERRIDES)
     changes: dict[str, Any] = {}
     if o.has("method"):
         changes["method"] = o.data["method"]
@@ -315,7 +309,7 @@ def parse_grid(data: Any, where: str = "grid", base: Path | None = None) -> Grid
 def load_grid(path: str | Path) -> Grid:
     """:func:`parse_grid` of a grid YAML file (a relative ``robot`` is relative to the file)."""
     p = Path(path)
-    grid = parse_grid(_read_yaml(p, "grid file"), where=f"grid({p.name})", base=p.parent)
+    grid = parse_grid(read_yaml(p, "grid file"), where=f"grid({p.name})", base=p.parent)
     return replace(grid, source=str(p))
 
 

@@ -7,7 +7,7 @@ model from the nominal configuration; :data:`ROBUST_SET` is the default set the 
 :func:`flexarm_ros.planner.compensation.plan` averages its objective over (``robust=``).
 
 The payload is a point mass at P, a fraction of the mass of the body carrying P (link 4 on the
-paper's arm; negative: lighter, which a :class:`~flexarm_ros.config.Payload` cannot express),
+paper's arm; negative: lighter, which a :class:`~flexarm_ros.description.spec.Payload` cannot express),
 merged into that body: its mass, centre of mass and inertia about the new centre (parallel
 axes).
 """
@@ -18,7 +18,7 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
-from flexarm_ros.config import ManipulatorConfig
+from flexarm_ros.description.spec import ManipulatorConfig
 from flexarm_ros.model.rfe import RfeModel, build_model
 
 

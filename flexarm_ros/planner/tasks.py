@@ -39,10 +39,11 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-import yaml
 from scipy.interpolate import CubicSpline
 from scipy.spatial.transform import Rotation, Slerp
 
+from flexarm_ros.description.fields import Fields, read_yaml
+from flexarm_ros.errors import ConfigError
 from flexarm_ros.model.rfe import RfeModel
 from flexarm_ros.planner import ik
 from flexarm_ros.planner.compensation import Reference
@@ -53,7 +54,7 @@ NODE_SPACING = 0.01
 """m between the IK solutions along a LIN/CIRC, interpolated by a cubic spline in s."""
 
 
-class TaskError(ValueError):
+class TaskError(ConfigError):
     """A task is malformed, unreachable or violates its limits; the message names the field."""
 
 
@@ -182,53 +183,20 @@ class Task:
     description: str = ""
 
 
-class _Map:
-    """A YAML mapping read field by field; errors name the dotted path."""
-
-    def __init__(self, data: Any, path: str, allowed: tuple[str, ...]) -> None:
-        if not isinstance(data, dict):
-            raise TaskError(f"{path}: expected a mapping, got {data!r}")
-        unknown = sorted(set(map(str, data)) - set(allowed))
-        if unknown:
-            raise TaskError(f"{path}: unknown key(s) {unknown}; allowed keys are {list(allowed)}")
-        self.data, self.path = data, path
-
-    def number(self, key: str, default: float | None = None, *, positive: bool = False,
-               nonneg: bool = False) -> float | None:
-        if key not in self.data:
-            return default
-        v = self.data[key]
-        if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
-            raise TaskError(f"{self.path}.{key}: {v!r} is not a finite number")
-        if positive and v <= 0:
-            raise TaskError(f"{self.path}.{key}: {v!r} must be > 0")
-        if nonneg and v < 0:
-            raise TaskError(f"{self.path}.{key}: {v!r} must be >= 0")
-        return float(v)
-
-    def vector(self, key: str, size: int) -> np.ndarray | None:
-        if key not in self.data:
-            return None
-        v = self.data[key]
-        ok = (isinstance(v, (list, tuple)) and len(v) == size
-              and all(isinstance(x, (int, float)) and not isinstance(x, bool)
-                      and math.isfinite(x) for x in v))
-        if not ok:
-            raise TaskError(f"{self.path}.{key}: {v!r} must be a list of {size} finite numbers")
-        return np.array(v, float)
+def _array(values: tuple[float, ...] | None) -> np.ndarray | None:
+    return None if values is None else np.array(values, float)
 
 
 def _goal(data: Any, path: str) -> Goal:
-    f = _Map(data, path, ("position", "orientation", "joints_deg"))
-    pos, quat = f.vector("position", 3), f.vector("orientation", 4)
+    f = Fields(data, path, ("position", "orientation", "joints_deg"))
+    pos, quat = _array(f.numbers("position", 3)), _array(f.numbers("orientation", 4))
     joints = f.data.get("joints_deg")
     if quat is not None:
         if np.linalg.norm(quat) < 1e-9:
             raise TaskError(f"{path}.orientation: a zero quaternion; give [x, y, z, w] of norm 1")
         quat = quat / np.linalg.norm(quat)
     if joints is not None:
-        j = _Map(joints, path + ".joints_deg", tuple(map(str, joints))
-                 if isinstance(joints, dict) else ())
+        j = Fields(joints, path + ".joints_deg", None)
         if pos is not None:
             raise TaskError(f"{path}: give either position or joints_deg, not both")
         return Goal(joints={k: math.radians(j.number(k)) for k in j.data})
@@ -239,21 +207,20 @@ def _goal(data: Any, path: str) -> Goal:
 
 def parse_task(data: Any, where: str = "task") -> Task:
     """A :class:`Task` from a mapping as found in ``config/tasks/*.yaml``."""
-    f = _Map(data, where, ("description", "start", "motions", "hold", "cartesian_limits",
+    f = Fields(data, where, ("description", "start", "motions", "hold", "cartesian_limits",
                            "drive_limits", "joint_limits_deg"))
     if "start" not in f.data:
         raise TaskError(f"{where}.start: missing; give position: [x, y, z] or joints_deg")
     start = _goal(f.data["start"], where + ".start")
-    cl = _Map(f.data.get("cartesian_limits", {}), where + ".cartesian_limits",
+    cl = Fields(f.data.get("cartesian_limits", {}), where + ".cartesian_limits",
               ("max_trans_vel", "max_trans_acc"))
-    dl = _Map(f.data.get("drive_limits", {}), where + ".drive_limits",
+    dl = Fields(f.data.get("drive_limits", {}), where + ".drive_limits",
               ("max_velocity", "max_acceleration"))
     limits_deg = f.data.get("joint_limits_deg", {})
-    jl = _Map(limits_deg, where + ".joint_limits_deg",
-              tuple(map(str, limits_deg)) if isinstance(limits_deg, dict) else ())
+    jl = Fields(limits_deg, where + ".joint_limits_deg", None)
     joint_limits = {}
     for name in jl.data:
-        lo_hi = jl.vector(name, 2)
+        lo_hi = jl.numbers(name, 2)
         if not lo_hi[0] < lo_hi[1]:
             raise TaskError(f"{where}.joint_limits_deg.{name}: {list(lo_hi)} needs lower < upper")
         joint_limits[name] = (math.radians(lo_hi[0]), math.radians(lo_hi[1]))
@@ -263,7 +230,7 @@ def parse_task(data: Any, where: str = "task") -> Task:
     commands = []
     for i, m in enumerate(motions):
         p = f"{where}.motions[{i}]"
-        c = _Map(m, p, ("type", "goal", "interim", "center", "duration", "profile",
+        c = Fields(m, p, ("type", "goal", "interim", "center", "duration", "profile",
                         "velocity_scaling", "acceleration_scaling"))
         kind = c.data.get("type")
         if kind not in TYPES:
@@ -271,7 +238,7 @@ def parse_task(data: Any, where: str = "task") -> Task:
         if "goal" not in c.data:
             raise TaskError(f"{p}.goal: missing; give position: [x, y, z] (m) or joints_deg")
         goal = _goal(c.data["goal"], p + ".goal")
-        interim, center = c.vector("interim", 3), c.vector("center", 3)
+        interim, center = _array(c.numbers("interim", 3)), _array(c.numbers("center", 3))
         if kind == "CIRC" and (interim is None) == (center is None):
             raise TaskError(f"{p}: a CIRC needs exactly one of interim: [x, y, z] or center")
         if kind != "CIRC" and (interim is not None or center is not None):
@@ -288,7 +255,7 @@ def parse_task(data: Any, where: str = "task") -> Task:
                 raise TaskError(f"{p}.{key}: {s!r} must lie in (0, 1] (a Pilz scaling factor)")
             scaling[key] = s
         commands.append(Command(kind, goal, interim, center,
-                                c.number("duration", positive=True), profile, **scaling))
+                                c.optional_number("duration", positive=True), profile, **scaling))
     inf = math.inf
     return Task(start=start, commands=tuple(commands), hold=f.number("hold", 2.0, nonneg=True),
                 max_trans_vel=cl.number("max_trans_vel", inf, positive=True),
@@ -300,14 +267,7 @@ def parse_task(data: Any, where: str = "task") -> Task:
 
 def load_task(path: str | Path) -> Task:
     """Read and check a task YAML file."""
-    p = Path(path)
-    if not p.is_file():
-        raise TaskError(f"task file {str(p)!r} does not exist; give the path of a YAML file")
-    try:
-        data = yaml.safe_load(p.read_text())
-    except yaml.YAMLError as exc:
-        raise TaskError(f"task file {p}: not valid YAML ({exc})".replace("\n", " ")) from exc
-    return parse_task(data, where=f"task({p.name})")
+    return parse_task(read_yaml(path, "task file"), where=f"task({Path(path).name})")
 
 
 # --------------------------------------------------------------------------------------------

@@ -1,7 +1,9 @@
-"""Cross-section properties and rigid-body inertia of prismatic link pieces.
+"""Beams of the robot description: materials, cross-sections and the beam properties the RFE
+discretisation needs (section 2 of the paper), with the section formulas that turn a section and a
+material into them.
 
-Used to give every rfe and rigid link its mass and inertia tensor (section 2 of the paper) and
-every spring-damping element (sde) its stiffness: bending E I / dl and torsion G J / dl.
+Used to give every rfe its mass and rotary inertia and every spring-damping element (sde) its
+stiffness: bending E I / dl and torsion G J / dl.
 """
 
 from __future__ import annotations
@@ -9,9 +11,56 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-import numpy as np
+SHAPES: tuple[str, ...] = ("box", "tube", "rectangle", "circle")
+"""The cross-sections :class:`Section` knows."""
 
-from flexarm_ros.config import BeamProperties, Material, Section
+
+@dataclass(frozen=True)
+class Material:
+    """Isotropic linear-elastic material. ``shear_modulus`` defaults to E / (2 (1 + nu))."""
+
+    density: float  # kg/m^3
+    youngs_modulus: float  # Pa
+    poisson_ratio: float = 0.3
+    shear_modulus: float | None = None  # Pa; None -> E / (2 (1 + nu))
+
+    @property
+    def G(self) -> float:
+        """Shear modulus G in Pa."""
+        if self.shear_modulus is not None:
+            return self.shear_modulus
+        return self.youngs_modulus / (2.0 * (1.0 + self.poisson_ratio))
+
+
+@dataclass(frozen=True)
+class Section:
+    """Constant cross-section of a beam whose axis is x, in its y-z plane.
+
+    ``box``: square hollow section, ``outer``/``inner`` are the side lengths a_e/a_i;
+    ``tube``: circular hollow section, ``outer``/``inner`` are the radii r_e/r_i;
+    ``rectangle``: solid, ``width`` along y, ``height`` along z; ``circle``: solid, radius ``outer``.
+    """
+
+    shape: str
+    outer: float = 0.0
+    inner: float = 0.0
+    width: float = 0.0
+    height: float = 0.0
+
+
+@dataclass(frozen=True)
+class BeamProperties:
+    """What the RFE discretisation needs of a uniform beam (SI): bending stiffnesses E I_y, E I_z
+    (N m^2), torsional stiffness G J (N m^2), mass per length rho A (kg/m) and rotary inertia per
+    length about y, z and x (rho I_y, rho I_z, rho I_p; kg m)."""
+
+    EI_y: float
+    EI_z: float
+    GJ: float
+    rhoA: float
+    rhoI_y: float = 0.0
+    rhoI_z: float = 0.0
+    rhoI_p: float = 0.0
 
 
 @dataclass(frozen=True)
@@ -72,22 +121,3 @@ def beam_properties(section: Section, material: Material) -> BeamProperties:
     E, rho = material.youngs_modulus, material.density
     return BeamProperties(EI_y=E * sp.I_y, EI_z=E * sp.I_z, GJ=material.G * sp.J, rhoA=rho * sp.A,
                           rhoI_y=rho * sp.I_y, rhoI_z=rho * sp.I_z, rhoI_p=rho * sp.I_p)
-
-
-def prism_inertia(props: SectionProperties, density: float, length: float,
-                  mass: float | None = None) -> tuple[float, np.ndarray]:
-    """Mass and inertia tensor (about the centre of mass, axes x along the prism) of a prism.
-
-    I_xx = rho l I_p, I_yy = rho l I_y + m l^2/12, I_zz = rho l I_z + m l^2/12. If ``mass`` is
-    given (the paper's column), the tensor is scaled to it, keeping the shape's distribution.
-    """
-    m = density * props.A * length
-    inertia = np.diag([
-        density * length * props.I_p,
-        density * length * props.I_y + m * length**2 / 12.0,
-        density * length * props.I_z + m * length**2 / 12.0,
-    ])
-    if mass is not None and m > 0:
-        inertia *= mass / m
-        m = mass
-    return m, inertia

@@ -23,7 +23,7 @@ from flexarm_ros.description.motion import paper_motion
 from flexarm_ros.description.spec import paper_config
 from flexarm_ros.model import build_model
 from flexarm_ros.planner import PAPER, PRESETS, plan
-from flexarm_ros.planner.compensation import shaped_baseline
+from flexarm_ros.planner.shaping import shaped_baseline
 
 
 def main() -> None:

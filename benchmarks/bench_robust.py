@@ -27,8 +27,9 @@ from flexarm_ros.description.motion import paper_motion
 from flexarm_ros.description.spec import paper_config
 from flexarm_ros.model import build_model
 from flexarm_ros.planner import PRESETS, plan
-from flexarm_ros.planner.compensation import shaped_trajectory, step_converged
+from flexarm_ros.planner.problem import step_converged
 from flexarm_ros.planner.robust import ROBUST_SET, Variation, vary
+from flexarm_ros.planner.shaping import shaped_trajectory
 
 CHECKS = (Variation("nominal (n = 5)"), Variation("n = 10", n=10), Variation("n = 20", n=20),
           Variation("payload +20 %", payload=0.2), Variation("payload -20 %", payload=-0.2),

@@ -25,7 +25,7 @@ from flexarm_ros.description.motion import DRIVES
 from flexarm_ros.model import build_model
 from flexarm_ros.planner.path_compensation import compensate_trajectory, plan_path
 from flexarm_ros.planner.tasks import build_reference, load_task
-from flexarm_ros.planner.trajectory import JointTrajectory
+from flexarm_ros.trajectory import JointTrajectory
 
 
 def quintic_ptp(duration: float = 4.0, rate: float = 50.0) -> JointTrajectory:

@@ -139,55 +139,36 @@ def cmd_simulate(args: argparse.Namespace) -> int:
 
 
 def plan_settings(args: argparse.Namespace):
-    """PlanSettings from a preset and the command-line overrides (degrees nowhere here)."""
-    from dataclasses import replace
+    """PlanSettings from ``--preset`` and the command-line overrides (degrees nowhere here)."""
+    from flexarm_ros.planner.settings import DEFAULT_PRESET, settings_with_overrides
 
-    from flexarm_ros.planner import PRESETS, Limits
-
-    if args.preset not in PRESETS:
-        raise ConfigError(f"--preset: {args.preset!r} is not one of {sorted(PRESETS)}")
-    settings = PRESETS[args.preset]
-    changes = {k: v for k, v in {
+    args.preset = args.preset or DEFAULT_PRESET
+    return settings_with_overrides(args.preset, {
         "method": args.method, "knots": args.knots, "objective": args.objective,
         "boundary": args.boundary, "residual_time": args.residual_time,
         "max_evaluations": args.max_evaluations, "step": args.step, "sample_rate": args.rate,
-    }.items() if v is not None}
-    if args.drives:
-        changes["drives"] = tuple(d.strip() for d in args.drives.split(",") if d.strip())
-    if args.max_velocity is not None or args.max_acceleration is not None:
-        lim = settings.limits  # a value on the command line holds for every drive
-        changes["limits"] = Limits(
-            (args.max_velocity,) if args.max_velocity is not None else lim.velocity,
-            (args.max_acceleration,) if args.max_acceleration is not None else lim.acceleration)
-    return replace(settings, **changes)
+        "drives": args.drives, "max_velocity": args.max_velocity,
+        "max_acceleration": args.max_acceleration}, preset_field="--preset")
 
 
 def cmd_plan_task(args: argparse.Namespace) -> int:
     """``flexarm plan --task FILE``: a task in space, uncompensated / static / full."""
-    from dataclasses import replace
-
     from flexarm_ros.model import build_model
-    from flexarm_ros.planner import Limits
     from flexarm_ros.planner.path_compensation import plan_path, task_settings
+    from flexarm_ros.planner.settings import settings_with_overrides
     from flexarm_ros.planner.tasks import build_reference, load_task
-    from flexarm_ros.planner.trajectory import validate
     from flexarm_ros.plots import plot_task
+    from flexarm_ros.trajectory import validate
 
     task = load_task(args.task)
     model = build_model(_model_config(args))
     reference = build_reference(model, task).reference()
-    settings = task_settings(reference, task.hold)
-    lim = settings.limits
-    vel = args.max_velocity or (task.max_velocity if np.isfinite(task.max_velocity) else None)
-    acc = args.max_acceleration or (task.max_acceleration if np.isfinite(task.max_acceleration)
-                                    else None)
-    changes = {k: v for k, v in {"knots": args.knots, "max_evaluations": args.max_evaluations,
-                                  "step": args.step, "sample_rate": args.rate}.items()
-               if v is not None}
-    if args.drives:
-        changes["drives"] = tuple(d.strip() for d in args.drives.split(",") if d.strip())
-    changes["limits"] = Limits((vel,) if vel else lim.velocity, (acc,) if acc else lim.acceleration)
-    settings = replace(settings, **changes)
+    finite = lambda v: v if np.isfinite(v) else None
+    settings = settings_with_overrides(task_settings(reference, task.hold), {
+        "knots": args.knots, "max_evaluations": args.max_evaluations, "step": args.step,
+        "sample_rate": args.rate, "drives": args.drives,
+        "max_velocity": args.max_velocity or finite(task.max_velocity),
+        "max_acceleration": args.max_acceleration or finite(task.max_acceleration)})
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     print(f"planning task {args.task}: {reference.duration:.2f} s + {task.hold:g} s hold, drives "
@@ -302,7 +283,7 @@ def within_joint_limits(model, traj, what: str) -> None:
 def nominal_samples(model, motion, rate: float = 100.0):
     """The motion's drives sampled at ``rate`` over its duration, as a trajectory."""
     from flexarm_ros.model.drives import drive_arrays
-    from flexarm_ros.planner.trajectory import JointTrajectory
+    from flexarm_ros.trajectory import JointTrajectory
 
     t = np.linspace(0.0, motion.duration, max(2, int(round(motion.duration * rate)) + 1))
     pos, vel, acc = drive_arrays(motion, t, model.drive_names)
@@ -330,8 +311,9 @@ def _plan_with_figures(args: argparse.Namespace, figure_processes) -> int:
     from flexarm_ros.figure_process import draw_plan_figures
     from flexarm_ros.model import build_model
     from flexarm_ros.planner import plan
-    from flexarm_ros.planner.compensation import corrected_drives, shaped_baseline
-    from flexarm_ros.planner.trajectory import validate
+    from flexarm_ros.planner.settings import corrected_drives
+    from flexarm_ros.planner.shaping import shaped_baseline
+    from flexarm_ros.trajectory import validate
 
     settings = plan_settings(args)
     model = build_model(_model_config(args))
@@ -465,8 +447,9 @@ def build_parser() -> argparse.ArgumentParser:
                    "paper arm: config/motions/paper_90.yaml)")
     pl.add_argument("--task", help="task YAML in space (config/tasks/*.yaml: PTP, LIN, CIRC); "
                     "plans uncompensated, static and full compensation of P along its path")
-    pl.add_argument("--preset", default="paper", help="paper (section 3 as published) | full | "
-                    "robust (full with n3 = 20, planned with --robust)")
+    pl.add_argument("--preset", help="full (the default: drives 1-3, 3D error + residual "
+                    "vibration) | paper (section 3 as published) | robust (full with n3 = 20, "
+                    "planned with --robust)")
     pl.add_argument("--method", choices=["nelder-mead", "least-squares", "learned",
                                          "learned+refine"],
                     help="the optimiser, or the learned planner (--model) alone or as its start")

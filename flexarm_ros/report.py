@@ -140,7 +140,7 @@ def _desired_path(run: dict) -> tuple[np.ndarray, np.ndarray] | None:
     on the pose stamps of the first executed trajectory of the same duration, if there is one."""
     from flexarm_ros.execution.validation import msg_to_trajectory
     from flexarm_ros.model.dynamics import points
-    from flexarm_ros.planner.trajectory import sample
+    from flexarm_ros.trajectory import sample
 
     if not run["nominal"] or not run["summaries"]:
         return None

@@ -1,7 +1,8 @@
 #!/usr/bin/env python3
 """Fingerprints of the shipped examples, to show that a refactoring changed no output.
 
-Runs the ``flexarm`` command on the shipped examples (plans of every preset and task, the UR5
+Runs the ``flexarm`` command of this checkout (``python -m flexarm_ros.cli`` from its root) on the
+shipped examples (plans of every preset and task, the UR5
 move, a simulation, the model description, the URDF export) into a temporary directory and prints
 one SHA-256 per output file as JSON. Figures (PNG) are left out (matplotlib metadata) and so are
 the wall-clock fields of ``result.json`` (``*time_s``, ``*wall*``, ``*seconds*``): everything else
@@ -59,8 +60,12 @@ def _scrub(value: object) -> object:
     return value
 
 
-def _digest(path: Path) -> str:
+def _digest(path: Path, tmp: Path | None = None) -> str:
+    """SHA-256 of a file, the checkout's and the run directory's paths replaced by placeholders
+    (two checkouts print the same text), JSON without its wall-clock fields."""
     data = path.read_bytes()
+    if tmp is not None:
+        data = data.replace(str(tmp).encode(), b"<tmp>").replace(str(ROOT).encode(), b"<root>")
     if path.suffix == ".json":
         data = json.dumps(_scrub(json.loads(data)), sort_keys=True).encode()
     return hashlib.sha256(data).hexdigest()[:16]
@@ -68,6 +73,7 @@ def _digest(path: Path) -> str:
 
 def _bag_digest(tmp: Path) -> dict[str, str]:
     """A bag of fixed messages written by the recorder: its .mcap and metadata.yaml."""
+    sys.path.insert(0, str(ROOT))  # this checkout's recorder
     from sensor_msgs.msg import JointState
 
     from flexarm_ros.recorder import BagRecorder
@@ -94,14 +100,15 @@ def main() -> int:
                 continue
             d = tmp / name
             d.mkdir()
-            cmd = ["flexarm"] + [a.format(out=d) for a in argv]
+            # the checkout's own code (cwd on sys.path), whatever the venv has installed
+            cmd = [sys.executable, "-m", "flexarm_ros.cli"] + [a.format(out=d) for a in argv]
             run = subprocess.run(cmd, cwd=ROOT, env=env, capture_output=True, text=True)
             out[f"{name}/exit"] = str(run.returncode)
             if name == "model_json":
-                out[f"{name}/stdout"] = hashlib.sha256(run.stdout.encode()).hexdigest()[:16]
+                (d / "stdout.json").write_text(run.stdout)
             for p in sorted(d.rglob("*")):
                 if p.is_file() and p.suffix != ".png":
-                    out[f"{name}/{p.relative_to(d)}"] = _digest(p)
+                    out[f"{name}/{p.relative_to(d)}"] = _digest(p, tmp)
         if not only or "bag" in only:
             out.update(_bag_digest(tmp))
     json.dump(out, sys.stdout, indent=1, sort_keys=True)

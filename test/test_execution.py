@@ -17,7 +17,7 @@ import pytest
 
 from flexarm_ros.description.motion import DRIVES
 from flexarm_ros.description.spec import load_manipulator
-from flexarm_ros.execution.run import Execution, drive_histories, resting_state, simulate_run
+from flexarm_ros.execution.run import Execution, resting_state, simulate_run
 from flexarm_ros.execution.validation import (
     PositionLimits,
     TrajectoryRejectedError,
@@ -26,6 +26,7 @@ from flexarm_ros.execution.validation import (
 )
 from flexarm_ros.model import build_model, simulate_drives
 from flexarm_ros.model.simulate import time_grid
+from flexarm_ros.trajectory import commanded
 
 INITIAL = [0.0, math.radians(45.0), 0.0, 0.0, math.radians(135.0), 0.0]
 
@@ -104,7 +105,7 @@ def test_a_run_equals_simulate_drives_on_the_same_histories():
     rest = resting_state(model, np.array(INITIAL))
     sim = simulate_run(model, traj, 0.5)
     grid = time_grid(traj.duration + 0.5, model.config.integrator.step)
-    offline = simulate_drives(model, grid, *drive_histories(traj, grid))
+    offline = simulate_drives(model, grid, *commanded(traj, grid))
     assert np.array_equal(sim.P, offline.P)
     ex = Execution(1, traj, sim)
     assert np.allclose(ex.state(0.0).phi, rest.phi, atol=1e-12)  # starts at equilibrium

@@ -25,7 +25,7 @@ from flexarm_ros.model import build_model, simulate_drives
 from flexarm_ros.model.simulate import time_grid
 from flexarm_ros.nodes.planner_node import PlannerNode
 from flexarm_ros.nodes.recording import LATCHED
-from flexarm_ros.planner.trajectory import sample
+from flexarm_ros.trajectory import sample
 
 pytest.register_assert_rewrite("ros_helpers")
 from paper_geometry import closed_form_P

@@ -24,9 +24,9 @@ from flexarm_ros.description.spec import Payload, paper_config
 from flexarm_ros.errors import ConfigError
 from flexarm_ros.model import build_model
 from flexarm_ros.planner.batch import run_serial
-from flexarm_ros.planner.compensation import Problem
 from flexarm_ros.planner.learned import LearnedPlanner, answer, refine, score
 from flexarm_ros.planner.library import MotionParameters, family_motion, item_model, load_grid
+from flexarm_ros.planner.problem import Problem
 
 N = 2
 RANGES = {"theta1_travel": [60.0, 120.0], "theta2_start": [40.0, 50.0],

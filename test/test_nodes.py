@@ -37,7 +37,7 @@ from flexarm_ros.nodes.messages import time_to_seconds
 from flexarm_ros.nodes.planner_node import PlannerNode
 from flexarm_ros.nodes.recording import LATCHED
 from flexarm_ros.nodes.simulator_node import SimulatorNode
-from flexarm_ros.planner.trajectory import sample
+from flexarm_ros.trajectory import sample
 
 pytest.register_assert_rewrite("ros_helpers")
 from ros_helpers import Inbox, executor_for, only_bag, overrides, read_bag, spin_for, spin_until

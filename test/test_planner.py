@@ -15,9 +15,10 @@ from flexarm_ros.errors import ConfigError
 from flexarm_ros.model import build_model
 from flexarm_ros.model.simulate import simulate_drives
 from flexarm_ros.planner import PAPER, Limits, PlanSettings, plan
-from flexarm_ros.planner.compensation import Problem, spline_basis
+from flexarm_ros.planner.problem import Problem
 from flexarm_ros.planner.shaping import shape, shaper
-from flexarm_ros.planner.trajectory import sample, validate
+from flexarm_ros.planner.splines import spline_basis
+from flexarm_ros.trajectory import sample, validate
 
 
 @pytest.fixture(scope="module")
@@ -79,7 +80,7 @@ def test_the_papers_natural_spline_is_scipys():
     acceleration, inside and outside the nodes, for 2 to 9 uneven nodes and several columns."""
     from scipy.interpolate import CubicSpline
 
-    from flexarm_ros.planner.compensation import NaturalCubicSpline
+    from flexarm_ros.planner.splines import NaturalCubicSpline
 
     rng = np.random.default_rng(7)
     for n in (2, 3, 6, 9):
@@ -184,7 +185,8 @@ def test_cli_plan_writes_results_and_figures(tmp_path, capsys):
     motion.write_text("duration: 1.5\ndrives: {theta1: {end: 20}, theta2: {start: 45, end: 46},"
                       " theta4y: 135}\n")
     out = tmp_path / "plan"
-    assert main(["plan", "--n", "1", "--motion", str(motion), "--knots", "2", "--step", "0.01",
+    assert main(["plan", "--preset", "paper", "--n", "1", "--motion", str(motion), "--knots", "2",
+                 "--step", "0.01",
                  "--max-evaluations", "40", "--out", str(out)]) == 0
     data = json.loads((out / "result.json").read_text())
     assert data["objective_after"] < data["objective_before"]
@@ -229,7 +231,7 @@ def test_sensitivity_jacobian_matches_central_differences_of_whole_simulations(
     model, motion = cheap
     model = build_model(model.config.with_integrator(step=0.02))
     problem = Problem(model, motion, settings)
-    from flexarm_ros.planner.compensation import initial_guess
+    from flexarm_ros.planner.search import initial_guess
 
     x = initial_guess(problem) + np.radians(0.5) * np.cos(np.arange(problem.size))
     J = problem.jacobian(x, every=1)
@@ -272,8 +274,9 @@ def test_robust_objective_is_the_p_norm_of_the_vibrations_and_its_jacobian_exact
     """The robust mode's stacked residuals have the squared norm |r_0|^2 + w ((1/N) sum E_i^p)^(1/p)
     (E_i: the other models' residual-window energies, from their own problems), and its exact
     Jacobian (including the change of the p-norm's weights) matches central differences."""
-    from flexarm_ros.planner.compensation import Ensemble, initial_guess
+    from flexarm_ros.planner.ensemble import Ensemble
     from flexarm_ros.planner.robust import Variation, vary
+    from flexarm_ros.planner.search import initial_guess
 
     model, motion = cheap
     model = build_model(model.config.with_integrator(step=0.02))
@@ -330,7 +333,7 @@ def test_robust_plan_lowers_the_residual_vibration_on_the_other_models(cheap):
     """The robust mode adds the other models' residual vibration to the objective: executed on
     them, its trajectory leaves less vibration than the nominal plan's (which knew one model),
     while on the nominal model it cannot beat the nominal plan's objective."""
-    from flexarm_ros.planner.compensation import step_converged
+    from flexarm_ros.planner.problem import step_converged
     from flexarm_ros.planner.robust import Variation, vary
 
     model, motion = cheap

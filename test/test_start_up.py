@@ -89,7 +89,8 @@ def test_numba_starts_without_scipy_linalg_and_the_sensitivities_still_use_blas(
         import json, sys
         import numpy as np
         from flexarm_ros.model.statics import static_equilibrium
-        from flexarm_ros.planner.compensation import PlanSettings, Problem
+        from flexarm_ros.planner.problem import Problem
+        from flexarm_ros.planner.settings import PlanSettings
 
         static_equilibrium(model, np.radians([0, 45, 0, 0, 135, 0]))
         before = "scipy.linalg" in sys.modules

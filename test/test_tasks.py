@@ -14,7 +14,7 @@ from flexarm_ros.model import build_model
 from flexarm_ros.model.dynamics import points
 from flexarm_ros.model.statics import static_equilibrium
 from flexarm_ros.planner import ik
-from flexarm_ros.planner.statics import static_compensation_point
+from flexarm_ros.planner.static_compensation import static_compensation_point
 from flexarm_ros.planner.tasks import TaskError, build_reference, parse_task, time_law
 
 
@@ -173,8 +173,8 @@ def _quick_settings(reference, hold):
 def test_full_compensation_follows_the_task_path_better_than_static_and_none(coarse):
     from dataclasses import replace
 
-    from flexarm_ros.planner.compensation import Problem
     from flexarm_ros.planner.path_compensation import plan_path
+    from flexarm_ros.planner.problem import Problem
 
     task = parse_task({**LINE, "drive_limits": {}, "cartesian_limits": {}, "hold": 0.5,
                        "motions": [{"type": "LIN", "goal": {"position": [2.6, 0.3, 1.8]},
@@ -205,9 +205,9 @@ def test_full_compensation_follows_the_task_path_better_than_static_and_none(coa
 def test_filter_core_keeps_joint_names_and_timing_and_reduces_the_error(coarse):
     from dataclasses import replace
 
-    from flexarm_ros.planner.compensation import Problem
     from flexarm_ros.planner.path_compensation import compensate_trajectory
-    from flexarm_ros.planner.trajectory import JointTrajectory
+    from flexarm_ros.planner.problem import Problem
+    from flexarm_ros.trajectory import JointTrajectory
 
     # a rigid quintic PTP as an upstream planner would send it, joints in another order
     t = np.linspace(0.0, 2.0, 41)
@@ -256,8 +256,8 @@ def p_ref(model, traj):
 def test_exact_jacobian_of_a_task_problem_matches_central_differences(coarse, objective):
     from dataclasses import replace
 
-    from flexarm_ros.planner.compensation import Problem
     from flexarm_ros.planner.path_compensation import TASK_SETTINGS
+    from flexarm_ros.planner.problem import Problem
 
     task = parse_task({"start": {"position": [2.6, -0.1, 1.8]}, "hold": 0.3, "motions": [
         {"type": "LIN", "goal": {"position": [2.6, 0.1, 1.8]}, "duration": 0.8,

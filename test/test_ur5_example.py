@@ -48,7 +48,7 @@ from flexarm_ros.model.dynamics import points
 from flexarm_ros.nodes.planner_node import PlannerNode
 from flexarm_ros.nodes.recording import LATCHED
 from flexarm_ros.nodes.simulator_node import SimulatorNode
-from flexarm_ros.planner.trajectory import JointTrajectory, sample
+from flexarm_ros.trajectory import JointTrajectory, sample
 
 pytest.register_assert_rewrite("ros_helpers")
 from ros_helpers import Inbox, executor_for, overrides, spin_until

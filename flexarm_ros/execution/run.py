@@ -21,7 +21,7 @@ import numpy as np
 
 from flexarm_ros.model import Simulation, simulate_drives
 from flexarm_ros.model.simulate import time_grid
-from flexarm_ros.planner.trajectory import JointTrajectory, sample
+from flexarm_ros.trajectory import JointTrajectory, commanded
 
 
 @dataclass(frozen=True)
@@ -41,37 +41,13 @@ class ArmState:
     tip: np.ndarray
 
 
-def drive_histories(traj: JointTrajectory, t: np.ndarray
-                    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Drive angles, rates and accelerations on the grid ``t``: the trajectory's interpolation,
-    then at rest at its last point after its end (the hold)."""
-    pos, vel, acc, _ = sample(traj, t)
-    after = t > traj.duration
-    vel[after] = 0.0
-    acc[after] = 0.0
-    return pos, vel, acc
-
-
-def in_model_order(model: Any, traj: JointTrajectory) -> JointTrajectory:
-    """``traj`` with its columns in the model's drive order (it must name every drive once)."""
-    names = tuple(model.drive_names)
-    if tuple(traj.joint_names) == names:
-        return traj
-    if sorted(traj.joint_names) != sorted(names):
-        raise ValueError(f"joint_names: {list(traj.joint_names)} must name each drive of the "
-                         f"robot once: {list(names)}")
-    k = [traj.joint_names.index(n) for n in names]
-    return JointTrajectory(traj.t, traj.positions[:, k], traj.velocities[:, k],
-                           traj.accelerations[:, k], traj.efforts[:, k], names)
-
-
 def simulate_run(model: Any, traj: JointTrajectory, hold_time: float,
                  start: ArmState | None = None) -> Simulation:
     """Integrate eq. (5) over the trajectory plus ``hold_time`` s at its last point. The flexible
     coordinates start from ``start`` (the state the arm is in), or from the static equilibrium
     at the first point when ``start`` is None (the arm has not moved yet)."""
     t = time_grid(traj.duration + hold_time, model.config.integrator.step)
-    pos, vel, acc = drive_histories(in_model_order(model, traj), t)
+    pos, vel, acc = commanded(traj.reordered(model.drive_names), t)
     if start is None:
         return simulate_drives(model, t, pos, vel, acc)
     return simulate_drives(model, t, pos, vel, acc, phi0=start.phi, phid0=start.phi_d)
@@ -80,7 +56,7 @@ def simulate_run(model: Any, traj: JointTrajectory, hold_time: float,
 def reference_path(model: Any, reference: JointTrajectory, t: np.ndarray) -> np.ndarray:
     """P of the rigid arm at the ``reference`` angles on the grid ``t`` (held after its end):
     the desired path r_P^0 of eqs. (7)-(8) when the reference is the nominal trajectory."""
-    pos, vel, acc = drive_histories(in_model_order(model, reference), t)
+    pos, vel, acc = commanded(reference.reordered(model.drive_names), t)
     return simulate_drives(model, t, pos, vel, acc, moments=False).P_rigid
 
 

@@ -48,7 +48,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from flexarm_ros.planner.trajectory import (
+from flexarm_ros.trajectory import (
     JointTrajectory,
     Limits,
     TrajectoryError,

@@ -22,7 +22,7 @@ from sensor_msgs.msg import JointState
 from trajectory_msgs.msg import JointTrajectory as JointTrajectoryMsg
 from trajectory_msgs.msg import JointTrajectoryPoint
 
-from flexarm_ros.planner.trajectory import JointTrajectory
+from flexarm_ros.trajectory import JointTrajectory
 
 NS_PER_S = 1_000_000_000
 

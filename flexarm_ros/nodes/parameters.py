@@ -10,7 +10,7 @@ from __future__ import annotations
 import math
 import sys
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -21,8 +21,9 @@ from rclpy.utilities import remove_ros_args
 
 from flexarm_ros.description.spec import ManipulatorConfig, load_manipulator
 from flexarm_ros.errors import ConfigError
-from flexarm_ros.planner import PRESETS, PlanSettings
-from flexarm_ros.planner.trajectory import Limits
+from flexarm_ros.planner import PlanSettings
+from flexarm_ros.planner.settings import settings_with_overrides
+from flexarm_ros.trajectory import Limits
 
 LEARNED_METHODS = ("learned", "learned+refine")
 """Planner methods that answer with the learned planner of ``learned_model``."""
@@ -78,26 +79,20 @@ def limits_from(max_velocity: float, max_acceleration: float) -> Limits:
     return Limits.uniform(lim(max_velocity), lim(max_acceleration))
 
 
-def settings_from(values: Mapping[str, Any]) -> PlanSettings:
-    """``PRESETS[preset]`` with the overrides that are set (``method`` "", ``knots`` 0,
-    ``max_evaluations`` 0, ``sample_rate`` 0 and drive limits 0 keep the preset's)."""
-    preset = values["preset"]
-    if preset not in PRESETS:
-        raise ConfigError(f"preset: {preset!r} is not one of {sorted(PRESETS)}")
-    base = PRESETS[preset].limits
-    vmax, amax = values["max_velocity"], values["max_acceleration"]
-    changes: dict[str, Any] = {"limits": Limits(  # a parameter's limit holds for every drive
-        (float(vmax),) if vmax > 0 else base.velocity,
-        (float(amax),) if amax > 0 else base.acceleration)}
-    if values["method"] and values["method"] not in LEARNED_METHODS:  # the model's settings
-        changes["method"] = values["method"]
-    if values["knots"] > 0:
-        changes["knots"] = int(values["knots"])
-    if values["max_evaluations"] > 0:
-        changes["max_evaluations"] = int(values["max_evaluations"])
-    if values["sample_rate"] > 0:
-        changes["sample_rate"] = float(values["sample_rate"])
-    return replace(PRESETS[preset], **changes)
+def set_value(values: Mapping[str, Any], key: str) -> Any:
+    """A numeric parameter's value, or None where the parameter says "keep the preset's" (0 or
+    less: the node parameters cannot be unset)."""
+    return values[key] if values[key] > 0 else None
+
+
+def settings_from(values: Mapping[str, Any], base: PlanSettings | None = None) -> PlanSettings:
+    """``PRESETS[preset]`` (or ``base``) with the overrides that are set (``method`` "",
+    ``knots`` 0, ``max_evaluations`` 0, ``sample_rate`` 0 and drive limits 0 keep the preset's;
+    a learned method plans with the model's settings)."""
+    method = values["method"] if values["method"] not in LEARNED_METHODS else None
+    return settings_with_overrides(base or values["preset"], {
+        "method": method, **{k: set_value(values, k) for k in (
+            "knots", "max_evaluations", "sample_rate", "max_velocity", "max_acceleration")}})
 
 
 def drive_positions(values: Sequence[float] | None, name: str, drives: Sequence[str],

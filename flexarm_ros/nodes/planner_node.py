@@ -84,12 +84,12 @@ from flexarm_ros.nodes.parameters import (
     Param,
     declare,
     manipulator_from,
+    set_value,
     settings_from,
 )
 from flexarm_ros.nodes.process import run_node
 from flexarm_ros.nodes.recording import LATCHED, NodeRecorder
 from flexarm_ros.planner import PlanResult, PlanSettings, plan
-from flexarm_ros.planner.compensation import corrected_drives
 from flexarm_ros.planner.library import robot_fingerprint
 from flexarm_ros.planner.path_compensation import (
     TASK_SETTINGS,
@@ -98,8 +98,9 @@ from flexarm_ros.planner.path_compensation import (
     reference_from_trajectory,
     task_settings,
 )
+from flexarm_ros.planner.settings import DEFAULT_PRESET, corrected_drives, settings_with_overrides
 from flexarm_ros.planner.tasks import TaskError, build_reference, parse_task, task_from_points
-from flexarm_ros.planner.trajectory import JointTrajectory, Limits
+from flexarm_ros.trajectory import JointTrajectory
 
 CONTROLLER_QOS = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
                             durability=DurabilityPolicy.VOLATILE)
@@ -123,7 +124,7 @@ PARAMETERS = (
     Param("theta2_end_deg", 50.0, "link-2 angle at the end (deg; when motion_file is '')"),
     Param("duration", 5.0, "motion time t_k in s (when motion_file is '')", low=1e-3,
           high=MAX_DURATION_S),
-    Param("preset", "full", "planner formulation: 'full' (drives 1-3, rest-to-rest, 3D error and "
+    Param("preset", DEFAULT_PRESET, "planner formulation: 'full' (drives 1-3, rest-to-rest, 3D error and "
           "residual vibration, least squares) or 'paper' (section 3; its spline jumps the drive "
           "velocity at t0)"),
     Param("method", "", "'nelder-mead' or 'least-squares'; 'learned' (the learned planner of "
@@ -392,19 +393,16 @@ class PlannerNode(Node):
                           task_limits: tuple[float, float] | None = None) -> PlanSettings:
         """The task preset for ``reference`` with the parameters that are set (drive limits:
         the task's, else the node's, else the preset's)."""
-        base = replace(TASK_SETTINGS, approach_time=float(values["filter_approach_time"]))
         vel, acc = task_limits or (0.0, 0.0)
         vel = vel if 0 < vel < float("inf") else values["max_velocity"]
         acc = acc if 0 < acc < float("inf") else values["max_acceleration"]
-        changes: dict[str, Any] = {"limits": Limits(
-            (float(vel),) * len(base.limits.velocity) if vel > 0 else base.limits.velocity,
-            (float(acc),) * len(base.limits.acceleration) if acc > 0
-            else base.limits.acceleration)}
-        for key in ("max_evaluations", "sample_rate"):
-            if values[key] > 0:
-                changes[key] = values[key]
-        settings = task_settings(reference, hold, replace(base, **changes))
-        return replace(settings, knots=int(values["knots"])) if values["knots"] > 0 else settings
+        base = settings_with_overrides(TASK_SETTINGS, {
+            "approach_time": float(values["filter_approach_time"]),
+            "max_velocity": vel if vel > 0 else None, "max_acceleration": acc if acc > 0 else None,
+            "max_evaluations": set_value(values, "max_evaluations"),
+            "sample_rate": set_value(values, "sample_rate")})
+        return settings_with_overrides(task_settings(reference, hold, base),
+                                       {"knots": set_value(values, "knots")})
 
     def _submit_spatial(self, source: str, label: str, work: Any) -> None:
         """Queue a task/filter job; ``work(model, values, progress)`` -> (result, extras)."""

@@ -125,8 +125,8 @@ from flexarm_ros.nodes.parameters import (
 )
 from flexarm_ros.nodes.process import run_node
 from flexarm_ros.nodes.recording import LATCHED, DuplicateFilter, NodeRecorder
-from flexarm_ros.planner.trajectory import JointTrajectory
 from flexarm_ros.recorder.cdr import tf_message
+from flexarm_ros.trajectory import JointTrajectory
 
 TRAJECTORY_QOS = ("both", "transient_local", "volatile")
 FAST_TICK_S = 0.001

@@ -37,17 +37,6 @@ from flexarm_ros.description.motion import Motion
 from flexarm_ros.description.spec import ManipulatorConfig
 from flexarm_ros.errors import ConfigError
 from flexarm_ros.model.rfe import RfeModel
-from flexarm_ros.planner.compensation import (
-    INITIAL_SIMPLEX_STEP,
-    PlanResult,
-    PlanSettings,
-    Problem,
-    plan,
-    rigid_model,
-    settings_from_dict,
-    settings_to_dict,
-    step_converged,
-)
 from flexarm_ros.planner.library import (
     Library,
     MotionParameters,
@@ -56,7 +45,10 @@ from flexarm_ros.planner.library import (
     read_columns,
     robot_fingerprint,
 )
-from flexarm_ros.planner.trajectory import JointTrajectory
+from flexarm_ros.planner.problem import Problem, rigid_model, step_converged
+from flexarm_ros.planner.search import INITIAL_SIMPLEX_STEP, PlanResult, plan
+from flexarm_ros.planner.settings import PlanSettings, settings_from_dict, settings_to_dict
+from flexarm_ros.trajectory import JointTrajectory
 
 LEARNED_VERSION = 1
 """Format version of a learned-planner file; another version is refused."""

@@ -42,14 +42,15 @@ from flexarm_ros.description.motion import Motion, load_motion
 from flexarm_ros.description.spec import ManipulatorConfig, Payload
 from flexarm_ros.errors import ConfigError
 from flexarm_ros.model.rfe import RfeModel, build_model
-from flexarm_ros.planner.compensation import (
+from flexarm_ros.planner.search import plan
+from flexarm_ros.planner.settings import (
     PRESETS,
     PlanSettings,
     corrected_drives,
-    plan,
     settings_to_dict,
+    settings_with_overrides,
 )
-from flexarm_ros.planner.trajectory import JointTrajectory, Limits, validate
+from flexarm_ros.trajectory import JointTrajectory, validate
 
 LIBRARY_VERSION = 1
 """Format version of a library directory (``library.json``, the journal's records)."""
@@ -271,29 +272,19 @@ def parse_grid(data: Any, where: str = "grid", base: Path | None = None) -> Grid
     if not isinstance(presets, list) or not presets or any(p not in PRESETS for p in presets):
         raise ConfigError(f"{where}.presets: {presets!r} must be a list of {sorted(PRESETS)}")
     o = Fields(f.sub("overrides") or {}, f"{where}.overrides", OVERRIDES)
-    changes: dict[str, Any] = {}
-    if o.has("method"):
-        changes["method"] = o.data["method"]
-    if o.has("knots"):
-        changes["knots"] = o.integer("knots", 0, minimum=2)
-    if o.has("max_evaluations"):
-        changes["max_evaluations"] = o.integer("max_evaluations", 0, minimum=1)
-    for name in ("tolerance", "step", "sample_rate"):
-        if o.has(name):
-            changes[name] = o.number(name, positive=True)
-
-    def limits(s: PlanSettings) -> Limits:
-        vel, acc = (o.number(k, positive=True) if o.has(k) else None
-                    for k in ("max_velocity", "max_acceleration"))
-        return Limits(s.limits.velocity if vel is None else (vel,) * len(s.limits.velocity),
-                      s.limits.acceleration if acc is None else (acc,) * len(s.limits.acceleration))
+    given: dict[str, Any] = {
+        "method": o.data.get("method"),
+        "knots": o.integer("knots", 0, minimum=2) if o.has("knots") else None,
+        "max_evaluations": o.integer("max_evaluations", 0, minimum=1)
+        if o.has("max_evaluations") else None,
+        **{k: o.optional_number(k, positive=True) for k in (
+            "tolerance", "step", "sample_rate", "max_velocity", "max_acceleration")}}
     from flexarm_ros.model import build_model
 
     robot_model = build_model(cfg)  # the drives each preset corrects, by name (stored so)
     try:
-        settings = {p: replace(PRESETS[p], **changes, limits=limits(PRESETS[p]),
-                               drives=corrected_drives(robot_model, PRESETS[p]))
-                    for p in presets}
+        settings = {p: settings_with_overrides(PRESETS[p], {
+            **given, "drives": corrected_drives(robot_model, PRESETS[p])}) for p in presets}
     except ConfigError as exc:
         raise ConfigError(f"{where}.overrides: {exc}") from exc
     if f.has("grid") == f.has("sample"):

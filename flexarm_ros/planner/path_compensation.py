@@ -3,11 +3,11 @@ trajectories from an upstream planner (filter mode), with three levels compared 
 
 * **uncompensated**: the rigid-arm reference executed as it is by the flexible arm;
 * **static compensation only**: at every instant the drive angles that would put the *sagging*
-  arm's P on the path at rest (:func:`flexarm_ros.planner.statics.static_compensation_point`,
+  arm's P on the path at rest (:func:`flexarm_ros.planner.static_compensation.static_compensation_point`,
   computed at knots along the motion and splined in time; the arm starts resting at the
   compensated start);
 * **full compensation**: the planner of eqs. 7-9 with the task's path as r_P^0(t) (a
-  :class:`~flexarm_ros.planner.compensation.Reference`), the 3-D error of P against it plus the
+  :class:`~flexarm_ros.planner.problem.Reference`), the 3-D error of P against it plus the
   residual vibration after the end in the objective, a 2 s approach from rest at the nominal
   start, started from the static compensation.
 
@@ -28,17 +28,12 @@ from scipy.interpolate import CubicSpline
 from flexarm_ros.model.rfe import RfeModel
 from flexarm_ros.model.simulate import Simulation
 from flexarm_ros.planner import ik
-from flexarm_ros.planner.compensation import (
-    PlanResult,
-    PlanSettings,
-    Problem,
-    Reference,
-    plan,
-    step_converged,
-)
-from flexarm_ros.planner.statics import WRIST_AND_ARM, static_compensation_point
+from flexarm_ros.planner.problem import Problem, Reference, step_converged
+from flexarm_ros.planner.search import PlanResult, plan
+from flexarm_ros.planner.settings import PlanSettings
+from flexarm_ros.planner.static_compensation import WRIST_AND_ARM, static_compensation_point
 from flexarm_ros.planner.tasks import TaskError
-from flexarm_ros.planner.trajectory import JointTrajectory, Limits, sample
+from flexarm_ros.trajectory import JointTrajectory, Limits, sample, sample_times
 
 TASK_SETTINGS = PlanSettings(
     drives=("theta1", "theta2", "theta3", "theta4y"), knots=14, residual_weight=100.0,
@@ -132,10 +127,7 @@ def sampled(reference: Reference, rate: float, joint_names: tuple[str, ...]) -> 
     """The reference's drives (``joint_names``: the model's drives, the reference's column
     order) over [0, t_k] sampled at ``rate`` (exact values, rates and accelerations; zero
     efforts): the trajectory a controller would get without compensation."""
-    n = int(np.floor(reference.duration * rate + 1e-9))
-    t = np.arange(n + 1) / rate
-    if reference.duration - t[-1] > 1e-9:
-        t = np.append(t, reference.duration)
+    t = sample_times(reference.duration, rate)
     th, thd, thdd = reference.drives(t)
     return JointTrajectory(t, th, thd, thdd, np.zeros_like(th), joint_names)
 
@@ -144,7 +136,7 @@ def plan_path(model: RfeModel, reference: Reference, *, hold: float,
               settings: PlanSettings | None = None, progress=None) -> PathPlan:
     """Uncompensated, statically and fully compensated execution of ``reference``; every figure
     is that of the published trajectory executed again with a step-converged integrator
-    (:func:`~flexarm_ros.planner.compensation.step_converged`)."""
+    (:func:`~flexarm_ros.planner.problem.step_converged`)."""
     settings = settings or task_settings(reference, hold)
     start = time.perf_counter()
     times, offsets = static_offsets(model, reference)
@@ -187,9 +179,10 @@ def reference_from_trajectory(model: RfeModel, traj: JointTrajectory) -> Referen
     if missing:
         raise TaskError(f"joint_names: {list(traj.joint_names)} lacks the drive(s) {missing}; "
                         f"give all of {list(names)}")
-    order = [traj.joint_names.index(n) for n in names]
-    ordered = JointTrajectory(traj.t, traj.positions[:, order], traj.velocities[:, order],
-                              traj.accelerations[:, order], traj.efforts[:, order], names)
+    extra = [n for n in traj.joint_names if n not in names]
+    if extra:
+        raise TaskError(f"joint_names: {extra} are not drives of the model ({list(names)})")
+    ordered = traj.reordered(names)
     for k, where in ((0, "first"), (-1, "last")):
         v = np.abs(ordered.velocities[k]).max()
         if v > 1e-6:
@@ -217,13 +210,5 @@ def compensate_trajectory(model: RfeModel, traj: JointTrajectory, *, hold: float
     rate = p.result.settings.sample_rate
     t_out = np.r_[np.arange(0.0, ta - 1e-9, 1.0 / rate), ta + traj.t] if ta > 0 else traj.t
     full = p.full.trajectory
-    pos, vel, acc, eff = sample(full, t_out)
-    names = ik.drive_names(model)
-    order = [names.index(n) for n in traj.joint_names if n in names]
-    extra = [traj.joint_names.index(n) for n in traj.joint_names if n not in names]
-    if extra:
-        raise TaskError(f"joint_names: {[traj.joint_names[i] for i in extra]} are not drives "
-                        f"of the model ({list(names)})")
-    out = JointTrajectory(t_out, pos[:, order], vel[:, order], acc[:, order], eff[:, order],
-                          tuple(traj.joint_names))
-    return out, p
+    out = JointTrajectory(t_out, *sample(full, t_out), full.joint_names)
+    return out.reordered(traj.joint_names), p

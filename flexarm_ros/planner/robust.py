@@ -4,7 +4,7 @@ A plan optimised on one model (n = 5 sdes, the paper's data) cancels the residua
 *that* model; the real arm differs (a payload at P, the stiffness EI of link 3, its damping, and
 the discretisation itself: n = 20 is closer to the continuous beam). :func:`vary` builds such a
 model from the nominal configuration; :data:`ROBUST_SET` is the default set the robust mode of
-:func:`flexarm_ros.planner.compensation.plan` averages its objective over (``robust=``).
+:func:`flexarm_ros.planner.search.plan` averages its objective over (``robust=``).
 
 The payload is a point mass at P, a fraction of the mass of the body carrying P (link 4 on the
 paper's arm; negative: lighter, which a :class:`~flexarm_ros.description.spec.Payload` cannot express),

@@ -13,11 +13,19 @@ The shaped motion lasts T/2 (ZV) or T (ZVD) longer than the nominal one.
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 import numpy as np
 
+from flexarm_ros.description.motion import Motion
+from flexarm_ros.model.drives import drive_arrays
 from flexarm_ros.model.dynamics import gravity_forces, mass_matrix
 from flexarm_ros.model.rfe import RfeModel
+from flexarm_ros.model.simulate import model_for
 from flexarm_ros.model.statics import static_equilibrium
+from flexarm_ros.planner.problem import step_converged
+from flexarm_ros.planner.settings import PAPER, PlanSettings
+from flexarm_ros.trajectory import JointTrajectory, sample_times
 
 
 def shaper(kind: str, omega: float, zeta: float = 0.0) -> tuple[np.ndarray, np.ndarray]:
@@ -68,3 +76,35 @@ def shape(t: np.ndarray, signal: np.ndarray, times: np.ndarray, amplitudes: np.n
         out += ai * np.stack([np.interp(t - ti, t, signal[:, j]) for j in range(signal.shape[1])],
                              axis=1)
     return out
+
+
+def shaped_trajectory(model: RfeModel, motion: Motion, kind: str, settings: PlanSettings = PAPER,
+                      ) -> tuple[JointTrajectory, PlanSettings, float, dict]:
+    """The nominal motion input-shaped (``"zv"``/``"zvd"``) for the arm's first mode at the start
+    pose: its trajectory (the shaped drive functions, exact, sampled at ``sample_rate``), the
+    settings to score it with (the residual window stretched to cover the shaper's extra
+    duration), the time its motion ends, and the shaper."""
+    model = model_for(model, motion)  # the motion's own payload, as the simulator runs it
+    names = tuple(model.drive_names)
+    omega, zeta = first_mode(model, drive_arrays(motion, np.zeros(1), names)[0][0])
+    times, amps = shaper(kind, omega, zeta)
+    extra = float(times[-1])
+    s = replace(settings, residual_time=max(settings.residual_time, extra))
+    ta = s.approach_time
+    end = ta + motion.duration + extra
+    t = sample_times(end, s.sample_rate)
+    arrays = [sum(a * d for a, d in zip(amps, dd)) for dd in
+              zip(*[drive_arrays(motion, t - ta - ti, names) for ti in times])]
+    info = {"kind": kind, "mode_frequency_hz": omega / (2 * np.pi), "mode_damping": zeta,
+            "impulse_times_s": times.tolist(), "impulse_amplitudes": amps.tolist()}
+    return JointTrajectory(t, *arrays, np.zeros_like(arrays[0]), names), s, end, info
+
+
+def shaped_baseline(model: RfeModel, motion: Motion, kind: str,
+                    settings: PlanSettings = PAPER) -> dict:
+    """The input-shaped nominal motion (:func:`shaped_trajectory`) scored like a plan with
+    ``settings``, executed with a step-converged integrator."""
+    model = model_for(model, motion)  # built once: shaped_trajectory then uses it as it is
+    traj, s, end, info = shaped_trajectory(model, motion, kind, settings)
+    m, _ = step_converged(model, motion, s, traj, motion_end=end)
+    return {**info, "objective": m["objective"], "metrics": m}

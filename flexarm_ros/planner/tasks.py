@@ -46,7 +46,7 @@ from flexarm_ros.description.fields import Fields, read_yaml
 from flexarm_ros.errors import ConfigError
 from flexarm_ros.model.rfe import RfeModel
 from flexarm_ros.planner import ik
-from flexarm_ros.planner.compensation import Reference
+from flexarm_ros.planner.problem import Reference
 
 TYPES = ("PTP", "LIN", "CIRC")
 PROFILES = ("trapezoidal", "cycloidal")
@@ -401,7 +401,7 @@ class TaskReference:
         return P
 
     def reference(self) -> Reference:
-        """The planner's view (:class:`flexarm_ros.planner.compensation.Reference`)."""
+        """The planner's view (:class:`flexarm_ros.planner.problem.Reference`)."""
         return Reference(self.duration, self.drives, self.path)
 
 

@@ -15,7 +15,7 @@ def static_compensation(model: RfeModel, theta: np.ndarray, drives: list[str]) -
     rigid arm's P is at the drive angles ``theta`` (in the model's drive order): radius and
     height of P are matched (two drives that hold the arm against gravity raise it, e.g. the
     paper arm's theta2 and theta3, see
-    :func:`~flexarm_ros.planner.compensation.lifting_drives`; one drive matches them in the
+    :func:`~flexarm_ros.planner.search.lifting_drives`; one drive matches them in the
     least-squares sense). ``drives``: URDF joint names."""
     names = list(model.drive_names)
     unknown = [d for d in drives if d not in names]

@@ -73,15 +73,24 @@ class JointTrajectory:
     def duration(self) -> float:
         return float(self.t[-1])
 
-    def resample(self, rate_hz: float) -> JointTrajectory:
-        """Samples at ``rate_hz`` (plus the last instant), interpolated with :func:`sample`."""
-        if not rate_hz > 0:
-            raise TrajectoryError(f"rate_hz: {rate_hz!r} must be > 0")
-        n = int(np.floor(self.duration * rate_hz + 1e-9))
-        t = np.arange(n + 1) / rate_hz
-        if self.duration - t[-1] > 1e-9:
-            t = np.append(t, self.duration)
+    def sampled(self, rate_hz: float) -> JointTrajectory:
+        """Samples on :func:`sample_times` at ``rate_hz``, interpolated with :func:`sample` (what
+        joint_trajectory_controller would command at those instants)."""
+        t = sample_times(self.duration, rate_hz)
         return JointTrajectory(t, *sample(self, t), joint_names=self.joint_names)
+
+    def reordered(self, names: tuple[str, ...] | list[str]) -> JointTrajectory:
+        """The same samples with the columns in the order of ``names``, which must name every
+        joint of the trajectory once (e.g. the model's ``drive_names``)."""
+        names = tuple(names)
+        if names == self.joint_names:
+            return self
+        if sorted(names) != sorted(self.joint_names):
+            raise TrajectoryError(f"joint_names: {list(self.joint_names)} must name each drive "
+                                  f"of the robot once: {list(names)}")
+        k = [self.joint_names.index(n) for n in names]
+        return JointTrajectory(self.t, self.positions[:, k], self.velocities[:, k],
+                               self.accelerations[:, k], self.efforts[:, k], names)
 
     def to_csv(self, path: str | Path) -> None:
         """time, then position, velocity, acceleration and effort of every joint (SI units)."""
@@ -95,6 +104,16 @@ class JointTrajectory:
             w = csv.writer(fh)
             w.writerow(header)
             w.writerows(np.round(rows, 12).tolist())
+
+
+def sample_times(duration: float, rate_hz: float) -> np.ndarray:
+    """The sampling instants of a published trajectory: 0, 1/rate, ... up to ``duration``, plus
+    ``duration`` itself when it falls between two (the last point is where the motion ends)."""
+    if not rate_hz > 0:
+        raise TrajectoryError(f"rate_hz: {rate_hz!r} must be > 0")
+    n = int(np.floor(duration * rate_hz + 1e-9))
+    t = np.arange(n + 1) / rate_hz
+    return np.append(t, duration) if duration - t[-1] > 1e-9 else t
 
 
 def validate(traj: JointTrajectory, limits: Limits | None = None, *, rest_tol: float = 1e-9) -> None:
@@ -125,6 +144,19 @@ def validate(traj: JointTrajectory, limits: Limits | None = None, *, rest_tol: f
                 raise TrajectoryError(
                     f"{name} of joint {traj.joint_names[j]} at t = {t[i]:.3f} s: "
                     f"{getattr(traj, name)[i, j]:.4g} exceeds the limit {lim[j]:.4g}")
+
+
+def commanded(traj: JointTrajectory, t: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Drive positions, rates and accelerations a trajectory controller commands at the times
+    ``t`` when it executes ``traj`` from t = 0: the interpolation of :func:`sample` (quintic
+    Hermite, as joint_trajectory_controller), then at rest at the last point after the end (the
+    hold). The one definition of "executing a trajectory" for the planner's scoring and the
+    simulator."""
+    pos, vel, acc, _ = sample(traj, t)
+    after = np.asarray(t) > traj.duration + 1e-12
+    vel[after] = 0.0
+    acc[after] = 0.0
+    return pos, vel, acc
 
 
 def sample(traj: JointTrajectory, t: np.ndarray) -> tuple[np.ndarray, ...]:

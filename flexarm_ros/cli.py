@@ -522,7 +522,7 @@ def main(argv: Sequence[str] | None = None) -> int:
 def _bag_error(exc: Exception) -> bool:
     """A recorder error (BagError), without importing the recorder where no command used it:
     its import (mcap) would cost every ``flexarm plan`` start-up."""
-    bag = sys.modules.get("flexarm_ros.recorder.bag")
+    bag = sys.modules.get("flexarm_ros.recorder.errors")
     return bag is not None and isinstance(exc, bag.BagError)
 
 

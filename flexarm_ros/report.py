@@ -23,7 +23,7 @@ from pathlib import Path
 
 import numpy as np
 
-from flexarm_ros.recorder.bag import BagError
+from flexarm_ros.recorder.errors import BagError
 from flexarm_ros.recorder.reader import bag_topics, decode, read_bag
 
 

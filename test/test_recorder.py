@@ -56,7 +56,7 @@ from flexarm_ros.recorder import (
     offered_qos_profiles_yaml,
     recover_bag,
 )
-from flexarm_ros.recorder import bag as bag_module
+from flexarm_ros.recorder import writer as writer_module
 
 REPO = Path(__file__).resolve().parents[1]
 TYPESTORE = get_typestore(Stores.ROS2_JAZZY)
@@ -599,14 +599,14 @@ def test_new_bag_path_is_timestamped_and_unique(
     assert re.fullmatch(r"planner_\d{8}T\d{6}_\d{6}", path.name)
     assert not path.exists()
 
-    frozen = bag_module.datetime(2026, 12, 13, 1, 23, 45, 999_999, tzinfo=bag_module.UTC)
+    frozen = writer_module.datetime(2026, 12, 13, 1, 23, 45, 999_999, tzinfo=writer_module.UTC)
 
-    class FrozenClock(bag_module.datetime):
+    class FrozenClock(writer_module.datetime):
         @classmethod
         def now(cls, tz: Any = None) -> Any:
             return frozen
 
-    monkeypatch.setattr(bag_module, "datetime", FrozenClock)
+    monkeypatch.setattr(writer_module, "datetime", FrozenClock)
     first = new_bag_path(tmp_path, "sim")
     assert first.name == "sim_20261213T012345_999999"
     first.mkdir()

@@ -20,7 +20,7 @@ from flexarm_ros.nodes.planner_node import PlannerNode
 from flexarm_ros.nodes.recording import LATCHED
 from flexarm_ros.nodes.replay_node import ReplayNode
 from flexarm_ros.nodes.simulator_node import SimulatorNode
-from flexarm_ros.recorder.bag import BagError
+from flexarm_ros.recorder.errors import BagError
 from flexarm_ros.recorder.reader import read_bag as read_raw
 
 pytest.register_assert_rewrite("ros_helpers")

@@ -37,7 +37,7 @@ from rosgraph_msgs.msg import Clock
 from flexarm_ros.errors import ConfigError
 from flexarm_ros.nodes.parameters import Param, declare
 from flexarm_ros.nodes.process import run_node
-from flexarm_ros.recorder.bag import BagError
+from flexarm_ros.recorder.errors import BagError
 from flexarm_ros.recorder.reader import BagMessage, message_class, verify_bag
 
 SKIPPED = ("/rosout", "/parameter_events", "/clock")

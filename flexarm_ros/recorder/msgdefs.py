@@ -9,9 +9,9 @@ Two jobs need the ``.msg`` files of a type and of everything it contains:
   Readers (``mcap_ros2``, Foxglove, rosbags) parse messages from this text alone, so it has to be
   complete; we produce the same bytes rosbag2 writes.
 * **Exact CDR length.** :meth:`DefinitionStore.cdr_size` walks a serialized message along its
-  definition and returns how many bytes the CDR stream really occupies. ``bag.py`` uses it to
+  definition and returns how many bytes the CDR stream really occupies. The writer uses it to
   cut the trailing bytes that ``rclpy.serialization.serialize_message`` appends (see the
-  ``flexarm_ros.recorder.bag`` module docstring for that trap).
+  ``flexarm_ros.recorder.writer`` module docstring for that trap).
 
 The ``.msg`` files are found like rosbag2 finds them: ``<share>/<pkg>/msg/<Type>.msg`` where the
 share directory comes from ``ament_index_python`` if it is importable, and otherwise from each

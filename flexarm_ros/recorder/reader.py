@@ -3,7 +3,7 @@
 Used by ``replay`` (which republishes the raw CDR bytes) and ``flexarm report`` (which decodes
 them with rclpy's typesupport). Bad input fails with one clear :class:`BagError`: a missing path,
 a directory without one ``.mcap`` file, a file that is not MCAP, or a truncated recording (whose
-fix, :func:`~flexarm_ros.recorder.bag.recover_bag`, the message names).
+fix, :func:`~flexarm_ros.recorder.checking.recover_bag`, the message names).
 """
 
 from __future__ import annotations
@@ -23,7 +23,8 @@ import yaml
 from mcap.exceptions import McapError
 from mcap.reader import make_reader
 
-from flexarm_ros.recorder.bag import _MAGIC, _RECORD_HEAD, BagError, _DefectError, _scan_chunk
+from flexarm_ros.recorder.checking import MAGIC, RECORD_HEAD, scan_chunk
+from flexarm_ros.recorder.errors import BagError, DefectError
 
 
 @dataclass(frozen=True)
@@ -122,7 +123,7 @@ def verify_bag(path: str | Path, on_corrupt: str = "refuse") -> VerifiedBag:
     The footer and the summary CRC are checked; then every chunk listed in the (now trusted)
     summary: its record must sit where the chunk index says with the length it says, its
     CRC must match, and every record inside it must parse (see
-    :func:`flexarm_ros.recorder.bag.recover_bag`). The data-section CRC is checked when the
+    :func:`flexarm_ros.recorder.checking.recover_bag`). The data-section CRC is checked when the
     writer stored one. Messages are taken from the verified chunk bytes themselves (not via
     the unprotected message indexes), and their number must equal the summary's statistics.
 
@@ -144,7 +145,7 @@ def verify_bag(path: str | Path, on_corrupt: str = "refuse") -> VerifiedBag:
         with mmap.mmap(fh.fileno(), 0, access=mmap.ACCESS_READ) as mapped:
             data = bytes(mapped)  # one copy; the checks below slice it
     footer_at = len(data) - 8 - 29
-    if data[:8] != _MAGIC or data[-8:] != _MAGIC or data[footer_at] != 0x02:
+    if data[:8] != MAGIC or data[-8:] != MAGIC or data[footer_at] != 0x02:
         raise BagError(f"{where} has no valid MCAP footer; if its recording was killed, repair "
                        "it with recover_bag()")
     summary_start, _offsets_start, summary_crc = struct.unpack_from("<QQI", data, footer_at + 9)
@@ -170,16 +171,16 @@ def verify_bag(path: str | Path, on_corrupt: str = "refuse") -> VerifiedBag:
         offset = index.chunk_start_offset
         try:
             if offset + index.chunk_length > summary_start:
-                raise _DefectError("it lies beyond the data section")
-            op, length = _RECORD_HEAD.unpack_from(data, offset)
-            if op != 0x06 or length + _RECORD_HEAD.size != index.chunk_length:
-                raise _DefectError("its record header does not match the chunk index")
-            body = memoryview(data)[offset + _RECORD_HEAD.size:offset + index.chunk_length]
+                raise DefectError("it lies beyond the data section")
+            op, length = RECORD_HEAD.unpack_from(data, offset)
+            if op != 0x06 or length + RECORD_HEAD.size != index.chunk_length:
+                raise DefectError("its record header does not match the chunk index")
+            body = memoryview(data)[offset + RECORD_HEAD.size:offset + index.chunk_length]
             start, end = struct.unpack_from("<QQ", body, 0)
             if (start, end) != (index.message_start_time, index.message_end_time):
-                raise _DefectError("its message times do not match the chunk index")
-            records = _scan_chunk(body, offset, dict(channels), set(schemas))
-        except (_DefectError, struct.error) as err:
+                raise DefectError("its message times do not match the chunk index")
+            records = scan_chunk(body, offset, dict(channels), set(schemas))
+        except (DefectError, struct.error) as err:
             line = f"chunk {number} of {len(indexes)} at byte {offset} is damaged: {err}"
             if on_corrupt == "refuse":
                 raise BagError(f"{where}: {line}; refusing to replay it (on_corrupt: skip "

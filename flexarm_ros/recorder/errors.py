@@ -1,0 +1,30 @@
+"""The recorder's error types: one base whose messages name the problem and the fix.
+
+:class:`BagError` is what callers catch (the CLI and the nodes do); :class:`StorageError` is its
+file-system case. :class:`DefectError` stays inside the recorder: the MCAP scanner
+(:mod:`~flexarm_ros.recorder.checking`) raises it where a file stops being valid, and its callers
+turn it into a :class:`~flexarm_ros.recorder.checking.BagCheck` verdict or a :class:`BagError`.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+__all__ = ["BagError", "DefectError", "StorageError"]
+
+
+class BagError(Exception):
+    """Raised for every recorder misuse or failure; the message names the problem and the fix."""
+
+
+class StorageError(BagError):
+    """Writing the bag failed in the file system (disk full, permission, I/O error)."""
+
+
+class DefectError(Exception):
+    """Where and why an MCAP stops being valid; ``good``: the valid records of a broken
+    chunk that came before its defect."""
+
+    def __init__(self, text: str, good: list[Any] | None = None) -> None:
+        super().__init__(text)
+        self.good = good or []

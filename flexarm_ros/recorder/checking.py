@@ -81,7 +81,6 @@ class BagCheck:
     end: int = 0
     defect: str | None = None
     complete: bool = False
-    chunks: int = 0
 
 
 def _read_string(body: memoryview, pos: int) -> tuple[str, int]:
@@ -181,7 +180,6 @@ def _scan_mcap(data: memoryview) -> BagCheck:
                 started = True
             elif op == _OP_CHUNK:
                 scan.records += scan_chunk(body, pos, channels, schemas)
-                scan.chunks += 1
             elif op in (_OP_DATA_END, _OP_FOOTER):
                 break  # the summary after DataEnd is rebuilt, not trusted
             else:

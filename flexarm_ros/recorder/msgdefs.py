@@ -106,14 +106,12 @@ class MsgSpec:
         fields: Fields in declaration order (constants and comments dropped).
         dependencies: Nested types as ``pkg/Type`` (the spelling used after ``MSG:``), sorted
             and unique, like the ``std::set`` rosbag2 keeps.
-        path: The file it was read from.
     """
 
     name: str
     text: str
     fields: tuple[Field, ...]
     dependencies: tuple[str, ...]
-    path: Path
 
 
 def split_type(msg_type: str) -> tuple[str, str, str]:
@@ -274,7 +272,7 @@ class DefinitionStore:
                 if f.base not in PRIMITIVE_SIZES and f.base not in STRING_TYPES
             },
         )
-        spec = MsgSpec(full, text, tuple(fields), tuple(deps), path)
+        spec = MsgSpec(full, text, tuple(fields), tuple(deps))
         self._specs[full] = spec
         return spec
 

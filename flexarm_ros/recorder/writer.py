@@ -199,11 +199,6 @@ class BagRecorder:
         """Messages written so far, over all topics."""
         return self._stats.count
 
-    @property
-    def topics(self) -> dict[str, str]:
-        """Registered topics: name -> ``pkg/msg/Type``."""
-        return {name: t.msg_type for name, t in self._stats.topics.items()}
-
     def _check_target(self) -> None:
         if self.path.exists() or self.path.is_symlink():
             kind = "directory" if self.path.is_dir() else "path"

@@ -43,6 +43,7 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Empty, Header, String
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
+from flexarm_ros import recorder as recorder_package
 from flexarm_ros.recorder import (
     DEFAULT_STORE,
     BagError,
@@ -523,6 +524,52 @@ def test_definition_store_handles_msg_syntax(
         assert store.exact_cdr("fake_msgs/msg/Thing", data + b"\xaa" * 5) == data
         with pytest.raises(DefinitionError, match="ends after"):
             store.cdr_size("fake_msgs/msg/Thing", data[:-1])
+
+
+def test_definition_lookup_failures_name_the_file_and_the_fix(
+    tmp_path: Path,
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    """A lookup that cannot succeed fails with one DefinitionError line naming the file and the
+    fix (which BagRecorder.add_topic turns into a BagError), never with a bare OSError.
+
+    Without AMENT_PREFIX_PATH, ament_index_python raises EnvironmentError (an OSError); the
+    bundled definitions must still be found, and an unset path means no prefix at all (not the
+    working directory). A ``.msg`` that cannot be read is named with what to do about it.
+    """
+    bundled = Path(recorder_package.__file__).parent / "interfaces/share/tf2_msgs/msg/TFMessage.msg"
+    monkeypatch.delenv("AMENT_PREFIX_PATH")
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "share/geometry_msgs/msg").mkdir(parents=True)
+    (tmp_path / "share/geometry_msgs/msg/TransformStamped.msg").write_text("int32 x\n")
+    store = DefinitionStore()
+    assert store.find_file("tf2_msgs/msg/TFMessage") == bundled
+    with pytest.raises(DefinitionError) as missing:
+        store.full_text("tf2_msgs/msg/TFMessage")
+    text = str(missing.value)
+    assert "\n" not in text
+    assert "geometry_msgs/msg/TransformStamped.msg" in text
+    assert "source" in text and "AMENT_PREFIX_PATH" in text
+
+    msg_dir = tmp_path / "prefix/share/bad_msgs/msg"
+    msg_dir.mkdir(parents=True)
+    (msg_dir / "Latin1.msg").write_bytes(b"string caf\xe9 # not UTF-8\n")
+    (msg_dir / "Locked.msg").write_text("int32 x\n")
+    read_text = Path.read_text
+
+    def locked(path: Path, *args: Any, **kwargs: Any) -> str:
+        if path.name == "Locked.msg":  # as root no permission bit stops a read
+            raise PermissionError(13, "Permission denied", str(path))
+        return read_text(path, *args, **kwargs)
+
+    monkeypatch.setattr(Path, "read_text", locked)
+    store = DefinitionStore([tmp_path / "prefix"])
+    for name, reason in (("Latin1", "not UTF-8"), ("Locked", "Permission denied")):
+        with pytest.raises(DefinitionError) as unreadable:
+            store.spec(f"bad_msgs/msg/{name}")
+        text = str(unreadable.value)
+        assert "\n" not in text
+        assert str(msg_dir / f"{name}.msg") in text and reason in text and "fix" in text.lower()
 
 
 # -- lifecycle, flushing, errors ---------------------------------------------------------------

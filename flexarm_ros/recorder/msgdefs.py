@@ -197,18 +197,18 @@ class DefinitionStore:
         dirs: list[Path] = []
         if self._prefixes is None:
             try:
-                from ament_index_python.packages import (
-                    PackageNotFoundError,
-                    get_package_share_directory,
-                )
+                from ament_index_python.packages import get_package_share_directory
             except ImportError:
                 pass
             else:
                 try:
                     dirs.append(Path(get_package_share_directory(package)))
-                except (PackageNotFoundError, ValueError, LookupError):
+                except (LookupError, ValueError, OSError):
+                    # not installed, a bad name, or no AMENT_PREFIX_PATH (ament raises
+                    # EnvironmentError): the bundled definitions below may still have it
                     pass
-            prefixes = [Path(p) for p in os.environ.get("AMENT_PREFIX_PATH", "").split(os.pathsep)]
+            paths = os.environ.get("AMENT_PREFIX_PATH", "").split(os.pathsep)
+            prefixes = [Path(p) for p in paths if p]  # "" is no prefix, not the working dir
             prefixes.append(BUNDLED_PREFIX)  # last: a real ROS install's definitions win
         else:
             prefixes = self._prefixes
@@ -247,7 +247,15 @@ class DefinitionStore:
         if (cached := self._specs.get(full)) is not None:
             return cached
         path = self.find_file(full)
-        text = path.read_text(encoding="utf-8")
+        try:
+            text = path.read_text(encoding="utf-8")
+        except (OSError, UnicodeDecodeError) as err:
+            reason = err.strerror if isinstance(err, OSError) else f"not UTF-8: {err.reason}"
+            msg = (
+                f"cannot read the definition of {full!r} from {path} ({reason}); fix: make it a "
+                "readable UTF-8 .msg file (reinstall its package)"
+            )
+            raise DefinitionError(msg) from None
         header_here = (path.parent / "Header.msg").is_file()
         fields: list[Field] = []
         for lineno, raw_line in enumerate(text.splitlines(), start=1):

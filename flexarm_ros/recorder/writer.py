@@ -104,6 +104,7 @@ _UINT64_LIMIT: Final = 2**63  # rosbag2 stores times as int64 nanoseconds
 
 
 def _check_time(name: str, value: object) -> int:
+    """``value`` if it is a valid rosbag2 time (int nanoseconds), else a BagError saying so."""
     if isinstance(value, bool) or not isinstance(value, int) or not 0 <= value < _UINT64_LIMIT:
         msg = (
             f"{name}={value!r} is invalid; pass integer nanoseconds in [0, 2**63), e.g. "

@@ -48,12 +48,20 @@ def check_prefix(prefix: Path, env: dict[str, str]) -> list[str]:
     # and the installed package really works from there: shipped config found, kernels run
     flexarm = prefix / "lib" / PACKAGE / "flexarm"
     if flexarm.is_file():
-        run = subprocess.run([str(flexarm), "simulate", "--n", "1", "--duration", "0.2"], env=env,
-                             capture_output=True, text=True, timeout=300, cwd=prefix)
-        if run.returncode != 0 or "max tip deflection" not in run.stdout:
-            errors.append(f"{flexarm} simulate failed: {run.stderr.strip()[-600:]}")
-        else:
-            print(f"ok: {flexarm} simulate -> {run.stdout.strip().splitlines()[-1][:90]}")
+        # from a directory that is neither the source tree nor the prefix, shipped data by
+        # name and by the README's repository paths, found in the installed share
+        for args in (["--n", "1"], ["--robot", "two_flexible_links", "--n", "1"],
+                     ["--robot", "config/robots/paper_arm", "--motion", "paper_180", "--n", "1"]):
+            with tempfile.TemporaryDirectory() as elsewhere:
+                run = subprocess.run([str(flexarm), "simulate", *args, "--duration", "0.2"],
+                                     env=env, capture_output=True, text=True, timeout=300,
+                                     cwd=elsewhere)
+            if run.returncode != 0 or "max tip deflection" not in run.stdout:
+                errors.append(f"{flexarm} simulate {' '.join(args)} failed: "
+                              f"{run.stderr.strip()[-600:]}")
+            else:
+                print(f"ok: {flexarm} simulate {' '.join(args)} -> "
+                      f"{run.stdout.strip().splitlines()[-1][:70]}")
     return errors
 
 

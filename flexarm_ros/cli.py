@@ -16,7 +16,7 @@ from pathlib import Path
 import numpy as np
 
 from flexarm_ros.description.motion import load_motion
-from flexarm_ros.description.paths import default_motion_file
+from flexarm_ros.description.paths import default_motion_file, shipped
 from flexarm_ros.description.spec import ManipulatorConfig, load_manipulator
 from flexarm_ros.errors import ConfigError
 
@@ -25,10 +25,11 @@ def _spec_and_urdf(args: argparse.Namespace) -> tuple[Path | None, str | None]:
     """(flexible spec, URDF file) from --robot DIR-or-URDF-or-SPEC and --flexible SPEC: a
     directory holds flexible.yaml (naming its URDF); a URDF without a spec is a rigid robot."""
     spec = getattr(args, "flexible", None) or getattr(args, "config", None)
+    spec = shipped(spec, "robots", "--flexible") if spec else None
     robot = getattr(args, "robot", None)
     urdf = None
     if robot:
-        r = Path(robot)
+        r = shipped(robot, "robots", "--robot")
         if r.is_dir():
             spec = spec or r / "flexible.yaml"
         elif r.suffix in (".yaml", ".yml"):
@@ -39,18 +40,19 @@ def _spec_and_urdf(args: argparse.Namespace) -> tuple[Path | None, str | None]:
 
 
 def _default_motion(args: argparse.Namespace) -> Path | None:
-    """--motion, else the robot's default motion (:func:`~flexarm_ros.description.paths.default_motion_file`:
-    motion.yaml next to its spec; the paper arm: paper_90.yaml)."""
+    """--motion (a path or a shipped motion's name), else the robot's default motion
+    (:func:`~flexarm_ros.description.paths.default_motion_file`: its spec's ``motion:``, or
+    motion.yaml next to its spec)."""
     if getattr(args, "motion", None):
-        return Path(args.motion)
+        return shipped(args.motion, "motions", "--motion")
     spec, urdf = _spec_and_urdf(args)
     if spec is None and urdf is not None:
         raise ConfigError("--motion: a URDF without a spec has no default motion; give --motion "
                           "FILE naming its joints")
     motion = default_motion_file(spec)
     if motion is None:
-        raise ConfigError(f"--motion: {spec} has no motion.yaml beside it; give --motion FILE "
-                          "naming the robot's joints")
+        raise ConfigError(f"--motion: {spec} names no motion (motion:) and has no motion.yaml "
+                          "beside it; give --motion FILE naming the robot's joints")
     return motion
 
 
@@ -160,7 +162,7 @@ def cmd_plan_task(args: argparse.Namespace) -> int:
     from flexarm_ros.plots import plot_task
     from flexarm_ros.trajectory import validate
 
-    task = load_task(args.task)
+    task = load_task(shipped(args.task, "tasks", "--task"))
     model = build_model(_model_config(args))
     reference = build_reference(model, task).reference()
     finite = lambda v: v if np.isfinite(v) else None
@@ -378,7 +380,7 @@ def cmd_batch(args: argparse.Namespace) -> int:
 
     if args.workers is not None and args.workers < 0:
         raise ConfigError(f"--workers: {args.workers} must be >= 1 (0: a serial loop, no Ray)")
-    grid = load_grid(args.grid)
+    grid = load_grid(shipped(args.grid, "grids", "--grid"))
     print(f"batch {args.grid}: {len(grid.items)} items, presets {sorted(grid.settings)}, "
           f"library {args.out}", file=sys.stderr)
     if args.workers == 0:

@@ -72,3 +72,38 @@ def test_plan_refuses_a_motion_beyond_the_urdf_joint_limits(tmp_path):
     last = run.stderr.strip().splitlines()[-1]
     assert last.startswith("flexarm: error: --motion: positions of joint theta2")
     assert "3.142" in last and not (tmp_path / "plan" / "result.json").exists()
+
+
+def _cli(args: list[str], cwd) -> subprocess.CompletedProcess:
+    return subprocess.run([sys.executable, "-m", "flexarm_ros.cli", *args], cwd=cwd,
+                          capture_output=True, text=True, timeout=300)
+
+
+@pytest.mark.parametrize("robot, motion", [
+    ("paper_arm", None),                                   # a robot by name
+    ("config/robots/paper_arm", None),                     # the README's repository path
+    ("config/robots/paper_arm", "config/motions/paper_180.yaml"),
+    ("two_flexible_links", None),
+])
+def test_shipped_robots_and_motions_are_found_from_any_directory(tmp_path, robot, motion):
+    """From a directory that is not the repository, robots and motions are found by name or by
+    the README's paths in the shipped config; the paper arm's spec names its default motion."""
+    args = ["simulate", "--robot", robot, "--n", "1", "--duration", "0.1"]
+    run = _cli(args + (["--motion", motion] if motion else []), tmp_path)
+    assert run.returncode == 0, run.stderr
+    assert "max tip deflection" in run.stdout
+
+
+def test_an_unknown_robot_name_lists_the_shipped_ones(tmp_path):
+    run = _cli(["simulate", "--robot", "no_such_arm"], tmp_path)
+    assert run.returncode == 2
+    last = run.stderr.strip().splitlines()[-1]
+    assert "--robot: 'no_such_arm'" in last and "paper_arm" in last and "ur5_flexible" in last
+
+
+def test_plan_with_every_link_rigid_is_refused_before_any_work(tmp_path):
+    """--n 0 once ran 701 evaluations on a rigid arm and crashed in numpy: nothing to compensate."""
+    run = _cli(["plan", "--n", "0", "--out", str(tmp_path / "plan")], tmp_path)
+    assert run.returncode == 2
+    assert run.stderr.strip().splitlines()[-1].startswith("flexarm: error: n: 0 leaves every link")
+    assert "evaluation" not in run.stderr and not (tmp_path / "plan" / "result.json").exists()

@@ -31,23 +31,57 @@ def default_config_dir() -> Path:
 
 
 
+SHIPPED_KINDS = ("robots", "motions", "tasks", "grids", "plants")
+"""The folders of the shipped ``config/``: a name of one of their entries finds it from anywhere."""
+
+
+def shipped(value: str | Path, kind: str, what: str) -> Path:
+    """The file or directory a user names: ``value`` as a path when it exists, else an entry of
+    the shipped ``config/<kind>/`` (installed share or source tree) by name (``paper_arm``,
+    ``paper_90``, ``paper_90.yaml``) or by its path in the repository (``config/robots/...``),
+    so the README's commands work from any directory and in a colcon install. Raises
+    :class:`ConfigError` naming ``what`` and the shipped entries."""
+    p = Path(value).expanduser()
+    if p.exists() or p.is_absolute():
+        return p
+    try:
+        base = default_config_dir()
+    except ConfigError:
+        return p  # nothing shipped to look in: the caller reports the missing path
+    rel = Path(*p.parts[1:]) if p.parts and p.parts[0] == "config" else p
+    for cand in (base / rel, base / kind / rel, base / kind / f"{rel}.yaml"):
+        if cand.exists():
+            return cand
+    names = sorted(q.stem for q in (base / kind).iterdir()) if (base / kind).is_dir() else []
+    raise ConfigError(f"{what}: {str(value)!r} is neither a path nor a shipped {kind[:-1]} "
+                      f"({', '.join(names)} in {base / kind})")
+
+
 def default_motion_file(spec: str | Path | None) -> Path | None:
-    """The motion a robot runs unless told otherwise: ``motion.yaml`` next to its spec, else
-    for the paper arm (``spec`` None or its shipped spec) ``motions/paper_90.yaml``; None for
-    another robot without one. The ``flexarm`` commands plan/simulate it by default and the
-    simulator node rests at its start pose."""
-    if spec is not None:
-        beside = Path(spec).expanduser().parent / "motion.yaml"
-        if beside.is_file():
-            return beside
-        try:
-            paper = Path(spec).expanduser().resolve() == (default_config_dir() / PAPER_ARM).resolve()
-        except ConfigError:
-            paper = False
-        if not paper:
-            return None
-    return default_config_dir() / "motions" / "paper_90.yaml"
+    """The motion a robot runs unless told otherwise: the spec's ``motion:`` (a path relative to
+    the spec; the paper arm names ``motions/paper_90.yaml``), else ``motion.yaml`` next to it;
+    None for a robot without one. ``spec`` None is the paper arm. The ``flexarm`` commands
+    plan/simulate it by default and the simulator node rests at its start pose."""
+    spec_path = Path(spec).expanduser() if spec is not None else default_config_dir() / PAPER_ARM
+    named = _spec_motion(spec_path)
+    if named is not None:
+        return named
+    beside = spec_path.parent / "motion.yaml"
+    return beside if beside.is_file() else None
 
 
-# --------------------------------------------------------------------------------------------
-# Motion description (eq. 6)
+def _spec_motion(spec: Path) -> Path | None:
+    """The ``motion:`` entry of the spec file ``spec`` as a path (None: it names none)."""
+    import yaml
+
+    try:
+        data = yaml.safe_load(spec.read_text(encoding="utf-8")) if spec.is_file() else None
+    except (OSError, UnicodeDecodeError, yaml.YAMLError):
+        return None  # the spec's own loader reports what is wrong with it
+    value = data.get("motion") if isinstance(data, dict) else None
+    if value is None:
+        return None
+    if not isinstance(value, str):
+        raise ConfigError(f"motion: {value!r} in {spec} must be the path of a motion file "
+                          "(relative to the spec)")
+    return Path(os.path.normpath(spec.parent / value))

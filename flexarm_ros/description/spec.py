@@ -319,8 +319,8 @@ def load_manipulator(path: str | Path | None = None, *, urdf: str | None = None)
     spec's ``urdf:``. Missing keys take the defaults of the dataclasses above."""
     p = Path(path) if path else default_config_dir() / PAPER_ARM
     data = read_yaml(p, "flexible-link spec")
-    f = Fields(data, "spec", ("description", "urdf", "gravity", "drives", "end_point", "payload",
-                               "material", "flexible", "flexible_links", "integrator"))
+    f = Fields(data, "spec", ("description", "urdf", "motion", "gravity", "drives", "end_point",
+                              "payload", "material", "flexible", "flexible_links", "integrator"))
     if urdf is not None:
         text, source = (urdf, "<robot_description>") if urdf.lstrip().startswith("<") else \
             _urdf_text(urdf, Path.cwd(), "urdf")

@@ -14,6 +14,7 @@ from dataclasses import dataclass, replace
 import numpy as np
 
 from flexarm_ros.description.motion import Motion
+from flexarm_ros.errors import ConfigError
 from flexarm_ros.model.rfe import RfeModel
 from flexarm_ros.model.simulate import Simulation, model_for
 from flexarm_ros.model.statics import static_equilibrium
@@ -260,6 +261,9 @@ def plan(model: RfeModel, motion: Motion | Reference, settings: PlanSettings = P
     ``robust_weight``: :class:`Ensemble`; needs a residual window); the result is scored on
     ``model``."""
     start, cpu_start = time.perf_counter(), time.process_time()
+    if not len(model.flex_index):
+        raise ConfigError(f"n: {model.n} leaves every link rigid: there is no vibration to "
+                          "compensate; give n >= 1 (--n, or the spec's flexible.n)")
     if isinstance(motion, Motion):
         model = model_for(model, motion)  # the motion's own payload, as the simulator runs it
     settings = replace(settings, drives=corrected_drives(model, settings))

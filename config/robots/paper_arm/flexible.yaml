@@ -2,6 +2,7 @@
 # flexible, its beam data and discretisation, and the integrator. SI units: m, kg, Pa, s.
 # Format and conventions: docs/model.md ("Robots: a URDF and a flexible-link spec").
 urdf: paper_arm.urdf
+motion: ../../motions/paper_90.yaml   # the motion it runs unless told otherwise (section 2)
 gravity: [0.0, 0.0, -9.81]    # m/s^2, the vector g in the base frame (Z0 up)
 drives: [theta1, theta2, theta3, theta4x, theta4y, theta4z]   # order of theta in outputs
 end_point: {frame: P}         # the end of link 4

@@ -88,7 +88,7 @@ def test_simulator_executes_the_plan_like_the_offline_simulation(ros_context, tm
     trajectories = Inbox(probe, JointTrajectory, "/flexarm/trajectory", LATCHED)
     relay = probe.create_publisher(JointTrajectory, "/test/trajectory", LATCHED)
     try:
-        spin_until(executor, lambda: len(trajectories) >= 1 and simulator._reference is not None,
+        spin_until(executor, lambda: len(trajectories) >= 1 and simulator.reference is not None,
                    60, "the plan, and the nominal trajectory at the simulator")
         relay.publish(trajectories.last)
         spin_until(executor, lambda: len(tracking) >= 1, 60, "the simulator's tracking summary")

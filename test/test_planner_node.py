@@ -187,7 +187,7 @@ def test_cancel_stops_a_running_plan_and_a_goal_preempts_one(ros_context, tmp_pa
         return future.result()
 
     def running(number: int) -> bool:
-        job = planner._running
+        job = planner.jobs.running
         return job is not None and job.number == number
 
     try:
@@ -285,7 +285,7 @@ def test_oversized_rigid_trajectories_and_paths_are_refused(ros_context, tmp_pat
         assert "path: 51 poses exceed max_points (50)" in reasons
         assert "points: 51 points exceed max_points (50)" in " ".join(reasons)
         assert any("bytes exceed max_message_bytes" in r for r in reasons)
-        assert planner._running is None and planner._pending is None  # nothing was queued
+        assert planner.jobs.submitted == 0  # nothing was queued
     finally:
         planner.destroy_node()
         probe.destroy_node()

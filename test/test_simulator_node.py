@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import json
 import math
+import re
 import time
 import xml.etree.ElementTree as ET
 from pathlib import Path
@@ -27,6 +28,7 @@ import numpy as np
 import pytest
 import rclpy
 from builtin_interfaces.msg import Duration
+from rcl_interfaces.msg import Log
 from rclpy.qos import QoSProfile, qos_profile_system_default
 from sensor_msgs.msg import JointState
 from std_msgs.msg import String
@@ -122,15 +124,21 @@ def test_states_keep_coming_while_a_long_run_is_integrated(ros_context):
     probe = rclpy.create_node("probe", context=ros_context)
     executor = executor_for(ros_context, simulator, probe)
     states = Inbox(probe, JointState, "/joint_states")
+    logs = Inbox(probe, Log, "/rosout")
     pub = probe.create_publisher(JointTrajectory, "/flexarm/trajectory", QoSProfile(depth=10))
+
+    def accepted() -> list[str]:  # "trajectory 1 accepted: ..., simulated in 812 ms"
+        return [m.msg for m in logs.messages if m.name == "simulator" and " accepted: " in m.msg]
+
     try:
         spin_until(executor, lambda: pub.get_subscription_count() == 1 and len(states) > 3, 10,
                    "matching")
         start = len(states)
         pub.publish(_move(10.0, t=1.0))  # 61 s of simulated time: 12201 integrator steps
-        spin_until(executor, lambda: abs(states.last.position[0]) > 1e-6, 60,
+        spin_until(executor, lambda: abs(states.last.position[0]) > 1e-6 and accepted(), 60,
                    "the motion to start after the integration")
-        integration = simulator._active.sim.wall_time  # how long the worker integrated
+        # how long the worker integrated, as the simulator logs it
+        integration = 1e-3 * float(re.search(r"simulated in (\d+) ms", accepted()[0]).group(1))
         stamps = np.array([time_to_seconds(m.header.stamp) for m in states.messages[start:]])
         gaps = np.diff(stamps)
         assert len(gaps) > 5  # states were published while the worker integrated
@@ -296,11 +304,11 @@ def test_a_nominal_that_comes_during_the_integration_is_summarised(ros_context):
     try:
         motion = _sampled(15.0)
         traj_pub.publish(motion)
-        spin_until(executor, lambda: simulator._next is not None, 10, "the trajectory accepted")
+        spin_until(executor, lambda: simulator.jobs.running is not None, 10,
+                   "the trajectory accepted and its integration started")
         ref_pub.publish(motion)
-        spin_until(executor, lambda: simulator._reference is not None, 10, "the nominal")
-        with simulator._lock:
-            integrating = simulator._next is not None and simulator._next.execution is None
+        spin_until(executor, lambda: simulator.reference is not None, 10, "the nominal")
+        integrating = simulator.jobs.running is not None
         assert integrating, "the integration was over before the nominal came: lengthen the hold"
         spin_until(executor, lambda: len(tracking) >= 1, 60, "the execution")
         summary = _json(tracking)[-1]

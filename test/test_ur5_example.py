@@ -159,7 +159,7 @@ def test_planner_and_simulator_nodes_run_the_ur5_from_its_robot_description(cfg,
     relay = probe.create_publisher(JointTrajectoryMsg, "/test/trajectory", LATCHED)
     try:
         spin_until(executor, lambda: len(trajectories) >= 1 and len(nominals) >= 1
-                   and len(plans) >= 1 and simulator._reference is not None, 120,
+                   and len(plans) >= 1 and simulator.reference is not None, 120,
                    "the plan and its summary, and the nominal trajectory at the simulator")
         plan = json.loads(plans.last.data)
         assert plan["ok"], plan

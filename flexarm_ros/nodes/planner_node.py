@@ -52,7 +52,7 @@ residual vibration) for uncompensated, static-only and full compensation.
 from __future__ import annotations
 
 import threading
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, replace
 from typing import Any
 
 import numpy as np
@@ -68,6 +68,7 @@ from trajectory_msgs.msg import JointTrajectory as JointTrajectoryMsg
 from flexarm_ros.description.motion import Motion
 from flexarm_ros.description.spec import ManipulatorConfig
 from flexarm_ros.errors import ConfigError
+from flexarm_ros.execution.jobs import Job, JobQueue, Outcome, Submitted
 from flexarm_ros.execution.validation import TrajectoryRejectedError, msg_to_trajectory
 from flexarm_ros.model import build_model
 from flexarm_ros.nodes.messages import to_json, trajectory_to_msg
@@ -180,10 +181,6 @@ PARAMETERS = (
 )
 
 
-class PlanCancelledError(Exception):
-    """Raised from the progress callback to stop a plan (preempted, cancelled, shutdown)."""
-
-
 @dataclass(frozen=True)
 class PlanRequest:
     """Everything one plan needs, fixed when it is requested."""
@@ -195,16 +192,6 @@ class PlanRequest:
     source: str
     spatial: Any = None  # (model, progress) -> (PlanResult, summary extras): a task or filter job
     learned: Any = None  # (LearnedPlanner, method, payload kg) for method learned / learned+refine
-
-
-@dataclass
-class _Job:
-    """A numbered request and why it was stopped (None while it may run)."""
-
-    number: int
-    request: PlanRequest
-    stopped: str | None = None
-    stop: threading.Event = field(default_factory=threading.Event)
 
 
 @dataclass
@@ -231,11 +218,7 @@ class PlannerNode(Node):
             "max_goal_bytes", "max_goal_depth", "max_goal_aliases", "max_file_bytes")))
         self._request(self._values(), "check")  # fail at start on bad parameters
         self.add_on_set_parameters_callback(self._check_parameters)
-        self._cond = threading.Condition()
-        self._pending: _Job | None = None
-        self._running: _Job | None = None
-        self._closing = False
-        self._plans = 0
+        self._lock = threading.Lock()  # guards _latest (the worker and the executor)
         self._latest: _Delivery | None = None
         self.recorder = NodeRecorder(self, self.get_parameter("bag_dir").value)
         rec = self.recorder
@@ -267,8 +250,8 @@ class PlannerNode(Node):
         self.create_service(Trigger, "~/replan", self._on_replan, qos_profile=services)
         self.create_service(Trigger, "~/cancel", self._on_cancel, qos_profile=services)
         self.create_service(Trigger, "~/execute", self._on_execute, qos_profile=services)
-        self._worker = threading.Thread(target=self._work, daemon=True, name="planner-worker")
-        self._worker.start()
+        self.jobs: JobQueue[PlanRequest] = JobQueue(
+            self._run, self._on_outcome, name="planner-worker", on_error=self._on_outcome_error)
         self._start_timer = None
         if self.get_parameter("plan_on_start").value:
             self._start_timer = self.create_timer(0.0, self._on_start)
@@ -346,16 +329,9 @@ class PlannerNode(Node):
 
     def _on_cancel(self, _request: Trigger.Request, response: Trigger.Response) -> Trigger.Response:
         """``~/cancel``: stop the running and the queued plan; answer at once."""
-        with self._cond:
-            stopped = [job for job in (self._running, self._pending)
-                       if job is not None and job.stopped is None]
-            queued, self._pending = self._pending, None
-            for job in stopped:
-                self._stop_job(job, "cancelled by ~/cancel")
-        if queued is not None:
-            self._outcome(queued, "cancelled", "cancelled by ~/cancel before it started")
+        stopped = self.jobs.cancel("cancelled by ~/cancel")
         response.success = bool(stopped)
-        response.message = (f"cancelled plan(s) {[job.number for job in stopped]}" if stopped
+        response.message = (f"cancelled plan(s) {stopped}" if stopped
                             else "nothing to cancel: no plan running or queued")
         return response
 
@@ -482,90 +458,71 @@ class PlannerNode(Node):
     def _submit(self, req: PlanRequest) -> tuple[bool, str]:
         """Queue ``req`` for the worker; it preempts the running and the queued plan. Returns
         the answer for a service caller."""
-        with self._cond:
-            if self._closing:
-                return False, "shutting down"
-            self._plans += 1
-            job = _Job(self._plans, req)
-            replaced, self._pending = self._pending, job
-            running = self._running if self._running and self._running.stopped is None else None
-            if running is not None:
-                self._stop_job(running, f"preempted by plan {job.number}")
-            preempted = [j.number for j in (running, replaced) if j is not None]
-            message = f"plan {job.number} queued" + (
+        message = ""
+
+        def announce(submitted: Submitted) -> None:  # logged before the plan can start
+            nonlocal message
+            preempted = submitted.preempts
+            message = f"plan {submitted.job.number} queued" + (
                 f"; it preempts plan(s) {preempted}" if preempted else "")
             self.get_logger().info(f"{message} ({req.source}: {req.label})")
-            self._cond.notify_all()
-        if replaced is not None:
-            self._outcome(replaced, "preempted", f"preempted by plan {job.number} before it started")
+
+        if self.jobs.submit(req, announce=announce) is None:
+            return False, "shutting down"
         return True, message
 
-    @staticmethod
-    def _stop_job(job: _Job, why: str) -> None:
-        """Ask ``job`` to stop at its next progress report (call with the lock held)."""
-        job.stopped = why
-        job.stop.set()
-
-    def _work(self) -> None:
-        """The worker thread: run queued plans one at a time until the node closes."""
-        while True:
-            with self._cond:
-                while self._pending is None and not self._closing:
-                    self._cond.wait()
-                if self._closing:
-                    return
-                job, self._pending = self._pending, None
-                self._running = job
-            try:
-                self._run(job)
-            finally:
-                with self._cond:
-                    self._running = None
-
-    def _progress(self, job: _Job) -> Any:
-        """The progress callback for plan(): logs, and stops the plan when asked to."""
+    def _progress(self, job: Job[PlanRequest]) -> Any:
+        """The progress callback for plan(): stops the plan when asked to (raises
+        JobCancelledError), and logs."""
         def report(evaluation: int, best: float, elapsed: float) -> None:
-            if job.stop.is_set():
-                raise PlanCancelledError(job.stopped)
+            job.check()
             self.get_logger().info(f"planning {job.number} ({job.request.label}): evaluation "
                                    f"{evaluation}, best F {best:.4g}, {elapsed:.1f} s")
         return report
 
-    def _run(self, job: _Job) -> None:
-        """Plan ``job`` and publish; a stopped or failed plan gets its outcome."""
+    def _run(self, job: Job[PlanRequest]) -> Any:
+        """The work of one plan (in the worker): its PlanResult, or a LearnedAnswer (method
+        ``learned``); JobCancelledError when stopped, any other error when it failed."""
         req = job.request
         self.get_logger().info(f"plan {job.number} ({req.source}) started: {req.label}")
-        try:
-            extras = None
-            if req.spatial is not None:  # a task in space or a rigid trajectory to compensate
-                result, extras = req.spatial(build_model(req.cfg), self._progress(job))
-            elif req.learned is not None:
-                result = self._run_learned(job)
-                if result is None:
-                    return
-            else:
-                result = plan(build_model(req.cfg), req.motion, req.settings,
-                              progress=self._progress(job))
-        except PlanCancelledError:
-            if not self._closing:
-                status = "cancelled" if "cancel" in (job.stopped or "") else "preempted"
-                self._outcome(job, status, job.stopped or status)
-            return
-        except Exception as err:  # a failed plan must not kill the node
-            if not self._closing:  # shutting down: publishing may fail, nobody listens
-                self.get_logger().error(f"plan {job.number} ({req.source}) failed: {err}")
-                self._outcome(job, "failed", str(err))
-            return
-        if job.stop.is_set():  # stopped after its last progress report: still not published
-            if not self._closing:
-                status = "cancelled" if "cancel" in (job.stopped or "") else "preempted"
-                self._outcome(job, status, job.stopped or status)
-            return
-        self._publish(job, result, extras)
+        if req.spatial is not None:  # a task in space or a rigid trajectory to compensate
+            return req.spatial(build_model(req.cfg), self._progress(job))
+        if req.learned is not None:
+            return self._run_learned(job)
+        return plan(build_model(req.cfg), req.motion, req.settings, progress=self._progress(job))
 
-    def _run_learned(self, job: _Job) -> PlanResult | None:
-        """``learned``: publish the prediction (no simulation; returns None); ``learned+refine``:
-        the optimiser from the prediction (returns its result, published as any plan's)."""
+    def _on_outcome(self, job: Job[PlanRequest], outcome: Outcome) -> None:
+        """Publish a plan's outcome: the trajectories and summary of a finished one, the
+        summary of one that failed or was stopped. Nothing once shutting down (publishing may
+        fail, nobody listens)."""
+        if self.jobs.closed:
+            return
+        req = job.request
+        if outcome.status == "done":
+            if req.spatial is not None:
+                result, extras = outcome.result
+                self._publish(job, result, extras)
+            elif req.learned is not None and req.learned[1] != "learned+refine":
+                self._publish_learned(job, outcome.result)
+            else:
+                self._publish(job, outcome.result)
+            return
+        if outcome.status == "failed":
+            self.get_logger().error(f"plan {job.number} ({req.source}) failed: {outcome.error}")
+            self._stopped(job, "failed", str(outcome.error))
+            return
+        reason = (f"preempted by plan {outcome.by}" if outcome.status == "preempted"
+                  else outcome.reason)
+        self._stopped(job, outcome.status, reason + ("" if outcome.started
+                                                     else " before it started"))
+
+    def _on_outcome_error(self, job: Job[PlanRequest], err: BaseException) -> None:
+        """Publishing an outcome raised: log it (the worker carries on)."""
+        self.get_logger().error(f"plan {job.number}: publishing its outcome failed: {err}")
+
+    def _run_learned(self, job: Job[PlanRequest]) -> Any:
+        """``learned``: the prediction (no simulation; a LearnedAnswer); ``learned+refine``:
+        the optimiser from the prediction (its PlanResult, published as any plan's)."""
         from flexarm_ros.planner.learned import answer, refine
         from flexarm_ros.planner.library import item_model
 
@@ -578,11 +535,15 @@ class PlannerNode(Node):
             a = answer(planner, model, req.motion, payload)
         for w in a.warnings:
             self.get_logger().warning(f"plan {job.number}: learned model extrapolates: {w}")
-        if method == "learned+refine":
-            return result
+        return result if method == "learned+refine" else a
+
+    def _publish_learned(self, job: Job[PlanRequest], a: Any) -> None:
+        """Publish the prediction ``a`` of method ``learned`` and its summary."""
+        req = job.request
+        planner = req.learned[0]
         self._nominal_pub.publish(trajectory_to_msg(a.nominal_trajectory))
         self._trajectory_pub.publish(trajectory_to_msg(a.trajectory))
-        with self._cond:
+        with self._lock:
             self._latest = _Delivery(job.number, a)
         if self._controller_pub is not None:
             self._deliver_when_matched()
@@ -593,9 +554,8 @@ class PlannerNode(Node):
             "source": req.source, "motion": req.label, "preset": planner.meta["preset"],
             "duration_s": a.trajectory.duration, "points": len(a.trajectory.t),
             "trajectory_topic": self._trajectory_pub.topic})))
-        return None
 
-    def _outcome(self, job: _Job, status: str, reason: str) -> None:
+    def _stopped(self, job: Job[PlanRequest], status: str, reason: str) -> None:
         """Publish the summary of a plan that did not finish (``status`` and why)."""
         if status != "failed":
             self.get_logger().info(f"plan {job.number} ({job.request.source}) {status}: {reason}")
@@ -603,14 +563,14 @@ class PlannerNode(Node):
             {"plan": job.number, "ok": False, "status": status, "source": job.request.source,
              "motion": job.request.label, ("error" if status == "failed" else "reason"): reason})))
 
-    def _publish(self, job: _Job, result: PlanResult, extras: dict | None = None) -> None:
+    def _publish(self, job: Job[PlanRequest], result: PlanResult, extras: dict | None = None) -> None:
         """Publish the trajectories (latched; to the controller if matched), then the summary
         (with ``extras``: the path metrics of a task or filter job)."""
         req, number = job.request, job.number
         # the nominal first: a simulator pairs the trajectory with the latest nominal
         self._nominal_pub.publish(trajectory_to_msg(result.nominal_trajectory))
         self._trajectory_pub.publish(trajectory_to_msg(result.trajectory))
-        with self._cond:
+        with self._lock:
             self._latest = _Delivery(number, result)
         if self._controller_pub is not None:
             self._deliver_when_matched()
@@ -634,7 +594,7 @@ class PlannerNode(Node):
     # -- delivery to a joint_trajectory_controller -----------------------------------------
     def _deliver_when_matched(self) -> None:
         """Send the latest plan to the controller once its subscription is matched."""
-        with self._cond:
+        with self._lock:
             latest = self._latest
             due = (latest is not None and not latest.delivered
                    and self._controller_pub.get_subscription_count() > 0)
@@ -658,7 +618,7 @@ class PlannerNode(Node):
     def _on_execute(self, _request: Trigger.Request, response: Trigger.Response) -> Trigger.Response:
         """``~/execute``: send the latest plan again (to the controller, or on the latched
         trajectory topic when there is no ``controller_name``)."""
-        with self._cond:
+        with self._lock:
             latest = self._latest
             if latest is not None:
                 latest.delivered = True
@@ -681,12 +641,7 @@ class PlannerNode(Node):
     # -- shutdown --------------------------------------------------------------------------
     def destroy_node(self) -> None:
         """Stop a running plan (at its next progress report), close the bag, destroy."""
-        with self._cond:
-            self._closing = True
-            if self._running is not None:
-                self._stop_job(self._running, "shutdown")
-            self._cond.notify_all()
-        self._worker.join(timeout=10.0)
+        self.jobs.close("shutdown")
         self.recorder.close()
         super().destroy_node()
 

@@ -73,7 +73,6 @@ from __future__ import annotations
 import math
 import threading
 import time
-from collections import deque
 from dataclasses import dataclass
 from typing import Any
 
@@ -90,6 +89,7 @@ from trajectory_msgs.msg import JointTrajectory as JointTrajectoryMsg
 from flexarm_ros.description.motion import load_motion
 from flexarm_ros.description.paths import default_motion_file
 from flexarm_ros.errors import ConfigError
+from flexarm_ros.execution.jobs import Job, JobQueue, Outcome
 from flexarm_ros.execution.run import (
     ArmState,
     Execution,
@@ -247,10 +247,8 @@ class SimulatorNode(Node):
         self._ticks = 0
         self._mono0 = time.monotonic()
         self._seconds_per_step = self._calibrate()
-        self._lock = threading.Condition()
+        self._lock = threading.RLock()  # the state the worker and the executor share
         self._next: _Next | None = None
-        self._jobs: deque[Any] = deque()
-        self._closing = False
 
         self.recorder = rec = NodeRecorder(self, p["bag_dir"])
         sensor = QoSProfile(depth=100)  # 0.1 s of slack at 1 kHz (real_time_factor 0)
@@ -274,8 +272,11 @@ class SimulatorNode(Node):
         controller = p["controller_name"].strip("/")
         if controller:
             self._subscribe(f"/{controller}/joint_trajectory", "volatile", depth)
-        self._worker = threading.Thread(target=self._work, daemon=True, name="simulator-worker")
-        self._worker.start()
+        # integrations of accepted trajectories (the latest wins) and scorings of finished ones
+        # against a reference that came late (all run), one at a time off the executor
+        self.jobs: JobQueue[_Next | Execution] = JobQueue(
+            self._integrate, self._on_integrated, name="simulator-worker",
+            on_error=lambda job, err: self.get_logger().error(f"simulator worker: {err}"))
         self._timer = self.create_timer(1.0 / self._rate, self._on_tick)
         self.get_logger().info(
             f"simulator ready: n = {self._model.n}, {len(self._names)} joints, idle at "
@@ -402,8 +403,7 @@ class SimulatorNode(Node):
             for ex in {id(e): e for e in (self._active, self._finished and self._finished[0],
                                           waiting) if e is not None}.values():
                 if ex.path is None:
-                    self._jobs.append(("path", ex))
-            self._lock.notify_all()
+                    self.jobs.submit(ex, preempting=False)
 
     def _on_oversize_reference(self, size: int) -> None:
         self.get_logger().warning(f"reference trajectory ignored: {size} bytes exceed "
@@ -445,8 +445,7 @@ class SimulatorNode(Node):
             job = _Next(self._count, traj, start_at, hold, state, self._moved, len(msg.points),
                         list(msg.joint_names))
             replaced, self._next = self._next, job
-            self._jobs.append(("simulate", job))
-            self._lock.notify_all()
+            self.jobs.submit(job)  # preempts the integration of the one it replaces
         if replaced is not None:
             self._outcome_unstarted(replaced, f"replaced by trajectory {job.number} before it started")
         if self._rtf == 0:
@@ -468,48 +467,52 @@ class SimulatorNode(Node):
             "duration_s": job.traj.duration, "executed_s": 0.0, "points": job.msg_points})))
 
     # -- the integration worker ------------------------------------------------------------
-    def _work(self) -> None:
-        """Worker thread: integrate the latest queued trajectory; reference paths."""
-        while True:
+    @property
+    def reference(self) -> JointTrajectory | None:
+        """The latest reference (nominal) trajectory received, or None: what the tracking
+        summaries also measure against."""
+        with self._lock:
+            return self._reference
+
+    def _integrate(self, job: Job[_Next | Execution]) -> Any:
+        """The worker's work: an accepted trajectory's run (its Execution and the reference
+        count it was scored against), or a finished run's reference path (a late reference)."""
+        item = job.request
+        with self._lock:
+            reference = self._reference
+        if isinstance(item, Execution):
+            return self._path(reference, item.traj, item.sim.t)
+        sim = simulate_run(self._model, item.traj, item.hold_time,
+                           item.state if item.moved else None)
+        with self._lock:  # the latest: it may have come during the integration
+            reference, seen = self._reference, self._reference_count
+            self._seconds_per_step = max(0.5 * self._seconds_per_step,
+                                         sim.wall_time / len(sim.t))  # fast to rise, slow to fall
+        return Execution(item.number, item.traj, sim, self._path(reference, item.traj, sim.t)), seen
+
+    def _on_integrated(self, job: Job[_Next | Execution], outcome: Outcome) -> None:
+        """Hand a finished integration to the tick (``execution`` or ``error`` of its _Next),
+        or a reference path to its execution. A preempted integration needs nothing: its
+        trajectory's outcome went out when it was replaced."""
+        item = job.request
+        if isinstance(item, Execution):
+            if outcome.status == "done" and outcome.result is not None:
+                with self._lock:
+                    item.path = item.path if item.path is not None else outcome.result
+                    if self._finished is not None and self._finished[0] is item:
+                        self._summarise_again = True  # its summary went out without it
+            return
+        if outcome.status == "failed":
+            err = outcome.error
             with self._lock:
-                while not self._jobs and not self._closing:
-                    self._lock.wait()
-                if self._closing:
-                    return
-                kind, item = self._jobs.popleft()
-                if kind == "simulate" and item is not self._next:
-                    continue  # replaced before it was integrated: its outcome is given
-                reference = self._reference
-            try:
-                if kind == "path":
-                    path = self._path(reference, item.traj, item.sim.t)
-                    with self._lock:
-                        item.path = item.path if item.path is not None else path
-                        if path is not None and self._finished is not None \
-                                and self._finished[0] is item:
-                            self._summarise_again = True  # its summary went out without it
-                    continue
-                sim = simulate_run(self._model, item.traj, item.hold_time,
-                                   item.state if item.moved else None)
-                with self._lock:  # the latest: it may have come during the integration
-                    reference, seen = self._reference, self._reference_count
-                execution = Execution(item.number, item.traj, sim,
-                                      self._path(reference, item.traj, sim.t))
-            except (SimulationError, ValueError) as err:
-                with self._lock:
-                    item.error = str(err)
-                continue
-            except Exception as err:  # never let the worker die
-                with self._lock:
-                    item.error = f"simulation failed: {err}"
-                continue
+                item.error = (str(err) if isinstance(err, (SimulationError, ValueError))
+                              else f"simulation failed: {err}")
+        elif outcome.status == "done":
+            execution, seen = outcome.result
             with self._lock:
                 item.execution = execution
                 if execution.path is None and self._reference_count != seen:
-                    self._jobs.append(("path", execution))  # one came since: score against it
-                steps = len(sim.t)
-                self._seconds_per_step = max(0.5 * self._seconds_per_step,
-                                             sim.wall_time / steps)  # fast to rise, slow to fall
+                    self.jobs.submit(execution, preempting=False)  # one came since: score it
 
     def _path(self, reference: JointTrajectory | None, traj: JointTrajectory,
               t: np.ndarray) -> np.ndarray | None:
@@ -655,10 +658,7 @@ class SimulatorNode(Node):
     # -- shutdown --------------------------------------------------------------------------
     def destroy_node(self) -> None:
         """Stop the worker (an integration in progress is abandoned), close the bag, destroy."""
-        with self._lock:
-            self._closing = True
-            self._lock.notify_all()
-        self._worker.join(timeout=10.0)
+        self.jobs.close()
         self.recorder.close()
         super().destroy_node()
 

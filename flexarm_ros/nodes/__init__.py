@@ -4,6 +4,8 @@
 * :mod:`.parameters`: node parameters (declaration, ``--help``) -> core objects.
 * :mod:`.motions`: motions from goal text and motion files (no ROS imports).
 * :mod:`.recording`: records everything a node publishes and receives into one rosbag2 bag.
+* :mod:`.plan_requests`: what one planner request is, how it runs, its summaries (no ROS).
+* :mod:`.robot_state`: the simulator as robot_state_publisher (URDF, /tf, /tf_static).
 * :mod:`.planner_node`, :mod:`.simulator_node`: the nodes (``ros2 run flexarm_ros planner`` and
   ``ros2 run flexarm_ros simulator``).
 

@@ -19,8 +19,12 @@ from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescri
 from rclpy.node import Node
 from rclpy.utilities import remove_ros_args
 
+from flexarm_ros.description.motion import load_motion
+from flexarm_ros.description.paths import default_motion_file
 from flexarm_ros.description.spec import ManipulatorConfig, load_manipulator
 from flexarm_ros.errors import ConfigError
+from flexarm_ros.execution.validation import PositionLimits
+from flexarm_ros.model.drives import drive_arrays
 from flexarm_ros.planner import PlanSettings
 from flexarm_ros.planner.settings import settings_with_overrides
 from flexarm_ros.trajectory import Limits
@@ -113,6 +117,34 @@ def drive_positions(values: Sequence[float] | None, name: str, drives: Sequence[
     revolute = np.array([d not in prismatic for d in drives])
     a[revolute] = np.radians(a[revolute])
     return a
+
+
+def initial_positions(values: Mapping[str, Any], model: Any) -> np.ndarray:
+    """The drive positions (SI) the simulated arm rests at before the first trajectory: the
+    parameter ``initial_positions_deg``, or the start of the robot's default motion, or zero."""
+    drives, prismatic = tuple(model.drive_names), model.prismatic_drives
+    if values["initial_positions_deg"]:
+        return drive_positions(values["initial_positions_deg"], "initial_positions_deg",
+                               drives, prismatic)
+    path = default_motion_file(values["manipulator_config"] or None)
+    if path is None:
+        return np.zeros(len(drives))
+    motion = load_motion(path, drives=drives, prismatic=prismatic)
+    return drive_arrays(motion, np.zeros(1), drives)[0][0]
+
+
+def position_limits(values: Mapping[str, Any], drives: Sequence[str], prismatic: Sequence[str],
+                    urdf: PositionLimits) -> PositionLimits:
+    """The URDF's joint limits ``urdf`` narrowed by ``position_min_deg`` /
+    ``position_max_deg``; raises ConfigError naming the parameter."""
+    low = drive_positions(values["position_min_deg"], "position_min_deg", drives, prismatic,
+                          single=True)
+    high = drive_positions(values["position_max_deg"], "position_max_deg", drives, prismatic,
+                           single=True)
+    if np.any(low > high):
+        raise ConfigError("position_min_deg: each lower limit must be <= its upper limit "
+                          "in position_max_deg")
+    return PositionLimits(tuple(np.maximum(low, urdf.lower)), tuple(np.minimum(high, urdf.upper)))
 
 
 def wants_help(args: Sequence[str] | None) -> bool:

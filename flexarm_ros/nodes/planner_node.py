@@ -52,7 +52,7 @@ residual vibration) for uncompensated, static-only and full compensation.
 from __future__ import annotations
 
 import threading
-from dataclasses import dataclass, replace
+from dataclasses import replace
 from typing import Any
 
 import numpy as np
@@ -66,7 +66,6 @@ from std_srvs.srv import Trigger
 from trajectory_msgs.msg import JointTrajectory as JointTrajectoryMsg
 
 from flexarm_ros.description.motion import Motion
-from flexarm_ros.description.spec import ManipulatorConfig
 from flexarm_ros.errors import ConfigError
 from flexarm_ros.execution.jobs import Job, JobQueue, Outcome, Submitted
 from flexarm_ros.execution.validation import TrajectoryRejectedError, msg_to_trajectory
@@ -88,10 +87,18 @@ from flexarm_ros.nodes.parameters import (
     set_value,
     settings_from,
 )
+from flexarm_ros.nodes.plan_requests import (
+    Delivery,
+    LearnedPlanners,
+    PlanRequest,
+    done_summary,
+    learned_summary,
+    run_request,
+    stopped_summary,
+)
 from flexarm_ros.nodes.process import run_node
 from flexarm_ros.nodes.recording import LATCHED, NodeRecorder
-from flexarm_ros.planner import PlanResult, PlanSettings, plan
-from flexarm_ros.planner.library import robot_fingerprint
+from flexarm_ros.planner import PlanResult, PlanSettings
 from flexarm_ros.planner.path_compensation import (
     TASK_SETTINGS,
     compensate_trajectory,
@@ -181,28 +188,6 @@ PARAMETERS = (
 )
 
 
-@dataclass(frozen=True)
-class PlanRequest:
-    """Everything one plan needs, fixed when it is requested."""
-
-    cfg: ManipulatorConfig
-    motion: Motion
-    label: str
-    settings: PlanSettings
-    source: str
-    spatial: Any = None  # (model, progress) -> (PlanResult, summary extras): a task or filter job
-    learned: Any = None  # (LearnedPlanner, method, payload kg) for method learned / learned+refine
-
-
-@dataclass
-class _Delivery:
-    """The latest finished plan and whether the controller has had it."""
-
-    number: int
-    result: Any  # a PlanResult, or a LearnedAnswer (method learned): both have .trajectory
-    delivered: bool = False
-
-
 class PlannerNode(Node):
     """Plans in a worker thread; publishes latched trajectories, delivers to a controller."""
 
@@ -213,13 +198,13 @@ class PlannerNode(Node):
         ``parameter_overrides``)."""
         super().__init__("planner", **kwargs)
         declare(self, PARAMETERS)
-        self._learned_cache: tuple[tuple[str, str], Any] | None = None
+        self._learned = LearnedPlanners()
         self._bounds = InputBounds(*(int(self.get_parameter(name).value) for name in (
             "max_goal_bytes", "max_goal_depth", "max_goal_aliases", "max_file_bytes")))
         self._request(self._values(), "check")  # fail at start on bad parameters
         self.add_on_set_parameters_callback(self._check_parameters)
         self._lock = threading.Lock()  # guards _latest (the worker and the executor)
-        self._latest: _Delivery | None = None
+        self._latest: Delivery | None = None
         self.recorder = NodeRecorder(self, self.get_parameter("bag_dir").value)
         rec = self.recorder
         depth = int(self.get_parameter("queue_depth").value)
@@ -275,30 +260,8 @@ class PlannerNode(Node):
         corrected_drives(model, settings)  # a preset's drive the robot lacks: refused here
         learned = None
         if values["method"] in LEARNED_METHODS:
-            learned = self._learned_planner(values, cfg, motion)
+            learned = self._learned.get(values, cfg, motion)
         return PlanRequest(cfg, motion, label, settings, source, learned=learned)
-
-    def _learned_planner(self, values: dict[str, Any], cfg: ManipulatorConfig, motion: Motion,
-                         ) -> tuple[Any, str, float]:
-        """The learned planner of ``learned_model`` (read once per file and robot), checked
-        against the robot and the motion (one of its family); raises ConfigError."""
-        from flexarm_ros.planner.learned import LearnedPlanner, answer
-        from flexarm_ros.planner.library import item_model, parameters_of, payload_mass
-
-        path = values["learned_model"]
-        if not path:
-            raise ConfigError(f"learned_model: method {values['method']!r} needs a model file "
-                              "(flexarm train)")
-        key = (path, robot_fingerprint(cfg))
-        payload = payload_mass(cfg, motion.payload or cfg.payload)
-        parameters_of(motion, payload)  # refuse a motion outside the family at request time
-        if self._learned_cache is None or self._learned_cache[0] != key:
-            planner = LearnedPlanner.load(path, cfg)
-            # one answer now loads the compiled kernels (~0.4 s): the requests answer warm
-            answer(planner, item_model(build_model(cfg.with_payload(None)), payload), motion,
-                   payload)
-            self._learned_cache = (key, planner)
-        return self._learned_cache[1], values["method"], payload
 
     def _check_parameters(self, params: list[Parameter]) -> SetParametersResult:
         """Refuse a change that would make the next plan fail to set up."""
@@ -481,15 +444,12 @@ class PlannerNode(Node):
         return report
 
     def _run(self, job: Job[PlanRequest]) -> Any:
-        """The work of one plan (in the worker): its PlanResult, or a LearnedAnswer (method
-        ``learned``); JobCancelledError when stopped, any other error when it failed."""
+        """The work of one plan (in the worker): :func:`run_request` with this node's progress
+        reports (which stop it when asked to) and log."""
         req = job.request
         self.get_logger().info(f"plan {job.number} ({req.source}) started: {req.label}")
-        if req.spatial is not None:  # a task in space or a rigid trajectory to compensate
-            return req.spatial(build_model(req.cfg), self._progress(job))
-        if req.learned is not None:
-            return self._run_learned(job)
-        return plan(build_model(req.cfg), req.motion, req.settings, progress=self._progress(job))
+        return run_request(req, self._progress(job),
+                           lambda text: self.get_logger().warning(f"plan {job.number}: {text}"))
 
     def _on_outcome(self, job: Job[PlanRequest], outcome: Outcome) -> None:
         """Publish a plan's outcome: the trajectories and summary of a finished one, the
@@ -502,7 +462,7 @@ class PlannerNode(Node):
             if req.spatial is not None:
                 result, extras = outcome.result
                 self._publish(job, result, extras)
-            elif req.learned is not None and req.learned[1] != "learned+refine":
+            elif req.predicts:
                 self._publish_learned(job, outcome.result)
             else:
                 self._publish(job, outcome.result)
@@ -520,48 +480,26 @@ class PlannerNode(Node):
         """Publishing an outcome raised: log it (the worker carries on)."""
         self.get_logger().error(f"plan {job.number}: publishing its outcome failed: {err}")
 
-    def _run_learned(self, job: Job[PlanRequest]) -> Any:
-        """``learned``: the prediction (no simulation; a LearnedAnswer); ``learned+refine``:
-        the optimiser from the prediction (its PlanResult, published as any plan's)."""
-        from flexarm_ros.planner.learned import answer, refine
-        from flexarm_ros.planner.library import item_model
-
-        req = job.request
-        planner, method, payload = req.learned
-        model = item_model(build_model(req.cfg.with_payload(None)), payload)
-        if method == "learned+refine":
-            result, a = refine(planner, model, req.motion, payload, progress=self._progress(job))
-        else:
-            a = answer(planner, model, req.motion, payload)
-        for w in a.warnings:
-            self.get_logger().warning(f"plan {job.number}: learned model extrapolates: {w}")
-        return result if method == "learned+refine" else a
-
     def _publish_learned(self, job: Job[PlanRequest], a: Any) -> None:
         """Publish the prediction ``a`` of method ``learned`` and its summary."""
         req = job.request
-        planner = req.learned[0]
         self._nominal_pub.publish(trajectory_to_msg(a.nominal_trajectory))
         self._trajectory_pub.publish(trajectory_to_msg(a.trajectory))
         with self._lock:
-            self._latest = _Delivery(job.number, a)
+            self._latest = Delivery(job.number, a)
         if self._controller_pub is not None:
             self._deliver_when_matched()
         self.get_logger().info(f"plan {job.number} ({req.source}) done: {req.label}: learned, "
                                f"inference {1e3 * a.inference_time:.1f} ms")
-        self._summary_pub.publish(String(data=to_json({
-            **a.summary(), "plan": job.number, "ok": True, "status": "done",
-            "source": req.source, "motion": req.label, "preset": planner.meta["preset"],
-            "duration_s": a.trajectory.duration, "points": len(a.trajectory.t),
-            "trajectory_topic": self._trajectory_pub.topic})))
+        self._summary_pub.publish(String(data=to_json(
+            learned_summary(job.number, req, a, self._trajectory_pub.topic))))
 
     def _stopped(self, job: Job[PlanRequest], status: str, reason: str) -> None:
         """Publish the summary of a plan that did not finish (``status`` and why)."""
         if status != "failed":
             self.get_logger().info(f"plan {job.number} ({job.request.source}) {status}: {reason}")
         self._summary_pub.publish(String(data=to_json(
-            {"plan": job.number, "ok": False, "status": status, "source": job.request.source,
-             "motion": job.request.label, ("error" if status == "failed" else "reason"): reason})))
+            stopped_summary(job.number, job.request, status, reason))))
 
     def _publish(self, job: Job[PlanRequest], result: PlanResult, extras: dict | None = None) -> None:
         """Publish the trajectories (latched; to the controller if matched), then the summary
@@ -571,24 +509,19 @@ class PlannerNode(Node):
         self._nominal_pub.publish(trajectory_to_msg(result.nominal_trajectory))
         self._trajectory_pub.publish(trajectory_to_msg(result.trajectory))
         with self._lock:
-            self._latest = _Delivery(number, result)
+            self._latest = Delivery(number, result)
         if self._controller_pub is not None:
             self._deliver_when_matched()
-        summary = result.summary()
+        topics = {"trajectory_topic": self._trajectory_pub.topic,
+                  "nominal_topic": self._nominal_pub.topic,
+                  "controller_topic": (None if self._controller_pub is None
+                                       else self._controller_pub.topic)}
+        summary = done_summary(number, req, result, topics, extras)
         self.get_logger().info(
             f"plan {number} ({req.source}) done: {req.label}: objective {summary['objective']} "
             f"F {result.objective_before:.4g} -> {result.objective_after:.4g} "
             f"({summary['reduction_percent']:.1f} % reduction), {result.evaluations} evaluations, "
             f"{result.wall_time:.2f} s")
-        summary.update({"plan": number, "ok": True, "status": "done", "source": req.source,
-                        "motion": req.label, "duration_s": result.trajectory.duration,
-                        "points": len(result.trajectory.t),
-                        "trajectory_topic": self._trajectory_pub.topic,
-                        "nominal_topic": self._nominal_pub.topic,
-                        "controller_topic": (None if self._controller_pub is None
-                                             else self._controller_pub.topic)})
-        if extras is not None:
-            summary["path_metrics"] = extras
         self._summary_pub.publish(String(data=to_json(summary)))
 
     # -- delivery to a joint_trajectory_controller -----------------------------------------
@@ -603,7 +536,7 @@ class PlannerNode(Node):
         if due:
             self._deliver(latest)
 
-    def _deliver(self, latest: _Delivery) -> None:
+    def _deliver(self, latest: Delivery) -> None:
         """Publish plan ``latest`` on the controller topic and its moments on the feedforward
         topic (same times)."""
         traj = latest.result.trajectory

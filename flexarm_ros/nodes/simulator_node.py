@@ -72,7 +72,6 @@ from __future__ import annotations
 
 import math
 import threading
-import time
 from dataclasses import dataclass
 from typing import Any
 
@@ -86,9 +85,8 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import String
 from trajectory_msgs.msg import JointTrajectory as JointTrajectoryMsg
 
-from flexarm_ros.description.motion import load_motion
-from flexarm_ros.description.paths import default_motion_file
 from flexarm_ros.errors import ConfigError
+from flexarm_ros.execution.clock import SimClock, seconds_per_step
 from flexarm_ros.execution.jobs import Job, JobQueue, Outcome
 from flexarm_ros.execution.run import (
     ArmState,
@@ -96,7 +94,6 @@ from flexarm_ros.execution.run import (
     reference_path,
     resting_state,
     simulate_run,
-    simulated_steps,
 )
 from flexarm_ros.execution.validation import (
     PositionLimits,
@@ -106,8 +103,7 @@ from flexarm_ros.execution.validation import (
     urdf_position_limits,
 )
 from flexarm_ros.model import SimulationError, build_model
-from flexarm_ros.model.drives import drive_arrays
-from flexarm_ros.model.urdf import build_urdf, tf_transforms
+from flexarm_ros.model.urdf import build_urdf
 from flexarm_ros.nodes.messages import (
     clock_msg,
     joint_state_msg,
@@ -119,21 +115,19 @@ from flexarm_ros.nodes.messages import (
 from flexarm_ros.nodes.parameters import (
     Param,
     declare,
-    drive_positions,
+    initial_positions,
     limits_from,
     manipulator_from,
+    position_limits,
 )
 from flexarm_ros.nodes.process import run_node
 from flexarm_ros.nodes.recording import LATCHED, DuplicateFilter, NodeRecorder
-from flexarm_ros.recorder.cdr import tf_message
+from flexarm_ros.nodes.robot_state import RobotStatePublisher
 from flexarm_ros.trajectory import JointTrajectory
 
 TRAJECTORY_QOS = ("both", "transient_local", "volatile")
 FAST_TICK_S = 0.001
 """Timer period while a trajectory runs with real_time_factor 0 (one frame per tick)."""
-
-LEAD_MARGIN_S = 0.05
-"""Wall time added to the predicted integration time before a paced trajectory starts (s)."""
 
 PARAMETERS = (
     Param("manipulator_config", "", "flexible-link spec YAML (names its URDF); '' = the paper arm's",
@@ -225,14 +219,13 @@ class SimulatorNode(Node):
         self._urdf_limits = urdf_position_limits(build_urdf(self._model), self._drives)
         self._position_limits(p)  # fail at start on bad limits
         self.add_on_set_parameters_callback(self._check_parameters)
-        self._rate = float(p["publish_rate"])
-        self._rtf = float(p["real_time_factor"])
+        self._sim_clock = SimClock(float(p["publish_rate"]), float(p["real_time_factor"]), 0.0)
         self._max_points = int(p["max_points"])
         flexible = self._model.flexible_links
         self._base_frame = p["base_frame"]
         self._link3_frame = p["link3_frame"] or (flexible[0].frame if flexible else p["base_frame"])
         self._names = (*self._model.drive_names, *self._model.flex_names)  # URDF joints + flexible
-        self._rest = resting_state(self._model, self._initial_positions(p))
+        self._rest = resting_state(self._model, initial_positions(p, self._model))
         self._active: Execution | None = None
         self._active_start = 0.0  # simulated time at tau = 0 of the active execution
         self._active_stamp = 0.0  # its header stamp (s) at tau = 0
@@ -244,9 +237,7 @@ class SimulatorNode(Node):
         self._finished: tuple[Execution, str, float] | None = None
         self._summarise_again = False
         self._count = 0
-        self._ticks = 0
-        self._mono0 = time.monotonic()
-        self._seconds_per_step = self._calibrate()
+        self._sim_clock.step_s = seconds_per_step(self._model, self._rest)  # also compiles
         self._lock = threading.RLock()  # the state the worker and the executor share
         self._next: _Next | None = None
 
@@ -257,10 +248,10 @@ class SimulatorNode(Node):
         self._pose_pub = rec.publisher(PoseStamped, "~/end_effector_pose", sensor)
         self._reference_pub = rec.publisher(PoseStamped, "~/reference_pose", sensor)
         self._tip_pub = rec.publisher(Vector3Stamped, "~/tip_deflection", sensor)
-        self._clock_pub = rec.publisher(Clock, "/clock", sensor) if self._rtf == 0 else None
+        self._clock_pub = rec.publisher(Clock, "/clock", sensor) if self._sim_clock.fast else None
         self._rejection_pub = rec.publisher(String, "~/rejections", QoSProfile(depth=depth))
         self._summary_pub = rec.publisher(String, "~/tracking_summary", LATCHED)
-        self._setup_tf(rec)
+        self._robot_state = RobotStatePublisher(self, rec, self._model)
         # the reference first: a latched nominal published just before its trajectory is then
         # matched (and delivered) first when the simulator joins late, in the usual case
         if p["reference_topic"]:
@@ -277,11 +268,11 @@ class SimulatorNode(Node):
         self.jobs: JobQueue[_Next | Execution] = JobQueue(
             self._integrate, self._on_integrated, name="simulator-worker",
             on_error=lambda job, err: self.get_logger().error(f"simulator worker: {err}"))
-        self._timer = self.create_timer(1.0 / self._rate, self._on_tick)
+        self._timer = self.create_timer(1.0 / self._sim_clock.rate, self._on_tick)
         self.get_logger().info(
             f"simulator ready: n = {self._model.n}, {len(self._names)} joints, idle at "
-            f"{np.round(np.degrees(self._rest.theta), 3).tolist()} deg, {self._rate:g} Hz, "
-            f"real_time_factor {self._rtf:g}")
+            f"{np.round(np.degrees(self._rest.theta), 3).tolist()} deg, {self._sim_clock.rate:g} Hz, "
+            f"real_time_factor {self._sim_clock.rtf:g}")
 
     # -- wiring ----------------------------------------------------------------------------
     def _subscribe(self, topic: str, kind: str, depth: int) -> None:
@@ -308,32 +299,10 @@ class SimulatorNode(Node):
         transient-local subscription; the volatile one receives its messages."""
         self.get_logger().debug("volatile trajectory publisher: served by the volatile subscription")
 
-    def _initial_positions(self, values: dict[str, Any]) -> np.ndarray:
-        """The drive positions (SI) the arm rests at before the first trajectory: the parameter
-        ``initial_positions_deg``, or the start of the robot's default motion, or zero."""
-        prismatic = self._model.prismatic_drives
-        if values["initial_positions_deg"]:
-            return drive_positions(values["initial_positions_deg"], "initial_positions_deg",
-                                   self._drives, prismatic)
-        spec = values["manipulator_config"] or None
-        path = default_motion_file(spec)
-        if path is None:
-            return np.zeros(len(self._drives))
-        motion = load_motion(path, drives=self._drives, prismatic=prismatic)
-        return drive_arrays(motion, np.zeros(1), self._drives)[0][0]
-
     def _position_limits(self, values: dict[str, Any]) -> PositionLimits:
         """The URDF's joint limits narrowed by ``position_min_deg`` / ``position_max_deg``."""
-        prismatic = self._model.prismatic_drives
-        low = drive_positions(values["position_min_deg"], "position_min_deg", self._drives,
-                              prismatic, single=True)
-        high = drive_positions(values["position_max_deg"], "position_max_deg", self._drives,
-                               prismatic, single=True)
-        if np.any(low > high):
-            raise ConfigError("position_min_deg: each lower limit must be <= its upper limit "
-                              "in position_max_deg")
-        lim = self._urdf_limits
-        return PositionLimits(tuple(np.maximum(low, lim.lower)), tuple(np.minimum(high, lim.upper)))
+        return position_limits(values, self._drives, self._model.prismatic_drives,
+                               self._urdf_limits)
 
     def _check_parameters(self, params: list[Any]) -> Any:
         """Refuse position limits that are not finite, ordered and one (or one per drive)."""
@@ -347,35 +316,9 @@ class SimulatorNode(Node):
             return SetParametersResult(successful=False, reason=str(err))
         return SetParametersResult(successful=True)
 
-    def _calibrate(self, steps: int = 200) -> float:
-        """Integration wall time per step (s), from a short run at rest (also compiles)."""
-        h = self._model.config.integrator.step
-        zero = np.zeros((2, len(self._drives)))
-        still = JointTrajectory(np.array([0.0, steps * h]), np.tile(self._rest.theta, (2, 1)),
-                                zero, zero, zero, self._drives)
-        sim = simulate_run(self._model, still, 0.0, self._rest)
-        return sim.wall_time / len(sim.t)
-
-    # -- time ------------------------------------------------------------------------------
-    def _now(self) -> float:
-        """Simulated time in s: ticks / rate (real_time_factor 0) or wall time * factor."""
-        if self._rtf == 0:
-            return self._ticks / self._rate
-        return (time.monotonic() - self._mono0) * self._rtf
-
     def _stamp_seconds(self, sim_time: float) -> float:
         """The header stamp (s) of the frame at simulated time ``sim_time``."""
-        if self._rtf == 0:
-            return sim_time
-        return self.get_clock().now().nanoseconds * 1e-9 + (sim_time - self._now()) / self._rtf
-
-    def _start_time(self, duration: float, hold: float) -> float:
-        """When a trajectory received now starts (simulated time): the next frame, or (paced)
-        after a lead of three times its predicted integration time plus LEAD_MARGIN_S."""
-        if self._rtf == 0:
-            return (self._ticks + 1) / self._rate
-        predicted = simulated_steps(self._model, duration, hold) * self._seconds_per_step
-        return self._now() + max(1.0 / self._rate, (3.0 * predicted + LEAD_MARGIN_S) * self._rtf)
+        return self._sim_clock.stamp_seconds(sim_time, self.get_clock().now().nanoseconds * 1e-9)
 
     # -- states ----------------------------------------------------------------------------
     def _state_at(self, sim_time: float) -> ArmState:
@@ -421,7 +364,7 @@ class SimulatorNode(Node):
         hold = float(self.get_parameter("hold_time").value)
         last = msg.points[-1].time_from_start if len(msg.points) else None
         duration = 0.0 if last is None else last.sec + last.nanosec * 1e-9
-        start_at = self._start_time(min(duration, 1e4), hold)
+        start_at = self._sim_clock.start_time(self._model, min(duration, 1e4), hold)
         with self._lock:
             state = self._state_at(start_at)
         try:
@@ -448,7 +391,7 @@ class SimulatorNode(Node):
             self.jobs.submit(job)  # preempts the integration of the one it replaces
         if replaced is not None:
             self._outcome_unstarted(replaced, f"replaced by trajectory {job.number} before it started")
-        if self._rtf == 0:
+        if self._sim_clock.fast:
             self._timer.timer_period_ns = int(FAST_TICK_S * 1e9)
 
     def _reject(self, reason: str, joint_names: list[str], points: int | None) -> None:
@@ -486,8 +429,7 @@ class SimulatorNode(Node):
                            item.state if item.moved else None)
         with self._lock:  # the latest: it may have come during the integration
             reference, seen = self._reference, self._reference_count
-            self._seconds_per_step = max(0.5 * self._seconds_per_step,
-                                         sim.wall_time / len(sim.t))  # fast to rise, slow to fall
+            self._sim_clock.observe(sim.wall_time, len(sim.t))
         return Execution(item.number, item.traj, sim, self._path(reference, item.traj, sim.t)), seen
 
     def _on_integrated(self, job: Job[_Next | Execution], outcome: Outcome) -> None:
@@ -552,15 +494,15 @@ class SimulatorNode(Node):
             self._reject(job.error, job.joint_names, job.msg_points)
             return True
         if job.execution is None:
-            return self._rtf != 0  # paced: the old state carries on; fast: the clock waits
+            return not self._sim_clock.fast  # paced: the old state carries on; fast: the clock waits
         with self._lock:
             if self._next is not job:
                 return True
             self._next = None
         if self._active is not None:
             self._finish(self._active, "preempted", job.start_at - self._active_start)
-        late = self._now() - job.start_at
-        if late > 1.0 / self._rate:
+        late = self._sim_clock.now() - job.start_at
+        if late > 1.0 / self._sim_clock.rate:
             self.get_logger().warning(f"trajectory {job.number} started {late:.3f} s late (the "
                                       "integration took longer than predicted)")
         with self._lock:
@@ -576,7 +518,7 @@ class SimulatorNode(Node):
     def _on_tick(self) -> None:
         """Advance the simulated time and publish the state; start a queued trajectory whose
         time has come, end a finished one."""
-        upcoming = (self._ticks + 1) / self._rate if self._rtf == 0 else self._now()
+        upcoming = self._sim_clock.upcoming()
         with self._lock:
             job = self._next
             again, self._summarise_again = self._summarise_again, False
@@ -585,9 +527,9 @@ class SimulatorNode(Node):
             self._finish(*finished)
         if job is not None and upcoming >= job.start_at - 1e-9 and not self._switch(job):
             return  # real_time_factor 0: the clock waits for the integration
-        if self._rtf == 0:
-            self._ticks += 1
-        now = self._now()
+        if self._sim_clock.fast:
+            self._sim_clock.ticks += 1
+        now = self._sim_clock.now()
         ex = self._active
         if ex is None:
             self._publish(self._rest, now)
@@ -602,12 +544,12 @@ class SimulatorNode(Node):
             self._active = None
             self._rest = final
         self._finish(ex, "completed", ex.end)
-        if self._rtf == 0 and self._next is None:
-            self._timer.timer_period_ns = int(1e9 / self._rate)
+        if self._sim_clock.fast and self._next is None:
+            self._timer.timer_period_ns = int(1e9 / self._sim_clock.rate)
 
     def _publish(self, f: ArmState, sim_time: float) -> None:
         """Publish one state (and /clock with real_time_factor 0), all with one stamp."""
-        if self._rtf == 0:
+        if self._sim_clock.fast:
             stamp = seconds_to_time(sim_time)
             self._clock_pub.publish(clock_msg(stamp))
         else:
@@ -618,42 +560,7 @@ class SimulatorNode(Node):
         self._pose_pub.publish(pose_msg(stamp, self._base_frame, f.P))
         self._reference_pub.publish(pose_msg(stamp, self._base_frame, f.P_rigid))
         self._tip_pub.publish(vector_msg(stamp, self._link3_frame, f.tip))
-        self._publish_tf(stamp, f)
-
-    # -- the arm for RViz / Foxglove -------------------------------------------------------
-    def _setup_tf(self, rec: NodeRecorder) -> None:
-        """``/robot_description`` (the URDF with the flexible joints, latched), ``/tf`` (each
-        moving frame from its URDF parent, as robot_state_publisher) and ``/tf_static`` (the
-        fixed joints, latched): published where tf2_msgs is installed, always recorded (so the
-        bag alone shows the arm bending)."""
-        rec.publisher(String, "/robot_description", LATCHED).publish(
-            String(data=build_urdf(self._model)))
-        qos = QoSProfile(depth=100)
-        rec.add_bag_topic("/tf", "tf2_msgs/msg/TFMessage", qos)
-        rec.add_bag_topic("/tf_static", "tf2_msgs/msg/TFMessage", LATCHED)
-        try:
-            from tf2_msgs.msg import TFMessage
-        except ImportError:
-            self._tf_pub = None
-            tf_static_pub = None
-        else:
-            self._tf_pub = self.create_publisher(TFMessage, "/tf", qos)
-            tf_static_pub = self.create_publisher(TFMessage, "/tf_static", LATCHED)
-        stamp = self.get_clock().now().to_msg()
-        static = tf_transforms(self._model, np.zeros(self._model.nq), fixed=True)
-        data = tf_message(stamp.sec, stamp.nanosec, None, static)
-        self.recorder.write_raw("/tf_static", data)
-        if tf_static_pub is not None:
-            tf_static_pub.publish(data)
-
-    def _publish_tf(self, stamp, f: ArmState) -> None:
-        q = np.zeros(self._model.nq)
-        q[self._model.drive_index] = f.theta
-        q[self._model.flex_index] = f.phi
-        data = tf_message(stamp.sec, stamp.nanosec, None, tf_transforms(self._model, q, fixed=False))
-        self.recorder.write_raw("/tf", data)
-        if self._tf_pub is not None:
-            self._tf_pub.publish(data)
+        self._robot_state.publish(stamp, f)
 
     # -- shutdown --------------------------------------------------------------------------
     def destroy_node(self) -> None:

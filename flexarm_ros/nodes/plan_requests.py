@@ -1,0 +1,131 @@
+"""What one request to the planner node is and how it runs, without ROS.
+
+A :class:`PlanRequest` is fixed when it is requested (the parameters of that moment); the
+node's job queue (:mod:`flexarm_ros.execution.jobs`) runs it with :func:`run_request` in its
+worker. The learned planner of ``learned_model`` is read once per file and robot
+(:class:`LearnedPlanners`). The summaries the node publishes on ``~/plan_summary`` are built
+here (:func:`done_summary`, :func:`learned_summary`, :func:`stopped_summary`), one key set
+each, so that the node only sends them.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import Any
+
+from flexarm_ros.description.motion import Motion
+from flexarm_ros.description.spec import ManipulatorConfig
+from flexarm_ros.errors import ConfigError
+from flexarm_ros.model import build_model
+from flexarm_ros.planner import PlanSettings, plan
+from flexarm_ros.planner.library import robot_fingerprint
+
+Progress = Callable[[int, float, float], None]
+
+
+@dataclass(frozen=True)
+class PlanRequest:
+    """Everything one plan needs, fixed when it is requested."""
+
+    cfg: ManipulatorConfig
+    motion: Motion
+    label: str
+    settings: PlanSettings
+    source: str
+    spatial: Any = None  # (model, progress) -> (PlanResult, summary extras): a task or filter job
+    learned: Any = None  # (LearnedPlanner, method, payload kg) for method learned / learned+refine
+
+    @property
+    def predicts(self) -> bool:
+        """Method ``learned``: the answer is the learned planner's prediction, no PlanResult."""
+        return self.learned is not None and self.learned[1] != "learned+refine"
+
+
+@dataclass
+class Delivery:
+    """The latest finished plan and whether the controller has had it."""
+
+    number: int
+    result: Any  # a PlanResult, or a LearnedAnswer (method learned): both have .trajectory
+    delivered: bool = False
+
+
+class LearnedPlanners:
+    """The learned planner of the last ``learned_model`` file and robot asked for."""
+
+    def __init__(self) -> None:
+        self._cache: tuple[tuple[str, str], Any] | None = None
+
+    def get(self, values: dict[str, Any], cfg: ManipulatorConfig, motion: Motion,
+            ) -> tuple[Any, str, float]:
+        """(planner, method, payload kg) for the parameter ``values``, checked against the
+        robot and the motion (one of its family); raises ConfigError."""
+        from flexarm_ros.planner.learned import LearnedPlanner, answer
+        from flexarm_ros.planner.library import item_model, parameters_of, payload_mass
+
+        path = values["learned_model"]
+        if not path:
+            raise ConfigError(f"learned_model: method {values['method']!r} needs a model file "
+                              "(flexarm train)")
+        key = (path, robot_fingerprint(cfg))
+        payload = payload_mass(cfg, motion.payload or cfg.payload)
+        parameters_of(motion, payload)  # refuse a motion outside the family at request time
+        if self._cache is None or self._cache[0] != key:
+            planner = LearnedPlanner.load(path, cfg)
+            # one answer now loads the compiled kernels (~0.4 s): the requests answer warm
+            answer(planner, item_model(build_model(cfg.with_payload(None)), payload), motion,
+                   payload)
+            self._cache = (key, planner)
+        return self._cache[1], values["method"], payload
+
+
+def run_request(req: PlanRequest, progress: Progress, warn: Callable[[str], None]) -> Any:
+    """Plan ``req``: (PlanResult, path metrics) for a task or filter job, the LearnedAnswer
+    for method ``learned``, else the PlanResult. ``progress`` may raise to stop the plan;
+    ``warn`` gets the learned model's extrapolation warnings."""
+    if req.spatial is not None:  # a task in space or a rigid trajectory to compensate
+        return req.spatial(build_model(req.cfg), progress)
+    if req.learned is None:
+        return plan(build_model(req.cfg), req.motion, req.settings, progress=progress)
+    from flexarm_ros.planner.learned import answer, refine
+    from flexarm_ros.planner.library import item_model
+
+    planner, method, payload = req.learned
+    model = item_model(build_model(req.cfg.with_payload(None)), payload)
+    if method == "learned+refine":
+        result, a = refine(planner, model, req.motion, payload, progress=progress)
+    else:
+        result = a = answer(planner, model, req.motion, payload)
+    for w in a.warnings:
+        warn(f"learned model extrapolates: {w}")
+    return result
+
+
+def done_summary(number: int, req: PlanRequest, result: Any, topics: dict[str, str | None],
+                 extras: dict | None = None) -> dict[str, Any]:
+    """The summary of finished plan ``number``: the result's figures, the request, the topics
+    it went out on (``trajectory_topic``, ``nominal_topic``, ``controller_topic``) and, for a
+    task or filter job, its ``path_metrics``."""
+    summary = result.summary()
+    summary.update({"plan": number, "ok": True, "status": "done", "source": req.source,
+                    "motion": req.label, "duration_s": result.trajectory.duration,
+                    "points": len(result.trajectory.t), **topics})
+    if extras is not None:
+        summary["path_metrics"] = extras
+    return summary
+
+
+def learned_summary(number: int, req: PlanRequest, a: Any, trajectory_topic: str,
+                    ) -> dict[str, Any]:
+    """The summary of the prediction ``a`` (method ``learned``)."""
+    return {**a.summary(), "plan": number, "ok": True, "status": "done",
+            "source": req.source, "motion": req.label, "preset": req.learned[0].meta["preset"],
+            "duration_s": a.trajectory.duration, "points": len(a.trajectory.t),
+            "trajectory_topic": trajectory_topic}
+
+
+def stopped_summary(number: int, req: PlanRequest, status: str, reason: str) -> dict[str, Any]:
+    """The summary of a plan that did not finish: ``status`` and why (``error`` if failed)."""
+    return {"plan": number, "ok": False, "status": status, "source": req.source,
+            "motion": req.label, ("error" if status == "failed" else "reason"): reason}

@@ -149,7 +149,7 @@ def msg_to_trajectory(msg: JointTrajectoryMsg, *, joint_names: Sequence[str] | N
     (columns in ``joint_names`` order, t[0] = 0). ``joint_names``: the robot's drives (the
     model's ``drive_names``), which the message must name, each once; None: the message's own
     names and order (an offline reader of a recorded trajectory). See the module docstring for
-    the rules.
+    the rules; each is one ``check_*`` function below, applied in this order.
     A first point at time 0 farther than ``start_tolerance`` (rad) from the ``start`` positions
     would make the drives jump: it is rejected.
 
@@ -157,6 +157,46 @@ def msg_to_trajectory(msg: JointTrajectoryMsg, *, joint_names: Sequence[str] | N
     """
     names = list(msg.joint_names)
     drives = tuple(names if joint_names is None else joint_names)
+    check_joint_names(names, drives)
+    check_point_count(len(msg.points), max_points)
+    points = list(msg.points)
+    t = np.array([_seconds(p.time_from_start) for p in points])
+    check_times(t, max_duration)
+    nj = len(names)
+    order = [names.index(j) for j in drives]  # message column of each drive
+    fields = [_field(points, name, nj, names, required=name == "positions")
+              for name in ("positions", "velocities", "accelerations", "effort")]
+    pos, vel, acc, eff = (None if a is None else a[:, order] for a in fields)
+    assert pos is not None
+    prepended = bool(t[0] > 0)
+    if prepended:  # start from the current commanded state, as the controller does
+        s = start or StartState(pos[0], np.zeros(nj), np.zeros(nj))
+        t = np.r_[0.0, t]
+        pos, vel, acc, eff = (None if a is None else np.vstack([first, a]) for a, first in (
+            (pos, s.positions), (vel, s.velocities), (acc, s.accelerations),
+            (eff, np.zeros(nj))))
+        v_start = s.velocities
+    else:
+        v_start = np.zeros(nj)
+        if start is not None:
+            check_start_jump(pos[0], start.positions, start_tolerance, drives)
+    check_is_motion(t)
+    if vel is not None and velocity_tolerance > 0:
+        _check_rates(t, pos, vel, acc, velocity_tolerance, drives, given_t0=not prepended)
+    traj = _completed(t, pos, vel, acc, eff, v_start, drives)
+    try:
+        if limits is not None:
+            validate(traj, limits)
+            check_limits(traj, limits)
+        if position_limits is not None:
+            check_positions(traj, position_limits)
+    except TrajectoryError as err:
+        raise TrajectoryRejectedError(str(err)) from None
+    return traj
+
+
+def check_joint_names(names: Sequence[str], drives: Sequence[str]) -> None:
+    """``joint_names``: every drive once, nothing else, not empty."""
     unknown = [n for n in names if n not in drives]
     if unknown:
         raise TrajectoryRejectedError(
@@ -170,15 +210,20 @@ def msg_to_trajectory(msg: JointTrajectoryMsg, *, joint_names: Sequence[str] | N
             f"joint_names: missing joint(s) {missing}; give all of {list(drives)} (any order)")
     if not drives:
         raise TrajectoryRejectedError("joint_names: empty; name every drive of the robot")
-    if max_points is not None and len(msg.points) > max_points:
+
+
+def check_point_count(count: int, max_points: int | None) -> None:
+    """``points``: at most ``max_points`` (before any array is built), at least one."""
+    if max_points is not None and count > max_points:
         raise TrajectoryRejectedError(
-            f"points: {len(msg.points)} points exceed max_points ({max_points}); send the "
+            f"points: {count} points exceed max_points ({max_points}); send the "
             "trajectory at a lower sample rate (the drives interpolate between points)")
-    points = list(msg.points)
-    if not points:
+    if not count:
         raise TrajectoryRejectedError("points: the trajectory has no points")
-    nj = len(names)
-    t = np.array([_seconds(p.time_from_start) for p in points])
+
+
+def check_times(t: np.ndarray, max_duration: float) -> None:
+    """``time_from_start``: non-negative, strictly increasing, at most ``max_duration``."""
     for k in range(len(t)):
         if t[k] < 0:
             raise TrajectoryRejectedError(f"points[{k}].time_from_start is negative ({t[k]:g} s)")
@@ -190,63 +235,49 @@ def msg_to_trajectory(msg: JointTrajectoryMsg, *, joint_names: Sequence[str] | N
         raise TrajectoryRejectedError(
             f"points[{len(t) - 1}].time_from_start: the duration {t[-1]:g} s exceeds "
             f"max_duration ({max_duration:g} s)")
-    pos = _field(points, "positions", nj, names, required=True)
-    vel = _field(points, "velocities", nj, names, required=False)
-    acc = _field(points, "accelerations", nj, names, required=False)
-    eff = _field(points, "effort", nj, names, required=False)
-    assert pos is not None
-    order = [names.index(j) for j in drives]  # message column of each drive
-    pos = pos[:, order]
-    vel = None if vel is None else vel[:, order]
-    acc = None if acc is None else acc[:, order]
-    eff = None if eff is None else eff[:, order]
-    prepended = bool(t[0] > 0)
-    if prepended:  # start from the current commanded state, as the controller does
-        s = start or StartState(pos[0], np.zeros(nj), np.zeros(nj))
-        t = np.r_[0.0, t]
-        pos = np.vstack([s.positions, pos])
-        vel = None if vel is None else np.vstack([s.velocities, vel])
-        acc = None if acc is None else np.vstack([s.accelerations, acc])
-        eff = None if eff is None else np.vstack([np.zeros(nj), eff])
-        v_start = s.velocities
-    else:
-        v_start = np.zeros(nj)
-        if start is not None:
-            gap = np.abs(pos[0] - start.positions)
-            j = int(np.argmax(gap))
-            if gap[j] > start_tolerance:
-                raise TrajectoryRejectedError(
-                    f"points[0] at time_from_start 0 puts {drives[j]} "
-                    f"{math.degrees(gap[j]):.3g} deg from where it is (start_tolerance "
-                    f"{math.degrees(start_tolerance):.3g} deg): the drive would jump; give the "
-                    "first point a time > 0 to move there, or start at the current state")
+
+
+def check_start_jump(first: np.ndarray, current: np.ndarray, tolerance: float,
+                     drives: Sequence[str]) -> None:
+    """A first point at time 0 within ``tolerance`` (rad) of the current positions."""
+    gap = np.abs(first - current)
+    j = int(np.argmax(gap))
+    if gap[j] > tolerance:
+        raise TrajectoryRejectedError(
+            f"points[0] at time_from_start 0 puts {drives[j]} "
+            f"{math.degrees(gap[j]):.3g} deg from where it is (start_tolerance "
+            f"{math.degrees(tolerance):.3g} deg): the drive would jump; give the "
+            "first point a time > 0 to move there, or start at the current state")
+
+
+def check_is_motion(t: np.ndarray) -> None:
+    """At least two points once the start state is prepended: one point at t = 0 is no motion."""
     if len(t) < 2:
         raise TrajectoryRejectedError(
             "points: a single point at time_from_start 0 is no motion; give its time > 0 "
             "(move there from the current state) or at least two points")
+
+
+def _completed(t: np.ndarray, pos: np.ndarray, vel: np.ndarray | None, acc: np.ndarray | None,
+               eff: np.ndarray | None, v_start: np.ndarray, drives: tuple[str, ...],
+               ) -> JointTrajectory:
+    """The trajectory with its missing derivatives filled in (see the module docstring);
+    raises TrajectoryRejectedError if the core refuses it."""
     if vel is None:
         from scipy.interpolate import CubicSpline  # here: a plan need not load scipy.interpolate
 
-        spline = CubicSpline(t, pos, axis=0, bc_type=((1, v_start), (1, np.zeros(nj))))
+        spline = CubicSpline(t, pos, axis=0, bc_type=((1, v_start), (1, np.zeros(len(drives)))))
         vel = spline(t, 1)
         if acc is None:
             acc = spline(t, 2)
-    elif velocity_tolerance > 0:
-        _check_rates(t, pos, vel, acc, velocity_tolerance, drives, given_t0=not prepended)
     if acc is None:
         acc = np.gradient(vel, t, axis=0)
     if eff is None:
         eff = np.zeros_like(pos)
     try:
-        traj = JointTrajectory(t, pos, vel, acc, eff, drives)
-        if limits is not None:
-            validate(traj, limits)
-            check_limits(traj, limits)
-        if position_limits is not None:
-            check_positions(traj, position_limits)
+        return JointTrajectory(t, pos, vel, acc, eff, drives)
     except TrajectoryError as err:
         raise TrajectoryRejectedError(str(err)) from None
-    return traj
 
 
 def check_limits(traj: JointTrajectory, limits: Limits, per_segment: int = 16) -> None:

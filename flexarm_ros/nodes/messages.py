@@ -30,11 +30,6 @@ NS_PER_S = 1_000_000_000
 # --------------------------------------------------------------------------------------------
 # Times
 # --------------------------------------------------------------------------------------------
-def duration_to_seconds(d: Duration) -> float:
-    """``builtin_interfaces/Duration`` -> seconds."""
-    return d.sec + d.nanosec * 1e-9
-
-
 def seconds_to_duration(t: float) -> Duration:
     """Seconds (>= 0) -> ``builtin_interfaces/Duration``, rounded to the nanosecond."""
     sec, nsec = divmod(round(t * NS_PER_S), NS_PER_S)

@@ -52,12 +52,6 @@ SPIN_PERIOD_S = 0.1
 RCLError = rclpy_implementation.RCLError
 
 
-def stop_requested() -> bool:
-    """True when the process received SIGINT/SIGTERM (False outside :func:`run_node`)."""
-    stop = signals.current()
-    return stop is not None and stop.requested
-
-
 def run_node(name: str, doc: str, params: Sequence[Param], factory: Callable[[], Node],
              args: list[str] | None = None,
              done: Callable[[Node], bool] | None = None) -> None:

@@ -112,11 +112,6 @@ class StopRequest:
 _current: StopRequest | None = None
 
 
-def current() -> StopRequest | None:
-    """The process's stop request, if the handlers are installed."""
-    return _current
-
-
 def install() -> StopRequest:
     """Install (once) and return the process's stop request."""
     global _current

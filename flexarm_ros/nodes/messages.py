@@ -110,17 +110,23 @@ def clock_msg(stamp: Time) -> Clock:
 
 
 def to_json(data: Any) -> str:
-    """Strict JSON (no NaN/Infinity: non-finite numbers become null; numpy values plain)."""
+    """The one JSON writer of the nodes (summaries, rejections, parameter snapshots): strict
+    JSON, which has no NaN or infinity, so a non-finite number becomes ``null`` ("no value",
+    as a figure that could not be computed); numpy values and ``array.array`` (rclpy's
+    parameter arrays) become plain numbers and lists, mapping keys strings, anything else
+    JSON cannot hold its ``str()``."""
     def clean(v: Any) -> Any:
         if isinstance(v, Mapping):
             return {str(k): clean(x) for k, x in v.items()}
-        if isinstance(v, (list, tuple, np.ndarray)):
-            return [clean(x) for x in v]
         if isinstance(v, (bool, np.bool_)):
             return bool(v)
         if isinstance(v, (int, np.integer)):
             return int(v)
         if isinstance(v, (float, np.floating)):
             return float(v) if math.isfinite(v) else None
+        if isinstance(v, (list, tuple)):
+            return [clean(x) for x in v]
+        if hasattr(v, "tolist"):  # numpy arrays, array.array
+            return clean(v.tolist())
         return v
-    return json.dumps(clean(data), allow_nan=False)
+    return json.dumps(clean(data), allow_nan=False, default=str)

@@ -65,6 +65,7 @@ from rclpy.subscription import Subscription
 from std_msgs.msg import String
 
 from flexarm_ros.nodes import signals
+from flexarm_ros.nodes.messages import to_json
 from flexarm_ros.recorder import DEFAULT_STORE, BagError, BagRecorder, QosSpec, new_bag_path
 from flexarm_ros.recorder.msgdefs import DefinitionError
 
@@ -374,8 +375,8 @@ class NodeRecorder:
         """Publish (and so record) all parameters of the node as a JSON object."""
         node = self._node
         params = node.get_parameters_by_prefix("")  # "" = every parameter
-        values = {name: _plain(params[name].value) for name in sorted(params)}
-        self._parameters.publish(String(data=json.dumps(values, allow_nan=False, default=str)))
+        values = {name: params[name].value for name in sorted(params)}
+        self._parameters.publish(String(data=to_json(values)))
 
     def _on_parameters_set(self, _params: list[Parameter]) -> None:
         """After a successful change: a new snapshot."""
@@ -396,11 +397,3 @@ class NodeRecorder:
                 self._node.get_logger().error(f"closing bag {self.bag.path} failed: {err}; "
                                               f"{self.bag.abandon()}")
 
-
-def _plain(value: Any) -> Any:
-    """A parameter value as JSON-able Python (arrays to lists, non-finite floats to strings)."""
-    if isinstance(value, float):
-        return value if value == value and abs(value) != float("inf") else str(value)
-    if isinstance(value, (list, tuple)) or hasattr(value, "tolist"):
-        return [_plain(v) for v in list(value)]
-    return value

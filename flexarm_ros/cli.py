@@ -114,6 +114,7 @@ def write_simulation_csv(sim, path: str | Path) -> None:
 
 
 def cmd_simulate(args: argparse.Namespace) -> int:
+    from flexarm_ros.execution.metrics import path_metrics, trapezoid
     from flexarm_ros.model import build_model, simulate
 
     cfg = _model_config(args)
@@ -123,13 +124,15 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     motion_file = _default_motion(args)
     motion = load_motion(motion_file, drives=model.drive_names, prismatic=model.prismatic_drives)
     sim = simulate(model, motion, t_end=args.duration)
-    s = sim.summary()
+    s = path_metrics(sim.P, sim.P_rigid, trapezoid(sim.t) / sim.t[-1])  # vs the rigid arm
     if args.out:
         write_simulation_csv(sim, args.out)
+    tip = float(np.linalg.norm(sim.tip_deflection, axis=1).max())
     print(f"simulated {sim.t[-1]:.2f} s, n = {model.n}, {sim.variant}, step {sim.t[1] - sim.t[0]:g} s:"
-          f" max tip deflection {s['max_tip_deflection_m'] * 1e3:.1f} mm,"
-          f" max radial error of P {s['max_radial_error_m'] * 1e3:.1f} mm,"
-          f" max 3D error of P {s['max_P_error_m'] * 1e3:.1f} mm, wall {s['wall_time_s']:.3f} s")
+          f" max tip deflection {tip * 1e3:.1f} mm; P vs the rigid arm at the same angles: max"
+          f" radial error {s['max_radial_error_m'] * 1e3:.1f} mm, max 3D error"
+          f" {s['max_3d_error_m'] * 1e3:.1f} mm, RMS 3D error {s['rms_3d_error_m'] * 1e3:.1f} mm;"
+          f" wall {sim.wall_time:.3f} s")
     if args.plot:
         from flexarm_ros.plots import plot_simulation
 

@@ -23,6 +23,7 @@ from pathlib import Path
 
 import numpy as np
 
+from flexarm_ros.execution.metrics import tracking_line
 from flexarm_ros.recorder.errors import BagError
 from flexarm_ros.recorder.reader import bag_topics, decode, read_bag
 
@@ -238,10 +239,7 @@ def write_report(bag: str | Path, out_dir: str | Path) -> Report:
                         f"{1e3 * np.abs(desired_error).max():.2f} mm, RMS "
                         f"{1e3 * np.sqrt(np.mean(desired_error**2)):.2f} mm")
     for s in run["summaries"]:
-        res = s.get("peak_residual_deflection_m")
-        lines.append(f"trajectory {s['trajectory']} ({s['status']}): max radial error "
-                     f"{1e3 * s['max_radial_error_m']:.2f} mm, peak residual deflection "
-                     + ("-" if res is None else f"{1e3 * res:.3f} mm"))
+        lines.append(f"trajectory {s.get('trajectory')} ({s.get('status')}): {tracking_line(s)}")
     report.text = "\n".join(lines)
     (out / "summary.txt").write_text(report.text + "\n")
     report.files.append(out / "summary.txt")

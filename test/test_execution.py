@@ -114,7 +114,7 @@ def test_a_run_equals_simulate_drives_on_the_same_histories():
     half = 0.5 * (grid[k] + grid[k + 1])
     assert np.allclose(ex.state(float(half)).P, 0.5 * (offline.P[k] + offline.P[k + 1]))
     summary = ex.summary("completed", ex.end)
-    assert summary["max_radial_error_m"] == pytest.approx(
+    assert summary["vs_rigid_arm"]["max_radial_error_m"] == pytest.approx(
         np.abs(offline.radius - offline.radius_rigid)[grid <= traj.duration + 1e-12].max())
     assert summary["hold_time_s"] == pytest.approx(0.5)
 
@@ -130,3 +130,27 @@ def test_many_joint_names_are_refused_quickly_in_a_short_line():
         with pytest.raises(TrajectoryRejectedError) as err:
             msg_to_trajectory(msg)
         assert time.perf_counter() - start < 1.0 and len(str(err.value)) < 500
+
+
+def test_the_simulator_measures_what_the_planner_predicts():
+    """One vocabulary: the run of a published plan, summarised as the simulator does (against
+    the nominal path from the published nominal trajectory), gives the planner's figures: to
+    round-off at the planner's scoring step, within 1 % at the simulator's own 5 ms step."""
+    from dataclasses import replace
+
+    from flexarm_ros.description.motion import paper_motion
+    from flexarm_ros.execution.metrics import PATH_KEYS, rest_state
+    from flexarm_ros.execution.run import reference_path
+    from flexarm_ros.planner import PAPER, plan
+
+    cfg = load_manipulator(None).with_flexible(n=2)
+    result = plan(build_model(cfg), paper_motion(), replace(PAPER, max_evaluations=30, knots=3))
+    predicted = result.metrics_after
+    for step, rel in ((predicted["step_s"], 1e-9), (cfg.integrator.step, 0.01)):
+        model = build_model(cfg.with_integrator(step=step))
+        sim = simulate_run(model, result.trajectory, 1.0)
+        path = reference_path(model, result.nominal_trajectory, sim.t)
+        ex = Execution(1, result.trajectory, sim, path, rest_state(model, sim.theta[-1]))
+        measured = ex.summary("completed", ex.end)["vs_nominal_path"]
+        for key in PATH_KEYS:
+            assert measured[key] == pytest.approx(predicted[key], rel=rel), (step, key)

@@ -125,12 +125,12 @@ def test_simulator_executes_the_plan_like_the_offline_simulation(ros_context, tm
         expected = np.column_stack([np.interp(tau[run], t, offline.P[:, i]) for i in range(3)])
         assert np.abs(published - expected).max() < 1e-9
         assert np.ptp(published[:, 1]) > 1.0  # it really moved (theta1 0 -> 90 deg)
-        assert summary["max_radial_error_m"] == pytest.approx(
+        assert summary["vs_rigid_arm"]["max_radial_error_m"] == pytest.approx(
             np.abs(offline.radius - offline.radius_rigid)[t <= traj.duration].max(), rel=1e-9)
         # against the nominal path, the simulator measures what the planner minimised
-        assert summary["nominal"]["rms_radial_error_m"] == pytest.approx(
-            math.sqrt(plan["objective_after"]), rel=0.1)
-        assert summary["nominal"]["rms_radial_error_m"] < math.sqrt(plan["objective_before"]) / 2
+        assert summary["vs_nominal_path"]["F_paper_m2"] == pytest.approx(
+            plan["objective_after"], rel=0.2)
+        assert summary["vs_nominal_path"]["F_paper_m2"] < plan["objective_before"] / 4
 
         # joint states: drives + flexible coordinates, drive moments as effort; sim-time clock
         js = states.last

@@ -95,10 +95,10 @@ def test_installed_nodes_talk_and_stop_cleanly_on_signals(ros_context, tmp_path)
             assert proc.alive(), f"{proc.name} exited {proc.popen.returncode}:\n{proc.output()[-3000:]}"
         spin_until(executor, lambda: len(plans) > 0 and len(poses) > 0, 10, "plan summary and poses")
         # the nominal may reach the simulator after its fast run: the summary then comes again
-        spin_until(executor, lambda: json.loads(tracking.last.data)["nominal"] is not None, 10,
+        spin_until(executor, lambda: json.loads(tracking.last.data)["vs_nominal_path"] is not None, 10,
                    "the tracking summary against the nominal path")
         summary = json.loads(tracking.last.data)
-        assert summary["status"] == "completed" and summary["nominal"] is not None
+        assert summary["status"] == "completed" and summary["vs_nominal_path"] is not None
         assert json.loads(plans.last.data)["ok"]
     finally:
         codes = {"planner": planner.stop(signal.SIGINT), "simulator": simulator.stop(signal.SIGTERM)}

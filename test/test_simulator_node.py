@@ -281,15 +281,15 @@ def test_a_nominal_that_comes_after_its_trajectory_ended_is_still_summarised(ros
         traj_pub.publish(motion)
         spin_until(executor, lambda: len(tracking) >= 1, 20, "the execution")
         first = _json(tracking)[0]
-        assert first["status"] == "completed" and first["nominal"] is None
+        assert first["status"] == "completed" and first["vs_nominal_path"] is None
         ref_pub.publish(motion)
         spin_until(executor, lambda: len(tracking) >= 2, 20, "the summary with the nominal")
         again = _json(tracking)[1]
         assert again["trajectory"] == first["trajectory"] and again["status"] == "completed"
-        nominal = again["nominal"]
+        nominal = again["vs_nominal_path"]
         assert nominal is not None
-        assert nominal["max_radial_error_m"] == pytest.approx(first["max_radial_error_m"], rel=1e-6)
-        assert nominal["rms_radial_error_m"] == pytest.approx(first["rms_radial_error_m"], rel=1e-6)
+        for key in ("max_radial_error_m", "F_paper_m2", "rms_3d_error_m"):  # the nominal is itself
+            assert nominal[key] == pytest.approx(first["vs_rigid_arm"][key], rel=1e-6), key
     finally:
         simulator.destroy_node()
         probe.destroy_node()
@@ -312,9 +312,9 @@ def test_a_nominal_that_comes_during_the_integration_is_summarised(ros_context):
         assert integrating, "the integration was over before the nominal came: lengthen the hold"
         spin_until(executor, lambda: len(tracking) >= 1, 60, "the execution")
         summary = _json(tracking)[-1]
-        assert summary["status"] == "completed" and summary["nominal"] is not None
-        assert summary["nominal"]["max_radial_error_m"] == pytest.approx(
-            summary["max_radial_error_m"], rel=1e-6)
+        assert summary["status"] == "completed" and summary["vs_nominal_path"] is not None
+        assert summary["vs_nominal_path"]["max_radial_error_m"] == pytest.approx(
+            summary["vs_rigid_arm"]["max_radial_error_m"], rel=1e-6)
     finally:
         simulator.destroy_node()
         probe.destroy_node()

@@ -167,7 +167,7 @@ def test_planner_and_simulator_nodes_run_the_ur5_from_its_robot_description(cfg,
         relay.publish(trajectories.last)
         spin_until(executor, lambda: len(tracking) >= 1, 120, "the simulator's tracking summary")
         summary = json.loads(tracking.last.data)
-        assert summary["status"] == "completed" and summary["nominal"] is not None, summary
+        assert summary["status"] == "completed" and summary["vs_nominal_path"] is not None, summary
         assert set(summary["max_abs_moment_Nm"]) == set(UR5_JOINTS)
         spin_until(executor, lambda: len(states) >= 1 and len(descriptions) >= 1, 10,
                    "/joint_states and /robot_description")

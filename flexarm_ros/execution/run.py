@@ -19,6 +19,7 @@ from typing import Any
 
 import numpy as np
 
+from flexarm_ros.execution.metrics import RESIDUAL_KEYS, path_metrics, residual_metrics, trapezoid
 from flexarm_ros.model import Simulation, simulate_drives
 from flexarm_ros.model.simulate import time_grid
 from flexarm_ros.trajectory import JointTrajectory, commanded
@@ -82,10 +83,12 @@ class Execution:
               "tip_deflection")
 
     def __init__(self, number: int, traj: JointTrajectory, sim: Simulation,
-                 path: np.ndarray | None = None) -> None:
-        """Tabulate ``sim`` for fast interpolation; ``path``: the reference P path on ``sim.t``
-        (or None)."""
-        self.number, self.traj, self.sim, self.path = number, traj, sim, path
+                 path: np.ndarray | None = None,
+                 rest: tuple[np.ndarray, np.ndarray] | None = None) -> None:
+        """Tabulate ``sim`` for fast interpolation; ``path``: the nominal P path on ``sim.t``
+        (or None); ``rest``: where the arm settles at the final angles
+        (:func:`~flexarm_ros.execution.metrics.rest_state`; None: no residual metrics)."""
+        self.number, self.traj, self.sim, self.path, self.rest = number, traj, sim, path, rest
         self.duration = traj.duration
         self.end = float(sim.t[-1])
         self.h = float(sim.t[1] - sim.t[0])
@@ -105,25 +108,24 @@ class Execution:
         return ArmState(*(row[s] for s in self._slices))
 
     def summary(self, status: str, executed: float) -> dict[str, Any]:
-        """Tracking figures over what was executed (``executed`` s from the start)."""
+        """The tracking figures of what was executed (``executed`` s from the start), in the
+        vocabulary of :mod:`flexarm_ros.execution.metrics`: the path metrics over the
+        trajectory's duration against the rigid arm at the commanded angles
+        (``vs_rigid_arm``) and against the nominal path (``vs_nominal_path``, None without
+        one), the residual metrics over the hold about where the arm settles (None before the
+        hold), the peak tip deflection and drive moments."""
         sim = self.sim
         t = sim.t
         motion = t <= min(self.duration, executed) + 1e-12
         hold = (t > self.duration + 1e-12) & (t <= executed + 1e-12)
-        residual = None
-        if hold.any():
-            d = sim.tip_deflection[hold]
-            residual = float(np.linalg.norm(d - d[-1], axis=1).max())
+        weights = trapezoid(t[motion]) / max(self.duration, 1e-300)
 
-        def errors(reference: np.ndarray) -> dict[str, float | None]:
-            radial = sim.radius[motion] - np.hypot(reference[motion, 0], reference[motion, 1])
-            err3 = np.linalg.norm(sim.P - reference, axis=1)
-            return {
-                "max_radial_error_m": float(np.abs(radial).max()),
-                "rms_radial_error_m": float(np.sqrt(np.mean(radial**2))),
-                "max_P_error_m": float(err3[motion].max()),
-                "peak_residual_P_error_m": float(err3[hold].max()) if hold.any() else None,
-            }
+        def against(reference: np.ndarray | None) -> dict[str, float] | None:
+            if reference is None or motion.sum() < 2:
+                return None
+            return path_metrics(sim.P[motion], reference[motion], weights)
+        residual = (residual_metrics(sim.P[hold], sim.tip_deflection[hold], self.rest)
+                    if hold.any() and self.rest is not None else dict.fromkeys(RESIDUAL_KEYS))
         done = t <= executed + 1e-12
         return {
             "trajectory": self.number,
@@ -132,9 +134,9 @@ class Execution:
             "executed_s": min(executed, self.end),
             "hold_time_s": self.end - self.duration,
             "points": len(self.traj.t),
-            **errors(sim.P_rigid),
-            "nominal": None if self.path is None else errors(self.path),
-            "peak_residual_deflection_m": residual,
+            "vs_rigid_arm": against(sim.P_rigid),
+            "vs_nominal_path": against(self.path),
+            **residual,
             "max_tip_deflection_m": float(np.linalg.norm(sim.tip_deflection[done], axis=1).max()),
             "max_abs_moment_Nm": dict(zip(sim.drive_names,
                                           np.abs(sim.moments[done]).max(axis=0).tolist())),

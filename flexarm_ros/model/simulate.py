@@ -64,15 +64,6 @@ class Simulation:
         """r_P^0 of eq. (7) at the simulated drive angles."""
         return np.hypot(self.P_rigid[:, 0], self.P_rigid[:, 1])
 
-    def summary(self) -> dict[str, float]:
-        """Peak tip deflection, peak |r_P - r_P^0|, peak 3D error of P, wall time."""
-        return {
-            "max_tip_deflection_m": float(np.max(np.linalg.norm(self.tip_deflection, axis=1))),
-            "max_radial_error_m": float(np.max(np.abs(self.radius - self.radius_rigid))),
-            "max_P_error_m": float(np.max(np.linalg.norm(self.P - self.P_rigid, axis=1))),
-            "wall_time_s": self.wall_time,
-        }
-
 
 def time_grid(t_end: float, step: float) -> np.ndarray:
     """Uniform grid 0, h, ..., t_end (the last step shortened to land on t_end is avoided by

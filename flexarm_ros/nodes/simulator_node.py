@@ -88,6 +88,7 @@ from trajectory_msgs.msg import JointTrajectory as JointTrajectoryMsg
 from flexarm_ros.errors import ConfigError
 from flexarm_ros.execution.clock import SimClock, seconds_per_step
 from flexarm_ros.execution.jobs import Job, JobQueue, Outcome
+from flexarm_ros.execution.metrics import rest_state, tracking_line
 from flexarm_ros.execution.run import (
     ArmState,
     Execution,
@@ -430,7 +431,9 @@ class SimulatorNode(Node):
         with self._lock:  # the latest: it may have come during the integration
             reference, seen = self._reference, self._reference_count
             self._sim_clock.observe(sim.wall_time, len(sim.t))
-        return Execution(item.number, item.traj, sim, self._path(reference, item.traj, sim.t)), seen
+        rest = rest_state(self._model, sim.theta[-1])  # where it settles: the residual metrics
+        return Execution(item.number, item.traj, sim, self._path(reference, item.traj, sim.t),
+                         rest), seen
 
     def _on_integrated(self, job: Job[_Next | Execution], outcome: Outcome) -> None:
         """Hand a finished integration to the tick (``execution`` or ``error`` of its _Next),
@@ -467,18 +470,7 @@ class SimulatorNode(Node):
         """Log and publish the tracking summary of ``ex``."""
         summary = ex.summary(status, executed)
         summary["start_stamp_s"] = self._active_stamp
-        residual = summary["peak_residual_deflection_m"]
-        nominal = summary["nominal"]
-        self.get_logger().info(
-            f"trajectory {ex.number} {status}: P radial error vs the rigid arm max "
-            f"{summary['max_radial_error_m'] * 1e3:.2f} mm, RMS "
-            f"{summary['rms_radial_error_m'] * 1e3:.2f} mm"
-            + ("" if nominal is None else
-               f" (vs the nominal path: max {nominal['max_radial_error_m'] * 1e3:.2f} mm, RMS "
-               f"{nominal['rms_radial_error_m'] * 1e3:.2f} mm)")
-            + "; peak residual deflection "
-            + ("-" if residual is None else f"{residual * 1e3:.2f} mm")
-            + f" during the {summary['hold_time_s']:g} s hold")
+        self.get_logger().info(f"trajectory {ex.number} {status}: {tracking_line(summary)}")
         self._summary_pub.publish(String(data=to_json(summary)))
         with self._lock:
             self._finished = (ex, status, executed)

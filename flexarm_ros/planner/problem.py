@@ -41,6 +41,7 @@ from dataclasses import dataclass, replace
 import numpy as np
 
 from flexarm_ros.description.motion import Motion
+from flexarm_ros.execution.metrics import path_metrics, residual_metrics, rest_state, trapezoid
 from flexarm_ros.model.drives import drive_arrays
 from flexarm_ros.model.rfe import RfeModel, build_model
 from flexarm_ros.model.simulate import Simulation, SimulationError, simulate_drives, time_grid
@@ -120,8 +121,8 @@ class Problem:
         self.motion_mask = (self.t >= self.ta - 1e-9) & (self.t <= self.t_end + 1e-9)
         self.residual_mask = ((self.t >= self.t_end - 1e-9) if settings.residual_time > 0
                               else np.zeros_like(self.motion_mask))
-        self.motion_weights = _trapezoid(self.t[self.motion_mask]) / self.tk
-        self.residual_weights = _trapezoid(self.t[self.residual_mask]) / self.tk
+        self.motion_weights = trapezoid(self.t[self.motion_mask]) / self.tk
+        self.residual_weights = trapezoid(self.t[self.residual_mask]) / self.tk
         self._lock = threading.Lock()
         self._phi0: dict[bytes, np.ndarray] = {}
         self._rest: dict[bytes, tuple[np.ndarray, np.ndarray]] = {}
@@ -204,22 +205,15 @@ class Problem:
 
     # --- errors
     def rest_state(self, theta: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """P and the deflection of the end of link 3 at rest in static equilibrium at the drive
-        angles ``theta`` (cached): what the arm settles to after the motion."""
+        """:func:`~flexarm_ros.execution.metrics.rest_state` at the drive angles ``theta``
+        (cached): where the arm settles after the motion."""
         key = theta.tobytes()
         with self._lock:
             found = self._rest.get(key)
         if found is None:
-            from flexarm_ros.model.dynamics import points
-
-            q = np.zeros(self.model.nq)
-            q[self.model.drive_index] = theta
-            q0 = q.copy()
-            q[self.model.flex_index] = static_equilibrium(self.model, theta)
-            pts, pts0 = points(self.model, q), points(self.model, q0)
-            defl = pts["R3"].T @ (pts["tip"] - pts0["tip"])
+            found = rest_state(self.model, theta)
             with self._lock:
-                found = self._rest.setdefault(key, (pts["P"], defl))
+                found = self._rest.setdefault(key, found)
         return found
 
     def errors(self, sim: Simulation) -> np.ndarray:
@@ -335,7 +329,8 @@ class Problem:
                             else (sr[:, None, None] * dP[r]).reshape(-1, m))
             else:
                 target = self.rest_state(sim.theta[-1])[0]
-                dtarget = self._equilibrium_derivative(sim.theta[-1], self._rest_P) @ U[-1, 0]
+                dtarget = self._equilibrium_derivative(
+                    sim.theta[-1], lambda th: rest_state(self.model, th)[0]) @ U[-1, 0]
                 if radial:
                     rt = np.hypot(*target[:2])
                     d_rt = (target[0] * dtarget[0] + target[1] * dtarget[1]) / rt
@@ -366,15 +361,6 @@ class Problem:
             self._U = U
         return self._U
 
-    def _rest_P(self, theta: np.ndarray) -> np.ndarray:
-        """P at rest in static equilibrium at the drive angles ``theta`` (uncached)."""
-        from flexarm_ros.model.dynamics import points
-
-        q = np.zeros(self.model.nq)
-        q[self.model.drive_index] = theta
-        q[self.model.flex_index] = static_equilibrium(self.model, theta)
-        return points(self.model, q)["P"]
-
     def _equilibrium_derivative(self, theta: np.ndarray, fun: Callable[[np.ndarray], np.ndarray],
                                 eps: float = 1e-6) -> np.ndarray:
         """d fun(theta) / d theta_c for the corrected drives c, central differences: (.., nc)."""
@@ -386,39 +372,19 @@ class Problem:
         return np.stack(cols, axis=-1)
 
     def metrics(self, sim: Simulation, motion_end: float | None = None) -> dict[str, float]:
-        """The paper's F (eq. 8), the RMS 3D error over [0, t_k]; after the motion ends
-        (``motion_end``, default t_k) the peak residual deflection of the end of link 3 about its
-        static equilibrium at the final pose, the peak vibration of P about its rest position
-        there, and the distance of that rest position from the path's end; SI units."""
+        """The tracking metrics of ``sim`` (:mod:`flexarm_ros.execution.metrics`, where each key
+        is defined): the path metrics over the motion window [ta, ta + t_k] against this
+        problem's desired path; after the motion ends (``motion_end``, default ta + t_k) the
+        residual metrics about the static equilibrium at the final pose and the distance of
+        that rest position from the path's end."""
         m = self.motion_mask
-        w = self.motion_weights
-        radial = np.hypot(sim.P[m, 0], sim.P[m, 1]) - self.r_path[m]
-        e3 = np.linalg.norm(sim.P[m] - self.P_path[m], axis=1)
-        out = {
-            "F_paper_m2": float(np.sum(w * radial**2)),
-            "rms_3d_error_m": float(np.sqrt(np.sum(w * e3**2) / np.sum(w))),
-            "max_3d_error_m": float(e3.max()),
-            "max_radial_error_m": float(np.abs(radial).max()),
-        }
+        out = path_metrics(sim.P[m], self.P_path[m], self.motion_weights)
         after = self.t > (self.t_end if motion_end is None else motion_end) + 1e-12
         if after.any():
-            P_rest, d_rest = self.rest_state(sim.theta[-1])
-            out["peak_residual_deflection_m"] = float(
-                np.linalg.norm(sim.tip_deflection[after] - d_rest, axis=1).max())
-            out["peak_residual_P_vibration_m"] = float(
-                np.linalg.norm(sim.P[after] - P_rest, axis=1).max())
-            out["final_P_offset_m"] = float(np.linalg.norm(P_rest - self.P_path[-1]))
+            rest = self.rest_state(sim.theta[-1])
+            out.update(residual_metrics(sim.P[after], sim.tip_deflection[after], rest))
+            out["final_P_offset_m"] = float(np.linalg.norm(rest[0] - self.P_path[-1]))
         return out
-
-
-def _trapezoid(t: np.ndarray) -> np.ndarray:
-    """Trapezoid-rule weights on the nodes ``t``: they sum to t[-1] - t[0]."""
-    w = np.zeros_like(t)
-    if t.size > 1:
-        dt = np.diff(t)
-        w[:-1] += dt / 2
-        w[1:] += dt / 2
-    return w
 
 
 def rigid_model(model: RfeModel) -> RfeModel:

@@ -40,11 +40,12 @@ import math
 import os
 import threading
 from collections.abc import Callable
+from typing import NamedTuple
 
 import numpy as np
 
 from flexarm_ros.model import kernels
-from flexarm_ros.model.kernels import crba, fk, lu_factor, lu_solve, njit, rnea
+from flexarm_ros.model.kernels import Coordinates, KernelModel, crba, fk, lu_factor, lu_solve, njit, rnea
 
 JIT = kernels.JIT
 EPS = 1e-7  # rad, rad/s: forward-difference step of the RNEA derivatives
@@ -52,27 +53,138 @@ CHUNK_STEPS = 128  # steps per range of a pass (rounded to nodes): see trajector
 RING_SLOTS = 3  # ranges whose matrices are kept at once by a pass in two threads
 
 
-@njit(**JIT)
-def blocks(nf: int, nc: int) -> tuple[int, int, int, int, int, int, int, int, int]:
-    """Column offsets of the blocks of one linearisation (an (nf, W) array, see
-    :func:`_linearise`): F_q, F_q', H_q, A_ff (nf columns each), F_theta, F_theta', A_f,theta,
-    H_theta (nc each), and the width W."""
-    return (0, nf, 2 * nf, 3 * nf, 4 * nf, 4 * nf + nc, 4 * nf + 2 * nc, 4 * nf + 3 * nc,
-            4 * nf + 4 * nc)
+class SensitivitySettings(NamedTuple):
+    """Constants of a pass: the step h (s) and HHT alpha of the simulation (0: trapezoidal
+    Newmark), whether the tangent includes G_q, G_q' (``exact``) and the spacing ``every`` of
+    the linearisation nodes (steps; 1: at every step)."""
+
+    h: float
+    alpha: float
+    exact: bool
+    every: int
+
+
+class Run(NamedTuple):
+    """The converged simulation being differentiated, (K, nd) and (K, nf) arrays: the drive
+    inputs theta, theta', theta'' (eq. 6) and the flexible state phi, phi', phi''."""
+
+    theta: np.ndarray
+    theta_d: np.ndarray
+    theta_dd: np.ndarray
+    phi: np.ndarray
+    phi_d: np.ndarray
+    phi_dd: np.ndarray
+
+
+class PointLevers(NamedTuple):
+    """Where the parameters act and where P is: ``cols`` (nc,) the corrected drives (positions
+    in the drive list); ``upstream`` (nj,) the joints that move P's body (its ancestors);
+    ``flex_of`` / ``drive_of`` (nj,) joint j's position in the flexible coordinates / in
+    ``cols``, or -1; P is ``p_offset`` (3,) in body ``p_body``."""
+
+    cols: np.ndarray
+    upstream: np.ndarray
+    flex_of: np.ndarray
+    drive_of: np.ndarray
+    p_body: int
+    p_offset: np.ndarray
+
+
+class Offsets(NamedTuple):
+    """Column offsets of the blocks of one linearisation (an (nf, width) array, see
+    :func:`_linearise`): F_q, F_q', H_q, A_ff (nf columns each), F_theta, F_theta',
+    A_f,theta, H_theta (nc each), and the width."""
+
+    f_q: int
+    f_qd: int
+    h_q: int
+    a_ff: int
+    f_theta: int
+    f_thetad: int
+    a_ftheta: int
+    h_theta: int
+    width: int
+
+
+class Workspace(NamedTuple):
+    """The preallocated matrices of a pass (as Pinocchio's ``Data`` holds ``dtau_dq``,
+    ``dtau_dv``, ``M``), written by :func:`step_matrices` and read by :func:`propagate`, for a
+    number of steps (one range or a ring of ranges): G, Fz (steps, nf, 2 nf + 3 nc) the
+    derivatives of the step residual and of f, T (steps, nf, nf) the LU-factorised tangents
+    with their pivots piv (steps, nf), C (steps, 3, nf + nc) P's lever arms; L (nodes, nf,
+    width) the linearisations at the nodes (:class:`Offsets`)."""
+
+    G: np.ndarray
+    Fz: np.ndarray
+    T: np.ndarray
+    piv: np.ndarray
+    C: np.ndarray
+    L: np.ndarray
+
+
+class Scratch(NamedTuple):
+    """Buffers of one thread's :func:`step_matrices`: the kinematics (R, p, z) of :func:`fk`,
+    q, q', q'' and the base point's q'' (qz), a zero vector, two RNEA outputs (tau, tau2) and
+    the mass matrix A, all indexed like q (eq. 4); tau0, m0 (nf,) the base point's tau_f and
+    A_ff a."""
+
+    R: np.ndarray
+    p: np.ndarray
+    z: np.ndarray
+    q: np.ndarray
+    qd: np.ndarray
+    qdd: np.ndarray
+    qz: np.ndarray
+    zero: np.ndarray
+    tau: np.ndarray
+    tau2: np.ndarray
+    A: np.ndarray
+    tau0: np.ndarray
+    m0: np.ndarray
+
+
+class StateSensitivity(NamedTuple):
+    """What the recursion carries from one step to the next, (nf, m) each: Phi, Phi', Phi'' =
+    d (phi, phi', phi'') / dx and df = d f / dx at the last step done."""
+
+    Phi: np.ndarray
+    Phid: np.ndarray
+    Phidd: np.ndarray
+    df: np.ndarray
 
 
 @njit(**JIT)
-def _linearise(K, drive_idx, flex_idx, gravity, th, thd, thdd, ph, phd, a, cols, exact,
-               R, p, z, q, qd, qdd, qz, tau, tau2, A, zero, tau0, m0, L):
-    """At one state, into the blocks of L (:func:`blocks`): the derivatives of
-    tau_f(q, q', [theta'', 0]) with respect to phi (F_q) and phi' (F_q') (both only if
-    ``exact``), the corrected drives' angles (F_theta) and rates (F_theta'); A_ff and A_f,theta
-    (corrected columns); and the derivatives of A_ff(q) a with respect to phi (H_q, if
-    ``exact``) and the corrected drive angles (H_theta). Forward differences of the RNEA, step
-    EPS, one RNEA per velocity direction, kinematics and two RNEA per position direction."""
+def blocks(nf: int, nc: int) -> Offsets:
+    """The column offsets of the blocks of one linearisation (:class:`Offsets`)."""
+    return Offsets(0, nf, 2 * nf, 3 * nf, 4 * nf, 4 * nf + nc, 4 * nf + 2 * nc, 4 * nf + 3 * nc,
+                   4 * nf + 4 * nc)
+
+
+@njit(**JIT)
+def _scratch(nj: int, nq: int, nf: int) -> Scratch:
+    """Fresh :class:`Scratch` for a chain of nj bodies, nq coordinates, nf flexible."""
+    R, p, z = kernels.frame_buffers(nj)
+    return Scratch(R, p, z, np.zeros(nq), np.zeros(nq), np.zeros(nq), np.zeros(nq), np.zeros(nq),
+                   np.zeros(nq), np.zeros(nq), np.zeros((nq, nq)), np.zeros(nf), np.zeros(nf))
+
+
+@njit(**JIT)
+def _linearise(K: KernelModel, coords: Coordinates, gravity: np.ndarray, run: Run, k: int,
+               cols: np.ndarray, exact: bool, s: Scratch, L: np.ndarray) -> None:
+    """At the state of step k of ``run``, into the blocks of L (:func:`blocks`): the
+    derivatives of tau_f(q, q', [theta'', 0]) with respect to phi (F_q) and phi' (F_q') (both
+    only if ``exact``), the corrected drives' angles (F_theta) and rates (F_theta'); A_ff and
+    A_f,theta (corrected columns); and the derivatives of A_ff(q) a with respect to phi (H_q,
+    if ``exact``) and the corrected drive angles (H_theta). Forward differences of the RNEA,
+    step EPS, one RNEA per velocity direction, kinematics and two RNEA per position direction."""
+    drive_idx, flex_idx = coords.drive_index, coords.flex_index
+    th, thd, thdd = run.theta[k], run.theta_d[k], run.theta_dd[k]
+    ph, phd, a = run.phi[k], run.phi_d[k], run.phi_dd[k]
+    R, p, z, q, qd, qdd, qz = s.R, s.p, s.z, s.q, s.qd, s.qdd, s.qz
+    tau, tau2, tau0, m0 = s.tau, s.tau2, s.tau0, s.m0
     nf = flex_idx.shape[0]
     nc = cols.shape[0]
-    o_fq, o_fqd, o_hq, o_aff, o_fth, o_fthd, o_afth, o_hth, _ = blocks(nf, nc)
+    o = blocks(nf, nc)
     for i in range(drive_idx.shape[0]):
         q[drive_idx[i]] = th[i]
         qd[drive_idx[i]] = thd[i]
@@ -85,12 +197,12 @@ def _linearise(K, drive_idx, flex_idx, gravity, th, thd, thdd, ph, phd, a, cols,
     rnea(K, q, qd, qdd, gravity, R, p, z, tau)
     for i in range(nf):
         tau0[i] = tau[flex_idx[i]]
-    crba(K, R, p, z, A)
+    crba(K, R, p, z, s.A)
     for i in range(nf):
         for j in range(nf):
-            L[i, o_aff + j] = A[flex_idx[i], flex_idx[j]]
+            L[i, o.a_ff + j] = s.A[flex_idx[i], flex_idx[j]]
         for c in range(nc):
-            L[i, o_afth + c] = A[flex_idx[i], drive_idx[cols[c]]]
+            L[i, o.a_ftheta + c] = s.A[flex_idx[i], drive_idx[cols[c]]]
     # A_ff a at the base point (rnea with q' = 0, q'' = [0, a], no gravity: qz, zero)
     for i in range(qz.shape[0]):
         qz[i] = 0.0
@@ -99,171 +211,174 @@ def _linearise(K, drive_idx, flex_idx, gravity, th, thd, thdd, ph, phd, a, cols,
     for i in range(nf):
         acc = 0.0
         for j in range(nf):
-            acc += L[i, o_aff + j] * a[j]
+            acc += L[i, o.a_ff + j] * a[j]
         m0[i] = acc
     nfd = nf if exact else 0
     # velocity directions (no change of the kinematics)
     for d in range(nfd + nc):
-        k = flex_idx[d] if d < nfd else drive_idx[cols[d - nfd]]
-        col = o_fqd + d if d < nfd else o_fthd + d - nfd
-        qd[k] += EPS
+        kq = flex_idx[d] if d < nfd else drive_idx[cols[d - nfd]]
+        col = o.f_qd + d if d < nfd else o.f_thetad + d - nfd
+        qd[kq] += EPS
         rnea(K, q, qd, qdd, gravity, R, p, z, tau2)
-        qd[k] -= EPS
+        qd[kq] -= EPS
         for i in range(nf):
             L[i, col] = (tau2[flex_idx[i]] - tau0[i]) / EPS
     # position directions (kinematics recomputed)
     for d in range(nfd + nc):
-        k = flex_idx[d] if d < nfd else drive_idx[cols[d - nfd]]
-        cf = o_fq + d if d < nfd else o_fth + d - nfd
-        ch = o_hq + d if d < nfd else o_hth + d - nfd
-        q[k] += EPS
+        kq = flex_idx[d] if d < nfd else drive_idx[cols[d - nfd]]
+        cf = o.f_q + d if d < nfd else o.f_theta + d - nfd
+        ch = o.h_q + d if d < nfd else o.h_theta + d - nfd
+        q[kq] += EPS
         fk(K, q, R, p, z)
         rnea(K, q, qd, qdd, gravity, R, p, z, tau2)
-        rnea(K, q, zero, qz, 0.0 * gravity, R, p, z, tau)
-        q[k] -= EPS
+        rnea(K, q, s.zero, qz, 0.0 * gravity, R, p, z, tau)
+        q[kq] -= EPS
         for i in range(nf):
             L[i, cf] = (tau2[flex_idx[i]] - tau0[i]) / EPS
             L[i, ch] = (tau[flex_idx[i]] - m0[i]) / EPS
 
 
 @njit(**JIT)
-def step_matrices(K, drive_idx, flex_idx, c_f, d_f, gravity, h, alpha, exact, every,
-                  theta, theta_d, theta_dd, phi, phi_d, phi_dd, cols, p_body, p_offset,
-                  upstream, flex_of, drive_of, k_start, k_stop, L, base, G, Fz, T, piv, C):
-    """The matrices of the sensitivity recursion at the steps k_start <= k < k_stop of a
-    converged simulation (see the module docstring), each step independent of the others.
+def _step_blocks(coords: Coordinates, alpha: float, h: float, k: int, o: Offsets,
+                 Lk: np.ndarray, Fk: np.ndarray, Gk: np.ndarray, Tk: np.ndarray) -> None:
+    """From the linearisation Lk at step k: Fz[k], G[k] and the (not yet factorised) tangent
+    T[k] of :func:`step_matrices`."""
+    c_f, d_f = coords.stiffness, coords.damping
+    nf = Lk.shape[0]
+    nc = (Lk.shape[1] - 4 * nf) // 4
+    beta = 0.25 * (1.0 - alpha) ** 2
+    gamma = 0.5 - alpha
+    s_f = 1.0 if k == 0 else 1.0 + alpha
+    for i in range(nf):
+        for j in range(nf):
+            Fk[i, j] = Lk[i, o.f_q + j]
+            Fk[i, nf + j] = Lk[i, o.f_qd + j]
+        Fk[i, i] += c_f[i]
+        Fk[i, nf + i] += d_f[i]
+        for cc in range(nc):
+            Fk[i, 2 * nf + cc] = Lk[i, o.f_theta + cc]
+            Fk[i, 2 * nf + nc + cc] = Lk[i, o.f_thetad + cc]
+            Fk[i, 2 * nf + 2 * nc + cc] = Lk[i, o.a_ftheta + cc]
+        for j in range(2 * nf + 3 * nc):
+            Gk[i, j] = s_f * Fk[i, j]
+        for j in range(nf):
+            Gk[i, j] += Lk[i, o.h_q + j]
+        for cc in range(nc):
+            Gk[i, 2 * nf + cc] += Lk[i, o.h_theta + cc]
+        for j in range(nf):
+            Tk[i, j] = Lk[i, o.a_ff + j]
+            if k > 0:
+                Tk[i, j] += beta * h * h * Gk[i, j] + gamma * h * Gk[i, nf + j]
 
-    theta.. (K, nd) the drive inputs, phi, phi_d, phi_dd (K, nf) the simulated flexible state;
-    cols (nc,) the corrected drives. ``every``: the step's linearisation (:func:`_linearise`) is
-    evaluated at the nodes k = 0, every, 2 every, .. and at the last step and interpolated
-    linearly in between (1: at every step, exact); they are kept in L (nodes, nf, W), node i
-    at step min(i every, K - 1): the one at k_start must be there already unless k_start = 0
-    (a pass computes its ranges in order, k_start a node). Writes, per step k:
+
+@njit(**JIT)
+def _lever_arms(K: KernelModel, coords: Coordinates, run: Run, k: int, levers: PointLevers,
+                s: Scratch, Pk: np.ndarray, Ck: np.ndarray) -> None:
+    """Ck (3, nf + nc): dP = Ck [dphi; dtheta] at step k, the sum over the joints upstream of
+    P of z_j x (P - p_j) dq_j (z_j dq_j if prismatic)."""
+    drive_idx, flex_idx = coords.drive_index, coords.flex_index
+    R, p, z, q = s.R, s.p, s.z, s.q
+    nf = flex_idx.shape[0]
+    for i in range(drive_idx.shape[0]):
+        q[drive_idx[i]] = run.theta[k, i]
+    for i in range(nf):
+        q[flex_idx[i]] = run.phi[k, i]
+    fk(K, q, R, p, z)
+    kernels.point(R, p, levers.p_body, levers.p_offset, Pk)
+    for r in range(3):
+        for i in range(Ck.shape[1]):
+            Ck[r, i] = 0.0
+    for j in range(K.qidx.shape[0]):
+        if not levers.upstream[j]:
+            continue
+        fidx, didx = levers.flex_of[j], levers.drive_of[j]
+        if fidx < 0 and didx < 0:
+            continue
+        if K.prismatic[j]:  # translation along z_j
+            cx, cy, cz = z[j, 0], z[j, 1], z[j, 2]
+        else:  # rotation about z_j through p_j
+            cx, cy, cz = kernels._cross(z[j, 0], z[j, 1], z[j, 2], Pk[0] - p[j, 0],
+                                        Pk[1] - p[j, 1], Pk[2] - p[j, 2])
+        i = fidx if fidx >= 0 else nf + didx
+        Ck[0, i] += cx
+        Ck[1, i] += cy
+        Ck[2, i] += cz
+
+
+@njit(**JIT)
+def step_matrices(K: KernelModel, coords: Coordinates, gravity: np.ndarray,
+                  settings: SensitivitySettings, run: Run, levers: PointLevers, k_start: int,
+                  k_stop: int, base: int, ws: Workspace) -> bool:
+    """The matrices of the sensitivity recursion at the steps k_start <= k < k_stop of a
+    converged simulation ``run`` (see the module docstring), each step independent of the
+    others.
+
+    ``settings.every``: the step's linearisation (:func:`_linearise`) is evaluated at the nodes
+    k = 0, every, 2 every, .. and at the last step and interpolated linearly in between (1: at
+    every step, exact); they are kept in ws.L (nodes, nf, W), node i at step
+    min(i every, K - 1): the one at k_start must be there already unless k_start = 0 (a pass
+    computes its ranges in order, k_start a node). Writes, per step k:
     G[k] (nf, 2 nf + 3 nc) = d (step residual) / d [phi, phi', theta, theta', theta''] =
     [H_q + s F_q + s C | s F_q' + s D | H_theta + s F_theta | s F_theta' | s A_f,theta]
     (s = 1 + alpha, 1 at the start); Fz[k] = d f / d [..] (the same with s = 1, without H);
     T[k] (nf, nf) = A_ff + beta h^2 G_q + gamma h G_q' (A_ff at the start), LU-factorised in
-    place with its pivots piv[k]; and C[k] (3, nf + nc): dP = C[k] [dphi; dtheta] (each joint
-    j that moves P's body contributes z_j x (P - p_j), or z_j if prismatic; upstream (nj,): those
-    joints; flex_of / drive_of (nj,): joint j's position in flex_idx / cols, or -1).
-    Step k is written at index k - base of G, Fz, T, piv, C (arrays for the range alone, or
-    for all steps). Returns False if a tangent is singular."""
-    nf = flex_idx.shape[0]
-    nd = drive_idx.shape[0]
-    nq = nf + nd
-    nc = cols.shape[0]
-    steps = theta.shape[0] - 1
-    nj = K.qidx.shape[0]
-    beta = 0.25 * (1.0 - alpha) ** 2
-    gamma = 0.5 - alpha
-    o_fq, o_fqd, o_hq, o_aff, o_fth, o_fthd, o_afth, o_hth, width = blocks(nf, nc)
-    R, p, z = kernels.frame_buffers(nj)
-    q = np.zeros(nq)
-    qd = np.zeros(nq)
-    qdd = np.zeros(nq)
-    qz = np.zeros(nq)
-    zero = np.zeros(nq)
-    tau = np.zeros(nq)
-    tau2 = np.zeros(nq)
-    A = np.zeros((nq, nq))
-    tau0 = np.zeros(nf)
-    m0 = np.zeros(nf)
-    Lk = np.zeros((nf, width))  # the linearisation interpolated at step k
+    place with its pivots piv[k]; and C[k] (3, nf + nc): P's lever arms (:func:`_lever_arms`).
+    Step k is written at index k - base of the workspace's arrays (for the range alone, or for
+    all steps). Returns False if a tangent is singular."""
+    nf = coords.flex_index.shape[0]
+    nq = nf + coords.drive_index.shape[0]
+    nc = levers.cols.shape[0]
+    steps = run.theta.shape[0] - 1
+    every, L = settings.every, ws.L
+    o = blocks(nf, nc)
+    s = _scratch(K.qidx.shape[0], nq, nf)
+    Lk = np.zeros((nf, o.width))  # the linearisation interpolated at step k
     Pk = np.empty(3)
     k0 = min((k_start // every) * every, steps)
     k1 = min(k0 + every, steps)
     if k_start == 0:
-        _linearise(K, drive_idx, flex_idx, gravity, theta[0], theta_d[0], theta_dd[0], phi[0],
-                   phi_d[0], phi_dd[0], cols, exact, R, p, z, q, qd, qdd, qz, tau, tau2, A, zero,
-                   tau0, m0, L[0])
+        _linearise(K, coords, gravity, run, 0, levers.cols, settings.exact, s, L[0])
     if k1 > k0:
-        n1 = (k1 + every - 1) // every
-        _linearise(K, drive_idx, flex_idx, gravity, theta[k1], theta_d[k1], theta_dd[k1],
-                   phi[k1], phi_d[k1], phi_dd[k1], cols, exact, R, p, z, q, qd, qdd, qz, tau,
-                   tau2, A, zero, tau0, m0, L[n1])
+        _linearise(K, coords, gravity, run, k1, levers.cols, settings.exact, s,
+                   L[(k1 + every - 1) // every])
     for k in range(k_start, k_stop):
         if k == k1 and k1 < steps:  # past a node: the next one's linearisation
             k0 = k1
             k1 = min(k0 + every, steps)
-            n1 = (k1 + every - 1) // every
-            _linearise(K, drive_idx, flex_idx, gravity, theta[k1], theta_d[k1], theta_dd[k1],
-                       phi[k1], phi_d[k1], phi_dd[k1], cols, exact, R, p, z, q, qd, qdd, qz,
-                       tau, tau2, A, zero, tau0, m0, L[n1])
+            _linearise(K, coords, gravity, run, k1, levers.cols, settings.exact, s,
+                       L[(k1 + every - 1) // every])
         w = (k - k0) / (k1 - k0) if k1 > k0 else 0.0
         L0, L1 = L[k0 // every], L[(k1 + every - 1) // every]
         for i in range(nf):
-            for j in range(width):
+            for j in range(o.width):
                 Lk[i, j] = (1.0 - w) * L0[i, j] + w * L1[i, j]
-        s_f = 1.0 if k == 0 else 1.0 + alpha
         b = k - base
-        Fk, Gk, Tk = Fz[b], G[b], T[b]
-        for i in range(nf):
-            for j in range(nf):
-                Fk[i, j] = Lk[i, o_fq + j]
-                Fk[i, nf + j] = Lk[i, o_fqd + j]
-            Fk[i, i] += c_f[i]
-            Fk[i, nf + i] += d_f[i]
-            for cc in range(nc):
-                Fk[i, 2 * nf + cc] = Lk[i, o_fth + cc]
-                Fk[i, 2 * nf + nc + cc] = Lk[i, o_fthd + cc]
-                Fk[i, 2 * nf + 2 * nc + cc] = Lk[i, o_afth + cc]
-            for j in range(2 * nf + 3 * nc):
-                Gk[i, j] = s_f * Fk[i, j]
-            for j in range(nf):
-                Gk[i, j] += Lk[i, o_hq + j]
-            for cc in range(nc):
-                Gk[i, 2 * nf + cc] += Lk[i, o_hth + cc]
-            for j in range(nf):
-                Tk[i, j] = Lk[i, o_aff + j]
-                if k > 0:
-                    Tk[i, j] += beta * h * h * Gk[i, j] + gamma * h * Gk[i, nf + j]
-        if not lu_factor(Tk, piv[b]):
+        _step_blocks(coords, settings.alpha, settings.h, k, o, Lk, ws.Fz[b], ws.G[b], ws.T[b])
+        if not lu_factor(ws.T[b], ws.piv[b]):
             return False
-        # dP/dx = sum over the joints upstream of P of z_j x (P - p_j) dq_j, at step k
-        for i in range(nd):
-            q[drive_idx[i]] = theta[k, i]
-        for i in range(nf):
-            q[flex_idx[i]] = phi[k, i]
-        fk(K, q, R, p, z)
-        kernels.point(R, p, p_body, p_offset, Pk)
-        for r in range(3):
-            for i in range(nf + nc):
-                C[b, r, i] = 0.0
-        for j in range(nj):
-            if not upstream[j]:
-                continue
-            fidx, didx = flex_of[j], drive_of[j]
-            if fidx < 0 and didx < 0:
-                continue
-            if K.prismatic[j]:  # translation along z_j
-                cx, cy, cz = z[j, 0], z[j, 1], z[j, 2]
-            else:  # rotation about z_j through p_j
-                cx, cy, cz = kernels._cross(z[j, 0], z[j, 1], z[j, 2], Pk[0] - p[j, 0],
-                                            Pk[1] - p[j, 1], Pk[2] - p[j, 2])
-            i = fidx if fidx >= 0 else nf + didx
-            C[b, 0, i] += cx
-            C[b, 1, i] += cy
-            C[b, 2, i] += cz
+        _lever_arms(K, coords, run, k, levers, s, Pk, ws.C[b])
     return True
 
 
 @njit(**JIT)
-def propagate(h, alpha, G, Fz, T, piv, C, base, U, k_start, k_stop, Phi, Phid, Phidd, df,
-              dP):
+def propagate(settings: SensitivitySettings, ws: Workspace, base: int, U: np.ndarray,
+              k_start: int, k_stop: int, carry: StateSensitivity, dP: np.ndarray) -> bool:
     """Forward sensitivities of P along the steps k_start <= k < k_stop, with the matrices of
-    :func:`step_matrices` for those steps (step k at index k - base).
+    :func:`step_matrices` for those steps (step k at index k - base of ``ws``).
 
     U (K, 3 nc, m): per step the d theta, d theta', d theta'' of the corrected drives (rows
-    d nc + c) per parameter. The state, carried from one range of steps to the next: Phi, Phid,
-    Phidd (nf, m) = d (phi, phi', phi'') / dx at step k_start - 1 (at the start: Phi = d phi_0
-    / dx, the start's static equilibrium, phi'_0 = 0) and df (nf, m) = d f / dx there.
-    Writes dP (K, 3, m) at those steps; returns False if the result is not finite.
+    d nc + c) per parameter. ``carry``, the state carried from one range of steps to the next:
+    Phi, Phid, Phidd (nf, m) = d (phi, phi', phi'') / dx at step k_start - 1 (at the start:
+    Phi = d phi_0 / dx, the start's static equilibrium, phi'_0 = 0) and df (nf, m) = d f / dx
+    there. Writes dP (K, 3, m) at those steps; returns False if the result is not finite.
 
     Per step: two products of (nf, 2 nf + 3 nc) by (2 nf + 3 nc, m) matrices (the step's
     right-hand side and d f_k / dx) and one LU solve with m right-hand sides,
     T Phi''_k = -(G Z - alpha df_{k-1})."""
-    nf = T.shape[1]
-    nc = C.shape[2] - nf
+    Phi, Phid, Phidd, df = carry.Phi, carry.Phid, carry.Phidd, carry.df
+    h, alpha = settings.h, settings.alpha
+    nf = ws.T.shape[1]
+    nc = ws.C.shape[2] - nf
     m = U.shape[2]
     beta = 0.25 * (1.0 - alpha) ** 2
     gamma = 0.5 - alpha
@@ -284,11 +399,11 @@ def propagate(h, alpha, G, Fz, T, piv, C, base, U, k_start, k_stop, Phi, Phid, P
             for c in range(m):
                 Z[2 * nf + r, c] = U[k, r, c]
         b = k - base
-        np.dot(G[b], Z, rhs)
+        np.dot(ws.G[b], Z, rhs)
         for i in range(nf):
             for c in range(m):
                 rhs[i, c] = (alpha * df[i, c] if k > 0 else 0.0) - rhs[i, c]
-        lu_solve(T[b], piv[b], rhs)
+        lu_solve(ws.T[b], ws.piv[b], rhs)
         for i in range(nf):
             for c in range(m):
                 Phidd[i, c] = rhs[i, c]
@@ -298,48 +413,49 @@ def propagate(h, alpha, G, Fz, T, piv, C, base, U, k_start, k_stop, Phi, Phid, P
                 Z[i, c] = Phi[i, c]
                 Z[nf + i, c] = Phid[i, c]
         # f_k's sensitivity for the next step: Fz [Phi; Phi'; U_k]
-        np.dot(Fz[b], Z, df)
+        np.dot(ws.Fz[b], Z, df)
         for r in range(3):
             for c in range(m):
                 acc = 0.0
                 for i in range(nf):
-                    acc += C[b, r, i] * Phi[i, c]
+                    acc += ws.C[b, r, i] * Phi[i, c]
                 for cc in range(nc):
-                    acc += C[b, r, nf + cc] * U[k, cc, c]
+                    acc += ws.C[b, r, nf + cc] * U[k, cc, c]
                 dP[k, r, c] = acc
         if not math.isfinite(dP[k, 0, 0]):
             return False
     return True
 
 
-_SPARE: list[tuple[tuple[int, int, int, int], tuple[np.ndarray, ...]]] = []
+_SPARE: list[tuple[tuple[int, int, int, int], Workspace]] = []
 _SPARE_LOCK = threading.Lock()
 _SPARE_KEPT = 4  # workspaces kept for reuse (one per pass running at once)
 
 
-def _workspace(samples: int, nf: int, nc: int, nodes: int) -> tuple[np.ndarray, ...]:
-    """Arrays for the steps' matrices of :func:`step_matrices` (G, Fz, T, piv, C for
-    ``samples`` steps, L for ``nodes`` linearisations) of a pass: a spare set of that size if
-    there is one (:func:`_give_back`), else new ones. First touching ~10 MB of fresh memory
-    (n = 5, 901 steps) costs as much as computing the matrices; the passes of a search reuse
-    it."""
+def _workspace(samples: int, nf: int, nc: int, nodes: int) -> Workspace:
+    """The :class:`Workspace` of a pass (G, Fz, T, piv, C for ``samples`` steps, L for
+    ``nodes`` linearisations): a spare one of that size if there is one (:func:`_give_back`),
+    else new arrays. First touching ~10 MB of fresh memory (n = 5, 901 steps) costs as much as
+    computing the matrices; the passes of a search reuse it. A workspace belongs to one pass
+    at a time: taken out of the spares under the lock, given back when the pass is done."""
     key = (samples, nf, nc, nodes)
     with _SPARE_LOCK:
         for i, (k, _) in enumerate(_SPARE):
             if k == key:
                 return _SPARE.pop(i)[1]
     nz = 2 * nf + 3 * nc
-    return (np.empty((samples, nf, nz)), np.empty((samples, nf, nz)), np.empty((samples, nf, nf)),
-            np.zeros((samples, nf), dtype=np.int64), np.empty((samples, 3, nf + nc)),
-            np.zeros((nodes, nf, blocks(nf, nc)[-1])))
+    return Workspace(G=np.empty((samples, nf, nz)), Fz=np.empty((samples, nf, nz)),
+                     T=np.empty((samples, nf, nf)), piv=np.zeros((samples, nf), dtype=np.int64),
+                     C=np.empty((samples, 3, nf + nc)),
+                     L=np.zeros((nodes, nf, blocks(nf, nc).width)))
 
 
-def _give_back(arrays: tuple[np.ndarray, ...]) -> None:
+def _give_back(ws: Workspace) -> None:
     """Keep a pass's workspace for the next pass (the most recent few, whatever their size)."""
-    samples, nf = arrays[3].shape
-    key = (samples, nf, arrays[4].shape[2] - nf, arrays[5].shape[0])
+    samples, nf = ws.piv.shape
+    key = (samples, nf, ws.C.shape[2] - nf, ws.L.shape[0])
     with _SPARE_LOCK:
-        _SPARE.append((key, arrays))
+        _SPARE.append((key, ws))
         del _SPARE[:-_SPARE_KEPT]
 
 
@@ -435,6 +551,48 @@ def newmark_accelerations(phi_d: np.ndarray, a0: np.ndarray, h: float, alpha: fl
     return a
 
 
+def point_levers(model, cols: np.ndarray) -> PointLevers:
+    """The :class:`PointLevers` of ``model`` for corrections of the drives ``cols``."""
+    f = model.flex_index
+    qidx = np.asarray(model.kernel.qidx)
+    nj = qidx.size
+    upstream = np.zeros(nj, dtype=np.bool_)  # the joints that move P's body: its ancestors
+    j = model.p_body
+    while j >= 0:
+        upstream[j] = True
+        j = int(model.kernel.parent[j])
+    flex_of = np.full(nj, -1, dtype=np.int64)
+    drive_of = np.full(nj, -1, dtype=np.int64)
+    for j, qi in enumerate(qidx):
+        if qi in f:
+            flex_of[j] = int(np.flatnonzero(f == qi)[0])
+        for c, col in enumerate(cols):
+            if model.drive_index[col] == qi:
+                drive_of[j] = c
+    return PointLevers(np.asarray(cols, dtype=np.int64), upstream, flex_of, drive_of,
+                       model.p_body, model.p_offset)
+
+
+def _accelerations(model, sim, h: float, alpha: float) -> np.ndarray:
+    """The simulation's flexible accelerations phi'': its own, or (a simulation that did not
+    keep them) from its velocities and the start's equations of motion (eq. 5)."""
+    if sim.phi_dd is not None:
+        return np.ascontiguousarray(sim.phi_dd)
+    from flexarm_ros.model.dynamics import inverse_dynamics, mass_matrix
+
+    f = model.flex_index
+    q = np.zeros(model.nq)
+    qd = np.zeros(model.nq)
+    qdd = np.zeros(model.nq)
+    q[model.drive_index], qd[model.drive_index] = sim.theta[0], sim.theta_d[0]
+    qdd[model.drive_index] = sim.theta_dd[0]
+    q[f], qd[f] = sim.phi[0], sim.phi_d[0]
+    f0 = inverse_dynamics(model, q, qd, qdd)[f] + model.stiffness * sim.phi[0] \
+        + model.damping * sim.phi_d[0]
+    a0 = np.linalg.solve(mass_matrix(model, q)[np.ix_(f, f)], -f0)
+    return np.ascontiguousarray(newmark_accelerations(sim.phi_d, a0, h, alpha))
+
+
 def trajectory_sensitivities(model, sim, cols: np.ndarray, U: np.ndarray, Phi0: np.ndarray,
                              *, exact: bool = True, every: int = 1,
                              threads: int | None = None) -> np.ndarray:
@@ -458,45 +616,16 @@ def trajectory_sensitivities(model, sim, cols: np.ndarray, U: np.ndarray, Phi0: 
         raise ValueError("sensitivities: only the nonlinear variant (use finite differences)")
     alpha = cfg.integrator.hht_alpha if cfg.integrator.method == "hht" else 0.0
     h = float(sim.t[1] - sim.t[0])
-    f = model.flex_index
-    phi_dd = sim.phi_dd
-    if phi_dd is None:
-        from flexarm_ros.model.dynamics import inverse_dynamics, mass_matrix
-
-        q = np.zeros(model.nq)
-        qd = np.zeros(model.nq)
-        qdd = np.zeros(model.nq)
-        q[model.drive_index], qd[model.drive_index] = sim.theta[0], sim.theta_d[0]
-        qdd[model.drive_index] = sim.theta_dd[0]
-        q[f], qd[f] = sim.phi[0], sim.phi_d[0]
-        f0 = inverse_dynamics(model, q, qd, qdd)[f] + model.stiffness * sim.phi[0] \
-            + model.damping * sim.phi_d[0]
-        a0 = np.linalg.solve(mass_matrix(model, q)[np.ix_(f, f)], -f0)
-        phi_dd = newmark_accelerations(sim.phi_d, a0, h, alpha)
-    qidx = np.asarray(model.kernel.qidx)
-    nj = qidx.size
-    upstream = np.zeros(nj, dtype=np.bool_)  # the joints that move P's body: its ancestors
-    j = model.p_body
-    while j >= 0:
-        upstream[j] = True
-        j = int(model.kernel.parent[j])
-    flex_of = np.full(nj, -1, dtype=np.int64)
-    drive_of = np.full(nj, -1, dtype=np.int64)
-    for j, qi in enumerate(qidx):
-        if qi in f:
-            flex_of[j] = int(np.flatnonzero(f == qi)[0])
-        for c, col in enumerate(cols):
-            if model.drive_index[col] == qi:
-                drive_of[j] = c
+    run = Run(sim.theta, sim.theta_d, sim.theta_dd, sim.phi, sim.phi_d,
+              _accelerations(model, sim, h, alpha))
+    levers = point_levers(model, cols)
     samples, _, nc, m = U.shape
-    nf = f.size
+    nf = model.flex_index.size
     every = max(1, int(every))
+    settings = SensitivitySettings(h, float(alpha), bool(exact), every)
     threads = _threads() if threads is None else max(1, int(threads))
-    cols = np.asarray(cols, dtype=np.int64)
-    theta, theta_d, theta_dd = sim.theta, sim.theta_d, sim.theta_dd
-    phi, phi_d, phi_dd = sim.phi, sim.phi_d, np.ascontiguousarray(phi_dd)
     U = np.ascontiguousarray(U).reshape(samples, 3 * nc, m)
-    Phi, Phid, Phidd, df = np.array(Phi0, dtype=float), *np.zeros((3, nf, m))
+    carry = StateSensitivity(np.array(Phi0, dtype=float), *np.zeros((3, nf, m)))
     dP = np.empty((samples, 3, m))
     # ranges of steps that start at nodes: the matrices of one range (independent of the
     # other steps) while the sensitivities run through the previous one
@@ -505,27 +634,21 @@ def trajectory_sensitivities(model, sim, cols: np.ndarray, U: np.ndarray, Phi0: 
     # the matrices of a few ranges at a time (in the cache when they are used): one range in
     # one thread, RING_SLOTS with two (the other thread runs ahead, as far as they reach)
     slots = 1 if threads < 2 else RING_SLOTS
-    workspace = _workspace(min(samples, slots * chunk), nf, nc,
-                           (samples - 1 + every - 1) // every + 1)
-    G, Fz, T, piv, C, L = workspace
-    L.fill(0.0)  # the blocks a linearisation with exact=False leaves out
+    ws = _workspace(min(samples, slots * chunk), nf, nc, (samples - 1 + every - 1) // every + 1)
+    ws.L.fill(0.0)  # the blocks a linearisation with exact=False leaves out
 
     def base(r: tuple[int, int]) -> int:  # the index of step 0 in the range's slot
         return r[0] - (r[0] // chunk % slots) * chunk
 
     def matrices(r: tuple[int, int]) -> bool:
-        return step_matrices(
-            model.kernel, model.drive_index, f, model.stiffness, model.damping, model.gravity,
-            h, alpha, exact, every, theta, theta_d, theta_dd, phi, phi_d, phi_dd, cols,
-            model.p_body, model.p_offset, upstream, flex_of, drive_of, r[0], r[1], L, base(r),
-            G, Fz, T, piv, C)
+        return step_matrices(model.kernel, model.coordinates, model.gravity, settings, run,
+                             levers, r[0], r[1], base(r), ws)
 
     def sensitivities(r: tuple[int, int]) -> bool:
-        return propagate(h, alpha, G, Fz, T, piv, C, base(r), U, r[0], r[1], Phi, Phid, Phidd,
-                         df, dP)
+        return propagate(settings, ws, base(r), U, r[0], r[1], carry, dP)
 
     ok = _pipeline(matrices, sensitivities, ranges, threads, slots)
     if not ok:
         raise RuntimeError("sensitivities: a step's tangent is singular or the result not finite")
-    _give_back(workspace)
+    _give_back(ws)
     return dP

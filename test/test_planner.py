@@ -226,7 +226,7 @@ def test_sensitivity_jacobian_matches_central_differences_of_whole_simulations(
     one thread and in two (the steps' matrices computed ahead, in ranges of 8 steps)."""
     from flexarm_ros.model import sensitivities
 
-    monkeypatch.setattr(sensitivities, "_threads", lambda: threads)
+    monkeypatch.setattr(sensitivities, "pass_threads", lambda: threads)
     monkeypatch.setattr(sensitivities, "CHUNK_STEPS", chunk)
     model, motion = cheap
     model = build_model(model.config.with_integrator(step=0.02))

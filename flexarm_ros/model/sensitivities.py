@@ -37,15 +37,14 @@ the planner's residuals are made of. Verified against central differences of who
 from __future__ import annotations
 
 import math
-import os
 import threading
-from collections.abc import Callable
 from typing import NamedTuple
 
 import numpy as np
 
 from flexarm_ros.model import kernels
 from flexarm_ros.model.kernels import Coordinates, KernelModel, crba, fk, lu_factor, lu_solve, njit, rnea
+from flexarm_ros.model.pipeline import pass_threads, pipeline
 
 JIT = kernels.JIT
 EPS = 1e-7  # rad, rad/s: forward-difference step of the RNEA derivatives
@@ -459,86 +458,6 @@ def _give_back(ws: Workspace) -> None:
         del _SPARE[:-_SPARE_KEPT]
 
 
-def _threads() -> int:
-    """How many threads a sensitivity pass runs in: 2 where this process has two CPUs or more,
-    the machine has one idle (:func:`_busy`) and the caller is the main thread (a caller that
-    runs passes in its own thread pool, as the robust mode's ensemble does, keeps the CPUs busy
-    already); else 1. On a busy machine the second thread would only take turns with the first
-    (and the pass wait for it): measured, a search then takes 5-10 % longer."""
-    try:
-        cpus = len(os.sched_getaffinity(0))
-    except (AttributeError, OSError):  # not Linux
-        cpus = os.cpu_count() or 1
-    if cpus < 2 or threading.current_thread() is not threading.main_thread():
-        return 1
-    return 1 if _busy(cpus) else 2
-
-
-def _busy(cpus: int) -> bool:
-    """Whether the machine has no CPU to spare: the threads running or ready to run now (this
-    one included; Linux: /proc/loadavg's current count) or the load average of the last minute
-    (this process included) reach ``cpus``. Where neither is known: not busy."""
-    try:
-        load = os.getloadavg()[0]
-    except (AttributeError, OSError):  # Windows
-        return False
-    try:
-        with open("/proc/loadavg", encoding="ascii") as f:
-            runnable = int(f.read().split()[3].split("/")[0])
-    except (OSError, ValueError, IndexError):  # not Linux: the load average alone
-        runnable = 0
-    return runnable >= cpus or load >= cpus
-
-
-def _pipeline(first: Callable[[tuple[int, int]], bool],
-              then: Callable[[tuple[int, int]], bool], ranges: list[tuple[int, int]],
-              threads: int, slots: int) -> bool:
-    """first(r), then then(r), for the ranges r in order, stopping at the first False; with 2
-    threads first runs in a thread of its own (started here, joined before returning: no
-    thread outlives a pass) up to ``slots`` ranges ahead (the workspace holds that many),
-    while this thread runs ``then`` behind it (both are calls of GIL-free kernels). True if
-    every call returned True."""
-    if threads < 2 or len(ranges) < 2:
-        return all(first(r) and then(r) for r in ranges)
-    done = [threading.Event() for _ in ranges]
-    freed = [threading.Event() for _ in ranges]
-    results = [False] * len(ranges)
-    stop = threading.Event()
-
-    def ahead() -> None:
-        try:
-            for i, r in enumerate(ranges):
-                if i >= slots:
-                    freed[i - slots].wait()
-                if stop.is_set() or not first(r):
-                    break
-                results[i] = True
-                done[i].set()
-        finally:
-            for e in done:  # what is left (a failure or stop) wakes the other thread
-                e.set()
-
-    worker = threading.Thread(target=ahead, name="sensitivities", daemon=True)
-    try:
-        worker.start()
-    except RuntimeError:  # no thread to be had (a process at its limit): one after the other
-        return all(first(r) and then(r) for r in ranges)
-    ok = True
-    try:
-        for i, r in enumerate(ranges):
-            done[i].wait()
-            if not (results[i] and then(r)):
-                ok = False
-                break
-            freed[i].set()
-    finally:
-        stop.set()
-        for e in freed:
-            e.set()
-        worker.join()
-    return ok
-
-
 def newmark_accelerations(phi_d: np.ndarray, a0: np.ndarray, h: float, alpha: float) -> np.ndarray:
     """The flexible accelerations a_k of a Newmark run from its velocities, inverting
     phi'_{k+1} = phi'_k + h ((1 - gamma) a_k + gamma a_{k+1}) (gamma = 1/2 - alpha), from a_0
@@ -606,11 +525,11 @@ def trajectory_sensitivities(model, sim, cols: np.ndarray, U: np.ndarray, Phi0: 
     The pass runs over ranges of ~:data:`CHUNK_STEPS` steps (starting at nodes): for each, the
     steps' matrices (:func:`step_matrices`: linearisations, factorised tangents, P's lever
     arms; independent of the other steps), then the recursion through them (:func:`propagate`).
-    ``threads`` = 2 (default: :func:`_threads`, where a CPU is idle) computes the matrices in a
-    second thread ahead of the recursion (both kernels release the GIL; the thread lives as
-    long as the pass); 1: one range after the other in this thread, the range's matrices still
-    in the cache when they are used. The
-    result does not depend on it (the same operations in the same order)."""
+    ``threads`` = 2 (default: :func:`~flexarm_ros.model.pipeline.pass_threads`, where a CPU is
+    idle) computes the matrices in a second thread ahead of the recursion (both kernels release
+    the GIL; the thread lives as long as the pass); 1: one range after the other in this
+    thread, the range's matrices still in the cache when they are used. The result does not
+    depend on it (the same operations in the same order)."""
     cfg = model.config
     if sim.variant != "nonlinear":
         raise ValueError("sensitivities: only the nonlinear variant (use finite differences)")
@@ -623,7 +542,7 @@ def trajectory_sensitivities(model, sim, cols: np.ndarray, U: np.ndarray, Phi0: 
     nf = model.flex_index.size
     every = max(1, int(every))
     settings = SensitivitySettings(h, float(alpha), bool(exact), every)
-    threads = _threads() if threads is None else max(1, int(threads))
+    threads = pass_threads() if threads is None else max(1, int(threads))
     U = np.ascontiguousarray(U).reshape(samples, 3 * nc, m)
     carry = StateSensitivity(np.array(Phi0, dtype=float), *np.zeros((3, nf, m)))
     dP = np.empty((samples, 3, m))
@@ -647,7 +566,7 @@ def trajectory_sensitivities(model, sim, cols: np.ndarray, U: np.ndarray, Phi0: 
     def sensitivities(r: tuple[int, int]) -> bool:
         return propagate(settings, ws, base(r), U, r[0], r[1], carry, dP)
 
-    ok = _pipeline(matrices, sensitivities, ranges, threads, slots)
+    ok = pipeline(matrices, sensitivities, ranges, threads, slots)
     if not ok:
         raise RuntimeError("sensitivities: a step's tangent is singular or the result not finite")
     _give_back(ws)

@@ -3,7 +3,7 @@
 The planner's corrections (eq. 9) enter the simulation only through the prescribed drive angles,
 rates and accelerations u_k = (theta_k, theta'_k, theta''_k) of eq. (6), linearly: du_k/dx is
 known (the spline basis). Differentiating the converged HHT-alpha step of
-:func:`flexarm_ros.model.kernels.integrate`,
+:func:`flexarm_ros.model.newmark.integrate`,
 
     R_{k+1} = A_ff(q_{k+1}) a_{k+1} + (1 + alpha) f_{k+1} - alpha f_k = 0,
     f = tau_f(q, q', [theta'', 0]) + C phi + D phi',
@@ -42,11 +42,11 @@ from typing import NamedTuple
 
 import numpy as np
 
-from flexarm_ros.model import kernels
-from flexarm_ros.model.kernels import Coordinates, KernelModel, crba, fk, lu_factor, lu_solve, njit, rnea
+from flexarm_ros.model.jit import JIT, njit
+from flexarm_ros.model.kernels import Coordinates, KernelModel, crba, cross, fk, frame_buffers, point, rnea
+from flexarm_ros.model.linalg import lu_factor, lu_solve
 from flexarm_ros.model.pipeline import pass_threads, pipeline
 
-JIT = kernels.JIT
 EPS = 1e-7  # rad, rad/s: forward-difference step of the RNEA derivatives
 CHUNK_STEPS = 128  # steps per range of a pass (rounded to nodes): see trajectory_sensitivities
 RING_SLOTS = 3  # ranges whose matrices are kept at once by a pass in two threads
@@ -162,7 +162,7 @@ def blocks(nf: int, nc: int) -> Offsets:
 @njit(**JIT)
 def _scratch(nj: int, nq: int, nf: int) -> Scratch:
     """Fresh :class:`Scratch` for a chain of nj bodies, nq coordinates, nf flexible."""
-    R, p, z = kernels.frame_buffers(nj)
+    R, p, z = frame_buffers(nj)
     return Scratch(R, p, z, np.zeros(nq), np.zeros(nq), np.zeros(nq), np.zeros(nq), np.zeros(nq),
                    np.zeros(nq), np.zeros(nq), np.zeros((nq, nq)), np.zeros(nf), np.zeros(nf))
 
@@ -283,7 +283,7 @@ def _lever_arms(K: KernelModel, coords: Coordinates, run: Run, k: int, levers: P
     for i in range(nf):
         q[flex_idx[i]] = run.phi[k, i]
     fk(K, q, R, p, z)
-    kernels.point(R, p, levers.p_body, levers.p_offset, Pk)
+    point(R, p, levers.p_body, levers.p_offset, Pk)
     for r in range(3):
         for i in range(Ck.shape[1]):
             Ck[r, i] = 0.0
@@ -296,8 +296,8 @@ def _lever_arms(K: KernelModel, coords: Coordinates, run: Run, k: int, levers: P
         if K.prismatic[j]:  # translation along z_j
             cx, cy, cz = z[j, 0], z[j, 1], z[j, 2]
         else:  # rotation about z_j through p_j
-            cx, cy, cz = kernels._cross(z[j, 0], z[j, 1], z[j, 2], Pk[0] - p[j, 0],
-                                        Pk[1] - p[j, 1], Pk[2] - p[j, 2])
+            cx, cy, cz = cross(z[j, 0], z[j, 1], z[j, 2], Pk[0] - p[j, 0], Pk[1] - p[j, 1],
+                               Pk[2] - p[j, 2])
         i = fidx if fidx >= 0 else nf + didx
         Ck[0, i] += cx
         Ck[1, i] += cy

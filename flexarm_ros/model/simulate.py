@@ -13,10 +13,11 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from flexarm_ros.description.motion import Motion
-from flexarm_ros.model import kernels
+from flexarm_ros.model import newmark
 from flexarm_ros.model.drives import drive_arrays
 from flexarm_ros.model.rfe import RfeModel
 from flexarm_ros.model.statics import static_equilibrium
+from flexarm_ros.model.trajectory_points import deformed_points, trajectory_points
 
 
 class SimulationError(RuntimeError):
@@ -116,13 +117,14 @@ def simulate_drives(model: RfeModel, t: np.ndarray, theta: np.ndarray, theta_d: 
     iterations = np.zeros(K, dtype=np.int64)
     hht_alpha = cfg.integrator.hht_alpha if cfg.integrator.method == "hht" else 0.0
     if nf:
-        settings = kernels.NewmarkSettings(h, hht_alpha, cfg.integrator.tolerance,
+        settings = newmark.NewmarkSettings(h, hht_alpha, cfg.integrator.tolerance,
                                            cfg.integrator.max_iterations, linear, with_moments)
-        status, k = kernels.integrate(
-            model.kernel, model.coordinates, model.gravity, settings, *arrays,
-            np.asarray(phi0, float), phid0, phi, phi_d, phi_dd, moments, iterations)
-        if status != kernels.OK:
-            what = ("Newton iterations did not converge" if status == kernels.NOT_CONVERGED
+        status, k = newmark.integrate(
+            model.kernel, model.coordinates, model.gravity, settings, newmark.Drives(*arrays),
+            np.asarray(phi0, float), phid0,
+            newmark.Response(phi, phi_d, phi_dd, moments, iterations))
+        if status != newmark.OK:
+            what = ("Newton iterations did not converge" if status == newmark.NOT_CONVERGED
                     else "the state became non-finite or exploded")
             raise SimulationError(
                 f"integration failed at t = {t[k]:.4f} s (step {k}): {what}; reduce "
@@ -139,9 +141,9 @@ def simulate_drives(model: RfeModel, t: np.ndarray, theta: np.ndarray, theta_d: 
             moments[k] = inverse_dynamics(model, q, qd, qdd)[model.drive_index]
     if only_P:
         X = np.empty((K, 1, 3))
-        kernels.deformed_points(model.kernel, model.coordinates, arrays[0], phi,
-                                np.array([model.p_body], dtype=np.int64),
-                                np.asarray(model.p_offset, float).reshape(1, 3), linear, X)
+        deformed_points(model.kernel, model.coordinates, arrays[0], phi,
+                        np.array([model.p_body], dtype=np.int64),
+                        np.asarray(model.p_offset, float).reshape(1, 3), linear, X)
         P, P_rigid, tip, deflections = X[:, 0], None, None, None
     else:
         P, P_rigid, tip, deflections = _points(model, arrays[0], phi, linear)
@@ -164,9 +166,9 @@ def _points(model: RfeModel, theta: np.ndarray, phi: np.ndarray, linear: bool,
     refs = [model.frames[f.frame] for f in fls]
     X, X_rigid = np.empty((K, len(bodies), 3)), np.empty((K, len(bodies), 3))
     R_rigid = np.empty((K, len(refs), 3, 3))
-    kernels.trajectory_points(model.kernel, model.coordinates, theta, phi, bodies, offsets,
-                              np.array([max(f.body, 0) for f in refs], dtype=np.int64), linear, X,
-                              X_rigid, R_rigid)
+    trajectory_points(model.kernel, model.coordinates, theta, phi, bodies, offsets,
+                      np.array([max(f.body, 0) for f in refs], dtype=np.int64), linear, X, X_rigid,
+                      R_rigid)
     P, P_rigid = X[:, 0].copy(), X_rigid[:, 0].copy()
     # end of each flexible link minus its rigid position, in the link's undeformed frame
     deflections = np.zeros((K, len(fls), 3))

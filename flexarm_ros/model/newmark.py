@@ -1,0 +1,274 @@
+"""The Newmark / HHT-alpha integration of eq. (5) with the drives prescribed (kinematic input,
+eq. 6), compiled: :func:`integrate` advances the flexible coordinates phi and returns the drive
+moments M as a by-product.
+
+It takes the model as :class:`~flexarm_ros.model.kernels.KernelModel` and
+:class:`~flexarm_ros.model.kernels.Coordinates`, its constants as :class:`NewmarkSettings`, the
+drive histories as :class:`Drives` and writes the run into :class:`Response`.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import NamedTuple
+
+import numpy as np
+
+from flexarm_ros.model.jit import JIT, njit
+from flexarm_ros.model.kernels import Coordinates, KernelModel, crba_block, fk, frame_buffers, rnea
+from flexarm_ros.model.linalg import cholesky_solve
+
+# Status codes of integrate()
+OK, NOT_CONVERGED, NOT_FINITE = 0, 1, 2
+
+
+class NewmarkSettings(NamedTuple):
+    """Constants of :func:`integrate`: step h (s), HHT alpha in [-1/3, 0] (0: trapezoidal
+    Newmark), Newton tolerance on the position correction (rad) and iteration limit, the linear
+    variant (eq. 3) flag and whether to compute the drive moments."""
+
+    h: float
+    hht_alpha: float
+    tolerance: float
+    max_iterations: int
+    linear: bool
+    with_moments: bool
+
+
+class Drives(NamedTuple):
+    """The prescribed drive histories of eq. (6), (steps + 1, nd) each, columns in the order of
+    ``Coordinates.drive_index``: angles theta (rad; m for a prismatic drive), rates and
+    accelerations."""
+
+    theta: np.ndarray
+    theta_d: np.ndarray
+    theta_dd: np.ndarray
+
+
+class Response(NamedTuple):
+    """What :func:`integrate` writes, one row per step: the flexible coordinates phi, their
+    rates and accelerations (steps + 1, nf), the drive moments M (steps + 1, nd; N m or N) and
+    the Newton iterations of each step (steps + 1,)."""
+
+    phi: np.ndarray
+    phi_d: np.ndarray
+    phi_dd: np.ndarray
+    moments: np.ndarray
+    iterations: np.ndarray
+
+
+class _Buffers(NamedTuple):
+    """Work arrays of one :func:`integrate`: kinematics (R, p, z), q, q', q'', a zero vector,
+    the RNEA output tau and the mass matrix A (indexed like q); the Newton system S, r, delta;
+    f of the last step (f_old) and of the current iterate (f_it), the iterate's phi, phi'
+    (ph, phd) and phi'' (a_new), all (nf,); is_flex (nq,) marks the flexible coordinates."""
+
+    R: np.ndarray
+    p: np.ndarray
+    z: np.ndarray
+    q: np.ndarray
+    qd: np.ndarray
+    qdd: np.ndarray
+    zero: np.ndarray
+    tau: np.ndarray
+    A: np.ndarray
+    S: np.ndarray
+    r: np.ndarray
+    delta: np.ndarray
+    f_old: np.ndarray
+    f_it: np.ndarray
+    ph: np.ndarray
+    phd: np.ndarray
+    a_new: np.ndarray
+    is_flex: np.ndarray
+
+
+@njit(**JIT)
+def _buffers(nj: int, coords: Coordinates) -> _Buffers:
+    """Fresh :class:`_Buffers` for a chain of nj bodies."""
+    nf = coords.flex_index.shape[0]
+    nq = nf + coords.drive_index.shape[0]
+    R, p, z = frame_buffers(nj)
+    is_flex = np.zeros(nq, dtype=np.bool_)
+    for i in range(nf):
+        is_flex[coords.flex_index[i]] = True
+    return _Buffers(R, p, z, np.zeros(nq), np.zeros(nq), np.zeros(nq), np.zeros(nq), np.zeros(nq),
+                    np.zeros((nq, nq)), np.empty((nf, nf)), np.empty(nf), np.empty(nf),
+                    np.empty(nf), np.empty(nf), np.empty(nf), np.empty(nf), np.empty(nf), is_flex)
+
+
+@njit(**JIT)
+def load_state(k: int, ph: np.ndarray, phd: np.ndarray, drives: Drives, coords: Coordinates,
+               undeformed: bool, q: np.ndarray, qd: np.ndarray, qdd: np.ndarray) -> None:
+    """Fill q, q', q'' (eq. 4 order) with the drive values of step k and the flexible state; the
+    flexible accelerations in q'' are left as they are. ``undeformed`` puts phi = phi' = 0."""
+    drive_idx, flex_idx = coords.drive_index, coords.flex_index
+    for i in range(drive_idx.shape[0]):
+        q[drive_idx[i]] = drives.theta[k, i]
+        qd[drive_idx[i]] = drives.theta_d[k, i]
+        qdd[drive_idx[i]] = drives.theta_dd[k, i]
+    for i in range(flex_idx.shape[0]):
+        q[flex_idx[i]] = 0.0 if undeformed else ph[i]
+        qd[flex_idx[i]] = 0.0 if undeformed else phd[i]
+
+
+@njit(**JIT)
+def _forces(K: KernelModel, coords: Coordinates, gravity: np.ndarray, linear: bool,
+            drives: Drives, k: int, ph: np.ndarray, phd: np.ndarray, b: _Buffers) -> None:
+    """The configuration-dependent part of f at step k's drives and the flexible state
+    (ph, phd): b.tau = [B q' + G]_f + A_f,theta theta'' (phi'' = 0; the linear variant at
+    phi = 0 without B q'), and the flexible block A_ff of b.A."""
+    flex_idx = coords.flex_index
+    for i in range(flex_idx.shape[0]):
+        b.qdd[flex_idx[i]] = 0.0
+    load_state(k, ph, phd, drives, coords, linear, b.q, b.qd, b.qdd)
+    fk(K, b.q, b.R, b.p, b.z)
+    rnea(K, b.q, b.zero if linear else b.qd, b.qdd, gravity, b.R, b.p, b.z, b.tau)
+    crba_block(K, b.R, b.p, b.z, b.A, b.is_flex)
+
+
+@njit(**JIT)
+def _drive_moments(K: KernelModel, coords: Coordinates, gravity: np.ndarray, drives: Drives,
+                   k: int, ph: np.ndarray, phd: np.ndarray, a: np.ndarray, b: _Buffers,
+                   out: np.ndarray) -> None:
+    """The drive moments M (eq. 5) at step k: the full nonlinear inverse dynamics at the
+    simulated state (phi, phi', phi'') = (ph, phd, a), whichever the variant, into ``out``."""
+    flex_idx, drive_idx = coords.flex_index, coords.drive_index
+    for i in range(flex_idx.shape[0]):
+        b.qdd[flex_idx[i]] = a[i]
+    load_state(k, ph, phd, drives, coords, False, b.q, b.qd, b.qdd)
+    fk(K, b.q, b.R, b.p, b.z)
+    rnea(K, b.q, b.qd, b.qdd, gravity, b.R, b.p, b.z, b.tau)
+    for i in range(drive_idx.shape[0]):
+        out[i] = b.tau[drive_idx[i]]
+
+
+@njit(**JIT)
+def _start(K: KernelModel, coords: Coordinates, gravity: np.ndarray, settings: NewmarkSettings,
+           drives: Drives, phi0: np.ndarray, phid0: np.ndarray, out: Response,
+           b: _Buffers) -> bool:
+    """Step 0: phi, phi' from phi0, phid0, the initial accelerations from A_ff phi''_0 = -f_0
+    and f_0 into b.f_old (and the drive moments); False if A_ff is not positive definite."""
+    flex_idx, c_f, d_f = coords.flex_index, coords.stiffness, coords.damping
+    nf = flex_idx.shape[0]
+    for i in range(nf):
+        out.phi[0, i] = phi0[i]
+        out.phi_d[0, i] = phid0[i]
+    _forces(K, coords, gravity, settings.linear, drives, 0, out.phi[0], out.phi_d[0], b)
+    for i in range(nf):
+        b.f_old[i] = b.tau[flex_idx[i]] + c_f[i] * out.phi[0, i] + d_f[i] * out.phi_d[0, i]
+        b.r[i] = -b.f_old[i]
+        for jj in range(nf):
+            b.S[i, jj] = b.A[flex_idx[i], flex_idx[jj]]
+    if not cholesky_solve(b.S, b.r, b.delta):
+        return False
+    for i in range(nf):
+        out.phi_dd[0, i] = b.delta[i]
+    out.iterations[0] = 0
+    if settings.with_moments:
+        _drive_moments(K, coords, gravity, drives, 0, out.phi[0], out.phi_d[0], b.delta, b,
+                       out.moments[0])
+    return True
+
+
+@njit(**JIT)
+def _step(K: KernelModel, coords: Coordinates, gravity: np.ndarray, settings: NewmarkSettings,
+          drives: Drives, k: int, out: Response, b: _Buffers) -> int:
+    """The HHT-alpha step from k to k + 1 (see :func:`integrate`): Newton iterations on
+    phi''_{k+1} from the predictor, then the step accepted into row k + 1 of ``out`` and
+    f_{k+1} into b.f_old. Returns OK, NOT_CONVERGED or NOT_FINITE."""
+    flex_idx, c_f, d_f = coords.flex_index, coords.stiffness, coords.damping
+    h, hht_alpha = settings.h, settings.hht_alpha
+    phi, phi_d, phi_dd = out.phi, out.phi_d, out.phi_dd
+    S, r, delta, f_old, f_it, ph, phd, a_new = b.S, b.r, b.delta, b.f_old, b.f_it, b.ph, b.phd, b.a_new
+    nf = flex_idx.shape[0]
+    beta_n = 0.25 * (1.0 - hht_alpha) ** 2
+    gamma_n = 0.5 - hht_alpha
+    for i in range(nf):  # predictor: linear extrapolation of phi''
+        a_new[i] = 2.0 * phi_dd[k, i] - phi_dd[k - 1, i] if k > 0 else phi_dd[k, i]
+    converged = False
+    it = 0
+    while it < settings.max_iterations:
+        it += 1
+        for i in range(nf):
+            ph[i] = (phi[k, i] + h * phi_d[k, i]
+                     + h * h * ((0.5 - beta_n) * phi_dd[k, i] + beta_n * a_new[i]))
+            phd[i] = phi_d[k, i] + h * ((1.0 - gamma_n) * phi_dd[k, i] + gamma_n * a_new[i])
+        _forces(K, coords, gravity, settings.linear, drives, k + 1, ph, phd, b)
+        for i in range(nf):
+            fi = b.tau[flex_idx[i]] + c_f[i] * ph[i] + d_f[i] * phd[i]
+            inert = 0.0
+            for jj in range(nf):
+                Aij = b.A[flex_idx[i], flex_idx[jj]]
+                inert += Aij * a_new[jj]
+                S[i, jj] = Aij
+            S[i, i] += (1.0 + hht_alpha) * (gamma_n * h * d_f[i] + beta_n * h * h * c_f[i])
+            r[i] = -(inert + (1.0 + hht_alpha) * fi - hht_alpha * f_old[i])
+            f_it[i] = fi  # f at this iterate, for the next step's f_old
+        if not cholesky_solve(S, r, delta):
+            return NOT_FINITE
+        corr = 0.0
+        for i in range(nf):
+            a_new[i] += delta[i]
+            corr = max(corr, abs(delta[i]) * beta_n * h * h)
+        if not math.isfinite(corr):
+            return NOT_FINITE
+        if corr <= settings.tolerance:
+            converged = True
+            break
+    # accept the step; f_{k+1} = f at the last iterate + the exact change of C phi + D phi'
+    for i in range(nf):
+        d_a = delta[i]
+        phi_dd[k + 1, i] = a_new[i]
+        phi[k + 1, i] = (
+            phi[k, i] + h * phi_d[k, i] + h * h * ((0.5 - beta_n) * phi_dd[k, i] + beta_n * a_new[i])
+        )
+        phi_d[k + 1, i] = phi_d[k, i] + h * ((1.0 - gamma_n) * phi_dd[k, i] + gamma_n * a_new[i])
+        f_old[i] = f_it[i] + c_f[i] * beta_n * h * h * d_a + d_f[i] * gamma_n * h * d_a
+        if not math.isfinite(phi[k + 1, i]) or abs(phi[k + 1, i]) > 1e3:
+            return NOT_FINITE
+    out.iterations[k + 1] = it
+    return OK if converged else NOT_CONVERGED
+
+
+@njit(**JIT)
+def integrate(K: KernelModel, coords: Coordinates, gravity: np.ndarray, settings: NewmarkSettings,
+              drives: Drives, phi0: np.ndarray, phid0: np.ndarray, out: Response) -> tuple[int, int]:
+    """Newmark / HHT-alpha integration of eq. (5) with the drives prescribed (eq. 6).
+
+    Unknowns are the flexible coordinates phi, from phi0, phid0; the drive values theta(t_k)
+    with their rates come from the drive functions (``drives``). Per step the HHT-alpha
+    equilibrium (alpha_H = ``settings.hht_alpha``)
+
+        A_ff phi''_{k+1} + (1 + alpha_H) f_{k+1} - alpha_H f_k = 0,
+        f = [B q' + G]_f + A_f,theta theta'' + C phi + D phi',
+
+    is solved by Newton iterations with the tangent A_ff + gamma_N h (1 + alpha_H) D +
+    beta_N h^2 (1 + alpha_H) C (configuration-dependent parts of f are left out of the tangent:
+    they are small against C). alpha_H = 0 is the trapezoidal Newmark rule (beta_N = 1/4,
+    gamma_N = 1/2); for alpha_H < 0, beta_N = (1 - alpha_H)^2 / 4, gamma_N = 1/2 - alpha_H. The
+    predictor extrapolates phi'' linearly; the iteration stops when the position correction
+    beta_N h^2 |d phi''| <= tolerance; f_k of the next step is the last iterate's, updated exactly
+    in its linear part C phi + D phi'.
+
+    ``settings.linear`` selects the linear variant (eq. 3): A and the forcing are evaluated at the
+    undeformed configuration phi = 0 with the velocity-product terms B q' dropped, so the
+    equations are linear in phi (and miss the centrifugal stiffening/deflection, as the paper
+    notes).
+
+    Writes ``out``: phi, phi_d, phi_dd, (if ``settings.with_moments``) the drive moments from the
+    full nonlinear inverse dynamics at the simulated state, and the Newton iterations per step;
+    returns (status, step index): status OK, NOT_CONVERGED or NOT_FINITE.
+    """
+    steps = drives.theta.shape[0] - 1
+    b = _buffers(K.qidx.shape[0], coords)
+    if not _start(K, coords, gravity, settings, drives, phi0, phid0, out, b):
+        return NOT_FINITE, 0
+    for k in range(steps):
+        status = _step(K, coords, gravity, settings, drives, k, out, b)
+        if status != OK:
+            return status, k + 1
+        if settings.with_moments:
+            _drive_moments(K, coords, gravity, drives, k + 1, out.phi[k + 1], out.phi_d[k + 1],
+                           b.a_new, b, out.moments[k + 1])
+    return OK, steps

@@ -1,0 +1,113 @@
+"""Points fixed in bodies along a simulated trajectory, compiled: P and the flexible links' ends,
+deformed and of the rigid arm at the same drive values, for both variants (nonlinear: the
+kinematics of eq. 2 at (theta, phi); linear, eq. 3: first order in phi about the rigid arm).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from flexarm_ros.model.jit import JIT, njit
+from flexarm_ros.model.kernels import Coordinates, KernelModel, cross, fk, frame_buffers, point
+
+
+@njit(**JIT)
+def _flex_positions(coords: Coordinates) -> np.ndarray:
+    """For each coordinate of q: its position in phi if it is flexible, else -1."""
+    nq = coords.drive_index.shape[0] + coords.flex_index.shape[0]
+    flex_of = np.full(nq, -1, dtype=np.int64)
+    for i in range(coords.flex_index.shape[0]):
+        flex_of[coords.flex_index[i]] = i
+    return flex_of
+
+
+@njit(**JIT)
+def _linear_points(qidx, parent, flex_of, phi_k, p, z, bodies, X_rigid_k, X_k) -> None:
+    """The linear variant's (eq. 3) deformed points, first order in phi, from the rigid frames
+    (p, z) and the rigid points: x = x_rigid + sum_j z_j x (x_rigid - p_j) phi_j over the
+    flexible joints j on the path from the base to the point's body."""
+    for i in range(bodies.shape[0]):
+        x0, x1, x2 = X_rigid_k[i, 0], X_rigid_k[i, 1], X_rigid_k[i, 2]
+        y0, y1, y2 = x0, x1, x2
+        j = bodies[i]
+        while j >= 0:
+            f = flex_of[qidx[j]]
+            if f >= 0:
+                ph = phi_k[f]
+                c0, c1, c2 = cross(z[j, 0], z[j, 1], z[j, 2],
+                                    x0 - p[j, 0], x1 - p[j, 1], x2 - p[j, 2])
+                y0 += c0 * ph
+                y1 += c1 * ph
+                y2 += c2 * ph
+            j = parent[j]
+        X_k[i, 0], X_k[i, 1], X_k[i, 2] = y0, y1, y2
+
+
+@njit(**JIT)
+def deformed_points(K: KernelModel, coords: Coordinates, theta, phi, bodies, offsets, linear, X):
+    """Along a trajectory, only the deformed points of :func:`trajectory_points`: X[k, i] the
+    position in {0} of ``offsets[i]`` in body ``bodies[i]`` at (theta_k, phi_k). What an
+    objective needs (P), at one forward kinematics per step instead of two for the nonlinear
+    variant."""
+    nq = coords.drive_index.shape[0] + coords.flex_index.shape[0]
+    drive_idx, flex_idx = coords.drive_index, coords.flex_index
+    R, p, z = frame_buffers(K.qidx.shape[0])
+    q = np.zeros(nq)
+    flex_of = _flex_positions(coords)
+    npt = bodies.shape[0]
+    rigid = np.empty((npt, 3))
+    for k in range(theta.shape[0]):
+        for i in range(drive_idx.shape[0]):
+            q[drive_idx[i]] = theta[k, i]
+        for i in range(flex_idx.shape[0]):
+            q[flex_idx[i]] = 0.0 if linear else phi[k, i]
+        fk(K, q, R, p, z)
+        if linear:
+            for i in range(npt):
+                point(R, p, bodies[i], offsets[i], rigid[i])
+            _linear_points(K.qidx, K.parent, flex_of, phi[k], p, z, bodies, rigid, X[k])
+        else:
+            for i in range(npt):
+                point(R, p, bodies[i], offsets[i], X[k, i])
+
+
+@njit(**JIT)
+def trajectory_points(K: KernelModel, coords: Coordinates, theta, phi, bodies, offsets, frames,
+                      linear, X, X_rigid, R_rigid):
+    """Along a trajectory: points fixed in bodies, deformed and rigid, and rigid frame rotations.
+
+    For each step k: X[k, i] = position in {0} of ``offsets[i]`` in body ``bodies[i]`` at
+    (theta_k, phi_k), X_rigid[k, i] the same at phi = 0 (the rigid arm at the same drive values),
+    R_rigid[k, l] the rotation of body ``frames[l]`` at phi = 0. For the linear variant (eq. 3)
+    the deformed positions are first order in phi: x = x_rigid + sum_j z_j x (x_rigid - p_j)
+    phi_j over the flexible joints j on the path from the base to the point's body.
+    """
+    nj = K.qidx.shape[0]
+    nq = coords.drive_index.shape[0] + coords.flex_index.shape[0]
+    drive_idx, flex_idx, qidx, parent = coords.drive_index, coords.flex_index, K.qidx, K.parent
+    R = np.empty((nj, 3, 3))
+    p = np.empty((nj, 3))
+    z = np.empty((nj, 3))
+    q = np.zeros(nq)
+    flex_of = _flex_positions(coords)
+    npt = bodies.shape[0]
+    for k in range(theta.shape[0]):
+        for i in range(drive_idx.shape[0]):
+            q[drive_idx[i]] = theta[k, i]
+        for i in range(flex_idx.shape[0]):
+            q[flex_idx[i]] = 0.0
+        fk(K, q, R, p, z)
+        for i in range(npt):
+            point(R, p, bodies[i], offsets[i], X_rigid[k, i])
+        for l in range(frames.shape[0]):
+            for r in range(3):
+                for c in range(3):
+                    R_rigid[k, l, r, c] = R[frames[l], r, c]
+        if linear:
+            _linear_points(qidx, parent, flex_of, phi[k], p, z, bodies, X_rigid[k], X[k])
+        else:
+            for i in range(flex_idx.shape[0]):
+                q[flex_idx[i]] = phi[k, i]
+            fk(K, q, R, p, z)
+            for i in range(npt):
+                point(R, p, bodies[i], offsets[i], X[k, i])

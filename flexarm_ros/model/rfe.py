@@ -229,36 +229,47 @@ class _Chain:
         b["inertia"] = I1 + m1 * steiner(d1) + I2 + mass * steiner(d2)
 
 
-def build_model(cfg: ManipulatorConfig | None = None) -> RfeModel:
-    """Discretise the robot of ``cfg`` (default: the paper's arm) into the chain described above.
+def _rfe_inertial(beam: Any, length: float) -> tuple[float, np.ndarray, np.ndarray]:
+    """Mass, centre of mass and inertia (about it, beam axes) of an rfe of ``length`` cut from
+    the beam section ``beam`` (rho A, rho I per unit length): a slender prism along x."""
+    m = beam.rhoA * length
+    return m, np.array([0.5 * length, 0.0, 0.0]), np.diag([
+        beam.rhoI_p * length, beam.rhoI_y * length + m * length * length / 12.0,
+        beam.rhoI_z * length + m * length * length / 12.0])
 
-    Raises :class:`~flexarm_ros.errors.ConfigError` naming the spec field when the spec does not
-    fit the URDF (unknown link, joint or frame, a flexible link without an end, ...).
-    """
-    cfg = cfg or paper_config()
-    robot = parse_urdf(cfg.urdf, cfg.urdf_source)
-    beams = {b.name: b for b in cfg.links}
-    for name in beams:
-        if name not in robot.link_map:
-            raise ConfigError(f"flexible_links.{name}: no link {name!r} in {cfg.urdf_source}; its "
-                              f"links are {sorted(robot.link_map)}")
-    chain = _Chain()
-    frames: dict[str, Frame] = {}
-    flex_models: list[FlexibleLinkModel] = []
-    flex_q: dict[str, tuple[str, ...]] = {}
-    eye = np.eye(3)
-    root = robot.get_root()
-    frames[root] = Frame(root, -1, eye, np.zeros(3))
-    movable: list[str] = []
-    # per flexible link: (segment starts, bodies' placements, beam rotation) to attach children
-    segments: dict[str, tuple[np.ndarray, list[tuple[int, np.ndarray, np.ndarray]], np.ndarray]] = {}
 
-    def placement_of_child(parent_link: str, joint) -> tuple[int, np.ndarray, np.ndarray, str]:
-        """Where the joint frame of ``joint`` sits: (body, rotation, offset in that body) and
-        its parent frame in the published URDF (the rfe holding it on a flexible link)."""
+class RfeBuilder:
+    """Builds the :class:`RfeModel` of one robot description: :meth:`visit` walks the URDF tree
+    from its root, :meth:`flexible_link` discretises a beam into its rfe chain, :meth:`place_child`
+    finds the body (and rfe) that carries a child joint, the payload or P, :meth:`finish`
+    assembles the arrays. Used once, by :func:`build_model`."""
+
+    def __init__(self, cfg: ManipulatorConfig) -> None:
+        self.cfg = cfg
+        self.robot = parse_urdf(cfg.urdf, cfg.urdf_source)
+        self.beams = {b.name: b for b in cfg.links}
+        for name in self.beams:
+            if name not in self.robot.link_map:
+                raise ConfigError(f"flexible_links.{name}: no link {name!r} in {cfg.urdf_source}; "
+                                  f"its links are {sorted(self.robot.link_map)}")
+        self.chain = _Chain()
+        self.root = self.robot.get_root()
+        self.frames: dict[str, Frame] = {self.root: Frame(self.root, -1, np.eye(3), np.zeros(3))}
+        self.flexible_links: list[FlexibleLinkModel] = []
+        self.movable: list[str] = []  # the URDF's movable joints, in chain order
+        # per flexible link: (segment starts, bodies' placements, beam rotation) to attach children
+        self.segments: dict[str, tuple[np.ndarray, list[tuple[int, np.ndarray, np.ndarray]],
+                                       np.ndarray]] = {}
+        self.stiffness: dict[str, float] = {}  # per flexible coordinate: c of its sde
+        self.damping: dict[str, float] = {}  # and d
+
+    def place_child(self, parent_link: str, joint: Any) -> tuple[int, np.ndarray, np.ndarray, str]:
+        """Where the joint frame of ``joint`` (anything with a URDF ``origin``) sits: (body,
+        rotation, offset in that body) and its parent frame in the published URDF (the rfe
+        holding it on a flexible link)."""
         Ro, po = joint_origin(joint)
-        if parent_link in segments:
-            starts, places, Rb = segments[parent_link]
+        if parent_link in self.segments:
+            starts, places, Rb = self.segments[parent_link]
             xb = Rb.T @ po
             i = int(np.clip(np.searchsorted(starts, xb[0], side="right") - 1, 0, len(starts) - 1))
             body, Rp, pp = places[i]
@@ -266,15 +277,17 @@ def build_model(cfg: ManipulatorConfig | None = None) -> RfeModel:
             pa = pp + Rp @ np.array([-starts[i], 0.0, 0.0])
             parent_frame = parent_link if i == 0 else f"{parent_link}_rfe{i}"
         else:
-            f = frames[parent_link]
+            f = self.frames[parent_link]
             body, Ra, pa, parent_frame = f.body, f.rotation, f.offset, parent_link
         return body, Ra @ Ro, pa + Ra @ po, parent_frame
 
-    def visit(link_name: str) -> None:
+    def visit(self, link_name: str) -> None:
+        """Add the joints below ``link_name`` and their subtrees (depth first, URDF order)."""
+        robot, chain, eye = self.robot, self.chain, np.eye(3)
         for joint_name, child in robot.child_map.get(link_name, []):
             joint = robot.joint_map[joint_name]
-            where = f"{cfg.urdf_source}: joint {joint_name!r}"
-            body, Rj, pj, parent_frame = placement_of_child(link_name, joint)
+            where = f"{self.cfg.urdf_source}: joint {joint_name!r}"
+            body, Rj, pj, parent_frame = self.place_child(link_name, joint)
             kind = joint.type
             if kind not in _MOVABLE and kind != "fixed":
                 raise ConfigError(f"{where}: type {kind!r} is not supported; use revolute, "
@@ -284,182 +297,222 @@ def build_model(cfg: ManipulatorConfig | None = None) -> RfeModel:
                 if not np.linalg.norm(axis) > 0:
                     raise ConfigError(f"{where}: axis {axis.tolist()} must be non-zero")
                 axis = axis / np.linalg.norm(axis)
-                movable.append(joint_name)
-            if child in beams:
-                _flexible(child, joint, kind, axis, body, Rj, pj, parent_frame)
+                self.movable.append(joint_name)
+            if child in self.beams:
+                self.flexible_link(child, joint, axis, body, Rj, pj, parent_frame)
             elif kind == "fixed":
-                frames[child] = Frame(child, body, Rj, pj, parent_frame, joint_name, True)
+                self.frames[child] = Frame(child, body, Rj, pj, parent_frame, joint_name, True)
                 chain.lump(body, *_inertial(robot.link_map[child]), Rj, pj)
             else:
                 k = chain.add(joint_name, body, Rj, pj, axis, kind == "prismatic", child)
                 chain.q_names.append(joint_name)
                 chain.lump(k, *_inertial(robot.link_map[child]), eye, np.zeros(3))
-                frames[child] = Frame(child, k, eye, np.zeros(3), parent_frame, joint_name, False)
-            visit(child)
+                self.frames[child] = Frame(child, k, eye, np.zeros(3), parent_frame, joint_name,
+                                           False)
+            self.visit(child)
 
-    def _flexible(name: str, joint, kind: str, axis: np.ndarray, body: int, Rj: np.ndarray,
-                  pj: np.ndarray, parent_frame: str) -> None:
-        beam: BeamLink = beams[name]
+    def beam_axis(self, name: str) -> tuple[float, np.ndarray, str | None]:
+        """Length L, direction (in the link frame) and end joint of the flexible link ``name``:
+        from its end joint (named in the spec, or the link's only child joint, or its only
+        movable one), else from the spec's length and direction."""
+        beam: BeamLink = self.beams[name]
         where = f"flexible_links.{name}"
-        settings = cfg.link_settings(beam)
-        children = robot.child_map.get(name, [])
+        children = self.robot.child_map.get(name, [])
+        names = [j for j, _ in children]
         end = beam.end
         if end is None and children:
-            names = [j for j, _ in children]
-            moving = [j for j in names if robot.joint_map[j].type in _MOVABLE]
+            moving = [j for j in names if self.robot.joint_map[j].type in _MOVABLE]
             end = names[0] if len(names) == 1 else (moving[0] if len(moving) == 1 else None)
             if end is None and beam.length is None:
                 raise ConfigError(f"{where}: link {name!r} has child joints {names}; name the one "
                                   "that ends the beam with `end: JOINT` (or give length)")
-        if end is not None:
-            if end not in [j for j, _ in children]:
-                raise ConfigError(f"{where}.end: {end!r} is not a child joint of {name!r}; its "
-                                  f"child joints are {[j for j, _ in children]}")
-            e = joint_origin(robot.joint_map[end])[1]
-            L = float(np.linalg.norm(e))
-            if not L > 0:
-                raise ConfigError(f"{where}: the end joint {end!r} sits at the link's origin; a "
-                                  "beam needs a length")
-            if beam.length is not None and abs(beam.length - L) > 1e-9 * L:
-                raise ConfigError(f"{where}.length: {beam.length} disagrees with the end joint "
-                                  f"{end!r} at {L:.9g} m; drop length")
-            direction = e
-        else:
+        if end is None:
             if beam.length is None:
                 raise ConfigError(f"{where}: link {name!r} has no child joint; give length (m) "
                                   "and optionally direction (default x)")
-            L = beam.length
-            direction = np.array(beam.direction or (1.0, 0.0, 0.0))
+            return beam.length, np.array(beam.direction or (1.0, 0.0, 0.0)), None
+        if end not in names:
+            raise ConfigError(f"{where}.end: {end!r} is not a child joint of {name!r}; its "
+                              f"child joints are {names}")
+        e = joint_origin(self.robot.joint_map[end])[1]
+        L = float(np.linalg.norm(e))
+        if not L > 0:
+            raise ConfigError(f"{where}: the end joint {end!r} sits at the link's origin; a "
+                              "beam needs a length")
+        if beam.length is not None and abs(beam.length - L) > 1e-9 * L:
+            raise ConfigError(f"{where}.length: {beam.length} disagrees with the end joint "
+                              f"{end!r} at {L:.9g} m; drop length")
+        return L, e, end
+
+    def flexible_link(self, name: str, joint: Any, axis: np.ndarray, body: int, Rj: np.ndarray,
+                      pj: np.ndarray, parent_frame: str) -> None:
+        """Discretise the flexible link ``name`` (fig. 2), moved by ``joint`` whose frame sits at
+        (Rj, pj) in ``body``: rfe 0 on the joint, then per sde its coordinates and rfe i."""
+        beam: BeamLink = self.beams[name]
+        settings = self.cfg.link_settings(beam)
+        chain, eye = self.chain, np.eye(3)
+        L, direction, end = self.beam_axis(name)
         Rb = beam_frame(direction)
         n = settings.n
         lengths = rfe_lengths(L, n)
-        starts = np.concatenate([[0.0], np.cumsum(lengths)[:-1]])
         b = beam.beam
-
-        def rfe_inertial(l: float) -> tuple[float, np.ndarray, np.ndarray]:
-            m = b.rhoA * l
-            return m, np.array([0.5 * l, 0.0, 0.0]), np.diag([
-                b.rhoI_p * l, b.rhoI_y * l + m * l * l / 12.0, b.rhoI_z * l + m * l * l / 12.0])
-
         places: list[tuple[int, np.ndarray, np.ndarray]] = []
-        if kind == "fixed":
+        if joint.type == "fixed":
             places.append((body, Rj @ Rb, pj))
-            chain.lump(body, *rfe_inertial(lengths[0]), Rj @ Rb, pj)
-            frames[name] = Frame(name, body, Rj, pj, parent_frame, joint.name, True)
+            chain.lump(body, *_rfe_inertial(b, lengths[0]), Rj @ Rb, pj)
+            self.frames[name] = Frame(name, body, Rj, pj, parent_frame, joint.name, True)
         else:
-            k = chain.add(joint.name, body, Rj @ Rb, pj, Rb.T @ axis, kind == "prismatic", name,
-                          lengths[0])
+            k = chain.add(joint.name, body, Rj @ Rb, pj, Rb.T @ axis, joint.type == "prismatic",
+                          name, lengths[0])
             chain.q_names.append(joint.name)
-            chain.lump(k, *rfe_inertial(lengths[0]), eye, np.zeros(3))
+            chain.lump(k, *_rfe_inertial(b, lengths[0]), eye, np.zeros(3))
             places.append((k, eye, np.zeros(3)))
-            frames[name] = Frame(name, k, Rb.T, np.zeros(3), parent_frame, joint.name, False)
+            self.frames[name] = Frame(name, k, Rb.T, np.zeros(3), parent_frame, joint.name, False)
         if n > 0:
-            dl = L / n
-            missing_gj = "phi1" in settings.coordinates and not np.isfinite(b.GJ)
-            if missing_gj:
-                raise ConfigError(f"{where}.stiffness.GJ: missing, needed for the torsion "
-                                  "coordinate phi1 (or leave phi1 out of coordinates)")
-            stiff = {"phi1": b.GJ / dl, "phi2": b.EI_y / dl, "phi3": b.EI_z / dl}
-            order = [c for c in reversed(FLEX_COORDINATES) if c in settings.coordinates]
-            prev_frame = name
-            for i in range(1, n + 1):
-                pb, pR, pp = places[-1]
-                for c_i, c in enumerate(order):
-                    coord = f"{name}_sde{i}_{c}"
-                    last = c_i == len(order) - 1
-                    child_name = f"{name}_rfe{i}" if last else f"{coord}_frame"
-                    if c_i == 0:
-                        k = chain.add(coord, pb, pR, pp + pR @ np.array([lengths[i - 1], 0.0, 0.0]),
-                                      _AXES[c], False, child_name, lengths[i] if last else 0.0)
-                    else:
-                        k = chain.add(coord, len(chain.joints) - 1, eye, np.zeros(3), _AXES[c],
-                                      False, child_name, lengths[i] if last else 0.0)
-                    frames[child_name] = Frame(child_name, k, eye, np.zeros(3), prev_frame, coord)
-                    prev_frame = child_name
-                places.append((k, eye, np.zeros(3)))
-                chain.lump(k, *rfe_inertial(lengths[i]), eye, np.zeros(3))
-                names_i = [f"{name}_sde{i}_{c}" for c in FLEX_COORDINATES if c in settings.coordinates]
-                chain.q_names.extend(names_i)
-                for nm in names_i:
-                    stiff_of[nm] = stiff[nm.rsplit("_", 1)[1]]
-                    damp_of[nm] = settings.damping * stiff_of[nm]
-        flex_q[name] = tuple(c for c in chain.q_names if c.startswith(f"{name}_sde"))
-        segments[name] = (starts, places, Rb)
+            self.sdes(name, settings, L, lengths, places)
+        self.segments[name] = (np.concatenate([[0.0], np.cumsum(lengths)[:-1]]), places, Rb)
         tip_body, tR, tp = places[-1]
-        flex_models.append(FlexibleLinkModel(
-            name=name, n=n, length=L, lengths=lengths, coordinates=flex_q[name], beam_rotation=Rb,
-            frame=name, tip_body=tip_body, tip_offset=tp + tR @ np.array([lengths[-1], 0.0, 0.0]),
-            section=beam.section, end_joint=end,
-            rfe_inertials=tuple(rfe_inertial(float(l)) for l in lengths)))
+        self.flexible_links.append(FlexibleLinkModel(
+            name=name, n=n, length=L, lengths=lengths,
+            coordinates=tuple(c for c in chain.q_names if c.startswith(f"{name}_sde")),
+            beam_rotation=Rb, frame=name, tip_body=tip_body,
+            tip_offset=tp + tR @ np.array([lengths[-1], 0.0, 0.0]), section=beam.section,
+            end_joint=end, rfe_inertials=tuple(_rfe_inertial(b, float(l)) for l in lengths)))
 
-    stiff_of: dict[str, float] = {}
-    damp_of: dict[str, float] = {}
-    visit(root)
-    if cfg.payload is not None:
-        pl = cfg.payload
-        if pl.frame not in frames:
+    def sdes(self, name: str, settings: Any, L: float, lengths: np.ndarray,
+             places: list[tuple[int, np.ndarray, np.ndarray]]) -> None:
+        """The n sdes of the flexible link ``name`` (length L) after its rfe 0 (eq. 2): per sde
+        one revolute joint per coordinate (phi3, phi2, phi1 in chain order) with massless frames
+        between them, the last one moving rfe i; stiffness c = E I / dl (G J / dl in torsion)
+        and damping d = mu_d c. Appends each rfe's placement to ``places``."""
+        chain, eye = self.chain, np.eye(3)
+        n = settings.n
+        b = self.beams[name].beam
+        dl = L / n
+        if "phi1" in settings.coordinates and not np.isfinite(b.GJ):
+            raise ConfigError(f"flexible_links.{name}.stiffness.GJ: missing, needed for the "
+                              "torsion coordinate phi1 (or leave phi1 out of coordinates)")
+        stiff = {"phi1": b.GJ / dl, "phi2": b.EI_y / dl, "phi3": b.EI_z / dl}
+        order = [c for c in reversed(FLEX_COORDINATES) if c in settings.coordinates]
+        prev_frame = name
+        for i in range(1, n + 1):
+            pb, pR, pp = places[-1]
+            for c_i, c in enumerate(order):
+                coord = f"{name}_sde{i}_{c}"
+                last = c_i == len(order) - 1
+                child_name = f"{name}_rfe{i}" if last else f"{coord}_frame"
+                if c_i == 0:
+                    k = chain.add(coord, pb, pR, pp + pR @ np.array([lengths[i - 1], 0.0, 0.0]),
+                                  _AXES[c], False, child_name, lengths[i] if last else 0.0)
+                else:
+                    k = chain.add(coord, len(chain.joints) - 1, eye, np.zeros(3), _AXES[c],
+                                  False, child_name, lengths[i] if last else 0.0)
+                self.frames[child_name] = Frame(child_name, k, eye, np.zeros(3), prev_frame, coord)
+                prev_frame = child_name
+            places.append((k, eye, np.zeros(3)))
+            chain.lump(k, *_rfe_inertial(b, lengths[i]), eye, np.zeros(3))
+            names_i = [f"{name}_sde{i}_{c}" for c in FLEX_COORDINATES if c in settings.coordinates]
+            chain.q_names.extend(names_i)
+            for nm in names_i:
+                self.stiffness[nm] = stiff[nm.rsplit("_", 1)[1]]
+                self.damping[nm] = settings.damping * self.stiffness[nm]
+
+    def add_payload(self) -> None:
+        """Lump the config's payload into the body that carries its frame (on a flexible link:
+        the rfe that holds its centre)."""
+        pl = self.cfg.payload
+        if pl is None:
+            return
+        if pl.frame not in self.frames:
             raise ConfigError(f"payload.frame: {pl.frame!r} is not a frame of the model; one of "
-                              f"{sorted(frames)}")
+                              f"{sorted(self.frames)}")
         com = np.array(pl.com, float)
-        if pl.frame in segments:  # on a flexible link: carried by the rfe that holds its centre
-            body, Rp, pp, _ = placement_of_child(pl.frame, _Origin(com))
-            chain.lump(body, pl.mass, np.zeros(3), np.array(pl.inertia, float), Rp, pp)
+        if pl.frame in self.segments:
+            body, Rp, pp, _ = self.place_child(pl.frame, _Origin(com))
+            self.chain.lump(body, pl.mass, np.zeros(3), np.array(pl.inertia, float), Rp, pp)
         else:
-            f = frames[pl.frame]
-            chain.lump(f.body, pl.mass, com, np.array(pl.inertia, float), f.rotation, f.offset)
-    if not movable:
-        raise ConfigError(f"{cfg.urdf_source}: the URDF has no revolute, continuous or prismatic "
-                          "joint to drive")
-    drive_names = tuple(cfg.drives) or tuple(movable)
-    if sorted(drive_names) != sorted(movable):
-        raise ConfigError(f"drives: {list(drive_names)} must list each movable URDF joint once: "
-                          f"{movable}")
-    ep = cfg.end_point
-    p_frame = ep.frame if ep is not None else _deepest_frame(frames)
-    if p_frame not in frames:
-        raise ConfigError(f"end_point.frame: {p_frame!r} is not a frame of the model; one of "
-                          f"{sorted(frames)}")
-    offset = np.array(ep.offset if ep is not None else (0.0, 0.0, 0.0), float)
-    if p_frame in segments:  # a point on a flexible link moves with the rfe that holds it
-        p_body, Rp, pp, _ = placement_of_child(p_frame, _Origin(offset))
-        p_offset = pp
-    else:
-        pf = frames[p_frame]
-        p_body, p_offset = pf.body, pf.offset + pf.rotation @ offset
-    if p_body < 0:
-        raise ConfigError(f"end_point.frame: {p_frame!r} is fixed to the base; choose a moving frame")
+            f = self.frames[pl.frame]
+            self.chain.lump(f.body, pl.mass, com, np.array(pl.inertia, float), f.rotation,
+                            f.offset)
 
-    q_names = tuple(chain.q_names)
-    pos = {name: k for k, name in enumerate(q_names)}
-    js = chain.joints
-    nj = len(js)
-    flex_names = [c for c in q_names if c in stiff_of]
-    drive_index = np.array([pos[d] for d in drive_names], dtype=np.int64)
-    flex_index = np.array([pos[c] for c in flex_names], dtype=np.int64)
-    c_f = np.array([stiff_of[c] for c in flex_names], float)
-    d_f = np.array([damp_of[c] for c in flex_names], float)
-    kernel = KernelModel(
-        parent=np.array([j["parent"] for j in js], dtype=np.int64),
-        qidx=np.array([pos[j["coordinate"]] for j in js], dtype=np.int64),
-        prismatic=np.array([j["prismatic"] for j in js], dtype=np.bool_),
-        axis=np.array([j["axis"] for j in js], float).reshape(nj, 3),
-        Rfix=np.array([j["rotation"] for j in js], float).reshape(nj, 3, 3),
-        pfix=np.array([j["offset"] for j in js], float).reshape(nj, 3),
-        mass=np.array([j["mass"] for j in js], float),
-        com=np.array([j["com"] for j in js], float).reshape(nj, 3),
-        inertia=np.array([j["inertia"] for j in js], float).reshape(nj, 3, 3))
-    joints = tuple(Joint(
-        coordinate=j["coordinate"], axis=j["axis"], offset=j["offset"], parent=j["parent"],
-        rotation=j["rotation"], prismatic=j["prismatic"],
-        body=Body(j["name"], j["mass"], j["com"], j["inertia"], j["length"])
-        if j["mass"] > 0 else None) for j in js)
-    return RfeModel(
-        config=cfg, joints=joints, q_names=q_names, drive_names=drive_names,
-        drive_index=drive_index, flex_index=flex_index, stiffness=c_f, damping=d_f, kernel=kernel,
-        coordinates=Coordinates(drive_index, flex_index, c_f, d_f),
-        gravity=np.array(cfg.gravity, dtype=float), frames=frames,
-        flexible_links=tuple(flex_models), root=root, p_frame=p_frame, p_body=p_body,
-        p_offset=p_offset)
+    def drive_names(self) -> tuple[str, ...]:
+        """The drives in the order of theta arrays: the spec's ``drives``, else chain order."""
+        if not self.movable:
+            raise ConfigError(f"{self.cfg.urdf_source}: the URDF has no revolute, continuous or "
+                              "prismatic joint to drive")
+        drive_names = tuple(self.cfg.drives) or tuple(self.movable)
+        if sorted(drive_names) != sorted(self.movable):
+            raise ConfigError(f"drives: {list(drive_names)} must list each movable URDF joint "
+                              f"once: {self.movable}")
+        return drive_names
+
+    def end_point(self) -> tuple[str, int, np.ndarray]:
+        """P: its frame (the spec's, else the deepest frame), the body carrying it and its
+        position in that body (on a flexible link: the rfe that holds it)."""
+        ep, frames = self.cfg.end_point, self.frames
+        p_frame = ep.frame if ep is not None else _deepest_frame(frames)
+        if p_frame not in frames:
+            raise ConfigError(f"end_point.frame: {p_frame!r} is not a frame of the model; one of "
+                              f"{sorted(frames)}")
+        offset = np.array(ep.offset if ep is not None else (0.0, 0.0, 0.0), float)
+        if p_frame in self.segments:  # a point on a flexible link moves with the rfe holding it
+            p_body, _, p_offset, _ = self.place_child(p_frame, _Origin(offset))
+        else:
+            pf = frames[p_frame]
+            p_body, p_offset = pf.body, pf.offset + pf.rotation @ offset
+        if p_body < 0:
+            raise ConfigError(f"end_point.frame: {p_frame!r} is fixed to the base; choose a "
+                              "moving frame")
+        return p_frame, p_body, p_offset
+
+    def finish(self) -> RfeModel:
+        """The model: the whole tree visited, the payload lumped, drives and P resolved, the
+        chain as the kernels' arrays (:class:`KernelModel`, :class:`Coordinates`)."""
+        self.visit(self.root)
+        self.add_payload()
+        drive_names = self.drive_names()
+        p_frame, p_body, p_offset = self.end_point()
+        cfg, js = self.cfg, self.chain.joints
+        q_names = tuple(self.chain.q_names)
+        pos = {name: k for k, name in enumerate(q_names)}
+        nj = len(js)
+        flex_names = [c for c in q_names if c in self.stiffness]
+        drive_index = np.array([pos[d] for d in drive_names], dtype=np.int64)
+        flex_index = np.array([pos[c] for c in flex_names], dtype=np.int64)
+        c_f = np.array([self.stiffness[c] for c in flex_names], float)
+        d_f = np.array([self.damping[c] for c in flex_names], float)
+        kernel = KernelModel(
+            parent=np.array([j["parent"] for j in js], dtype=np.int64),
+            qidx=np.array([pos[j["coordinate"]] for j in js], dtype=np.int64),
+            prismatic=np.array([j["prismatic"] for j in js], dtype=np.bool_),
+            axis=np.array([j["axis"] for j in js], float).reshape(nj, 3),
+            Rfix=np.array([j["rotation"] for j in js], float).reshape(nj, 3, 3),
+            pfix=np.array([j["offset"] for j in js], float).reshape(nj, 3),
+            mass=np.array([j["mass"] for j in js], float),
+            com=np.array([j["com"] for j in js], float).reshape(nj, 3),
+            inertia=np.array([j["inertia"] for j in js], float).reshape(nj, 3, 3))
+        joints = tuple(Joint(
+            coordinate=j["coordinate"], axis=j["axis"], offset=j["offset"], parent=j["parent"],
+            rotation=j["rotation"], prismatic=j["prismatic"],
+            body=Body(j["name"], j["mass"], j["com"], j["inertia"], j["length"])
+            if j["mass"] > 0 else None) for j in js)
+        return RfeModel(
+            config=cfg, joints=joints, q_names=q_names, drive_names=drive_names,
+            drive_index=drive_index, flex_index=flex_index, stiffness=c_f, damping=d_f,
+            kernel=kernel, coordinates=Coordinates(drive_index, flex_index, c_f, d_f),
+            gravity=np.array(cfg.gravity, dtype=float), frames=self.frames,
+            flexible_links=tuple(self.flexible_links), root=self.root, p_frame=p_frame,
+            p_body=p_body, p_offset=p_offset)
+
+
+def build_model(cfg: ManipulatorConfig | None = None) -> RfeModel:
+    """Discretise the robot of ``cfg`` (default: the paper's arm) into the chain described above
+    (:class:`RfeBuilder`).
+
+    Raises :class:`~flexarm_ros.errors.ConfigError` naming the spec field when the spec does not
+    fit the URDF (unknown link, joint or frame, a flexible link without an end, ...).
+    """
+    return RfeBuilder(cfg or paper_config()).finish()
 
 
 @dataclass(frozen=True)

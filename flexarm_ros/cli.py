@@ -396,7 +396,7 @@ def cmd_batch(args: argparse.Namespace) -> int:
 
 def cmd_urdf(args: argparse.Namespace) -> int:
     from flexarm_ros.model import build_model
-    from flexarm_ros.model.urdf import build_urdf
+    from flexarm_ros.model.publish import build_urdf
 
     text = build_urdf(build_model(_model_config(args)))
     if args.out:

@@ -24,8 +24,8 @@ from flexarm_ros.description.spec import BeamLink, FlexibleLink, ManipulatorConf
 from flexarm_ros.errors import ConfigError
 from flexarm_ros.model import build_model, simulate
 from flexarm_ros.model.dynamics import inverse_dynamics, mass_matrix, points
+from flexarm_ros.model.publish import build_urdf
 from flexarm_ros.model.statics import static_equilibrium
-from flexarm_ros.model.urdf import build_urdf
 
 ROBOTS = Path(default_config_dir()) / "robots"
 EXAMPLES = ["paper_arm", "spin_up_beam", "two_flexible_links", "ur5_flexible"]

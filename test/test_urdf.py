@@ -15,7 +15,7 @@ from flexarm_ros.cli import main
 from flexarm_ros.description.paths import default_config_dir
 from flexarm_ros.model import build_model
 from flexarm_ros.model.dynamics import frame_pose, points
-from flexarm_ros.model.urdf import build_urdf, tf_transforms
+from flexarm_ros.model.publish import build_urdf, tf_transforms
 
 PAPER_URDF = Path(default_config_dir()) / "robots" / "paper_arm" / "paper_arm.urdf"
 

@@ -9,7 +9,7 @@ from __future__ import annotations
 import numpy as np
 
 from flexarm_ros.model import kernels
-from flexarm_ros.model.rfe import RfeModel
+from flexarm_ros.model.rfe import Frame, RfeModel
 
 
 def body_frames(model: RfeModel, q: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -56,13 +56,25 @@ def elastic_forces(model: RfeModel, q: np.ndarray, qd: np.ndarray) -> np.ndarray
     return out
 
 
-def frame_pose(model: RfeModel, frame: str, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """(rotation, position) in {0} of a frame of the model (a URDF link, rfe or sde frame)."""
-    R, p, _ = body_frames(model, q)
-    f = model.frames[frame]
+def _pose(f: Frame, R: np.ndarray, p: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(rotation, position) in {0} of the frame ``f`` with the body frames (R, p) of
+    :func:`body_frames`."""
     if f.body < 0:
         return f.rotation.copy(), f.offset.copy()
     return R[f.body] @ f.rotation, p[f.body] + R[f.body] @ f.offset
+
+
+def frame_pose(model: RfeModel, frame: str, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(rotation, position) in {0} of a frame of the model (a URDF link, rfe or sde frame)."""
+    R, p, _ = body_frames(model, q)
+    return _pose(model.frames[frame], R, p)
+
+
+def frame_poses(model: RfeModel, q: np.ndarray) -> dict[str, tuple[np.ndarray, np.ndarray]]:
+    """(rotation, position) in the base frame {0} of every frame of the published URDF at the
+    coordinates ``q`` (eq. 4 order)."""
+    R, p, _ = body_frames(model, q)
+    return {name: _pose(f, R, p) for name, f in model.frames.items()}
 
 
 def points(model: RfeModel, q: np.ndarray) -> dict[str, np.ndarray]:
@@ -74,8 +86,7 @@ def points(model: RfeModel, q: np.ndarray) -> dict[str, np.ndarray]:
     kernels.point(R, p, model.tip_body, model.tip_offset, tip)
     out = {"P": P, "tip": tip}
     if model.flexible_links:
-        f = model.frames[model.flexible_links[0].frame]
-        out["R3"] = R[f.body] @ f.rotation if f.body >= 0 else f.rotation.copy()
+        out["R3"] = _pose(model.frames[model.flexible_links[0].frame], R, p)[0]
     return out
 
 

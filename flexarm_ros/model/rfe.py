@@ -112,7 +112,7 @@ class RfeModel:
     ``stiffness``/``damping`` the diagonals of C and D on the flexible coordinates (eq. 5).
     ``kernel`` (the chain) and ``coordinates`` (the drive/flexible split with C and D) are the
     arrays consumed by :mod:`flexarm_ros.model.kernels`; ``gravity`` is the vector g in {0}.
-    ``frames`` places every frame of the published URDF (:func:`flexarm_ros.model.urdf.build_urdf`);
+    ``frames`` places every frame of the published URDF (:func:`flexarm_ros.model.publish.build_urdf`);
     P is ``p_offset`` in body ``p_body``; ``flexible_links`` describes each beam.
     """
 
@@ -536,53 +536,3 @@ def _deepest_frame(frames: dict[str, Frame]) -> str:
     for name, f in frames.items():
         depth[name] = 0 if f.parent is None else depth.get(f.parent, 0) + 1
     return max(frames, key=lambda n: (depth[n], list(frames).index(n)))
-
-
-def describe(model: RfeModel) -> dict[str, Any]:
-    """The discretised model as plain data (for ``flexarm model --json`` and other engines).
-
-    Bodies in chain order with their parent body, the joints (coordinate, type, axis, origin and
-    rotation in the parent frame, in order) that lead from the parent to them, mass, centre of
-    mass and inertia; a massless kernel frame with a single child is folded into that child's
-    joint list. Every flexible coordinate with its stiffness c and damping d.
-    """
-    K = model.kernel
-    nj = len(model.joints)
-    children = [[k for k in range(nj) if K.parent[k] == j] for j in range(nj)]
-    names = [j.body.name if j.body is not None else f"{j.coordinate}_frame" for j in model.joints]
-    bodies = []
-    pending: dict[int, list[dict[str, Any]]] = {}
-    owner: dict[int, str] = {-1: model.root}
-    for j, joint in enumerate(model.joints):
-        entry = {"coordinate": joint.coordinate, "type": "prismatic" if joint.prismatic else "revolute",
-                 "axis": joint.axis.tolist(), "origin_in_parent": joint.offset.tolist(),
-                 "rotation_in_parent": (joint.rotation if joint.rotation is not None
-                                        else np.eye(3)).tolist()}
-        chain = pending.pop(j, []) + [entry]
-        parent = owner[int(K.parent[j])]
-        if K.mass[j] == 0.0 and len(children[j]) == 1:
-            pending[children[j][0]] = chain
-            owner[j] = parent
-            continue
-        owner[j] = names[j]
-        bodies.append({"name": names[j], "parent": parent, "mass": float(K.mass[j]),
-                       "com": K.com[j].tolist(), "inertia": K.inertia[j].tolist(),
-                       "length": joint.body.length if joint.body else 0.0, "joints": chain})
-    flex = [{"name": name, "stiffness": float(c), "damping": float(d),
-             "unit": "N m/rad, N m s/rad"}
-            for name, c, d in zip(model.flex_names, model.stiffness, model.damping)]
-    return {
-        "units": "SI (m, kg, kg m^2, rad)",
-        "frames": "see flexarm_ros/model/rfe.py and docs/model.md",
-        "urdf": model.config.urdf_source,
-        "n": model.n, "variant": model.config.flexible.variant,
-        "gravity": model.gravity.tolist(),
-        "coordinates": list(model.q_names),
-        "drives": list(model.drive_names),
-        "flexible_links": [{"name": f.name, "n": f.n, "length": f.length} for f in model.flexible_links],
-        "bodies": bodies,
-        "flexible_coordinates": flex,
-        "point_P": {"frame": model.p_frame, "body": names[model.p_body],
-                    "position": model.p_offset.tolist()},
-        "total_mass": model.total_mass,
-    }

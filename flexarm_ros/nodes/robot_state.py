@@ -16,7 +16,7 @@ from rclpy.qos import QoSProfile
 from std_msgs.msg import String
 
 from flexarm_ros.execution.run import ArmState
-from flexarm_ros.model.urdf import build_urdf, tf_transforms
+from flexarm_ros.model.publish import build_urdf, tf_transforms
 from flexarm_ros.nodes.recording import LATCHED, NodeRecorder
 from flexarm_ros.recorder.cdr import tf_message
 

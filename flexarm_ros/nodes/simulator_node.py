@@ -104,7 +104,7 @@ from flexarm_ros.execution.validation import (
     urdf_position_limits,
 )
 from flexarm_ros.model import SimulationError, build_model
-from flexarm_ros.model.urdf import build_urdf
+from flexarm_ros.model.publish import build_urdf
 from flexarm_ros.nodes.messages import (
     clock_msg,
     joint_state_msg,

@@ -56,7 +56,7 @@ def main() -> None:
         robust_settings = replace(robust_settings, robust_weight=args.weight)
     nominal = plan(model, motion, settings)
     nominal20 = plan(model, motion, replace(robust_settings, robust_power=1.0))
-    robust = plan(model, motion, robust_settings, robust=tuple(vary(cfg, v) for v in ROBUST_SET))
+    robust = plan(model, motion, robust_settings, robust=tuple(vary(model, v) for v in ROBUST_SET))
     for name, r in (("nominal plan (n3 = 12)", nominal), ("nominal plan (n3 = 20)", nominal20),
                     (f"robust plan ({1 + len(ROBUST_SET)} models, n3 = 20, p = "
                      f"{robust_settings.robust_power:g}, w = {robust_settings.robust_weight:g})",
@@ -73,7 +73,7 @@ def main() -> None:
 
     def score(variation: Variation, name: str) -> dict[str, float]:
         traj, s, end = candidates[name]
-        return step_converged(vary(cfg, variation), motion, s, traj, motion_end=end)[0]
+        return step_converged(vary(model, variation), motion, s, traj, motion_end=end)[0]
 
     print("| model | " + " | ".join(f"{c}: residual / RMS 3D" for c in candidates) + " |")
     print("|---|" + "---|" * len(candidates))

@@ -338,7 +338,7 @@ def _plan_with_figures(args: argparse.Namespace, figure_processes) -> int:
     robust = ()
     if args.robust or args.preset == "robust":
         from flexarm_ros.planner.robust import ROBUST_SET, vary
-        robust = tuple(vary(model.config, v) for v in ROBUST_SET)
+        robust = tuple(vary(model, v) for v in ROBUST_SET)
     with ThreadPoolExecutor(1) as pool:
         # the input-shaping baselines do not depend on the plan: scored meanwhile (the kernels
         # release the GIL, so on the core the single-threaded search leaves free)

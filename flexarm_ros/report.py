@@ -114,7 +114,7 @@ def _run_model(parameters: dict):
 
     cfg = load_manipulator(parameters.get("manipulator_config") or None,
                            urdf=parameters.get("robot_description") or None)
-    return build_model(cfg.with_flexible(n=0))
+    return build_model(cfg).rigid
 
 
 def _commanded(run: dict) -> list[tuple[np.ndarray, np.ndarray]]:

@@ -281,7 +281,7 @@ def test_robust_objective_is_the_p_norm_of_the_vibrations_and_its_jacobian_exact
     model, motion = cheap
     model = build_model(model.config.with_integrator(step=0.02))
     settings = PlanSettings(knots=3, residual_time=1.0, residual_weight=100.0, tangent_interval=0.0)
-    others = [vary(model.config, v) for v in (Variation("heavy", payload=0.3),
+    others = [vary(model, v) for v in (Variation("heavy", payload=0.3),
                                               Variation("soft", stiffness=0.8))]
     problems = [Problem(m, motion, settings) for m in [model] + others]
     x = initial_guess(problems[0]) + np.radians(0.5) * np.cos(np.arange(problems[0].size))
@@ -316,7 +316,7 @@ def test_robust_set_members_are_the_models_they_claim():
     link4 = nominal.kernel.mass[nominal.p_body]
     bending = np.array(["phi1" not in nm for nm in nominal.flex_names])  # phi1: torsion
     for v in ROBUST_SET:
-        m = vary(cfg, v)
+        m = vary(nominal, v)
         assert m.total_mass == pytest.approx(nominal.total_mass + v.payload * link4, rel=1e-12)
         k = np.where(bending, v.stiffness, 1.0)
         np.testing.assert_allclose(m.stiffness, k * nominal.stiffness, rtol=1e-12)
@@ -338,7 +338,7 @@ def test_robust_plan_lowers_the_residual_vibration_on_the_other_models(cheap):
 
     model, motion = cheap
     settings = PlanSettings(knots=3, residual_time=1.0, residual_weight=100.0, max_evaluations=200)
-    others = tuple(vary(model.config, v) for v in (Variation("heavy", payload=0.3),
+    others = tuple(vary(model, v) for v in (Variation("heavy", payload=0.3),
                                                    Variation("soft", stiffness=0.8)))
     nominal = plan(model, motion, settings)
     robust = plan(model, motion, settings, robust=others)

@@ -27,12 +27,14 @@ named ``<link>_sde<i>_<phi>``. For the paper's arm::
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+import threading
+from collections.abc import Callable
+from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
 
-from flexarm_ros.description.spec import FLEX_COORDINATES, BeamLink, ManipulatorConfig, paper_config
+from flexarm_ros.description.spec import FLEX_COORDINATES, BeamLink, ManipulatorConfig, Payload, paper_config
 from flexarm_ros.errors import ConfigError
 from flexarm_ros.model.kernels import Coordinates, KernelModel
 from flexarm_ros.model.urdf import joint_origin, parse_urdf
@@ -40,6 +42,8 @@ from flexarm_ros.model.urdf import joint_origin, parse_urdf
 _AXES = {"phi1": np.array([1.0, 0.0, 0.0]), "phi2": np.array([0.0, 1.0, 0.0]),
          "phi3": np.array([0.0, 0.0, 1.0])}
 _MOVABLE = ("revolute", "continuous", "prismatic")
+_VARIANTS_LOCK = threading.Lock()  # guards every model's variant cache (a lock pickles badly)
+VARIANTS_KEPT = 32  # payload variants a model keeps (the oldest is dropped first)
 
 
 @dataclass(frozen=True)
@@ -114,6 +118,10 @@ class RfeModel:
     arrays consumed by :mod:`flexarm_ros.model.kernels`; ``gravity`` is the vector g in {0}.
     ``frames`` places every frame of the published URDF (:func:`flexarm_ros.model.publish.build_urdf`);
     P is ``p_offset`` in body ``p_body``; ``flexible_links`` describes each beam.
+
+    The model owns its variants, built once and kept: :attr:`rigid` and :meth:`with_payload`.
+    A model holds no workspace (every kernel allocates its own or takes it from the caller),
+    so a model and its variants can be shared between threads.
     """
 
     config: ManipulatorConfig
@@ -133,6 +141,40 @@ class RfeModel:
     p_frame: str
     p_body: int  # kernel body carrying P
     p_offset: np.ndarray  # P in that body's frame
+    _variants: dict[Any, RfeModel] = field(default_factory=dict, init=False, repr=False,
+                                           compare=False)
+
+    @property
+    def rigid(self) -> RfeModel:
+        """The same arm with every flexible link rigid (n = 0: one rfe per link, no flexible
+        coordinate; payload, drives and P as here): the rigid arm whose path is the desired one
+        (eq. 7). Built once per model."""
+        return self._variant("rigid", lambda: build_model(self.config.with_flexible(n=0)))
+
+    def with_payload(self, payload: Payload | None) -> RfeModel:
+        """The same arm carrying ``payload`` instead of its config's payload: this model itself
+        for None or the config's own payload, else the model rebuilt with it, built once per
+        payload (the last :data:`VARIANTS_KEPT` kept)."""
+        if payload is None or payload == self.config.payload:
+            return self
+        return self._variant(("payload", repr(payload)),
+                             lambda: build_model(self.config.with_payload(payload)))
+
+    def _variant(self, key: Any, build: Callable[[], RfeModel]) -> RfeModel:
+        """The variant ``key`` from the cache, or ``build()`` kept there (built outside the
+        lock; of two threads building the same variant at once the first to finish wins, so
+        every caller gets the same object)."""
+        with _VARIANTS_LOCK:
+            found = self._variants.get(key)
+        if found is not None:
+            return found
+        built = build()
+        with _VARIANTS_LOCK:
+            found = self._variants.setdefault(key, built)
+            payloads = [k for k in self._variants if k != "rigid"]
+            for old in payloads[:-VARIANTS_KEPT]:
+                del self._variants[old]
+        return found
 
     @property
     def n(self) -> int:

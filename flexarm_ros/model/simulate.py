@@ -180,20 +180,16 @@ def _points(model: RfeModel, theta: np.ndarray, phi: np.ndarray, linear: bool,
 
 
 def model_for(model: RfeModel, motion: Motion) -> RfeModel:
-    """The model that executes ``motion``: ``model``, rebuilt with the motion's own payload if
-    it carries one (a payload is changeable per motion; the simulator and the planner must
-    agree on it)."""
-    if motion.payload is None or motion.payload == model.config.payload:
-        return model
-    from flexarm_ros.model.rfe import build_model
-
-    return build_model(model.config.with_payload(motion.payload))
+    """The model that executes ``motion``: ``model``, or its variant with the motion's own
+    payload if it carries one (:meth:`RfeModel.with_payload`; a payload is changeable per
+    motion; the simulator and the planner must agree on it)."""
+    return model.with_payload(motion.payload)
 
 
 def simulate(model: RfeModel, motion: Motion, *, t_end: float | None = None,
              step: float | None = None, variant: str | None = None) -> Simulation:
     """Simulate ``motion`` for ``t_end`` (default ``motion.simulated_time``) seconds; a motion
-    that carries its own payload runs on the model rebuilt with it (:func:`model_for`)."""
+    that carries its own payload runs on the model's variant with it (:func:`model_for`)."""
     model = model_for(model, motion)
     t = time_grid(t_end or motion.simulated_time, step or model.config.integrator.step)
     theta, theta_d, theta_dd = drive_arrays(motion, t, model.drive_names)

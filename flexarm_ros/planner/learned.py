@@ -45,7 +45,7 @@ from flexarm_ros.planner.library import (
     read_columns,
     robot_fingerprint,
 )
-from flexarm_ros.planner.problem import Problem, rigid_model, step_converged
+from flexarm_ros.planner.problem import Problem, step_converged
 from flexarm_ros.planner.search import INITIAL_SIMPLEX_STEP, PlanResult, plan
 from flexarm_ros.planner.settings import PlanSettings, settings_from_dict, settings_to_dict
 from flexarm_ros.trajectory import JointTrajectory
@@ -241,29 +241,17 @@ def answer(planner: LearnedPlanner, model: RfeModel, motion: Motion, payload: fl
     # the published trajectory depends on the problem's time grid only through its end: a
     # coarse grid (10 steps) skips the search's set-up (the desired path on the fine grid)
     coarse = replace(s, step=(s.approach_time + motion.duration + s.residual_time) / 10)
-    problem = Problem(model, motion, coarse, rigid=_rigid(model))
+    problem = Problem(model, motion, coarse, rigid=model.rigid)
     traj, nominal = problem.trajectory(x), problem.trajectory(np.zeros(problem.size))
     return LearnedAnswer(traj, nominal, x, problem.knot_times, problem.decisive_values(x),
                          time.perf_counter() - start, planner.extrapolation(p), s)
-
-
-_RIGID: dict[int, tuple[RfeModel, RfeModel]] = {}
-
-
-def _rigid(model: RfeModel) -> RfeModel:
-    """The rigid arm of ``model`` (the desired path, eq. 7), built once per model."""
-    found = _RIGID.get(id(model))
-    if found is None or found[0] is not model:
-        _RIGID.clear()
-        found = _RIGID[id(model)] = (model, rigid_model(model))
-    return found[1]
 
 
 def score(model: RfeModel, motion: Motion, settings: PlanSettings, traj: JointTrajectory,
           ) -> tuple[dict[str, float], JointTrajectory]:
     """Objective and metrics of executing ``traj``, step-converged as :func:`plan` scores its
     results, and ``traj`` with the drive moments of that execution as efforts."""
-    m, sim = step_converged(model, motion, settings, traj, rigid=_rigid(model))
+    m, sim = step_converged(model, motion, settings, traj, rigid=model.rigid)
     efforts = np.column_stack([np.interp(traj.t, sim.t, c) for c in sim.moments.T])
     return m, JointTrajectory(traj.t, traj.positions, traj.velocities, traj.accelerations,
                               efforts, traj.joint_names)
@@ -413,7 +401,7 @@ def train(path: str | Path, base: RfeModel, *, preset: str | None = None,
         i = idx[k]
         p = parameters_at(cols, i)
         model = item_model(base, p.payload)
-        problem = Problem(model, family_motion(p), settings, rigid=rigid_model(model))
+        problem = Problem(model, family_motion(p), settings, rigid=model.rigid)
         m, _ = score(model, family_motion(p), settings, problem.trajectory(pred[j]))
         report.evaluated.append({"objective_nominal": float(cols["objective_before"][i]),
                                  "objective_optimiser": float(cols["objective_after"][i]),

@@ -41,7 +41,7 @@ from flexarm_ros.description.fields import Fields, finite_number, read_yaml
 from flexarm_ros.description.motion import Motion, load_motion
 from flexarm_ros.description.spec import ManipulatorConfig, Payload
 from flexarm_ros.errors import ConfigError
-from flexarm_ros.model.rfe import RfeModel, build_model
+from flexarm_ros.model.rfe import RfeModel
 from flexarm_ros.planner.search import plan
 from flexarm_ros.planner.settings import (
     PRESETS,
@@ -157,14 +157,15 @@ def payload_mass(cfg: ManipulatorConfig, payload: Payload | None) -> float:
 
 
 def item_model(base: RfeModel, payload: float) -> RfeModel:
-    """``base`` carrying a point mass of ``payload`` kg at P (the base itself for 0)."""
+    """``base`` carrying a point mass of ``payload`` kg at P (the base itself for 0): the
+    model's payload variant, built once per payload."""
     if payload == 0.0:
         return base
     cfg = base.config
     frame = cfg.end_point.frame if cfg.end_point else None
     if frame is None:
         raise ConfigError("payload: the robot has no end point P to carry it (end_point)")
-    return build_model(cfg.with_payload(Payload(frame=frame, mass=float(payload))))
+    return base.with_payload(Payload(frame=frame, mass=float(payload)))
 
 
 def robot_fingerprint(cfg: ManipulatorConfig) -> str:

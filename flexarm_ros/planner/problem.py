@@ -43,7 +43,7 @@ import numpy as np
 from flexarm_ros.description.motion import Motion
 from flexarm_ros.execution.metrics import path_metrics, residual_metrics, rest_state, trapezoid
 from flexarm_ros.model.drives import drive_arrays
-from flexarm_ros.model.rfe import RfeModel, build_model
+from flexarm_ros.model.rfe import RfeModel
 from flexarm_ros.model.simulate import Simulation, SimulationError, simulate_drives, time_grid
 from flexarm_ros.model.statics import static_equilibrium
 from flexarm_ros.planner.settings import PlanSettings, corrected_drives
@@ -389,7 +389,7 @@ class Problem:
 
 def rigid_model(model: RfeModel) -> RfeModel:
     """The same arm with a rigid link 3 (n = 0): the desired path of eq. 7."""
-    return build_model(replace(model.config, flexible=replace(model.config.flexible, n=0)))
+    return model.rigid
 
 
 CONVERGED_KEYS = ("objective", "F_paper_m2", "rms_3d_error_m", "peak_residual_deflection_m")

@@ -3,7 +3,7 @@
 A plan optimised on one model (n = 5 sdes, the paper's data) cancels the residual vibration of
 *that* model; the real arm differs (a payload at P, the stiffness EI of link 3, its damping, and
 the discretisation itself: n = 20 is closer to the continuous beam). :func:`vary` builds such a
-model from the nominal configuration; :data:`ROBUST_SET` is the default set the robust mode of
+model from the nominal one; :data:`ROBUST_SET` is the default set the robust mode of
 :func:`flexarm_ros.planner.search.plan` averages its objective over (``robust=``).
 
 The payload is a point mass at P, a fraction of the mass of the body carrying P (link 4 on the
@@ -18,7 +18,6 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
-from flexarm_ros.description.spec import ManipulatorConfig
 from flexarm_ros.model.rfe import RfeModel, build_model
 
 
@@ -63,9 +62,10 @@ about halve the nominal and n = 20 residual (docs/planner.md). The weight that m
 count is the ``robust`` preset's ``robust_weight``."""
 
 
-def vary(config: ManipulatorConfig, variation: Variation) -> RfeModel:
-    """The model of ``config`` changed by ``variation``."""
-    cfg = config
+def vary(model: RfeModel, variation: Variation) -> RfeModel:
+    """``model`` changed by ``variation``: rebuilt from its config where the variation changes
+    the discretisation, the damping or the stiffness, then with the payload at P."""
+    cfg = model.config
     if variation.n is not None:
         cfg = cfg.with_flexible(n=variation.n)
     if variation.damping != 1.0:  # every flexible link's own or default coefficient
@@ -75,8 +75,8 @@ def vary(config: ManipulatorConfig, variation: Variation) -> RfeModel:
         k = variation.stiffness
         cfg = replace(cfg, links=tuple(replace(b, beam=replace(
             b.beam, EI_y=b.beam.EI_y * k, EI_z=b.beam.EI_z * k)) for b in cfg.links))
-    model = build_model(cfg)
-    return with_payload(model, variation.payload) if variation.payload else model
+    varied = model if cfg is model.config else build_model(cfg)
+    return with_payload(varied, variation.payload) if variation.payload else varied
 
 
 def with_payload(model: RfeModel, fraction: float) -> RfeModel:

@@ -48,14 +48,6 @@ def gravity_forces(model: RfeModel, q: np.ndarray) -> np.ndarray:
     return inverse_dynamics(model, q, zero, zero)
 
 
-def elastic_forces(model: RfeModel, q: np.ndarray, qd: np.ndarray) -> np.ndarray:
-    """C q + D q' of eq. (5): sde spring and damper moments (non-zero on flexible coordinates)."""
-    out = np.zeros(model.nq)
-    f = model.flex_index
-    out[f] = model.stiffness * np.asarray(q)[f] + model.damping * np.asarray(qd)[f]
-    return out
-
-
 def _pose(f: Frame, R: np.ndarray, p: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """(rotation, position) in {0} of the frame ``f`` with the body frames (R, p) of
     :func:`body_frames`."""

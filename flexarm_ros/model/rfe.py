@@ -103,7 +103,6 @@ class FlexibleLinkModel:
     tip_body: int  # kernel body of the last rfe
     tip_offset: np.ndarray  # the beam's end in that body's frame
     section: Any = None
-    end_joint: str | None = None
     rfe_inertials: tuple[tuple[float, np.ndarray, np.ndarray], ...] = ()  # own (m, com, I), beam axes
 
 
@@ -353,10 +352,10 @@ class RfeBuilder:
                                            False)
             self.visit(child)
 
-    def beam_axis(self, name: str) -> tuple[float, np.ndarray, str | None]:
-        """Length L, direction (in the link frame) and end joint of the flexible link ``name``:
-        from its end joint (named in the spec, or the link's only child joint, or its only
-        movable one), else from the spec's length and direction."""
+    def beam_axis(self, name: str) -> tuple[float, np.ndarray]:
+        """Length L and direction (in the link frame) of the flexible link ``name``: to its end
+        joint (named in the spec, or the link's only child joint, or its only movable one),
+        else the spec's length and direction."""
         beam: BeamLink = self.beams[name]
         where = f"flexible_links.{name}"
         children = self.robot.child_map.get(name, [])
@@ -372,7 +371,7 @@ class RfeBuilder:
             if beam.length is None:
                 raise ConfigError(f"{where}: link {name!r} has no child joint; give length (m) "
                                   "and optionally direction (default x)")
-            return beam.length, np.array(beam.direction or (1.0, 0.0, 0.0)), None
+            return beam.length, np.array(beam.direction or (1.0, 0.0, 0.0))
         if end not in names:
             raise ConfigError(f"{where}.end: {end!r} is not a child joint of {name!r}; its "
                               f"child joints are {names}")
@@ -384,7 +383,7 @@ class RfeBuilder:
         if beam.length is not None and abs(beam.length - L) > 1e-9 * L:
             raise ConfigError(f"{where}.length: {beam.length} disagrees with the end joint "
                               f"{end!r} at {L:.9g} m; drop length")
-        return L, e, end
+        return L, e
 
     def flexible_link(self, name: str, joint: Any, axis: np.ndarray, body: int, Rj: np.ndarray,
                       pj: np.ndarray, parent_frame: str) -> None:
@@ -393,7 +392,7 @@ class RfeBuilder:
         beam: BeamLink = self.beams[name]
         settings = self.cfg.link_settings(beam)
         chain, eye = self.chain, np.eye(3)
-        L, direction, end = self.beam_axis(name)
+        L, direction = self.beam_axis(name)
         Rb = beam_frame(direction)
         n = settings.n
         lengths = rfe_lengths(L, n)
@@ -419,7 +418,7 @@ class RfeBuilder:
             coordinates=tuple(c for c in chain.q_names if c.startswith(f"{name}_sde")),
             beam_rotation=Rb, frame=name, tip_body=tip_body,
             tip_offset=tp + tR @ np.array([lengths[-1], 0.0, 0.0]), section=beam.section,
-            end_joint=end, rfe_inertials=tuple(_rfe_inertial(b, float(l)) for l in lengths)))
+            rfe_inertials=tuple(_rfe_inertial(b, float(l)) for l in lengths)))
 
     def sdes(self, name: str, settings: Any, L: float, lengths: np.ndarray,
              places: list[tuple[int, np.ndarray, np.ndarray]]) -> None:

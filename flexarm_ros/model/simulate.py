@@ -33,7 +33,7 @@ class Simulation:
     P, P_rigid (K, 3) end point and the rigid arm's end point at the same drive angles, in {0};
     tip_deflection (K, 3) end of the first flexible link (the paper's link 3) minus its rigid
     position, in its undeformed frame (for link 3: x along the link, y horizontal, z up-normal:
-    gravity sag is negative z); tip_deflections (K, links, 3) the same for every flexible link.
+    gravity sag is negative z).
     Drive columns are ordered as ``drive_names`` (the paper arm: DRIVES).
     """
 
@@ -52,7 +52,6 @@ class Simulation:
     wall_time: float
     flex_names: tuple[str, ...] = field(default=())
     drive_names: tuple[str, ...] = field(default=())
-    tip_deflections: np.ndarray | None = None  # (K, links, 3): every flexible link's end
     phi_dd: np.ndarray | None = None  # (K, nf): the integrator's flexible accelerations
 
     @property
@@ -82,9 +81,8 @@ def simulate_drives(model: RfeModel, t: np.ndarray, theta: np.ndarray, theta_d: 
     theta, theta_d, theta_dd: (K, nd) arrays, columns ordered as ``model.drive_names``.
     The flexible coordinates start from ``phi0`` (default: static equilibrium at theta[0]) at rest.
     ``moments=False`` skips the drive moments (left zero), which an optimiser does not need;
-    ``only_P=True`` computes of the points only P itself (``P_rigid``, ``tip_deflection`` and
-    ``tip_deflections`` are None): what the compensation objective reads, at half the forward
-    kinematics.
+    ``only_P=True`` computes of the points only P itself (``P_rigid`` and ``tip_deflection``
+    are None): what the compensation objective reads, at half the forward kinematics.
     """
     start = time.perf_counter()
     cfg = model.config
@@ -144,23 +142,22 @@ def simulate_drives(model: RfeModel, t: np.ndarray, theta: np.ndarray, theta_d: 
         deformed_points(model.kernel, model.coordinates, arrays[0], phi,
                         np.array([model.p_body], dtype=np.int64),
                         np.asarray(model.p_offset, float).reshape(1, 3), linear, X)
-        P, P_rigid, tip, deflections = X[:, 0], None, None, None
+        P, P_rigid, tip = X[:, 0], None, None
     else:
-        P, P_rigid, tip, deflections = _points(model, arrays[0], phi, linear)
+        P, P_rigid, tip = _points(model, arrays[0], phi, linear)
     return Simulation(t=t, theta=arrays[0], theta_d=arrays[1], theta_dd=arrays[2], phi=phi,
                       phi_d=phi_d, moments=moments, P=P, P_rigid=P_rigid, tip_deflection=tip,
                       iterations=iterations, variant=variant,
                       wall_time=time.perf_counter() - start, flex_names=model.flex_names,
-                      drive_names=model.drive_names, tip_deflections=deflections,
-                      phi_dd=phi_dd)
+                      drive_names=model.drive_names, phi_dd=phi_dd)
 
 
 def _points(model: RfeModel, theta: np.ndarray, phi: np.ndarray, linear: bool,
-            ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    """P, the rigid arm's P, the deflection of the first flexible link's end and of every one
-    (in its undeformed frame) along a simulated trajectory."""
+            ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """P, the rigid arm's P and the deflection of the first flexible link's end (in its
+    undeformed frame) along a simulated trajectory."""
     K = theta.shape[0]
-    fls = model.flexible_links
+    fls = model.flexible_links[:1]
     bodies = np.array([model.p_body] + [f.tip_body for f in fls], dtype=np.int64)
     offsets = np.array([model.p_offset] + [f.tip_offset for f in fls]).reshape(-1, 3)
     refs = [model.frames[f.frame] for f in fls]
@@ -170,13 +167,12 @@ def _points(model: RfeModel, theta: np.ndarray, phi: np.ndarray, linear: bool,
                       np.array([max(f.body, 0) for f in refs], dtype=np.int64), linear, X, X_rigid,
                       R_rigid)
     P, P_rigid = X[:, 0].copy(), X_rigid[:, 0].copy()
-    # end of each flexible link minus its rigid position, in the link's undeformed frame
-    deflections = np.zeros((K, len(fls), 3))
-    for i, f in enumerate(refs):
-        R_ref = R_rigid[:, i] @ f.rotation if f.body >= 0 else np.broadcast_to(f.rotation, (K, 3, 3))
-        deflections[:, i] = np.einsum("kji,kj->ki", R_ref, X[:, i + 1] - X_rigid[:, i + 1])
-    tip = deflections[:, 0] if fls else np.zeros((K, 3))
-    return P, P_rigid, tip, deflections
+    if not refs:
+        return P, P_rigid, np.zeros((K, 3))
+    # the end of the link minus its rigid position, in the link's undeformed frame
+    f = refs[0]
+    R_ref = R_rigid[:, 0] @ f.rotation if f.body >= 0 else np.broadcast_to(f.rotation, (K, 3, 3))
+    return P, P_rigid, np.einsum("kji,kj->ki", R_ref, X[:, 1] - X_rigid[:, 1])
 
 
 def model_for(model: RfeModel, motion: Motion) -> RfeModel:

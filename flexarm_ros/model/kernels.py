@@ -350,6 +350,30 @@ def potential_gravity(K: KernelModel, R, p, gravity: np.ndarray) -> float:
     return V
 
 
+class ChainData(NamedTuple):
+    """The workspace of evaluating the chain (Pinocchio's ``Data``): the kinematics R (nj, 3, 3),
+    p, z (nj, 3) of :func:`fk`; q, q', q'', a zero vector and the RNEA output tau (nq,), indexed
+    like q; the mass matrix A (nq, nq). Allocated once per kernel call, never shared."""
+
+    R: np.ndarray
+    p: np.ndarray
+    z: np.ndarray
+    q: np.ndarray
+    qd: np.ndarray
+    qdd: np.ndarray
+    zero: np.ndarray
+    tau: np.ndarray
+    A: np.ndarray
+
+
+@njit(**JIT)
+def chain_data(nj: int, nq: int) -> ChainData:
+    """A fresh :class:`ChainData` for nj bodies and nq coordinates (all zero but R, p, z)."""
+    R, p, z = frame_buffers(nj)
+    return ChainData(R, p, z, np.zeros(nq), np.zeros(nq), np.zeros(nq), np.zeros(nq), np.zeros(nq),
+                     np.zeros((nq, nq)))
+
+
 @njit(**JIT)
 def frame_buffers(nj: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Uninitialised R (nj, 3, 3), p (nj, 3), z (nj, 3) for :func:`fk`."""

@@ -15,7 +15,7 @@ from typing import NamedTuple
 import numpy as np
 
 from flexarm_ros.model.jit import JIT, njit
-from flexarm_ros.model.kernels import Coordinates, KernelModel, crba_block, fk, frame_buffers, rnea
+from flexarm_ros.model.kernels import ChainData, Coordinates, KernelModel, chain_data, crba_block, fk, rnea
 from flexarm_ros.model.linalg import cholesky_solve
 
 # Status codes of integrate()
@@ -58,20 +58,12 @@ class Response(NamedTuple):
 
 
 class _Buffers(NamedTuple):
-    """Work arrays of one :func:`integrate`: kinematics (R, p, z), q, q', q'', a zero vector,
-    the RNEA output tau and the mass matrix A (indexed like q); the Newton system S, r, delta;
-    f of the last step (f_old) and of the current iterate (f_it), the iterate's phi, phi'
-    (ph, phd) and phi'' (a_new), all (nf,); is_flex (nq,) marks the flexible coordinates."""
+    """Work arrays of one :func:`integrate`: the chain's (:class:`ChainData`); the Newton system
+    S, r, delta; f of the last step (f_old) and of the current iterate (f_it), the iterate's
+    phi, phi' (ph, phd) and phi'' (a_new), all (nf,); is_flex (nq,) marks the flexible
+    coordinates."""
 
-    R: np.ndarray
-    p: np.ndarray
-    z: np.ndarray
-    q: np.ndarray
-    qd: np.ndarray
-    qdd: np.ndarray
-    zero: np.ndarray
-    tau: np.ndarray
-    A: np.ndarray
+    chain: ChainData
     S: np.ndarray
     r: np.ndarray
     delta: np.ndarray
@@ -88,12 +80,10 @@ def _buffers(nj: int, coords: Coordinates) -> _Buffers:
     """Fresh :class:`_Buffers` for a chain of nj bodies."""
     nf = coords.flex_index.shape[0]
     nq = nf + coords.drive_index.shape[0]
-    R, p, z = frame_buffers(nj)
     is_flex = np.zeros(nq, dtype=np.bool_)
     for i in range(nf):
         is_flex[coords.flex_index[i]] = True
-    return _Buffers(R, p, z, np.zeros(nq), np.zeros(nq), np.zeros(nq), np.zeros(nq), np.zeros(nq),
-                    np.zeros((nq, nq)), np.empty((nf, nf)), np.empty(nf), np.empty(nf),
+    return _Buffers(chain_data(nj, nq), np.empty((nf, nf)), np.empty(nf), np.empty(nf),
                     np.empty(nf), np.empty(nf), np.empty(nf), np.empty(nf), np.empty(nf), is_flex)
 
 
@@ -116,15 +106,15 @@ def load_state(k: int, ph: np.ndarray, phd: np.ndarray, drives: Drives, coords: 
 def _forces(K: KernelModel, coords: Coordinates, gravity: np.ndarray, linear: bool,
             drives: Drives, k: int, ph: np.ndarray, phd: np.ndarray, b: _Buffers) -> None:
     """The configuration-dependent part of f at step k's drives and the flexible state
-    (ph, phd): b.tau = [B q' + G]_f + A_f,theta theta'' (phi'' = 0; the linear variant at
-    phi = 0 without B q'), and the flexible block A_ff of b.A."""
-    flex_idx = coords.flex_index
+    (ph, phd): b.chain.tau = [B q' + G]_f + A_f,theta theta'' (phi'' = 0; the linear variant at
+    phi = 0 without B q'), and the flexible block A_ff of b.chain.A."""
+    flex_idx, c = coords.flex_index, b.chain
     for i in range(flex_idx.shape[0]):
-        b.qdd[flex_idx[i]] = 0.0
-    load_state(k, ph, phd, drives, coords, linear, b.q, b.qd, b.qdd)
-    fk(K, b.q, b.R, b.p, b.z)
-    rnea(K, b.q, b.zero if linear else b.qd, b.qdd, gravity, b.R, b.p, b.z, b.tau)
-    crba_block(K, b.R, b.p, b.z, b.A, b.is_flex)
+        c.qdd[flex_idx[i]] = 0.0
+    load_state(k, ph, phd, drives, coords, linear, c.q, c.qd, c.qdd)
+    fk(K, c.q, c.R, c.p, c.z)
+    rnea(K, c.q, c.zero if linear else c.qd, c.qdd, gravity, c.R, c.p, c.z, c.tau)
+    crba_block(K, c.R, c.p, c.z, c.A, b.is_flex)
 
 
 @njit(**JIT)
@@ -133,14 +123,14 @@ def _drive_moments(K: KernelModel, coords: Coordinates, gravity: np.ndarray, dri
                    out: np.ndarray) -> None:
     """The drive moments M (eq. 5) at step k: the full nonlinear inverse dynamics at the
     simulated state (phi, phi', phi'') = (ph, phd, a), whichever the variant, into ``out``."""
-    flex_idx, drive_idx = coords.flex_index, coords.drive_index
+    flex_idx, drive_idx, c = coords.flex_index, coords.drive_index, b.chain
     for i in range(flex_idx.shape[0]):
-        b.qdd[flex_idx[i]] = a[i]
-    load_state(k, ph, phd, drives, coords, False, b.q, b.qd, b.qdd)
-    fk(K, b.q, b.R, b.p, b.z)
-    rnea(K, b.q, b.qd, b.qdd, gravity, b.R, b.p, b.z, b.tau)
+        c.qdd[flex_idx[i]] = a[i]
+    load_state(k, ph, phd, drives, coords, False, c.q, c.qd, c.qdd)
+    fk(K, c.q, c.R, c.p, c.z)
+    rnea(K, c.q, c.qd, c.qdd, gravity, c.R, c.p, c.z, c.tau)
     for i in range(drive_idx.shape[0]):
-        out[i] = b.tau[drive_idx[i]]
+        out[i] = c.tau[drive_idx[i]]
 
 
 @njit(**JIT)
@@ -156,10 +146,10 @@ def _start(K: KernelModel, coords: Coordinates, gravity: np.ndarray, settings: N
         out.phi_d[0, i] = phid0[i]
     _forces(K, coords, gravity, settings.linear, drives, 0, out.phi[0], out.phi_d[0], b)
     for i in range(nf):
-        b.f_old[i] = b.tau[flex_idx[i]] + c_f[i] * out.phi[0, i] + d_f[i] * out.phi_d[0, i]
+        b.f_old[i] = b.chain.tau[flex_idx[i]] + c_f[i] * out.phi[0, i] + d_f[i] * out.phi_d[0, i]
         b.r[i] = -b.f_old[i]
         for jj in range(nf):
-            b.S[i, jj] = b.A[flex_idx[i], flex_idx[jj]]
+            b.S[i, jj] = b.chain.A[flex_idx[i], flex_idx[jj]]
     if not cholesky_solve(b.S, b.r, b.delta):
         return False
     for i in range(nf):
@@ -181,6 +171,7 @@ def _step(K: KernelModel, coords: Coordinates, gravity: np.ndarray, settings: Ne
     h, hht_alpha = settings.h, settings.hht_alpha
     phi, phi_d, phi_dd = out.phi, out.phi_d, out.phi_dd
     S, r, delta, f_old, f_it, ph, phd, a_new = b.S, b.r, b.delta, b.f_old, b.f_it, b.ph, b.phd, b.a_new
+    tau, A = b.chain.tau, b.chain.A
     nf = flex_idx.shape[0]
     beta_n = 0.25 * (1.0 - hht_alpha) ** 2
     gamma_n = 0.5 - hht_alpha
@@ -196,10 +187,10 @@ def _step(K: KernelModel, coords: Coordinates, gravity: np.ndarray, settings: Ne
             phd[i] = phi_d[k, i] + h * ((1.0 - gamma_n) * phi_dd[k, i] + gamma_n * a_new[i])
         _forces(K, coords, gravity, settings.linear, drives, k + 1, ph, phd, b)
         for i in range(nf):
-            fi = b.tau[flex_idx[i]] + c_f[i] * ph[i] + d_f[i] * phd[i]
+            fi = tau[flex_idx[i]] + c_f[i] * ph[i] + d_f[i] * phd[i]
             inert = 0.0
             for jj in range(nf):
-                Aij = b.A[flex_idx[i], flex_idx[jj]]
+                Aij = A[flex_idx[i], flex_idx[jj]]
                 inert += Aij * a_new[jj]
                 S[i, jj] = Aij
             S[i, i] += (1.0 + hht_alpha) * (gamma_n * h * d_f[i] + beta_n * h * h * c_f[i])

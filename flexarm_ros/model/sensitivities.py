@@ -43,7 +43,17 @@ from typing import NamedTuple
 import numpy as np
 
 from flexarm_ros.model.jit import JIT, njit
-from flexarm_ros.model.kernels import Coordinates, KernelModel, crba, cross, fk, frame_buffers, point, rnea
+from flexarm_ros.model.kernels import (
+    ChainData,
+    Coordinates,
+    KernelModel,
+    chain_data,
+    crba,
+    cross,
+    fk,
+    point,
+    rnea,
+)
 from flexarm_ros.model.linalg import lu_factor, lu_solve
 from flexarm_ros.model.pipeline import pass_threads, pipeline
 
@@ -122,22 +132,13 @@ class Workspace(NamedTuple):
 
 
 class Scratch(NamedTuple):
-    """Buffers of one thread's :func:`step_matrices`: the kinematics (R, p, z) of :func:`fk`,
-    q, q', q'' and the base point's q'' (qz), a zero vector, two RNEA outputs (tau, tau2) and
-    the mass matrix A, all indexed like q (eq. 4); tau0, m0 (nf,) the base point's tau_f and
-    A_ff a."""
+    """Buffers of one thread's :func:`step_matrices`: the chain's (:class:`ChainData`), the base
+    point's q'' (qz) and a second RNEA output (tau2), indexed like q (eq. 4); tau0, m0 (nf,)
+    the base point's tau_f and A_ff a."""
 
-    R: np.ndarray
-    p: np.ndarray
-    z: np.ndarray
-    q: np.ndarray
-    qd: np.ndarray
-    qdd: np.ndarray
+    chain: ChainData
     qz: np.ndarray
-    zero: np.ndarray
-    tau: np.ndarray
     tau2: np.ndarray
-    A: np.ndarray
     tau0: np.ndarray
     m0: np.ndarray
 
@@ -162,9 +163,7 @@ def blocks(nf: int, nc: int) -> Offsets:
 @njit(**JIT)
 def _scratch(nj: int, nq: int, nf: int) -> Scratch:
     """Fresh :class:`Scratch` for a chain of nj bodies, nq coordinates, nf flexible."""
-    R, p, z = frame_buffers(nj)
-    return Scratch(R, p, z, np.zeros(nq), np.zeros(nq), np.zeros(nq), np.zeros(nq), np.zeros(nq),
-                   np.zeros(nq), np.zeros(nq), np.zeros((nq, nq)), np.zeros(nf), np.zeros(nf))
+    return Scratch(chain_data(nj, nq), np.zeros(nq), np.zeros(nq), np.zeros(nf), np.zeros(nf))
 
 
 @njit(**JIT)
@@ -179,8 +178,9 @@ def _linearise(K: KernelModel, coords: Coordinates, gravity: np.ndarray, run: Ru
     drive_idx, flex_idx = coords.drive_index, coords.flex_index
     th, thd, thdd = run.theta[k], run.theta_d[k], run.theta_dd[k]
     ph, phd, a = run.phi[k], run.phi_d[k], run.phi_dd[k]
-    R, p, z, q, qd, qdd, qz = s.R, s.p, s.z, s.q, s.qd, s.qdd, s.qz
-    tau, tau2, tau0, m0 = s.tau, s.tau2, s.tau0, s.m0
+    c = s.chain
+    R, p, z, q, qd, qdd, qz, A = c.R, c.p, c.z, c.q, c.qd, c.qdd, s.qz, c.A
+    tau, tau2, tau0, m0 = c.tau, s.tau2, s.tau0, s.m0
     nf = flex_idx.shape[0]
     nc = cols.shape[0]
     o = blocks(nf, nc)
@@ -196,12 +196,12 @@ def _linearise(K: KernelModel, coords: Coordinates, gravity: np.ndarray, run: Ru
     rnea(K, q, qd, qdd, gravity, R, p, z, tau)
     for i in range(nf):
         tau0[i] = tau[flex_idx[i]]
-    crba(K, R, p, z, s.A)
+    crba(K, R, p, z, A)
     for i in range(nf):
         for j in range(nf):
-            L[i, o.a_ff + j] = s.A[flex_idx[i], flex_idx[j]]
-        for c in range(nc):
-            L[i, o.a_ftheta + c] = s.A[flex_idx[i], drive_idx[cols[c]]]
+            L[i, o.a_ff + j] = A[flex_idx[i], flex_idx[j]]
+        for cc in range(nc):
+            L[i, o.a_ftheta + cc] = A[flex_idx[i], drive_idx[cols[cc]]]
     # A_ff a at the base point (rnea with q' = 0, q'' = [0, a], no gravity: qz, zero)
     for i in range(qz.shape[0]):
         qz[i] = 0.0
@@ -230,7 +230,7 @@ def _linearise(K: KernelModel, coords: Coordinates, gravity: np.ndarray, run: Ru
         q[kq] += EPS
         fk(K, q, R, p, z)
         rnea(K, q, qd, qdd, gravity, R, p, z, tau2)
-        rnea(K, q, s.zero, qz, 0.0 * gravity, R, p, z, tau)
+        rnea(K, q, c.zero, qz, 0.0 * gravity, R, p, z, tau)
         q[kq] -= EPS
         for i in range(nf):
             L[i, cf] = (tau2[flex_idx[i]] - tau0[i]) / EPS
@@ -276,7 +276,7 @@ def _lever_arms(K: KernelModel, coords: Coordinates, run: Run, k: int, levers: P
     """Ck (3, nf + nc): dP = Ck [dphi; dtheta] at step k, the sum over the joints upstream of
     P of z_j x (P - p_j) dq_j (z_j dq_j if prismatic)."""
     drive_idx, flex_idx = coords.drive_index, coords.flex_index
-    R, p, z, q = s.R, s.p, s.z, s.q
+    R, p, z, q = s.chain.R, s.chain.p, s.chain.z, s.chain.q
     nf = flex_idx.shape[0]
     for i in range(drive_idx.shape[0]):
         q[drive_idx[i]] = run.theta[k, i]

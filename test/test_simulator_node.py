@@ -19,7 +19,6 @@ from __future__ import annotations
 
 import json
 import math
-import re
 import time
 import xml.etree.ElementTree as ET
 from pathlib import Path
@@ -35,7 +34,6 @@ from std_msgs.msg import String
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
 from flexarm_ros.description.motion import DRIVES
-from flexarm_ros.nodes.messages import time_to_seconds
 from flexarm_ros.nodes.recording import LATCHED
 from flexarm_ros.nodes.simulator_node import SimulatorNode
 
@@ -133,17 +131,19 @@ def test_states_keep_coming_while_a_long_run_is_integrated(ros_context):
     try:
         spin_until(executor, lambda: pub.get_subscription_count() == 1 and len(states) > 3, 10,
                    "matching")
-        start = len(states)
         pub.publish(_move(10.0, t=1.0))  # 61 s of simulated time: 12201 integrator steps
+        # counted, not timed: the states that arrive while the worker integrates (a blocking
+        # integration would let none through, however fast or slow the machine is)
+        spin_until(executor, lambda: simulator.jobs.running is not None, 20,
+                   "the integration to start")
+        during = len(states)
+        spin_until(executor, lambda: simulator.jobs.running is None or len(states) >= during + 3,
+                   60, "states during the integration")
+        if simulator.jobs.running is not None:
+            during = -1  # three states came while the worker was still integrating
         spin_until(executor, lambda: abs(states.last.position[0]) > 1e-6 and accepted(), 60,
                    "the motion to start after the integration")
-        # how long the worker integrated, as the simulator logs it
-        integration = 1e-3 * float(re.search(r"simulated in (\d+) ms", accepted()[0]).group(1))
-        stamps = np.array([time_to_seconds(m.header.stamp) for m in states.messages[start:]])
-        gaps = np.diff(stamps)
-        assert len(gaps) > 5  # states were published while the worker integrated
-        assert gaps.max() < 0.15, "the integration starved the publishers"
-        assert integration > 2 * gaps.max()  # a blocking integration would leave a gap this long
+        assert during == -1, "no states while the worker integrated: it starved the publishers"
     finally:
         simulator.destroy_node()
         probe.destroy_node()

@@ -17,7 +17,7 @@ from typing import Any
 from flexarm_ros.description.motion import Motion
 from flexarm_ros.description.spec import ManipulatorConfig
 from flexarm_ros.errors import ConfigError
-from flexarm_ros.model import build_model
+from flexarm_ros.model import RfeModel, build_model
 from flexarm_ros.planner import PlanSettings, plan
 from flexarm_ros.planner.library import robot_fingerprint
 
@@ -28,7 +28,7 @@ Progress = Callable[[int, float, float], None]
 class PlanRequest:
     """Everything one plan needs, fixed when it is requested."""
 
-    cfg: ManipulatorConfig
+    model: RfeModel  # built once for the request: its config, payload and rigid variants
     motion: Motion
     label: str
     settings: PlanSettings
@@ -85,14 +85,14 @@ def run_request(req: PlanRequest, progress: Progress, warn: Callable[[str], None
     for method ``learned``, else the PlanResult. ``progress`` may raise to stop the plan;
     ``warn`` gets the learned model's extrapolation warnings."""
     if req.spatial is not None:  # a task in space or a rigid trajectory to compensate
-        return req.spatial(build_model(req.cfg), progress)
+        return req.spatial(req.model, progress)
     if req.learned is None:
-        return plan(build_model(req.cfg), req.motion, req.settings, progress=progress)
+        return plan(req.model, req.motion, req.settings, progress=progress)
     from flexarm_ros.planner.learned import answer, refine
     from flexarm_ros.planner.library import item_model
 
     planner, method, payload = req.learned
-    model = item_model(build_model(req.cfg.with_payload(None)), payload)
+    model = item_model(build_model(req.model.config.with_payload(None)), payload)
     if method == "learned+refine":
         result, a = refine(planner, model, req.motion, payload, progress=progress)
     else:

@@ -69,7 +69,7 @@ from flexarm_ros.description.motion import Motion
 from flexarm_ros.errors import ConfigError
 from flexarm_ros.execution.jobs import Job, JobQueue, Outcome, Submitted
 from flexarm_ros.execution.validation import TrajectoryRejectedError, msg_to_trajectory
-from flexarm_ros.model import build_model
+from flexarm_ros.model import RfeModel, build_model
 from flexarm_ros.nodes.messages import to_json, trajectory_to_msg
 from flexarm_ros.nodes.motions import (
     MAX_DURATION_S,
@@ -108,7 +108,6 @@ from flexarm_ros.planner.path_compensation import (
 )
 from flexarm_ros.planner.settings import DEFAULT_PRESET, corrected_drives, settings_with_overrides
 from flexarm_ros.planner.tasks import TaskError, build_reference, parse_task, task_from_points
-from flexarm_ros.trajectory import JointTrajectory
 
 CONTROLLER_QOS = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
                             durability=DurabilityPolicy.VOLATILE)
@@ -249,10 +248,11 @@ class PlannerNode(Node):
         return values
 
     def _request(self, values: dict[str, Any], source: str, motion: Motion | None = None,
-                 label: str = "") -> PlanRequest:
-        """Build (and so validate) a plan request; raises ConfigError naming the parameter."""
-        cfg = manipulator_from(values)
-        model = build_model(cfg)  # ~10 ms: the drives a motion names, checked up front
+                 label: str = "", model: RfeModel | None = None) -> PlanRequest:
+        """Build (and so validate) a plan request with its model (built here once unless
+        given); raises ConfigError naming the parameter."""
+        model = model or build_model(manipulator_from(values))  # ~10 ms, once per request
+        cfg = model.config
         if motion is None:
             motion, label = motion_from(values, self._bounds, model.drive_names,
                                         model.prismatic_drives)
@@ -261,7 +261,7 @@ class PlannerNode(Node):
         learned = None
         if values["method"] in LEARNED_METHODS:
             learned = self._learned.get(values, cfg, motion)
-        return PlanRequest(cfg, motion, label, settings, source, learned=learned)
+        return PlanRequest(model, motion, label, settings, source, learned=learned)
 
     def _check_parameters(self, params: list[Parameter]) -> SetParametersResult:
         """Refuse a change that would make the next plan fail to set up."""
@@ -305,7 +305,7 @@ class PlannerNode(Node):
             model = build_model(manipulator_from(values))
             motion, label = motion_from_text(msg.data, self._bounds, model.drive_names,
                                              model.prismatic_drives)
-            req = self._request(values, "goal", motion, label)
+            req = self._request(values, "goal", motion, label, model)
         except ConfigError as err:
             self._reject(str(err), msg.data)
             return
@@ -347,7 +347,8 @@ class PlannerNode(Node):
         """Queue a task/filter job; ``work(model, values, progress)`` -> (result, extras)."""
         values = self._values()
         try:
-            req = PlanRequest(manipulator_from(values), None, label, settings_from(values),
+            req = PlanRequest(build_model(manipulator_from(values)), None, label,
+                              settings_from(values),
                               source, spatial=lambda model, progress: work(model, values,
                                                                           progress))
         except ConfigError as err:
@@ -370,11 +371,7 @@ class PlannerNode(Node):
             settings = self._spatial_settings(values, reference_from_trajectory(model, traj), hold)
             out, p = compensate_trajectory(model, traj, hold=hold, settings=settings,
                                            progress=progress)
-            order = [list(out.joint_names).index(n) for n in names]  # the message's order
-            out = JointTrajectory(out.t, out.positions[:, order], out.velocities[:, order],
-                                  out.accelerations[:, order], out.efforts[:, order],
-                                  tuple(names))
-            return replace(p.result, trajectory=out), p.summary()["path_metrics"]
+            return replace(p.result, trajectory=out.reordered(names)), p.summary()["path_metrics"]
 
         self._submit_spatial("rigid_trajectory", f"rigid trajectory, {len(msg.points)} points, "
                              f"{traj.duration:.3g} s", work)

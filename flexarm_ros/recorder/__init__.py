@@ -10,7 +10,7 @@ CDR), :mod:`~flexarm_ros.recorder.reader` (reading bags back), :mod:`~flexarm_ro
 from __future__ import annotations
 
 from .checking import check_bag, recover_bag
-from .errors import BagError, StorageError
+from .errors import BagError, LostMessagesError, StorageError
 from .metadata import QosSpec, offered_qos_profiles_yaml
 from .msgdefs import DEFAULT_STORE, DefinitionError, DefinitionStore
 from .writer import BagRecorder, new_bag_path
@@ -21,6 +21,7 @@ __all__ = [
     "BagRecorder",
     "DefinitionError",
     "DefinitionStore",
+    "LostMessagesError",
     "QosSpec",
     "StorageError",
     "check_bag",

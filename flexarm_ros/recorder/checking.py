@@ -24,6 +24,7 @@ import mmap
 import os
 import struct
 import zlib
+from collections import Counter
 from contextlib import suppress
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -33,17 +34,17 @@ import yaml
 from mcap.exceptions import McapError
 from mcap.reader import make_reader
 from mcap.records import Channel, Header, Message, Metadata, Schema
+from mcap.summary import Summary
 from mcap.writer import CompressionType, Writer
 
-from .errors import BagError, DefectError
+from .errors import BagError, DefectError, LostMessagesError
 from .metadata import (
     BagStats,
     TopicInfo,
     bag_metadata,
     dump_yaml,
+    replace_file,
     serialized_metadata,
-    write_atomically,
-    write_in_place,
 )
 
 __all__ = [
@@ -59,9 +60,9 @@ __all__ = [
 #: Chunk size in bytes of every MCAP written here, the recorder's and a recovered rewrite
 #: (uncompressed, like rosbag2's default); a flush also closes the chunk in progress.
 CHUNK_SIZE: Final = 256 * 1024
-MAGIC: Final = b"\x89MCAP0\r\n"
 _OP_HEADER, _OP_FOOTER, _OP_SCHEMA, _OP_CHANNEL, _OP_MESSAGE, _OP_CHUNK = 1, 2, 3, 4, 5, 6
-_OP_METADATA, _OP_DATA_END = 0x0C, 0x0F
+_OP_MESSAGE_INDEX, _OP_METADATA, _OP_DATA_END = 0x07, 0x0C, 0x0F
+MAGIC: Final = b"\x89MCAP0\r\n"
 RECORD_HEAD: Final = struct.Struct("<BQ")  # opcode, length
 _MESSAGE_HEAD: Final = struct.Struct("<HIQQ")  # channel id, sequence, log time, publish time
 _CHUNK_HEAD: Final = struct.Struct("<QQQI")  # start time, end time, uncompressed size, crc
@@ -72,15 +73,22 @@ class BagCheck:
     """The valid prefix of an MCAP file, record by record.
 
     ``records``: the data-section records in order (Header, Schema, Channel, Message, Metadata;
-    messages from inside chunks); ``end``: the offset just after the last valid record (before
-    the first defect); ``defect``: why the scan stopped early (``None`` when the file ended with
-    a valid footer); ``complete``: a valid footer was reached and nothing was wrong before it.
+    messages from inside chunks; when the summary is valid, its Schemas and Channels right
+    after the Header, so that the messages of a chunk that lost its definitions resolve);
+    ``end``: the offset just after the last valid record (before the first defect); ``defect``:
+    why the scan stopped early (``None`` when the file ended with a valid footer);
+    ``complete``: a valid footer was reached and nothing was wrong before it;
+    ``lost``: messages that the file's own message indexes or statistics list but no chunk holds
+    (a chunk sealed without its data, as mcap's ``Writer`` did after an exception inside it),
+    ``lost_in``: the offsets of the chunks whose indexes list more messages than they hold.
     """
 
     records: list[Any] = field(default_factory=list)
     end: int = 0
     defect: str | None = None
     complete: bool = False
+    lost: int = 0
+    lost_in: list[int] = field(default_factory=list)
 
 
 def _read_string(body: memoryview, pos: int) -> tuple[str, int]:
@@ -153,6 +161,7 @@ def _parse_record(op: int, body: memoryview, channels: dict[int, Channel],
 def _scan_mcap(data: memoryview) -> BagCheck:
     """Check an MCAP file record by record, and every record inside every chunk."""
     scan = BagCheck()
+    summary = _valid_summary(data)
     channels: dict[int, Channel] = {}
     schemas: set[int] = set()
     if bytes(data[:8]) != MAGIC:
@@ -160,6 +169,7 @@ def _scan_mcap(data: memoryview) -> BagCheck:
         return scan
     pos = scan.end = 8
     started = False
+    chunk_counts: Counter[int] | None = None  # messages per channel of the chunk just read
     while True:
         if pos + RECORD_HEAD.size > len(data):
             scan.defect = f"the file ends at byte {len(data)} without a footer"
@@ -178,8 +188,21 @@ def _scan_mcap(data: memoryview) -> BagCheck:
                 library, _ = _read_string(body, at)
                 scan.records.append(Header(profile=profile, library=library))
                 started = True
+                if summary is not None:  # a chunk that lost its definitions still resolves
+                    scan.records += [*summary.schemas.values(), *summary.channels.values()]
+                    schemas.update(summary.schemas)
+                    channels.update(summary.channels)
             elif op == _OP_CHUNK:
-                scan.records += scan_chunk(body, pos, channels, schemas)
+                records = scan_chunk(body, pos, channels, schemas)
+                scan.records += records
+                chunk_counts = Counter(r.channel_id for r in records if isinstance(r, Message))
+                chunk_at = pos
+            elif op == _OP_MESSAGE_INDEX and chunk_counts is not None:
+                channel_id, entries = struct.unpack_from("<HI", body, 0)
+                if (missing := entries // 16 - chunk_counts[channel_id]) > 0:
+                    scan.lost += missing
+                    scan.lost_in.append(chunk_at)
+                    chunk_counts[channel_id] += missing  # counted once
             elif op in (_OP_DATA_END, _OP_FOOTER):
                 break  # the summary after DataEnd is rebuilt, not trusted
             else:
@@ -193,10 +216,19 @@ def _scan_mcap(data: memoryview) -> BagCheck:
         except struct.error as err:
             scan.defect = f"{err} (record at byte {pos})"
             return scan
+        if op not in (_OP_CHUNK, _OP_MESSAGE_INDEX):
+            chunk_counts = None
         pos = scan.end = body_start + length
-    scan.complete = _footer_is_valid(data)
-    if not scan.complete:
+    counted = None if summary is None else summary.statistics.message_count
+    found = sum(isinstance(r, Message) for r in scan.records)
+    if counted is not None and counted - found > scan.lost:
+        scan.lost = counted - found
+    scan.complete = counted is not None and not scan.lost
+    if counted is None:
         scan.defect = "the summary or footer is damaged"
+    elif scan.lost:
+        scan.defect = (f"{scan.lost} messages that the file's indexes list are in no chunk "
+                       f"(lost from the chunks at bytes {scan.lost_in or '?'})")
     return scan
 
 
@@ -238,15 +270,18 @@ def scan_chunk(body: memoryview, offset: int, channels: dict[int, Channel],
     return out
 
 
-def _footer_is_valid(data: memoryview) -> bool:
-    """The file ends with a footer whose summary mcap's own reader accepts."""
+def _valid_summary(data: memoryview) -> Summary | None:
+    """The file's summary, if it ends with a footer whose summary (with statistics) mcap's own
+    reader accepts."""
     import io
 
     try:
         summary = make_reader(io.BytesIO(bytes(data))).get_summary()
     except (McapError, ValueError, struct.error, EOFError):
-        return False
-    return summary is not None and summary.statistics is not None
+        return None
+    if summary is None or summary.statistics is None:
+        return None
+    return summary
 
 
 def check_bag(directory: str | Path) -> BagCheck:
@@ -279,56 +314,70 @@ def recover_bag(directory: str | Path) -> int:
     """Finish (or repair) a bag whose recording did not end with :meth:`BagRecorder.close`.
 
     Every record of the MCAP is parsed, and every record inside every chunk (after checking
-    the chunk's CRC), so a half-written record is found even inside a chunk with a valid CRC.
-    A bag that is complete and valid is left unchanged. Otherwise everything before the first
-    defect is kept:
+    the chunk's CRC), so a half-written record is found even inside a chunk with a valid CRC,
+    and the message indexes and statistics are compared with what the chunks hold, so a chunk
+    sealed without its data is found too. A bag that is complete and valid is left unchanged.
+    Otherwise everything before the first defect is kept:
 
-    * rewritten as a complete MCAP (summary, indexes, footer) in place of the old file, plus a
-      final ``metadata.yaml``, when the disk has room for the copy;
+    * rewritten as a complete MCAP (summary, indexes, footer) in place of the old file, when
+      the disk has room for the copy;
     * else (disk full) finished in place: the file is cut after its last valid record (which
       frees space) and a DataEnd and a footer without summary are appended (readers then scan
-      the file linearly: mcap's readers, mcap_ros2 and rosbags do); ``metadata.yaml`` is
-      rewritten in its own blocks.
+      the file linearly: mcap's readers, mcap_ros2 and rosbags do).
 
-    No temporary file is left behind. Only call it when the recording process is gone.
+    Then ``metadata.yaml`` is replaced by the recovered one, never left cut
+    (:func:`~flexarm_ros.recorder.metadata.replace_file`: on a full disk the previous complete
+    file stays, whose counts are those of the last flush). No temporary file is left behind.
+    Only call it when the recording process is gone.
 
     Returns:
         The number of messages in the bag afterwards.
 
     Raises:
-        BagError: No single ``.mcap`` file in the directory, no valid MCAP header, or the
-            bag could be finished neither way (the message says why).
+        LostMessagesError: The bag was repaired, but its own indexes list messages that are in
+            no chunk (the message says how many, and where).
+        BagError: No single ``.mcap`` file in the directory, no valid MCAP header, the bag
+            could be finished neither way, or it has no ``metadata.yaml`` and none could be
+            written (the message says why).
     """
     path = Path(directory)
     source = _single_mcap(path)
     scan = check_bag(path)
-    messages = [r for r in scan.records if isinstance(r, Message)]
     if scan.complete:
-        return len(messages)
+        return sum(isinstance(r, Message) for r in scan.records)
     if not scan.records or not isinstance(scan.records[0], Header):
         msg = f"{source} has no MCAP header; it is empty or not a bag file ({scan.defect})"
         raise BagError(msg)
     stats, metadata = _recovered_metadata(source.name, scan.records)
     tmp = source.with_name(source.name + ".tmp")
+    metadata_path = path / "metadata.yaml"
     try:
         _rewrite(tmp, scan.records, stats, metadata)
         tmp.replace(source)
-        write_atomically(path / "metadata.yaml", dump_yaml(metadata), fsync=True)
-        return stats.count
-    except OSError as err:
+    except OSError as copy_error:
         with suppress(OSError):
             tmp.unlink()
-        copy_error = err
-    try:
-        _finish_in_place(source, scan.end)
-        write_in_place(path / "metadata.yaml", dump_yaml(metadata))
-    except OSError as err:
+        # the final metadata.yaml first: in the room a flush left, which frees a block
+        written = replace_file(metadata_path, dump_yaml(metadata))
+        try:
+            _finish_in_place(source, scan.end)
+        except OSError as err:
+            msg = (
+                f"cannot recover {path}: a rewritten copy failed ({copy_error.strerror}) and "
+                f"finishing the file in place failed too ({err.strerror}); free some space (a "
+                "few kB are enough) and run recover_bag again"
+            )
+            raise BagError(msg) from err
+    else:
+        written = replace_file(metadata_path, dump_yaml(metadata))
+    if not written and not metadata_path.exists():
         msg = (
-            f"cannot recover {path}: a rewritten copy failed ({copy_error.strerror}) and "
-            f"finishing the file in place failed too ({err.strerror}); free some space (a few "
-            "kB are enough) and run recover_bag again"
+            f"recovered {stats.count} messages in {source}, but {metadata_path} could not be "
+            "written (no space left); free a few kB and run recover_bag again"
         )
-        raise BagError(msg) from err
+        raise BagError(msg)
+    if scan.lost:
+        raise LostMessagesError(stats.count, scan.lost, path, scan.lost_in)
     return stats.count
 
 

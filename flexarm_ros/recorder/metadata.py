@@ -28,6 +28,7 @@ from .errors import BagError
 
 __all__ = [
     "INFINITE",
+    "METADATA_ROOM",
     "METADATA_VERSION",
     "NO_START",
     "BagStats",
@@ -36,9 +37,10 @@ __all__ = [
     "bag_metadata",
     "dump_yaml",
     "offered_qos_profiles_yaml",
+    "replace_file",
     "serialized_metadata",
+    "with_room",
     "write_atomically",
-    "write_in_place",
 ]
 
 #: rosbag2 metadata format written (Jazzy).
@@ -290,6 +292,19 @@ def serialized_metadata(metadata: dict[str, Any]) -> dict[str, str]:
     return {"serialized_metadata": dump_yaml(metadata["rosbag2_bagfile_information"]).rstrip()}
 
 
+#: A provisional ``metadata.yaml`` (written by a flush) is padded with blank lines to one block
+#: of this many bytes (the block size of common file systems) more than it needs: the room in
+#: which :func:`replace_file` writes the final one in place on a full disk, and then the block
+#: that this frees for the MCAP's footer (:func:`~flexarm_ros.recorder.checking.recover_bag`).
+METADATA_ROOM: Final = 4096
+
+
+def with_room(text: str) -> str:
+    """``text`` and newlines up to a multiple of :data:`METADATA_ROOM` bytes, plus one block
+    more (trailing blank lines: the same YAML for yaml-cpp, PyYAML and rosbags)."""
+    return text + "\n" * (-len(text.encode("utf-8")) % METADATA_ROOM + METADATA_ROOM)
+
+
 def write_atomically(path: Path, text: str, *, fsync: bool) -> None:
     """Replace ``path`` by ``text`` so that readers see either the old or the new file."""
     tmp = path.with_name(path.name + ".tmp")
@@ -306,13 +321,32 @@ def write_atomically(path: Path, text: str, *, fsync: bool) -> None:
         raise
 
 
-def write_in_place(path: Path, text: str) -> None:
-    """Overwrite ``path`` with ``text`` in its own blocks (no second file: works on a full disk
-    when the new text is not longer than the old)."""
-    data = text.encode("utf-8")
-    with path.open("r+b" if path.exists() else "wb") as out:
-        out.write(data)
-        out.truncate(len(data))
-        out.flush()
-        os.fsync(out.fileno())
+def replace_file(path: Path, text: str) -> bool:
+    """Replace ``path`` by ``text`` without ever leaving it cut; returns whether it holds ``text``.
 
+    Written atomically (:func:`write_atomically`, fsynced) when the disk has room for a second
+    file. On a full disk, in place only when ``text`` fits in the blocks of the file it
+    replaces (they are overwritten, none is needed: an in-place rewrite with a longer text was
+    cut at the 4096-byte block boundary, issue 24; a flush leaves room, :func:`with_room`);
+    otherwise the previous complete file is kept, whose counts are those of an earlier flush
+    (readers then find more, never less).
+    """
+    try:
+        write_atomically(path, text, fsync=True)
+    except OSError:
+        pass
+    else:
+        return True
+    data = text.encode("utf-8")
+    try:
+        with path.open("r+b") as out:
+            held = os.fstat(out.fileno())
+            if len(data) > max(held.st_size, held.st_blocks * 512):
+                return False  # it would need a block the disk has not got
+            out.write(data)
+            out.truncate(len(data))
+            out.flush()
+            os.fsync(out.fileno())
+    except OSError:
+        return False
+    return True

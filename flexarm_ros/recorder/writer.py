@@ -46,8 +46,10 @@ message (the tests check this), without making rosbags a runtime dependency.
 
 Robustness. The MCAP is chunked (:attr:`BagRecorder.CHUNK_SIZE`, 256 KiB, no compression,
 like rosbag2's default). :meth:`BagRecorder.flush` closes the chunk in progress (mcap's
-``Writer.flush`` can finish a partial chunk), hands all bytes to the OS and refreshes
-``metadata.yaml``; :meth:`BagRecorder.write` does that by itself once
+``Writer.flush`` can finish a partial chunk), hands all bytes to the OS and replaces
+``metadata.yaml`` (a new file renamed over the old, never a cut one, padded with blank lines to
+4 KiB: room for recovery to write the final one in place on a full disk,
+:func:`~flexarm_ros.recorder.metadata.replace_file`); :meth:`BagRecorder.write` does that by itself once
 :attr:`BagRecorder.FLUSH_INTERVAL_S` has passed since the last flush. A flush does not fsync:
 it protects against the process dying, not against power loss; :meth:`BagRecorder.close`
 fsyncs. What a killed process (SIGKILL, crash) leaves, what reads it, and how
@@ -82,7 +84,7 @@ from typing import IO, TYPE_CHECKING, ClassVar, Final, Self
 from mcap.writer import LIBRARY_IDENTIFIER, CompressionType, Writer
 
 from .checking import CHUNK_SIZE, recover_bag
-from .errors import BagError, StorageError
+from .errors import BagError, LostMessagesError, StorageError
 from .metadata import (
     BagStats,
     QosSpec,
@@ -91,6 +93,7 @@ from .metadata import (
     dump_yaml,
     offered_qos_profiles_yaml,
     serialized_metadata,
+    with_room,
     write_atomically,
 )
 from .msgdefs import DEFAULT_STORE, DefinitionError, DefinitionStore, split_type
@@ -329,6 +332,8 @@ class BagRecorder:
                     stream.close()  # may flush a partial record: recover_bag cuts it off
             try:
                 count = recover_bag(self.path)
+            except LostMessagesError as err:
+                return str(err)
             except BagError as err:
                 return f"the bag is left as it is ({err})"
             return (
@@ -563,7 +568,7 @@ class BagRecorder:
         try:
             self._writer.flush()
             metadata = bag_metadata(self.mcap_path.name, self._stats)
-            write_atomically(self.metadata_path, dump_yaml(metadata), fsync=False)
+            write_atomically(self.metadata_path, with_room(dump_yaml(metadata)), fsync=False)
         except OSError as err:
             raise self._storage_fault("flushing", err) from err
         self._last_flush = time.monotonic()

@@ -1,0 +1,186 @@
+"""Faults in the middle of recording (issue 24): a disk that fills at any point, an exception
+raised at any point inside ``write_message``, a chunk that an older writer sealed without its
+data. Every verdict comes from independent readers (rosbags, mcap), never from the recorder."""
+
+from __future__ import annotations
+
+import os
+import subprocess
+from collections.abc import Callable, Iterator
+from pathlib import Path
+from typing import Any
+
+import pytest
+import yaml
+from mcap.reader import make_reader
+from mcap.writer import CompressionType, Writer
+from rosbags.rosbag2 import Reader
+from rosbags.typesys import Stores, get_typestore
+from std_msgs.msg import String
+
+from flexarm_ros.recorder import BagError, BagRecorder, StorageError, check_bag, recover_bag
+
+TYPESTORE = get_typestore(Stores.ROS2_JAZZY)
+
+
+def _rosbags_numbers(bag: Path) -> list[int]:
+    """The leading number of every message's text, as rosbags reads (and strictly decodes) it."""
+    with Reader(bag) as reader:
+        return [int(TYPESTORE.deserialize_cdr(raw, conn.msgtype).data.split()[0])
+                for conn, _, raw in reader.messages()]
+
+
+def _mcap_numbers(bag: Path) -> list[int]:
+    """The same, as mcap's seeking reader reads the raw CDR (a String's text starts at byte 8)."""
+    (mcap_file,) = bag.glob("*.mcap")
+    with mcap_file.open("rb") as stream:
+        return [int(bytes(message.data[8:]).rstrip(b"\0").split()[0])
+                for _, _, message in make_reader(stream).iter_messages(log_time_order=False)]
+
+
+def _metadata_count(bag: Path) -> int:
+    """``message_count`` of ``metadata.yaml``, which must parse as YAML (libyaml's parser)."""
+    loader = getattr(yaml, "CSafeLoader", yaml.SafeLoader)
+    info = yaml.load((bag / "metadata.yaml").read_text(), Loader=loader)
+    return info["rosbag2_bagfile_information"]["message_count"]
+
+
+def _assert_readable(bag: Path, kept: list[int], *, exact_count: bool = False) -> list[int]:
+    """Both readers read the same messages, in order, each once, ``kept`` among them, and
+    ``metadata.yaml`` parses and counts no more than they find (``exact_count``: as many)."""
+    numbers = _rosbags_numbers(bag)
+    assert _mcap_numbers(bag) == numbers
+    assert numbers == sorted(set(numbers)), numbers
+    assert set(kept) <= set(numbers), (kept, numbers)
+    count = _metadata_count(bag)
+    assert count == len(numbers) if exact_count else count <= len(numbers)
+    return numbers
+
+
+# -- a filling disk ------------------------------------------------------------------------------
+
+
+@pytest.fixture
+def tmpfs(tmp_path: Path) -> Iterator[Path]:
+    """A 256 KiB tmpfs (root only), unmounted afterwards."""
+    if os.geteuid() != 0:
+        pytest.skip("mounting a small tmpfs to fill needs root (CI runs as root)")
+    mount = tmp_path / "tmpfs"
+    mount.mkdir()
+    done = subprocess.run(["mount", "-t", "tmpfs", "-o", "size=256k", "tmpfs", str(mount)],
+                          capture_output=True, text=True, check=False)
+    if done.returncode != 0:
+        pytest.skip(f"cannot mount a tmpfs here: {done.stderr.strip()}")
+    try:
+        yield mount
+    finally:
+        subprocess.run(["umount", "-l", str(mount)], check=False)
+
+
+def _fill(mount: Path, leave: int) -> None:
+    """Fill the tmpfs with one file until ``leave`` bytes (0: not one page) are free."""
+    stat = os.statvfs(mount)
+    with (mount / "filler").open("wb", buffering=0) as filler:
+        if leave:
+            filler.write(b"\0" * max(stat.f_bavail * stat.f_frsize - leave, 0))
+            return
+        with pytest.raises(OSError, match="No space"):
+            while True:
+                filler.write(b"\0" * 4096)
+
+
+def _record_until_full(path: Path, payload: int) -> tuple[BagRecorder, list[int], int]:
+    """Record numbered messages (every 25th flushed) until the disk is full; returns the
+    recorder, the numbers whose write returned and how many had been flushed explicitly."""
+    returned: list[int] = []
+    flushed = 0
+    bag = BagRecorder(path)
+    bag.FLUSH_INTERVAL_S = 3600.0  # no flush by the clock: the run is the same on any machine
+    with pytest.raises(StorageError, match=r"errno 28"):
+        bag.open()
+        bag.add_topic("/count", "std_msgs/msg/String")
+        for i in range(10_000):
+            bag.write_message("/count", String(data=f"{i} " + "x" * payload), log_time_ns=i)
+            returned.append(i)
+            if i % 25 == 24:
+                bag.flush()
+                flushed = i + 1
+    return bag, returned, flushed
+
+
+def test_metadata_yaml_is_never_left_cut_on_a_full_disk(tmpfs: Path, tmp_path: Path) -> None:
+    """A recording killed on a full disk after it added topics: the recovered metadata.yaml is
+    longer than the last flush's and needs a block the disk has not got (issue 24: it was
+    rewritten in place and cut at 4096 bytes). It is complete, and every reader reads all."""
+    source = BagRecorder(tmp_path / "src").open()
+    source.add_topic("/t0", "std_msgs/msg/String")
+    source.write_message("/t0", String(data="0"), log_time_ns=1)
+    source.flush()
+    last_flush = (source.path / "metadata.yaml").read_bytes()
+    for k in range(1, 9):  # later topics: a longer metadata.yaml
+        source.add_topic(f"/t{k}", "std_msgs/msg/String")
+        source.write_message(f"/t{k}", String(data=str(k)), log_time_ns=1 + k)
+    source.flush()
+    killed = source.mcap_path.read_bytes()  # what a SIGKILL leaves after this flush
+    source.close()
+    assert len((source.path / "metadata.yaml").read_bytes()) > 4096  # one block more
+
+    bag = tmpfs / "killed"
+    bag.mkdir()
+    junk = 4096 - len(killed) % 4096  # a cut record up to the page end: truncating frees none
+    (bag / "killed_0.mcap").write_bytes(killed + b"\x05" * (junk + (4096 if junk < 64 else 0)))
+    (bag / "metadata.yaml").write_bytes(last_flush)
+    _fill(tmpfs, leave=0)
+    recover_bag(bag)
+    assert _metadata_count(bag) == 9  # the final one, complete: written in the room kept
+    _assert_readable(bag, kept=list(range(9)))
+    assert sorted(p.name for p in bag.iterdir()) == ["killed_0.mcap", "metadata.yaml"]
+
+
+# -- an exception at any point inside write_message ----------------------------------------------
+
+
+class _InterruptAt:
+    """Raise KeyboardInterrupt at the ``k``-th call of any patched function (once)."""
+
+    def __init__(self, k: int) -> None:
+        self.k = k
+        self.calls = 0
+
+    def wrap(self, original: Callable[..., Any]) -> Callable[..., Any]:
+        def patched(*args: Any, **kwargs: Any) -> Any:
+            self.calls += 1
+            if self.calls == self.k:
+                raise KeyboardInterrupt
+            return original(*args, **kwargs)
+        return patched
+
+
+def test_recover_bag_reports_the_messages_of_a_chunk_sealed_without_data(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    """What mcap's Writer left after a KeyboardInterrupt between taking a chunk's bytes and
+    writing it (issue 24: 3132 messages lost, then recover_bag said "ok, 0"): recover_bag keeps
+    what is left and says how many messages are gone."""
+    import zlib
+
+    bag = tmp_path / "bag"
+    bag.mkdir()
+    with (bag / "bag_0.mcap").open("wb") as stream:
+        writer = Writer(stream, chunk_size=1 << 20, compression=CompressionType.NONE)
+        writer.start(profile="ros2", library="test")
+        schema = writer.register_schema("std_msgs/msg/String", "ros2msg", b"string data")
+        channel = writer.register_channel("/count", "cdr", schema, {})
+        for i in range(30):
+            text = f"{i} ".encode()
+            data = b"\x00\x01\x00\x00" + (len(text) + 1).to_bytes(4, "little") + text + b"\0"
+            writer.add_message(channel, i, data, i, i)
+            if i == 19:
+                with monkeypatch.context() as patch, pytest.raises(KeyboardInterrupt):
+                    patch.setattr(zlib, "crc32", _InterruptAt(1).wrap(zlib.crc32))
+                    writer.flush()  # the chunk builder has handed over its 20 messages
+        writer.finish()
+    with pytest.raises(BagError, match=r"recovered 10 messages .* but 20 more .* were lost"):
+        recover_bag(bag)
+    assert _assert_readable(bag, kept=[]) == list(range(20, 30))
+    assert check_bag(bag).complete

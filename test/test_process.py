@@ -266,7 +266,8 @@ def test_replay_refuses_a_bag_with_a_flipped_byte(tmp_path: Path) -> None:
         for i in range(20):
             bag.write_message("/chatter", String(data=f"hello {i}"), log_time_ns=10 + i)
     with bag.mcap_path.open("rb") as stream:
-        (chunk,) = make_reader(stream).get_summary().chunk_indexes
+        chunks = make_reader(stream).get_summary().chunk_indexes  # the first message alone, the rest
+    chunk = max(chunks, key=lambda c: c.chunk_start_offset)
     data = bytearray(bag.mcap_path.read_bytes())
     data[chunk.chunk_start_offset + chunk.chunk_length - 20] ^= 0x20  # inside a message's data
     bag.mcap_path.write_bytes(bytes(data))
@@ -274,4 +275,5 @@ def test_replay_refuses_a_bag_with_a_flipped_byte(tmp_path: Path) -> None:
     out, err = proc.communicate(timeout=120)
     assert proc.returncode == 2, out + err
     lines = err.strip().splitlines()
-    assert len(lines) == 1 and "chunk 1 of 1 at byte" in lines[0] and "CRC" in lines[0], err
+    last = f"chunk {len(chunks)} of {len(chunks)} at byte"
+    assert len(lines) == 1 and last in lines[0] and "CRC" in lines[0], err

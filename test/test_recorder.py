@@ -52,7 +52,6 @@ from flexarm_ros.recorder import (
     DefinitionStore,
     QosSpec,
     StorageError,
-    check_bag,
     new_bag_path,
     offered_qos_profiles_yaml,
     recover_bag,
@@ -823,40 +822,6 @@ def test_tf_channel_carries_its_type_hash(tmp_path: Path) -> None:
 # -- broken records, storage faults ---------------------------------------------------------
 
 
-def test_recover_bag_finds_a_half_record_in_a_chunk_with_a_valid_crc(
-    tmp_path: Path, monkeypatch: pytest.MonkeyPatch,
-) -> None:
-    """What a KeyboardInterrupt inside mcap's add_message used to leave: the record's start in
-    the chunk builder, sealed by close() into a chunk whose CRC is valid."""
-    import mcap.records
-
-    bag = BagRecorder(tmp_path / "bag").open()
-    bag.add_topic("/count", "std_msgs/msg/String")
-    for i in range(5):
-        bag.write_message("/count", String(data=str(i)), log_time_ns=100 + i)
-    original = mcap.records.Message.write
-
-    def half_then_interrupt(self: Any, stream: Any) -> None:
-        stream.start_record(mcap.records.Opcode.MESSAGE)
-        stream.write2(self.channel_id)
-        raise KeyboardInterrupt
-
-    monkeypatch.setattr(mcap.records.Message, "write", half_then_interrupt)
-    with pytest.raises(KeyboardInterrupt):
-        bag.write_message("/count", String(data="5"), log_time_ns=105)
-    monkeypatch.setattr(mcap.records.Message, "write", original)
-    bag.close()
-    with bag.mcap_path.open("rb") as stream:  # the summary says all is well ...
-        assert make_reader(stream).get_summary().statistics.message_count == 6
-    check = check_bag(bag.path)  # ... but the chunk holds a broken record
-    assert not check.complete and "chunk at byte" in check.defect, check.defect
-    assert recover_bag(bag.path) == 5
-    assert _counts([d for *_, d, _ in _read_rosbags(bag.path)]) == [0, 1, 2, 3, 4]
-    assert _counts([d for *_, d in _read_mcap(bag.mcap_path)]) == [0, 1, 2, 3, 4]
-    assert check_bag(bag.path).complete
-    assert sorted(p.name for p in bag.path.iterdir()) == ["bag_0.mcap", "metadata.yaml"]
-
-
 def _small_tmpfs(tmp_path: Path, size_kib: int) -> Path:
     if os.geteuid() != 0:
         pytest.skip("mounting a small tmpfs to fill needs root (CI runs as root)")
@@ -949,10 +914,10 @@ def test_verify_bag_refuses_flipped_bytes_in_chunk_data(tmp_path: Path) -> None:
 
     with BagRecorder(tmp_path / "good") as bag:
         bag.add_topic("/count", "std_msgs/msg/String")
-        for i in range(40):
+        for i in range(41):  # the first message is flushed alone
             bag.write_message("/count", String(data=f"message {i}"), log_time_ns=100 + i)
-            if i % 10 == 9:
-                bag.flush()  # four chunks
+            if i % 10 == 0:
+                bag.flush()  # then four chunks of ten
     good = verify_bag(bag.path)
     assert [m.data for m in good.messages] == [bytes(serialize_message(String(data=f"message {i}")))
                                                [:len(m.data)] for i, m in enumerate(good.messages)]
@@ -960,8 +925,8 @@ def test_verify_bag_refuses_flipped_bytes_in_chunk_data(tmp_path: Path) -> None:
     with bag.mcap_path.open("rb") as stream:
         chunks = sorted(make_reader(stream).get_summary().chunk_indexes,
                         key=lambda c: c.chunk_start_offset)
-    assert len(chunks) == 4
-    for number, chunk in enumerate(chunks, start=1):
+    assert len(chunks) == 5
+    for number, chunk in enumerate(chunks[1:], start=2):
         for where in (0.1, 0.5, 0.9):  # header fields, records, message data
             offset = chunk.chunk_start_offset + 9 + int(where * (chunk.chunk_length - 9))
             flipped = bytearray(data)
@@ -969,12 +934,12 @@ def test_verify_bag_refuses_flipped_bytes_in_chunk_data(tmp_path: Path) -> None:
             target = tmp_path / f"flip_{offset}"
             target.mkdir()
             (target / "flip_0.mcap").write_bytes(bytes(flipped))
-            with pytest.raises(BagError, match=rf"chunk {number} of 4 at byte "
+            with pytest.raises(BagError, match=rf"chunk {number} of 5 at byte "
                                                rf"{chunk.chunk_start_offset} is damaged"):
                 verify_bag(target)
             skipped = verify_bag(target, on_corrupt="skip")
             assert len(skipped.skipped) == 1
-            assert len(skipped.messages) == 30
+            assert len(skipped.messages) == 31
             assert {m.data for m in skipped.messages} <= {m.data for m in good.messages}
     summary_byte = bytearray(data)
     summary_byte[-60] ^= 0x01  # inside the summary section

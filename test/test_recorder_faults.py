@@ -4,13 +4,18 @@ data. Every verdict comes from independent readers (rosbags, mcap), never from t
 
 from __future__ import annotations
 
+import errno
 import os
+import shutil
 import subprocess
 from collections.abc import Callable, Iterator
+from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
 
+import mcap.data_stream
 import pytest
+import rclpy.serialization
 import yaml
 from mcap.reader import make_reader
 from mcap.writer import CompressionType, Writer
@@ -19,6 +24,7 @@ from rosbags.typesys import Stores, get_typestore
 from std_msgs.msg import String
 
 from flexarm_ros.recorder import BagError, BagRecorder, StorageError, check_bag, recover_bag
+from flexarm_ros.recorder import writer as writer_module
 
 TYPESTORE = get_typestore(Stores.ROS2_JAZZY)
 
@@ -108,6 +114,23 @@ def _record_until_full(path: Path, payload: int) -> tuple[BagRecorder, list[int]
     return bag, returned, flushed
 
 
+def test_a_disk_filling_at_any_point_leaves_a_readable_bag(tmpfs: Path) -> None:
+    """The disk fills at 40 points, page by page (tmpfs allocates 4 KiB pages) and at shifting
+    places in the records: the bag stays readable, keeps every flushed message, and keeps data
+    whenever a message was written at all."""
+    for step in range(40):
+        _fill(tmpfs, leave=4096 * step)
+        bag, returned, flushed = _record_until_full(tmpfs / "bag", payload=600 + 37 * step)
+        bag.abandon()
+        if bag.mcap_path.exists() and (bag.path / "metadata.yaml").exists():
+            numbers = _assert_readable(bag.path, kept=list(range(flushed)))
+            assert numbers or not returned, f"{len(returned)} messages written, none kept"
+        else:
+            assert not returned, f"free {4096 * step} B: {len(returned)} written, no bag"
+        shutil.rmtree(bag.path)
+        (tmpfs / "filler").unlink()
+
+
 def test_metadata_yaml_is_never_left_cut_on_a_full_disk(tmpfs: Path, tmp_path: Path) -> None:
     """A recording killed on a full disk after it added topics: the recovered metadata.yaml is
     longer than the last flush's and needs a block the disk has not got (issue 24: it was
@@ -156,6 +179,80 @@ class _InterruptAt:
         return patched
 
 
+def _patch_everything_the_writer_calls(monkeypatch: pytest.MonkeyPatch, hook: _InterruptAt) -> None:
+    """Every function on the way from write_message to the disk that Python code calls:
+    serialization, record building, CRCs, file writes, the metadata.yaml writer."""
+    import zlib
+
+    targets = [(mcap.data_stream.RecordBuilder, "write"), (zlib, "crc32"), (os, "pwrite"),
+               (rclpy.serialization, "serialize_message"), (writer_module, "write_atomically")]
+    for owner, name in targets:
+        if hasattr(owner, name):
+            monkeypatch.setattr(owner, name, hook.wrap(getattr(owner, name)))
+
+
+def _interrupted_run(path: Path, monkeypatch: pytest.MonkeyPatch,
+                     k: int) -> tuple[list[int], int, int]:
+    """Write messages 0..9 (chunks of 1 KiB, a flush after 4) with an interrupt at call
+    ``k``; returns the numbers whose write_message returned, the interrupts caught and the
+    calls made."""
+    bag = BagRecorder(path)
+    bag.CHUNK_SIZE = 1024
+    bag.FLUSH_INTERVAL_S = 3600.0
+    bag.open()
+    bag.add_topic("/count", "std_msgs/msg/String")
+    hook = _InterruptAt(k)
+    returned: list[int] = []
+    interrupts = 0
+    with monkeypatch.context() as patch:
+        _patch_everything_the_writer_calls(patch, hook)
+        for i in range(10):
+            try:
+                bag.write_message("/count", String(data=f"{i} " + "y" * 300), log_time_ns=i)
+                returned.append(i)
+                if i == 4:
+                    bag.flush()
+            except KeyboardInterrupt:
+                interrupts += 1
+    bag.close()
+    return returned, interrupts, hook.calls
+
+
+def test_an_interrupt_anywhere_inside_write_message_keeps_every_written_message(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    """Issue 24: a KeyboardInterrupt inside write_message sealed a chunk with no data. Here
+    one lands at each call of every function the writer calls, in turn; the recorder goes on,
+    and the closed bag holds every message whose write returned."""
+    *_, calls = _interrupted_run(tmp_path / "dry", monkeypatch, k=0)
+    assert calls > 100
+    for k in range(1, calls + 1):
+        bag = tmp_path / f"k{k}"
+        returned, interrupts, _ = _interrupted_run(bag, monkeypatch, k)
+        assert interrupts == 1, k
+        _assert_readable(bag, kept=returned, exact_count=True)
+        assert check_bag(bag).complete, (k, check_bag(bag).defect)
+
+
+@contextmanager
+def _written_by_mcap(bag: Path) -> Iterator[tuple[Writer, int]]:
+    """mcap's own Writer (what the recorder used before) on ``bag``'s MCAP, with a String
+    channel; finished on exit."""
+    bag.mkdir()
+    with (bag / f"{bag.name}_0.mcap").open("wb") as stream:
+        writer = Writer(stream, chunk_size=1 << 20, compression=CompressionType.NONE)
+        writer.start(profile="ros2", library="test")
+        schema = writer.register_schema("std_msgs/msg/String", "ros2msg", b"string data")
+        yield writer, writer.register_channel("/count", "cdr", schema, {})
+        writer.finish()
+
+
+def _cdr(number: int) -> bytes:
+    """A std_msgs/String with the text ``"<number> "`` as CDR."""
+    text = f"{number} ".encode()
+    return b"\x00\x01\x00\x00" + (len(text) + 1).to_bytes(4, "little") + text + b"\0"
+
+
 def test_recover_bag_reports_the_messages_of_a_chunk_sealed_without_data(
     tmp_path: Path, monkeypatch: pytest.MonkeyPatch,
 ) -> None:
@@ -165,22 +262,66 @@ def test_recover_bag_reports_the_messages_of_a_chunk_sealed_without_data(
     import zlib
 
     bag = tmp_path / "bag"
-    bag.mkdir()
-    with (bag / "bag_0.mcap").open("wb") as stream:
-        writer = Writer(stream, chunk_size=1 << 20, compression=CompressionType.NONE)
-        writer.start(profile="ros2", library="test")
-        schema = writer.register_schema("std_msgs/msg/String", "ros2msg", b"string data")
-        channel = writer.register_channel("/count", "cdr", schema, {})
+    with _written_by_mcap(bag) as (writer, channel):
         for i in range(30):
-            text = f"{i} ".encode()
-            data = b"\x00\x01\x00\x00" + (len(text) + 1).to_bytes(4, "little") + text + b"\0"
-            writer.add_message(channel, i, data, i, i)
+            writer.add_message(channel, i, _cdr(i), i, i)
             if i == 19:
                 with monkeypatch.context() as patch, pytest.raises(KeyboardInterrupt):
                     patch.setattr(zlib, "crc32", _InterruptAt(1).wrap(zlib.crc32))
                     writer.flush()  # the chunk builder has handed over its 20 messages
-        writer.finish()
     with pytest.raises(BagError, match=r"recovered 10 messages .* but 20 more .* were lost"):
         recover_bag(bag)
     assert _assert_readable(bag, kept=[]) == list(range(20, 30))
     assert check_bag(bag).complete
+
+
+def test_recover_bag_finds_a_half_record_in_a_chunk_with_a_valid_crc(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    """What a KeyboardInterrupt inside mcap's add_message left: the record's start in the
+    chunk builder, sealed by finish() into a chunk whose CRC is valid."""
+    import mcap.records
+
+    def half_then_interrupt(self: Any, stream: Any) -> None:
+        stream.start_record(mcap.records.Opcode.MESSAGE)
+        stream.write2(self.channel_id)
+        raise KeyboardInterrupt
+
+    bag = tmp_path / "bag"
+    with _written_by_mcap(bag) as (writer, channel):
+        for i in range(5):
+            writer.add_message(channel, 100 + i, _cdr(i), 100 + i, i)
+        with monkeypatch.context() as patch, pytest.raises(KeyboardInterrupt):
+            patch.setattr(mcap.records.Message, "write", half_then_interrupt)
+            writer.add_message(channel, 105, _cdr(5), 105, 5)
+    with (bag / "bag_0.mcap").open("rb") as stream:  # the summary says all is well ...
+        assert make_reader(stream).get_summary().statistics.message_count == 6
+    check = check_bag(bag)  # ... but the chunk holds a broken record
+    assert not check.complete and "chunk at byte" in check.defect, check.defect
+    assert recover_bag(bag) == 5
+    assert _assert_readable(bag, kept=[0, 1, 2, 3, 4], exact_count=True) == [0, 1, 2, 3, 4]
+    assert check_bag(bag).complete
+    assert sorted(p.name for p in bag.iterdir()) == ["bag_0.mcap", "metadata.yaml"]
+
+
+def test_a_chunk_write_cut_by_enospc_keeps_what_was_flushed(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    """ENOSPC half-way through a chunk write: the half chunk is cut off, the message flushed
+    with the bag's first one is kept."""
+    bag = BagRecorder(tmp_path / "bag").open()
+    bag.add_topic("/count", "std_msgs/msg/String")
+    for i in range(10):
+        bag.write_message("/count", String(data=f"{i}"), log_time_ns=i)
+    real = os.pwrite
+
+    def half_then_enospc(fd: int, data: Any, offset: int) -> int:
+        monkeypatch.setattr(os, "pwrite", real)
+        real(fd, bytes(data[: len(data) // 2]), offset)
+        raise OSError(errno.ENOSPC, "No space left on device")
+
+    monkeypatch.setattr(os, "pwrite", half_then_enospc)
+    with pytest.raises(StorageError, match="errno 28"):
+        bag.flush()
+    assert "kept in" in bag.abandon()
+    assert _assert_readable(bag.path, kept=[0]) == [0]  # flushed with the first message

@@ -38,6 +38,7 @@ from mcap.summary import Summary
 from mcap.writer import CompressionType, Writer
 
 from .errors import BagError, DefectError, LostMessagesError
+from .mcapfile import MAGIC
 from .metadata import (
     BagStats,
     TopicInfo,
@@ -62,7 +63,6 @@ __all__ = [
 CHUNK_SIZE: Final = 256 * 1024
 _OP_HEADER, _OP_FOOTER, _OP_SCHEMA, _OP_CHANNEL, _OP_MESSAGE, _OP_CHUNK = 1, 2, 3, 4, 5, 6
 _OP_MESSAGE_INDEX, _OP_METADATA, _OP_DATA_END = 0x07, 0x0C, 0x0F
-MAGIC: Final = b"\x89MCAP0\r\n"
 RECORD_HEAD: Final = struct.Struct("<BQ")  # opcode, length
 _MESSAGE_HEAD: Final = struct.Struct("<HIQQ")  # channel id, sequence, log time, publish time
 _CHUNK_HEAD: Final = struct.Struct("<QQQI")  # start time, end time, uncompressed size, crc

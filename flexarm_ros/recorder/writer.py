@@ -45,30 +45,29 @@ message (the tests check this), without making rosbags a runtime dependency.
 :meth:`BagRecorder.write` stores given bytes unchanged.
 
 Robustness. The MCAP is chunked (:attr:`BagRecorder.CHUNK_SIZE`, 256 KiB, no compression,
-like rosbag2's default). :meth:`BagRecorder.flush` closes the chunk in progress (mcap's
-``Writer.flush`` can finish a partial chunk), hands all bytes to the OS and replaces
-``metadata.yaml`` (a new file renamed over the old, never a cut one, padded with blank lines to
-4 KiB: room for recovery to write the final one in place on a full disk,
-:func:`~flexarm_ros.recorder.metadata.replace_file`); :meth:`BagRecorder.write` does that by itself once
-:attr:`BagRecorder.FLUSH_INTERVAL_S` has passed since the last flush. A flush does not fsync:
-it protects against the process dying, not against power loss; :meth:`BagRecorder.close`
-fsyncs. What a killed process (SIGKILL, crash) leaves, what reads it, and how
-:func:`~flexarm_ros.recorder.checking.recover_bag` completes it: :mod:`flexarm_ros.recorder.checking`.
+like rosbag2's default) and written by :class:`~flexarm_ros.recorder.mcapfile.ChunkedMcap`
+(the bytes mcap's ``Writer`` writes, as transactions). :meth:`BagRecorder.flush` seals the chunk
+in progress, hands it to the OS and replaces ``metadata.yaml`` (a new file renamed over the old,
+never a cut one, padded with blank lines to 4 KiB: room for recovery to write the final one
+in place on a full disk, :func:`~flexarm_ros.recorder.metadata.replace_file`).
+:meth:`BagRecorder.write` flushes by itself after the bag's first message (a disk that fills
+early still leaves data), then once :attr:`BagRecorder.FLUSH_INTERVAL_S` has passed since the
+last flush. A flush does not fsync: it protects against the process dying, not against power
+loss; :meth:`BagRecorder.close` fsyncs. What a killed process (SIGKILL, crash) leaves, what
+reads it, and how :func:`~flexarm_ros.recorder.checking.recover_bag` completes it:
+:mod:`flexarm_ros.recorder.checking`.
 
-Operations are serialized by one lock, so a record is always complete in its chunk before
-another operation (or ``close``) starts. What no recorder survives is an exception raised
-*inside* one of its operations by someone else (``KeyboardInterrupt`` from Python's default
-SIGINT handler landing in the middle of mcap's ``add_message``: the half record would be sealed
-into the next chunk with a valid CRC). The nodes therefore never let a signal raise once a bag
-is open (:mod:`flexarm_ros.nodes.process`: the handler only asks the executor to stop, and the
-bag is closed from the main thread after the spin), and :func:`recover_bag` parses every record
-inside every chunk, so such a broken record is found even in a chunk whose CRC is valid.
+Operations are serialized by one lock. An exception raised *inside* an operation (the
+``KeyboardInterrupt`` of Python's default SIGINT handler, in library use) leaves the recorder
+consistent: a message is serialized completely before it is added to the open chunk in one step,
+and a chunk write that fails is retried whole by the next seal, so every message whose
+:meth:`write` returned stays in the bag, and the recorder can go on or be closed.
 
 Storage faults: an ``OSError`` from any write, flush, chunk seal or close (``ENOSPC``,
 ``EACCES``, ``EIO``) raises :class:`StorageError` and marks the recorder failed: nothing more
-goes through the mcap writer, whose state is then unknown. :meth:`BagRecorder.abandon` closes
-the file and finishes the bag in place with :func:`recover_bag`, which needs no free space for
-that (it cuts the file after its last complete record and appends a footer).
+is written. :meth:`BagRecorder.abandon` closes the file and finishes the bag in place with
+:func:`recover_bag`, which needs no free space for that (it cuts the file after its last
+complete record and appends a footer).
 """
 
 from __future__ import annotations
@@ -81,10 +80,11 @@ from datetime import UTC, datetime, timedelta
 from pathlib import Path
 from typing import IO, TYPE_CHECKING, ClassVar, Final, Self
 
-from mcap.writer import LIBRARY_IDENTIFIER, CompressionType, Writer
+from mcap.writer import LIBRARY_IDENTIFIER
 
 from .checking import CHUNK_SIZE, recover_bag
 from .errors import BagError, LostMessagesError, StorageError
+from .mcapfile import ChunkedMcap
 from .metadata import (
     BagStats,
     QosSpec,
@@ -170,10 +170,11 @@ class BagRecorder:
         self._lock = threading.RLock()
         self._state = "new"  # new -> open -> closed, or open -> failed -> closed (abandon)
         self._file: IO[bytes] | None = None
-        self._writer: Writer | None = None
+        self._writer: ChunkedMcap | None = None
         self._schemas: dict[str, int] = {}
         self._stats = BagStats()
         self._last_flush = 0.0
+        self._flushed_count = 0  # messages in the bag at the last flush
         #: The storage fault that stopped the recorder, if any.
         self.fault: OSError | None = None
 
@@ -212,7 +213,7 @@ class BagRecorder:
             )
             raise BagError(msg)
 
-    def _require_open(self, action: str) -> Writer:
+    def _require_open(self, action: str) -> ChunkedMcap:
         if self._state == "new":
             msg = (
                 f"cannot {action}: bag {self.path} is not open; call open() first or use "
@@ -259,7 +260,7 @@ class BagRecorder:
             self._check_target()
             try:
                 self.path.mkdir(parents=True)
-                self._file = self.mcap_path.open("xb")
+                self._file = self.mcap_path.open("xb", buffering=0)
             except FileExistsError:
                 msg = (
                     f"bag directory {self.path} was created by someone else meanwhile; choose "
@@ -269,11 +270,7 @@ class BagRecorder:
             except OSError as err:
                 msg = f"cannot create bag {self.path}: {err}; check the path and permissions"
                 raise StorageError(msg) from err
-            self._writer = Writer(
-                self._file,
-                chunk_size=self.CHUNK_SIZE,
-                compression=CompressionType.NONE,
-            )
+            self._writer = ChunkedMcap(self._file.fileno(), chunk_size=self.CHUNK_SIZE)
             self._state = "open"
             try:
                 self._writer.start(profile="ros2", library=self.LIBRARY)
@@ -301,11 +298,10 @@ class BagRecorder:
             assert writer is not None
             assert stream is not None
             try:
-                writer.flush()
+                writer.seal()
                 metadata = bag_metadata(self.mcap_path.name, self._stats)
                 writer.add_metadata("rosbag2", serialized_metadata(metadata))
                 writer.finish()
-                stream.flush()
                 os.fsync(stream.fileno())
                 stream.close()
                 write_atomically(self.metadata_path, dump_yaml(metadata), fsync=True)
@@ -329,7 +325,7 @@ class BagRecorder:
             self._state = "closed"
             if stream is not None:
                 with suppress(OSError, ValueError):
-                    stream.close()  # may flush a partial record: recover_bag cuts it off
+                    stream.close()
             try:
                 count = recover_bag(self.path)
             except LostMessagesError as err:
@@ -422,6 +418,7 @@ class BagRecorder:
                         data=definition.encode("utf-8"),
                     )
                     self._schemas[msg_type] = schema_id
+                    writer.seal_if_full()
                 channel_id = writer.register_channel(
                     topic=topic,
                     message_encoding="cdr",
@@ -431,16 +428,17 @@ class BagRecorder:
                         "topic_type_hash": type_hash,
                     },
                 )
+                self._stats.topics[topic] = TopicInfo(
+                    name=topic,
+                    msg_type=msg_type,
+                    qos=[spec.as_dict()],
+                    qos_spec=spec,
+                    type_hash=type_hash,
+                    channel_id=channel_id,
+                )
+                writer.seal_if_full()
             except OSError as err:
                 raise self._storage_fault("writing", err) from err
-            self._stats.topics[topic] = TopicInfo(
-                name=topic,
-                msg_type=msg_type,
-                qos=[spec.as_dict()],
-                qos_spec=spec,
-                type_hash=type_hash,
-                channel_id=channel_id,
-            )
 
     def write(
         self,
@@ -489,18 +487,20 @@ class BagRecorder:
                     f"add_topic({topic!r}, 'pkg/msg/Type') before writing to it"
                 )
                 raise BagError(msg)
-            try:
-                writer.add_message(
-                    channel_id=info.channel_id,
-                    log_time=log_time,
-                    data=bytes(data),
-                    publish_time=publish_time,
-                    sequence=info.count,
-                )
-            except OSError as err:  # a full chunk was sealed and its write failed
-                raise self._storage_fault("writing", err) from err
+            writer.add_message(
+                channel_id=info.channel_id,
+                log_time=log_time,
+                data=bytes(data),
+                publish_time=publish_time,
+                sequence=info.count,
+            )
             self._stats.add(info, log_time)
-            if time.monotonic() - self._last_flush >= self.FLUSH_INTERVAL_S:
+            try:
+                writer.seal_if_full()
+            except OSError as err:  # the full chunk could not be written
+                raise self._storage_fault("writing", err) from err
+            if (not self._flushed_count
+                    or time.monotonic() - self._last_flush >= self.FLUSH_INTERVAL_S):
                 self._flush_locked()
 
     def write_message(
@@ -566,12 +566,13 @@ class BagRecorder:
     def _flush_locked(self) -> None:
         assert self._writer is not None
         try:
-            self._writer.flush()
+            self._writer.seal()
             metadata = bag_metadata(self.mcap_path.name, self._stats)
             write_atomically(self.metadata_path, with_room(dump_yaml(metadata)), fsync=False)
         except OSError as err:
             raise self._storage_fault("flushing", err) from err
         self._last_flush = time.monotonic()
+        self._flushed_count = self._stats.count
 
 
 # -- helpers -----------------------------------------------------------------------------------

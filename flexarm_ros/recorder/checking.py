@@ -322,13 +322,15 @@ def recover_bag(directory: str | Path) -> int:
     * rewritten as a complete MCAP (summary, indexes, footer) in place of the old file, when
       the disk has room for the copy;
     * else (disk full) finished in place: the file is cut after its last valid record (which
-      frees space) and a DataEnd and a footer without summary are appended (readers then scan
-      the file linearly: mcap's readers, mcap_ros2 and rosbags do).
+      frees space), ``metadata.yaml`` is written next (in that space, or in place in the room
+      a flush left, which frees a block) and a DataEnd and a footer without summary are
+      appended last (readers then scan the file linearly: mcap's readers, mcap_ros2 and
+      rosbags do).
 
-    Then ``metadata.yaml`` is replaced by the recovered one, never left cut
-    (:func:`~flexarm_ros.recorder.metadata.replace_file`: on a full disk the previous complete
-    file stays, whose counts are those of the last flush). No temporary file is left behind.
-    Only call it when the recording process is gone.
+    ``metadata.yaml`` becomes the recovered one and is never left cut
+    (:func:`~flexarm_ros.recorder.metadata.replace_file`: when even that has no room, the
+    previous complete file stays, whose counts are those of the last flush). No temporary
+    file is left behind. Only call it when the recording process is gone.
 
     Returns:
         The number of messages in the bag afterwards.
@@ -357,10 +359,12 @@ def recover_bag(directory: str | Path) -> int:
     except OSError as copy_error:
         with suppress(OSError):
             tmp.unlink()
-        # the final metadata.yaml first: in the room a flush left, which frees a block
-        written = replace_file(metadata_path, dump_yaml(metadata))
         try:
-            _finish_in_place(source, scan.end)
+            os.truncate(source, scan.end)  # frees what the cut-off record held
+            # then metadata.yaml (atomically in that space, or in the room a flush left,
+            # which frees a block), then the footer
+            written = replace_file(metadata_path, dump_yaml(metadata))
+            _append_footer(source, scan.end)
         except OSError as err:
             msg = (
                 f"cannot recover {path}: a rewritten copy failed ({copy_error.strerror}) and "
@@ -438,15 +442,15 @@ def _rewrite(target: Path, records: list[Any], stats: BagStats, metadata: dict[s
         os.fsync(outfile.fileno())
 
 
-def _finish_in_place(source: Path, end: int) -> None:
-    """Cut ``source`` after its last valid record and append DataEnd + footer (no summary)."""
+def _append_footer(source: Path, end: int) -> None:
+    """Append DataEnd + footer (no summary) to ``source``, cut after its last valid record at
+    ``end``: finished in place."""
     tail = bytearray()
     for op, body in ((_OP_DATA_END, struct.pack("<I", 0)),
                      (_OP_FOOTER, struct.pack("<QQI", 0, 0, 0))):
         tail += RECORD_HEAD.pack(op, len(body)) + body
     tail += MAGIC
     with source.open("r+b") as out:
-        out.truncate(end)
         out.seek(end)
         out.write(bytes(tail))
         out.flush()

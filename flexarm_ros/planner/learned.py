@@ -33,10 +33,12 @@ from typing import Any
 
 import numpy as np
 
+from flexarm_ros.description.fields import shown
 from flexarm_ros.description.motion import Motion
 from flexarm_ros.description.spec import ManipulatorConfig
 from flexarm_ros.errors import ConfigError
 from flexarm_ros.model.rfe import RfeModel
+from flexarm_ros.planner.files import read_npz
 from flexarm_ros.planner.library import (
     Library,
     MotionParameters,
@@ -142,31 +144,124 @@ class LearnedPlanner:
         return p
 
     @classmethod
-    def load(cls, path: str | Path, robot: ManipulatorConfig | None = None) -> LearnedPlanner:
-        """Read a model file; refuse (ConfigError, one line with the reason) a file that is not
-        one, of another format version, or -- with ``robot`` -- trained for another robot."""
+    def load(cls, path: str | Path, robot: ManipulatorConfig | None = None, *,
+             where: str = "--model") -> LearnedPlanner:
+        """Read a model file; refuse with one :class:`ConfigError` line (``where``, the file,
+        the field, the fix) anything that is not one: not a regular file (a FIFO does not
+        block), larger than :data:`MAX_MODEL_BYTES` on disk or inflated, corrupt, of another
+        format version, any field of the wrong type, shape or value (:func:`checked_model`),
+        or -- with ``robot`` -- trained for another robot. No other exception escapes for a
+        bad file: a caller may keep its previous model on this error."""
         p = Path(path)
-        try:
-            with np.load(p, allow_pickle=False) as data:
-                arrays = {k: data[k] for k in data.files}
-            meta = json.loads(str(arrays.pop("meta")))
-            model = cls(arrays["coefficients"], arrays["exponents"], arrays["low"],
-                        arrays["high"], meta)
-        except (OSError, ValueError, KeyError) as exc:
-            raise ConfigError(f"--model {p}: not a learned-planner file ({exc}); make one with "
-                              "flexarm train") from exc
-        if meta.get("format") != FORMAT:
-            raise ConfigError(f"--model {p}: not a learned-planner file (format "
-                              f"{meta.get('format')!r}); make one with flexarm train")
-        if meta.get("version") != LEARNED_VERSION:
-            raise ConfigError(f"--model {p}: format version {meta.get('version')!r}, this "
-                              f"flexarm reads version {LEARNED_VERSION}; retrain with flexarm train")
-        if robot is not None and meta.get("robot") != robot_fingerprint(robot):
-            raise ConfigError(f"--model {p}: trained for robot {meta.get('robot')} "
+        fix = "make one with flexarm train"
+        arrays = read_npz(p, f"{where} {p}", MAX_MODEL_BYTES, fix)
+        model = checked_model(arrays, f"{where} {p}")
+        meta = model.meta
+        if robot is not None and meta["robot"] != robot_fingerprint(robot):
+            raise ConfigError(f"{where} {p}: trained for robot {meta['robot']} "
                               f"({meta.get('robot_source')}, n = {meta.get('n')}), this robot is "
                               f"{robot_fingerprint(robot)} ({robot.urdf_source}, n = "
                               f"{robot.flexible.n}); train it on a library of this robot")
         return model
+
+
+MAX_MODEL_BYTES = 4 * 2**20
+"""Largest learned-model file, on disk and inflated (bytes). A model of degree 4 for 60
+outputs is 126 x 60 coefficients, about 60 kB."""
+
+MAX_EXPONENT = 16
+"""Largest exponent of a monomial in a model file (:data:`DEGREES` go to 4)."""
+
+_ARRAYS = {"coefficients": 2, "exponents": 2, "low": 1, "high": 1, "meta": 0}
+
+
+def checked_model(arrays: dict[str, np.ndarray], where: str) -> LearnedPlanner:
+    """The :class:`LearnedPlanner` of a model file's arrays, every field checked first: the
+    arrays present with their dimensions, ``meta`` a JSON object of this format and version
+    with ``settings`` that are a valid formulation, a ``robot`` and a ``preset``; finite float
+    coefficients (P, outputs) with outputs = corrected drives x knots of those settings;
+    integer exponents (P, len(FEATURES)) in [0, :data:`MAX_EXPONENT`]; finite ranges
+    low <= high of len(FEATURES). Raises one :class:`ConfigError` line naming the field."""
+    retrain = "retrain it with flexarm train"
+    for name, ndim in _ARRAYS.items():
+        if name not in arrays:
+            raise ConfigError(f"{where}: no {name!r} array; not a learned-planner file, make one "
+                              "with flexarm train")
+        if arrays[name].ndim != ndim:
+            raise ConfigError(f"{where}: {name}: shape {arrays[name].shape}, expected {ndim} "
+                              f"dimension(s); {retrain}")
+    meta = _checked_meta(arrays["meta"], where)
+    settings = settings_from_dict(meta["settings"])
+    coefficients, exponents = arrays["coefficients"], arrays["exponents"]
+    low, high = arrays["low"], arrays["high"]
+    outputs = len(settings.drives) * settings.knots
+    for name, a in (("coefficients", coefficients), ("low", low), ("high", high)):
+        if a.dtype.kind not in "iuf":
+            raise ConfigError(f"{where}: {name}: dtype {a.dtype} is not numeric; {retrain}")
+        if not np.all(np.isfinite(a)):
+            raise ConfigError(f"{where}: {name}: {int(np.sum(~np.isfinite(a)))} values are NaN "
+                              f"or infinite; {retrain}")
+    if exponents.dtype.kind not in "iu":
+        raise ConfigError(f"{where}: exponents: dtype {exponents.dtype} is not integer; {retrain}")
+    if exponents.size and not 0 <= exponents.min() <= exponents.max() <= MAX_EXPONENT:
+        raise ConfigError(f"{where}: exponents: range [{exponents.min()}, {exponents.max()}], "
+                          f"must be in [0, {MAX_EXPONENT}]; {retrain}")
+    dim = len(FEATURES)
+    for name, a, shape in (("exponents", exponents, (len(coefficients), dim)),
+                           ("coefficients", coefficients, (len(exponents), outputs)),
+                           ("low", low, (dim,)), ("high", high, (dim,))):
+        if a.shape != shape or not a.size:
+            raise ConfigError(f"{where}: {name}: shape {a.shape}, expected {shape} (features "
+                              f"{dim}, outputs {outputs} = drives x knots of meta.settings); "
+                              f"{retrain}")
+    if np.any(low > high):
+        raise ConfigError(f"{where}: low/high: a training range has low > high; {retrain}")
+    return LearnedPlanner(coefficients.astype(float), exponents.astype(np.int64),
+                          low.astype(float), high.astype(float), meta)
+
+
+def _checked_meta(array: np.ndarray, where: str) -> dict[str, Any]:
+    """A model file's ``meta``: a JSON object of :data:`FORMAT` and :data:`LEARNED_VERSION`
+    with valid ``settings``, ``robot`` and ``preset`` strings and, if present, a numeric
+    ``report.validation_rms_deg``."""
+    if array.dtype.kind != "U":
+        raise ConfigError(f"{where}: meta: dtype {array.dtype}, expected JSON text; not a "
+                          "learned-planner file, make one with flexarm train")
+    try:
+        meta = json.loads(str(array))
+    except (ValueError, RecursionError) as exc:
+        raise ConfigError(f"{where}: meta: not JSON ({type(exc).__name__}: {exc}); retrain it "
+                          "with flexarm train") from None
+    if not isinstance(meta, dict):
+        raise ConfigError(f"{where}: meta: a JSON {type(meta).__name__}, expected an object; "
+                          "retrain it with flexarm train")
+    if meta.get("format") != FORMAT:
+        raise ConfigError(f"{where}: meta.format: {shown(meta.get('format'))}, not a "
+                          "learned-planner file; make one with flexarm train")
+    if meta.get("version") != LEARNED_VERSION:
+        raise ConfigError(f"{where}: format version {shown(meta.get('version'))}, this "
+                          f"flexarm reads version {LEARNED_VERSION}; retrain with flexarm train")
+    for name in ("robot", "preset"):
+        if not isinstance(meta.get(name), str):
+            raise ConfigError(f"{where}: meta.{name}: {shown(meta.get(name))}, expected a "
+                              "string; retrain it with flexarm train")
+    if not isinstance(meta.get("settings"), dict):
+        raise ConfigError(f"{where}: meta.settings: {shown(meta.get('settings'))}, expected an "
+                          "object (the library's settings); retrain it with flexarm train")
+    try:
+        settings_from_dict(meta["settings"])
+    except (ConfigError, TypeError, ValueError, KeyError, AttributeError) as exc:
+        raise ConfigError(f"{where}: meta.settings: not a valid formulation "
+                          f"({type(exc).__name__}: {exc}); retrain it with flexarm train") from None
+    report = meta.get("report", {})
+    if not isinstance(report, dict):
+        raise ConfigError(f"{where}: meta.report: {shown(report)}, expected an object; retrain "
+                          "it with flexarm train")
+    rms = report.get("validation_rms_deg")
+    if rms is not None and (isinstance(rms, bool) or not isinstance(rms, (int, float))):
+        raise ConfigError(f"{where}: meta.report.validation_rms_deg: {shown(rms)}, expected a "
+                          "number; retrain it with flexarm train")
+    return meta
 
 
 def fit(X: np.ndarray, Y: np.ndarray, *, folds: int = 5, seed: int = 0,

@@ -1,0 +1,220 @@
+"""Files as an attacker would write them (issue 24, the file side): every bad learned-model file
+is refused by :meth:`LearnedPlanner.load` with one ConfigError line naming the file and the
+field, and by ``flexarm plan --method learned`` with exit 2 and one line; a FIFO does not block
+and a zip bomb is refused before it inflates.
+
+The truth: a valid model file built here (the paper arm at n = 2, a linear map) that loads; each
+bad file is that file with one thing broken; memory is counted by tracemalloc (numpy's and
+zlib's buffers are traced), not by time.
+"""
+
+from __future__ import annotations
+
+import io
+import json
+import os
+import subprocess
+import sys
+import tracemalloc
+import zipfile
+from dataclasses import replace
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pytest
+
+from flexarm_ros.cli import main
+from flexarm_ros.description.spec import paper_config
+from flexarm_ros.errors import ConfigError
+from flexarm_ros.planner.learned import FEATURES, FORMAT, LEARNED_VERSION, LearnedPlanner
+from flexarm_ros.planner.library import robot_fingerprint
+from flexarm_ros.planner.settings import PRESETS, settings_to_dict
+
+N = 2
+
+
+@pytest.fixture(scope="module")
+def cfg():
+    return paper_config().with_flexible(n=N)
+
+
+def valid_arrays(cfg) -> dict[str, Any]:
+    """The arrays of a valid model file: a linear map (6 monomials of 5 inputs) to the 5
+    decisive values of the paper preset (theta2, n3 = 5)."""
+    settings = replace(PRESETS["paper"], drives=("theta2",))
+    meta = {"format": FORMAT, "version": LEARNED_VERSION, "robot": robot_fingerprint(cfg),
+            "robot_source": cfg.urdf_source, "n": N, "preset": "paper",
+            "settings": settings_to_dict(settings), "features": list(FEATURES),
+            "report": {"validation_rms_deg": 0.1}}
+    return {"coefficients": np.full((6, 5), 1e-3),
+            "exponents": np.vstack([np.zeros(5), np.eye(5)]).astype(np.int64),
+            "low": np.array([60.0, 40.0, 40.0, 3.0, 0.0]),
+            "high": np.array([120.0, 50.0, 50.0, 4.0, 10.0]), "meta": meta}
+
+
+def write_npz(path: Path, arrays: dict[str, Any]) -> Path:
+    """``arrays`` as a model file (``meta``: JSON of a dict or list, or an array as given)."""
+    out = dict(arrays)
+    if "meta" in out and not isinstance(out["meta"], np.ndarray):
+        out["meta"] = np.array(json.dumps(out["meta"]))
+    with open(path, "wb") as fh:
+        np.savez(fh, **out)
+    return path
+
+
+def write_zip(path: Path, members: dict[str, bytes]) -> Path:
+    with zipfile.ZipFile(path, "w", zipfile.ZIP_DEFLATED) as z:
+        for name, data in members.items():
+            z.writestr(name, data)
+    return path
+
+
+def npy_bytes(array: np.ndarray, shape: tuple[int, ...] | None = None) -> bytes:
+    """``array`` as .npy bytes; with ``shape`` the header claims that shape instead."""
+    buf = io.BytesIO()
+    np.lib.format.write_array_header_1_0(buf, {"descr": np.lib.format.dtype_to_descr(
+        array.dtype), "fortran_order": False, "shape": shape or array.shape})
+    return buf.getvalue() + array.tobytes()
+
+
+def with_meta(cfg, **changes: Any) -> dict[str, Any]:
+    a = valid_arrays(cfg)
+    a["meta"] = {**a["meta"], **changes}
+    return a
+
+
+def bad_files(d: Path, cfg) -> dict[str, tuple[Path, str]]:
+    """Each bad file and a word its refusal must name (the field or the problem)."""
+    good = write_npz(d / "good.npz", valid_arrays(cfg))
+    raw = good.read_bytes()
+    files: dict[str, tuple[Path, str]] = {}
+
+    def add(name: str, path: Path, word: str) -> None:
+        files[name] = (path, word)
+
+    (d / "empty.npz").write_bytes(b"")
+    add("empty", d / "empty.npz", "not a readable .npz")
+    (d / "truncated.npz").write_bytes(raw[: len(raw) // 2])
+    add("truncated", d / "truncated.npz", "not a readable .npz")
+    (d / "text.npz").write_text("coefficients: [1, 2]\n")
+    add("text", d / "text.npz", "not a readable .npz")
+    (d / "dir.npz").mkdir()
+    add("directory", d / "dir.npz", "is a directory")
+    os.mkfifo(d / "fifo.npz")
+    add("fifo", d / "fifo.npz", "is not a regular file")
+    add("missing", d / "missing.npz", "cannot open")
+    a = valid_arrays(cfg)
+    a["meta"] = [1, 2]
+    add("meta list", write_npz(d / "meta_list.npz", a), "meta: a JSON list")
+    a = valid_arrays(cfg)
+    del a["meta"]["settings"]
+    add("no settings", write_npz(d / "no_settings.npz", a), "meta.settings")
+    add("settings list", write_npz(d / "settings_list.npz", with_meta(cfg, settings=[1])),
+        "meta.settings")
+    bad = {**valid_arrays(cfg)["meta"]["settings"], "knots": 1}
+    add("settings invalid", write_npz(d / "settings_bad.npz", with_meta(cfg, settings=bad)),
+        "meta.settings")
+    add("version 99", write_npz(d / "v99.npz", with_meta(cfg, version=99)), "version 99")
+    add("format", write_npz(d / "format.npz", with_meta(cfg, format="pickle")), "meta.format")
+    add("robot", write_npz(d / "robot.npz", with_meta(cfg, robot=7)), "meta.robot")
+    add("report", write_npz(d / "report.npz", with_meta(cfg, report=[1])), "meta.report")
+    a = valid_arrays(cfg)
+    a["meta"] = np.array("{not json")
+    add("meta not json", write_npz(d / "meta_text.npz", a), "meta: not JSON")
+    a = valid_arrays(cfg)
+    a["meta"] = np.array("[" * 100_000 + "]" * 100_000)
+    add("meta deep", write_npz(d / "meta_deep.npz", a), "meta: not JSON")
+    a = valid_arrays(cfg)
+    del a["meta"]
+    add("no meta", write_npz(d / "no_meta.npz", a), "'meta'")
+    for name, key, value, word in [
+        ("coefficients columns", "coefficients", np.zeros((6, 4)), "coefficients: shape"),
+        ("coefficients 1-D", "coefficients", np.zeros(30), "coefficients: shape"),
+        ("exponents rows", "exponents", np.zeros((7, 5), dtype=np.int64), "exponents: shape"),
+        ("low shape", "low", np.zeros(4), "low: shape"),
+        ("nan", "coefficients", np.full((6, 5), np.nan), "coefficients: 30 values are NaN"),
+        ("inf range", "high", np.array([1.0, 1.0, 1.0, np.inf, 1.0]), "high: 1 values are NaN"),
+        ("negative exponents", "exponents", -np.ones((6, 5), dtype=np.int64), "exponents: range"),
+        ("float exponents", "exponents", np.zeros((6, 5)), "exponents: dtype"),
+        ("text coefficients", "coefficients", np.full((6, 5), "x"), "coefficients: dtype"),
+        ("low > high", "low", np.full(5, 1e3), "low/high"),
+    ]:
+        a = valid_arrays(cfg)
+        a[key] = value
+        add(name, write_npz(d / f"{name.replace(' ', '_')}.npz", a), word)
+    a = valid_arrays(cfg)
+    a["coefficients"] = np.array([None, 1], dtype=object)
+    with open(d / "pickle.npz", "wb") as fh:
+        np.savez(fh, **{k: (np.array(json.dumps(v)) if k == "meta" else v) for k, v in a.items()})
+    add("object dtype", d / "pickle.npz", "dtype object")
+    # 40 MB of zeros in a 40 kB member: refused by its declared size, before inflating
+    add("zip bomb", write_zip(d / "bomb.npz", {"coefficients.npy": npy_bytes(
+        np.zeros(5_000_000))}), "inflates to")
+    # a header claiming 10^12 values over 8 bytes of data: refused before numpy allocates
+    add("lying header", write_zip(d / "lying.npz", {"coefficients.npy": npy_bytes(
+        np.zeros(1), shape=(10**12,))}), "coefficients: shape (1000000000000,) needs")
+    add("not npy member", write_zip(d / "member.npz", {"evil.py": b"import os"}), "'evil.py'")
+    return files
+
+
+@pytest.fixture(scope="module")
+def hostile(tmp_path_factory, cfg):
+    d = tmp_path_factory.mktemp("hostile_models")
+    return d, bad_files(d, cfg)
+
+
+def test_the_valid_model_file_loads(hostile, cfg):
+    d, _ = hostile
+    model = LearnedPlanner.load(d / "good.npz", cfg)
+    assert model.coefficients.shape == (6, 5) and model.settings.knots == 5
+
+
+def test_every_bad_model_file_is_one_config_error_naming_the_file_and_field(hostile, cfg):
+    _, files = hostile
+    assert len(files) >= 22
+    for name, (path, word) in files.items():
+        with pytest.raises(ConfigError) as info:
+            LearnedPlanner.load(path, cfg)
+        text = str(info.value)
+        assert "\n" not in text, name
+        assert text.startswith(f"--model {path}") and word in text, (name, text)
+        assert "flexarm train" in text, (name, text)  # the fix
+
+
+def test_the_cli_refuses_every_bad_model_file_with_exit_2_and_one_line(hostile, capsys, tmp_path):
+    _, files = hostile
+    for name, (path, word) in files.items():
+        if name == "fifo":
+            continue  # as a subprocess below: a blocking open would hang this test
+        with pytest.raises(SystemExit) as info:
+            main(["plan", "--method", "learned", "--model", str(path), "--n", str(N),
+                  "--out", str(tmp_path / "o")])
+        err = capsys.readouterr().err.strip().splitlines()
+        assert info.value.code == 2, name
+        assert len(err) == 1 and err[0].startswith(f"flexarm: error: --model {path}"), (name, err)
+        assert word in err[0], (name, err)
+
+
+def test_a_fifo_model_does_not_block_the_cli(hostile, tmp_path):
+    _, files = hostile
+    run = subprocess.run([sys.executable, "-m", "flexarm_ros.cli", "plan", "--method", "learned",
+                          "--model", str(files["fifo"][0]), "--n", str(N), "--out",
+                          str(tmp_path / "o")], capture_output=True, text=True, timeout=120)
+    lines = run.stderr.strip().splitlines()
+    assert run.returncode == 2 and len(lines) == 1, run.stderr
+    assert lines[0].startswith("flexarm: error: --model ") and "not a regular file" in lines[0]
+
+
+def test_a_zip_bomb_is_refused_before_it_inflates(hostile, cfg):
+    _, files = hostile
+    path = files["zip bomb"][0]
+    assert path.stat().st_size < 100_000
+    tracemalloc.start()
+    try:
+        with pytest.raises(ConfigError, match="inflates to 40000128 bytes"):
+            LearnedPlanner.load(path, cfg)
+        _, peak = tracemalloc.get_traced_memory()
+    finally:
+        tracemalloc.stop()
+    assert peak < 1_000_000  # the 40 MB were never allocated

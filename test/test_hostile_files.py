@@ -218,3 +218,128 @@ def test_a_zip_bomb_is_refused_before_it_inflates(hostile, cfg):
     finally:
         tracemalloc.stop()
     assert peak < 1_000_000  # the 40 MB were never allocated
+
+
+# --------------------------------------------------------------------------------------------
+# The library directory: journal, library.json, library.npz
+# --------------------------------------------------------------------------------------------
+CHEAP = {"n": N, "presets": ["paper"], "overrides": {"method": "least-squares", "step": 0.01}}
+
+
+def small_grid(count: int):
+    from flexarm_ros.planner.library import parse_grid
+
+    ends = [30.0 + 10.0 * i for i in range(count)]
+    return parse_grid({**CHEAP, "grid": {"theta1_end": ends, "theta2_start": [45.0],
+                                         "theta2_end": [46.0], "duration": [2.0]}})
+
+
+def fake_record(key: str) -> dict[str, Any]:
+    """A record as :func:`plan_item` writes one for a planned item (numbers made up)."""
+    metrics = {"F_paper_m2": 1e-4, "rms_3d_error_m": 1e-3, "step_s": 0.005}
+    return {"key": key, "preset": "paper", "theta1_start_deg": 0.0, "theta1_end_deg": 30.0,
+            "theta2_start_deg": 45.0, "theta2_end_deg": 46.0, "duration_s": 2.0,
+            "payload_kg": 0.0, "status": "done", "failure": "", "wall_time_s": 0.5,
+            "knots_rad": [0.01] * 5, "knot_times_s": [0.4, 0.8, 1.2, 1.6, 2.0],
+            "summary": {"objective_before": 2.0, "objective_after": 1.0,
+                        "reduction_percent": 50.0, "evaluations": 10, "search_time_s": 0.4,
+                        "search_objective": 1.0, "metrics_before": metrics,
+                        "metrics_after": metrics}}
+
+
+def fake_library(path: Path, count: int = 3) -> Path:
+    """A library directory of ``count`` made-up planned records (no planning)."""
+    from flexarm_ros.planner.library import ItemOutcome, Library
+
+    grid = small_grid(count)
+    lib = Library.open(path, grid)
+    for item in grid.items:
+        lib.add(ItemOutcome(fake_record(item.key)))
+    lib.write_columns()
+    return path
+
+
+def train_fails_with_one_line(capsys, library: Path, tmp_path: Path) -> str:
+    with pytest.raises(SystemExit) as info:
+        main(["train", str(library), "--out", str(tmp_path / "m.npz"), "--n", str(N)])
+    err = capsys.readouterr().err.strip().splitlines()
+    assert info.value.code == 2 and len(err) == 1 and err[0].startswith("flexarm: error: "), err
+    return err[0]
+
+
+def test_a_torn_last_journal_line_loses_no_later_record(tmp_path):
+    """The issue's case (resume said 8 planned, library.npz held 47 of 48): the first record
+    appended after a torn line was glued onto it and lost."""
+    from flexarm_ros.planner.batch import run_serial
+    from flexarm_ros.planner.library import Library, read_columns
+
+    grid, out = small_grid(3), tmp_path / "lib"
+    first = run_serial(grid, out, write=lambda line: None)
+    assert first.planned == 3
+    journal = out / "items.jsonl"
+    text = journal.read_bytes()
+    torn = text[: text.rstrip(b"\n").rfind(b"\n") + 1 + 40]  # the last record cut after 40 bytes
+    journal.write_bytes(torn)
+    lines = []
+    again = run_serial(grid, out, write=lines.append)
+    assert (again.skipped, again.planned) == (2, 1)
+    cols = read_columns(out)
+    assert sorted(cols["key"]) == sorted(it.key for it in grid.items)  # 3 of 3, none lost
+    assert len(Library.open(out).records()) == 3
+    assert any("items.jsonl" in line and "40 bytes" in line for line in lines), lines
+    assert (out / "items.torn").read_bytes() == torn[-40:] + b"\n"  # what was dropped, kept
+
+
+def test_an_append_after_a_torn_line_starts_a_line_of_its_own(tmp_path):
+    from flexarm_ros.planner.library import ItemOutcome, Library
+
+    lib = Library.open(fake_library(tmp_path / "lib", 1))
+    with open(lib.journal, "ab") as fh:
+        fh.write(b'{"key": "torn')  # torn after this process opened the library
+    lib.add(ItemOutcome(fake_record("next")))
+    assert [r["key"] for r in Library.open(lib.path).records()][-1] == "next"
+
+
+@pytest.mark.parametrize("line, field", [
+    ("[1, 2]", "a JSON list"), ('"text"', "a JSON str"), ("null", "a JSON NoneType"),
+    ('{"key": 3}', "key: 3"), ('{"key": "k", "preset": "paper", "failure": ""}', "status"),
+    ('{"key": "k", "preset": "paper", "failure": "", "status": "done"}', "theta1_start_deg"),
+    (json.dumps({**fake_record("k"), "summary": [1]}), "summary"),
+    (json.dumps({**fake_record("k"), "knots_rad": "x"}), "knots_rad"),
+])
+def test_a_journal_line_that_is_json_but_not_a_record_is_one_line(tmp_path, capsys, line, field):
+    lib = fake_library(tmp_path / "lib")
+    with open(lib / "items.jsonl", "a") as fh:
+        fh.write(line + "\n")
+    message = train_fails_with_one_line(capsys, lib, tmp_path)
+    assert "items.jsonl line 4: " in message and field in message, message
+
+
+@pytest.mark.parametrize("header, field", [
+    ("[1, 2]", "a JSON list"), ("{not json", "not JSON"), ('{"version": 1}', "'robot'"),
+    (None, "version 99"), ("", "not JSON"),
+])
+def test_a_bad_library_json_is_one_line(tmp_path, capsys, header, field):
+    lib = fake_library(tmp_path / "lib")
+    if header is None:  # a library of a format version this flexarm does not know
+        data = json.loads((lib / "library.json").read_text())
+        header = json.dumps({**data, "version": 99})
+    (lib / "library.json").write_text(header)
+    message = train_fails_with_one_line(capsys, lib, tmp_path)
+    assert "library.json" in message and field in message, message
+
+
+def test_a_truncated_library_npz_is_rebuilt_from_the_journal_or_refused(tmp_path, capsys):
+    from flexarm_ros.planner.library import read_columns
+
+    lib = fake_library(tmp_path / "lib")
+    npz = lib / "library.npz"
+    npz.write_bytes(npz.read_bytes()[:100])
+    os.utime(npz, (2e9, 2e9))  # newer than the journal: only its content says it is bad
+    assert len(read_columns(lib)["key"]) == 3  # rebuilt from items.jsonl
+    npz.write_bytes(npz.read_bytes()[:100])
+    (lib / "items.jsonl").unlink()  # nothing to rebuild it from
+    with pytest.raises(ConfigError, match=r"library\.npz: not a readable \.npz .*delete it"):
+        read_columns(lib)
+    message = train_fails_with_one_line(capsys, lib, tmp_path)
+    assert "library.npz" in message

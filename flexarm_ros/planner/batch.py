@@ -95,12 +95,21 @@ def _record(report: BatchReport, lib: Library, outcome: ItemOutcome, progress: P
     progress.update(r["status"] == "failed")
 
 
+def _open_library(out: str | Path, grid: Grid, write: Callable[[str], None]) -> Library:
+    """:meth:`Library.open` for ``grid``, saying what a torn journal line it dropped held."""
+    lib = Library.open(out, grid)
+    if lib.dropped:
+        write(f"library {lib.path}: the last line of items.jsonl was torn (a killed run): its "
+              f"{lib.dropped} bytes moved to items.torn; that item is planned again")
+    return lib
+
+
 def run_serial(grid: Grid, out: str | Path, *, write: Callable[[str], None] = _stderr,
                ) -> BatchReport:
     """The same batch as :func:`run_batch`, in a plain loop in this process (the reference the
     Ray run is compared with, and the benchmark's serial baseline)."""
     start = time.perf_counter()
-    lib = Library.open(out, grid)
+    lib = _open_library(out, grid, write)
     todo = [it for it in grid.items if it.key not in lib.finished]
     report = BatchReport(len(grid.items), len(grid.items) - len(todo), 0)
     model = build_model(grid.robot)
@@ -132,7 +141,7 @@ def run_batch(grid: Grid, out: str | Path, *, address: str | None = None,
     import ray  # lazily: only a batch pays Ray's import
 
     start = time.perf_counter()
-    lib = Library.open(out, grid)
+    lib = _open_library(out, grid, write)
     todo = [it for it in grid.items if it.key not in lib.finished]
     report = BatchReport(len(grid.items), len(grid.items) - len(todo), 0)
     if not todo:

@@ -42,6 +42,17 @@ from flexarm_ros.description.motion import Motion, load_motion
 from flexarm_ros.description.spec import ManipulatorConfig, Payload
 from flexarm_ros.errors import ConfigError
 from flexarm_ros.model.rfe import RfeModel
+from flexarm_ros.planner.files import read_npz
+from flexarm_ros.planner.library_format import (
+    LIBRARY_FORMAT,
+    LIBRARY_VERSION,
+    MAX_COLUMNS_BYTES,
+    SCALAR_COLUMNS,
+    SUMMARY_COLUMNS,
+    checked_columns,
+    read_header,
+    record_problem,
+)
 from flexarm_ros.planner.search import plan
 from flexarm_ros.planner.settings import (
     PRESETS,
@@ -51,9 +62,6 @@ from flexarm_ros.planner.settings import (
     settings_with_overrides,
 )
 from flexarm_ros.trajectory import JointTrajectory, validate
-
-LIBRARY_VERSION = 1
-"""Format version of a library directory (``library.json``, the journal's records)."""
 
 PARAMETERS = ("theta1_start", "theta1_end", "theta2_start", "theta2_end", "duration", "payload")
 """The motion parameters of one item (angles in rad, duration t_k in s, payload in kg at P)."""
@@ -350,12 +358,6 @@ def plan_item(base: RfeModel, settings: Mapping[str, PlanSettings], item: Librar
 # --------------------------------------------------------------------------------------------
 # The library directory
 # --------------------------------------------------------------------------------------------
-SCALAR_COLUMNS = ("theta1_start_deg", "theta1_end_deg", "theta2_start_deg", "theta2_end_deg",
-                  "duration_s", "payload_kg", "wall_time_s")
-SUMMARY_COLUMNS = ("objective_before", "objective_after", "reduction_percent", "evaluations",
-                   "search_time_s", "search_objective")
-
-
 @dataclass
 class Library:
     """A library directory (see the module docstring): :meth:`open` it for a grid, :meth:`add`
@@ -363,6 +365,7 @@ class Library:
 
     path: Path
     finished: dict[str, dict[str, Any]] = field(default_factory=dict)
+    dropped: int = 0  # bytes of a torn last journal line moved to items.torn at open
 
     @property
     def journal(self) -> Path:
@@ -375,53 +378,97 @@ class Library:
     @classmethod
     def open(cls, path: str | Path, grid: Grid | None = None) -> Library:
         """The library at ``path`` (created for ``grid`` if new). With a ``grid``, a library of
-        another robot, another format version or other settings for a preset is refused."""
+        another robot or other settings for a preset is refused, and a torn last journal line
+        (a run killed while writing it) is moved to ``items.torn`` (:attr:`dropped` says how
+        many bytes) so that the next record starts on a line of its own. Any library of
+        another format version, or whose ``library.json`` or journal is not one, is refused
+        with one :class:`ConfigError` line."""
         p = Path(path)
         header_file = p / "library.json"
         if grid is not None:
-            header = {"format": "flexarm trajectory library", "version": LIBRARY_VERSION,
+            header = {"format": LIBRARY_FORMAT, "version": LIBRARY_VERSION,
                       "robot": robot_fingerprint(grid.robot),
                       "robot_source": grid.robot.urdf_source,
                       "settings": json.loads(json.dumps(
                           {k: settings_to_dict(v) for k, v in grid.settings.items()}))}
-            if header_file.is_file():
-                old = json.loads(header_file.read_text())
-                for name in ("version", "robot"):
-                    if old.get(name) != header[name]:
-                        raise ConfigError(f"--out {p}: holds a library of {name} {old.get(name)!r}"
-                                          f", this grid's is {header[name]!r}; use another directory")
+            if header_file.exists():
+                old = read_header(p, "--out")
+                if old["robot"] != header["robot"]:
+                    raise ConfigError(f"--out {p}: holds a library of robot {old['robot']!r}, "
+                                      f"this grid's is {header['robot']!r}; use another directory")
                 for preset, s in header["settings"].items():
-                    if preset in old.get("settings", {}) and old["settings"][preset] != s:
+                    if preset in old["settings"] and old["settings"][preset] != s:
                         raise ConfigError(f"--out {p}: its preset {preset!r} was planned with "
                                           "other settings; use another directory")
-                header["settings"] = {**old.get("settings", {}), **header["settings"]}
+                header["settings"] = {**old["settings"], **header["settings"]}
             p.mkdir(parents=True, exist_ok=True)
             (p / "trajectories").mkdir(exist_ok=True)
             tmp = header_file.with_suffix(".tmp")
             tmp.write_text(json.dumps(header, indent=2))
             os.replace(tmp, header_file)
-        elif not header_file.is_file():
+        elif not header_file.exists():
             raise ConfigError(f"library {p}: no library.json; make one with flexarm batch")
+        else:
+            read_header(p)
         lib = cls(p)
+        if grid is not None:
+            lib.dropped = lib._drop_torn_tail()
         lib.finished = {r["key"]: r for r in lib.records()}
         return lib
 
     def header(self) -> dict[str, Any]:
-        return json.loads((self.path / "library.json").read_text())
+        """``library.json``, checked (:func:`read_header`)."""
+        return read_header(self.path)
 
     def records(self) -> list[dict[str, Any]]:
-        """The journal's records, in the order they finished (the last of equal keys wins); a
-        torn last line (a run killed while writing it) is skipped."""
+        """The journal's records, in the order they finished (the last of equal keys wins). A
+        line that is not JSON (torn by a killed run) is skipped: its item is planned again. A
+        line that is JSON but not a record (:func:`record_problem`) is refused with one
+        :class:`ConfigError` line naming it."""
         if not self.journal.is_file():
             return []
         out: dict[str, dict[str, Any]] = {}
-        for line in self.journal.read_text().splitlines():
-            try:
-                r = json.loads(line)
-            except json.JSONDecodeError:
-                continue
-            out[r["key"]] = r
+        with open(self.journal, "rb") as fh:
+            for number, line in enumerate(fh, 1):
+                try:
+                    r = json.loads(line)
+                except (ValueError, RecursionError):
+                    continue
+                problem = record_problem(r)
+                if problem:
+                    raise ConfigError(f"library {self.path}: items.jsonl line {number}: "
+                                      f"{problem}; delete that line (flexarm batch plans its "
+                                      "item again)")
+                out[r["key"]] = r
         return list(out.values())
+
+    def _drop_torn_tail(self) -> int:
+        """Cut the journal after its last newline; the bytes cut (a line torn by a kill) are
+        appended to ``items.torn``. Returns their number (0: nothing torn)."""
+        if not self.journal.is_file():
+            return 0
+        with open(self.journal, "rb+") as fh:
+            end = fh.seek(0, os.SEEK_END)
+            if end == 0 or (fh.seek(end - 1), fh.read(1))[1] == b"\n":
+                return 0
+            keep = end
+            while keep > 0:  # back to the last newline, 64 kB at a time
+                start = max(0, keep - 65536)
+                fh.seek(start)
+                i = fh.read(keep - start).rfind(b"\n")
+                keep = start + i + 1 if i >= 0 else start
+                if i >= 0:
+                    break
+            fh.seek(keep)
+            torn = fh.read()
+            with open(self.path / "items.torn", "ab") as side:
+                side.write(torn + b"\n")
+                side.flush()
+                os.fsync(side.fileno())
+            fh.truncate(keep)
+            fh.flush()
+            os.fsync(fh.fileno())
+        return len(torn)
 
     def trajectory_path(self, key: str) -> Path:
         return self.path / "trajectories" / f"{key}.csv"
@@ -436,8 +483,10 @@ class Library:
             outcome.trajectory.to_csv(tmp)
             os.replace(tmp, final)
             r["trajectory"] = str(final.relative_to(self.path))
-        with open(self.journal, "a") as fh:
-            fh.write(json.dumps(r) + "\n")
+        with open(self.journal, "ab+") as fh:  # on a line of its own, whatever came before
+            end = fh.seek(0, os.SEEK_END)
+            torn = end > 0 and (fh.seek(end - 1), fh.read(1))[1] != b"\n"
+            fh.write((b"\n" if torn else b"") + json.dumps(r).encode() + b"\n")
             fh.flush()
             os.fsync(fh.fileno())
         self.finished[r["key"]] = r
@@ -487,11 +536,23 @@ def columns(records: Iterable[dict[str, Any]]) -> dict[str, np.ndarray]:
 
 
 def read_columns(path: str | Path) -> dict[str, np.ndarray]:
-    """The columns of a library directory's ``library.npz`` (rebuilt first if the journal is
-    newer, e.g. after a killed run)."""
+    """The columns of a library directory's ``library.npz``, rebuilt from the journal first if
+    the journal is newer (e.g. after a killed run) or the file is not a library's columns
+    (truncated, edited); without a journal such a file is refused in one line."""
     lib = Library.open(path)
-    if (not lib.columns_file.is_file()
-            or lib.columns_file.stat().st_mtime < lib.journal.stat().st_mtime):
+    has_journal = lib.journal.is_file()
+    if not lib.columns_file.is_file() or (
+            has_journal and lib.columns_file.stat().st_mtime < lib.journal.stat().st_mtime):
         lib.write_columns()
-    with np.load(lib.columns_file, allow_pickle=False) as data:
-        return {k: data[k] for k in data.files}
+    where = f"library {lib.path}: library.npz"
+    fix = "delete it (flexarm batch rebuilds it from items.jsonl)"
+    try:
+        return checked_columns(read_npz(lib.columns_file, where, MAX_COLUMNS_BYTES, fix),
+                                where, fix)
+    except ConfigError:
+        if not has_journal:
+            raise
+    lib.write_columns()
+    return checked_columns(read_npz(lib.columns_file, where, MAX_COLUMNS_BYTES, fix), where, fix)
+
+

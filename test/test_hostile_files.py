@@ -343,3 +343,48 @@ def test_a_truncated_library_npz_is_rebuilt_from_the_journal_or_refused(tmp_path
         read_columns(lib)
     message = train_fails_with_one_line(capsys, lib, tmp_path)
     assert "library.npz" in message
+
+
+# --------------------------------------------------------------------------------------------
+# Grids: the item count bounded before any item is built
+# --------------------------------------------------------------------------------------------
+TEN = [float(v) for v in range(30, 40)]
+RANGES = {"theta1_travel": [60.0, 120.0], "theta2_start": [40.0, 50.0],
+          "theta2_end": [40.0, 50.0], "duration": [3.0, 4.0]}
+
+
+@pytest.mark.parametrize("content", [
+    pytest.param({"grid": {k: TEN for k in ("theta1_start", "theta1_end", "theta2_start",
+                                            "theta2_end", "duration", "payload")}}, id="1e6"),
+    pytest.param({"sample": {"count": 10**8, **RANGES}}, id="count 1e8"),
+    pytest.param({"grid": {"theta1_end": TEN, "theta2_start": TEN, "theta2_end": TEN,
+                           "duration": TEN, "payload": [0.0, 1.0]}}, id="just over grid"),
+    pytest.param({"sample": {"count": 10_001, **RANGES}}, id="just over count"),
+    pytest.param({"presets": ["paper", "full"], "sample": {"count": 5001, **RANGES}},
+                 id="just over presets"),
+])
+def test_a_grid_beyond_max_grid_items_is_refused_before_building_items(content):
+    from flexarm_ros.planner.library import MAX_GRID_ITEMS, parse_grid
+
+    tracemalloc.start()
+    try:
+        with pytest.raises(ConfigError, match=f"MAX_GRID_ITEMS = {MAX_GRID_ITEMS}") as info:
+            parse_grid({**CHEAP, **content})
+        _, peak = tracemalloc.get_traced_memory()
+    finally:
+        tracemalloc.stop()
+    assert "\n" not in str(info.value) and "split it" in str(info.value)
+    assert peak < 20_000_000  # the model built for the presets, no items
+
+
+def test_flexarm_batch_refuses_a_huge_grid_in_one_line(tmp_path, capsys):
+    import yaml
+
+    bad = tmp_path / "huge.yaml"
+    bad.write_text(yaml.safe_dump({**CHEAP, "sample": {"count": 100_000_000, **RANGES}}))
+    with pytest.raises(SystemExit) as info:
+        main(["batch", "--grid", str(bad), "--out", str(tmp_path / "lib"), "--workers", "0"])
+    err = capsys.readouterr().err.strip().splitlines()
+    assert info.value.code == 2 and len(err) == 1, err
+    assert "sample.count" in err[0] and "MAX_GRID_ITEMS" in err[0]
+    assert not (tmp_path / "lib").exists()

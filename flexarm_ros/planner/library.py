@@ -66,6 +66,14 @@ from flexarm_ros.trajectory import JointTrajectory, validate
 PARAMETERS = ("theta1_start", "theta1_end", "theta2_start", "theta2_end", "duration", "payload")
 """The motion parameters of one item (angles in rad, duration t_k in s, payload in kg at P)."""
 
+MAX_GRID_ITEMS = 10_000
+"""Most items (motions x presets) one grid may have, checked before any item is built: the
+benchmark library has 500; 10 000 items are hours to days of planning. A larger library is
+several grids, each into its own directory."""
+
+MAX_GRID_FILE_BYTES = 2**20
+"""Largest grid file read (bytes; a grid is lists and ranges, a few hundred bytes)."""
+
 OVERRIDES = ("method", "knots", "max_evaluations", "tolerance", "step", "sample_rate",
              "max_velocity", "max_acceleration")
 """What a grid may override for every preset: PlanSettings fields, and uniform drive limits
@@ -230,10 +238,21 @@ def _check(p: MotionParameters, where: str) -> MotionParameters:
     return p
 
 
-def _grid_motions(data: Any, where: str) -> list[MotionParameters]:
-    """The Cartesian product of the listed values (degrees, s, kg)."""
+def _bounded(motions: int, presets: int, where: str, what: str) -> None:
+    """Refuse ``motions`` x ``presets`` items beyond :data:`MAX_GRID_ITEMS` (before building)."""
+    if motions * presets > MAX_GRID_ITEMS:
+        raise ConfigError(f"{where}: {what} x {presets} preset(s) = {motions * presets} items, "
+                          f"more than MAX_GRID_ITEMS = {MAX_GRID_ITEMS}; split it into grids "
+                          "of fewer items, each with its own --out")
+
+
+def _grid_motions(data: Any, where: str, presets: int = 1) -> list[MotionParameters]:
+    """The Cartesian product of the listed values (degrees, s, kg), at most
+    :data:`MAX_GRID_ITEMS` items with ``presets`` presets (counted before any is built)."""
     f = Fields(data, where, ("theta1_start", "theta1_end", "theta2_start", "theta2_end",
                               "duration", "payload"))
+    sizes = [len(v) if isinstance(v, list) else 1 for v in f.data.values()]
+    _bounded(math.prod(sizes), presets, where, " x ".join(map(str, sizes)) + " values")
     lists = [_degree_list(f, "theta1_start", [0.0]), _degree_list(f, "theta1_end"),
              _degree_list(f, "theta2_start"), _degree_list(f, "theta2_end"),
              _degree_list(f, "duration"), _degree_list(f, "payload", [0.0])]
@@ -242,12 +261,14 @@ def _grid_motions(data: Any, where: str) -> list[MotionParameters]:
             for a, b, c, d, t, m in itertools.product(*lists)]
 
 
-def _sampled_motions(data: Any, where: str) -> list[MotionParameters]:
+def _sampled_motions(data: Any, where: str, presets: int = 1) -> list[MotionParameters]:
     """``count`` motions drawn uniformly (seeded) from the ranges; theta1's end is its start
-    plus a travel drawn from ``theta1_travel``."""
+    plus a travel drawn from ``theta1_travel``; at most :data:`MAX_GRID_ITEMS` items with
+    ``presets`` presets (checked before drawing)."""
     f = Fields(data, where, ("count", "seed", "theta1_start", "theta1_travel", "theta2_start",
                               "theta2_end", "duration", "payload"))
     count = f.integer("count", 0, minimum=1)
+    _bounded(count, presets, f"{where}.count", f"{count} motions")
     rng = np.random.default_rng(f.integer("seed", 0, minimum=0))
     ranges = [_range(f, "theta1_start", (0.0, 0.0)), _range(f, "theta1_travel"),
               _range(f, "theta2_start"), _range(f, "theta2_end"), _range(f, "duration"),
@@ -298,8 +319,8 @@ def parse_grid(data: Any, where: str = "grid", base: Path | None = None) -> Grid
         raise ConfigError(f"{where}.overrides: {exc}") from exc
     if f.has("grid") == f.has("sample"):
         raise ConfigError(f"{where}: give either 'grid' (lists of values) or 'sample' (ranges)")
-    motions = (_grid_motions(f.sub("grid"), f"{where}.grid") if f.has("grid")
-               else _sampled_motions(f.sub("sample"), f"{where}.sample"))
+    motions = (_grid_motions(f.sub("grid"), f"{where}.grid", len(presets)) if f.has("grid")
+               else _sampled_motions(f.sub("sample"), f"{where}.sample", len(presets)))
     fp = robot_fingerprint(cfg)
     items = tuple(LibraryItem(m, p, item_key(m, p, settings[p], fp))
                   for m, p in itertools.product(motions, presets))
@@ -309,6 +330,10 @@ def parse_grid(data: Any, where: str = "grid", base: Path | None = None) -> Grid
 def load_grid(path: str | Path) -> Grid:
     """:func:`parse_grid` of a grid YAML file (a relative ``robot`` is relative to the file)."""
     p = Path(path)
+    if p.is_file() and p.stat().st_size > MAX_GRID_FILE_BYTES:
+        raise ConfigError(f"--grid: {str(p)!r} has {p.stat().st_size} bytes, more than "
+                          f"MAX_GRID_FILE_BYTES = {MAX_GRID_FILE_BYTES}; a grid lists values "
+                          "and ranges, split a larger one")
     grid = parse_grid(read_yaml(p, "grid file"), where=f"grid({p.name})", base=p.parent)
     return replace(grid, source=str(p))
 

@@ -9,6 +9,7 @@ from __future__ import annotations
 import argparse
 import csv
 import json
+import signal
 import sys
 from collections.abc import Sequence
 from pathlib import Path
@@ -531,24 +532,39 @@ def _bag_error(exc: Exception) -> bool:
     return bag is not None and isinstance(exc, bag.BagError)
 
 
+class Terminated(KeyboardInterrupt):
+    """SIGTERM, raised in the main thread where Ctrl-C raises KeyboardInterrupt (a subclass,
+    so that every clean-up written for Ctrl-C -- the figure processes, the Ray a batch
+    started -- runs for it too)."""
+
+
+def _terminate(signum: int, frame: object) -> None:
+    """SIGTERM's handler: raise :class:`Terminated` once; a second SIGTERM ends at once."""
+    signal.signal(signal.SIGTERM, signal.SIG_DFL)
+    raise Terminated
+
+
 def run() -> None:
     """The ``flexarm`` command (console script, ``python -m flexarm_ros.cli``): :func:`main`,
     then the process ends without the interpreter's teardown. With numba's compiled kernels
     loaded, tearing the interpreter down takes about 0.2 s (docs/BENCHMARKS.md, start-up), a
     tenth of a ``flexarm plan``; every file is closed by then (``main`` writes with context
     managers or ``write_text``), so only the standard streams and logging are flushed first.
-    Ctrl-C ends it with one line and exit code 130; any other exception (a bug) takes Python's
-    normal way out, with its traceback."""
+    Ctrl-C ends it with one line and exit code 130, SIGTERM likewise with exit code 143
+    (128 + 15) after the same clean-up; any other exception (a bug) takes Python's normal way
+    out, with its traceback."""
     import logging
     import os
 
+    signal.signal(signal.SIGTERM, _terminate)
     try:
         code = main()
     except SystemExit as exc:  # argparse's usage errors and --help, parser.exit
         code = exc.code
-    except KeyboardInterrupt:  # Ctrl-C: what was written stays, no traceback
-        print("flexarm: interrupted", file=sys.stderr)
-        code = 130
+    except KeyboardInterrupt as exc:  # Ctrl-C or SIGTERM: what was written stays, no traceback
+        terminated = isinstance(exc, Terminated)
+        print(f"flexarm: {'terminated' if terminated else 'interrupted'}", file=sys.stderr)
+        code = 128 + (signal.SIGTERM if terminated else signal.SIGINT)
     if code is None:
         code = 0
     elif not isinstance(code, int):

@@ -13,10 +13,13 @@ from __future__ import annotations
 import io
 import json
 import os
+import signal
 import subprocess
 import sys
+import time
 import tracemalloc
 import zipfile
+from collections.abc import Callable
 from dataclasses import replace
 from pathlib import Path
 from typing import Any
@@ -388,3 +391,91 @@ def test_flexarm_batch_refuses_a_huge_grid_in_one_line(tmp_path, capsys):
     assert info.value.code == 2 and len(err) == 1, err
     assert "sample.count" in err[0] and "MAX_GRID_ITEMS" in err[0]
     assert not (tmp_path / "lib").exists()
+
+
+# --------------------------------------------------------------------------------------------
+# Signals: flexarm ends on SIGTERM as on Ctrl-C, and takes the Ray it started with it
+# --------------------------------------------------------------------------------------------
+def session_processes(sid: int) -> dict[int, str]:
+    """The command lines of the live processes of session ``sid`` by pid (a run started with
+    ``start_new_session``: its pid; Ray's processes stay in the driver's session)."""
+    out = {}
+    for entry in os.listdir("/proc"):
+        if not entry.isdigit():
+            continue
+        try:
+            if os.getsid(int(entry)) != sid:
+                continue
+            stat = Path(f"/proc/{entry}/stat").read_text()
+            if stat.rsplit(")", 1)[1].split()[0] == "Z":
+                continue  # a zombie is gone, only its exit status is left
+            out[int(entry)] = Path(f"/proc/{entry}/cmdline").read_bytes().replace(b"\0", b" ").decode()
+        except (ProcessLookupError, FileNotFoundError, PermissionError):
+            continue
+    return out
+
+
+def signalled_run(args: list[str], started: Callable[[str], bool], sig: int, log: Path,
+                  ) -> tuple[int, list[str], int]:
+    """Run ``flexarm ARGS`` in a session of its own (stderr into ``log``), send ``sig`` to it
+    (its pid only) once ``started(stderr so far)``, and return its exit code, stderr lines and
+    its session's process count at that moment; then wait (up to 20 s) for the session to
+    empty, and kill and fail on what is left."""
+    with open(log, "w") as err:
+        proc = subprocess.Popen([sys.executable, "-m", "flexarm_ros.cli", *args],
+                                stdout=subprocess.DEVNULL, stderr=err, start_new_session=True)
+    try:
+        deadline = time.monotonic() + 240
+        while proc.poll() is None and not started(log.read_text()) and time.monotonic() < deadline:
+            time.sleep(0.05)
+        assert proc.poll() is None, "the run ended before the signal"
+        running = len(session_processes(proc.pid))
+        proc.send_signal(sig)
+        proc.wait(timeout=120)
+        return proc.returncode, log.read_text().strip().splitlines(), running
+    finally:
+        for _ in range(200):  # Ray's processes leave within a few seconds of the driver
+            if not session_processes(proc.pid):
+                break
+            time.sleep(0.1)
+        else:
+            left = session_processes(proc.pid)
+            for pid in left:  # this run's own processes, by pid
+                os.kill(pid, signal.SIGKILL)
+            pytest.fail(f"processes of the run left 20 s after it (exit {proc.returncode}): "
+                        f"{[c.strip()[:80] for c in left.values()]}; its stderr ended "
+                        f"{log.read_text()[-3000:]}")
+
+
+@pytest.mark.parametrize("sig, code, word", [(signal.SIGTERM, 143, "terminated"),
+                                             (signal.SIGINT, 130, "interrupted")])
+def test_a_signalled_batch_shuts_down_the_ray_it_started(tmp_path, sig, code, word):
+    pytest.importorskip("ray")
+    import yaml
+
+    grid = tmp_path / "g.yaml"
+    grid.write_text(yaml.safe_dump({**CHEAP, "grid": {
+        "theta1_end": [30.0 + 10.0 * i for i in range(12)], "theta2_start": [45.0],
+        "theta2_end": [50.0], "duration": [3.0]}}))
+    journal = tmp_path / "lib" / "items.jsonl"
+    rc, err, running = signalled_run(
+        ["batch", "--grid", str(grid), "--out", str(tmp_path / "lib"), "--workers", "1"],
+        lambda _: journal.is_file() and journal.read_bytes().count(b"\n") >= 1, sig,
+        tmp_path / "err.txt")
+    assert running >= 4  # the driver, gcs_server, raylet, a worker: Ray was up
+    assert rc == code and err[-1] == f"flexarm: {word}", err[-5:]
+    assert 1 <= journal.read_bytes().count(b"\n") < 12  # mid-run, finished items kept
+
+
+def test_sigterm_ends_flexarm_plan_like_ctrl_c(tmp_path):
+    motion = tmp_path / "m.yaml"
+    motion.write_text("duration: 3.0\ndrives:\n  theta1: {law: cycloidal, start: 0, end: 90}\n"
+                      "  theta2: {law: cycloidal, start: 45, end: 50}\n  theta4y: 135.0\n")
+    rc, err, running = signalled_run(
+        ["plan", "--motion", str(motion), "--n", "2", "--no-baseline", "--preset", "paper",
+         "--max-evaluations", "100000", "--out", str(tmp_path / "plan")],
+        lambda text: "evaluation" in text, signal.SIGTERM, tmp_path / "err.txt")
+    assert running >= 2  # flexarm and its figure processes
+    assert rc == 143 and err[-1] == "flexarm: terminated", err[-5:]
+    assert not any("Traceback" in line for line in err)
+

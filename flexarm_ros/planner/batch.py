@@ -11,7 +11,9 @@ imported here only, when a batch runs: the rest of the package does not pay its 
 from __future__ import annotations
 
 import os
+import signal
 import sys
+import threading
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -137,7 +139,9 @@ def run_batch(grid: Grid, out: str | Path, *, address: str | None = None,
     this package installed); None starts a local Ray with ``workers`` CPUs (default: the
     machine's cores). If Ray is already initialised in this process (a test, a notebook), that
     Ray is used and left running. Each finished item is written at once; the columnar file is
-    rewritten at the end (also after Ctrl-C: the finished items are kept)."""
+    rewritten at the end (also after Ctrl-C: the finished items are kept), and a Ray started
+    here is shut down on every way out (end, exception, Ctrl-C, SIGTERM with the caller's
+    handler raising as ``flexarm``'s does)."""
     import ray  # lazily: only a batch pays Ray's import
 
     start = time.perf_counter()
@@ -149,6 +153,11 @@ def run_batch(grid: Grid, out: str | Path, *, address: str | None = None,
         report.wall_time = time.perf_counter() - start
         return report
     started = not ray.is_initialized()
+    # ray.init replaces SIGTERM's handler with sys.exit from inside its calls (on 08c2785 a
+    # SIGTERM exited 1 with a C++ stack and left Ray's agents running): the caller's handler
+    # (flexarm's raises like Ctrl-C) is put back, so SIGTERM reaches the finally below
+    sigterm = (signal.getsignal(signal.SIGTERM)
+               if threading.current_thread() is threading.main_thread() else None)
     if started:
         options = {"include_dashboard": False, "log_to_driver": False,
                    "logging_level": "ERROR", **(ray_options or {})}
@@ -158,6 +167,8 @@ def run_batch(grid: Grid, out: str | Path, *, address: str | None = None,
             # busy machine; `nice -n 10 flexarm batch` runs them at 10)
             options.setdefault("_system_config", {"worker_niceness": os.nice(0)})
             ray.init(num_cpus=workers or os.cpu_count() or 1, **options)
+        if sigterm is not None:
+            signal.signal(signal.SIGTERM, sigterm)
     progress = Progress(len(todo), write)
     pending: dict[Any, LibraryItem] = {}
     try:
@@ -175,8 +186,9 @@ def run_batch(grid: Grid, out: str | Path, *, address: str | None = None,
                     outcome = _failed_outcome(item, exc)
                 _record(report, lib, outcome, progress)
     finally:
-        for ref in pending:
-            ray.cancel(ref, force=True)
+        if not started:  # a Ray of the caller's runs on: stop this batch's tasks in it
+            for ref in pending:
+                ray.cancel(ref, force=True)
         report.columns_file = lib.write_columns()
         report.wall_time = time.perf_counter() - start
         if started:

@@ -479,3 +479,34 @@ def test_sigterm_ends_flexarm_plan_like_ctrl_c(tmp_path):
     assert rc == 143 and err[-1] == "flexarm: terminated", err[-5:]
     assert not any("Traceback" in line for line in err)
 
+# --------------------------------------------------------------------------------------------
+# Tasks: a position of 1e308 m
+# --------------------------------------------------------------------------------------------
+@pytest.mark.parametrize("field, task", [
+    ("motions[0].goal.position", {"start": {"position": [2.3, -0.5, 1.8]}, "motions": [
+        {"type": "LIN", "goal": {"position": [1e308, 0.5, 1.8]}, "duration": 4.0}]}),
+    ("start.position", {"start": {"position": [2.3, "1e308", 1.8]}, "motions": [
+        {"type": "LIN", "goal": {"position": [2.3, 0.5, 1.8]}, "duration": 4.0}]}),
+    ("motions[0].interim", {"start": {"position": [2.3, -0.5, 1.8]}, "motions": [
+        {"type": "CIRC", "interim": [-1e308, 0.0, 1.8], "goal": {"position": [2.3, 0.5, 1.8]},
+         "duration": 4.0}]}),
+])
+def test_a_task_position_of_1e308_is_refused_in_one_line_naming_the_field(tmp_path, capsys,
+                                                                          field, task):
+    import yaml
+
+    path = tmp_path / "far.yaml"
+    path.write_text(yaml.safe_dump(task))
+    with pytest.raises(SystemExit) as info:
+        main(["plan", "--task", str(path), "--n", str(N), "--out", str(tmp_path / "o")])
+    err = capsys.readouterr().err.strip().splitlines()
+    assert info.value.code == 2 and len(err) == 1, err
+    assert f"task(far.yaml).{field}" in err[0] and "1000 m" in err[0], err
+
+
+def test_a_path_waypoint_of_1e308_is_refused_naming_it():
+    from flexarm_ros.planner.tasks import TaskError, task_from_points
+
+    with pytest.raises(TaskError, match=r"path\.poses\[1\]\.pose\.position: .* beyond 1000 m"):
+        task_from_points(np.array([[2.3, 0.0, 1.8], [1e308, 0.0, 1.8]]), max_trans_vel=1.0,
+                         max_trans_acc=1.0)

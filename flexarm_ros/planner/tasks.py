@@ -183,13 +183,29 @@ class Task:
     description: str = ""
 
 
+MAX_POSITION_M = 1e3
+"""Largest coordinate of a position in a task (m, {0}): far beyond any arm's reach (a goal out
+of reach is refused by the inverse kinematics), and small enough that a path's length and its
+node count stay finite (1e308 made the length infinite: "cannot convert float infinity")."""
+
+
 def _array(values: tuple[float, ...] | None) -> np.ndarray | None:
     return None if values is None else np.array(values, float)
 
 
+def _position(f: Fields, key: str) -> np.ndarray | None:
+    """The position ``key`` of ``f`` (3 finite numbers, m), each within :data:`MAX_POSITION_M`."""
+    v = _array(f.numbers(key, 3))
+    if v is not None and np.max(np.abs(v)) > MAX_POSITION_M:
+        raise TaskError(f"{f.path}.{key}: {v.tolist()} has a coordinate beyond "
+                        f"{MAX_POSITION_M:g} m; give a position of P (m, base frame) within "
+                        "the robot's reach")
+    return v
+
+
 def _goal(data: Any, path: str) -> Goal:
     f = Fields(data, path, ("position", "orientation", "joints_deg"))
-    pos, quat = _array(f.numbers("position", 3)), _array(f.numbers("orientation", 4))
+    pos, quat = _position(f, "position"), _array(f.numbers("orientation", 4))
     joints = f.data.get("joints_deg")
     if quat is not None:
         if np.linalg.norm(quat) < 1e-9:
@@ -238,7 +254,7 @@ def parse_task(data: Any, where: str = "task") -> Task:
         if "goal" not in c.data:
             raise TaskError(f"{p}.goal: missing; give position: [x, y, z] (m) or joints_deg")
         goal = _goal(c.data["goal"], p + ".goal")
-        interim, center = _array(c.numbers("interim", 3)), _array(c.numbers("center", 3))
+        interim, center = _position(c, "interim"), _position(c, "center")
         if kind == "CIRC" and (interim is None) == (center is None):
             raise TaskError(f"{p}: a CIRC needs exactly one of interim: [x, y, z] or center")
         if kind != "CIRC" and (interim is not None or center is not None):
@@ -556,6 +572,10 @@ def task_from_points(points: np.ndarray, *, max_trans_vel: float, max_trans_acc:
     if not np.all(np.isfinite(pts)):
         k = int(np.argwhere(~np.isfinite(pts))[0, 0])
         raise TaskError(f"{where}.poses[{k}].pose.position: not finite")
+    if np.any(np.abs(pts) > MAX_POSITION_M):
+        k = int(np.argwhere(np.abs(pts) > MAX_POSITION_M)[0, 0])
+        raise TaskError(f"{where}.poses[{k}].pose.position: {pts[k].tolist()} has a coordinate "
+                        f"beyond {MAX_POSITION_M:g} m; give waypoints within the robot's reach")
     for k in range(1, len(pts)):
         if np.linalg.norm(pts[k] - pts[k - 1]) < 1e-6:
             raise TaskError(f"{where}.poses[{k}]: the same position as poses[{k - 1}] (a LIN of "

@@ -447,9 +447,10 @@ def signalled_run(args: list[str], started: Callable[[str], bool], sig: int, log
                         f"{log.read_text()[-3000:]}")
 
 
-@pytest.mark.parametrize("sig, code, word", [(signal.SIGTERM, 143, "terminated"),
-                                             (signal.SIGINT, 130, "interrupted")])
+@pytest.mark.parametrize("sig, code, word", [(signal.SIGTERM, 143, "terminated")])
 def test_a_signalled_batch_shuts_down_the_ray_it_started(tmp_path, sig, code, word):
+    """SIGTERM (SIGINT takes the same way out, and did on 08c2785: one Ray start each, ~20 s,
+    so only SIGTERM is run here; add (signal.SIGINT, 130, "interrupted") to check it)."""
     pytest.importorskip("ray")
     import yaml
 

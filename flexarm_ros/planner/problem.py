@@ -37,6 +37,7 @@ import threading
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, replace
+from typing import Any
 
 import numpy as np
 
@@ -159,14 +160,7 @@ class Problem:
     def start_equilibrium(self, theta: np.ndarray) -> np.ndarray:
         """Static equilibrium of the flexible coordinates at the drive angles ``theta`` (cached:
         with a pinned start it never changes)."""
-        key = theta.tobytes()
-        with self._lock:
-            phi0 = self._phi0.get(key)
-        if phi0 is None:
-            phi0 = static_equilibrium(self.model, theta)
-            with self._lock:
-                phi0 = self._phi0.setdefault(key, phi0)
-        return phi0
+        return self._cached(self._phi0, theta, static_equilibrium)
 
     def simulate(self, x: np.ndarray, *, moments: bool = False) -> Simulation:
         """Simulate the corrected drives from the static equilibrium at their start pose; for the
@@ -207,13 +201,18 @@ class Problem:
     def rest_state(self, theta: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """:func:`~flexarm_ros.execution.metrics.rest_state` at the drive angles ``theta``
         (cached): where the arm settles after the motion."""
+        return self._cached(self._rest, theta, rest_state)
+
+    def _cached(self, cache: dict, theta: np.ndarray, compute: Callable) -> Any:
+        """``compute(model, theta)`` kept in ``cache`` by the angles' bytes (computed outside
+        the lock; of two threads computing the same entry the first to store it wins)."""
         key = theta.tobytes()
         with self._lock:
-            found = self._rest.get(key)
+            found = cache.get(key)
         if found is None:
-            found = rest_state(self.model, theta)
+            found = compute(self.model, theta)
             with self._lock:
-                found = self._rest.setdefault(key, found)
+                found = cache.setdefault(key, found)
         return found
 
     def errors(self, sim: Simulation) -> np.ndarray:

@@ -8,6 +8,7 @@ import os
 import sys
 from pathlib import Path
 
+from flexarm_ros.description.fields import read_yaml
 from flexarm_ros.errors import ConfigError
 
 PAPER_ARM = "robots/paper_arm/flexible.yaml"
@@ -71,14 +72,11 @@ def default_motion_file(spec: str | Path | None) -> Path | None:
 
 
 def _spec_motion(spec: Path) -> Path | None:
-    """The ``motion:`` entry of the spec file ``spec`` as a path (None: it names none)."""
-    import yaml
-
-    try:
-        data = yaml.safe_load(spec.read_text(encoding="utf-8")) if spec.is_file() else None
-    except (OSError, UnicodeDecodeError, yaml.YAMLError):
-        return None  # the spec's own loader reports what is wrong with it
-    value = data.get("motion") if isinstance(data, dict) else None
+    """The ``motion:`` entry of the spec file ``spec`` as a path (None: it names none, or there
+    is no such file; a file that is not a YAML mapping is refused as the spec's loader does)."""
+    if not spec.is_file():
+        return None
+    value = read_yaml(spec, "flexible-link spec").get("motion")
     if value is None:
         return None
     if not isinstance(value, str):

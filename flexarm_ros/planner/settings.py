@@ -193,14 +193,14 @@ rad/s^2; m/s, m/s^2 for a prismatic drive)."""
 
 
 def settings_with_overrides(preset: str | PlanSettings, overrides: Mapping[str, Any] | None = None,
-                            *, where: str = "plan", preset_field: str = "preset") -> PlanSettings:
+                            *, preset_field: str = "preset") -> PlanSettings:
     """``preset`` (a name of :data:`PRESETS`, or settings) with the ``overrides`` that are set.
 
     ``overrides`` maps fields of :class:`PlanSettings` to values; None leaves the preset's value.
     ``drives`` may be a comma-separated string of URDF joint names. ``max_velocity`` and
     ``max_acceleration`` (:data:`LIMIT_OVERRIDES`) set one limit for every drive, replacing the
     preset's. The result passes :class:`PlanSettings`' rule table; every error is one
-    :class:`ConfigError` line naming ``where.field`` (an unknown preset: ``preset_field``), the
+    :class:`ConfigError` line naming ``plan.field`` (an unknown preset: ``preset_field``), the
     value and the fix."""
     if isinstance(preset, str):
         if preset not in PRESETS:
@@ -210,7 +210,7 @@ def settings_with_overrides(preset: str | PlanSettings, overrides: Mapping[str, 
     known = {f.name for f in fields(PlanSettings)}
     unknown = sorted(set(given) - known - set(LIMIT_OVERRIDES))
     if unknown:
-        raise ConfigError(f"{where}: unknown setting(s) {unknown}; known are "
+        raise ConfigError(f"plan: unknown setting(s) {unknown}; known are "
                           f"{sorted(known | set(LIMIT_OVERRIDES))}")
     vel, acc = (given.pop(k, None) for k in LIMIT_OVERRIDES)
     if vel is not None or acc is not None:
@@ -219,7 +219,4 @@ def settings_with_overrides(preset: str | PlanSettings, overrides: Mapping[str, 
                                  (float(acc),) if acc is not None else lim.acceleration)
     if isinstance(given.get("drives"), str):
         given["drives"] = tuple(d.strip() for d in given["drives"].split(",") if d.strip())
-    try:
-        return replace(preset, **given)
-    except ConfigError as exc:
-        raise ConfigError(str(exc).replace("plan.", f"{where}.", 1)) from None
+    return replace(preset, **given)

@@ -409,6 +409,21 @@ def cmd_urdf(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_compile(args: argparse.Namespace) -> int:
+    """``flexarm compile``: every kernel compiled (or found in the cache) now."""
+    from flexarm_ros.warmup import cache_location, kernels_cached, warm_up
+
+    cached = kernels_cached()
+    if cached and not args.force:
+        print(f"kernels ready (cached in {cache_location()})")
+        return 0
+    print("compiling the model's kernels for this machine (once after an install; 1-3 min) ...",
+          flush=True)
+    wall = warm_up(main, lambda line: print(line, flush=True))
+    print(f"kernels ready in {wall:.0f} s (cached in {cache_location() or 'numba cache'})")
+    return 0
+
+
 def cmd_report(args: argparse.Namespace) -> int:
     from flexarm_ros.report import write_report
 
@@ -508,7 +523,19 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("bag", help="bag directory (bags/simulator_...) or its .mcap file")
     r.add_argument("--out", help="output directory (default: BAG/report)")
     r.set_defaults(func=cmd_report)
+    c = sub.add_parser("compile", help="compile the model's kernels now (the set-up does it)")
+    c.add_argument("--force", action="store_true", help="run the warm-up even if cached")
+    c.set_defaults(func=cmd_compile)
+    _add_ros_parser(sub)
     return p
+
+
+def _add_ros_parser(sub: argparse._SubParsersAction) -> None:
+    """``flexarm ros ...`` (:mod:`flexarm_ros.nodes.ros_cli`); rclpy is imported by its verbs
+    only, so the other commands start without it."""
+    from flexarm_ros.nodes import ros_cli
+
+    ros_cli.add_parser(sub)
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -516,6 +543,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     args = parser.parse_args(argv)
     if getattr(args, "n", None) is not None and args.n < 0:
         parser.error(f"--n: {args.n} must be >= 0")
+    if args.func in (cmd_simulate, cmd_plan, cmd_batch, cmd_train):
+        from flexarm_ros.warmup import notice_if_cold
+
+        notice_if_cold(args.command)
     try:
         return args.func(args)
     except Exception as exc:

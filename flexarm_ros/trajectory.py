@@ -105,6 +105,25 @@ class JointTrajectory:
             w.writerow(header)
             w.writerows(np.round(rows, 12).tolist())
 
+    @staticmethod
+    def from_csv(path: str | Path) -> JointTrajectory:
+        """The trajectory :meth:`to_csv` wrote (``trajectory.csv`` of ``flexarm plan``), checked
+        as every trajectory is; a file of another layout raises :class:`TrajectoryError`
+        naming what is wrong."""
+        with open(path, newline="") as fh:
+            rows = list(csv.reader(fh))
+        if not rows or not rows[0] or rows[0][0] != "t_s" or (len(rows[0]) - 1) % 4:
+            raise TrajectoryError(f"{path}: not a trajectory CSV of flexarm plan (header t_s, "
+                                  "then <joint>_pos/_vel/_acc/_effort columns)")
+        nj = (len(rows[0]) - 1) // 4
+        names = [h.removesuffix("_pos_rad") for h in rows[0][1:1 + nj]]
+        try:
+            data = np.array(rows[1:], dtype=float).reshape(-1, 1 + 4 * nj)
+        except ValueError as exc:
+            raise TrajectoryError(f"{path}: every row needs {1 + 4 * nj} numbers ({exc})") from None
+        cols = [data[:, 1 + i * nj:1 + (i + 1) * nj] for i in range(4)]
+        return JointTrajectory(data[:, 0], *cols, joint_names=tuple(names))
+
 
 def sample_times(duration: float, rate_hz: float) -> np.ndarray:
     """The sampling instants of a published trajectory: 0, 1/rate, ... up to ``duration``, plus

@@ -30,6 +30,8 @@
   <!-- mcap (the MCAP writer) has no rosdep key: pip install mcap (see README) -->
   <exec_depend>python3-numba</exec_depend>
   <exec_depend>urdfdom_py</exec_depend>
+  <exec_depend>launch</exec_depend>
+  <exec_depend>launch_ros</exec_depend>
 
   <test_depend>python3-pytest</test_depend>
 

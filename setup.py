@@ -41,6 +41,7 @@ setup(
         ("share/" + PACKAGE + "/config/grids", _files("config/grids", "*.yaml")),
         *[("share/" + PACKAGE + "/" + str(d.relative_to(HERE)), _files(str(d.relative_to(HERE))))
           for d in sorted((HERE / "config" / "robots").iterdir()) if d.is_dir()],
+        ("share/" + PACKAGE + "/launch", _files("launch", "*.launch.py")),
         ("lib/" + PACKAGE, [f"scripts/ros/{name}" for name in ROS_EXECUTABLES]),
     ],
     package_data={PACKAGE: ["recorder/interfaces/share/*/msg/*.msg"]},

@@ -58,6 +58,16 @@ def shipped(value: str | Path, kind: str, what: str) -> Path:
                       f"({', '.join(names)} in {base / kind})")
 
 
+def robot_spec(value: str | Path | None, what: str) -> Path | None:
+    """The flexible-link spec a user names (a node's ``manipulator_config``): a spec file, a
+    robot directory (its ``flexible.yaml``) or a shipped robot's name (``ur5_flexible``), as
+    :func:`shipped` finds them; None or "" is the paper arm (None)."""
+    if not value:
+        return None
+    p = shipped(value, "robots", what)
+    return p / "flexible.yaml" if p.is_dir() else p
+
+
 def default_motion_file(spec: str | Path | None) -> Path | None:
     """The motion a robot runs unless told otherwise: the spec's ``motion:`` (a path relative to
     the spec; the paper arm names ``motions/paper_90.yaml``), else ``motion.yaml`` next to it;

@@ -33,6 +33,7 @@ from typing import Any
 import yaml
 
 from flexarm_ros.description.motion import DRIVES, Motion, parse_motion
+from flexarm_ros.description.paths import shipped
 from flexarm_ros.errors import ConfigError
 
 MAX_DURATION_S = 1e4
@@ -177,7 +178,7 @@ def motion_from(values: Mapping[str, Any], bounds: InputBounds = InputBounds(),
     and a label for logs."""
     path = values["motion_file"]
     if path:
-        p = Path(path).expanduser()
+        p = shipped(path, "motions", "motion_file")
         text = read_text_file(p, "motion_file", bounds.max_file_bytes)
         data = load_mapping(text, f"motion_file({p.name})",
                             InputBounds(bounds.max_file_bytes, bounds.max_depth, bounds.max_aliases,

@@ -11,7 +11,6 @@ import math
 import sys
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
-from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -20,7 +19,7 @@ from rclpy.node import Node
 from rclpy.utilities import remove_ros_args
 
 from flexarm_ros.description.motion import load_motion
-from flexarm_ros.description.paths import default_motion_file
+from flexarm_ros.description.paths import default_motion_file, robot_spec
 from flexarm_ros.description.spec import ManipulatorConfig, load_manipulator
 from flexarm_ros.errors import ConfigError
 from flexarm_ros.execution.validation import PositionLimits
@@ -65,8 +64,7 @@ def manipulator_from(values: Mapping[str, Any]) -> ManipulatorConfig:
     """The manipulator of ``manipulator_config`` ("" = shipped) and ``robot_description`` (the
     URDF text as robot_state_publisher takes it; "" = the spec's URDF) with ``n`` (-1 = the
     file's) and ``variant`` ("" = the file's)."""
-    path = values["manipulator_config"] or None
-    cfg = load_manipulator(Path(path).expanduser() if path else None,
+    cfg = load_manipulator(robot_spec(values["manipulator_config"], "manipulator_config"),
                            urdf=values.get("robot_description") or None)
     changes: dict[str, Any] = {}
     if values["n"] >= 0:
@@ -126,7 +124,7 @@ def initial_positions(values: Mapping[str, Any], model: Any) -> np.ndarray:
     if values["initial_positions_deg"]:
         return drive_positions(values["initial_positions_deg"], "initial_positions_deg",
                                drives, prismatic)
-    path = default_motion_file(values["manipulator_config"] or None)
+    path = default_motion_file(robot_spec(values["manipulator_config"], "manipulator_config"))
     if path is None:
         return np.zeros(len(drives))
     motion = load_motion(path, drives=drives, prismatic=prismatic)

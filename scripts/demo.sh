@@ -8,3 +8,4 @@ cd "$(dirname "$0")/.."
 flexarm simulate --out out/paper_90.csv --plot out/paper_90.png
 flexarm plan --preset paper --out out/plan_paper
 flexarm plan --preset full --out out/plan_full
+echo "next: . .venv/bin/activate (flexarm, planner, simulator on the PATH); flexarm --help"

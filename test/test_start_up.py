@@ -11,6 +11,7 @@ processes (by design).
 from __future__ import annotations
 
 import json
+import os
 import subprocess
 import sys
 import textwrap
@@ -171,3 +172,31 @@ def test_ctrl_c_during_a_plan_ends_it_and_its_figure_processes(tmp_path):
     while group() and time.monotonic() < deadline:
         time.sleep(0.1)
     assert not group(), f"processes left in the group: {group()}"
+
+
+def test_a_cold_kernel_cache_is_told_before_the_command_compiles(tmp_path):
+    """``kernels_cached`` reads numba's own cache index: an empty cache directory is cold, and
+    the CLI's notice is then one line naming ``flexarm compile``; a cache holding the integrator
+    compiled from this source (by a 0.05 s simulation here) is warm, and nothing is said."""
+    import contextlib
+    import io
+
+    from flexarm_ros.description.motion import paper_motion
+    from flexarm_ros.description.spec import paper_config
+    from flexarm_ros.model import build_model, simulate
+    from flexarm_ros.warmup import kernels_cached, notice_if_cold
+
+    probe = ("from flexarm_ros.warmup import kernels_cached, notice_if_cold; import sys; "
+             "sys.stdout.write(repr(kernels_cached())); notice_if_cold('plan')")
+    cold = subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True,
+                          env={**os.environ, "NUMBA_CACHE_DIR": str(tmp_path / "cold")})
+    assert cold.stdout == "False", cold.stderr
+    lines = cold.stderr.strip().splitlines()
+    assert len(lines) == 1 and "compiling" in lines[0] and "flexarm compile" in lines[0]
+
+    simulate(build_model(paper_config().with_flexible(n=1)), paper_motion(), t_end=0.05)
+    assert kernels_cached() is True
+    told = io.StringIO()
+    with contextlib.redirect_stderr(told):
+        notice_if_cold("plan")
+    assert told.getvalue() == ""

@@ -410,18 +410,10 @@ def cmd_urdf(args: argparse.Namespace) -> int:
 
 
 def cmd_compile(args: argparse.Namespace) -> int:
-    """``flexarm compile``: every kernel compiled (or found in the cache) now."""
-    from flexarm_ros.warmup import cache_location, kernels_cached, warm_up
+    """``flexarm compile``: :func:`flexarm_ros.warmup.compile_command`."""
+    from flexarm_ros.warmup import compile_command
 
-    cached = kernels_cached()
-    if cached and not args.force:
-        print(f"kernels ready (cached in {cache_location()})")
-        return 0
-    print("compiling the model's kernels for this machine (once after an install; 1-3 min) ...",
-          flush=True)
-    wall = warm_up(main, lambda line: print(line, flush=True))
-    print(f"kernels ready in {wall:.0f} s (cached in {cache_location() or 'numba cache'})")
-    return 0
+    return compile_command(args.force, main)
 
 
 def cmd_report(args: argparse.Namespace) -> int:
@@ -526,16 +518,10 @@ def build_parser() -> argparse.ArgumentParser:
     c = sub.add_parser("compile", help="compile the model's kernels now (the set-up does it)")
     c.add_argument("--force", action="store_true", help="run the warm-up even if cached")
     c.set_defaults(func=cmd_compile)
-    _add_ros_parser(sub)
-    return p
-
-
-def _add_ros_parser(sub: argparse._SubParsersAction) -> None:
-    """``flexarm ros ...`` (:mod:`flexarm_ros.nodes.ros_cli`); rclpy is imported by its verbs
-    only, so the other commands start without it."""
-    from flexarm_ros.nodes import ros_cli
+    from flexarm_ros.nodes import ros_cli  # rclpy is imported by its verbs only
 
     ros_cli.add_parser(sub)
+    return p
 
 
 def main(argv: Sequence[str] | None = None) -> int:

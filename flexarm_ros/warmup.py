@@ -67,6 +67,18 @@ def warm_up(run: Callable[[list[str]], int], log: Callable[[str], None]) -> floa
     return time.perf_counter() - start
 
 
+def compile_command(force: bool, run: Callable[[list[str]], int]) -> int:
+    """``flexarm compile [--force]``: the warm-up unless the cache is warm already."""
+    if kernels_cached() and not force:
+        print(f"kernels ready (cached in {cache_location()})")
+        return 0
+    print("compiling the model's kernels for this machine (once after an install; 1-3 min) ...",
+          flush=True)
+    wall = warm_up(run, lambda line: print(line, flush=True))
+    print(f"kernels ready in {wall:.0f} s (cached in {cache_location() or 'numba cache'})")
+    return 0
+
+
 def notice_if_cold(command: str) -> None:
     """One line on stderr before a command that will compile the kernels first."""
     if kernels_cached() is False:

@@ -30,7 +30,9 @@ SYSTEM_KEYS = {
 }
 PIP_ONLY = {"mcap", "ray"}  # no rosdep key exists: the README says `pip install mcap`, `pip install ray`
 # ROS packages of Jazzy (geometry2) used where installed; the PyPI wheels lack them
-OPTIONAL_ROS = {"tf2_msgs"}
+OPTIONAL_ROS = {"tf2_msgs", "launch", "launch_ros"}
+"""ROS packages a ROS install has and the PyPI wheels lack: tf2_msgs (``/tf`` live), launch and
+launch_ros (``ros2 launch flexarm_ros flexarm.launch.py``; tested in ``test_launch_file.py``)."""
 
 
 def _imports() -> set[str]:

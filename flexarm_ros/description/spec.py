@@ -92,6 +92,18 @@ class Payload:
 
 
 @dataclass(frozen=True)
+class ElasticJoint:
+    """Joint (gearbox) elasticity of a drive: a spring-damper between the motor, whose position
+    follows the command (eq. 6), and the link, which is free to lag it: one more flexible
+    coordinate ``<joint>_elastic`` about (along) the joint's axis, a one-coordinate sde at the
+    drive. ``stiffness`` N m/rad (N/m for a prismatic joint), ``damping`` N m s/rad (N s/m)."""
+
+    joint: str
+    stiffness: float
+    damping: float = 0.0
+
+
+@dataclass(frozen=True)
 class EndPoint:
     """The end point P: a point ``offset`` (m) in the URDF frame ``frame``."""
 
@@ -135,6 +147,7 @@ class ManipulatorConfig:
     payload: Payload | None = None
     drives: tuple[str, ...] = ()
     urdf_source: str = "<string>"
+    elastic_joints: tuple[ElasticJoint, ...] = ()  # spec ``flexible_joints:``
 
     def with_flexible(self, **changes: Any) -> ManipulatorConfig:
         """A copy with the ``flexible:`` defaults replaced (e.g. ``n=10``) for every link (the
@@ -320,7 +333,8 @@ def load_manipulator(path: str | Path | None = None, *, urdf: str | None = None)
     p = Path(path) if path else default_config_dir() / PAPER_ARM
     data = read_yaml(p, "flexible-link spec")
     f = Fields(data, "spec", ("description", "urdf", "motion", "gravity", "drives", "end_point",
-                              "payload", "material", "flexible", "flexible_links", "integrator"))
+                              "payload", "material", "flexible", "flexible_links", "integrator",
+                              "flexible_joints"))
     if urdf is not None:
         text, source = (urdf, "<robot_description>") if urdf.lstrip().startswith("<") else \
             _urdf_text(urdf, Path.cwd(), "urdf")
@@ -365,9 +379,22 @@ def load_manipulator(path: str | Path | None = None, *, urdf: str | None = None)
             tolerance=it.number("tolerance", b.tolerance, positive=True),
             max_iterations=it.integer("max_iterations", b.max_iterations, minimum=1)),
         gravity=f.vector("gravity", (0.0, 0.0, -9.81)), end_point=end_point, payload=payload,
-        drives=tuple(drives), urdf_source=source)
+        drives=tuple(drives), urdf_source=source,
+        elastic_joints=parse_elastic_joints(f.sub("flexible_joints"), "flexible_joints")
+        if f.has("flexible_joints") else ())
     validate(cfg)
     return cfg
+
+
+def parse_elastic_joints(data: Any, path: str) -> tuple[ElasticJoint, ...]:
+    """``flexible_joints: {JOINT: {stiffness: c, damping: d}}`` (URDF joint names of drives;
+    SI: N m/rad and N m s/rad, N/m and N s/m for a prismatic joint)."""
+    joints = []
+    for name in Fields(data, path, None).data:
+        e = Fields(Fields(data, path, None).sub(name), f"{path}.{name}", ("stiffness", "damping"))
+        joints.append(ElasticJoint(str(name), e.number("stiffness", positive=True),
+                                   e.number("damping", 0.0, nonneg=True)))
+    return tuple(joints)
 
 
 def parse_payload(data: Any, path: str) -> Payload:

@@ -29,7 +29,7 @@ from __future__ import annotations
 
 import threading
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Any
 
 import numpy as np
@@ -148,7 +148,8 @@ class RfeModel:
         """The same arm with every flexible link rigid (n = 0: one rfe per link, no flexible
         coordinate; payload, drives and P as here): the rigid arm whose path is the desired one
         (eq. 7). Built once per model."""
-        return self._variant("rigid", lambda: build_model(self.config.with_flexible(n=0)))
+        return self._variant("rigid", lambda: build_model(
+            replace(self.config.with_flexible(n=0), elastic_joints=())))
 
     def with_payload(self, payload: Payload | None) -> RfeModel:
         """The same arm carrying ``payload`` instead of its config's payload: this model itself
@@ -303,6 +304,38 @@ class RfeBuilder:
                                        np.ndarray]] = {}
         self.stiffness: dict[str, float] = {}  # per flexible coordinate: c of its sde
         self.damping: dict[str, float] = {}  # and d
+        self.elastic = {e.joint: e for e in cfg.elastic_joints}
+        for name in self.elastic:
+            j = self.robot.joint_map.get(name)
+            if j is None or j.type not in _MOVABLE:
+                raise ConfigError(f"flexible_joints.{name}: not a movable joint of "
+                                  f"{cfg.urdf_source}; its drives are joints of type {_MOVABLE}")
+
+    def drive_joint(self, joint: Any, body: int, R: np.ndarray, p: np.ndarray, axis: np.ndarray,
+                    child: str, length: float, parent_frame: str,
+                    frame_rotation: np.ndarray | None = None) -> tuple[int, str, str]:
+        """The drive ``joint`` (its coordinate in q) placed at (R, p) in ``body``, moving a new
+        body named ``child``; with joint elasticity (spec ``flexible_joints``) a massless motor
+        body on the drive and the spring-damper coordinate ``<joint>_elastic`` (same axis)
+        between it and ``child``. Returns the child's kernel body, the frame its URDF joint hangs
+        from and that joint's name. ``frame_rotation``: the URDF joint frame in the drive's
+        body frame (identity unless the body is an rfe with beam axes)."""
+        prismatic = joint.type == "prismatic"
+        elastic = self.elastic.get(joint.name)
+        if elastic is None:
+            k = self.chain.add(joint.name, body, R, p, axis, prismatic, child, length)
+            self.chain.q_names.append(joint.name)
+            return k, parent_frame, joint.name
+        motor = f"{joint.name}_motor"
+        k0 = self.chain.add(joint.name, body, R, p, axis, prismatic, motor)
+        self.chain.q_names.append(joint.name)
+        self.frames[motor] = Frame(motor, k0, np.eye(3) if frame_rotation is None else frame_rotation,
+                                   np.zeros(3), parent_frame, joint.name)
+        coord = f"{joint.name}_elastic"
+        k = self.chain.add(coord, k0, np.eye(3), np.zeros(3), axis, prismatic, child, length)
+        self.chain.q_names.append(coord)
+        self.stiffness[coord], self.damping[coord] = elastic.stiffness, elastic.damping
+        return k, motor, coord
 
     def place_child(self, parent_link: str, joint: Any) -> tuple[int, np.ndarray, np.ndarray, str]:
         """Where the joint frame of ``joint`` (anything with a URDF ``origin``) sits: (body,
@@ -345,11 +378,10 @@ class RfeBuilder:
                 self.frames[child] = Frame(child, body, Rj, pj, parent_frame, joint_name, True)
                 chain.lump(body, *_inertial(robot.link_map[child]), Rj, pj)
             else:
-                k = chain.add(joint_name, body, Rj, pj, axis, kind == "prismatic", child)
-                chain.q_names.append(joint_name)
+                k, hung, urdf_joint = self.drive_joint(joint, body, Rj, pj, axis, child, 0.0,
+                                                       parent_frame)
                 chain.lump(k, *_inertial(robot.link_map[child]), eye, np.zeros(3))
-                self.frames[child] = Frame(child, k, eye, np.zeros(3), parent_frame, joint_name,
-                                           False)
+                self.frames[child] = Frame(child, k, eye, np.zeros(3), hung, urdf_joint, False)
             self.visit(child)
 
     def beam_axis(self, name: str) -> tuple[float, np.ndarray]:
@@ -403,12 +435,11 @@ class RfeBuilder:
             chain.lump(body, *_rfe_inertial(b, lengths[0]), Rj @ Rb, pj)
             self.frames[name] = Frame(name, body, Rj, pj, parent_frame, joint.name, True)
         else:
-            k = chain.add(joint.name, body, Rj @ Rb, pj, Rb.T @ axis, joint.type == "prismatic",
-                          name, lengths[0])
-            chain.q_names.append(joint.name)
+            k, hung, urdf_joint = self.drive_joint(joint, body, Rj @ Rb, pj, Rb.T @ axis, name,
+                                                   lengths[0], parent_frame, Rb.T)
             chain.lump(k, *_rfe_inertial(b, lengths[0]), eye, np.zeros(3))
             places.append((k, eye, np.zeros(3)))
-            self.frames[name] = Frame(name, k, Rb.T, np.zeros(3), parent_frame, joint.name, False)
+            self.frames[name] = Frame(name, k, Rb.T, np.zeros(3), hung, urdf_joint, False)
         if n > 0:
             self.sdes(name, settings, L, lengths, places)
         self.segments[name] = (np.concatenate([[0.0], np.cumsum(lengths)[:-1]]), places, Rb)

@@ -399,7 +399,7 @@ def cmd_urdf(args: argparse.Namespace) -> int:
     from flexarm_ros.model import build_model
     from flexarm_ros.model.publish import build_urdf
 
-    text = build_urdf(build_model(_model_config(args)))
+    text = build_urdf(build_model(_model_config(args)), meshes=args.meshes)
     if args.out:
         Path(args.out).parent.mkdir(parents=True, exist_ok=True)
         Path(args.out).write_text(text)
@@ -502,6 +502,9 @@ def build_parser() -> argparse.ArgumentParser:
     u = sub.add_parser("urdf", help="URDF of the discretised arm (joint names = /joint_states)")
     common(u)
     u.add_argument("--out", help="file to write (default: standard output)")
+    u.add_argument("--meshes", choices=("resolve", "path", "keep", "drop"), default="resolve",
+                   help="package:// meshes: as file:// URIs of the installed files (default), "
+                   "as plain paths (MuJoCo), kept as written, or dropped")
     u.set_defaults(func=cmd_urdf)
 
     r = sub.add_parser("report", help="figures and a summary of a recorded simulator run")

@@ -15,10 +15,13 @@ from __future__ import annotations
 
 import copy
 import xml.etree.ElementTree as ET
+from collections.abc import Callable
+from pathlib import Path
 from typing import Any
 
 import numpy as np
 
+from flexarm_ros.errors import ConfigError
 from flexarm_ros.model.dynamics import frame_poses
 from flexarm_ros.model.rfe import RfeModel
 from flexarm_ros.model.urdf import matrix_rpy, rpy_matrix
@@ -88,15 +91,101 @@ def _rfe_visual(link: ET.Element, length: float, section: Any, R: np.ndarray) ->
     ET.SubElement(material, "color", rgba="0.85 0.45 0.1 1")
 
 
-def build_urdf(model: RfeModel, robot_name: str | None = None) -> str:
+def _add_payload(model: RfeModel, root: ET.Element, relative: Callable[[str, str], Any]) -> None:
+    """Lump the config's payload into the published link whose body carries it
+    (:attr:`RfeModel.payload_frame`: on a flexible link the rfe holding its centre of mass, as
+    the model lumps it), its centre and inertia moved from the payload's frame into that
+    link's (undeformed, q = 0) frame; the link's own inertial combined by Steiner's rule."""
+    pl = model.config.payload
+    holder = model.payload_frame or pl.frame
+    el = next(e for e in root.findall("link") if e.get("name") == holder)
+    R, p = relative(holder, pl.frame)  # the payload's frame in the holder's
+    pc = p + R @ np.array(pl.com, float)
+    Ip = R @ np.array(pl.inertia, float) @ R.T
+    m0, c0, I0 = _read_inertial(el)
+    m = m0 + pl.mass
+    c = (m0 * c0 + pl.mass * pc) / m if m > 0 else c0
+    steiner = lambda d: d @ d * np.eye(3) - np.outer(d, d)
+    _set_inertial(el, m, c, I0 + m0 * steiner(c0 - c) + Ip + pl.mass * steiner(pc - c))
+
+
+MESH_MODES = ("resolve", "path", "keep", "drop")
+"""What :func:`build_urdf` does with the user's mesh references: ``resolve`` writes every
+``package://PKG/...`` as the ``file://`` URI of the installed file (what a reader without the ROS
+package needs: RViz, Foxglove, yourdfpy), ``path`` as its plain absolute path (MuJoCo reads no
+URI), ``keep`` leaves them as written,
+``drop`` removes every visual and collision that names a mesh (an engine that reads only the
+dynamics, or cannot read the mesh format: MuJoCo reads no COLLADA .dae)."""
+
+
+def package_share(package: str, urdf_source: str) -> Path | None:
+    """The directory ``package://PACKAGE/`` stands for: the ament index's share directory of
+    PACKAGE (``ament_index_python``, which reads ``AMENT_PREFIX_PATH``), else the nearest
+    directory named PACKAGE above the URDF file (an installed share tree such as
+    example-robot-data's ``cmeel.prefix/share/example-robot-data``), or a ``share/PACKAGE``
+    beside one of those parents; None if neither exists."""
+    try:
+        from ament_index_python.packages import get_package_share_directory
+
+        return Path(get_package_share_directory(package))
+    except (ImportError, LookupError, ValueError, OSError):
+        pass
+    here = Path(urdf_source).resolve() if urdf_source and not urdf_source.startswith("<") else None
+    for parent in (here.parents if here is not None else ()):
+        if parent.name == package:
+            return parent
+        if (parent / "share" / package).is_dir():
+            return parent / "share" / package
+    return None
+
+
+def _meshes(root: ET.Element, mode: str, urdf_source: str) -> None:
+    """Apply :data:`MESH_MODES`' ``mode`` to every mesh of the URDF tree ``root``. Raises
+    :class:`ConfigError` naming a package (or file) that is not found when resolving."""
+    if mode not in MESH_MODES:
+        raise ConfigError(f"meshes: {mode!r} is not one of {list(MESH_MODES)}")
+    if mode == "keep":
+        return
+    for link in root.iter("link"):
+        for tag in ("visual", "collision"):
+            for el in link.findall(tag):
+                mesh = el.find("geometry/mesh")
+                if mesh is None:
+                    continue
+                if mode == "drop":
+                    link.remove(el)
+                    continue
+                name = mesh.get("filename", "")
+                if not name.startswith("package://"):
+                    continue
+                package, _, rest = name[len("package://"):].partition("/")
+                share = package_share(package, urdf_source)
+                if share is None or not (share / rest).is_file():
+                    raise ConfigError(
+                        f"{urdf_source}: link {link.get('name')!r}: mesh {name!r} not found (no "
+                        f"package {package!r} in the ament index (AMENT_PREFIX_PATH) nor above "
+                        "the URDF file); install it, or drop meshes (flexarm urdf --meshes drop)")
+                file = (share / rest).resolve()
+                mesh.set("filename", file.as_uri() if mode == "resolve" else str(file))
+
+
+def build_urdf(model: RfeModel, robot_name: str | None = None, *, meshes: str = "keep") -> str:
     """The URDF text of the discretised ``model``: the user's URDF with the flexible links'
-    rfe chains (joint names as in ``/joint_states``); loads in MuJoCo, urdf_parser_py, yourdfpy."""
+    rfe chains (joint names as in ``/joint_states``); loads in MuJoCo, urdf_parser_py, yourdfpy.
+    Each sde joint carries its damping d (``<dynamics damping>``) and its stiffness c as the
+    SDFormat extension ``<gazebo reference="JOINT"><springStiffness>`` (the URDF itself has no
+    joint spring; Gazebo reads it, other engines from there). The config's payload joins the
+    link whose body carries it in the model (:func:`_add_payload`). ``meshes``: one of
+    :data:`MESH_MODES` (default ``keep``: what the nodes publish as ``robot_description``)."""
     root = ET.fromstring(model.config.urdf)
     if robot_name:
         root.set("name", robot_name)
+    _meshes(root, meshes, model.config.urdf_source)
     links = {el.get("name"): el for el in root.findall("link")}
     joints = {el.get("name"): el for el in root.findall("joint")}
     K = model.kernel
+    springs = {name: (float(c), float(d)) for name, c, d in
+               zip(model.flex_names, model.stiffness, model.damping)}
     poses0 = frame_poses(model, np.zeros(model.nq))  # at q = 0 a joint's origin is its child's pose
 
     def relative(parent: str, child: str) -> tuple[np.ndarray, np.ndarray]:
@@ -127,6 +216,11 @@ def build_urdf(model: RfeModel, robot_name: str | None = None) -> str:
             _origin(el, *relative(frame.parent, name))
             ET.SubElement(el, "axis", xyz=_f(K.axis[kj]))
             ET.SubElement(el, "limit", lower="-0.5", upper="0.5", effort="10000", velocity="10")
+            c, d = springs[frame.joint]
+            ET.SubElement(el, "dynamics", damping=f"{d:.17g}", friction="0")
+            gz = ET.SubElement(root, "gazebo", reference=frame.joint)  # SDFormat's extension
+            ET.SubElement(gz, "springStiffness").text = f"{c:.17g}"
+            ET.SubElement(gz, "springReference").text = "0"
         for el in joints.values():  # re-attach the link's children to the rfe holding them
             child = el.find("child").get("link")
             f = model.frames.get(child)
@@ -140,16 +234,8 @@ def build_urdf(model: RfeModel, robot_name: str | None = None) -> str:
             origin.set("xyz", _f(p))
             origin.set("rpy", _f(matrix_rpy(R)))
             el.insert(0, origin)
-    pl = model.config.payload
-    if pl is not None:  # the payload joins its frame's link
-        el = next(e for e in root.findall("link") if e.get("name") == pl.frame)
-        m0, c0, I0 = _read_inertial(el)
-        m = m0 + pl.mass
-        pc = np.array(pl.com, float)
-        c = (m0 * c0 + pl.mass * pc) / m if m > 0 else c0
-        steiner = lambda d: d @ d * np.eye(3) - np.outer(d, d)
-        I = I0 + m0 * steiner(c0 - c) + np.array(pl.inertia, float) + pl.mass * steiner(pc - c)
-        _set_inertial(el, m, c, I)
+    if model.config.payload is not None:
+        _add_payload(model, root, relative)
     # frame links without an inertial get the tiny one (MuJoCo: moving bodies need mass)
     for name, el in links.items():
         f = model.frames.get(name)

@@ -140,6 +140,7 @@ class RfeModel:
     p_frame: str
     p_body: int  # kernel body carrying P
     p_offset: np.ndarray  # P in that body's frame
+    payload_frame: str | None = None  # the published frame whose body carries the payload
     _variants: dict[Any, RfeModel] = field(default_factory=dict, init=False, repr=False,
                                            compare=False)
 
@@ -458,23 +459,24 @@ class RfeBuilder:
                 self.stiffness[nm] = stiff[nm.rsplit("_", 1)[1]]
                 self.damping[nm] = settings.damping * self.stiffness[nm]
 
-    def add_payload(self) -> None:
+    def add_payload(self) -> str | None:
         """Lump the config's payload into the body that carries its frame (on a flexible link:
-        the rfe that holds its centre)."""
+        the rfe that holds its centre); returns the published frame of that body (the rfe's
+        link on a flexible link), None without a payload."""
         pl = self.cfg.payload
         if pl is None:
-            return
+            return None
         if pl.frame not in self.frames:
             raise ConfigError(f"payload.frame: {pl.frame!r} is not a frame of the model; one of "
                               f"{sorted(self.frames)}")
         com = np.array(pl.com, float)
         if pl.frame in self.segments:
-            body, Rp, pp, _ = self.place_child(pl.frame, _Origin(com))
+            body, Rp, pp, holder = self.place_child(pl.frame, _Origin(com))
             self.chain.lump(body, pl.mass, np.zeros(3), np.array(pl.inertia, float), Rp, pp)
-        else:
-            f = self.frames[pl.frame]
-            self.chain.lump(f.body, pl.mass, com, np.array(pl.inertia, float), f.rotation,
-                            f.offset)
+            return holder
+        f = self.frames[pl.frame]
+        self.chain.lump(f.body, pl.mass, com, np.array(pl.inertia, float), f.rotation, f.offset)
+        return pl.frame
 
     def drive_names(self) -> tuple[str, ...]:
         """The drives in the order of theta arrays: the spec's ``drives``, else chain order."""
@@ -510,7 +512,7 @@ class RfeBuilder:
         """The model: the whole tree visited, the payload lumped, drives and P resolved, the
         chain as the kernels' arrays (:class:`KernelModel`, :class:`Coordinates`)."""
         self.visit(self.root)
-        self.add_payload()
+        payload_frame = self.add_payload()
         drive_names = self.drive_names()
         p_frame, p_body, p_offset = self.end_point()
         cfg, js = self.cfg, self.chain.joints
@@ -543,7 +545,7 @@ class RfeBuilder:
             kernel=kernel, coordinates=Coordinates(drive_index, flex_index, c_f, d_f),
             gravity=np.array(cfg.gravity, dtype=float), frames=self.frames,
             flexible_links=tuple(self.flexible_links), root=self.root, p_frame=p_frame,
-            p_body=p_body, p_offset=p_offset)
+            p_body=p_body, p_offset=p_offset, payload_frame=payload_frame)
 
 
 def build_model(cfg: ManipulatorConfig | None = None) -> RfeModel:

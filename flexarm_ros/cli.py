@@ -367,8 +367,11 @@ def _plan_with_figures(args: argparse.Namespace, figure_processes) -> int:
           f"re-simulated at h = {1e3 * ma['step_s']:g} ms, step-converged)")
     print(f"paper's F (eq. 8) {mb['F_paper_m2']:.4e} -> {ma['F_paper_m2']:.4e} m^2 "
           f"({100 * (1 - ma['F_paper_m2'] / mb['F_paper_m2']):.1f} %); RMS 3D error of P "
-          f"{1e3 * mb['rms_3d_error_m']:.1f} -> {1e3 * ma['rms_3d_error_m']:.1f} mm "
+          f"{1e3 * mb['rms_3d_error_m']:.3g} -> {1e3 * ma['rms_3d_error_m']:.3g} mm "
           f"({100 * (1 - ma['rms_3d_error_m'] / mb['rms_3d_error_m']):.1f} %)")
+    if result.correction_withheld:
+        print("no correction published: the search's best, re-simulated step-converged, scored "
+              "worse than none")
     for k, b in summary.get("input_shaping", {}).items():
         print(f"input shaping {k.upper()} ({b['mode_frequency_hz']:.3f} Hz): paper's F "
               f"{b['metrics']['F_paper_m2']:.4e}, RMS 3D error {1e3 * b['metrics']['rms_3d_error_m']:.1f} mm")

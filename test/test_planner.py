@@ -102,6 +102,50 @@ def test_window_weights_sum_to_the_window_lengths(cheap):
     assert problem.residual_weights.sum() * problem.tk == pytest.approx(0.5, rel=1e-12)
     # F of a constant radial error e is e^2 exactly
     assert problem.motion_weights.sum() == pytest.approx(1.0, rel=1e-12)
+    # the objective's window: the approach and the motion, [0, ta + t_k]
+    assert problem.judged_weights.sum() * problem.tk == pytest.approx(1.0 + motion.duration,
+                                                                      rel=1e-12)
+
+
+def test_the_objective_sees_what_the_arm_does_in_the_approach(cheap):
+    """Issue 20: F integrates |P - P^0|^2 over the approach too (P^0 there: the rigid arm at
+    rest at the start), by the trapezoid rule on the simulated P, plus the residual window:
+    summed here by hand from the simulation. A correction that swings the arm sideways during
+    the approach and is back before the motion raises F by what that swing costs."""
+    model, motion = cheap
+    settings = PlanSettings(knots=6, residual_time=0.5, approach_time=1.0)
+    problem = Problem(model, motion, settings)
+    x = np.zeros(problem.size)
+    x[0] = np.radians(3.0)  # theta1's first knot: inside the approach
+    t = problem.t
+    for values in (np.zeros(problem.size), x):
+        sim = problem.simulate(values)
+        judged = t <= problem.t_end + 1e-9
+        d2 = np.sum((sim.P - problem.P_path) ** 2, axis=1)
+        tj = t[judged]
+        by_hand = np.sum(0.5 * (d2[judged][1:] + d2[judged][:-1]) * np.diff(tj)) / problem.tk
+        rest = problem.rest_state(sim.theta[-1])[0]
+        after = t >= problem.t_end - 1e-9
+        ra = np.sum((sim.P[after] - rest) ** 2, axis=1)
+        by_hand += settings.residual_weight * np.sum(
+            0.5 * (ra[1:] + ra[:-1]) * np.diff(t[after])) / problem.tk
+        assert float(np.sum(problem.errors(sim) ** 2)) == pytest.approx(by_hand, rel=1e-9)
+    swing = problem.simulate(x)
+    a = t < problem.ta
+    assert np.linalg.norm(swing.P[a] - problem.P_path[a], axis=1).max() > 0.01  # > 1 cm aside
+    assert problem.objective(x) > 2 * problem.objective(np.zeros(problem.size))
+
+
+def test_a_plan_is_never_reported_worse_than_its_start(cheap):
+    """From a start far worse than no correction (3 deg on every decisive value) and a budget
+    too small to recover, the search returns the best point it saw (no correction), and the
+    plan publishes it: never worse than the nominal trajectory."""
+    model, motion = cheap
+    settings = PlanSettings(knots=3, residual_time=0.5, approach_time=1.0, max_evaluations=3)
+    result = plan(model, motion, settings,
+                  initial=lambda problem: np.full(problem.size, np.radians(3.0)))
+    assert result.objective_after <= result.objective_before
+    assert all(np.all(v == 0.0) for v in result.decisive_values.values())
 
 
 def test_problem_counts_evaluations_from_many_threads(cheap):

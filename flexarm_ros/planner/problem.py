@@ -118,8 +118,12 @@ class Problem:
                                           self.theta0_dd, moments=False).P
         self.r_path = np.hypot(self.P_path[:, 0], self.P_path[:, 1])
         # trapezoid weights of the motion window [ta, ta + t_k] and of the residual window
-        # [ta + t_k, end], each summing to its length, / t_k (the node at ta + t_k is in both)
+        # [ta + t_k, end], each summing to its length, / t_k (the node at ta + t_k is in both);
+        # the objective judges the approach [0, ta] with the motion: what the arm does from the
+        # first sample of the published trajectory on (P stays where the rigid arm rests)
         self.motion_mask = (self.t >= self.ta - 1e-9) & (self.t <= self.t_end + 1e-9)
+        self.judged_mask = self.t <= self.t_end + 1e-9
+        self.judged_weights = trapezoid(self.t[self.judged_mask]) / self.tk
         self.residual_mask = ((self.t >= self.t_end - 1e-9) if settings.residual_time > 0
                               else np.zeros_like(self.motion_mask))
         self.motion_weights = trapezoid(self.t[self.motion_mask]) / self.tk
@@ -129,6 +133,7 @@ class Problem:
         self._rest: dict[bytes, tuple[np.ndarray, np.ndarray]] = {}
         self.evaluations = 0
         self.history: list[tuple[int, float, float]] = []
+        self.best: tuple[float, np.ndarray] | None = None  # (F, x): the lowest F recorded
         self.start = time.perf_counter()
 
     # --- decision vector -> drive arrays
@@ -217,12 +222,14 @@ class Problem:
 
     def errors(self, sim: Simulation) -> np.ndarray:
         """Weighted error vector e with sum(e^2) = F: eq. 8 (radial) or its 3D form over
-        [ta, ta + t_k] (trapezoid rule); then, over the residual window after the motion, the
-        distance of P from where it settles at rest, i.e. the residual vibration (for a given
+        [0, ta + t_k] (trapezoid rule, / t_k): the motion and the approach before it (in which P
+        should stay where the rigid arm rests at the start; without the approach the paper's
+        window [0, t_k]); then, over the residual window after the motion, the distance of P
+        from where it settles at rest, i.e. the residual vibration (for a given
         :class:`Reference`: from the path's end, where P must settle), weighted by
         ``residual_weight``."""
-        m, r = self.motion_mask, self.residual_mask
-        sw = np.sqrt(self.motion_weights)
+        m, r = self.judged_mask, self.residual_mask
+        sw = np.sqrt(self.judged_weights)
         if self.settings.objective == "radial":
             e = [sw * (np.hypot(sim.P[m, 0], sim.P[m, 1]) - self.r_path[m])]
         else:
@@ -243,7 +250,7 @@ class Problem:
         """The entries of :meth:`residual_vector` (and rows of :meth:`jacobian`) of the residual
         window: the residual vibration after the motion."""
         per = 1 if self.settings.objective == "radial" else 3
-        start = per * int(self.motion_mask.sum())
+        start = per * int(self.judged_mask.sum())
         return slice(start, start + per * int(self.residual_mask.sum()))
 
     def limit_penalty(self, sim: Simulation) -> np.ndarray:
@@ -272,19 +279,22 @@ class Problem:
             if not getattr(self, "_residual_size", 0):
                 raise
             r = np.full(self._residual_size, 1e3)
-        self.record(float(r @ r))
+        self.record(float(r @ r), x)
         return r
 
     def objective(self, x: np.ndarray) -> float:
         r = self.residuals(x)
         return float(r @ r)
 
-    def record(self, f: float) -> None:
-        """Count one evaluation of the objective ``f`` (by the search) and extend the history."""
+    def record(self, f: float, x: np.ndarray | None = None) -> None:
+        """Count one evaluation of the objective ``f`` (by the search) at ``x``, extend the
+        history and keep the best point seen (:attr:`best`)."""
         with self._lock:
             self.evaluations += 1
             best = min(f, self.history[-1][1]) if self.history else f
             self.history.append((self.evaluations, best, time.perf_counter() - self.start))
+            if x is not None and np.isfinite(f) and (self.best is None or f < self.best[0]):
+                self.best = (f, np.array(x, dtype=float))
 
     def jacobian(self, x: np.ndarray, sim: Simulation | None = None, *,
                  exact: bool = True, every: int | None = None) -> np.ndarray:
@@ -311,8 +321,8 @@ class Problem:
             every = max(1, int(self.settings.tangent_interval / self.t[1] + 1e-9))
         dP = trajectory_sensitivities(self.model, sim, np.asarray(self.columns), U, Phi0,
                                       exact=exact, every=every)
-        mm, r = self.motion_mask, self.residual_mask
-        sw = np.sqrt(self.motion_weights)
+        mm, r = self.judged_mask, self.residual_mask
+        sw = np.sqrt(self.judged_weights)
         radial = self.settings.objective == "radial"
 
         def d_radius(P: np.ndarray, dP_: np.ndarray) -> np.ndarray:
@@ -378,6 +388,10 @@ class Problem:
         that rest position from the path's end."""
         m = self.motion_mask
         out = path_metrics(sim.P[m], self.P_path[m], self.motion_weights)
+        if self.ta > 0:  # during the approach P should stay at the path's start
+            a = self.t < self.ta
+            out["approach_max_3d_error_m"] = float(np.linalg.norm(
+                sim.P[a] - self.P_path[a], axis=1).max())
         after = self.t > (self.t_end if motion_end is None else motion_end) + 1e-12
         if after.any():
             rest = self.rest_state(sim.theta[-1])

@@ -58,6 +58,7 @@ class PlanResult:
     nominal_trajectory: JointTrajectory
     history: list[tuple[int, float, float]]  # (evaluation, objective, elapsed s)
     search_cpu_time: float = float("nan")
+    correction_withheld: bool = False  # the best correction scored worse than none: none published
 
     @property
     def reduction(self) -> float:
@@ -75,6 +76,7 @@ class PlanResult:
             "search_time_s": self.search_time,
             "search_cpu_time_s": self.search_cpu_time,
             "search_objective": self.search_objective,
+            "correction_withheld": self.correction_withheld,
             "scoring": "objective and metrics of the published trajectories, executed with "
                        "quintic interpolation and a step-converged integrator (step_s)",
             "method": self.settings.method,
@@ -182,7 +184,7 @@ class _Search:
         else:
             r = self.ensemble.residual_vector(self.ensemble.simulate(x))
             f = float(r @ r)
-            self.problem.record(f)
+            self.problem.record(f, x)
         self.report()
         return f
 
@@ -207,7 +209,7 @@ class _Search:
         else:
             sim = ensemble.simulate(x)
             r = ensemble.residual_vector(sim)
-        problem.record(float(r @ r))
+        problem.record(float(r @ r), x)
         self.latest.clear()
         self.latest[x.tobytes()] = (r, sim)
         self.report()
@@ -274,10 +276,14 @@ def plan(model: RfeModel, motion: Motion | Reference, settings: PlanSettings = P
                         settings.robust_weight) if robust else None
     search = _Search(problem, ensemble, progress)
     x0 = (initial or initial_guess)(problem)
+    if np.any(x0):  # no correction is a candidate too: the search never returns worse
+        search.objective(np.zeros(problem.size))
     if settings.method == "nelder-mead":
         x = search.nelder_mead(x0, initial_step)
     else:
         x = search.least_squares(x0)
+    if problem.best is not None:  # the best point seen (a solver may end elsewhere)
+        x = problem.best[1]
     search_time = time.perf_counter() - start
     search_cpu_time = time.process_time() - cpu_start
     compensated = problem.simulate(x, moments=True)
@@ -293,6 +299,10 @@ def plan(model: RfeModel, motion: Motion | Reference, settings: PlanSettings = P
 
     nominal_traj, m_before, nominal = published(np.zeros(problem.size))
     traj, m_after, executed = published(x)
+    withheld = m_after["objective"] > m_before["objective"]
+    if withheld:  # scored step-converged, the correction is worse than none: publish none
+        x = np.zeros(problem.size)
+        traj, m_after, executed = nominal_traj, m_before, nominal
     if settings.boundary == "rest":
         optimised = m_after
     else:
@@ -307,4 +317,4 @@ def plan(model: RfeModel, motion: Motion | Reference, settings: PlanSettings = P
         metrics_after=m_after, optimised_metrics=optimised, nominal=nominal,
         compensated=compensated, executed=executed, trajectory=traj,
         nominal_trajectory=nominal_traj, history=problem.history,
-        search_cpu_time=search_cpu_time)
+        search_cpu_time=search_cpu_time, correction_withheld=withheld)

@@ -43,8 +43,9 @@ class PlanSettings:
     approach_time: seconds before the motion (``boundary="rest"`` only) in which the corrections
       may already move the arm, from rest at the nominal start pose (Delta alpha = 0 pinned there)
       to a pre-compensated start; the trajectory then begins where the arm rests, and the
-      objective starts with the motion. With 0 and ``rest`` the start value is free instead (the
-      arm must already rest at the corrected start).
+      objective judges the approach with the motion (P should stay at the path's start: what
+      the arm does in it counts). With 0 and ``rest`` the start value is free instead (the arm
+      must already rest at the corrected start).
     limits: drive velocity/acceleration limits, enforced by a penalty and checked at the end.
     jacobian: least squares' Jacobian: ``sensitivities`` (exact, forward sensitivities through
       the integrator, :meth:`Problem.jacobian`: one pass instead of one simulation per value)

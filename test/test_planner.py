@@ -102,38 +102,47 @@ def test_window_weights_sum_to_the_window_lengths(cheap):
     assert problem.residual_weights.sum() * problem.tk == pytest.approx(0.5, rel=1e-12)
     # F of a constant radial error e is e^2 exactly
     assert problem.motion_weights.sum() == pytest.approx(1.0, rel=1e-12)
-    # the objective's window: the approach and the motion, [0, ta + t_k]
-    assert problem.judged_weights.sum() * problem.tk == pytest.approx(1.0 + motion.duration,
-                                                                      rel=1e-12)
+    assert problem.approach_weights.sum() * problem.tk == pytest.approx(1.0, rel=1e-12)
 
 
 def test_the_objective_sees_what_the_arm_does_in_the_approach(cheap):
-    """Issue 20: F integrates |P - P^0|^2 over the approach too (P^0 there: the rigid arm at
-    rest at the start), by the trapezoid rule on the simulated P, plus the residual window:
-    summed here by hand from the simulation. A correction that swings the arm sideways during
-    the approach and is back before the motion raises F by what that swing costs."""
+    """Issue 20: F also integrates, over the approach [0, ta], the squared distance of P from
+    the segment between where the arm rests (sagging, at the nominal start) and the path's
+    start, by the trapezoid rule: summed here by hand from the simulation (point-to-segment
+    distance, motion window, residual window). No correction travels along the segment (it
+    stays at rest: distance 0); a correction that swings the arm sideways in the approach and
+    is back before the motion raises F by what that swing costs. The Jacobian's approach rows
+    match central differences of whole simulations."""
     model, motion = cheap
     settings = PlanSettings(knots=6, residual_time=0.5, approach_time=1.0)
     problem = Problem(model, motion, settings)
     x = np.zeros(problem.size)
     x[0] = np.radians(3.0)  # theta1's first knot: inside the approach
-    t = problem.t
+    t, tz = problem.t, lambda d2, m: np.sum(0.5 * (d2[m][1:] + d2[m][:-1]) * np.diff(t[m]))
+    start = problem.simulate(np.zeros(problem.size)).P[0]  # at rest, sagging
+    end = problem.P_path[np.searchsorted(t, problem.ta - 1e-9)]
     for values in (np.zeros(problem.size), x):
         sim = problem.simulate(values)
-        judged = t <= problem.t_end + 1e-9
-        d2 = np.sum((sim.P - problem.P_path) ** 2, axis=1)
-        tj = t[judged]
-        by_hand = np.sum(0.5 * (d2[judged][1:] + d2[judged][:-1]) * np.diff(tj)) / problem.tk
+        m = (t >= problem.ta - 1e-9) & (t <= problem.t_end + 1e-9)
+        F = tz(np.sum((sim.P - problem.P_path) ** 2, axis=1), m)
         rest = problem.rest_state(sim.theta[-1])[0]
-        after = t >= problem.t_end - 1e-9
-        ra = np.sum((sim.P[after] - rest) ** 2, axis=1)
-        by_hand += settings.residual_weight * np.sum(
-            0.5 * (ra[1:] + ra[:-1]) * np.diff(t[after])) / problem.tk
-        assert float(np.sum(problem.errors(sim) ** 2)) == pytest.approx(by_hand, rel=1e-9)
-    swing = problem.simulate(x)
-    a = t < problem.ta
-    assert np.linalg.norm(swing.P[a] - problem.P_path[a], axis=1).max() > 0.01  # > 1 cm aside
+        F += settings.residual_weight * tz(np.sum((sim.P - rest) ** 2, axis=1),
+                                           t >= problem.t_end - 1e-9)
+        u = end - start
+        s = np.clip((sim.P - start) @ u / (u @ u), 0, 1)
+        F += tz(np.sum((sim.P - start - s[:, None] * u) ** 2, axis=1), t <= problem.ta + 1e-9)
+        assert float(np.sum(problem.errors(sim) ** 2)) == pytest.approx(F / problem.tk, rel=1e-9)
+    assert problem.metrics(problem.simulate(x, moments=True))["approach_max_aside_m"] > 0.01  # > 1 cm aside
     assert problem.objective(x) > 2 * problem.objective(np.zeros(problem.size))
+    model2 = build_model(model.config.with_integrator(step=0.02))
+    problem = Problem(model2, motion, settings)
+    x = x + np.radians(0.5) * np.cos(np.arange(problem.size))
+    rows = slice(-3 * int(problem.approach_mask.sum()), None)
+    J = problem.jacobian(x, every=1)[rows]
+    h = 1e-6
+    J_fd = np.column_stack([(problem.residuals(x + h * e) - problem.residuals(x - h * e))[rows]
+                            / (2 * h) for e in np.eye(problem.size)])
+    assert np.linalg.norm(J - J_fd) < 1e-6 * np.linalg.norm(J_fd)
 
 
 def test_a_plan_is_never_reported_worse_than_its_start(cheap):

@@ -44,6 +44,7 @@ import numpy as np
 from flexarm_ros.description.motion import Motion
 from flexarm_ros.execution.metrics import path_metrics, residual_metrics, rest_state, trapezoid
 from flexarm_ros.model.drives import drive_arrays
+from flexarm_ros.model.dynamics import points
 from flexarm_ros.model.rfe import RfeModel
 from flexarm_ros.model.simulate import Simulation, SimulationError, simulate_drives, time_grid
 from flexarm_ros.model.statics import static_equilibrium
@@ -117,19 +118,24 @@ class Problem:
             self.P_path = simulate_drives(rigid, self.t, self.theta0, self.theta0_d,
                                           self.theta0_dd, moments=False).P
         self.r_path = np.hypot(self.P_path[:, 0], self.P_path[:, 1])
-        # trapezoid weights of the motion window [ta, ta + t_k] and of the residual window
-        # [ta + t_k, end], each summing to its length, / t_k (the node at ta + t_k is in both);
-        # the objective judges the approach [0, ta] with the motion: what the arm does from the
-        # first sample of the published trajectory on (P stays where the rigid arm rests)
+        # trapezoid weights of the motion window [ta, ta + t_k], the residual window
+        # [ta + t_k, end] and the approach [0, ta], each summing to its length, / t_k (a node
+        # where two windows meet is in both)
         self.motion_mask = (self.t >= self.ta - 1e-9) & (self.t <= self.t_end + 1e-9)
-        self.judged_mask = self.t <= self.t_end + 1e-9
-        self.judged_weights = trapezoid(self.t[self.judged_mask]) / self.tk
+        self.approach_mask = ((self.t <= self.ta + 1e-9) if self.ta > 0
+                              else np.zeros_like(self.motion_mask))
+        self.approach_weights = trapezoid(self.t[self.approach_mask]) / self.tk
         self.residual_mask = ((self.t >= self.t_end - 1e-9) if settings.residual_time > 0
                               else np.zeros_like(self.motion_mask))
         self.motion_weights = trapezoid(self.t[self.motion_mask]) / self.tk
         self.residual_weights = trapezoid(self.t[self.residual_mask]) / self.tk
         self._lock = threading.Lock()
         self._phi0: dict[bytes, np.ndarray] = {}
+        if self.ta > 0:  # the approach's segment: from where the arm rests to the path's start
+            q = np.zeros(model.nq)
+            q[model.drive_index] = self.theta0[0]
+            q[model.flex_index] = self.start_equilibrium(self.theta0[0])
+            self.approach_segment = (points(model, q)["P"], self.P_path[self.motion_mask][0])
         self._rest: dict[bytes, tuple[np.ndarray, np.ndarray]] = {}
         self.evaluations = 0
         self.history: list[tuple[int, float, float]] = []
@@ -222,14 +228,13 @@ class Problem:
 
     def errors(self, sim: Simulation) -> np.ndarray:
         """Weighted error vector e with sum(e^2) = F: eq. 8 (radial) or its 3D form over
-        [0, ta + t_k] (trapezoid rule, / t_k): the motion and the approach before it (in which P
-        should stay where the rigid arm rests at the start; without the approach the paper's
-        window [0, t_k]); then, over the residual window after the motion, the distance of P
-        from where it settles at rest, i.e. the residual vibration (for a given
+        [ta, ta + t_k] (trapezoid rule); then, over the residual window after the motion, the
+        distance of P from where it settles at rest, i.e. the residual vibration (for a given
         :class:`Reference`: from the path's end, where P must settle), weighted by
-        ``residual_weight``."""
-        m, r = self.judged_mask, self.residual_mask
-        sw = np.sqrt(self.judged_weights)
+        ``residual_weight``; then, over the approach [0, ta], what the arm does before the
+        motion (:meth:`approach_errors`)."""
+        m, r = self.motion_mask, self.residual_mask
+        sw = np.sqrt(self.motion_weights)
         if self.settings.objective == "radial":
             e = [sw * (np.hypot(sim.P[m, 0], sim.P[m, 1]) - self.r_path[m])]
         else:
@@ -243,14 +248,38 @@ class Problem:
                                - np.hypot(target[..., 0], target[..., 1])))
             else:
                 e.append((sr[:, None] * (sim.P[r] - target)).ravel())
+        if self.ta > 0:
+            e.append(self.approach_errors(sim.P[self.approach_mask])[0])
         return np.concatenate(e)
+
+    def approach_errors(self, P: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The approach's errors and their derivative d e / d P (per node): the distance of P
+        from the segment it has to travel, from where the arm rests at the nominal start
+        (sagging) to the path's start (radial objective: of P's radius from the interval
+        between theirs), weighted like the motion. Travelling along it costs nothing at any
+        pace (the sag cannot be lifted at once); swinging aside or vibrating across it costs
+        as a path error does: the full preset once swung P 6 cm sideways here unseen."""
+        a, b = self.approach_segment
+        sw = np.sqrt(self.approach_weights)
+        if self.settings.objective == "radial":
+            rho = np.hypot(P[:, 0], P[:, 1])
+            lo, hi = sorted((float(np.hypot(*a[:2])), float(np.hypot(*b[:2]))))
+            outside = (rho < lo) | (rho > hi)
+            return sw * (rho - np.clip(rho, lo, hi)), outside.astype(float)
+        u = b - a
+        L2 = float(u @ u)
+        s = np.clip((P - a) @ u / L2, 0.0, 1.0) if L2 > 0 else np.zeros(len(P))
+        D = np.repeat(np.eye(3)[None], len(P), axis=0)
+        inside = (s > 0.0) & (s < 1.0)
+        D[inside] -= np.outer(u, u) / L2  # on the segment's span: only the distance across
+        return (sw[:, None] * (P - (a + s[:, None] * u))).ravel(), D
 
     @property
     def vibration_rows(self) -> slice:
         """The entries of :meth:`residual_vector` (and rows of :meth:`jacobian`) of the residual
         window: the residual vibration after the motion."""
         per = 1 if self.settings.objective == "radial" else 3
-        start = per * int(self.judged_mask.sum())
+        start = per * int(self.motion_mask.sum())
         return slice(start, start + per * int(self.residual_mask.sum()))
 
     def limit_penalty(self, sim: Simulation) -> np.ndarray:
@@ -321,8 +350,8 @@ class Problem:
             every = max(1, int(self.settings.tangent_interval / self.t[1] + 1e-9))
         dP = trajectory_sensitivities(self.model, sim, np.asarray(self.columns), U, Phi0,
                                       exact=exact, every=every)
-        mm, r = self.judged_mask, self.residual_mask
-        sw = np.sqrt(self.judged_weights)
+        mm, r = self.motion_mask, self.residual_mask
+        sw = np.sqrt(self.motion_weights)
         radial = self.settings.objective == "radial"
 
         def d_radius(P: np.ndarray, dP_: np.ndarray) -> np.ndarray:
@@ -346,6 +375,12 @@ class Problem:
                     rows.append(sr[:, None] * (d_radius(sim.P[r], dP[r]) - d_rt[None, :]))
                 else:
                     rows.append((sr[:, None, None] * (dP[r] - dtarget[None])).reshape(-1, m))
+        if self.ta > 0:
+            a = self.approach_mask
+            _, D = self.approach_errors(sim.P[a])
+            sa = np.sqrt(self.approach_weights)
+            rows.append(sa[:, None] * D[:, None] * d_radius(sim.P[a], dP[a]) if radial else
+                        (sa[:, None, None] * np.einsum("kij,kjm->kim", D, dP[a])).reshape(-1, m))
         lim = self.settings.limits
         if not lim.unlimited:
             pen = np.zeros((2, len(self.drive_names), m))
@@ -388,10 +423,11 @@ class Problem:
         that rest position from the path's end."""
         m = self.motion_mask
         out = path_metrics(sim.P[m], self.P_path[m], self.motion_weights)
-        if self.ta > 0:  # during the approach P should stay at the path's start
-            a = self.t < self.ta
-            out["approach_max_3d_error_m"] = float(np.linalg.norm(
-                sim.P[a] - self.P_path[a], axis=1).max())
+        if self.ta > 0:  # how far P strays from its way to the path's start (approach_errors)
+            e = self.approach_errors(sim.P[self.approach_mask])[0]
+            e = e if self.settings.objective == "radial" else np.linalg.norm(e.reshape(-1, 3), axis=1)
+            w = np.sqrt(self.approach_weights)
+            out["approach_max_aside_m"] = float(np.max(np.abs(e) / np.where(w > 0, w, 1.0)))
         after = self.t > (self.t_end if motion_end is None else motion_end) + 1e-12
         if after.any():
             rest = self.rest_state(sim.theta[-1])

@@ -224,6 +224,10 @@ def cmd_plan_learned(args: argparse.Namespace) -> int:
     answer = learned.answer(planner, model, motion, payload)  # what a running process pays
     for w in answer.warnings:
         print(f"warning: learned model extrapolates: {w}", file=sys.stderr)
+    if answer.withheld:
+        print(f"warning: the prediction scores F {answer.check[0]:.4e} > {answer.check[1]:.4e} "
+              "without correction (one simulation each): none published; use learned+refine",
+              file=sys.stderr)
     s = answer.settings
     summary = {"motion": str(motion_file), "n": model.n,
                "model_file": args.model, "preset": planner.meta["preset"], **answer.summary()}

@@ -68,6 +68,29 @@ def test_predictions_beat_no_correction_on_new_motions(trained):
         assert learned["objective"] < 0.5 * nominal["objective"]
 
 
+def test_a_prediction_worse_than_no_correction_is_withheld(trained):
+    """Issue 20: the learned planner checks its prediction by simulating it and no correction
+    once each on the search's grid; a model predicting 10 deg on every decisive value (far off)
+    publishes no correction, the trained one its prediction. Truth: the objective of both
+    decision vectors evaluated directly on the compensation problem."""
+    base, planner, *_ = trained
+    p = MotionParameters(0.0, math.radians(90), math.radians(45), math.radians(47), 3.5, 5.0)
+    model, motion = item_model(base, p.payload), family_motion(p)
+    wild = np.zeros_like(planner.coefficients)
+    wild[0] = math.radians(10.0)  # the constant monomial
+    bad = LearnedPlanner(wild, planner.exponents, planner.low, planner.high, planner.meta)
+    problem = Problem(model, motion, planner.settings)
+    for learner, withheld in ((bad, True), (planner, False)):
+        x = learner.predict(p)
+        zero = np.zeros_like(x)
+        assert (problem.objective(x) > problem.objective(zero)) is withheld
+        a = answer(learner, model, motion, p.payload)
+        assert a.withheld is withheld and a.summary()["prediction_withheld"] is withheld
+        np.testing.assert_array_equal(a.decision, zero if withheld else x)
+        if withheld:
+            np.testing.assert_array_equal(a.trajectory.positions, a.nominal_trajectory.positions)
+
+
 def test_learned_plus_refine_starts_the_optimiser_at_the_prediction(trained):
     base, planner, *_ = trained
     p = MotionParameters(0.0, math.radians(90), math.radians(45), math.radians(47), 3.5, 5.0)

@@ -313,33 +313,53 @@ class LearnedAnswer:
     inference_time: float
     warnings: list[str]
     settings: PlanSettings
+    check: tuple[float, float] | None = None  # (F predicted, F no correction), search's grid
+    withheld: bool = False  # the prediction scored worse than none: none is published
 
     def summary(self) -> dict[str, Any]:
         return {"method": "learned", "inference_time_s": self.inference_time,
                 "warnings": self.warnings, "knot_times_s": self.knot_times.tolist(),
+                "check_objectives": list(self.check) if self.check else None,
+                "prediction_withheld": self.withheld,
                 "decisive_values_deg": {d: np.degrees(v).tolist()
                                         for d, v in self.decisive_values.items()},
                 "settings": settings_to_dict(self.settings)}
 
 
-def answer(planner: LearnedPlanner, model: RfeModel, motion: Motion, payload: float = 0.0,
-           ) -> LearnedAnswer:
+def self_check(model: RfeModel, motion: Motion, settings: PlanSettings, x: np.ndarray,
+               ) -> tuple[float, float]:
+    """(F at the decision vector ``x``, F without correction): the objective of ``settings``
+    simulated once each on the search's grid (what the optimiser would compare)."""
+    problem = Problem(model, motion, settings, rigid=model.rigid)
+    return problem.objective(x), problem.objective(np.zeros(problem.size))
+
+
+def answer(planner: LearnedPlanner, model: RfeModel, motion: Motion, payload: float = 0.0, *,
+           check: bool = True) -> LearnedAnswer:
     """The learned plan of ``motion`` (one of the family, carrying ``payload`` kg at P) on
     ``model`` (the robot the planner was trained for): predict the decisive values and sample
-    the trajectory the optimiser's result would be published as (:meth:`Problem.trajectory`)."""
+    the trajectory the optimiser's result would be published as (:meth:`Problem.trajectory`).
+    ``check``: the prediction is simulated against no correction (:func:`self_check`, two
+    simulations on the search's grid) and withheld, with a warning, when it scores worse: a
+    learned plan is never worse than none there."""
     from flexarm_ros.planner.library import parameters_of
 
     start = time.perf_counter()
     p = parameters_of(motion, payload)
     x = planner.predict(p)
     s = planner.settings
+    warnings = planner.extrapolation(p)
+    checked = self_check(model, motion, s, x) if check else None
+    withheld = checked is not None and checked[0] > checked[1]
+    if withheld:
+        x = np.zeros_like(x)
     # the published trajectory depends on the problem's time grid only through its end: a
     # coarse grid (10 steps) skips the search's set-up (the desired path on the fine grid)
     coarse = replace(s, step=(s.approach_time + motion.duration + s.residual_time) / 10)
     problem = Problem(model, motion, coarse, rigid=model.rigid)
     traj, nominal = problem.trajectory(x), problem.trajectory(np.zeros(problem.size))
     return LearnedAnswer(traj, nominal, x, problem.knot_times, problem.decisive_values(x),
-                         time.perf_counter() - start, planner.extrapolation(p), s)
+                         time.perf_counter() - start, warnings, s, checked, withheld)
 
 
 def score(model: RfeModel, motion: Motion, settings: PlanSettings, traj: JointTrajectory,
@@ -369,10 +389,10 @@ def refine(planner: LearnedPlanner, model: RfeModel, motion: Motion, payload: fl
     """``learned+refine``: the optimiser (:func:`plan`, ``settings`` default the planner's)
     started from the prediction instead of its cold start, Nelder-Mead with a simplex the size
     of the prediction's error (:func:`warm_simplex_step`)."""
-    a = answer(planner, model, motion, payload)
+    a = answer(planner, model, motion, payload, check=False)
     s = settings or planner.settings
     result = plan(model, motion, s, progress=progress, initial=lambda problem: a.decision.copy(),
-                  initial_step=warm_simplex_step(planner))
+                  initial_step=warm_simplex_step(planner))  # plan() keeps no correction if better
     return result, a
 
 
@@ -408,7 +428,8 @@ class TrainReport:
                 "share_of_optimiser_reduction_min_percent": 100 * float(share.min()),
                 "share_of_optimiser_reduction_total_percent":
                     100 * float((F0 - Fl).sum() / (F0 - Fo).sum()),
-                "better_than_no_correction": int(np.sum(Fl < F0))})
+                "better_than_no_correction": int(np.sum(Fl < F0)),
+                "withheld": int(sum(e.get("withheld", 0.0) for e in self.evaluated))})
         return out
 
     def lines(self) -> list[str]:
@@ -425,7 +446,8 @@ class TrainReport:
                 f"optimiser's reduction (median; worst "
                 f"{s['share_of_optimiser_reduction_min_percent']:.1f} %, total "
                 f"{s['share_of_optimiser_reduction_total_percent']:.1f} %); better than no "
-                f"correction on {s['better_than_no_correction']}/{s['evaluated']}")
+                f"correction on {s['better_than_no_correction']}/{s['evaluated']} (prediction "
+                f"withheld, scoring worse than none, on {s['withheld']})")
         return out
 
 
@@ -497,10 +519,14 @@ def train(path: str | Path, base: RfeModel, *, preset: str | None = None,
         p = parameters_at(cols, i)
         model = item_model(base, p.payload)
         problem = Problem(model, family_motion(p), settings, rigid=model.rigid)
-        m, _ = score(model, family_motion(p), settings, problem.trajectory(pred[j]))
+        F_pred, F_none = problem.objective(pred[j]), problem.objective(np.zeros(problem.size))
+        withheld = F_pred > F_none  # as answer() publishes it (self_check)
+        m, _ = score(model, family_motion(p), settings,
+                     problem.trajectory(np.zeros_like(pred[j]) if withheld else pred[j]))
         report.evaluated.append({"objective_nominal": float(cols["objective_before"][i]),
                                  "objective_optimiser": float(cols["objective_after"][i]),
-                                 "objective_learned": m["objective"]})
+                                 "objective_learned": m["objective"],
+                                 "withheld": float(withheld)})
         if progress:
             progress(f"  held-out motion {j + 1}: F nominal {cols['objective_before'][i]:.3e}, "
                      f"optimiser {cols['objective_after'][i]:.3e}, learned {m['objective']:.3e}")

@@ -276,12 +276,12 @@ def plan(model: RfeModel, motion: Motion | Reference, settings: PlanSettings = P
                         settings.robust_weight) if robust else None
     search = _Search(problem, ensemble, progress)
     x0 = (initial or initial_guess)(problem)
-    if np.any(x0):  # no correction is a candidate too: the search never returns worse
-        search.objective(np.zeros(problem.size))
     if settings.method == "nelder-mead":
         x = search.nelder_mead(x0, initial_step)
     else:
         x = search.least_squares(x0)
+    if np.any(x0):  # no correction is a candidate too: the search never returns worse
+        search.objective(np.zeros(problem.size))
     if problem.best is not None:  # the best point seen (a solver may end elsewhere)
         x = problem.best[1]
     search_time = time.perf_counter() - start

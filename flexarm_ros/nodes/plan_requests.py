@@ -99,6 +99,9 @@ def run_request(req: PlanRequest, progress: Progress, warn: Callable[[str], None
         result = a = answer(planner, model, req.motion, payload)
     for w in a.warnings:
         warn(f"learned model extrapolates: {w}")
+    if a.withheld:
+        warn(f"learned prediction withheld: it scores F {a.check[0]:.4e} > {a.check[1]:.4e} "
+             "without correction; none published (use method learned+refine)")
     return result
 
 

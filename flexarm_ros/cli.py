@@ -224,6 +224,10 @@ def cmd_plan_learned(args: argparse.Namespace) -> int:
     answer = learned.answer(planner, model, motion, payload)  # what a running process pays
     for w in answer.warnings:
         print(f"warning: learned model extrapolates: {w}", file=sys.stderr)
+    if answer.withheld:
+        print(f"warning: the prediction scores F {answer.check[0]:.4e} > {answer.check[1]:.4e} "
+              "without correction (one simulation each): none published; use learned+refine",
+              file=sys.stderr)
     s = answer.settings
     summary = {"motion": str(motion_file), "n": model.n,
                "model_file": args.model, "preset": planner.meta["preset"], **answer.summary()}
@@ -367,8 +371,11 @@ def _plan_with_figures(args: argparse.Namespace, figure_processes) -> int:
           f"re-simulated at h = {1e3 * ma['step_s']:g} ms, step-converged)")
     print(f"paper's F (eq. 8) {mb['F_paper_m2']:.4e} -> {ma['F_paper_m2']:.4e} m^2 "
           f"({100 * (1 - ma['F_paper_m2'] / mb['F_paper_m2']):.1f} %); RMS 3D error of P "
-          f"{1e3 * mb['rms_3d_error_m']:.1f} -> {1e3 * ma['rms_3d_error_m']:.1f} mm "
+          f"{1e3 * mb['rms_3d_error_m']:.3g} -> {1e3 * ma['rms_3d_error_m']:.3g} mm "
           f"({100 * (1 - ma['rms_3d_error_m'] / mb['rms_3d_error_m']):.1f} %)")
+    if result.correction_withheld:
+        print("no correction published: the search's best, re-simulated step-converged, scored "
+              "worse than none")
     for k, b in summary.get("input_shaping", {}).items():
         print(f"input shaping {k.upper()} ({b['mode_frequency_hz']:.3f} Hz): paper's F "
               f"{b['metrics']['F_paper_m2']:.4e}, RMS 3D error {1e3 * b['metrics']['rms_3d_error_m']:.1f} mm")
@@ -399,7 +406,7 @@ def cmd_urdf(args: argparse.Namespace) -> int:
     from flexarm_ros.model import build_model
     from flexarm_ros.model.publish import build_urdf
 
-    text = build_urdf(build_model(_model_config(args)))
+    text = build_urdf(build_model(_model_config(args)), meshes=args.meshes)
     if args.out:
         Path(args.out).parent.mkdir(parents=True, exist_ok=True)
         Path(args.out).write_text(text)
@@ -509,6 +516,9 @@ def build_parser() -> argparse.ArgumentParser:
     u = sub.add_parser("urdf", help="URDF of the discretised arm (joint names = /joint_states)")
     common(u)
     u.add_argument("--out", help="file to write (default: standard output)")
+    u.add_argument("--meshes", choices=("resolve", "path", "keep", "drop"), default="resolve",
+                   help="package:// meshes: as file:// URIs of the installed files (default), "
+                   "as plain paths (MuJoCo), kept as written, or dropped")
     u.set_defaults(func=cmd_urdf)
 
     r = sub.add_parser("report", help="figures and a summary of a recorded simulator run")

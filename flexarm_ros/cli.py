@@ -117,6 +117,7 @@ def write_simulation_csv(sim, path: str | Path) -> None:
 def cmd_simulate(args: argparse.Namespace) -> int:
     from flexarm_ros.execution.metrics import path_metrics, trapezoid
     from flexarm_ros.model import build_model, simulate
+    from flexarm_ros.trajectory import JointTrajectory
 
     cfg = _model_config(args)
     if args.step:
@@ -124,7 +125,10 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     model = build_model(cfg)
     motion_file = _default_motion(args)
     motion = load_motion(motion_file, drives=model.drive_names, prismatic=model.prismatic_drives)
+    within_joint_limits(model, nominal_samples(model, motion), "--motion")  # before simulating
     sim = simulate(model, motion, t_end=args.duration)
+    within_joint_limits(model, JointTrajectory(sim.t, sim.theta, sim.theta_d, sim.theta_dd,
+                        sim.moments, sim.drive_names), "simulate: the drive moments M (eq. 5)")
     s = path_metrics(sim.P, sim.P_rigid, trapezoid(sim.t) / sim.t[-1])  # vs the rigid arm
     if args.out:
         write_simulation_csv(sim, args.out)
@@ -164,7 +168,6 @@ def cmd_plan_task(args: argparse.Namespace) -> int:
     from flexarm_ros.planner.settings import settings_with_overrides
     from flexarm_ros.planner.tasks import build_reference, load_task
     from flexarm_ros.plots import plot_task
-    from flexarm_ros.trajectory import validate
 
     task = load_task(shipped(args.task, "tasks", "--task"))
     model = build_model(_model_config(args))
@@ -182,7 +185,8 @@ def cmd_plan_task(args: argparse.Namespace) -> int:
     p = plan_path(model, reference, hold=task.hold, settings=settings, progress=lambda e, f, t:
                   print(f"  evaluation {e:5d}  F = {f:.6e}  {t:6.1f} s", file=sys.stderr,
                         flush=True))
-    validate(p.full.trajectory, settings.limits)
+    within_joint_limits(model, p.full.trajectory, "plan: the compensated trajectory",
+                        settings.limits)
     summary = {"task": args.task, "description": task.description, "n": model.n,
                "duration_s": reference.duration, "hold_s": task.hold,
                "approach_s": settings.approach_time, **p.summary()}
@@ -240,6 +244,7 @@ def cmd_plan_learned(args: argparse.Namespace) -> int:
         m, traj = result.metrics_after, result.trajectory
         summary.update(method="learned+refine", evaluations=result.evaluations,
                        search_time_s=result.search_time, refined=result.summary())
+    within_joint_limits(model, traj, f"plan: the {args.method} trajectory", s.limits)
     summary.update(objective=s.objective, objective_before=nominal_m["objective"],
                    objective_after=m["objective"], metrics_before=nominal_m, metrics_after=m)
     (out / "result.json").write_text(json.dumps(summary, indent=2))
@@ -275,15 +280,13 @@ def cmd_train(args: argparse.Namespace) -> int:
     return 0
 
 
-def within_joint_limits(model, traj, what: str) -> None:
-    """Refuse a trajectory that leaves the URDF's limits of the robot's drives (``model.limits``;
-    raises ConfigError naming ``what``, the joint, the time and the limits)."""
-    from flexarm_ros.execution.validation import check_limits
+def within_joint_limits(model, traj, what: str, configured=None) -> None:
+    """Refuse a trajectory that leaves the robot's drive limits (``model.limits``: the URDF's
+    position, velocity and effort limits) and the ``configured`` velocity/acceleration limits
+    of a plan (raises ConfigError naming ``what``, the joint, the time, the value and bound)."""
+    from flexarm_ros.execution.validation import plan_limits, within_limits
 
-    try:
-        check_limits(traj, model.limits)
-    except ValueError as err:
-        raise ConfigError(f"{what}: {err}") from None
+    within_limits(traj, plan_limits(model.limits, configured), what)
 
 
 def nominal_samples(model, motion, rate: float = 100.0):
@@ -319,7 +322,6 @@ def _plan_with_figures(args: argparse.Namespace, figure_processes) -> int:
     from flexarm_ros.planner import plan
     from flexarm_ros.planner.settings import corrected_drives
     from flexarm_ros.planner.shaping import shaped_baseline
-    from flexarm_ros.trajectory import validate
 
     settings = plan_settings(args)
     model = build_model(_model_config(args))
@@ -346,8 +348,8 @@ def _plan_with_figures(args: argparse.Namespace, figure_processes) -> int:
         baselines = None if args.no_baseline else pool.submit(
             lambda: {k: shaped_baseline(model, motion, k, settings) for k in ("zv", "zvd")})
         result = plan(model, motion, settings, progress=progress, robust=robust)
-        validate(result.trajectory, settings.limits)
-        within_joint_limits(model, result.trajectory, "plan: the compensated trajectory")
+        within_joint_limits(model, result.trajectory, "plan: the compensated trajectory",
+                            result.settings.limits)
         summary = result.summary()
         summary["motion"] = str(motion_file)
         summary["n"] = model.n

@@ -50,11 +50,17 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from flexarm_ros.description.limits import DriveLimits
-from flexarm_ros.trajectory import JointTrajectory, TrajectoryError, sample
+from flexarm_ros.errors import ConfigError
+from flexarm_ros.trajectory import JointTrajectory, Limits, TrajectoryError, sample
 
 if TYPE_CHECKING:
     from trajectory_msgs.msg import JointTrajectory as JointTrajectoryMsg
     from trajectory_msgs.msg import JointTrajectoryPoint
+
+
+LIMIT_TOLERANCE = 1e-9
+"""How far (rad, m, rad/s, ..., N m) a value may pass a limit before :func:`check_limits`
+refuses it: rounding, not physics."""
 
 
 def _seconds(d: object) -> float:
@@ -285,6 +291,25 @@ def check_limits(traj: JointTrajectory, limits: DriveLimits, per_segment: int = 
     _check_range("effort", traj.t, traj.efforts, -limits.effort, limits.effort, limits, None)
 
 
+def plan_limits(limits: DriveLimits, configured: Limits | None = None) -> DriveLimits:
+    """A robot's limits (``model.limits``, drive order) with a plan's configured velocity and
+    acceleration limits (``PlanSettings.limits``: one value, or one per drive in the same
+    order) applied too: what a planned trajectory must keep."""
+    if configured is None:
+        return limits
+    return limits.with_rates(*configured.per_drive(limits.names))
+
+
+def within_limits(traj: JointTrajectory, limits: DriveLimits, what: str) -> None:
+    """:func:`check_limits` for an entry point (``flexarm simulate``/``plan``, the planner node
+    before it publishes): a violation raises ConfigError, one line naming ``what`` and the
+    violation."""
+    try:
+        check_limits(traj, limits)
+    except TrajectoryError as err:
+        raise ConfigError(f"{what}: {err}") from None
+
+
 def _check_range(name: str, t: np.ndarray, values: np.ndarray, lower: np.ndarray,
                  upper: np.ndarray, limits: DriveLimits, rate: str | None,
                  per_segment: int = 1) -> None:
@@ -293,7 +318,7 @@ def _check_range(name: str, t: np.ndarray, values: np.ndarray, lower: np.ndarray
     N m or N)."""
     excess = np.maximum(lower[None, :] - values, values - upper[None, :])
     i, j = np.unravel_index(np.argmax(excess), excess.shape)
-    if not excess[i, j] > 1e-9:
+    if not excess[i, j] > LIMIT_TOLERANCE:
         return
     unit = limits.effort_unit(j) if rate is None else limits.unit(j) + rate
     shown = f"{values[i, j]:.6g} {unit}"

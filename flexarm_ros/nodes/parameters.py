@@ -89,11 +89,12 @@ def set_value(values: Mapping[str, Any], key: str) -> Any:
 
 def settings_from(values: Mapping[str, Any], base: PlanSettings | None = None) -> PlanSettings:
     """``PRESETS[preset]`` (or ``base``) with the overrides that are set (``method`` "",
-    ``knots`` 0, ``max_evaluations`` 0, ``sample_rate`` 0 and drive limits 0 keep the preset's;
+    ``knots`` 0, ``max_evaluations`` 0, ``sample_rate`` 0, drive limits 0 and ``drives`` ""
+    keep the preset's;
     a learned method plans with the model's settings)."""
     method = values["method"] if values["method"] not in LEARNED_METHODS else None
     return settings_with_overrides(base or values["preset"], {
-        "method": method, **{k: set_value(values, k) for k in (
+        "method": method, "drives": values.get("drives") or None, **{k: set_value(values, k) for k in (
             "knots", "max_evaluations", "sample_rate", "max_velocity", "max_acceleration")}})
 
 

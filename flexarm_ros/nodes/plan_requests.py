@@ -83,7 +83,26 @@ class LearnedPlanners:
 def run_request(req: PlanRequest, progress: Progress, warn: Callable[[str], None]) -> Any:
     """Plan ``req``: (PlanResult, path metrics) for a task or filter job, the LearnedAnswer
     for method ``learned``, else the PlanResult. ``progress`` may raise to stop the plan;
-    ``warn`` gets the learned model's extrapolation warnings."""
+    ``warn`` gets the learned model's extrapolation warnings. Whatever made it, the trajectory
+    to publish passes the one limits check (:func:`publishable`) or the request fails with the
+    violation (nothing is published)."""
+    out = _planned(req, progress, warn)
+    publishable(req.model, out[0] if req.spatial is not None else out)
+    return out
+
+
+def publishable(model: RfeModel, result: Any) -> None:
+    """Raise ConfigError unless ``result.trajectory`` (a PlanResult or a LearnedAnswer) keeps
+    the robot's URDF limits (``model.limits``) and the limits it was planned with
+    (``result.settings.limits``): :func:`~flexarm_ros.execution.validation.check_limits`."""
+    from flexarm_ros.execution.validation import plan_limits, within_limits
+
+    within_limits(result.trajectory, plan_limits(model.limits, result.settings.limits),
+                  "refused to publish the planned trajectory")
+
+
+def _planned(req: PlanRequest, progress: Progress, warn: Callable[[str], None]) -> Any:
+    """The work of :func:`run_request`."""
     if req.spatial is not None:  # a task in space or a rigid trajectory to compensate
         return req.spatial(req.model, progress)
     if req.learned is None:

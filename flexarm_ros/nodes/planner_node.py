@@ -139,6 +139,8 @@ PARAMETERS = (
           "'learned+refine' (the optimiser started at the prediction); '' = the preset's"),
     Param("learned_model", "", "learned-planner file (flexarm train) for method learned / "
           "learned+refine; refused if trained for another robot"),
+    Param("drives", "", "comma-separated URDF joint names of the drives to correct (as flexarm "
+          "plan --drives); '' = the preset's (the robot's first three)"),
     Param("knots", 0, "decisive values per corrected drive (n3 >= 2); 0 = the preset's",
           low=0, high=100),
     Param("max_evaluations", 0, "simulations the optimiser may run; 0 = the preset's",

@@ -22,7 +22,8 @@ Formulations (:class:`PlanSettings`):
   of drives 1-3, a free initial pose (the arm starts pre-compensated for its gravity sag),
   ``boundary="rest"`` (quintic spline with zero correction rate and acceleration at both ends:
   the trajectory starts and ends at rest without a jump of velocity or acceleration, as
-  joint_trajectory_controller needs), drive velocity/acceleration limits as penalties, and a
+  joint_trajectory_controller needs), drive limits (the URDF's positions and velocities, the
+  settings' velocity/acceleration limits) as penalties, and a
   Gauss-Newton/trust-region least-squares solver with finite-difference Jacobians whose columns
   are simulated in parallel threads (the compiled integrator releases the GIL).
 
@@ -43,6 +44,7 @@ import numpy as np
 
 from flexarm_ros.description.motion import Motion
 from flexarm_ros.execution.metrics import path_metrics, residual_metrics, rest_state, trapezoid
+from flexarm_ros.execution.validation import plan_limits
 from flexarm_ros.model.drives import drive_arrays
 from flexarm_ros.model.rfe import RfeModel
 from flexarm_ros.model.simulate import Simulation, SimulationError, simulate_drives, time_grid
@@ -50,6 +52,15 @@ from flexarm_ros.model.statics import static_equilibrium
 from flexarm_ros.planner.settings import PlanSettings, corrected_drives
 from flexarm_ros.planner.splines import spline_basis
 from flexarm_ros.trajectory import JointTrajectory, commanded, sample_times
+
+POSITION_PENALTIES = (10.0, 1e5)
+"""Weights of a drive's largest excursion beyond its position limits (per rad or m) in the
+residuals: the search, then (if a bound is still passed) the search again from its optimum with
+the second. A quadratic penalty leaves an optimum that gains from passing a bound beyond it by
+about (dF/dx) / (2 w^2). The full preset on ``two_flexible_links``, whose lift starts at its
+lower bound 0 m: unpenalised -24.7 mm; w = 10: -0.47 um (F 1.1e-7); then 1e5: -3.7e-11 m, inside
+the check's tolerance, F 1.09e-7 (nominal 3.28e-5). 1e3 from the start stalls the trust region
+(F 1.9e-6); 1e3 as the second stage stops at -5e-9 m."""
 
 
 @dataclass(frozen=True)
@@ -97,6 +108,8 @@ class Problem:
         self.theta0, self.theta0_d, self.theta0_dd = nominal_drives(motion, self.t - self.ta,
                                                                     self.drive_names)
         self.columns = [self.drive_names.index(d) for d in corrected_drives(model, settings)]
+        self.limits = plan_limits(model.limits, settings.limits)  # what the drives must keep
+        self.position_weight = POSITION_PENALTIES[0]
         n3 = settings.knots
         # a pinned zero at spline_start (the paper's t0, or the start of the approach)
         self.pinned = settings.boundary == "natural" or self.ta > 0
@@ -247,15 +260,31 @@ class Problem:
         return slice(start, start + per * int(self.residual_mask.sum()))
 
     def limit_penalty(self, sim: Simulation) -> np.ndarray:
-        """Violations of the velocity/acceleration limits by the simulated drives, scaled to
-        dominate F when violated."""
-        lim = self.settings.limits
-        if lim.unlimited:
+        """Violations of the drive limits by the simulated drives (the URDF's positions and
+        velocities, ``model.limits``, and the settings' velocity/acceleration limits: the
+        largest excess of each drive), scaled to dominate F when violated."""
+        lim = self.limits
+        if not np.isfinite(np.r_[lim.lower, lim.upper, lim.velocity, lim.acceleration]).any():
             return np.zeros(0)
-        vel, acc = lim.per_drive(self.drive_names)
-        ev = np.maximum(np.abs(sim.theta_d) - vel, 0.0).max(axis=0)
-        ea = np.maximum(np.abs(sim.theta_dd) - acc, 0.0).max(axis=0)
-        return 10.0 * np.r_[ev, ea]
+        ep = np.maximum(np.maximum(lim.lower - sim.theta, sim.theta - lim.upper), 0.0).max(axis=0)
+        ev = np.maximum(np.abs(sim.theta_d) - lim.velocity, 0.0).max(axis=0)
+        ea = np.maximum(np.abs(sim.theta_dd) - lim.acceleration, 0.0).max(axis=0)
+        return np.r_[self.position_weight * ep, 10.0 * ev, 10.0 * ea]
+
+    def _penalty_rows(self, sim: Simulation, U: np.ndarray, m: int) -> np.ndarray:
+        """d limit_penalty / dx: at each drive's largest excess, d(excess)/dx from U."""
+        lim = self.limits
+        pen = np.zeros((3, len(self.drive_names), m))
+        for d, (values, lower, upper) in enumerate((
+                (sim.theta, lim.lower, lim.upper), (sim.theta_d, -lim.velocity, lim.velocity),
+                (sim.theta_dd, -lim.acceleration, lim.acceleration))):
+            excess = np.maximum(lower - values, values - upper)
+            for c, col in enumerate(self.columns):
+                k = int(np.argmax(excess[:, col]))
+                if excess[k, col] > 0:
+                    weight = self.position_weight if d == 0 else 10.0
+                    pen[d, col] = weight * (1.0 if values[k, col] > upper[col] else -1.0) * U[k, d, c]
+        return pen.reshape(-1, m)
 
     def residual_vector(self, sim: Simulation) -> np.ndarray:
         """Errors and limit penalties: the objective is its squared norm."""
@@ -336,17 +365,8 @@ class Problem:
                     rows.append(sr[:, None] * (d_radius(sim.P[r], dP[r]) - d_rt[None, :]))
                 else:
                     rows.append((sr[:, None, None] * (dP[r] - dtarget[None])).reshape(-1, m))
-        lim = self.settings.limits
-        if not lim.unlimited:
-            pen = np.zeros((2, len(self.drive_names), m))
-            for d, (values, limit) in enumerate(zip((sim.theta_d, sim.theta_dd),
-                                                    lim.per_drive(self.drive_names))):
-                excess = np.abs(values) - limit
-                for c, col in enumerate(self.columns):
-                    k = int(np.argmax(excess[:, col]))
-                    if excess[k, col] > 0:
-                        pen[d, col] = 10.0 * np.sign(values[k, col]) * U[k, 1 + d, c]
-            rows.append(pen.reshape(-1, m))
+        if self.limit_penalty(sim).size:
+            rows.append(self._penalty_rows(sim, U, m))
         return np.vstack(rows)
 
     def _input_sensitivities(self) -> np.ndarray:

@@ -18,9 +18,16 @@ from flexarm_ros.errors import ConfigError
 from flexarm_ros.model.rfe import RfeModel
 from flexarm_ros.model.simulate import Simulation, model_for
 from flexarm_ros.model.statics import static_equilibrium
+from flexarm_ros.planner.bounds import within_bounds
 from flexarm_ros.planner.ensemble import Ensemble
 from flexarm_ros.planner.nelder_mead import nelder_mead
-from flexarm_ros.planner.problem import Problem, Reference, rigid_model, step_converged
+from flexarm_ros.planner.problem import (
+    POSITION_PENALTIES,
+    Problem,
+    Reference,
+    rigid_model,
+    step_converged,
+)
 from flexarm_ros.planner.settings import PAPER, PlanSettings, corrected_drives, settings_to_dict
 from flexarm_ros.trajectory import JointTrajectory
 
@@ -58,6 +65,7 @@ class PlanResult:
     nominal_trajectory: JointTrajectory
     history: list[tuple[int, float, float]]  # (evaluation, objective, elapsed s)
     search_cpu_time: float = float("nan")
+    limit_scales: dict[str, float] | None = None  # corrections scaled back into the limits
 
     @property
     def reduction(self) -> float:
@@ -84,6 +92,7 @@ class PlanResult:
             "metrics_before": self.metrics_before,
             "metrics_after": self.metrics_after,
             "optimised_metrics": self.optimised_metrics,
+            "corrections_scaled_to_the_limits": dict(self.limit_scales or {}),
         }
 
 
@@ -227,6 +236,12 @@ class _Search:
         self.report()
         return J
 
+    def run(self, x0: np.ndarray, initial_step: float) -> np.ndarray:
+        """The settings' solver from ``x0``."""
+        if self.problem.settings.method == "nelder-mead":
+            return self.nelder_mead(x0, initial_step)
+        return self.least_squares(x0)
+
     def least_squares(self, x0: np.ndarray) -> np.ndarray:
         """Trust-region least squares (scipy's ``trf``) from ``x0``."""
         from scipy.optimize import least_squares  # ~0.3 s to import: not for Nelder-Mead
@@ -274,10 +289,11 @@ def plan(model: RfeModel, motion: Motion | Reference, settings: PlanSettings = P
                         settings.robust_weight) if robust else None
     search = _Search(problem, ensemble, progress)
     x0 = (initial or initial_guess)(problem)
-    if settings.method == "nelder-mead":
-        x = search.nelder_mead(x0, initial_step)
-    else:
-        x = search.least_squares(x0)
+    x = search.run(x0, initial_step)
+    if problem.limit_penalty(problem.simulate(x))[:len(problem.drive_names)].max(initial=0.0) > 0:
+        problem.position_weight = POSITION_PENALTIES[1]  # a bound passed: press it home
+        x = search.run(x, initial_step * 0.01)
+    x, scales = within_bounds(problem, x)  # a soft penalty may leave a bound passed a little
     search_time = time.perf_counter() - start
     search_cpu_time = time.process_time() - cpu_start
     compensated = problem.simulate(x, moments=True)
@@ -307,4 +323,4 @@ def plan(model: RfeModel, motion: Motion | Reference, settings: PlanSettings = P
         metrics_after=m_after, optimised_metrics=optimised, nominal=nominal,
         compensated=compensated, executed=executed, trajectory=traj,
         nominal_trajectory=nominal_traj, history=problem.history,
-        search_cpu_time=search_cpu_time)
+        search_cpu_time=search_cpu_time, limit_scales=scales)

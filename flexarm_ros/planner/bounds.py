@@ -1,0 +1,60 @@
+"""Keep a plan's corrections within the drive limits.
+
+The search penalises every excursion beyond the limits (:meth:`Problem.limit_penalty`), but a
+penalty is soft: the optimum may still pass a bound by a little (e.g. the lift of
+``two_flexible_links`` starts at its lower bound 0 m, and a correction that lowers it helps P).
+What is published must not: :func:`within_bounds` scales the correction of each drive that
+leaves its position, velocity or acceleration limits back by the largest factor s in [0, 1]
+that keeps it inside. The published positions, rates and accelerations of a drive are
+alpha^(i,0) + s Delta alpha^(i) (eq. 9: linear in the decisive values, and so is the quintic a
+controller interpolates between the samples), so every sample bounds s by one division and
+the nominal (s = 0) is inside whenever the nominal motion is.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from flexarm_ros.execution.validation import LIMIT_TOLERANCE
+from flexarm_ros.planner.problem import Problem
+from flexarm_ros.trajectory import sample
+
+SAFETY = 1.0 - 1e-6
+"""The factor found is shrunk by this much (rounding must not put a sample back outside)."""
+
+
+def correction_scale(nominal: np.ndarray, correction: np.ndarray, lower: float,
+                     upper: float) -> float:
+    """The largest s in [0, 1] with lower <= nominal + s correction <= upper at every sample
+    (0 where the nominal itself is outside)."""
+    s = 1.0
+    with np.errstate(divide="ignore", invalid="ignore"):
+        up = np.where(correction > 0, (upper - nominal) / correction, np.inf)
+        down = np.where(correction < 0, (lower - nominal) / correction, np.inf)
+    s = min(s, float(np.min(up, initial=np.inf)), float(np.min(down, initial=np.inf)))
+    return max(0.0, s)
+
+
+def within_bounds(problem: Problem, x: np.ndarray, per_segment: int = 16) -> tuple[np.ndarray,
+                                                                                    dict]:
+    """``x`` with the decisive values of each corrected drive whose published trajectory leaves
+    the limits (``problem.limits``) scaled back by :func:`correction_scale` (on the points and
+    ``per_segment`` points between them, as the limits check samples), and the factors applied
+    by drive name (empty if none was needed)."""
+    lim = problem.limits
+    nominal, corrected = problem.trajectory(np.zeros_like(x)), problem.trajectory(x)
+    s = np.arange(per_segment) / per_segment
+    tt = nominal.t
+    t = np.r_[(tt[:-1, None] + s[None, :] * np.diff(tt)[:, None]).ravel(), tt[-1]]
+    base, moved = sample(nominal, t)[:3], sample(corrected, t)[:3]
+    slack = 0.5 * LIMIT_TOLERANCE  # what the check forgives: a drive on its bound may stay
+    bounds = ((lim.lower - slack, lim.upper + slack), (-lim.velocity - slack, lim.velocity + slack),
+              (-lim.acceleration - slack, lim.acceleration + slack))
+    values, scales = problem.values(x).copy(), {}
+    for i, col in enumerate(problem.columns):
+        f = min(correction_scale(b[:, col], m[:, col] - b[:, col], lo[col], hi[col])
+                for b, m, (lo, hi) in zip(base, moved, bounds))
+        if f < 1.0:
+            values[i] *= f * SAFETY
+            scales[problem.drive_names[col]] = f * SAFETY
+    return values.reshape(-1), scales

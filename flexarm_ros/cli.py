@@ -117,6 +117,7 @@ def write_simulation_csv(sim, path: str | Path) -> None:
 def cmd_simulate(args: argparse.Namespace) -> int:
     from flexarm_ros.execution.metrics import path_metrics, trapezoid
     from flexarm_ros.model import build_model, simulate
+    from flexarm_ros.planner.budget import check_simulation
     from flexarm_ros.trajectory import JointTrajectory
 
     cfg = _model_config(args)
@@ -126,6 +127,8 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     motion_file = _default_motion(args)
     motion = load_motion(motion_file, drives=model.drive_names, prismatic=model.prismatic_drives)
     within_joint_limits(model, nominal_samples(model, motion), "--motion")  # before simulating
+    check_simulation(model, args.duration or motion.simulated_time, cfg.integrator.step,
+                     bool(args.out), 1e9 * args.memory_budget)
     sim = simulate(model, motion, t_end=args.duration)
     within_joint_limits(model, JointTrajectory(sim.t, sim.theta, sim.theta_d, sim.theta_dd,
                         sim.moments, sim.drive_names), "simulate: the drive moments M (eq. 5)")
@@ -158,26 +161,29 @@ def plan_settings(args: argparse.Namespace):
         "boundary": args.boundary, "residual_time": args.residual_time,
         "max_evaluations": args.max_evaluations, "step": args.step, "sample_rate": args.rate,
         "drives": args.drives, "max_velocity": args.max_velocity,
-        "max_acceleration": args.max_acceleration}, preset_field="--preset")
+        "max_acceleration": args.max_acceleration, "memory_budget": 1e9 * args.memory_budget},
+        preset_field="--preset")
 
 
 def cmd_plan_task(args: argparse.Namespace) -> int:
     """``flexarm plan --task FILE``: a task in space, uncompensated / static / full."""
     from flexarm_ros.model import build_model
-    from flexarm_ros.planner.path_compensation import plan_path, task_settings
+    from flexarm_ros.planner.path_compensation import check_task, plan_path, task_settings
     from flexarm_ros.planner.settings import settings_with_overrides
     from flexarm_ros.planner.tasks import build_reference, load_task
     from flexarm_ros.plots import plot_task
 
     task = load_task(shipped(args.task, "tasks", "--task"))
     model = build_model(_model_config(args))
+    check_task(model, task, 1e9 * args.memory_budget)  # before the inverse kinematics
     reference = build_reference(model, task).reference()
     finite = lambda v: v if np.isfinite(v) else None
     settings = settings_with_overrides(task_settings(reference, task.hold), {
         "knots": args.knots, "max_evaluations": args.max_evaluations, "step": args.step,
         "sample_rate": args.rate, "drives": args.drives,
         "max_velocity": args.max_velocity or finite(task.max_velocity),
-        "max_acceleration": args.max_acceleration or finite(task.max_acceleration)})
+        "max_acceleration": args.max_acceleration or finite(task.max_acceleration),
+        "memory_budget": 1e9 * args.memory_budget})
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     print(f"planning task {args.task}: {reference.duration:.2f} s + {task.hold:g} s hold, drives "
@@ -440,6 +446,8 @@ def build_parser() -> argparse.ArgumentParser:
         sp.add_argument("--n", type=int, help="number of spring-damping elements of every "
                         "flexible link")
         sp.add_argument("--variant", choices=["nonlinear", "linear"], help="eq. 2 or eq. 3 model")
+        sp.add_argument("--memory-budget", type=float, default=1.0, help="GB one request may "
+                        "need (counted before any work: planner.budget; default 1)")
 
     m = sub.add_parser("model", help="print the discretised model (bodies, joints, stiffness)")
     common(m)

@@ -94,7 +94,8 @@ def settings_from(values: Mapping[str, Any], base: PlanSettings | None = None) -
     a learned method plans with the model's settings)."""
     method = values["method"] if values["method"] not in LEARNED_METHODS else None
     return settings_with_overrides(base or values["preset"], {
-        "method": method, "drives": values.get("drives") or None, **{k: set_value(values, k) for k in (
+        "method": method, "drives": values.get("drives") or None,
+        "memory_budget": values.get("memory_budget"), **{k: set_value(values, k) for k in (
             "knots", "max_evaluations", "sample_rate", "max_velocity", "max_acceleration")}})
 
 

@@ -101,6 +101,7 @@ from flexarm_ros.nodes.recording import LATCHED, NodeRecorder
 from flexarm_ros.planner import PlanResult, PlanSettings
 from flexarm_ros.planner.path_compensation import (
     TASK_SETTINGS,
+    check_task,
     compensate_trajectory,
     plan_path,
     reference_from_trajectory,
@@ -139,6 +140,8 @@ PARAMETERS = (
           "'learned+refine' (the optimiser started at the prediction); '' = the preset's"),
     Param("learned_model", "", "learned-planner file (flexarm train) for method learned / "
           "learned+refine; refused if trained for another robot"),
+    Param("memory_budget", 1e9, "bytes one request may need, counted before any work "
+          "(planner.budget); more is refused", low=1e6, high=1e13),
     Param("drives", "", "comma-separated URDF joint names of the drives to correct (as flexarm "
           "plan --drives); '' = the preset's (the robot's first three)"),
     Param("knots", 0, "decisive values per corrected drive (n3 >= 2); 0 = the preset's",
@@ -341,7 +344,7 @@ class PlannerNode(Node):
             "approach_time": float(values["filter_approach_time"]),
             "max_velocity": vel if vel > 0 else None, "max_acceleration": acc if acc > 0 else None,
             "max_evaluations": set_value(values, "max_evaluations"),
-            "sample_rate": set_value(values, "sample_rate")})
+            "sample_rate": set_value(values, "sample_rate"), "memory_budget": values["memory_budget"]})
         return settings_with_overrides(task_settings(reference, hold, base),
                                        {"knots": set_value(values, "knots")})
 
@@ -408,6 +411,7 @@ class PlannerNode(Node):
 
     def _submit_task(self, task: Any, source: str, label: str) -> None:
         def work(model: Any, values: dict[str, Any], progress: Any) -> tuple[PlanResult, dict]:
+            check_task(model, task, values["memory_budget"])  # before the inverse kinematics
             reference = build_reference(model, task).reference()
             settings = self._spatial_settings(values, reference, task.hold,
                                               (task.max_velocity, task.max_acceleration))

@@ -28,6 +28,7 @@ from scipy.interpolate import CubicSpline
 from flexarm_ros.model.rfe import RfeModel
 from flexarm_ros.model.simulate import Simulation
 from flexarm_ros.planner import ik
+from flexarm_ros.planner.budget import check_plan
 from flexarm_ros.planner.problem import Problem, Reference, step_converged
 from flexarm_ros.planner.search import PlanResult, plan
 from flexarm_ros.planner.settings import PlanSettings
@@ -50,6 +51,15 @@ def task_settings(reference: Reference, hold: float, base: PlanSettings = TASK_S
     """``base`` with the residual window = the hold and n3 scaled to approach + motion time."""
     n3 = max(4, int(round(knots_per_second * (base.approach_time + reference.duration))))
     return replace(base, residual_time=hold, knots=n3)
+
+
+def check_task(model: RfeModel, task, memory_budget: float) -> None:
+    """Refuse (ConfigError, one line), before its inverse kinematics, a task whose given
+    durations alone would pass ``memory_budget`` bytes when planned (:func:`check_plan`)."""
+    floor = sum(c.duration or 0.0 for c in task.commands)
+    settings = replace(task_settings(Reference(floor, None, None), task.hold),
+                       memory_budget=memory_budget)
+    check_plan(model, settings, floor)
 
 
 @dataclass
@@ -138,6 +148,7 @@ def plan_path(model: RfeModel, reference: Reference, *, hold: float,
     is that of the published trajectory executed again with a step-converged integrator
     (:func:`~flexarm_ros.planner.problem.step_converged`)."""
     settings = settings or task_settings(reference, hold)
+    check_plan(model, settings, reference.duration)  # before the static offsets and the search
     start = time.perf_counter()
     times, offsets = static_offsets(model, reference)
     static_time = time.perf_counter() - start

@@ -19,6 +19,7 @@ from flexarm_ros.model.rfe import RfeModel
 from flexarm_ros.model.simulate import Simulation, model_for
 from flexarm_ros.model.statics import static_equilibrium
 from flexarm_ros.planner.bounds import within_bounds
+from flexarm_ros.planner.budget import check_plan
 from flexarm_ros.planner.ensemble import Ensemble
 from flexarm_ros.planner.nelder_mead import nelder_mead
 from flexarm_ros.planner.problem import (
@@ -282,6 +283,7 @@ def plan(model: RfeModel, motion: Motion | Reference, settings: PlanSettings = P
     if isinstance(motion, Motion):
         model = model_for(model, motion)  # the motion's own payload, as the simulator runs it
     settings = replace(settings, drives=corrected_drives(model, settings))
+    check_plan(model, settings, motion.duration)  # before anything is allocated
     rigid = rigid_model(model)
     problem = Problem(model, motion, settings, rigid=rigid)
     ensemble = Ensemble([problem] + [Problem(m, motion, settings, rigid=rigid) for m in robust],

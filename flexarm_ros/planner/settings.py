@@ -12,6 +12,7 @@ from dataclasses import asdict, dataclass, field, fields, replace
 from typing import TYPE_CHECKING, Any
 
 from flexarm_ros.errors import ConfigError
+from flexarm_ros.planner.budget import DEFAULT_MEMORY_BUDGET
 from flexarm_ros.planner.robust import ROBUST_SET
 from flexarm_ros.planner.splines import BOUNDARIES
 from flexarm_ros.trajectory import Limits
@@ -65,6 +66,9 @@ class PlanSettings:
       third of the cost.
     blend_time: with ``natural``, the seconds at each end over which the published trajectory
       replaces the spline by the quintic that brings its rate and acceleration to zero.
+    memory_budget: bytes one plan may need (:mod:`flexarm_ros.planner.budget`, counted before
+      anything is allocated); not part of the formulation (:func:`settings_to_dict` leaves it
+      out).
     """
 
     method: str = "least-squares"
@@ -87,6 +91,7 @@ class PlanSettings:
     workers: int = 2
     sample_rate: float = 100.0  # Hz, of the published trajectory
     blend_time: float = 0.25  # s, natural spline brought to rest at both ends for publishing
+    memory_budget: float = DEFAULT_MEMORY_BUDGET  # bytes one plan may need (planner.budget)
 
     def __post_init__(self) -> None:
         checks = [
@@ -107,6 +112,7 @@ class PlanSettings:
             (self.robust_weight > 0, "robust_weight", "> 0"),
             (self.sample_rate > 0, "sample_rate", "> 0 Hz"),
             (self.blend_time > 0, "blend_time", "> 0 s"),
+            (self.memory_budget > 0, "memory_budget", "> 0 bytes"),
         ]
         for ok, name, need in checks:
             if not ok:
@@ -117,6 +123,7 @@ def settings_to_dict(settings: PlanSettings) -> dict[str, Any]:
     """PlanSettings as plain data (JSON has no infinity: an unlimited drive is null);
     :func:`settings_from_dict` is the inverse."""
     s = asdict(settings)
+    del s["memory_budget"]  # a bound of the request, not of the formulation (library hashes)
     s["limits"] = {k: [None if math.isinf(x) else float(x) for x in v]
                    for k, v in s["limits"].items()}
     return s

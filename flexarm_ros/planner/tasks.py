@@ -189,6 +189,9 @@ of reach is refused by the inverse kinematics), and small enough that a path's l
 node count stay finite (1e308 made the length infinite: "cannot convert float infinity")."""
 
 
+MAX_MOTIONS, MAX_TASK_SECONDS = 100, 1e4  # commands; s of a command or hold (memory: budget.py)
+
+
 def _array(values: tuple[float, ...] | None) -> np.ndarray | None:
     return None if values is None else np.array(values, float)
 
@@ -243,6 +246,8 @@ def parse_task(data: Any, where: str = "task") -> Task:
     motions = f.data.get("motions")
     if not isinstance(motions, list) or not motions:
         raise TaskError(f"{where}.motions: give a non-empty list of PTP/LIN/CIRC commands")
+    if len(motions) > MAX_MOTIONS:
+        raise TaskError(f"{where}.motions: {len(motions)} commands exceed {MAX_MOTIONS}")
     commands = []
     for i, m in enumerate(motions):
         p = f"{where}.motions[{i}]"
@@ -272,8 +277,12 @@ def parse_task(data: Any, where: str = "task") -> Task:
             scaling[key] = s
         commands.append(Command(kind, goal, interim, center,
                                 c.optional_number("duration", positive=True), profile, **scaling))
-    inf = math.inf
-    return Task(start=start, commands=tuple(commands), hold=f.number("hold", 2.0, nonneg=True),
+    inf, hold = math.inf, f.number("hold", 2.0, nonneg=True)
+    for value, key in [(hold, "hold")] + [(c.duration, f"motions[{i}].duration")
+                                          for i, c in enumerate(commands)]:
+        if value is not None and value > MAX_TASK_SECONDS:
+            raise TaskError(f"{where}.{key}: {value:g} s exceeds {MAX_TASK_SECONDS:g} s")
+    return Task(start=start, commands=tuple(commands), hold=hold,
                 max_trans_vel=cl.number("max_trans_vel", inf, positive=True),
                 max_trans_acc=cl.number("max_trans_acc", inf, positive=True),
                 max_velocity=dl.number("max_velocity", inf, positive=True),

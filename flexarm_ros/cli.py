@@ -115,10 +115,10 @@ def write_simulation_csv(sim, path: str | Path) -> None:
 
 
 def cmd_simulate(args: argparse.Namespace) -> int:
+    from flexarm_ros.execution.checks import nominal_samples, simulated_drives, within_joint_limits
     from flexarm_ros.execution.metrics import path_metrics, trapezoid
     from flexarm_ros.model import build_model, simulate
     from flexarm_ros.planner.budget import check_simulation
-    from flexarm_ros.trajectory import JointTrajectory
 
     cfg = _model_config(args)
     if args.step:
@@ -130,8 +130,7 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     check_simulation(model, args.duration or motion.simulated_time, cfg.integrator.step,
                      bool(args.out), 1e9 * args.memory_budget)
     sim = simulate(model, motion, t_end=args.duration)
-    within_joint_limits(model, JointTrajectory(sim.t, sim.theta, sim.theta_d, sim.theta_dd,
-                        sim.moments, sim.drive_names), "simulate: the drive moments M (eq. 5)")
+    within_joint_limits(model, simulated_drives(sim), "simulate: the drive moments M (eq. 5)")
     s = path_metrics(sim.P, sim.P_rigid, trapezoid(sim.t) / sim.t[-1])  # vs the rigid arm
     if args.out:
         write_simulation_csv(sim, args.out)
@@ -167,6 +166,7 @@ def plan_settings(args: argparse.Namespace):
 
 def cmd_plan_task(args: argparse.Namespace) -> int:
     """``flexarm plan --task FILE``: a task in space, uncompensated / static / full."""
+    from flexarm_ros.execution.checks import within_joint_limits
     from flexarm_ros.model import build_model
     from flexarm_ros.planner.path_compensation import check_task, plan_path, task_settings
     from flexarm_ros.planner.settings import settings_with_overrides
@@ -216,6 +216,7 @@ def cmd_plan_task(args: argparse.Namespace) -> int:
 def cmd_plan_learned(args: argparse.Namespace) -> int:
     """``flexarm plan --method learned|learned+refine --model MODEL``: the learned planner's
     prediction (re-simulated for its figures), or the optimiser started from it."""
+    from flexarm_ros.execution.checks import within_joint_limits
     from flexarm_ros.model import build_model
     from flexarm_ros.planner import learned
     from flexarm_ros.planner.library import item_model, payload_mass
@@ -286,25 +287,6 @@ def cmd_train(args: argparse.Namespace) -> int:
     return 0
 
 
-def within_joint_limits(model, traj, what: str, configured=None) -> None:
-    """Refuse a trajectory that leaves the robot's drive limits (``model.limits``: the URDF's
-    position, velocity and effort limits) and the ``configured`` velocity/acceleration limits
-    of a plan (raises ConfigError naming ``what``, the joint, the time, the value and bound)."""
-    from flexarm_ros.execution.validation import plan_limits, within_limits
-
-    within_limits(traj, plan_limits(model.limits, configured), what)
-
-
-def nominal_samples(model, motion, rate: float = 100.0):
-    """The motion's drives sampled at ``rate`` over its duration, as a trajectory."""
-    from flexarm_ros.model.drives import drive_arrays
-    from flexarm_ros.trajectory import JointTrajectory
-
-    t = np.linspace(0.0, motion.duration, max(2, int(round(motion.duration * rate)) + 1))
-    pos, vel, acc = drive_arrays(motion, t, model.drive_names)
-    return JointTrajectory(t, pos, vel, acc, np.zeros_like(pos), model.drive_names)
-
-
 def cmd_plan(args: argparse.Namespace) -> int:
     if args.task:
         return cmd_plan_task(args)
@@ -323,6 +305,7 @@ def _plan_with_figures(args: argparse.Namespace, figure_processes) -> int:
     """``flexarm plan`` with a motion: plan, score, write, draw (in ``figure_processes``)."""
     from concurrent.futures import ThreadPoolExecutor
 
+    from flexarm_ros.execution.checks import nominal_samples, within_joint_limits
     from flexarm_ros.figure_process import draw_plan_figures
     from flexarm_ros.model import build_model
     from flexarm_ros.planner import plan

@@ -70,8 +70,8 @@ def test_plan_refuses_a_motion_beyond_the_urdf_joint_limits(tmp_path):
                          text=True)
     assert run.returncode == 2
     last = run.stderr.strip().splitlines()[-1]
-    assert last.startswith("flexarm: error: --motion: positions of joint theta2")
-    assert "3.142" in last and not (tmp_path / "plan" / "result.json").exists()
+    assert last.startswith("flexarm: error: --motion: position of joint theta2")
+    assert "3.14159] rad" in last and not (tmp_path / "plan" / "result.json").exists()
 
 
 def _cli(args: list[str], cwd) -> subprocess.CompletedProcess:

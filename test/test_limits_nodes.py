@@ -1,5 +1,6 @@
-"""The one limits check in both nodes, through rclpy: the planner node refuses to publish a
-filter-mode trajectory beyond the URDF (issue 24: it published theta2 at 3.676 rad) and checks
+"""The one limits check in both nodes, through rclpy: the planner node refuses a filter-mode
+trajectory beyond the URDF and publishes nothing (issue 24: it published theta2 at 3.676 rad;
+the check of what it would publish is test_limits_everywhere's) and checks
 its ``drives`` parameter; the simulator refuses on receipt an effort beyond ``<limit effort>``
 and a velocity beyond ``<limit velocity>`` (both read here by urdf_parser_py)."""
 
@@ -81,8 +82,7 @@ def test_planner_node_refuses_to_publish_a_filter_result_beyond_the_urdf(ros_con
         spin_until(executor, lambda: len(plans) >= 1, 120, "the outcome")
         summary = json.loads(plans.last.data)
         assert summary["status"] == "failed" and summary["source"] == "rigid_trajectory"
-        assert "refused to publish" in summary["error"]
-        assert "position of joint theta2" in summary["error"]
+        assert "rigid_trajectory: position of joint theta2" in summary["error"]
         assert f"{upper:.6g}] rad" in summary["error"]
         executor.spin_once(timeout_sec=0.2)
         assert len(out) == 0  # nothing was published

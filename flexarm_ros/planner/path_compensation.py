@@ -25,6 +25,7 @@ from dataclasses import dataclass, replace
 import numpy as np
 from scipy.interpolate import CubicSpline
 
+from flexarm_ros.execution.validation import within_limits
 from flexarm_ros.model.rfe import RfeModel
 from flexarm_ros.model.simulate import Simulation
 from flexarm_ros.planner import ik
@@ -216,6 +217,7 @@ def compensate_trajectory(model: RfeModel, traj: JointTrajectory, *, hold: float
     joint names (and order) and its sample times shifted by the approach; the approach's samples
     at the planner's sample rate come first. Returns (trajectory, the plan with all metrics)."""
     reference = reference_from_trajectory(model, traj)
+    within_limits(traj, model.limits, "rigid_trajectory")  # what cannot be published: refused now
     p = plan_path(model, reference, hold=hold, settings=settings, progress=progress)
     ta = p.result.settings.approach_time
     rate = p.result.settings.sample_rate

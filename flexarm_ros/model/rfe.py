@@ -117,8 +117,7 @@ class RfeModel:
     ``kernel`` (the chain) and ``coordinates`` (the drive/flexible split with C and D) are the
     arrays consumed by :mod:`flexarm_ros.model.kernels`; ``gravity`` is the vector g in {0}.
     ``frames`` places every frame of the published URDF (:func:`flexarm_ros.model.publish.build_urdf`);
-    P is ``p_offset`` in body ``p_body``; ``flexible_links`` describes each beam; ``limits`` the
-    drives' URDF limits (:class:`~flexarm_ros.description.limits.DriveLimits`, drive order).
+    P is ``p_offset`` in body ``p_body``; ``flexible_links`` describes each beam.
 
     The model owns its variants, built once and kept: :attr:`rigid` and :meth:`with_payload`.
     A model holds no workspace (every kernel allocates its own or takes it from the caller),
@@ -142,7 +141,7 @@ class RfeModel:
     p_frame: str
     p_body: int  # kernel body carrying P
     p_offset: np.ndarray  # P in that body's frame
-    limits: DriveLimits  # the drives' URDF limits, read once (description.limits)
+    limits: DriveLimits  # the drives' URDF limits, read once (description.limits), drive order
     _variants: dict[Any, RfeModel] = field(default_factory=dict, init=False, repr=False,
                                            compare=False)
 

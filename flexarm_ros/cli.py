@@ -115,8 +115,10 @@ def write_simulation_csv(sim, path: str | Path) -> None:
 
 
 def cmd_simulate(args: argparse.Namespace) -> int:
+    from flexarm_ros.execution.checks import nominal_samples, simulated_drives, within_joint_limits
     from flexarm_ros.execution.metrics import path_metrics, trapezoid
     from flexarm_ros.model import build_model, simulate
+    from flexarm_ros.planner.budget import check_simulation
 
     cfg = _model_config(args)
     if args.step:
@@ -124,7 +126,11 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     model = build_model(cfg)
     motion_file = _default_motion(args)
     motion = load_motion(motion_file, drives=model.drive_names, prismatic=model.prismatic_drives)
+    within_joint_limits(model, nominal_samples(model, motion), "--motion")  # before simulating
+    check_simulation(model, args.duration or motion.simulated_time, cfg.integrator.step,
+                     bool(args.out), 1e9 * args.memory_budget)
     sim = simulate(model, motion, t_end=args.duration)
+    within_joint_limits(model, simulated_drives(sim), "simulate: the drive moments M (eq. 5)")
     s = path_metrics(sim.P, sim.P_rigid, trapezoid(sim.t) / sim.t[-1])  # vs the rigid arm
     if args.out:
         write_simulation_csv(sim, args.out)
@@ -154,27 +160,30 @@ def plan_settings(args: argparse.Namespace):
         "boundary": args.boundary, "residual_time": args.residual_time,
         "max_evaluations": args.max_evaluations, "step": args.step, "sample_rate": args.rate,
         "drives": args.drives, "max_velocity": args.max_velocity,
-        "max_acceleration": args.max_acceleration}, preset_field="--preset")
+        "max_acceleration": args.max_acceleration, "memory_budget": 1e9 * args.memory_budget},
+        preset_field="--preset")
 
 
 def cmd_plan_task(args: argparse.Namespace) -> int:
     """``flexarm plan --task FILE``: a task in space, uncompensated / static / full."""
+    from flexarm_ros.execution.checks import within_joint_limits
     from flexarm_ros.model import build_model
-    from flexarm_ros.planner.path_compensation import plan_path, task_settings
+    from flexarm_ros.planner.path_compensation import check_task, plan_path, task_settings
     from flexarm_ros.planner.settings import settings_with_overrides
     from flexarm_ros.planner.tasks import build_reference, load_task
     from flexarm_ros.plots import plot_task
-    from flexarm_ros.trajectory import validate
 
     task = load_task(shipped(args.task, "tasks", "--task"))
     model = build_model(_model_config(args))
+    check_task(model, task, 1e9 * args.memory_budget)  # before the inverse kinematics
     reference = build_reference(model, task).reference()
     finite = lambda v: v if np.isfinite(v) else None
     settings = settings_with_overrides(task_settings(reference, task.hold), {
         "knots": args.knots, "max_evaluations": args.max_evaluations, "step": args.step,
         "sample_rate": args.rate, "drives": args.drives,
         "max_velocity": args.max_velocity or finite(task.max_velocity),
-        "max_acceleration": args.max_acceleration or finite(task.max_acceleration)})
+        "max_acceleration": args.max_acceleration or finite(task.max_acceleration),
+        "memory_budget": 1e9 * args.memory_budget})
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     print(f"planning task {args.task}: {reference.duration:.2f} s + {task.hold:g} s hold, drives "
@@ -182,7 +191,8 @@ def cmd_plan_task(args: argparse.Namespace) -> int:
     p = plan_path(model, reference, hold=task.hold, settings=settings, progress=lambda e, f, t:
                   print(f"  evaluation {e:5d}  F = {f:.6e}  {t:6.1f} s", file=sys.stderr,
                         flush=True))
-    validate(p.full.trajectory, settings.limits)
+    within_joint_limits(model, p.full.trajectory, "plan: the compensated trajectory",
+                        settings.limits)
     summary = {"task": args.task, "description": task.description, "n": model.n,
                "duration_s": reference.duration, "hold_s": task.hold,
                "approach_s": settings.approach_time, **p.summary()}
@@ -206,6 +216,7 @@ def cmd_plan_task(args: argparse.Namespace) -> int:
 def cmd_plan_learned(args: argparse.Namespace) -> int:
     """``flexarm plan --method learned|learned+refine --model MODEL``: the learned planner's
     prediction (re-simulated for its figures), or the optimiser started from it."""
+    from flexarm_ros.execution.checks import within_joint_limits
     from flexarm_ros.model import build_model
     from flexarm_ros.planner import learned
     from flexarm_ros.planner.library import item_model, payload_mass
@@ -244,6 +255,7 @@ def cmd_plan_learned(args: argparse.Namespace) -> int:
         m, traj = result.metrics_after, result.trajectory
         summary.update(method="learned+refine", evaluations=result.evaluations,
                        search_time_s=result.search_time, refined=result.summary())
+    within_joint_limits(model, traj, f"plan: the {args.method} trajectory", s.limits)
     summary.update(objective=s.objective, objective_before=nominal_m["objective"],
                    objective_after=m["objective"], metrics_before=nominal_m, metrics_after=m)
     (out / "result.json").write_text(json.dumps(summary, indent=2))
@@ -279,27 +291,6 @@ def cmd_train(args: argparse.Namespace) -> int:
     return 0
 
 
-def within_joint_limits(model, traj, what: str) -> None:
-    """Refuse a trajectory that leaves the URDF's joint limits of the robot's drives (raises
-    ConfigError naming ``what``, the joint, the time and the limits)."""
-    from flexarm_ros.execution.validation import check_positions, urdf_position_limits
-
-    try:
-        check_positions(traj, urdf_position_limits(model.config.urdf, model.drive_names))
-    except ValueError as err:
-        raise ConfigError(f"{what}: {err}") from None
-
-
-def nominal_samples(model, motion, rate: float = 100.0):
-    """The motion's drives sampled at ``rate`` over its duration, as a trajectory."""
-    from flexarm_ros.model.drives import drive_arrays
-    from flexarm_ros.trajectory import JointTrajectory
-
-    t = np.linspace(0.0, motion.duration, max(2, int(round(motion.duration * rate)) + 1))
-    pos, vel, acc = drive_arrays(motion, t, model.drive_names)
-    return JointTrajectory(t, pos, vel, acc, np.zeros_like(pos), model.drive_names)
-
-
 def cmd_plan(args: argparse.Namespace) -> int:
     if args.task:
         return cmd_plan_task(args)
@@ -318,12 +309,12 @@ def _plan_with_figures(args: argparse.Namespace, figure_processes) -> int:
     """``flexarm plan`` with a motion: plan, score, write, draw (in ``figure_processes``)."""
     from concurrent.futures import ThreadPoolExecutor
 
+    from flexarm_ros.execution.checks import nominal_samples, within_joint_limits
     from flexarm_ros.figure_process import draw_plan_figures
     from flexarm_ros.model import build_model
     from flexarm_ros.planner import plan
     from flexarm_ros.planner.settings import corrected_drives
     from flexarm_ros.planner.shaping import shaped_baseline
-    from flexarm_ros.trajectory import validate
 
     settings = plan_settings(args)
     model = build_model(_model_config(args))
@@ -350,8 +341,8 @@ def _plan_with_figures(args: argparse.Namespace, figure_processes) -> int:
         baselines = None if args.no_baseline else pool.submit(
             lambda: {k: shaped_baseline(model, motion, k, settings) for k in ("zv", "zvd")})
         result = plan(model, motion, settings, progress=progress, robust=robust)
-        validate(result.trajectory, settings.limits)
-        within_joint_limits(model, result.trajectory, "plan: the compensated trajectory")
+        within_joint_limits(model, result.trajectory, "plan: the compensated trajectory",
+                            result.settings.limits)
         summary = result.summary()
         summary["motion"] = str(motion_file)
         summary["n"] = model.n
@@ -445,6 +436,8 @@ def build_parser() -> argparse.ArgumentParser:
         sp.add_argument("--n", type=int, help="number of spring-damping elements of every "
                         "flexible link")
         sp.add_argument("--variant", choices=["nonlinear", "linear"], help="eq. 2 or eq. 3 model")
+        sp.add_argument("--memory-budget", type=float, default=1.0, help="GB one request may "
+                        "need (counted before any work: planner.budget; default 1)")
 
     m = sub.add_parser("model", help="print the discretised model (bodies, joints, stiffness)")
     common(m)

@@ -34,6 +34,7 @@ from typing import Any
 
 import numpy as np
 
+from flexarm_ros.description.limits import DriveLimits, urdf_drive_limits
 from flexarm_ros.description.spec import FLEX_COORDINATES, BeamLink, ManipulatorConfig, Payload, paper_config
 from flexarm_ros.errors import ConfigError
 from flexarm_ros.model.kernels import Coordinates, KernelModel
@@ -140,6 +141,7 @@ class RfeModel:
     p_frame: str
     p_body: int  # kernel body carrying P
     p_offset: np.ndarray  # P in that body's frame
+    limits: DriveLimits  # the drives' URDF limits, read once (description.limits), drive order
     payload_frame: str | None = None  # the published frame whose body carries the payload
     _variants: dict[Any, RfeModel] = field(default_factory=dict, init=False, repr=False,
                                            compare=False)
@@ -576,7 +578,8 @@ class RfeBuilder:
             kernel=kernel, coordinates=Coordinates(drive_index, flex_index, c_f, d_f),
             gravity=np.array(cfg.gravity, dtype=float), frames=self.frames,
             flexible_links=tuple(self.flexible_links), root=self.root, p_frame=p_frame,
-            p_body=p_body, p_offset=p_offset, payload_frame=payload_frame)
+            p_body=p_body, p_offset=p_offset, payload_frame=payload_frame,
+            limits=urdf_drive_limits(self.robot, drive_names))
 
 
 def build_model(cfg: ManipulatorConfig | None = None) -> RfeModel:

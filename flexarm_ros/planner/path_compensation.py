@@ -25,9 +25,11 @@ from dataclasses import dataclass, replace
 import numpy as np
 from scipy.interpolate import CubicSpline
 
+from flexarm_ros.execution.validation import within_limits
 from flexarm_ros.model.rfe import RfeModel
 from flexarm_ros.model.simulate import Simulation
 from flexarm_ros.planner import ik
+from flexarm_ros.planner.budget import check_plan
 from flexarm_ros.planner.problem import Problem, Reference, step_converged
 from flexarm_ros.planner.search import PlanResult, plan
 from flexarm_ros.planner.settings import PlanSettings
@@ -50,6 +52,15 @@ def task_settings(reference: Reference, hold: float, base: PlanSettings = TASK_S
     """``base`` with the residual window = the hold and n3 scaled to approach + motion time."""
     n3 = max(4, int(round(knots_per_second * (base.approach_time + reference.duration))))
     return replace(base, residual_time=hold, knots=n3)
+
+
+def check_task(model: RfeModel, task, memory_budget: float) -> None:
+    """Refuse (ConfigError, one line), before its inverse kinematics, a task whose given
+    durations alone would pass ``memory_budget`` bytes when planned (:func:`check_plan`)."""
+    floor = sum(c.duration or 0.0 for c in task.commands)
+    settings = replace(task_settings(Reference(floor, None, None), task.hold),
+                       memory_budget=memory_budget)
+    check_plan(model, settings, floor)
 
 
 @dataclass
@@ -138,6 +149,7 @@ def plan_path(model: RfeModel, reference: Reference, *, hold: float,
     is that of the published trajectory executed again with a step-converged integrator
     (:func:`~flexarm_ros.planner.problem.step_converged`)."""
     settings = settings or task_settings(reference, hold)
+    check_plan(model, settings, reference.duration)  # before the static offsets and the search
     start = time.perf_counter()
     times, offsets = static_offsets(model, reference)
     static_time = time.perf_counter() - start
@@ -205,6 +217,7 @@ def compensate_trajectory(model: RfeModel, traj: JointTrajectory, *, hold: float
     joint names (and order) and its sample times shifted by the approach; the approach's samples
     at the planner's sample rate come first. Returns (trajectory, the plan with all metrics)."""
     reference = reference_from_trajectory(model, traj)
+    within_limits(traj, model.limits, "rigid_trajectory")  # what cannot be published: refused now
     p = plan_path(model, reference, hold=hold, settings=settings, progress=progress)
     ta = p.result.settings.approach_time
     rate = p.result.settings.sample_rate

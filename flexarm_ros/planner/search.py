@@ -18,9 +18,17 @@ from flexarm_ros.errors import ConfigError
 from flexarm_ros.model.rfe import RfeModel
 from flexarm_ros.model.simulate import Simulation, model_for
 from flexarm_ros.model.statics import static_equilibrium
+from flexarm_ros.planner.bounds import within_bounds
+from flexarm_ros.planner.budget import check_plan
 from flexarm_ros.planner.ensemble import Ensemble
 from flexarm_ros.planner.nelder_mead import nelder_mead
-from flexarm_ros.planner.problem import Problem, Reference, rigid_model, step_converged
+from flexarm_ros.planner.problem import (
+    POSITION_PENALTIES,
+    Problem,
+    Reference,
+    rigid_model,
+    step_converged,
+)
 from flexarm_ros.planner.settings import PAPER, PlanSettings, corrected_drives, settings_to_dict
 from flexarm_ros.trajectory import JointTrajectory
 
@@ -59,6 +67,7 @@ class PlanResult:
     history: list[tuple[int, float, float]]  # (evaluation, objective, elapsed s)
     search_cpu_time: float = float("nan")
     correction_withheld: bool = False  # the best correction scored worse than none: none published
+    limit_scales: dict[str, float] | None = None  # corrections scaled back into the limits
 
     @property
     def reduction(self) -> float:
@@ -86,6 +95,7 @@ class PlanResult:
             "metrics_before": self.metrics_before,
             "metrics_after": self.metrics_after,
             "optimised_metrics": self.optimised_metrics,
+            "corrections_scaled_to_the_limits": dict(self.limit_scales or {}),
         }
 
 
@@ -229,6 +239,12 @@ class _Search:
         self.report()
         return J
 
+    def run(self, x0: np.ndarray, initial_step: float) -> np.ndarray:
+        """The settings' solver from ``x0``."""
+        if self.problem.settings.method == "nelder-mead":
+            return self.nelder_mead(x0, initial_step)
+        return self.least_squares(x0)
+
     def least_squares(self, x0: np.ndarray) -> np.ndarray:
         """Trust-region least squares (scipy's ``trf``) from ``x0``."""
         from scipy.optimize import least_squares  # ~0.3 s to import: not for Nelder-Mead
@@ -269,6 +285,7 @@ def plan(model: RfeModel, motion: Motion | Reference, settings: PlanSettings = P
     if isinstance(motion, Motion):
         model = model_for(model, motion)  # the motion's own payload, as the simulator runs it
     settings = replace(settings, drives=corrected_drives(model, settings))
+    check_plan(model, settings, motion.duration)  # before anything is allocated
     rigid = rigid_model(model)
     problem = Problem(model, motion, settings, rigid=rigid)
     ensemble = Ensemble([problem] + [Problem(m, motion, settings, rigid=rigid) for m in robust],
@@ -276,14 +293,16 @@ def plan(model: RfeModel, motion: Motion | Reference, settings: PlanSettings = P
                         settings.robust_weight) if robust else None
     search = _Search(problem, ensemble, progress)
     x0 = (initial or initial_guess)(problem)
-    if settings.method == "nelder-mead":
-        x = search.nelder_mead(x0, initial_step)
-    else:
-        x = search.least_squares(x0)
+    x = search.run(x0, initial_step)
+    if problem.limit_penalty(problem.simulate(x))[:len(problem.drive_names)].max(initial=0.0) > 0:
+        problem.position_weight = POSITION_PENALTIES[1]  # a bound passed: press it home
+        problem.best = None  # objectives under the lighter weight do not compare
+        x = search.run(x, initial_step * 0.01)
     if np.any(x0):  # no correction is a candidate too: the search never returns worse
         search.objective(np.zeros(problem.size))
     if problem.best is not None:  # the best point seen (a solver may end elsewhere)
         x = problem.best[1]
+    x, scales = within_bounds(problem, x)  # a soft penalty may leave a bound passed a little
     search_time = time.perf_counter() - start
     search_cpu_time = time.process_time() - cpu_start
     compensated = problem.simulate(x, moments=True)
@@ -317,4 +336,4 @@ def plan(model: RfeModel, motion: Motion | Reference, settings: PlanSettings = P
         metrics_after=m_after, optimised_metrics=optimised, nominal=nominal,
         compensated=compensated, executed=executed, trajectory=traj,
         nominal_trajectory=nominal_traj, history=problem.history,
-        search_cpu_time=search_cpu_time, correction_withheld=withheld)
+        search_cpu_time=search_cpu_time, correction_withheld=withheld, limit_scales=scales)

@@ -20,6 +20,7 @@ from flexarm_ros.errors import ConfigError
 from flexarm_ros.model import RfeModel, build_model
 from flexarm_ros.planner import PlanSettings, plan
 from flexarm_ros.planner.library import robot_fingerprint
+from flexarm_ros.planner.settings import settings_with_overrides
 
 Progress = Callable[[int, float, float], None]
 
@@ -52,32 +53,63 @@ class Delivery:
 
 
 class LearnedPlanners:
-    """The learned planner of the last ``learned_model`` file and robot asked for."""
+    """The learned planner of the last ``learned_model`` file and robot asked for: a bad file
+    is refused in one line and the planner read before stays."""
 
     def __init__(self) -> None:
         self._cache: tuple[tuple[str, str], Any] | None = None
+        self._warm = False
+
+    def load(self, path: str, cfg: ManipulatorConfig) -> Any:
+        """Read ``path`` now (a parameter set: the file may have changed) and keep it; raises
+        ConfigError naming ``learned_model`` (the planner read before stays)."""
+        from flexarm_ros.planner.learned import LearnedPlanner
+
+        planner = LearnedPlanner.load(path, cfg, where="learned_model")
+        self._cache, self._warm = ((path, robot_fingerprint(cfg)), planner), False
+        return planner
 
     def get(self, values: dict[str, Any], cfg: ManipulatorConfig, motion: Motion,
             ) -> tuple[Any, str, float]:
         """(planner, method, payload kg) for the parameter ``values``, checked against the
         robot and the motion (one of its family); raises ConfigError."""
-        from flexarm_ros.planner.learned import LearnedPlanner, answer
+        from flexarm_ros.planner.learned import answer
         from flexarm_ros.planner.library import item_model, parameters_of, payload_mass
 
         path = values["learned_model"]
         if not path:
             raise ConfigError(f"learned_model: method {values['method']!r} needs a model file "
                               "(flexarm train)")
-        key = (path, robot_fingerprint(cfg))
         payload = payload_mass(cfg, motion.payload or cfg.payload)
         parameters_of(motion, payload)  # refuse a motion outside the family at request time
-        if self._cache is None or self._cache[0] != key:
-            planner = LearnedPlanner.load(path, cfg)
-            # one answer now loads the compiled kernels (~0.4 s): the requests answer warm
+        if self._cache is None or self._cache[0] != (path, robot_fingerprint(cfg)):
+            self.load(path, cfg)
+        planner = self._cache[1]
+        if not self._warm:  # one answer now loads the compiled kernels (~0.4 s): requests warm
             answer(planner, item_model(build_model(cfg.with_payload(None)), payload), motion,
                    payload)
-            self._cache = (key, planner)
-        return self._cache[1], values["method"], payload
+            self._warm = True
+        return planner, values["method"], payload
+
+
+def spatial_settings(values: dict[str, Any], reference: Any, hold: float,
+                     task_limits: tuple[float, float] | None = None) -> PlanSettings:
+    """The task preset for ``reference`` (a task in space or filter job) with the node
+    parameters ``values`` that are set (drive limits: the task's, else the node's, else the
+    preset's)."""
+    from flexarm_ros.nodes.parameters import set_value
+    from flexarm_ros.planner.path_compensation import TASK_SETTINGS, task_settings
+
+    vel, acc = task_limits or (0.0, 0.0)
+    vel = vel if 0 < vel < float("inf") else values["max_velocity"]
+    acc = acc if 0 < acc < float("inf") else values["max_acceleration"]
+    base = settings_with_overrides(TASK_SETTINGS, {
+        "approach_time": float(values["filter_approach_time"]),
+        "max_velocity": vel if vel > 0 else None, "max_acceleration": acc if acc > 0 else None,
+        "max_evaluations": set_value(values, "max_evaluations"),
+        "sample_rate": set_value(values, "sample_rate")})
+    return settings_with_overrides(task_settings(reference, hold, base),
+                                   {"knots": set_value(values, "knots")})
 
 
 def run_request(req: PlanRequest, progress: Progress, warn: Callable[[str], None]) -> Any:

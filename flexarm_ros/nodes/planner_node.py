@@ -70,6 +70,13 @@ from flexarm_ros.errors import ConfigError
 from flexarm_ros.execution.jobs import Job, JobQueue, Outcome, Submitted
 from flexarm_ros.execution.validation import TrajectoryRejectedError, msg_to_trajectory
 from flexarm_ros.model import RfeModel, build_model
+from flexarm_ros.nodes.guards import (
+    guarded,
+    guarded_parameters,
+    guarded_service,
+    names,
+    quoted_input,
+)
 from flexarm_ros.nodes.messages import to_json, trajectory_to_msg
 from flexarm_ros.nodes.motions import (
     MAX_DURATION_S,
@@ -84,7 +91,6 @@ from flexarm_ros.nodes.parameters import (
     Param,
     declare,
     manipulator_from,
-    set_value,
     settings_from,
 )
 from flexarm_ros.nodes.plan_requests import (
@@ -94,19 +100,18 @@ from flexarm_ros.nodes.plan_requests import (
     done_summary,
     learned_summary,
     run_request,
+    spatial_settings,
     stopped_summary,
 )
 from flexarm_ros.nodes.process import run_node
 from flexarm_ros.nodes.recording import LATCHED, NodeRecorder
-from flexarm_ros.planner import PlanResult, PlanSettings
+from flexarm_ros.planner import PlanResult
 from flexarm_ros.planner.path_compensation import (
-    TASK_SETTINGS,
     compensate_trajectory,
     plan_path,
     reference_from_trajectory,
-    task_settings,
 )
-from flexarm_ros.planner.settings import DEFAULT_PRESET, corrected_drives, settings_with_overrides
+from flexarm_ros.planner.settings import DEFAULT_PRESET, corrected_drives
 from flexarm_ros.planner.tasks import TaskError, build_reference, parse_task, task_from_points
 
 CONTROLLER_QOS = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
@@ -201,7 +206,7 @@ class PlannerNode(Node):
         self._bounds = InputBounds(*(int(self.get_parameter(name).value) for name in (
             "max_goal_bytes", "max_goal_depth", "max_goal_aliases", "max_file_bytes")))
         self._request(self._values(), "check")  # fail at start on bad parameters
-        self.add_on_set_parameters_callback(self._check_parameters)
+        self.add_on_set_parameters_callback(guarded_parameters(self._check_parameters))
         self._lock = threading.Lock()  # guards _latest (the worker and the executor)
         self._latest: Delivery | None = None
         self.recorder = NodeRecorder(self, self.get_parameter("bag_dir").value)
@@ -221,24 +226,27 @@ class PlannerNode(Node):
             self._feedforward_pub = rec.publisher(
                 JointTrajectoryMsg, self.get_parameter("feedforward_topic").value, CONTROLLER_QOS)
             self._match_timer = self.create_timer(MATCH_POLL_S, self._deliver_when_matched)
-        rec.subscription(String, "~/goal", self._on_goal, QoSProfile(depth=depth))
+        rec.subscription(String, "~/goal", self._guard(self._on_goal, "goal"),
+                         QoSProfile(depth=depth))
         self._max_points = int(self.get_parameter("max_points").value)
         max_bytes = int(self.get_parameter("max_message_bytes").value)
         for topic, msg_type, callback in (
                 ("~/rigid_trajectory", JointTrajectoryMsg, self._on_rigid_trajectory),
                 ("~/path", PathMsg, self._on_path)):
-            rec.subscription(msg_type, topic, callback, QoSProfile(depth=depth),
+            rec.subscription(msg_type, topic, self._guard(callback, topic[2:]), QoSProfile(depth=depth),
                              max_bytes=max_bytes, on_oversize=self._oversize(topic, max_bytes))
-        rec.subscription(String, "~/task", self._on_task, QoSProfile(depth=depth))
+        rec.subscription(String, "~/task", self._guard(self._on_task, "task"),
+                         QoSProfile(depth=depth))
         services = QoSProfile(depth=depth)
-        self.create_service(Trigger, "~/replan", self._on_replan, qos_profile=services)
-        self.create_service(Trigger, "~/cancel", self._on_cancel, qos_profile=services)
-        self.create_service(Trigger, "~/execute", self._on_execute, qos_profile=services)
+        for name, serve in (("replan", self._on_replan), ("cancel", self._on_cancel),
+                            ("execute", self._on_execute)):
+            self.create_service(Trigger, f"~/{name}", guarded_service(
+                serve, name, lambda text: self.get_logger().error(text)), qos_profile=services)
         self.jobs: JobQueue[PlanRequest] = JobQueue(
             self._run, self._on_outcome, name="planner-worker", on_error=self._on_outcome_error)
         self._start_timer = None
         if self.get_parameter("plan_on_start").value:
-            self._start_timer = self.create_timer(0.0, self._on_start)
+            self._start_timer = self.create_timer(0.0, self._guard(self._on_start, "start"))
 
     # -- parameters ------------------------------------------------------------------------
     def _values(self, changes: list[Parameter] | None = None) -> dict[str, Any]:
@@ -266,7 +274,11 @@ class PlannerNode(Node):
     def _check_parameters(self, params: list[Parameter]) -> SetParametersResult:
         """Refuse a change that would make the next plan fail to set up."""
         try:
-            self._request(self._values(params), "check")
+            values = self._values(params)
+            req = self._request(values, "check")
+            if (values["learned_model"] and req.learned is None
+                    and "learned_model" in names(params).split(", ")):
+                self._learned.load(values["learned_model"], req.model.config)  # read it now
         except ConfigError as err:
             return SetParametersResult(successful=False, reason=str(err))
         return SetParametersResult(successful=True)
@@ -311,6 +323,11 @@ class PlannerNode(Node):
             return
         self._submit(req)
 
+    def _guard(self, callback: Any, source: str) -> Any:
+        """``callback`` whose exceptions are refusals on ~/rejections naming ``source``."""
+        return guarded(callback, source,
+                       lambda reason, args: self._reject(reason, quoted_input(args), source))
+
     def _oversize(self, topic: str, limit: int) -> Any:
         """The refusal of a ``topic`` sample larger than ``max_message_bytes`` (not decoded)."""
         source = topic.removeprefix("~/")
@@ -328,21 +345,6 @@ class PlannerNode(Node):
             {"reason": reason, "source": source, "data": quote(data)})))
 
     # -- tasks in space and filter mode ---------------------------------------------------
-    def _spatial_settings(self, values: dict[str, Any], reference: Any, hold: float,
-                          task_limits: tuple[float, float] | None = None) -> PlanSettings:
-        """The task preset for ``reference`` with the parameters that are set (drive limits:
-        the task's, else the node's, else the preset's)."""
-        vel, acc = task_limits or (0.0, 0.0)
-        vel = vel if 0 < vel < float("inf") else values["max_velocity"]
-        acc = acc if 0 < acc < float("inf") else values["max_acceleration"]
-        base = settings_with_overrides(TASK_SETTINGS, {
-            "approach_time": float(values["filter_approach_time"]),
-            "max_velocity": vel if vel > 0 else None, "max_acceleration": acc if acc > 0 else None,
-            "max_evaluations": set_value(values, "max_evaluations"),
-            "sample_rate": set_value(values, "sample_rate")})
-        return settings_with_overrides(task_settings(reference, hold, base),
-                                       {"knots": set_value(values, "knots")})
-
     def _submit_spatial(self, source: str, label: str, work: Any) -> None:
         """Queue a task/filter job; ``work(model, values, progress)`` -> (result, extras)."""
         values = self._values()
@@ -368,7 +370,7 @@ class PlannerNode(Node):
 
         def work(model: Any, values: dict[str, Any], progress: Any) -> tuple[PlanResult, dict]:
             hold = float(values["filter_hold"])
-            settings = self._spatial_settings(values, reference_from_trajectory(model, traj), hold)
+            settings = spatial_settings(values, reference_from_trajectory(model, traj), hold)
             out, p = compensate_trajectory(model, traj, hold=hold, settings=settings,
                                            progress=progress)
             return replace(p.result, trajectory=out.reordered(names)), p.summary()["path_metrics"]
@@ -407,7 +409,7 @@ class PlannerNode(Node):
     def _submit_task(self, task: Any, source: str, label: str) -> None:
         def work(model: Any, values: dict[str, Any], progress: Any) -> tuple[PlanResult, dict]:
             reference = build_reference(model, task).reference()
-            settings = self._spatial_settings(values, reference, task.hold,
+            settings = spatial_settings(values, reference, task.hold,
                                               (task.max_velocity, task.max_acceleration))
             p = plan_path(model, reference, hold=task.hold, settings=settings, progress=progress)
             return p.result, p.summary()["path_metrics"]

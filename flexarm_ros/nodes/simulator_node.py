@@ -105,6 +105,7 @@ from flexarm_ros.execution.validation import (
 )
 from flexarm_ros.model import SimulationError, build_model
 from flexarm_ros.model.publish import build_urdf
+from flexarm_ros.nodes.guards import guarded, guarded_parameters
 from flexarm_ros.nodes.messages import (
     clock_msg,
     joint_state_msg,
@@ -219,7 +220,7 @@ class SimulatorNode(Node):
         self._drives = tuple(self._model.drive_names)
         self._urdf_limits = urdf_position_limits(build_urdf(self._model), self._drives)
         self._position_limits(p)  # fail at start on bad limits
-        self.add_on_set_parameters_callback(self._check_parameters)
+        self.add_on_set_parameters_callback(guarded_parameters(self._check_parameters))
         self._sim_clock = SimClock(float(p["publish_rate"]), float(p["real_time_factor"]), 0.0)
         self._max_points = int(p["max_points"])
         flexible = self._model.flexible_links
@@ -256,7 +257,9 @@ class SimulatorNode(Node):
         # the reference first: a latched nominal published just before its trajectory is then
         # matched (and delivered) first when the simulator joins late, in the usual case
         if p["reference_topic"]:
-            rec.subscription(JointTrajectoryMsg, p["reference_topic"], self._on_reference, LATCHED,
+            on_reference = guarded(self._on_reference, "reference", lambda reason, _args: (
+                self.get_logger().warning(f"reference trajectory ignored: {reason}")))
+            rec.subscription(JointTrajectoryMsg, p["reference_topic"], on_reference, LATCHED,
                              max_bytes=int(p["max_message_bytes"]),
                              on_oversize=self._on_oversize_reference)
         if p["trajectory_topic"]:
@@ -269,7 +272,8 @@ class SimulatorNode(Node):
         self.jobs: JobQueue[_Next | Execution] = JobQueue(
             self._integrate, self._on_integrated, name="simulator-worker",
             on_error=lambda job, err: self.get_logger().error(f"simulator worker: {err}"))
-        self._timer = self.create_timer(1.0 / self._sim_clock.rate, self._on_tick)
+        self._timer = self.create_timer(1.0 / self._sim_clock.rate, guarded(
+            self._on_tick, "tick", lambda reason, _args: self.get_logger().error(reason, once=True)))
         self.get_logger().info(
             f"simulator ready: n = {self._model.n}, {len(self._names)} joints, idle at "
             f"{np.round(np.degrees(self._rest.theta), 3).tolist()} deg, {self._sim_clock.rate:g} Hz, "
@@ -286,13 +290,15 @@ class SimulatorNode(Node):
         duplicates = DuplicateFilter() if kind == "both" else None
         bound = {"max_bytes": int(self.get_parameter("max_message_bytes").value),
                  "on_oversize": self._on_oversize}
+        on_trajectory = guarded(self._on_trajectory, "trajectory", lambda reason, args: (
+            self._reject(reason, [], len(getattr(args[0], "points", ())))))
         if kind in ("both", "transient_local"):
             quiet = SubscriptionEventCallbacks(incompatible_qos=self._on_incompatible_qos)
-            self.recorder.subscription(JointTrajectoryMsg, topic, self._on_trajectory, latched,
+            self.recorder.subscription(JointTrajectoryMsg, topic, on_trajectory, latched,
                                        bag_qos=bag_qos, duplicates=duplicates,
                                        event_callbacks=quiet if kind == "both" else None, **bound)
         if kind in ("both", "volatile"):
-            self.recorder.subscription(JointTrajectoryMsg, topic, self._on_trajectory, volatile,
+            self.recorder.subscription(JointTrajectoryMsg, topic, on_trajectory, volatile,
                                        bag_qos=bag_qos, duplicates=duplicates, **bound)
 
     def _on_incompatible_qos(self, _event: Any) -> None:

@@ -24,6 +24,7 @@ from pathlib import Path
 import numpy as np
 
 from flexarm_ros.execution.metrics import tracking_line
+from flexarm_ros.nodes.snapshots import merged_parameters
 from flexarm_ros.recorder.errors import BagError
 from flexarm_ros.recorder.reader import bag_topics, decode, read_bag
 
@@ -87,7 +88,7 @@ def load_run(bag: str | Path) -> dict:
             if "start_stamp_s" in summary:  # not one replaced before it started (nothing ran)
                 run["summaries"].append(summary)
         elif m.topic in param_topics:
-            run["parameters"] = json.loads(msg.data)
+            run["parameters"] = merged_parameters(run["parameters"], json.loads(msg.data))
         elif m.topic in nominal_topics:
             run["nominal"].append(msg)
         elif m.data not in seen:  # a trajectory (each sample once, even if received twice)

@@ -4,6 +4,8 @@
 * :mod:`.parameters`: node parameters (declaration, ``--help``) -> core objects.
 * :mod:`.motions`: motions from goal text and motion files (no ROS imports).
 * :mod:`.recording`: records everything a node publishes and receives into one rosbag2 bag.
+* :mod:`.guards`: callbacks whose exceptions become one-line refusals.
+* :mod:`.snapshots`: the bag's parameter snapshots (a long text once per value; no ROS).
 * :mod:`.plan_requests`: what one planner request is, how it runs, its summaries (no ROS).
 * :mod:`.robot_state`: the simulator as robot_state_publisher (URDF, /tf, /tf_static).
 * :mod:`.planner_node`, :mod:`.simulator_node`: the nodes (``ros2 run flexarm_ros planner`` and

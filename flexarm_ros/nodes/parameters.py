@@ -61,13 +61,39 @@ def declare(node: Node, params: Sequence[Param]) -> None:
         node.declare_parameter(p.name, p.default, d)
 
 
+MAX_DESCRIPTION_BYTES = 4 << 20
+"""Default bound of a ``robot_description`` (4 MiB: a UR5 URDF is 15 kB, meshes are files)."""
+
+
+def robot_description(values: Mapping[str, Any]) -> str | None:
+    """The ``robot_description`` parameter as URDF text, or None for "" (the spec's URDF).
+    Refused in one line, before anything parses it: a value larger than
+    ``max_description_bytes`` and a value that is not XML (after whitespace it must start with
+    ``<``): a path is never read from it (the spec's ``urdf:`` or the CLI's ``--robot`` name
+    files), so its refusal says nothing about any file."""
+    text = values.get("robot_description") or ""
+    if not text:
+        return None
+    limit = int(values.get("max_description_bytes", MAX_DESCRIPTION_BYTES))
+    size = len(text) if len(text) > limit else len(text.encode("utf-8", "surrogatepass"))
+    if size > limit:
+        raise ConfigError(f"robot_description: {size} bytes exceed max_description_bytes "
+                          f"({limit}); a URDF refers to its meshes by file, it does not hold them")
+    if not text.lstrip().startswith("<"):
+        raise ConfigError("robot_description: not URDF text (after whitespace it must start with "
+                          "'<'); it is never read as a path: give the URDF's text (-p "
+                          "robot_description:=\"$(cat robot.urdf)\") or name the file in the "
+                          "manipulator_config spec's urdf:")
+    return text
+
+
 def manipulator_from(values: Mapping[str, Any]) -> ManipulatorConfig:
     """The manipulator of ``manipulator_config`` ("" = shipped) and ``robot_description`` (the
-    URDF text as robot_state_publisher takes it; "" = the spec's URDF) with ``n`` (-1 = the
-    file's) and ``variant`` ("" = the file's)."""
+    URDF text as robot_state_publisher takes it, :func:`robot_description`; "" = the spec's
+    URDF) with ``n`` (-1 = the file's) and ``variant`` ("" = the file's)."""
     path = values["manipulator_config"] or None
     cfg = load_manipulator(Path(path).expanduser() if path else None,
-                           urdf=values.get("robot_description") or None)
+                           urdf=robot_description(values))
     changes: dict[str, Any] = {}
     if values["n"] >= 0:
         changes["n"] = int(values["n"])

@@ -69,7 +69,7 @@ from flexarm_ros.description.motion import Motion
 from flexarm_ros.errors import ConfigError
 from flexarm_ros.execution.jobs import Job, JobQueue, Outcome, Submitted
 from flexarm_ros.execution.validation import TrajectoryRejectedError, msg_to_trajectory
-from flexarm_ros.model import RfeModel, build_model
+from flexarm_ros.model import RfeModel
 from flexarm_ros.nodes.guards import (
     guarded,
     guarded_parameters,
@@ -88,15 +88,16 @@ from flexarm_ros.nodes.motions import (
 )
 from flexarm_ros.nodes.parameters import (
     LEARNED_METHODS,
+    MAX_DESCRIPTION_BYTES,
     Param,
     declare,
-    manipulator_from,
     settings_from,
 )
 from flexarm_ros.nodes.plan_requests import (
     Delivery,
     LearnedPlanners,
     PlanRequest,
+    RobotModels,
     done_summary,
     learned_summary,
     run_request,
@@ -125,6 +126,8 @@ PARAMETERS = (
     Param("manipulator_config", "", "flexible-link spec YAML (names its URDF); '' = the paper arm's"),
     Param("robot_description", "", "the robot's URDF text (as robot_state_publisher takes it); '' "
           "= the URDF the flexible-link spec names"),
+    Param("max_description_bytes", MAX_DESCRIPTION_BYTES, "largest robot_description accepted "
+          "(bytes), checked before parsing", read_only=True, low=1024, high=1 << 30),
     Param("n", -1, "number of spring-damping elements of link 3; -1 = the manipulator file's",
           low=-1, high=200),
     Param("variant", "", "'nonlinear' or 'linear' model of link 3; '' = the manipulator file's"),
@@ -202,7 +205,7 @@ class PlannerNode(Node):
         ``parameter_overrides``)."""
         super().__init__("planner", **kwargs)
         declare(self, PARAMETERS)
-        self._learned = LearnedPlanners()
+        self._learned, self._models = LearnedPlanners(), RobotModels()
         self._bounds = InputBounds(*(int(self.get_parameter(name).value) for name in (
             "max_goal_bytes", "max_goal_depth", "max_goal_aliases", "max_file_bytes")))
         self._request(self._values(), "check")  # fail at start on bad parameters
@@ -259,7 +262,7 @@ class PlannerNode(Node):
                  label: str = "", model: RfeModel | None = None) -> PlanRequest:
         """Build (and so validate) a plan request with its model (built here once unless
         given); raises ConfigError naming the parameter."""
-        model = model or build_model(manipulator_from(values))  # ~10 ms, once per request
+        model = model or self._models.get(values)  # parsed once per robot
         cfg = model.config
         if motion is None:
             motion, label = motion_from(values, self._bounds, model.drive_names,
@@ -314,7 +317,7 @@ class PlannerNode(Node):
         """``~/goal``: queue the motion in the message (YAML/JSON), or refuse it."""
         try:
             values = self._values()
-            model = build_model(manipulator_from(values))
+            model = self._models.get(values)
             motion, label = motion_from_text(msg.data, self._bounds, model.drive_names,
                                              model.prismatic_drives)
             req = self._request(values, "goal", motion, label, model)
@@ -349,7 +352,7 @@ class PlannerNode(Node):
         """Queue a task/filter job; ``work(model, values, progress)`` -> (result, extras)."""
         values = self._values()
         try:
-            req = PlanRequest(build_model(manipulator_from(values)), None, label,
+            req = PlanRequest(self._models.get(values), None, label,
                               settings_from(values),
                               source, spatial=lambda model, progress: work(model, values,
                                                                           progress))

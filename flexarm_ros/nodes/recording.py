@@ -24,7 +24,8 @@ A node creates one :class:`NodeRecorder` and makes its publishers and subscripti
   a forged sample) put on the ``/rosout`` topic, which the recorder does not subscribe;
 * the parameters: the node's parameters as a JSON object (name -> value) on the latched topic
   ``~/parameters`` (``std_msgs/String``), published and recorded at start and again after every
-  successful change through the parameter API.
+  successful change through the parameter API; a long text (``robot_description``) is written
+  once per value, later snapshots refer to it (:func:`merged_parameters` reads them back).
 
 The bag is ``<bag_dir>/<node name>_<UTC time>/`` (:func:`new_bag_path`); ``bag_dir`` "" (also
 ``-p bag_dir:=`` on the command line, which rcl reads as an empty string) turns recording off.
@@ -43,6 +44,7 @@ Log times are wall-clock nanoseconds (``time.time_ns()``), also when messages ca
 from __future__ import annotations
 
 import base64
+import hashlib
 import json
 import os
 import threading
@@ -66,6 +68,7 @@ from std_msgs.msg import String
 
 from flexarm_ros.nodes import signals
 from flexarm_ros.nodes.messages import to_json
+from flexarm_ros.nodes.snapshots import INLINE_TEXT_CHARS, unchanged_text
 from flexarm_ros.recorder import DEFAULT_STORE, BagError, BagRecorder, QosSpec, new_bag_path
 from flexarm_ros.recorder.msgdefs import DefinitionError
 
@@ -223,6 +226,7 @@ class NodeRecorder:
             self._add_topic(self._malformed_topic, String, REJECTIONS_QOS)
             logger = _RecordingLogger(node.get_logger().name, self._record_log)
             node.get_logger = lambda: logger  # the node's (and rclpy's) log calls go through it
+        self._texts: dict[str, str] = {}  # long text parameters recorded: name -> sha256
         self._parameters = self.publisher(String, "~/parameters", LATCHED)
         node.add_post_set_parameters_callback(self._on_parameters_set)
         self.publish_parameters()
@@ -372,10 +376,17 @@ class NodeRecorder:
 
     # -- parameters ------------------------------------------------------------------------
     def publish_parameters(self) -> None:
-        """Publish (and so record) all parameters of the node as a JSON object."""
+        """Publish (and so record) all parameters of the node as a JSON object; a long text
+        (a ``robot_description``) once per value (:func:`unchanged_text`)."""
         node = self._node
         params = node.get_parameters_by_prefix("")  # "" = every parameter
         values = {name: params[name].value for name in sorted(params)}
+        for name, value in values.items():
+            if isinstance(value, str) and len(value) > INLINE_TEXT_CHARS:
+                digest = hashlib.sha256(value.encode("utf-8", "surrogatepass")).hexdigest()
+                if self._texts.get(name) == digest:
+                    values[name] = unchanged_text(digest, len(value))
+                self._texts[name] = digest
         self._parameters.publish(String(data=to_json(values)))
 
     def _on_parameters_set(self, _params: list[Parameter]) -> None:

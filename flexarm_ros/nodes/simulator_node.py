@@ -115,6 +115,7 @@ from flexarm_ros.nodes.messages import (
     vector_msg,
 )
 from flexarm_ros.nodes.parameters import (
+    MAX_DESCRIPTION_BYTES,
     Param,
     declare,
     initial_positions,
@@ -136,6 +137,8 @@ PARAMETERS = (
           read_only=True),
     Param("robot_description", "", "the robot's URDF text (as robot_state_publisher takes it); '' "
           "= the URDF the flexible-link spec names", read_only=True),
+    Param("max_description_bytes", MAX_DESCRIPTION_BYTES, "largest robot_description accepted "
+          "(bytes), checked before parsing", read_only=True, low=1024, high=1 << 30),
     Param("n", -1, "number of spring-damping elements of every flexible link; -1 = the "
           "manipulator file's", read_only=True, low=-1, high=200),
     Param("variant", "", "'nonlinear' or 'linear' model of the flexible links; '' = the "

@@ -18,7 +18,11 @@ one that runs and the one that waits. :class:`JobQueue` is that rule, once:
   ``done`` (with the result), ``failed`` (the exception ``work`` raised), ``preempted`` (with
   the number of the job that preempted it) or ``cancelled`` (with the reason given to
   :meth:`~JobQueue.cancel` or :meth:`~JobQueue.close`). A job asked to stop after its work
-  returned is ``preempted``/``cancelled`` too, never ``done``: its result was not wanted any more.
+  returned is ``preempted``/``cancelled`` too, never ``done``: its result was not wanted any more;
+  once a job is decided ``done`` (under the queue's lock) it is no longer running, so a cancel
+  or a new job that comes while its outcome is published does not claim to stop it. The work
+  runs with the job's check as the cancel hook of :mod:`flexarm_ros.cancel`: the integration,
+  the sensitivities and the static compensation stop within one chunk.
   Outcomes of jobs that never started are given by the thread that dropped them (the submitter,
   the canceller), outside the queue's lock; the others by the worker. An exception raised by
   ``on_outcome`` is handed to ``on_error`` and the worker carries on.
@@ -31,6 +35,8 @@ from collections import deque
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any, Generic, Literal, TypeVar
+
+from flexarm_ros.cancel import cancellable
 
 R = TypeVar("R")
 
@@ -209,13 +215,16 @@ class JobQueue(Generic[R]):
     def _run(self, job: Job[R]) -> Outcome:
         """The work of one job, and so its outcome."""
         try:
-            result = self._work(job)
+            with cancellable(job.check):  # the core's long loops check it (flexarm_ros.cancel)
+                result = self._work(job)
         except JobCancelledError:
             return self._stopped(job)
         except Exception as err:  # a failed job must not end the worker
             return Outcome("failed", True, error=err)
-        if job.stop.is_set():  # asked to stop after its last check: the result is not wanted
-            return self._stopped(job)
+        with self._cond:  # decided with cancel() and submit() excluded: either they stop it
+            if job.stop.is_set():  # asked to stop after its last check: result not wanted
+                return self._stopped(job)
+            self._running = None  # done: a cancel from now on has nothing to stop
         return Outcome("done", True, result=result)
 
     @staticmethod

@@ -10,6 +10,7 @@ drive histories as :class:`Drives` and writes the run into :class:`Response`.
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from typing import NamedTuple
 
 import numpy as np
@@ -251,15 +252,56 @@ def integrate(K: KernelModel, coords: Coordinates, gravity: np.ndarray, settings
     full nonlinear inverse dynamics at the simulated state, and the Newton iterations per step;
     returns (status, step index): status OK, NOT_CONVERGED or NOT_FINITE.
     """
-    steps = drives.theta.shape[0] - 1
     b = _buffers(K.qidx.shape[0], coords)
     if not _start(K, coords, gravity, settings, drives, phi0, phid0, out, b):
         return NOT_FINITE, 0
-    for k in range(steps):
+    return _advance(K, coords, gravity, settings, drives, 0, drives.theta.shape[0] - 1, out, b)
+
+
+@njit(**JIT)
+def _advance(K: KernelModel, coords: Coordinates, gravity: np.ndarray, settings: NewmarkSettings,
+             drives: Drives, k0: int, k1: int, out: Response, b: _Buffers) -> tuple[int, int]:
+    """Steps k0 -> k1 of :func:`integrate` (rows k0 + 1 .. k1 of ``out``); the state it carries
+    from one step to the next is in ``out`` and ``b.f_old``. Returns (status, last row)."""
+    for k in range(k0, k1):
         status = _step(K, coords, gravity, settings, drives, k, out, b)
         if status != OK:
             return status, k + 1
         if settings.with_moments:
             _drive_moments(K, coords, gravity, drives, k + 1, out.phi[k + 1], out.phi_d[k + 1],
                            b.a_new, b, out.moments[k + 1])
+    return OK, k1
+
+
+@njit(**JIT)
+def _begin(K: KernelModel, coords: Coordinates, gravity: np.ndarray, settings: NewmarkSettings,
+           drives: Drives, phi0: np.ndarray, phid0: np.ndarray, out: Response,
+           ) -> tuple[bool, _Buffers]:
+    """Step 0 of :func:`integrate` and the buffers the later steps carry on with."""
+    b = _buffers(K.qidx.shape[0], coords)
+    return _start(K, coords, gravity, settings, drives, phi0, phid0, out, b), b
+
+
+CHUNK_STEPS = 256
+"""Steps per compiled call of :func:`integrate_in_chunks` (the paper arm at n = 10: about
+10 ms; a call costs some microseconds more than the loop inside one)."""
+
+
+def integrate_in_chunks(K: KernelModel, coords: Coordinates, gravity: np.ndarray,
+                        settings: NewmarkSettings, drives: Drives, phi0: np.ndarray,
+                        phid0: np.ndarray, out: Response, between: Callable[[], None],
+                        chunk: int = CHUNK_STEPS) -> tuple[int, int]:
+    """:func:`integrate`, ``chunk`` steps per compiled call with ``between()`` before each
+    (a cancel check: it may raise to stop the run). The same operations in the same order:
+    the result is bit-identical to :func:`integrate`'s."""
+    ok, b = _begin(K, coords, gravity, settings, drives, phi0, phid0, out)
+    if not ok:
+        return NOT_FINITE, 0
+    steps = drives.theta.shape[0] - 1
+    for k0 in range(0, steps, max(1, int(chunk))):
+        between()
+        status, k = _advance(K, coords, gravity, settings, drives, k0,
+                             min(k0 + chunk, steps), out, b)
+        if status != OK:
+            return status, k
     return OK, steps

@@ -42,6 +42,7 @@ from typing import NamedTuple
 
 import numpy as np
 
+from flexarm_ros.cancel import check_cancel
 from flexarm_ros.model.jit import JIT, njit
 from flexarm_ros.model.kernels import (
     ChainData,
@@ -564,6 +565,7 @@ def trajectory_sensitivities(model, sim, cols: np.ndarray, U: np.ndarray, Phi0: 
                              levers, r[0], r[1], base(r), ws)
 
     def sensitivities(r: tuple[int, int]) -> bool:
+        check_cancel()  # a cancelled request stops here (flexarm_ros.cancel; this thread's)
         return propagate(settings, ws, base(r), U, r[0], r[1], carry, dP)
 
     ok = pipeline(matrices, sensitivities, ranges, threads, slots)

@@ -12,6 +12,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from flexarm_ros import cancel
 from flexarm_ros.description.motion import Motion
 from flexarm_ros.model import newmark
 from flexarm_ros.model.drives import drive_arrays
@@ -117,10 +118,12 @@ def simulate_drives(model: RfeModel, t: np.ndarray, theta: np.ndarray, theta_d: 
     if nf:
         settings = newmark.NewmarkSettings(h, hht_alpha, cfg.integrator.tolerance,
                                            cfg.integrator.max_iterations, linear, with_moments)
-        status, k = newmark.integrate(
-            model.kernel, model.coordinates, model.gravity, settings, newmark.Drives(*arrays),
-            np.asarray(phi0, float), phid0,
-            newmark.Response(phi, phi_d, phi_dd, moments, iterations))
+        run = (model.kernel, model.coordinates, model.gravity, settings, newmark.Drives(*arrays),
+               np.asarray(phi0, float), phid0,
+               newmark.Response(phi, phi_d, phi_dd, moments, iterations))
+        # a cancellable request (a node's worker): chunks of steps, its check between them
+        status, k = (newmark.integrate_in_chunks(*run, cancel.check_cancel) if cancel.hooked()
+                     else newmark.integrate(*run))
         if status != newmark.OK:
             what = ("Newton iterations did not converge" if status == newmark.NOT_CONVERGED
                     else "the state became non-finite or exploded")
@@ -134,6 +137,8 @@ def simulate_drives(model: RfeModel, t: np.ndarray, theta: np.ndarray, theta_d: 
         qd = np.zeros(model.nq)
         qdd = np.zeros(model.nq)
         for k in range(K):
+            if k % newmark.CHUNK_STEPS == 0:
+                cancel.check_cancel()
             q[model.drive_index], qd[model.drive_index] = arrays[0][k], arrays[1][k]
             qdd[model.drive_index] = arrays[2][k]
             moments[k] = inverse_dynamics(model, q, qd, qdd)[model.drive_index]

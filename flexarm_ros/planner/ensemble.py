@@ -10,6 +10,7 @@ from concurrent.futures import ThreadPoolExecutor
 
 import numpy as np
 
+from flexarm_ros.cancel import carried
 from flexarm_ros.model.simulate import Simulation
 from flexarm_ros.planner.problem import Problem
 
@@ -58,7 +59,7 @@ class Ensemble:
         if self.workers == 1 or len(items) == 1:
             return [fun(i) for i in items]
         with ThreadPoolExecutor(self.workers) as pool:
-            return list(pool.map(fun, items))
+            return list(pool.map(carried(fun), items))  # with the cancel hook
 
     def simulate(self, x: np.ndarray) -> list[Simulation]:
         return self._map(lambda p: p.simulate(x), self.problems)

@@ -13,6 +13,7 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
+from flexarm_ros.cancel import carried
 from flexarm_ros.description.motion import Motion
 from flexarm_ros.errors import ConfigError
 from flexarm_ros.model.rfe import RfeModel
@@ -96,7 +97,7 @@ def _fd_jacobian(problem: Problem, x: np.ndarray, f0: np.ndarray, workers: int) 
         return (problem.residuals(e) - f0) / h
     if workers > 1:
         with ThreadPoolExecutor(workers) as pool:
-            cols = list(pool.map(column, range(x.size)))
+            cols = list(pool.map(carried(column), range(x.size)))  # the cancel hook too
     else:
         cols = [column(k) for k in range(x.size)]
     return np.column_stack(cols)

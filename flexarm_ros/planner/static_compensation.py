@@ -5,6 +5,7 @@ from __future__ import annotations
 import numpy as np
 from scipy.optimize import least_squares
 
+from flexarm_ros.cancel import check_cancel
 from flexarm_ros.model.dynamics import points
 from flexarm_ros.model.rfe import RfeModel
 from flexarm_ros.model.statics import static_equilibrium
@@ -27,6 +28,7 @@ def static_compensation(model: RfeModel, theta: np.ndarray, drives: list[str]) -
     target = points(model, q)["P"]
 
     def residual(offsets: np.ndarray) -> np.ndarray:
+        check_cancel()  # a cancelled request stops here (flexarm_ros.cancel)
         th = np.array(theta, float)
         th[cols] += offsets
         q = np.zeros(model.nq)

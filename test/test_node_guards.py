@@ -163,12 +163,13 @@ def test_simulator_handlers_turn_any_exception_into_one_refusal(ros_context, mon
                    and rejections.subscription.get_publisher_count() == 1, 10, "matching")
         with monkeypatch.context() as m:
             m.setattr(simulator_module, "msg_to_trajectory", _raise(MemoryError))
-            m.setattr(simulator_module, "position_limits", _raise(TypeError))
             pub.publish(JointTrajectory(points=[JointTrajectoryPoint()] * 3))
             spin_until(executor, lambda: len(rejections) >= 1, 10, "the refusal")
             refusal = json.loads(rejections.last.data)
             assert refusal["reason"] == "trajectory: MemoryError: unexpected", refusal
             assert refusal["points"] == 3
+        with monkeypatch.context() as m:
+            m.setattr(simulator_module, "position_limits", _raise(TypeError))
             ok, reason = _set(executor, params, "position_min_deg", [-10.0])
             assert not ok and reason == "position_min_deg: TypeError: unexpected"
         assert _set(executor, params, "position_min_deg", [-20.0]) == (True, "")  # alive

@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import hashlib
 import json
+import threading
 
 import pytest
 import rclpy
@@ -24,6 +25,7 @@ from rclpy.parameter import Parameter
 from rclpy.parameter_client import AsyncParameterClient
 from rclpy.qos import QoSProfile
 from std_msgs.msg import String
+from std_srvs.srv import Trigger
 
 from flexarm_ros.description.paths import default_config_dir
 from flexarm_ros.errors import ConfigError
@@ -124,3 +126,60 @@ def test_the_planner_parses_a_description_once_and_records_it_once(ros_context, 
     for s in snapshots:
         merged = merged_parameters(merged, s)
     assert merged["robot_description"] == described and merged["theta1_end_deg"] == 80.0
+
+
+def test_a_robot_description_is_read_off_the_executor(ros_context, monkeypatch):
+    """The parse of a new robot_description blocked (an event) until the test lets it go: the
+    set is answered, the executor serves a service call meanwhile, a goal is refused as "still
+    being read"; the URDF then fails (a joint names a link it lacks: two roots): one rejection naming
+    robot_description, and requests are refused with it. A small bad URDF is refused at set
+    time, as before."""
+    from flexarm_ros.nodes import parameters, robot_models
+
+    entered, release = threading.Event(), threading.Event()
+    real = parameters.manipulator_from
+    broken = URDF.replace('<child link="link4"/>', '<child link="no_such_link"/>')
+    assert broken != URDF
+    broken_big = broken.replace("</robot>", "<!-- " + "z" * 10_000 + " -->\n</robot>")
+
+    def held(values):  # the parse of broken_big waits for the test
+        if values.get("robot_description") == broken_big:
+            entered.set()
+            assert release.wait(20)
+        return real(values)
+
+    monkeypatch.setattr(parameters, "manipulator_from", held)
+    planner = PlannerNode(context=ros_context, parameter_overrides=overrides(
+        n=2, preset="paper", max_evaluations=5, plan_on_start=False, bag_dir=""))
+    probe = rclpy.create_node("probe", context=ros_context)
+    executor = executor_for(ros_context, planner, probe)
+    params = AsyncParameterClient(probe, "planner")
+    rejections = Inbox(probe, String, "/planner/rejections")
+    cancel = probe.create_client(Trigger, "/planner/cancel")
+    goals = probe.create_publisher(String, "/planner/goal", QoSProfile(depth=10))
+    try:
+        spin_until(executor, lambda: params.services_are_ready() and cancel.service_is_ready()
+                   and goals.get_subscription_count() == 1, 10, "the services")
+        with monkeypatch.context() as m:  # a small URDF is read within WAIT_S (here: surely)
+            m.setattr(robot_models, "WAIT_S", 30.0)
+            ok, reason = _set(executor, params, "robot_description", broken)
+        assert not ok and reason.startswith("robot_description") and "Multiple roots" in reason
+        assert _set(executor, params, "robot_description", broken_big) == (True, "")
+        assert entered.is_set() and not release.is_set()  # answered while the parse waits
+        future = cancel.call_async(Trigger.Request())
+        spin_until(executor, future.done, 10, "~/cancel during the parse")
+        goals.publish(String(data="duration: 2\ndrives: {theta1: 5}"))
+        spin_until(executor, lambda: len(rejections) >= 1, 10, "the goal's refusal")
+        assert "still being read" in json.loads(rejections.last.data)["reason"]
+        release.set()
+        spin_until(executor, lambda: len(rejections) >= 2, 10, "the URDF's refusal")
+        refusal = json.loads(rejections.last.data)
+        assert refusal["source"] == "robot_description" and "Multiple roots" in refusal["reason"]
+        ok, reason = _set(executor, params, "theta1_end_deg", 80.0)
+        assert not ok and "Multiple roots" in reason  # the robot is bad until it is set again
+        assert _set(executor, params, "robot_description", URDF) == (True, "")
+        assert _set(executor, params, "theta1_end_deg", 80.0) == (True, "")
+    finally:
+        release.set()
+        planner.destroy_node()
+        probe.destroy_node()

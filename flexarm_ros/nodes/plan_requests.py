@@ -10,10 +10,8 @@ each, so that the node only sends them.
 
 from __future__ import annotations
 
-import threading
 from collections.abc import Callable
 from dataclasses import dataclass
-from pathlib import Path
 from typing import Any
 
 from flexarm_ros.description.motion import Motion
@@ -52,45 +50,6 @@ class Delivery:
     number: int
     result: Any  # a PlanResult, or a LearnedAnswer (method learned): both have .trajectory
     delivered: bool = False
-
-
-ROBOT_PARAMETERS = ("manipulator_config", "robot_description", "max_description_bytes", "n",
-                    "variant")
-"""The parameters that make the robot's model."""
-
-
-class RobotModels:
-    """The model of the robot parameters (:data:`ROBOT_PARAMETERS`), built once per distinct
-    value: requests and parameter sets that leave the robot as it is do not parse its URDF (up
-    to ``max_description_bytes`` of ``robot_description``) again. An edited spec file
-    (``manipulator_config``: its size or modification time) is read again."""
-
-    def __init__(self) -> None:
-        self._lock = threading.Lock()  # the executor and the plan worker
-        self._cache: tuple[tuple[Any, ...], RfeModel] | None = None
-
-    def get(self, values: dict[str, Any]) -> RfeModel:
-        """The model of ``values``; raises ConfigError naming the parameter."""
-        from flexarm_ros.nodes.parameters import manipulator_from
-
-        key = (*(values.get(k) for k in ROBOT_PARAMETERS), _stamp(values["manipulator_config"]))
-        with self._lock:
-            cached = self._cache
-        if cached is not None and cached[0] == key:
-            return cached[1]
-        model = build_model(manipulator_from(values))
-        with self._lock:
-            self._cache = (key, model)
-        return model
-
-
-def _stamp(path: str) -> tuple[int, int] | None:
-    """(size, modification ns) of the file ``path`` names, None for "" or no file."""
-    try:
-        st = Path(path).expanduser().stat() if path else None
-    except OSError:
-        return None
-    return None if st is None else (st.st_size, st.st_mtime_ns)
 
 
 class LearnedPlanners:

@@ -97,7 +97,6 @@ from flexarm_ros.nodes.plan_requests import (
     Delivery,
     LearnedPlanners,
     PlanRequest,
-    RobotModels,
     done_summary,
     learned_summary,
     run_request,
@@ -106,6 +105,7 @@ from flexarm_ros.nodes.plan_requests import (
 )
 from flexarm_ros.nodes.process import run_node
 from flexarm_ros.nodes.recording import LATCHED, NodeRecorder
+from flexarm_ros.nodes.robot_models import RobotModels
 from flexarm_ros.planner import PlanResult
 from flexarm_ros.planner.path_compensation import (
     compensate_trajectory,
@@ -278,6 +278,8 @@ class PlannerNode(Node):
         """Refuse a change that would make the next plan fail to set up."""
         try:
             values = self._values(params)
+            if self._models.read_later(values, self._robot_read):  # parsed off the executor
+                return SetParametersResult(successful=True)
             req = self._request(values, "check")
             if (values["learned_model"] and req.learned is None
                     and "learned_model" in names(params).split(", ")):
@@ -285,6 +287,11 @@ class PlannerNode(Node):
         except ConfigError as err:
             return SetParametersResult(successful=False, reason=str(err))
         return SetParametersResult(successful=True)
+
+    def _robot_read(self, error: ConfigError | None) -> None:
+        """A robot_description read off the executor: a bad one is refused on ~/rejections."""
+        if error is not None:
+            self._reject(str(error), "robot_description", "robot_description")
 
     # -- requests --------------------------------------------------------------------------
     def _on_start(self) -> None:

@@ -103,7 +103,7 @@ from flexarm_ros.execution.validation import (
     msg_to_trajectory,
     urdf_position_limits,
 )
-from flexarm_ros.model import SimulationError, build_model
+from flexarm_ros.model import SimulationError
 from flexarm_ros.model.publish import build_urdf
 from flexarm_ros.nodes.guards import guarded, guarded_parameters
 from flexarm_ros.nodes.messages import (
@@ -120,11 +120,11 @@ from flexarm_ros.nodes.parameters import (
     declare,
     initial_positions,
     limits_from,
-    manipulator_from,
     position_limits,
 )
 from flexarm_ros.nodes.process import run_node
 from flexarm_ros.nodes.recording import LATCHED, DuplicateFilter, NodeRecorder
+from flexarm_ros.nodes.robot_models import RobotModels
 from flexarm_ros.nodes.robot_state import RobotStatePublisher
 from flexarm_ros.trajectory import JointTrajectory
 
@@ -219,7 +219,7 @@ class SimulatorNode(Node):
         p = {q.name: self.get_parameter(q.name).value for q in PARAMETERS}
         if p["trajectory_qos"] not in TRAJECTORY_QOS:
             raise ConfigError(f"trajectory_qos: {p['trajectory_qos']!r} is not one of {list(TRAJECTORY_QOS)}")
-        self._model = build_model(manipulator_from(p))
+        self._model = RobotModels().get(p)  # a URDF it cannot take: one ConfigError line
         self._drives = tuple(self._model.drive_names)
         self._urdf_limits = urdf_position_limits(build_urdf(self._model), self._drives)
         self._position_limits(p)  # fail at start on bad limits

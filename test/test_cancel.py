@@ -19,7 +19,6 @@ Concurrency is asserted with events and counters, never with wall-clock ratios.
 from __future__ import annotations
 
 import json
-import math
 import sys
 import threading
 from collections import Counter
@@ -72,19 +71,25 @@ class PausedChunks:
 
     def __call__(self, *args):
         self.count += 1
+        self.last_end = args[6]  # k1: the last row of the chunk
         if not self.started.is_set():
             self.started.set()
             assert self.go.wait(20), "the test never let the chunk go"
         return self.real(*args)
 
 
-def test_the_chunked_integration_is_bit_identical_to_one_call(model, motion):
+@pytest.mark.parametrize("chunk_s", [newmark.CHUNK_S, 0.0])
+def test_the_chunked_integration_is_bit_identical_to_one_call(model, motion, monkeypatch,
+                                                              chunk_s):
+    """Chunks sized by their wall time (the default) and chunks of one step each (``CHUNK_S``
+    0): every array equal to the one compiled call's."""
+    monkeypatch.setattr(newmark, "CHUNK_S", chunk_s)
     plain = simulate(model, motion)
     checks = []
     with cancellable(lambda: checks.append(1)):
         chunked = simulate(model, motion)
     steps = len(plain.t) - 1
-    assert len(checks) == math.ceil(steps / newmark.CHUNK_STEPS) > 1
+    assert len(checks) == steps if chunk_s == 0.0 else len(checks) >= 2
     for name in ("phi", "phi_d", "phi_dd", "moments", "iterations", "P", "P_rigid",
                  "tip_deflection"):
         assert np.array_equal(getattr(plain, name), getattr(chunked, name)), name
@@ -111,28 +116,27 @@ def test_a_plan_checks_in_the_integration_the_sensitivities_and_the_static_compe
 def test_a_job_cancelled_while_it_integrates_stops_at_the_next_chunk(model, monkeypatch):
     long = load_motion(default_motion_file(None), drives=model.drive_names)
     outcomes = {}
-    finished = threading.Event()
+    ended = {1: threading.Event(), 2: threading.Event()}
 
     def on_outcome(job, outcome):
         outcomes[job.number] = outcome
-        if len(outcomes) == 2:
-            finished.set()
+        ended[job.number].set()
 
     paused = PausedChunks(monkeypatch)
     queue = JobQueue(lambda job: simulate(model, long, t_end=job.request), on_outcome)
     try:
-        queue.submit(60.0)  # 60 s at 5 ms: 12 000 steps, 47 chunks
+        queue.submit(60.0)  # 60 s at 5 ms: 12 000 steps
         assert paused.started.wait(60), "the integration did not start"
         assert queue.cancel("test") == [1]
         paused.go.set()
+        assert ended[1].wait(60)
+        assert paused.count == 1 and paused.last_end < 12_000  # one chunk of the run, no more
         queue.submit(1.0)
-        assert finished.wait(60)
+        assert ended[2].wait(60)
     finally:
         queue.close()
     assert (outcomes[1].status, outcomes[1].started) == ("cancelled", True)
-    assert outcomes[2].status == "done"  # the worker was free for the next job
-    chunks_of_2 = math.ceil((len(outcomes[2].result.t) - 1) / newmark.CHUNK_STEPS)
-    assert paused.count - chunks_of_2 == 1  # job 1 ran its first chunk, of 47, and stopped
+    assert outcomes[2].status == "done" and paused.last_end == 200  # the worker was free
 
 
 def test_a_cancel_while_a_done_outcome_is_published_claims_nothing():

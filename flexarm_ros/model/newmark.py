@@ -10,6 +10,7 @@ drive histories as :class:`Drives` and writes the run into :class:`Response`.
 from __future__ import annotations
 
 import math
+import time
 from collections.abc import Callable
 from typing import NamedTuple
 
@@ -282,26 +283,38 @@ def _begin(K: KernelModel, coords: Coordinates, gravity: np.ndarray, settings: N
     return _start(K, coords, gravity, settings, drives, phi0, phid0, out, b), b
 
 
-CHUNK_STEPS = 256
-"""Steps per compiled call of :func:`integrate_in_chunks` (the paper arm at n = 10: about
-10 ms; a call costs some microseconds more than the loop inside one)."""
+CHUNK_S = 0.1
+"""Wall time aimed at per compiled call of :func:`integrate_in_chunks` (so a cancel waits
+about that long; a call costs some microseconds more than the loop inside one)."""
+
+MAX_CHUNK_STEPS = 1 << 16
+"""Most steps per compiled call of :func:`integrate_in_chunks`."""
 
 
 def integrate_in_chunks(K: KernelModel, coords: Coordinates, gravity: np.ndarray,
                         settings: NewmarkSettings, drives: Drives, phi0: np.ndarray,
                         phid0: np.ndarray, out: Response, between: Callable[[], None],
-                        chunk: int = CHUNK_STEPS) -> tuple[int, int]:
-    """:func:`integrate`, ``chunk`` steps per compiled call with ``between()`` before each
-    (a cancel check: it may raise to stop the run). The same operations in the same order:
-    the result is bit-identical to :func:`integrate`'s."""
+                        ) -> tuple[int, int]:
+    """:func:`integrate` in compiled calls of about :data:`CHUNK_S` each, ``between()`` before
+    each (a cancel check: it may raise to stop the run). The first call is one step; each
+    next one is sized from the last one's wall time (at most 4 times more steps): a model whose
+    one step takes 0.1 s (n = 200) is checked at every step, the paper arm at n = 3 about every
+    1500 steps. The same operations in the same order whatever the sizes: the result is
+    bit-identical to :func:`integrate`'s."""
     ok, b = _begin(K, coords, gravity, settings, drives, phi0, phid0, out)
     if not ok:
         return NOT_FINITE, 0
     steps = drives.theta.shape[0] - 1
-    for k0 in range(0, steps, max(1, int(chunk))):
+    k0, chunk = 0, 1
+    while k0 < steps:
         between()
-        status, k = _advance(K, coords, gravity, settings, drives, k0,
-                             min(k0 + chunk, steps), out, b)
+        k1 = min(k0 + chunk, steps)
+        start = time.perf_counter()
+        status, k = _advance(K, coords, gravity, settings, drives, k0, k1, out, b)
         if status != OK:
             return status, k
+        elapsed = time.perf_counter() - start
+        chunk = int(min(4 * chunk, MAX_CHUNK_STEPS,
+                        max(1.0, chunk * CHUNK_S / max(elapsed, 1e-9))))
+        k0 = k1
     return OK, steps

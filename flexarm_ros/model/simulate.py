@@ -137,7 +137,7 @@ def simulate_drives(model: RfeModel, t: np.ndarray, theta: np.ndarray, theta_d: 
         qd = np.zeros(model.nq)
         qdd = np.zeros(model.nq)
         for k in range(K):
-            if k % newmark.CHUNK_STEPS == 0:
+            if k % 256 == 0:  # a cancellable request stops here
                 cancel.check_cancel()
             q[model.drive_index], qd[model.drive_index] = arrays[0][k], arrays[1][k]
             qdd[model.drive_index] = arrays[2][k]

@@ -27,8 +27,8 @@ Requests: the ``~/replan`` service (``std_srvs/Trigger``) plans the motion and s
 *current* parameters (change them first with the parameter API; invalid values are refused at
 set time); the ``~/goal`` topic (``std_msgs/String`` holding a YAML or JSON motion mapping as in
 ``config/motions/*.yaml``, angles in degrees) plans that motion with the current settings. A new
-request preempts the running plan (stopped within one chunk of its computation: 256
-integration steps, :mod:`flexarm_ros.cancel`) and a queued one; every call is answered at
+request preempts the running plan (stopped within one chunk of its computation: about
+0.1 s of integration, :mod:`flexarm_ros.cancel`) and a queued one; every call is answered at
 once ("plan N queued; it preempts plan(s) [M]").
 ``~/cancel`` (Trigger) stops the running and the queued plan. A goal that does not parse or
 breaks a bound (``max_goal_bytes``, ``max_goal_depth``, ``max_goal_aliases``, durations up to

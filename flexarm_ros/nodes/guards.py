@@ -84,6 +84,7 @@ def names(params: Sequence[Any]) -> str:
 def quoted_input(args: tuple[Any, ...]) -> str:
     """What a refused callback was given, for the rejection's ``data``: a text message's
     text, else the message type's name."""
-    msg = args[0] if args else None
-    data = getattr(msg, "data", None)
-    return data if isinstance(data, str) else type(msg).__name__
+    if not args:  # a timer
+        return ""
+    data = getattr(args[0], "data", None)
+    return data if isinstance(data, str) else type(args[0]).__name__

@@ -74,7 +74,6 @@ from flexarm_ros.nodes.guards import (
     guarded,
     guarded_parameters,
     guarded_service,
-    names,
     quoted_input,
 )
 from flexarm_ros.nodes.messages import to_json, trajectory_to_msg
@@ -282,7 +281,7 @@ class PlannerNode(Node):
                 return SetParametersResult(successful=True)
             req = self._request(values, "check")
             if (values["learned_model"] and req.learned is None
-                    and "learned_model" in names(params).split(", ")):
+                    and any(p.name == "learned_model" for p in params)):
                 self._learned.load(values["learned_model"], req.model.config)  # read it now
         except ConfigError as err:
             return SetParametersResult(successful=False, reason=str(err))

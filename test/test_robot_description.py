@@ -81,6 +81,7 @@ def test_a_description_one_byte_beyond_the_bound_is_refused_by_its_size():
 def test_the_planner_parses_a_description_once_and_records_it_once(ros_context, tmp_path,
                                                                    monkeypatch):
     import flexarm_ros.nodes.parameters as parameters
+    import flexarm_ros.nodes.robot_models as robot_models
 
     parses = []
     real = parameters.load_manipulator
@@ -90,6 +91,7 @@ def test_the_planner_parses_a_description_once_and_records_it_once(ros_context, 
         return real(*args, **kwargs)
 
     monkeypatch.setattr(parameters, "load_manipulator", counted)
+    monkeypatch.setattr(robot_models, "WAIT_S", 30.0)  # each set waits for its read (any load)
     bags = tmp_path / "bags"
     planner = PlannerNode(context=ros_context, parameter_overrides=overrides(
         n=2, preset="paper", max_evaluations=5, plan_on_start=False, bag_dir=str(bags)))

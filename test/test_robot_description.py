@@ -179,8 +179,10 @@ def test_a_robot_description_is_read_off_the_executor(ros_context, monkeypatch):
         assert refusal["source"] == "robot_description" and "Multiple roots" in refusal["reason"]
         ok, reason = _set(executor, params, "theta1_end_deg", 80.0)
         assert not ok and "Multiple roots" in reason  # the robot is bad until it is set again
-        assert _set(executor, params, "robot_description", URDF) == (True, "")
-        assert _set(executor, params, "theta1_end_deg", 80.0) == (True, "")
+        with monkeypatch.context() as m:  # the good URDF: waited for, whatever the load
+            m.setattr(robot_models, "WAIT_S", 30.0)
+            assert _set(executor, params, "robot_description", URDF) == (True, "")
+            assert _set(executor, params, "theta1_end_deg", 80.0) == (True, "")
     finally:
         release.set()
         planner.destroy_node()

@@ -187,3 +187,18 @@ def test_a_robot_description_is_read_off_the_executor(ros_context, monkeypatch):
         release.set()
         planner.destroy_node()
         probe.destroy_node()
+
+
+def test_a_urdf_the_model_cannot_take_is_one_config_error_line():
+    """urdf_parser_py asserts on a URDF with two roots (a joint's child renamed away): the
+    simulator's start and the planner's reads give one ConfigError line, not a traceback."""
+    from flexarm_ros.nodes.robot_models import RobotModels
+
+    broken = URDF.replace('<child link="link4"/>', '<child link="no_such_link"/>')
+    values = {"manipulator_config": "", "robot_description": broken,
+              "max_description_bytes": 1 << 20, "n": 2, "variant": ""}
+    with pytest.raises(ConfigError) as info:
+        RobotModels().get(values)
+    text = str(info.value)
+    assert text.startswith("robot_description: ") and "Multiple roots" in text
+    assert "\n" not in text

@@ -240,10 +240,10 @@ class PlannerNode(Node):
         rec.subscription(String, "~/task", self._guard(self._on_task, "task"),
                          QoSProfile(depth=depth))
         services = QoSProfile(depth=depth)
-        for name, serve in (("replan", self._on_replan), ("cancel", self._on_cancel),
-                            ("execute", self._on_execute)):
-            self.create_service(Trigger, f"~/{name}", guarded_service(
-                serve, name, lambda text: self.get_logger().error(text)), qos_profile=services)
+        for name, serve in (("~/replan", self._on_replan), ("~/cancel", self._on_cancel),
+                            ("~/execute", self._on_execute)):
+            self.create_service(Trigger, name, guarded_service(
+                serve, name[2:], lambda text: self.get_logger().error(text)), qos_profile=services)
         self.jobs: JobQueue[PlanRequest] = JobQueue(
             self._run, self._on_outcome, name="planner-worker", on_error=self._on_outcome_error)
         self._start_timer = None

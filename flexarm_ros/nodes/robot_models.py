@@ -2,7 +2,8 @@
 
 The robot of a request is the model of the parameters :data:`ROBOT_PARAMETERS`. Parsing a
 URDF of megabytes (a ``robot_description`` up to ``max_description_bytes``) and building its
-model takes seconds (measured: a 3.2 MB URDF of 20 000 links, 7.7 s to its refusal), so
+model takes seconds (measured on the shared 2-core machine, load about 6: a 3.2 MB URDF
+of 20 000 links, 7.7 s to its refusal), so
 :class:`RobotModels`
 
 * builds a model once per value: requests and parameter sets that leave the robot as it is use
@@ -11,8 +12,8 @@ model takes seconds (measured: a 3.2 MB URDF of 20 000 links, 7.7 s to its refus
 * reads a new ``robot_description`` set at run time in a thread of its own
   (:meth:`RobotModels.read_later`), after the refusals that need no parsing
   (:func:`~flexarm_ros.nodes.parameters.robot_description`: text only, bounded). The set waits
-  for it at most :data:`WAIT_S`: a URDF read by then (any usual one: the UR5's 15 kB take
-  20 ms) is checked as before and a bad one refused at set time; a longer read is answered
+  for it at most :data:`WAIT_S`: a URDF read by then (a usual one: the paper arm's 4.5 kB
+  take 20 ms) is checked as before and a bad one refused at set time; a longer read is answered
   "accepted" and goes on off the executor. Until it is read, requests wait for it at most
   :data:`WAIT_S` and are then refused in one line ("still being read"); a URDF that fails
   after the set was answered is reported once (``on_done``) and refuses the requests until

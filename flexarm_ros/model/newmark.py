@@ -299,7 +299,8 @@ def integrate_in_chunks(K: KernelModel, coords: Coordinates, gravity: np.ndarray
     each (a cancel check: it may raise to stop the run). The first call is one step; each
     next one is sized from the last one's wall time (at most 4 times more steps): a model whose
     one step takes longer (the paper arm at n = 200: 0.4 s on the shared machine) is checked at
-    every step, the paper arm at n = 3 (67 us a step) about every 1500 steps. The same operations in the same order whatever the sizes: the result is
+    every step, the paper arm at n = 3 (67 us a step) about every 1500 steps. The same
+    operations in the same order whatever the sizes: the result is
     bit-identical to :func:`integrate`'s."""
     ok, b = _begin(K, coords, gravity, settings, drives, phi0, phid0, out)
     if not ok:

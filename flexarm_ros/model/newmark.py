@@ -10,6 +10,8 @@ drive histories as :class:`Drives` and writes the run into :class:`Response`.
 from __future__ import annotations
 
 import math
+import time
+from collections.abc import Callable
 from typing import NamedTuple
 
 import numpy as np
@@ -251,15 +253,69 @@ def integrate(K: KernelModel, coords: Coordinates, gravity: np.ndarray, settings
     full nonlinear inverse dynamics at the simulated state, and the Newton iterations per step;
     returns (status, step index): status OK, NOT_CONVERGED or NOT_FINITE.
     """
-    steps = drives.theta.shape[0] - 1
     b = _buffers(K.qidx.shape[0], coords)
     if not _start(K, coords, gravity, settings, drives, phi0, phid0, out, b):
         return NOT_FINITE, 0
-    for k in range(steps):
+    return _advance(K, coords, gravity, settings, drives, 0, drives.theta.shape[0] - 1, out, b)
+
+
+@njit(**JIT)
+def _advance(K: KernelModel, coords: Coordinates, gravity: np.ndarray, settings: NewmarkSettings,
+             drives: Drives, k0: int, k1: int, out: Response, b: _Buffers) -> tuple[int, int]:
+    """Steps k0 -> k1 of :func:`integrate` (rows k0 + 1 .. k1 of ``out``); the state it carries
+    from one step to the next is in ``out`` and ``b.f_old``. Returns (status, last row)."""
+    for k in range(k0, k1):
         status = _step(K, coords, gravity, settings, drives, k, out, b)
         if status != OK:
             return status, k + 1
         if settings.with_moments:
             _drive_moments(K, coords, gravity, drives, k + 1, out.phi[k + 1], out.phi_d[k + 1],
                            b.a_new, b, out.moments[k + 1])
+    return OK, k1
+
+
+@njit(**JIT)
+def _begin(K: KernelModel, coords: Coordinates, gravity: np.ndarray, settings: NewmarkSettings,
+           drives: Drives, phi0: np.ndarray, phid0: np.ndarray, out: Response,
+           ) -> tuple[bool, _Buffers]:
+    """Step 0 of :func:`integrate` and the buffers the later steps carry on with."""
+    b = _buffers(K.qidx.shape[0], coords)
+    return _start(K, coords, gravity, settings, drives, phi0, phid0, out, b), b
+
+
+CHUNK_S = 0.1
+"""Wall time aimed at per compiled call of :func:`integrate_in_chunks` (so a cancel waits
+about that long; a call costs some microseconds more than the loop inside one)."""
+
+MAX_CHUNK_STEPS = 1 << 16
+"""Most steps per compiled call of :func:`integrate_in_chunks`."""
+
+
+def integrate_in_chunks(K: KernelModel, coords: Coordinates, gravity: np.ndarray,
+                        settings: NewmarkSettings, drives: Drives, phi0: np.ndarray,
+                        phid0: np.ndarray, out: Response, between: Callable[[], None],
+                        ) -> tuple[int, int]:
+    """:func:`integrate` in compiled calls of about :data:`CHUNK_S` each, ``between()`` before
+    each (a cancel check: it may raise to stop the run). The first call is one step; each
+    next one is sized from the last one's wall time (at most 4 times more steps): a model whose
+    one step takes longer (the paper arm at n = 200: 0.4 s on the shared machine) is checked at
+    every step, the paper arm at n = 3 (67 us a step) about every 1500 steps. The same
+    operations in the same order whatever the sizes: the result is
+    bit-identical to :func:`integrate`'s."""
+    ok, b = _begin(K, coords, gravity, settings, drives, phi0, phid0, out)
+    if not ok:
+        return NOT_FINITE, 0
+    steps = drives.theta.shape[0] - 1
+    k0, chunk = 0, 1
+    while k0 < steps:
+        between()
+        k1 = min(k0 + chunk, steps)
+        start = time.perf_counter()
+        status, k = _advance(K, coords, gravity, settings, drives, k0, k1, out, b)
+        if status != OK:
+            return status, k
+        elapsed = time.perf_counter() - start
+        chunk = int(min(4 * chunk, MAX_CHUNK_STEPS,
+                        max(1.0, chunk * CHUNK_S / max(elapsed, 1e-9))))
+        k0 = k1
     return OK, steps

@@ -117,6 +117,41 @@ class Integrator:
 
 
 @dataclass(frozen=True)
+class Planning:
+    """What the planner knows of a robot beyond its mechanics (the spec's ``planning:`` block),
+    by URDF joint name, so that no module above the model names a joint of one robot.
+
+    ``corrected``: per formulation (a preset name of
+    :data:`~flexarm_ros.planner.settings.PRESETS`, or ``task`` for tasks in space and filter
+    mode), the drives that get a correction; a formulation not listed corrects the robot's first
+    three drives (the paper arm: theta1-theta3). ``static_drives``: the drives static
+    compensation may move to put the sagging P on a point (empty: every drive).
+    ``tool_axis``: the task redundancy rule "the tool axis (from P's body origin to P) kept along
+    this direction in {0}" (the paper arm: link 4 vertical, [0, 0, -1]); None: no such rule.
+    ``posture``: drives kept near these values (rad, m for a prismatic drive) in the null space
+    of the tasks. ``seed``: drive values the inverse kinematics starts from when it has no
+    previous solution (picks the branch, e.g. elbow up); drives not named start at 0.
+    """
+
+    corrected: tuple[tuple[str, tuple[str, ...]], ...] = ()
+    static_drives: tuple[str, ...] = ()
+    tool_axis: tuple[float, float, float] | None = None
+    posture: tuple[tuple[str, float], ...] = ()
+    seed: tuple[tuple[str, float], ...] = ()
+
+    def corrected_drives(self, formulation: str) -> tuple[str, ...]:
+        """The drives ``formulation`` corrects on this robot; () if the spec names none."""
+        return dict(self.corrected).get(formulation, ())
+
+    def names(self) -> set[str]:
+        """Every joint name the block uses (checked against the URDF's drives)."""
+        out = set(self.static_drives) | {n for n, _ in self.posture} | {n for n, _ in self.seed}
+        for _, drives in self.corrected:
+            out |= set(drives)
+        return out
+
+
+@dataclass(frozen=True)
 class ManipulatorConfig:
     """A robot: its URDF (the rigid chain: joints, origins, axes, limits, inertials) and the
     flexible-link spec (which links are beams, their data, gravity, payload, P, integrator).
@@ -135,6 +170,7 @@ class ManipulatorConfig:
     payload: Payload | None = None
     drives: tuple[str, ...] = ()
     urdf_source: str = "<string>"
+    planning: Planning = field(default_factory=Planning)
 
     def with_flexible(self, **changes: Any) -> ManipulatorConfig:
         """A copy with the ``flexible:`` defaults replaced (e.g. ``n=10``) for every link (the
@@ -320,7 +356,8 @@ def load_manipulator(path: str | Path | None = None, *, urdf: str | None = None)
     p = Path(path) if path else default_config_dir() / PAPER_ARM
     data = read_yaml(p, "flexible-link spec")
     f = Fields(data, "spec", ("description", "urdf", "motion", "gravity", "drives", "end_point",
-                              "payload", "material", "flexible", "flexible_links", "integrator"))
+                              "payload", "material", "flexible", "flexible_links", "integrator",
+                              "planning"))
     if urdf is not None:
         text, source = (urdf, "<robot_description>") if urdf.lstrip().startswith("<") else \
             _urdf_text(urdf, Path.cwd(), "urdf")
@@ -365,9 +402,65 @@ def load_manipulator(path: str | Path | None = None, *, urdf: str | None = None)
             tolerance=it.number("tolerance", b.tolerance, positive=True),
             max_iterations=it.integer("max_iterations", b.max_iterations, minimum=1)),
         gravity=f.vector("gravity", (0.0, 0.0, -9.81)), end_point=end_point, payload=payload,
-        drives=tuple(drives), urdf_source=source)
+        drives=tuple(drives), urdf_source=source,
+        planning=parse_planning(f.sub("planning"), "planning", text) if f.has("planning")
+        else Planning())
     validate(cfg)
     return cfg
+
+
+def _movable_joints(urdf: str) -> dict[str, str]:
+    """Name -> type of the URDF's movable joints (the drives)."""
+    import xml.etree.ElementTree as ET
+
+    return {j.get("name"): j.get("type") for j in ET.fromstring(urdf).iter("joint")
+            if j.get("type") not in (None, "fixed")}
+
+
+def _joint_list(value: Any, path: str, joints: dict[str, str]) -> tuple[str, ...]:
+    if (not isinstance(value, list) or not all(isinstance(d, str) for d in value)
+            or len(set(value)) != len(value)):
+        raise ConfigError(f"{path}: {shown(value)} must be a list of distinct URDF joint names")
+    unknown = [d for d in value if d not in joints]
+    if unknown:
+        raise ConfigError(f"{path}: {unknown} are not drives of the URDF; its drives are "
+                          f"{list(joints)}")
+    return tuple(value)
+
+
+def _joint_values(data: Any, path: str, joints: dict[str, str]) -> tuple[tuple[str, float], ...]:
+    """A mapping joint -> value, degrees (metres for a prismatic joint), as (name, SI) pairs."""
+    f = Fields(data, path, None)
+    _joint_list(list(f.data), path, joints)
+    return tuple((name, f.number(name) if joints[name] == "prismatic"
+                  else math.radians(f.number(name))) for name in f.data)
+
+
+def parse_planning(data: Any, path: str, urdf: str) -> Planning:
+    """The ``planning:`` block (:class:`Planning`); joint names are checked against ``urdf``."""
+    joints = _movable_joints(urdf)
+    f = Fields(data, path, ("corrected_drives", "static_drives", "tool_axis", "posture_deg",
+                            "ik_seed_deg"))
+    corrected = Fields(f.sub("corrected_drives"), path + ".corrected_drives", None)
+    pairs = tuple((str(k), _joint_list(v, f"{path}.corrected_drives.{k}", joints))
+                  for k, v in corrected.data.items())
+    axis = None
+    if f.has("tool_axis"):
+        axis = f.vector("tool_axis", (0.0, 0.0, -1.0))
+        n = math.sqrt(sum(a * a for a in axis))
+        if n < 1e-9:
+            raise ConfigError(f"{path}.tool_axis: {list(axis)} is zero; give a direction in the "
+                              "base frame, e.g. [0, 0, -1] (straight down)")
+        axis = tuple(a / n for a in axis)
+    return Planning(
+        corrected=pairs,
+        static_drives=_joint_list(f.data["static_drives"], path + ".static_drives", joints)
+        if f.has("static_drives") else (),
+        tool_axis=axis,
+        posture=_joint_values(f.sub("posture_deg"), path + ".posture_deg", joints)
+        if f.has("posture_deg") else (),
+        seed=_joint_values(f.sub("ik_seed_deg"), path + ".ik_seed_deg", joints)
+        if f.has("ik_seed_deg") else ())
 
 
 def parse_payload(data: Any, path: str) -> Payload:

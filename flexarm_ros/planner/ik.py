@@ -1,33 +1,41 @@
-"""Inverse kinematics of the rigid arm: drive angles that put P (and optionally the tool) on a target.
+"""Inverse kinematics of the rigid arm for any chain: drive angles that put P (and, where the
+robot has the freedom, the tool) on a target.
 
 The rigid arm is the model with every flexible coordinate at zero (phi = 0), so its forward
-kinematics is :func:`flexarm_ros.model.kernels.fk` of the model itself; nothing here knows the
-paper's geometry. The drives are found by name (``model.q_names[model.drive_index]``) and P as a
-body and an offset (``model.p_body``, ``model.p_offset``); the **tool axis** is the unit vector
-from P's body origin to P (for the paper arm: link 4, pointing from the wrist down to P).
+kinematics is :func:`flexarm_ros.model.kernels.fk` of the model itself; nothing here knows one
+robot's geometry. The drives are found by name (``model.drive_names``) and P as a body and an
+offset (``model.p_body``, ``model.p_offset``); the **tool axis** is the unit vector from P's
+body origin to P (the paper arm: link 4, from the wrist down to P; the UR5 example: its tool
+extension). What a robot adds is data in its spec's ``planning:`` block
+(:class:`~flexarm_ros.description.spec.Planning`): the redundancy rule and the seed.
 
 Geometric Jacobian in {0} over the joints from P's body back to the base (joint axis z_j
 through p_j): revolute ``dP/dq_j = z_j x (P - p_j)``, ``d(axis)/dq_j = z_j x axis``, angular
 velocity ``z_j``; prismatic ``dP/dq_j = z_j``.
 
-Tasks (what the rows of the damped least-squares system say):
+Tasks, in priority order (each solved in the null space of the ones before it):
 
-* ``position``: P - x* (3 rows), always;
-* with a target **orientation** R* of P's body: the rotation vector of R* R^T (3 rows) -- for
-  the paper arm's six drives this determines every drive (3 + 3 = 6);
-* without one: the **tool axis** kept at a direction a* (default: straight down, -Z0): 3 rows of
-  rank 2. This is how the redundancy of the paper arm's six drives for a 3-D point is resolved:
-  link 4 hangs vertically (as in the paper's pose theta4y = 135 deg at theta2 + theta3 = 45 deg),
-  which fixes theta4y and theta4z given theta1..theta3; theta4x (a rotation about the tool axis)
-  moves neither P nor the axis, its Jacobian column is zero and the damped least-squares step
-  leaves it at its seed value (held at the start value along a path).
+1. **position** P - x* (3 rows), always; with a target **orientation** R* of P's body also its
+   rotation vector (3 rows) -- refused on a robot whose drives cannot turn P's body in 3-D
+   (fewer than six independent directions, :func:`freedom`);
+2. without an orientation, the **tool axis** kept along a* (the spec's ``tool_axis``, or the
+   direction given by the caller, e.g. the start's along a path). Where the drives can hold the
+   axis besides P (rank of [J_P; J_axis] = 5, the paper arm and the UR5) it is part of the
+   task, solved exactly: for the paper arm's six drives, link 4 hangs vertically, which fixes
+   theta4y and theta4z given theta1..theta3; where they cannot, it is kept as close as P allows;
+3. the spec's **posture** (``posture_deg``): drives kept near given values, in what null space
+   is left (e.g. the lift of two_flexible_links, redundant with its shoulder and elbow for a
+   3-D point). What freedom remains after that (the paper arm's theta4x, a rotation about the
+   tool axis that moves neither P nor the axis) keeps its seed value: the damped step is the
+   minimum-norm one.
 
-Solver: Levenberg-Marquardt damped least squares, Delta q = (J^T J + lambda^2 I)^-1 J^T e with
-lambda adapted (halved after a successful step, raised after a failed one), each step projected
-onto the joint limits (box constraints). Along a path every solve starts from the previous sample,
-so the solution stays on one branch (for the paper arm: the elbow branch of the seed, see
-:func:`seed`). A target that cannot be reached within the limits is refused with
-:class:`UnreachableError`, which says how far from it P stays.
+Solver: damped least squares on the first task (Levenberg-Marquardt, lambda halved after a
+successful step, raised after a failed one), the others through the damped pseudo-inverses of
+their Jacobians projected on the null spaces before them; each step clipped to the URDF's
+position limits (box constraints: a drive at its limit that the step would push beyond drops out
+of the step). Along a path every solve starts from the previous sample, so the solution stays on
+one branch; without one it starts from :func:`seed`. A target that cannot be reached within the
+limits is refused with :class:`UnreachableError`, naming the nearest point P reaches.
 """
 
 from __future__ import annotations
@@ -42,7 +50,10 @@ from flexarm_ros.model import kernels
 from flexarm_ros.model.rfe import RfeModel
 
 DOWN = np.array([0.0, 0.0, -1.0])
-"""The default tool axis: link 4 vertical, pointing down (-Z0)."""
+"""A tool axis pointing straight down (-Z0)."""
+
+SPEC = "spec"
+"""``axis=SPEC``: the tool axis of the robot's redundancy rule (``planning.tool_axis``)."""
 
 
 class UnreachableError(ValueError):
@@ -55,10 +66,8 @@ def drive_names(model: RfeModel) -> tuple[str, ...]:
 
 
 def default_joint_limits(model: RfeModel) -> np.ndarray:
-    """(drives, 2) lower/upper drive angles (rad) from the robot's URDF ``<limit>`` (a
-    ``continuous`` joint, or one without a range, is unlimited). A task can narrow them. (The
-    paper gives no ranges; the shipped paper_arm.urdf has +-180 deg on theta2/theta3, +-360 deg on
-    the wrist and a continuous column.)"""
+    """(drives, 2) lower/upper drive positions (rad, m) from the robot's URDF ``<limit>`` (a
+    ``continuous`` joint, or one without a range, is unlimited). A task can narrow them."""
     return np.array(_urdf_limits(model.config.urdf, model.config.urdf_source,
                                  drive_names(model)))
 
@@ -98,11 +107,15 @@ def _frames(model: RfeModel, theta: np.ndarray) -> tuple[np.ndarray, np.ndarray,
     return R, p, z
 
 
+def has_tool_axis(model: RfeModel) -> bool:
+    """Whether P lies off its body's origin, so that a tool axis is defined."""
+    return float(np.linalg.norm(model.p_offset)) > 1e-12
+
+
 def _tool_unit(model: RfeModel) -> np.ndarray:
+    """The tool axis in P's body frame (zero when P is the body's origin: no axis)."""
     n = float(np.linalg.norm(model.p_offset))
-    if n == 0.0:
-        raise ValueError("P coincides with its body's origin: the model defines no tool axis")
-    return np.asarray(model.p_offset, float) / n
+    return np.asarray(model.p_offset, float) / n if n > 1e-12 else np.zeros(3)
 
 
 def forward(model: RfeModel, theta: np.ndarray) -> Pose:
@@ -114,13 +127,13 @@ def forward(model: RfeModel, theta: np.ndarray) -> Pose:
 
 
 def forward_path(model: RfeModel, theta: np.ndarray) -> np.ndarray:
-    """P of the rigid arm for every row of ``theta`` (K, 6): shape (K, 3)."""
+    """P of the rigid arm for every row of ``theta`` (K, drives): shape (K, 3)."""
     return np.array([forward(model, th).position for th in np.atleast_2d(theta)])
 
 
 def jacobian(model: RfeModel, theta: np.ndarray) -> tuple[Pose, np.ndarray, np.ndarray, np.ndarray]:
-    """The pose and the Jacobians of P (3x6), of the tool axis (3x6) and the angular velocity of
-    P's body (3x6) with respect to the drives (geometric, exact)."""
+    """The pose and the Jacobians of P, of the tool axis and of the angular velocity of P's body
+    (each 3 x drives) with respect to the drives (geometric, exact)."""
     R, p, z = _frames(model, np.asarray(theta, float))
     Rb = R[model.p_body]
     P = p[model.p_body] + Rb @ model.p_offset
@@ -151,89 +164,209 @@ def rotation_error(target: np.ndarray, R: np.ndarray) -> np.ndarray:
     return Rotation.from_matrix(target @ R.T).as_rotvec()
 
 
+@dataclass(frozen=True)
+class Freedom:
+    """How many independent directions the drives give (largest rank over a few poses within
+    the limits): P alone, P and the tool axis, P and the orientation of P's body."""
+
+    position: int
+    axis: int
+    orientation: int
+
+
+def freedom(model: RfeModel, limits: np.ndarray | None = None) -> Freedom:
+    """The robot's :class:`Freedom` (six drives of a general arm: 3, 5, 6; the paper arm and the
+    UR5 example: 3, 5, 6; two_flexible_links: 3, 3, 4)."""
+    lim = default_joint_limits(model) if limits is None else limits
+    lo, hi = np.maximum(lim[:, 0], -math.pi), np.minimum(lim[:, 1], math.pi)
+    rng = np.random.default_rng(0)
+    ranks = np.zeros(3, int)
+    for _ in range(4):
+        _, Jp, Ja, Jw = jacobian(model, rng.uniform(lo, hi))
+        for k, J in enumerate((Jp, np.vstack([Jp, Ja]), np.vstack([Jp, Jw]))):
+            sv = np.linalg.svd(J, compute_uv=False)
+            ranks[k] = max(ranks[k], int(np.sum(sv > 1e-8 * max(sv[0], 1e-300))))
+    return Freedom(*map(int, ranks))
+
+
+def _joint_of(model: RfeModel, drive: int) -> int:
+    """The body whose joint is drive column ``drive``."""
+    return int(np.flatnonzero(model.kernel.qidx == model.drive_index[drive])[0])
+
+
 def seed(model: RfeModel, target: np.ndarray) -> np.ndarray:
-    """A start for the iteration when no previous solution exists: the column turned towards the
-    target, link 2 at 60 deg, link 3 bent 30 deg down from it (the elbow-up branch, theta3 < 0,
-    away from the stretched singularity theta3 = 0 of the paper's pose), link 4 vertical
-    (theta4y = theta2 + theta3 + 90 deg). Written for the paper arm's drive names; for another
-    arm every drive starts at zero except a first drive turned towards the target."""
+    """A start for the iteration when no previous solution exists: the spec's ``ik_seed_deg``
+    (the branch: the paper arm's elbow up, away from its stretched singularity theta3 = 0, with
+    link 4 vertical), the drives it does not name at 0, and the first revolute drive turned so
+    that P lies in the target's half-plane about that drive's axis (the paper arm's column and
+    the UR5's shoulder pan towards the target)."""
     names = drive_names(model)
-    th = np.zeros(len(names))
-    th[0] = math.atan2(target[1], target[0])
-    paper = {"theta2": math.radians(60.0), "theta3": math.radians(-30.0),
-             "theta4y": math.radians(120.0)}
-    for k, name in enumerate(names):
-        th[k] = paper.get(name, th[k])
+    values = dict(model.config.planning.seed)
+    th = np.array([values.get(n, 0.0) for n in names])
+    revolute = [k for k, n in enumerate(names) if n not in set(model.prismatic_drives)]
+    if revolute:
+        k = revolute[0]
+        j = _joint_of(model, k)
+        _, p, z = _frames(model, th)
+        a = z[j]
+        u, v = forward(model, th).position - p[j], np.asarray(target, float) - p[j]
+        u, v = u - (u @ a) * a, v - (v @ a) * a
+        if np.linalg.norm(u) > 1e-9 and np.linalg.norm(v) > 1e-9:
+            th[k] += math.atan2(float(a @ np.cross(u, v)), float(u @ v))
     return th
 
 
 def solve(model: RfeModel, target: np.ndarray, *, theta0: np.ndarray | None = None,
-          rotation: np.ndarray | None = None, axis: np.ndarray | None = DOWN,
+          rotation: np.ndarray | None = None, axis: np.ndarray | str | None = SPEC,
           limits: np.ndarray | None = None, tol: float = 1e-12, max_iter: int = 200,
           orientation_weight: float = 1.0) -> np.ndarray:
-    """Drive angles (rad) of the rigid arm that put P at ``target`` (m, {0}).
+    """Drive positions (rad, m) of the rigid arm that put P at ``target`` (m, {0}).
 
-    ``rotation``: a target orientation of P's body (3x3) -- then the tool axis is not used.
-    ``axis``: otherwise the tool-axis direction to keep (default straight down); ``None`` drops
-    that task (the remaining redundancy then goes to the minimum-norm step from ``theta0``).
-    ``limits``: (6, 2) joint ranges (rad; default :func:`default_joint_limits`).
-    ``tol``: on the norm of the residual (m; orientation rows in rad, weighted).
-    Raises :class:`UnreachableError` with the remaining distance of P if the damped iteration
-    stalls before the target (outside the workspace, or beyond a joint limit).
+    ``rotation``: a target orientation of P's body (3x3) -- then the tool axis is not used;
+    refused (:class:`UnreachableError`) on a robot without the freedom to turn P's body in 3-D.
+    ``axis``: otherwise the tool-axis direction to keep; :data:`SPEC` (default): the robot's
+    ``planning.tool_axis``; ``None`` drops that task. ``limits``: (drives, 2) ranges (default
+    :func:`default_joint_limits`). ``tol``: on the norm of the first task's residual (m;
+    orientation rows in rad, weighted). Raises :class:`UnreachableError` with the nearest point
+    P reaches if the iteration stalls before the target (outside the workspace, or beyond a
+    limit).
     """
     target = np.asarray(target, float)
     lim = default_joint_limits(model) if limits is None else np.asarray(limits, float)
     th = seed(model, target) if theta0 is None else np.array(theta0, float)
     th = np.clip(th, lim[:, 0], lim[:, 1])
+    if isinstance(axis, str):
+        axis = model.config.planning.tool_axis
+    axis = None if axis is None or not has_tool_axis(model) else np.asarray(axis, float)
     if axis is not None:
-        axis = np.asarray(axis, float) / np.linalg.norm(axis)
-    th, e = _damped_least_squares(model, target, th, rotation, axis, lim, tol, max_iter,
-                                  orientation_weight)
+        axis = axis / np.linalg.norm(axis)
+    free = freedom(model, lim)
+    if rotation is not None and free.orientation < 6:
+        raise UnreachableError(
+            f"orientation: the robot's drives turn P's body about {free.orientation - 3} "
+            "axes only (of 3); give no orientation (the tool axis rule then applies)")
+    hard_axis = rotation is None and axis is not None and free.axis >= 5
+    names = drive_names(model)
+    posture = [(names.index(n), v) for n, v in model.config.planning.posture]
+    job = _Job(model, target, rotation, axis, hard_axis, posture, lim, tol, orientation_weight)
+    th, e = job.iterate(th, max_iter)
     if float(np.linalg.norm(e)) <= max(tol, 1e-10):
         return th
-    # stalled: the distance P stays from the target with the tool task held (weight 1e3), so the
-    # message gives the distance to the nearest reachable point of that task, not a compromise
-    _, e = _damped_least_squares(model, target, th, rotation, axis, lim, tol, max_iter, 1e3)
+    # stalled: the point P reaches with the tool task held (weight 1e3), so the message gives
+    # the nearest reachable point of that task, not a compromise
+    job.weight = 1e3
+    th, _ = job.iterate(th, max_iter)
+    P = forward(model, th).position
     what = ("the given orientation" if rotation is not None else
-            "the tool axis kept" if axis is not None else "any orientation")
+            "the tool axis kept" if hard_axis else "any orientation")
     raise UnreachableError(
         f"target [{target[0]:.4g}, {target[1]:.4g}, {target[2]:.4g}] m is unreachable within the "
-        f"joint limits with {what}: P stays {float(np.linalg.norm(e[:3])):.4g} m from it (the "
-        "closest the damped iteration gets from its seed); move the point inside the workspace "
-        "or relax the limits")
+        f"joint limits with {what}: P stays {float(np.linalg.norm(P - target)):.4g} m from it "
+        f"(nearest point reached [{P[0]:.4g}, {P[1]:.4g}, {P[2]:.4g}] m); move the point inside "
+        "the workspace or relax the limits")
 
 
-def _damped_least_squares(model: RfeModel, target: np.ndarray, th: np.ndarray,
-                          rotation: np.ndarray | None, axis: np.ndarray | None, lim: np.ndarray,
-                          tol: float, max_iter: int, w: float) -> tuple[np.ndarray, np.ndarray]:
-    """Levenberg-Marquardt iteration of :func:`solve`; returns the angles and the residual."""
+@dataclass
+class _Job:
+    """One IK problem: the prioritised tasks of :func:`solve` and their damped iteration."""
 
-    def residual(theta: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        pose, Jp, Ja, Jw = jacobian(model, theta)
-        if rotation is not None:
-            e = np.r_[target - pose.position, w * rotation_error(rotation, pose.rotation)]
-            J = np.vstack([Jp, w * Jw])
-        elif axis is not None:
-            e = np.r_[target - pose.position, w * (axis - pose.axis)]
-            J = np.vstack([Jp, w * Ja])
-        else:
-            e, J = target - pose.position, Jp
-        return e, J
+    model: RfeModel
+    target: np.ndarray
+    rotation: np.ndarray | None
+    axis: np.ndarray | None
+    hard_axis: bool
+    posture: list[tuple[int, float]]
+    lim: np.ndarray
+    tol: float
+    weight: float
 
-    e, J = residual(th)
-    lam = 1e-3
-    for _ in range(max_iter):
-        err = float(np.linalg.norm(e))
-        if err <= tol:
-            break
-        step = np.linalg.solve(J.T @ J + lam**2 * np.eye(th.size), J.T @ e)
-        trial = np.clip(th + step, lim[:, 0], lim[:, 1])
-        e_t, J_t = residual(trial)
-        if np.linalg.norm(e_t) < err:
-            th, e, J = trial, e_t, J_t
-            lam = max(lam / 3.0, 1e-12)
-        else:
-            lam *= 5.0
-            if lam > 1e4:
+    def tasks(self, theta: np.ndarray) -> list[tuple[np.ndarray, np.ndarray]]:
+        """(residual, Jacobian) of every priority level at ``theta``, the first one first."""
+        pose, Jp, Ja, Jw = jacobian(self.model, theta)
+        w = self.weight
+        e, J = [self.target - pose.position], [Jp]
+        if self.rotation is not None:
+            e.append(w * rotation_error(self.rotation, pose.rotation))
+            J.append(w * Jw)
+        elif self.hard_axis:
+            e.append(w * (self.axis - pose.axis))
+            J.append(w * Ja)
+        levels = [(np.concatenate(e), np.vstack(J))]
+        if self.axis is not None and self.rotation is None and not self.hard_axis:
+            levels.append((self.axis - pose.axis, Ja))
+        if self.posture:
+            cols = [c for c, _ in self.posture]
+            S = np.zeros((len(cols), theta.size))
+            S[np.arange(len(cols)), cols] = 1.0
+            levels.append((np.array([v for _, v in self.posture]) - theta[cols], S))
+        return levels
+
+    def iterate(self, th: np.ndarray, max_iter: int) -> tuple[np.ndarray, np.ndarray]:
+        """Damped iteration from ``th``; returns the angles and the first task's residual."""
+        levels = self.tasks(th)
+        norms = [float(np.linalg.norm(e)) for e, _ in levels]
+        lam = 1e-3
+        for _ in range(max_iter):
+            dq = limited_step(levels, lam, th, self.lim)
+            if float(np.linalg.norm(dq)) < 1e-15:
                 break
-    return th, e
+            trial = np.clip(th + dq, self.lim[:, 0], self.lim[:, 1])
+            trial_levels = self.tasks(trial)
+            trial_norms = [float(np.linalg.norm(e)) for e, _ in trial_levels]
+            if progress(trial_norms, norms, self.tol):
+                th, levels, norms = trial, trial_levels, trial_norms
+                lam = max(lam / 3.0, 1e-12)
+            else:
+                lam *= 5.0
+                if lam > 1e4:
+                    break
+        return th, levels[0][0]
+
+
+def prioritised_step(levels: list[tuple[np.ndarray, np.ndarray]], lam: float,
+                     free: np.ndarray) -> np.ndarray:
+    """The step of task-priority damped least squares over the drives ``free`` (bool mask):
+    each level's damped least-squares step J_N^T (J_N J_N^T + d^2 I)^-1 r through its Jacobian
+    J_N projected on the null space of the levels before it (r: its residual less what the
+    steps before did), d = ``lam`` (Levenberg-Marquardt on the first level; at least 1e-6 on the
+    others, so a step rejected on the first level shrinks them too); singular values of J_N
+    below 1e-9 (no freedom left: round-off) are dropped."""
+    dq, N = np.zeros(free.size), np.diag(free.astype(float))
+    for level, (e, J) in enumerate(levels):
+        Jn = J @ N
+        U, sv, Vt = np.linalg.svd(Jn, full_matrices=False)
+        d = lam if level == 0 else max(lam, 1e-6)
+        gain = np.where(sv > 1e-9, sv / (sv**2 + d**2), 0.0)
+        dq = dq + (Vt.T * gain) @ (U.T @ (e - J @ dq))
+        keep = sv > 1e-9
+        N = N - Vt[keep].T @ Vt[keep]
+    return dq
+
+
+def limited_step(levels: list[tuple[np.ndarray, np.ndarray]], lam: float, th: np.ndarray,
+                 lim: np.ndarray) -> np.ndarray:
+    """:func:`prioritised_step` in which a drive at its limit (``lim``: (drives, 2)) that the
+    step would push beyond it drops out of the step."""
+    dq = prioritised_step(levels, lam, np.ones(th.size, bool))
+    blocked = ((th <= lim[:, 0]) & (dq < 0)) | ((th >= lim[:, 1]) & (dq > 0))
+    return prioritised_step(levels, lam, ~blocked) if blocked.any() else dq
+
+
+def progress(new: list[float], old: list[float], tol: float) -> bool:
+    """Lexicographic progress: better on a level, no worse on those before it (the first one
+    counts as met below ``tol``)."""
+    for k, (a, b) in enumerate(zip(new, old)):
+        floor = tol if k == 0 else 0.0
+        if a < b * (1.0 - 1e-12) and not (k == 0 and a <= tol and b <= tol):
+            return True
+        if a > max(b, floor):
+            return False
+    return False
+
+
+def _pinv(J: np.ndarray, cutoff: float) -> np.ndarray:
+    """Pseudo-inverse dropping singular values below the absolute ``cutoff`` (a projected
+    Jacobian of a task without freedom left is zero up to round-off, not singular)."""
+    U, sv, Vt = np.linalg.svd(J, full_matrices=False)
+    inv = np.where(sv > cutoff, 1.0 / np.where(sv > cutoff, sv, 1.0), 0.0)
+    return (Vt.T * inv) @ U.T

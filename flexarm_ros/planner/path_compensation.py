@@ -30,19 +30,25 @@ from flexarm_ros.model.simulate import Simulation
 from flexarm_ros.planner import ik
 from flexarm_ros.planner.problem import Problem, Reference, step_converged
 from flexarm_ros.planner.search import PlanResult, plan
-from flexarm_ros.planner.settings import PlanSettings
-from flexarm_ros.planner.static_compensation import WRIST_AND_ARM, static_compensation_point
+from flexarm_ros.planner.settings import PlanSettings, corrected_drives
+from flexarm_ros.planner.static_compensation import (
+    StaticCompensationError,
+    static_compensation_point,
+    static_drives,
+)
 from flexarm_ros.planner.tasks import TaskError
 from flexarm_ros.trajectory import JointTrajectory, Limits, sample, sample_times
 
 TASK_SETTINGS = PlanSettings(
-    drives=("theta1", "theta2", "theta3", "theta4y"), knots=14, residual_weight=100.0,
-    approach_time=2.0, tolerance=1e-4, limits=Limits.uniform(velocity=2.0, acceleration=3.0))
-"""Full compensation of a task: drives 1-3 and the wrist theta4y corrected (the wrist puts link 4
-back upright against the slope of the sagging link 3), n3 = 14 over approach + motion, 3-D error
-against the task's path plus 100 x the residual vibration over the hold, a 2 s approach from rest
-at the nominal start, least squares stopped at a relative change of 1e-4, drive limits 2 rad/s,
-3 rad/s^2. ``knots`` is scaled with the duration by :func:`task_settings`."""
+    knots=14, residual_weight=100.0, approach_time=2.0, tolerance=1e-4,
+    limits=Limits.uniform(velocity=2.0, acceleration=3.0), formulation="task")
+"""Full compensation of a task: the drives the robot's spec lists under
+``planning.corrected_drives.task`` corrected (the paper arm: drives 1-3 and the wrist theta4y,
+which puts link 4 back upright against the slope of the sagging link 3; a robot without that
+entry: its first three drives), n3 = 14 over approach + motion, 3-D error against the task's path
+plus 100 x the residual vibration over the hold, a 2 s approach from rest at the nominal start,
+least squares stopped at a relative change of 1e-4, drive limits 2 rad/s, 3 rad/s^2. ``knots``
+is scaled with the duration by :func:`task_settings`."""
 
 
 def task_settings(reference: Reference, hold: float, base: PlanSettings = TASK_SETTINGS,
@@ -84,20 +90,25 @@ class PathPlan:
         }
 
 
-def static_offsets(model: RfeModel, reference: Reference, drives: tuple[str, ...] = WRIST_AND_ARM,
+def static_offsets(model: RfeModel, reference: Reference, drives: tuple[str, ...] | None = None,
                    spacing: float = 0.25) -> tuple[np.ndarray, np.ndarray]:
     """Drive offsets of the static compensation at knots every ``spacing`` s along the motion:
-    knot times (M,) and offsets (M, 6), rad."""
+    knot times (M,) and offsets (M, drives), rad (m for a prismatic drive). ``drives``: those
+    it may move (default: the robot's, :func:`static_drives`). A point of the path the sagging
+    arm cannot reach is refused with :class:`TaskError` naming the time and the nearest point."""
     tk = reference.duration
     times = np.linspace(0.0, tk, max(5, int(np.ceil(tk / spacing)) + 1))
     theta = reference.drives(times)[0]
     target = reference.path(times)
-    allowed = tuple(d for d in drives if d in ik.drive_names(model))
+    allowed = static_drives(model) if drives is None else drives
     out = np.zeros_like(theta)
     for k in range(times.size):  # continue from the previous solution (same branch)
         start = theta[k] + (out[k - 1] if k else 0.0)
-        out[k] = static_compensation_point(model, start, target[k], allowed,
-                                           axis=ik.forward(model, theta[k]).axis) - theta[k]
+        try:
+            out[k] = static_compensation_point(model, start, target[k], allowed,
+                                               axis=ik.forward(model, theta[k]).axis) - theta[k]
+        except StaticCompensationError as exc:
+            raise TaskError(f"path at t = {times[k]:.3g} s: {exc}") from None
     return times, out
 
 
@@ -138,6 +149,7 @@ def plan_path(model: RfeModel, reference: Reference, *, hold: float,
     is that of the published trajectory executed again with a step-converged integrator
     (:func:`~flexarm_ros.planner.problem.step_converged`)."""
     settings = settings or task_settings(reference, hold)
+    settings = replace(settings, drives=corrected_drives(model, settings))
     start = time.perf_counter()
     times, offsets = static_offsets(model, reference)
     static_time = time.perf_counter() - start

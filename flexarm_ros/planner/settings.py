@@ -28,9 +28,13 @@ OBJECTIVES = ("radial", "p3d")
 class PlanSettings:
     """Everything that defines a compensation problem and its solver.
 
-    drives: which drives get a correction, by URDF joint name (the paper: theta2 only); empty:
-      the robot's first three drives in chain order (:func:`corrected_drives`; the paper arm:
-      theta1, theta2, theta3 -- the arm, not the wrist).
+    drives: which drives get a correction, by URDF joint name; empty: those the robot's spec
+      names for ``formulation`` (``planning.corrected_drives``; the paper arm's ``paper``:
+      theta2 only), else the robot's first three drives in chain order
+      (:func:`corrected_drives`; the paper arm: theta1, theta2, theta3 -- the arm, not the
+      wrist).
+    formulation: the name under which the robot's spec lists the drives of an empty
+      ``drives`` (a preset's name, or ``task``).
     knots: n3, the number of free decisive values per corrected drive.
     boundary: ``natural`` (paper: Delta alpha(t0) = 0 pinned, knots at j t_k / n3, j = 1..n3, free
       end slopes; published blended to rest, see ``blend_time``) or ``rest`` (quintic spline,
@@ -87,6 +91,7 @@ class PlanSettings:
     workers: int = 2
     sample_rate: float = 100.0  # Hz, of the published trajectory
     blend_time: float = 0.25  # s, natural spline brought to rest at both ends for publishing
+    formulation: str = ""
 
     def __post_init__(self) -> None:
         checks = [
@@ -117,6 +122,8 @@ def settings_to_dict(settings: PlanSettings) -> dict[str, Any]:
     """PlanSettings as plain data (JSON has no infinity: an unlimited drive is null);
     :func:`settings_from_dict` is the inverse."""
     s = asdict(settings)
+    if settings.drives:  # resolved: the formulation no longer matters (and hashes stay stable)
+        del s["formulation"]
     s["limits"] = {k: [None if math.isinf(x) else float(x) for x in v]
                    for k, v in s["limits"].items()}
     return s
@@ -137,10 +144,12 @@ def settings_from_dict(data: Mapping[str, Any]) -> PlanSettings:
 
 def corrected_drives(model: RfeModel, settings: PlanSettings) -> tuple[str, ...]:
     """The drives ``settings`` corrects on ``model`` (URDF joint names, as given; empty
-    ``settings.drives``: the model's first three drives in chain order). Raises
-    :class:`ConfigError` naming the drives the robot does not have."""
+    ``settings.drives``: those the robot's spec lists for ``settings.formulation``, else the
+    model's first three drives in chain order). Raises :class:`ConfigError` naming the drives
+    the robot does not have."""
     names = tuple(model.drive_names)
-    drives = settings.drives or names[:3]
+    drives = (settings.drives or model.config.planning.corrected_drives(settings.formulation)
+              or names[:3])
     unknown = [d for d in drives if d not in names]
     if unknown:
         raise ConfigError(f"plan.drives: {unknown} are not drives of this robot; name some of "
@@ -148,9 +157,10 @@ def corrected_drives(model: RfeModel, settings: PlanSettings) -> tuple[str, ...]
     return tuple(drives)
 
 
-PAPER = PlanSettings(method="nelder-mead", drives=("theta2",), knots=5, boundary="natural",
-                     objective="radial", residual_time=0.0, step=0.02)
-"""The paper's formulation (section 3); use ``replace(PAPER, knots=7)`` for the 180-degree case.
+PAPER = PlanSettings(method="nelder-mead", knots=5, boundary="natural", objective="radial",
+                     residual_time=0.0, step=0.02, formulation="paper")
+"""The paper's formulation (section 3; the paper arm's spec corrects theta2 only under
+``paper``); use ``replace(PAPER, knots=7)`` for the 180-degree case.
 The search simulates at h = 20 ms (the objective has no residual window, whose vibration a coarse
 step would misjudge): decisive values within 0.002 deg of a search at 5 ms and the published
 figures the same to 4 digits (they are scored step-converged from 5 ms, :func:`step_converged`),
@@ -161,7 +171,7 @@ PRESETS: dict[str, PlanSettings] = {
     "paper": PAPER,
     "full": PlanSettings(knots=12, residual_weight=100.0, approach_time=2.0, tolerance=1e-4,
                          limits=Limits.uniform(velocity=2.0, acceleration=3.0), step=0.01,
-                         tangent_interval=0.16),
+                         tangent_interval=0.16, formulation="full"),
 }
 """Named formulations: ``paper`` (section 3 as published) and ``full`` (drives 1-3, n3 = 12, 3D
 error, 2 s of residual vibration weighted 100, rest-to-rest from the resting pose with a 2 s
@@ -180,7 +190,7 @@ each 7x the nominal's: with the mean alone (w = 1) the nominal path error outwei
 the plan left 1.7-4.9x its nominal residual at payloads of +-7 to +-20 %; with w = 7 N, at most
 1.5x, its nominal residual itself lower, for 2 % more path error (docs/planner.md)."""
 PRESETS["robust"] = replace(PRESETS["full"], knots=20, tangent_interval=0.04,
-                            robust_weight=7.0 * len(ROBUST_SET))
+                            robust_weight=7.0 * len(ROBUST_SET), formulation="robust")
 
 
 

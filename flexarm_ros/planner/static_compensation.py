@@ -5,6 +5,7 @@ from __future__ import annotations
 import numpy as np
 from scipy.optimize import least_squares
 
+from flexarm_ros.errors import FlexarmError
 from flexarm_ros.model.dynamics import points
 from flexarm_ros.model.rfe import RfeModel
 from flexarm_ros.model.statics import static_equilibrium
@@ -38,19 +39,31 @@ def static_compensation(model: RfeModel, theta: np.ndarray, drives: list[str]) -
     return least_squares(residual, np.zeros(len(cols)), xtol=1e-12, ftol=1e-14).x
 
 
-WRIST_AND_ARM = ("theta1", "theta2", "theta3", "theta4y", "theta4z")
-"""The drives that move P of the paper arm (theta4x turns link 4 about its own axis)."""
+def static_drives(model: RfeModel) -> tuple[str, ...]:
+    """The drives static compensation may move: the spec's ``planning.static_drives`` (the paper
+    arm: those that move P, theta4x turns link 4 about its own axis), else every drive."""
+    return tuple(model.config.planning.static_drives) or tuple(model.drive_names)
+
+
+class StaticCompensationError(FlexarmError, ValueError):
+    """No drive angles put P of the sagging arm on the point; ``nearest`` is the closest point
+    P reaches at rest (m, {0}) and ``theta`` the drive angles there."""
+
+    def __init__(self, message: str, nearest: np.ndarray, theta: np.ndarray) -> None:
+        super().__init__(message)
+        self.nearest, self.theta = nearest, theta
 
 
 def sagging_pose(model: RfeModel, theta: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """P and the tool axis (unit vector from P's body origin to P) of the flexible arm resting in
-    static equilibrium (C phi + G_f = 0) at the drive angles ``theta``."""
+    """P and the tool axis (unit vector from P's body origin to P; zero without one) of the
+    flexible arm resting in static equilibrium (C phi + G_f = 0) at the drive angles ``theta``."""
     q = np.zeros(model.nq)
     q[model.drive_index] = theta
     q[model.flex_index] = static_equilibrium(model, np.asarray(theta, float))
     P = points(model, q)["P"]
     tool = P - _body_origin(model, q)  # the tool axis of the deformed arm
-    return P, tool / np.linalg.norm(tool)
+    n = float(np.linalg.norm(tool))
+    return P, tool / n if n > 1e-12 else np.zeros(3)
 
 
 def _body_origin(model: RfeModel, q: np.ndarray) -> np.ndarray:
@@ -63,64 +76,90 @@ def _body_origin(model: RfeModel, q: np.ndarray) -> np.ndarray:
 
 
 def static_compensation_point(model: RfeModel, theta: np.ndarray, target: np.ndarray,
-                              drives: tuple[str, ...] = WRIST_AND_ARM, *,
+                              drives: tuple[str, ...] | None = None, *,
                               axis: np.ndarray | None = None, tol: float = 1e-10,
-                              max_iter: int = 30) -> np.ndarray:
+                              max_iter: int = 60) -> np.ndarray:
     """Drive angles, starting from ``theta`` (the rigid arm's IK solution), that put P of the
     **sagging** arm (static equilibrium under gravity) exactly on ``target`` (m, {0}).
 
-    Only ``drives`` change. Two tasks with priorities, Gauss-Newton with a forward-difference
-    Jacobian of the equilibrium pose: (1) P on the target (3 rows, solved exactly when the drives
-    can move P in 3-D, e.g. theta1-theta3); (2) in the null space of (1), the tool axis of the
-    deformed arm along ``axis`` (default: the rigid arm's axis at ``theta``), which the wrist
-    drives theta4y/theta4z can restore -- without them link 4 stays tilted by the slope of the
-    sagging link 3 (about 0.12 rad at the paper's pose) and P is still put on the target.
-    Raises RuntimeError if P does not reach the target to ``tol`` m.
+    Only ``drives`` change (default :func:`static_drives`). Two tasks with priorities, solved as
+    the inverse kinematics solves its own (:func:`~flexarm_ros.planner.ik.prioritised_step`:
+    Levenberg-Marquardt on the first, the second in its null space; forward-difference Jacobians
+    of the equilibrium pose; the URDF's position limits kept): (1) P on the target (3 rows);
+    (2) the tool axis of the deformed arm along ``axis`` (default: the rigid arm's axis at
+    ``theta``), which wrist drives can restore -- without them (or where holding the axis
+    would put P out of reach, as at the paper arm's stretched rest pose, theta3 = 0) the axis
+    gives way and P is still put on the target. The damping carries the iteration through the
+    stretched singularity (theta3 = 0) to the solution beyond it.
+    Raises :class:`StaticCompensationError` naming the nearest point P reaches at rest if P
+    does not reach the target to ``tol`` m.
     """
-    from flexarm_ros.planner.ik import drive_names, forward
+    from flexarm_ros.planner import ik
 
-    names = drive_names(model)
+    names = ik.drive_names(model)
+    drives = static_drives(model) if drives is None else tuple(drives)
+    unknown = [d for d in drives if d not in names]
+    if unknown:
+        raise ValueError(f"drives: {unknown} are not drives of the robot; its drives are "
+                         f"{list(names)}")
     cols = [names.index(d) for d in drives]
     th = np.array(theta, float)
     target = np.asarray(target, float)
-    a_ref = forward(model, th).axis if axis is None else np.asarray(axis, float)
-    h = 1e-7
-    for _ in range(max_iter):
-        P, a = sagging_pose(model, th)
-        e1, e2 = target - P, a_ref - a
-        if np.linalg.norm(e1) <= tol and (len(cols) <= 3 or np.linalg.norm(e2) <= 1e-9):
-            return th
+    a_ref = ik.forward(model, th).axis if axis is None else np.asarray(axis, float)
+    lim = ik.default_joint_limits(model)[cols]
+
+    def levels(t: np.ndarray) -> list[tuple[np.ndarray, np.ndarray]]:
+        h = 1e-7
+        P, a = sagging_pose(model, t)
         J1, J2 = np.zeros((3, len(cols))), np.zeros((3, len(cols)))
         for k, c in enumerate(cols):
-            e = th.copy()
+            e = t.copy()
             e[c] += h
             Pk, ak = sagging_pose(model, e)
             J1[:, k], J2[:, k] = (Pk - P) / h, (ak - a) / h
-        J1p = _pinv(J1, 1e-9)
-        step = J1p @ e1
-        N = np.eye(len(cols)) - J1p @ J1
-        step = step + _pinv(J2 @ N, 1e-6) @ (e2 - J2 @ step)
-        # halve the step until the error of P does not grow (the first steps can be large)
-        err0 = float(np.linalg.norm(e1))
-        for _ in range(20):
+        out = [(target - P, J1)]
+        if np.any(a_ref):
+            out.append((a_ref - a, J2))
+        return out
+
+    lv = levels(th)
+    norms = [float(np.linalg.norm(e)) for e, _ in lv]
+    lam = 1e-3
+    for _ in range(max_iter):
+        if norms[0] <= tol and len(lv) == 1:
+            break
+        # the prioritised step; if it fails, P's task alone (the axis step leaks into P's
+        # error through the forward-difference Jacobians at the 1e-9 m level)
+        for use in (lv, lv[:1]):
+            dq = ik.limited_step(use, lam, th[cols], lim)
             trial = th.copy()
-            trial[cols] += step
-            if float(np.linalg.norm(target - sagging_pose(model, trial)[0])) <= max(err0, tol):
+            trial[cols] = np.clip(th[cols] + dq, lim[:, 0], lim[:, 1])
+            P, a = sagging_pose(model, trial)
+            trial_norms = [float(np.linalg.norm(target - P))] + (
+                [float(np.linalg.norm(a_ref - a))] if len(lv) > 1 else [])
+            ok = ik.progress(trial_norms, norms, tol)
+            if ok:
                 break
-            step = 0.5 * step
-        th = trial
-    P, _ = sagging_pose(model, th)
-    err = float(np.linalg.norm(target - P))
-    if err <= tol:
+        if float(np.linalg.norm(dq)) < 1e-14:
+            break
+        if ok:
+            th, norms = trial, trial_norms
+            lv = levels(th)
+            lam = max(lam / 3.0, 1e-12)
+        else:
+            lam *= 5.0
+            if lam > 1e4:
+                break
+    if norms[0] <= tol:
         return th
-    raise RuntimeError(
-        f"static compensation: P of the sagging arm stays {err:.3g} m from the target with the "
-        f"drives {list(drives)}; allow more drives (e.g. theta1,theta2,theta3) or move the target")
-
-
-def _pinv(J: np.ndarray, cutoff: float) -> np.ndarray:
-    """Pseudo-inverse dropping singular values below the absolute ``cutoff`` (a projected
-    Jacobian of a task without freedom left is zero up to round-off, not singular)."""
-    U, sv, Vt = np.linalg.svd(J, full_matrices=False)
-    inv = np.where(sv > cutoff, 1.0 / np.where(sv > cutoff, sv, 1.0), 0.0)
-    return (Vt.T * inv) @ U.T
+    P, _ = sagging_pose(model, th)
+    others = [n for n in static_drives(model) + names if n not in drives and n in names]
+    moving = [n for n in dict.fromkeys(others)
+              if np.linalg.norm(ik.jacobian(model, th)[1][:, names.index(n)]) > 1e-9]
+    remedy = (f"allow the drive(s) {moving} too, or move the target" if moving
+              else "move the target")
+    raise StaticCompensationError(
+        f"static compensation: P of the sagging arm stays {norms[0]:.3g} m from the target "
+        f"[{target[0]:.4g}, {target[1]:.4g}, {target[2]:.4g}] m with the drives {list(drives)}; "
+        f"the nearest point it reaches at rest is [{P[0]:.4g}, {P[1]:.4g}, {P[2]:.4g}] m; "
+        f"{remedy}", P, th)

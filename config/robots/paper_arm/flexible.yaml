@@ -18,6 +18,17 @@ flexible_links:
       density: 7801.0         # kg/m^3 (paper)
       youngs_modulus: 2.1e+11 # Pa (paper)
       poisson_ratio: 0.3      # steel (not in the paper); G = E / (2 (1 + nu)) = 80.8 GPa
+planning:                     # what the planner knows of this arm, by URDF joint name
+  corrected_drives:           # the drives each formulation corrects (unlisted: the first three)
+    paper: [theta2]           # section 3: theta2 only
+    task: [theta1, theta2, theta3, theta4y]   # tasks in space / filter mode: the arm and the
+                              # wrist theta4y, which puts link 4 back upright against the slope
+                              # of the sagging link 3
+  static_drives: [theta1, theta2, theta3, theta4y, theta4z]   # the drives that move P
+                              # (theta4x turns link 4 about its own axis)
+  tool_axis: [0.0, 0.0, -1.0] # task redundancy: link 4 hangs vertically (as in the paper's pose
+                              # theta4y = 135 deg at theta2 + theta3 = 45 deg)
+  ik_seed_deg: {theta2: 60.0, theta3: -30.0, theta4y: 120.0}   # elbow up, link 4 vertical
 integrator:
   method: hht                 # newmark (beta_N 1/4, gamma_N 1/2) | hht (HHT-alpha)
   step: 0.005                 # s

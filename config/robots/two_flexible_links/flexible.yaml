@@ -12,3 +12,9 @@ flexible_links:
     section: {shape: tube, outer: 0.02, inner: 0.018}
     n: 4
 integrator: {method: hht, step: 0.002, hht_alpha: -0.05}
+planning:                     # what the planner knows of this arm, by URDF joint name
+  corrected_drives:
+    task: [yaw, shoulder, elbow]   # tasks / filter mode: the three revolute drives
+  posture_deg: {lift: 0.25}   # task redundancy (4 drives, 3-D point): the lift kept at 0.25 m
+                              # (metres: a prismatic drive), the arm does the rest
+  ik_seed_deg: {lift: 0.25, shoulder: 20.0, elbow: -30.0}   # the elbow branch of motion.yaml

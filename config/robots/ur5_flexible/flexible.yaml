@@ -17,3 +17,12 @@ flexible_links:
     direction: [0.0, 0.0, 1.0]
     stiffness: {EI: 300.0, GJ: 230.0, rhoA: 0.5, rhoI_p: 1.0e-4}
 integrator: {method: hht, step: 0.005, hht_alpha: -0.05}
+planning:                     # what the planner knows of this arm, by URDF joint name
+  corrected_drives:
+    task: [shoulder_pan_joint, shoulder_lift_joint, elbow_joint, wrist_1_joint, wrist_2_joint]
+                              # tasks / filter mode: the arm and the two wrist drives that tilt
+                              # the extension (wrist_3 turns it about its own axis)
+  static_drives: [shoulder_pan_joint, shoulder_lift_joint, elbow_joint, wrist_1_joint, wrist_2_joint]
+  tool_axis: [0.0, 0.0, -1.0] # task redundancy: the extension hangs vertically
+  ik_seed_deg: {shoulder_lift_joint: -90.0, elbow_joint: 90.0, wrist_1_joint: -90.0,
+                wrist_2_joint: -90.0}   # elbow up, the extension straight down

@@ -39,7 +39,7 @@ def test_nelder_mead_reduces_the_paper_objective_and_the_result_reproduces(cheap
     assert result.objective_after < 0.3 * result.objective_before
     # re-simulate from scratch: a fresh problem, the decisive values, a fresh simulation
     problem = Problem(model, motion, settings)
-    x = np.concatenate([result.decisive_values[d] for d in settings.drives])
+    x = np.concatenate([result.decisive_values[d] for d in result.settings.drives])
     e = problem.errors(simulate_drives(model, problem.t, *problem.drives(x)))
     assert float(e @ e) == pytest.approx(result.search_objective, rel=1e-9)
     # the published trajectory (the natural spline blended to rest), executed again at a quarter

@@ -12,13 +12,19 @@ from typing import Any
 
 from flexarm_ros.description.fields import Fields, key_names, read_yaml
 from flexarm_ros.description.paths import default_config_dir
-from flexarm_ros.description.spec import Payload, parse_payload
+from flexarm_ros.description.spec import Payload, default_drives, parse_payload
 from flexarm_ros.errors import ConfigError
 
-DRIVES: tuple[str, ...] = ("theta1", "theta2", "theta3", "theta4x", "theta4y", "theta4z")
-"""The paper arm's six drives of eq. (4) (its URDF joint names), in that order: column, link 2,
-link 3, wrist x/y/z; the default drives of :func:`parse_motion`. Everything above the model
-takes the drives of the robot at hand from ``RfeModel.drive_names``."""
+
+def __getattr__(name: str) -> Any:
+    """``DRIVES``: the default robot's drives (the paper arm's six of eq. (4), as its spec lists
+    them), read from its files when first asked for; the default drives of
+    :func:`parse_motion`. Everything above the model takes the drives of the robot at hand from
+    ``RfeModel.drive_names``."""
+    if name == "DRIVES":
+        return default_drives()[0]
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+
 
 LAWS: tuple[str, ...] = ("cycloidal", "trapezoidal", "quintic", "bang_bang", "constant", "table",
                          "spin_up")
@@ -103,10 +109,13 @@ def _drive(data: Any, path: str, duration: float, linear: bool = False) -> Drive
 
 
 def parse_motion(data: dict[str, Any], where: str = "motion",
-                 drives: tuple[str, ...] = DRIVES, prismatic: tuple[str, ...] = ()) -> Motion:
+                 drives: tuple[str, ...] | None = None, prismatic: tuple[str, ...] = ()) -> Motion:
     """Build a :class:`Motion` from a mapping as found in ``config/motions/*.yaml`` for a robot
-    whose drives (URDF joint names) are ``drives`` (default: the paper arm's); a drive the
-    mapping does not name holds 0. Values of the ``prismatic`` drives are metres, not degrees."""
+    whose drives (URDF joint names) are ``drives`` (None: the default robot's, read from its
+    spec, with its prismatic drives); a drive the mapping does not name holds 0. Values of the
+    ``prismatic`` drives are metres, not degrees."""
+    if drives is None:
+        drives, prismatic = default_drives()
     f = Fields(data, where, ("duration", "simulated_time", "drives", "description", "payload"))
     duration = f.number("duration", positive=True)
     sim = f.number("simulated_time", duration, positive=True)
@@ -127,10 +136,10 @@ def parse_motion(data: dict[str, Any], where: str = "motion",
     return Motion(duration=duration, drives=specs, simulated_time=sim, payload=payload)
 
 
-def load_motion(path: str | Path | None = None, drives: tuple[str, ...] = DRIVES,
+def load_motion(path: str | Path | None = None, drives: tuple[str, ...] | None = None,
                 prismatic: tuple[str, ...] = ()) -> Motion:
     """Load a motion YAML (default: the paper's 90 deg motion, ``config/motions/paper_90.yaml``)
-    for the drives ``drives`` (``prismatic`` ones in metres)."""
+    for the drives ``drives`` (``prismatic`` ones in metres; None: the default robot's)."""
     p = path or default_config_dir() / "motions" / "paper_90.yaml"
     return parse_motion(read_yaml(p, "motion file"), where=f"motion({Path(p).name})", drives=drives,
                         prismatic=prismatic)

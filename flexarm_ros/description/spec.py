@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field, replace
+from functools import lru_cache
 from pathlib import Path
 from typing import Any
 
@@ -203,6 +204,21 @@ class ManipulatorConfig:
 def paper_config() -> ManipulatorConfig:
     """The manipulator of section 2 (``config/robots/paper_arm``: its URDF and flexible spec)."""
     return load_manipulator(default_config_dir() / PAPER_ARM)
+
+
+def robot_drives(cfg: ManipulatorConfig) -> tuple[tuple[str, ...], tuple[str, ...]]:
+    """The drives of a robot (its spec's ``drives:`` order, else the URDF's movable joints in
+    document order) and the prismatic ones among them, from its files alone (no model built)."""
+    joints = _movable_joints(cfg.urdf)
+    drives = tuple(cfg.drives) or tuple(joints)
+    return drives, tuple(d for d in drives if joints.get(d) == "prismatic")
+
+
+@lru_cache(maxsize=1)
+def default_drives() -> tuple[tuple[str, ...], tuple[str, ...]]:
+    """:func:`robot_drives` of the default robot (the paper arm): what a motion without a robot
+    is read for."""
+    return robot_drives(paper_config())
 
 
 def _material(data: Any, path: str) -> Material:

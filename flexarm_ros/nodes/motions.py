@@ -32,7 +32,8 @@ from typing import Any
 
 import yaml
 
-from flexarm_ros.description.motion import DRIVES, Motion, parse_motion
+from flexarm_ros.description.motion import Motion, parse_motion
+from flexarm_ros.description.spec import default_drives
 from flexarm_ros.errors import ConfigError
 
 MAX_DURATION_S = 1e4
@@ -135,10 +136,10 @@ def read_text_file(path: Path, where: str, max_bytes: int) -> str:
         raise ConfigError(f"{where}: {str(path)!r} is not UTF-8 text (byte {exc.start})") from None
 
 
-def bounded_motion(data: dict[str, Any], where: str, drives: tuple[str, ...] = DRIVES,
+def bounded_motion(data: dict[str, Any], where: str, drives: tuple[str, ...] | None = None,
                    prismatic: tuple[str, ...] = ()) -> Motion:
     """:func:`parse_motion` for the robot's ``drives`` (URDF joint names; ``prismatic`` ones in
-    metres; default: the paper arm's) with the durations within :data:`MAX_DURATION_S`."""
+    metres; None: the default robot's) with the durations within :data:`MAX_DURATION_S`."""
     motion = parse_motion(data, where=where, drives=drives, prismatic=prismatic)
     for name in ("duration", "simulated_time"):
         value = getattr(motion, name)
@@ -149,7 +150,7 @@ def bounded_motion(data: dict[str, Any], where: str, drives: tuple[str, ...] = D
 
 
 def motion_from_text(text: str, bounds: InputBounds = InputBounds(),
-                     drives: tuple[str, ...] = DRIVES, prismatic: tuple[str, ...] = (),
+                     drives: tuple[str, ...] | None = None, prismatic: tuple[str, ...] = (),
                      ) -> tuple[Motion, str]:
     """A motion of the robot's ``drives`` from YAML or JSON text holding a mapping as in
     ``config/motions/*.yaml`` (angles in degrees), and its label. Raises :class:`ConfigError`
@@ -169,12 +170,16 @@ def motion_label(data: Mapping[str, Any] | None, motion: Motion) -> str:
 
 
 def motion_from(values: Mapping[str, Any], bounds: InputBounds = InputBounds(),
-                drives: tuple[str, ...] = DRIVES, prismatic: tuple[str, ...] = (),
+                drives: tuple[str, ...] | None = None, prismatic: tuple[str, ...] = (),
                 ) -> tuple[Motion, str]:
-    """The motion of ``motion_file`` for the robot's ``drives``, or (if "", the paper arm only)
-    the paper's motion with the inline parameters ``theta{1,2}_{start,end}_deg`` and
-    ``duration`` (cycloidal drives, theta3 = 0, theta4 = (0, 135, 0) deg). Returns the motion
-    and a label for logs."""
+    """The motion of ``motion_file`` for the robot's ``drives`` (None: the default robot's); if
+    "", an inline goal: with ``start_deg``/``end_deg`` (one value per drive, in the robot's drive
+    order; degrees, metres for a prismatic drive) every drive cycloidal from start to end in
+    ``duration``, for any robot; without them (the default robot only) its inline family, the
+    parameters ``theta{1,2}_{start,end}_deg`` (cycloidal, the other drives as in
+    ``paper_90.yaml``). Returns the motion and a label for logs."""
+    if drives is None:
+        drives, prismatic = default_drives()
     path = values["motion_file"]
     if path:
         p = Path(path).expanduser()
@@ -184,18 +189,40 @@ def motion_from(values: Mapping[str, Any], bounds: InputBounds = InputBounds(),
                                         bounds.max_file_bytes))
         motion = bounded_motion(data, f"motion_file({p.name})", drives, prismatic)
         return motion, f"{p.name}: {motion_label(data, motion)}"
-    if tuple(drives) != DRIVES:
-        raise ConfigError(f"motion_file: '' plans the paper arm's motion (theta1/theta2 "
-                          f"parameters); give a motion file for this robot's drives {list(drives)}")
-    data = {
-        "duration": values["duration"],
-        "drives": {
-            "theta1": {"law": "cycloidal", "start": values["theta1_start_deg"],
-                       "end": values["theta1_end_deg"]},
-            "theta2": {"law": "cycloidal", "start": values["theta2_start_deg"],
-                       "end": values["theta2_end_deg"]},
-            "theta3": 0.0, "theta4x": 0.0, "theta4y": 135.0, "theta4z": 0.0,
-        },
-    }
+    start, end = values.get("start_deg") or [], values.get("end_deg") or []
+    if start or end:
+        for name, given in (("start_deg", start), ("end_deg", end)):
+            if len(given) != len(drives):
+                raise ConfigError(f"{name}: {quote(str(list(given)))} gives {len(given)} values; "
+                                  f"give one per drive {list(drives)} (deg; m for a prismatic "
+                                  "drive), with start_deg and end_deg together")
+        data = {"duration": values["duration"],
+                "drives": {d: {"law": "cycloidal", "start": float(a), "end": float(b)}
+                           for d, a, b in zip(drives, start, end)}}
+        motion = bounded_motion(data, "motion parameters", drives, prismatic)
+        return motion, motion_label(None, motion)
+    if tuple(drives) != default_drives()[0]:
+        raise ConfigError(f"motion_file: '' with no start_deg/end_deg plans the paper arm's inline "
+                          f"motion; give a motion file, or start_deg and end_deg (one value per "
+                          f"drive {list(drives)})")
+    return _paper_inline(values)
+
+
+def _paper_inline(values: Mapping[str, Any]) -> tuple[Motion, str]:
+    """The default robot's inline motion: its default motion file (the paper arm:
+    ``paper_90.yaml``) with the first two drives cycloidal from the planner node's
+    ``theta{1,2}_{start,end}_deg`` parameters over ``duration`` (the family of section 2)."""
+    from flexarm_ros.description.fields import read_yaml
+    from flexarm_ros.description.paths import default_motion_file
+
+    base = read_yaml(default_motion_file(None), "motion file")
+    first, second = default_drives()[0][:2]
+    data = {**base, "duration": values["duration"], "simulated_time": values["duration"],
+            "drives": {**base.get("drives", {}),
+                       first: {"law": "cycloidal", "start": values["theta1_start_deg"],
+                               "end": values["theta1_end_deg"]},
+                       second: {"law": "cycloidal", "start": values["theta2_start_deg"],
+                                "end": values["theta2_end_deg"]}}}
+    data.pop("description", None)
     motion = bounded_motion(data, "motion parameters")
     return motion, motion_label(None, motion)

@@ -129,6 +129,10 @@ PARAMETERS = (
     Param("theta1_end_deg", 90.0, "column angle at the end (deg; when motion_file is '')"),
     Param("theta2_start_deg", 45.0, "link-2 angle at the start (deg; when motion_file is '')"),
     Param("theta2_end_deg", 50.0, "link-2 angle at the end (deg; when motion_file is '')"),
+    Param("start_deg", [], "inline goal for any robot (when motion_file is ''): every drive's "
+          "start, one per drive in the model's order (deg; m for a prismatic drive); with "
+          "end_deg, cycloidal in duration; [] = the theta*_deg parameters (the paper arm)"),
+    Param("end_deg", [], "inline goal for any robot: every drive's end (see start_deg)"),
     Param("duration", 5.0, "motion time t_k in s (when motion_file is '')", low=1e-3,
           high=MAX_DURATION_S),
     Param("preset", DEFAULT_PRESET, "planner formulation: 'full' (drives 1-3, rest-to-rest, 3D error and "

@@ -90,8 +90,9 @@ def _urdf_limits(urdf: str, source: str, names: tuple[str, ...]) -> tuple[tuple[
 
 @dataclass(frozen=True)
 class Pose:
-    """P's position (m, {0}) and, optionally, the orientation of P's body (3x3 rotation in {0}),
-    as its forward kinematics gives them, plus the tool axis (unit, {0})."""
+    """P's position (m, {0}), the orientation of P's URDF frame (``end_point.frame``, 3x3 in {0};
+    what a task's quaternion and a ``nav_msgs/Path`` orientation give), and the tool axis (unit,
+    {0}; zero when P is its body's origin), as the rigid arm's forward kinematics gives them."""
 
     position: np.ndarray
     rotation: np.ndarray
@@ -118,12 +119,20 @@ def _tool_unit(model: RfeModel) -> np.ndarray:
     return np.asarray(model.p_offset, float) / n if n > 1e-12 else np.zeros(3)
 
 
+def _frame_rotation(model: RfeModel, R: np.ndarray) -> np.ndarray:
+    """The rotation of P's URDF frame (the spec's ``end_point.frame``) in {0}, from the body
+    rotations ``R``; on a flexible link the frame's body (the link's first rfe) turns with P's
+    body for the rigid arm."""
+    f = model.frames[model.p_frame]
+    return (R[f.body] @ f.rotation) if f.body >= 0 else f.rotation.copy()
+
+
 def forward(model: RfeModel, theta: np.ndarray) -> Pose:
     """Rigid-arm forward kinematics of P at the drive angles ``theta`` (rad, drive order)."""
     R, p, _ = _frames(model, np.asarray(theta, float))
     Rb = R[model.p_body]
     P = p[model.p_body] + Rb @ model.p_offset
-    return Pose(P, Rb.copy(), Rb @ _tool_unit(model))
+    return Pose(P, _frame_rotation(model, R), Rb @ _tool_unit(model))
 
 
 def forward_path(model: RfeModel, theta: np.ndarray) -> np.ndarray:
@@ -153,7 +162,7 @@ def jacobian(model: RfeModel, theta: np.ndarray) -> tuple[Pose, np.ndarray, np.n
                 Ja[:, i] += np.cross(z[j], axis)
                 Jw[:, i] += z[j]
         j = int(K.parent[j])
-    return Pose(P, Rb.copy(), axis), Jp, Ja, Jw
+    return Pose(P, _frame_rotation(model, R), axis), Jp, Ja, Jw
 
 
 def rotation_error(target: np.ndarray, R: np.ndarray) -> np.ndarray:

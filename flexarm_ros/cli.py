@@ -177,8 +177,10 @@ def cmd_plan_task(args: argparse.Namespace) -> int:
         "max_acceleration": args.max_acceleration or finite(task.max_acceleration)})
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
+    from flexarm_ros.planner.settings import corrected_drives
     print(f"planning task {args.task}: {reference.duration:.2f} s + {task.hold:g} s hold, drives "
-          f"{','.join(settings.drives)}, n3 = {settings.knots}, n = {model.n}", file=sys.stderr)
+          f"{','.join(corrected_drives(model, settings))}, n3 = {settings.knots}, n = {model.n}",
+          file=sys.stderr)
     p = plan_path(model, reference, hold=task.hold, settings=settings, progress=lambda e, f, t:
                   print(f"  evaluation {e:5d}  F = {f:.6e}  {t:6.1f} s", file=sys.stderr,
                         flush=True))

@@ -381,7 +381,8 @@ class PlannerNode(Node):
                              f"{traj.duration:.3g} s", work)
 
     def _on_path(self, msg: PathMsg) -> None:
-        """``~/path``: P through the poses' positions (LINs), compensated."""
+        """``~/path``: P through the poses' positions (LINs) and, where the robot has the
+        drives, their orientations, compensated."""
         if len(msg.poses) > self._max_points:
             self._reject(f"path: {len(msg.poses)} poses exceed max_points ({self._max_points})",
                          f"Path with {len(msg.poses)} poses", "path")
@@ -389,10 +390,12 @@ class PlannerNode(Node):
         values = self._values()
         points = np.array([[p.pose.position.x, p.pose.position.y, p.pose.position.z]
                            for p in msg.poses], dtype=float).reshape(-1, 3)
+        quats = np.array([[p.pose.orientation.x, p.pose.orientation.y, p.pose.orientation.z,
+                           p.pose.orientation.w] for p in msg.poses], dtype=float).reshape(-1, 4)
         try:
             task = task_from_points(points, max_trans_vel=values["path_max_velocity"],
                                     max_trans_acc=values["path_max_acceleration"],
-                                    hold=float(values["filter_hold"]))
+                                    hold=float(values["filter_hold"]), orientations=quats)
         except TaskError as err:
             self._reject(str(err), f"Path with {len(msg.poses)} poses", "path")
             return

@@ -34,7 +34,7 @@ Every bad task is refused with :class:`TaskError`, one line naming the field and
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
@@ -98,6 +98,7 @@ class Task:
     max_acceleration: float = math.inf
     joint_limits: dict[str, tuple[float, float]] = field(default_factory=dict)
     description: str = ""
+    orientations_if_possible: bool = False  # dropped on a robot that cannot turn P's frame
 
 
 MAX_POSITION_M = 1e3
@@ -318,6 +319,8 @@ def build_reference(model: RfeModel, task: Task) -> TaskReference:
     """
     lim = _limits(model, task)
     names = ik.drive_names(model)
+    if task.orientations_if_possible and ik.freedom(model, lim).orientation < 6:
+        task = _without_orientations(task)
 
     def solve(x: np.ndarray, theta0: np.ndarray | None, rot: np.ndarray | None,
               axis: np.ndarray | None, where: str) -> np.ndarray:
@@ -422,13 +425,34 @@ def build_reference(model: RfeModel, task: Task) -> TaskReference:
     return TaskReference(model, task, segments, start)
 
 
+def _without_orientations(task: Task) -> Task:
+    """``task`` with every orientation dropped (the redundancy rule then holds the tool)."""
+    plain = lambda g: replace(g, orientation=None)
+    return replace(task, start=plain(task.start),
+                   commands=tuple(replace(c, goal=plain(c.goal)) for c in task.commands))
+
+
+def _quaternions(orientations: np.ndarray | None, count: int, where: str) -> list:
+    """Unit quaternions [x, y, z, w] per waypoint (None where the row is zero: not given)."""
+    if orientations is None:
+        return [None] * count
+    q = np.asarray(orientations, float)
+    if q.shape != (count, 4) or not np.all(np.isfinite(q)):
+        raise TaskError(f"{where}.poses[].pose.orientation: give {count} finite quaternions")
+    norms = np.linalg.norm(q, axis=1)
+    return [None if n < 1e-9 else row / n for row, n in zip(q, norms)]
+
+
 def task_from_points(points: np.ndarray, *, max_trans_vel: float, max_trans_acc: float,
                      hold: float = 2.0, max_velocity: float = math.inf,
-                     max_acceleration: float = math.inf, where: str = "path") -> Task:
+                     max_acceleration: float = math.inf, where: str = "path",
+                     orientations: np.ndarray | None = None) -> Task:
     """Waypoints of P (K >= 2, m, {0}; e.g. the poses of a ``nav_msgs/Path``) as a task: start
     at the first, a LIN to each next one (from rest to rest, cycloidal law, as fast as the
-    Cartesian and drive limits allow), then ``hold``. Orientations are not used (link 4 kept
-    vertical)."""
+    Cartesian and drive limits allow), then ``hold``. ``orientations`` (K, 4; quaternions
+    x, y, z, w of P's frame, a zero row: none given) are honoured where the robot has the
+    drives to turn P's frame in 3-D (slerp along each LIN), else dropped: the robot's
+    redundancy rule holds the tool (:func:`build_reference`)."""
     pts = np.asarray(points, float)
     if pts.ndim != 2 or pts.shape[1] != 3 or len(pts) < 2:
         raise TaskError(f"{where}: give at least two positions of P (got {len(pts)})")
@@ -446,8 +470,10 @@ def task_from_points(points: np.ndarray, *, max_trans_vel: float, max_trans_acc:
     for name, v in (("max_trans_vel", max_trans_vel), ("max_trans_acc", max_trans_acc)):
         if not v > 0:
             raise TaskError(f"{where}: {name} {v!r} must be > 0")
-    commands = tuple(Command("LIN", Goal(position=p), profile="cycloidal") for p in pts[1:])
-    return Task(start=Goal(position=pts[0]), commands=commands, hold=hold,
+    quats = _quaternions(orientations, len(pts), where)
+    commands = tuple(Command("LIN", Goal(position=p, orientation=q), profile="cycloidal")
+                     for p, q in zip(pts[1:], quats[1:]))
+    return Task(start=Goal(position=pts[0], orientation=quats[0]), commands=commands, hold=hold,
                 max_trans_vel=max_trans_vel, max_trans_acc=max_trans_acc,
                 max_velocity=max_velocity, max_acceleration=max_acceleration,
-                description=f"{where}: {len(pts)} waypoints")
+                description=f"{where}: {len(pts)} waypoints", orientations_if_possible=True)

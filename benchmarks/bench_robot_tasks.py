@@ -3,7 +3,7 @@ default discretisation (the spec's n).
 
 Run: ``python benchmarks/bench_robot_tasks.py [CASE ...]`` (cases: ur5_lin, ur5_circ,
 two_links_lin, paper_ptp, ur5_filter; default: all). Cases: the UR5 example's LIN of 0.5 m in
-2 s and CIRC (half circle r = 0.25 m in 3 s) of the extension's tip (``config/tasks/ur5_*.yaml``),
+2 s and CIRC (half circle r = 0.25 m in 3.5 s) of the extension's tip (``config/tasks/ur5_*.yaml``),
 a LIN of 0.5 m in 2 s of two_flexible_links (``two_links_lin.yaml``), the PTP task from the
 paper arm's rest pose (``ptp.yaml``) and a rigid quintic PTP of the UR5 as a 50 Hz
 JointTrajectory through filter mode
@@ -36,7 +36,7 @@ ROBOTS = ROOT / "config" / "robots"
 TASKS = ROOT / "config" / "tasks"
 CASES = {
     "ur5_lin": ("ur5_flexible", "ur5_lin", "UR5 LIN 0.5 m in 2 s"),
-    "ur5_circ": ("ur5_flexible", "ur5_circ", "UR5 CIRC r = 0.25 m, half circle in 3 s"),
+    "ur5_circ": ("ur5_flexible", "ur5_circ", "UR5 CIRC r = 0.25 m, half circle in 3.5 s"),
     "two_links_lin": ("two_flexible_links", "two_links_lin", "two_flexible_links LIN 0.5 m in 2 s"),
     "paper_ptp": ("paper_arm", "ptp", "paper arm PTP from the rest pose (ptp.yaml)"),
     "ur5_filter": ("ur5_flexible", None, "UR5 quintic PTP, 3 s, 50 Hz JointTrajectory (filter mode)"),

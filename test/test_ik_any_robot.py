@@ -142,3 +142,30 @@ def test_an_orientation_is_refused_where_the_robot_lacks_the_drives():
     model = build_model(load_manipulator(spec).with_flexible(n=0))
     with pytest.raises(ik.UnreachableError, match="orientation: the robot's drives turn"):
         ik.solve(model, np.array([1.5, 0.0, 1.2]), rotation=np.eye(3))
+
+
+def test_path_orientations_are_honoured_where_the_robot_has_the_drives():
+    """A nav_msgs/Path-like list of poses (tasks.task_from_points): on the UR5 the reference ends
+    at the last pose's position and orientation (Pinocchio's forward kinematics of its last
+    drive angles); on two_flexible_links (four drives) the orientations are dropped and the
+    positions still reached."""
+    from scipy.spatial.transform import Rotation
+
+    from flexarm_ros.planner.tasks import build_reference, task_from_points
+
+    rng = np.random.default_rng(2)
+    for name in ("ur5_flexible", "two_flexible_links"):
+        spec = default_config_dir() / "robots" / name / "flexible.yaml"
+        model = build_model(load_manipulator(spec).with_flexible(n=0))
+        engine = Engine(model)
+        a = _rule_pose(name, rng)
+        b = a + np.r_[0.2, 0.1, -0.1, 0.15, 0.1, 0.2][:a.size] * (1 if a.size == 6 else 0.5)
+        poses = [engine.pose(a), engine.pose(b)]
+        pts = np.array([p for p, _ in poses])
+        quats = np.array([Rotation.from_matrix(R).as_quat() for _, R in poses])
+        task = task_from_points(pts, max_trans_vel=0.5, max_trans_acc=1.0, orientations=quats)
+        ref = build_reference(model, task)
+        P, R = engine.pose(ref.end)
+        assert np.linalg.norm(P - pts[1]) < 1e-6
+        if name == "ur5_flexible":
+            assert np.linalg.norm(pin.log3(R.T @ poses[1][1])) < 1e-6

@@ -149,20 +149,32 @@ def jacobian(model: RfeModel, theta: np.ndarray) -> tuple[Pose, np.ndarray, np.n
     axis = Rb @ _tool_unit(model)
     nd = len(model.drive_index)
     Jp, Ja, Jw = np.zeros((3, nd)), np.zeros((3, nd)), np.zeros((3, nd))
+    bodies, cols, prismatic = _chain(model)
+    if bodies.size:
+        zj = z[bodies]
+        rev = ~prismatic
+        np.add.at(Jp.T, cols[prismatic], zj[prismatic])
+        np.add.at(Jp.T, cols[rev], np.cross(zj[rev], P - p[bodies[rev]]))
+        np.add.at(Ja.T, cols[rev], np.cross(zj[rev], axis))
+        np.add.at(Jw.T, cols[rev], zj[rev])
+    return Pose(P, _frame_rotation(model, R), axis), Jp, Ja, Jw
+
+
+def _chain(model: RfeModel) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The bodies from P's body back to the base whose joint is a drive (a flexible coordinate
+    is zero for the rigid arm), their drive columns and which are prismatic."""
     col = {int(k): i for i, k in enumerate(model.drive_index)}
     K = model.kernel
+    bodies, cols = [], []
     j = model.p_body
-    while j >= 0:  # the joints from P's body back to the base move P
+    while j >= 0:
         i = col.get(int(K.qidx[j]))
-        if i is not None:  # (otherwise a flexible coordinate, zero for the rigid arm)
-            if K.prismatic[j]:
-                Jp[:, i] += z[j]
-            else:
-                Jp[:, i] += np.cross(z[j], P - p[j])
-                Ja[:, i] += np.cross(z[j], axis)
-                Jw[:, i] += z[j]
+        if i is not None:
+            bodies.append(j)
+            cols.append(i)
         j = int(K.parent[j])
-    return Pose(P, _frame_rotation(model, R), axis), Jp, Ja, Jw
+    b = np.array(bodies, dtype=np.int64)
+    return b, np.array(cols, dtype=np.int64), np.asarray(K.prismatic, bool)[b]
 
 
 def rotation_error(target: np.ndarray, R: np.ndarray) -> np.ndarray:
@@ -186,7 +198,21 @@ class Freedom:
 def freedom(model: RfeModel, limits: np.ndarray | None = None) -> Freedom:
     """The robot's :class:`Freedom` (six drives of a general arm: 3, 5, 6; the paper arm and the
     UR5 example: 3, 5, 6; two_flexible_links: 3, 3, 4)."""
-    lim = default_joint_limits(model) if limits is None else limits
+    lim = default_joint_limits(model) if limits is None else np.asarray(limits, float)
+    # the rigid kinematics is the URDF's and P's: the same key, the same answer
+    key = (model.config.urdf, tuple(model.drive_names), model.p_frame,
+           np.asarray(model.p_offset, float).tobytes(), lim.tobytes())
+    if key not in _FREEDOM:
+        if len(_FREEDOM) > 32:
+            _FREEDOM.clear()
+        _FREEDOM[key] = _freedom(model, lim)
+    return _FREEDOM[key]
+
+
+_FREEDOM: dict[tuple, Freedom] = {}
+
+
+def _freedom(model: RfeModel, lim: np.ndarray) -> Freedom:
     lo, hi = np.maximum(lim[:, 0], -math.pi), np.minimum(lim[:, 1], math.pi)
     rng = np.random.default_rng(0)
     ranks = np.zeros(3, int)
@@ -327,7 +353,7 @@ class _Job:
                 lam = max(lam / 3.0, 1e-12)
             else:
                 lam *= 5.0
-                if lam > 1e4:
+                if lam > 1e4 or norms[0] <= self.tol:  # (met: the rest is at its best too)
                     break
         return th, levels[0][0]
 

@@ -433,12 +433,17 @@ def _without_orientations(task: Task) -> Task:
 
 
 def _quaternions(orientations: np.ndarray | None, count: int, where: str) -> list:
-    """Unit quaternions [x, y, z, w] per waypoint (None where the row is zero: not given)."""
+    """Unit quaternions [x, y, z, w] per waypoint (None where the row is zero: not given). A
+    path whose every orientation is the message's default (identity, or zero) carries positions
+    only: then none is given."""
     if orientations is None:
         return [None] * count
     q = np.asarray(orientations, float)
     if q.shape != (count, 4) or not np.all(np.isfinite(q)):
         raise TaskError(f"{where}.poses[].pose.orientation: give {count} finite quaternions")
+    default = np.all(np.abs(q[:, :3]) < 1e-12, axis=1)  # identity (w = +-1) or zero (w = 0)
+    if np.all(default):
+        return [None] * count
     norms = np.linalg.norm(q, axis=1)
     return [None if n < 1e-9 else row / n for row, n in zip(q, norms)]
 
@@ -450,7 +455,8 @@ def task_from_points(points: np.ndarray, *, max_trans_vel: float, max_trans_acc:
     """Waypoints of P (K >= 2, m, {0}; e.g. the poses of a ``nav_msgs/Path``) as a task: start
     at the first, a LIN to each next one (from rest to rest, cycloidal law, as fast as the
     Cartesian and drive limits allow), then ``hold``. ``orientations`` (K, 4; quaternions
-    x, y, z, w of P's frame, a zero row: none given) are honoured where the robot has the
+    x, y, z, w of P's frame; a zero row: none given; all of them the message default: none)
+    are honoured where the robot has the
     drives to turn P's frame in 3-D (slerp along each LIN), else dropped: the robot's
     redundancy rule holds the tool (:func:`build_reference`)."""
     pts = np.asarray(points, float)

@@ -347,6 +347,15 @@ class _Job:
                 break
             trial = np.clip(th + dq, self.lim[:, 0], self.lim[:, 1])
             trial_levels = self.tasks(trial)
+            if len(levels) > 1 and norms[0] <= self.tol:
+                # the first task met, a step of the others leaves it off by second-order terms:
+                # back onto it by Gauss-Newton steps of the first task alone (a projection)
+                for _ in range(3):
+                    back = limited_step(trial_levels[:1], 1e-12, trial, self.lim)
+                    trial = np.clip(trial + back, self.lim[:, 0], self.lim[:, 1])
+                    trial_levels = self.tasks(trial)
+                    if float(np.linalg.norm(trial_levels[0][0])) <= self.tol:
+                        break
             trial_norms = [float(np.linalg.norm(e)) for e, _ in trial_levels]
             if progress(trial_norms, norms, self.tol):
                 th, levels, norms = trial, trial_levels, trial_norms

@@ -11,13 +11,12 @@ and runs a list of motion commands, each from rest to rest (a Pilz sequence with
 * ``CIRC``: P on a circular arc to the goal, given by an ``interim`` point on the arc or by the
   arc's ``center`` (the shorter arc; start and goal must be equidistant from it, as Pilz checks).
 
-Goals are positions of P in the base frame {0} (m), optionally with the ``orientation`` of P's frame
-as a quaternion [x, y, z, w] (then the orientation is interpolated by slerp along LIN/CIRC, as
+Goals are positions of P in the base frame {0} (m), optionally with the ``orientation`` of P's
+frame as a quaternion [x, y, z, w] (then the orientation is interpolated by slerp along LIN/CIRC, as
 Pilz does); or, for PTP, drive positions (degrees; m for a prismatic drive). Without an
 orientation, on a robot whose spec's redundancy rule is a tool axis, the tool axis keeps its start
 direction (from a position start: the rule's, e.g. the paper arm's link 4 straight down); the rest
-of the redundancy as the spec declares it (``planning``):
-redundancy resolution of :mod:`flexarm_ros.planner.ik`.
+of the redundancy as the spec declares it (``planning``; :mod:`flexarm_ros.planner.ik`).
 
 Time law (:class:`TimeLaw`) on the path parameter s (arc length for LIN/CIRC, the fraction of the
 joint move for PTP): ``trapezoidal`` (Pilz's: constant acceleration, cruise, constant braking;

@@ -11,6 +11,7 @@ from __future__ import annotations
 import csv
 import json
 import math
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -85,3 +86,55 @@ def test_ptp_from_the_paper_arms_rest_pose(tmp_path):
             col = header.index(f"{name}_pos_rad")
             assert float(row[col]) == pytest.approx(math.radians(deg), abs=1e-9)
     assert json.loads((out / "result.json").read_text())["path_metrics"]["full"]
+
+
+def test_filter_mode_from_the_paper_arms_rest_pose():
+    """A rigid quintic PTP starting at the paper arm's rest pose (link 3 stretched) is
+    compensated (static compensation at the stretched pose included); the compensated
+    trajectory, executed again, keeps P nearer the rigid arm's P (Pinocchio, from the URDF) at
+    the input's samples than the input itself does."""
+    from flexarm_ros.description.spec import paper_config
+    from flexarm_ros.model import build_model, simulate_drives
+    from flexarm_ros.model.simulate import time_grid
+    from flexarm_ros.planner.path_compensation import TASK_SETTINGS, compensate_trajectory
+    from flexarm_ros.trajectory import JointTrajectory, sample
+
+    cfg = paper_config()
+    model = build_model(cfg.with_flexible(n=2))
+    names = model.drive_names
+    t = np.linspace(0.0, 2.0, 41)
+    s = t / 2.0
+    b, bd, bdd = (10 * s**3 - 15 * s**4 + 6 * s**5, (30 * s**2 - 60 * s**3 + 30 * s**4) / 2.0,
+                  (60 * s - 180 * s**2 + 120 * s**3) / 4.0)
+    a, d = np.radians([0, 45, 0, 0, 135, 0]), np.radians([30, -5, 10, 0, 5, 0])
+    pos = a + np.outer(b, d)
+    traj = JointTrajectory(t, pos, np.outer(bd, d), np.outer(bdd, d), np.zeros_like(pos), names)
+    settings = replace(TASK_SETTINGS, approach_time=1.0, knots=6, residual_time=0.5, step=0.01)
+    out, p = compensate_trajectory(model, traj, hold=0.5, settings=settings)
+    assert out.joint_names == names and np.allclose(out.positions[0], pos[0], atol=1e-9)
+    pm = pin.buildModelFromXML(cfg.urdf)
+    data = pm.createData()
+    frame = pm.getFrameId(cfg.end_point.frame)
+
+    def rigid_P(th):
+        q = pin.neutral(pm)
+        for name, v in zip(names, th):
+            j = pm.joints[pm.getJointId(name)]
+            if j.nq == 2:
+                q[j.idx_q:j.idx_q + 2] = (math.cos(v), math.sin(v))
+            else:
+                q[j.idx_q] = v
+        pin.framesForwardKinematics(pm, data, q)
+        return data.oMf[frame].translation.copy()
+
+    rigid = np.array([rigid_P(th) for th in pos])
+
+    def rms(tr, offset):
+        tt = time_grid(tr.duration + 0.5, model.config.integrator.step)
+        ps, vs, acs, _ = sample(tr, tt)
+        vs[tt > tr.duration], acs[tt > tr.duration] = 0.0, 0.0
+        P = simulate_drives(model, tt, ps, vs, acs).P
+        Pi = np.column_stack([np.interp(t + offset, tt, P[:, i]) for i in range(3)])
+        return float(np.sqrt(np.mean(np.sum((Pi - rigid) ** 2, axis=1))))
+
+    assert rms(out, 1.0) < 0.5 * rms(traj, 0.0)

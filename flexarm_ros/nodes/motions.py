@@ -175,9 +175,10 @@ def motion_from(values: Mapping[str, Any], bounds: InputBounds = InputBounds(),
     """The motion of ``motion_file`` for the robot's ``drives`` (None: the default robot's); if
     "", an inline goal: with ``start_deg``/``end_deg`` (one value per drive, in the robot's drive
     order; degrees, metres for a prismatic drive) every drive cycloidal from start to end in
-    ``duration``, for any robot; without them (the default robot only) its inline family, the
-    parameters ``theta{1,2}_{start,end}_deg`` (cycloidal, the other drives as in
-    ``paper_90.yaml``). Returns the motion and a label for logs."""
+    ``duration``, for any robot; without them, the default robot's inline family (the
+    parameters ``theta{1,2}_{start,end}_deg``: cycloidal, the other drives as in
+    ``paper_90.yaml``), another robot's default motion (its spec's ``motion:``, else the
+    ``motion.yaml`` beside it). Returns the motion and a label for logs."""
     if drives is None:
         drives, prismatic = default_drives()
     path = values["motion_file"]
@@ -201,10 +202,16 @@ def motion_from(values: Mapping[str, Any], bounds: InputBounds = InputBounds(),
                            for d, a, b in zip(drives, start, end)}}
         motion = bounded_motion(data, "motion parameters", drives, prismatic)
         return motion, motion_label(None, motion)
-    if tuple(drives) != default_drives()[0]:
-        raise ConfigError(f"motion_file: '' with no start_deg/end_deg plans the paper arm's inline "
-                          f"motion; give a motion file, or start_deg and end_deg (one value per "
-                          f"drive {list(drives)})")
+    if tuple(drives) != default_drives()[0]:  # another robot: its own default motion
+        from flexarm_ros.description.paths import default_motion_file
+
+        spec = values.get("manipulator_config") or None
+        own = default_motion_file(spec) if spec else None
+        if own is None:
+            raise ConfigError(f"motion_file: '' and no start_deg/end_deg, and the robot's spec "
+                              f"names no motion; give a motion file, or start_deg and end_deg "
+                              f"(one value per drive {list(drives)})")
+        return motion_from({**values, "motion_file": str(own)}, bounds, drives, prismatic)
     return _paper_inline(values)
 
 

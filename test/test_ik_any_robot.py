@@ -169,3 +169,27 @@ def test_path_orientations_are_honoured_where_the_robot_has_the_drives():
         assert np.linalg.norm(P - pts[1]) < 1e-6
         if name == "ur5_flexible":
             assert np.linalg.norm(pin.log3(R.T @ poses[1][1])) < 1e-6
+
+
+@pytest.mark.parametrize("planning,field", [
+    ({"static_drives": ["theta9"]}, "planning.static_drives"),
+    ({"corrected_drives": {"task": ["theta1", "theta1"]}}, "planning.corrected_drives.task"),
+    ({"tool_axis": [0, 0, 0]}, "planning.tool_axis"),
+    ({"ik_seed_deg": {"elbow": 10}}, "planning.ik_seed_deg"),
+    ({"redundancy": 1}, "planning"),
+])
+def test_a_bad_planning_block_is_refused_naming_the_field(planning, field, tmp_path):
+    import yaml
+
+    from flexarm_ros.errors import ConfigError
+
+    src = default_config_dir() / "robots" / "paper_arm" / "flexible.yaml"
+    data = yaml.safe_load(src.read_text())
+    data["urdf"] = str(src.parent / data["urdf"])
+    data.pop("motion", None)
+    data["planning"] = planning
+    spec = tmp_path / "flexible.yaml"
+    spec.write_text(yaml.safe_dump(data))
+    with pytest.raises(ConfigError) as err:
+        load_manipulator(spec)
+    assert str(err.value).startswith(field) and "\n" not in str(err.value)

@@ -8,6 +8,7 @@ an alias bomb expands to 9^9 items when it is walked).
 from __future__ import annotations
 
 import json
+import math
 import os
 import time
 from pathlib import Path
@@ -93,3 +94,24 @@ def test_motion_file_size_fifo_and_encoding(tmp_path: Path):
     good.write_text(json.dumps(GOOD))
     motion, label = motion_from({"motion_file": str(good)})
     assert motion.duration == 3.0 and label.startswith("good.yaml")
+
+
+def test_inline_goals_for_any_robot():
+    """start_deg/end_deg give every drive of any robot (degrees, metres for a prismatic one);
+    without them another robot plans its own default motion; a wrong count is one line."""
+    from flexarm_ros.description.motion import load_motion
+    from flexarm_ros.description.paths import default_config_dir
+
+    spec = default_config_dir() / "robots" / "two_flexible_links" / "flexible.yaml"
+    drives, prismatic = ("lift", "yaw", "shoulder", "elbow"), ("lift",)
+    values = {"motion_file": "", "duration": 2.0, "manipulator_config": str(spec),
+              "start_deg": [0.1, 0.0, 20.0, -30.0], "end_deg": [0.2, 45.0, 30.0, -40.0]}
+    motion, _ = motion_from(values, drives=drives, prismatic=prismatic)
+    assert motion.duration == 2.0
+    assert motion.drives["lift"].end == pytest.approx(0.2)  # metres, not degrees
+    assert motion.drives["yaw"].end == pytest.approx(math.radians(45.0))
+    own, _ = motion_from({**values, "start_deg": [], "end_deg": []}, drives=drives,
+                         prismatic=prismatic)
+    assert own == load_motion(spec.parent / "motion.yaml", drives, prismatic)
+    with pytest.raises(ConfigError, match=r"^end_deg: .* gives 3 values; give one per drive"):
+        motion_from({**values, "end_deg": [1.0, 2.0, 3.0]}, drives=drives, prismatic=prismatic)

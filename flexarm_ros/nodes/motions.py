@@ -22,11 +22,13 @@ Reasons quote at most :data:`QUOTE_CHARS` characters of the offending text (:fun
 
 from __future__ import annotations
 
+import copy
 import math
 import os
 import stat
 from collections.abc import Mapping
 from dataclasses import dataclass
+from functools import lru_cache
 from pathlib import Path
 from typing import Any
 
@@ -215,21 +217,30 @@ def motion_from(values: Mapping[str, Any], bounds: InputBounds = InputBounds(),
     return _paper_inline(values)
 
 
-def _paper_inline(values: Mapping[str, Any]) -> tuple[Motion, str]:
-    """The default robot's inline motion: its default motion file (the paper arm:
-    ``paper_90.yaml``) with the first two drives cycloidal from the planner node's
-    ``theta{1,2}_{start,end}_deg`` parameters over ``duration`` (the family of section 2)."""
+@lru_cache(maxsize=1)
+def _inline_base() -> tuple[dict[str, Any], str, str]:
+    """The default robot's default motion mapping and its first two drives, read once (a
+    replan must not read files: the planner node answers every request at once)."""
     from flexarm_ros.description.fields import read_yaml
     from flexarm_ros.description.paths import default_motion_file
 
     base = read_yaml(default_motion_file(None), "motion file")
+    base.pop("description", None)
     first, second = default_drives()[0][:2]
-    data = {**base, "duration": values["duration"], "simulated_time": values["duration"],
-            "drives": {**base.get("drives", {}),
-                       first: {"law": "cycloidal", "start": values["theta1_start_deg"],
-                               "end": values["theta1_end_deg"]},
-                       second: {"law": "cycloidal", "start": values["theta2_start_deg"],
-                                "end": values["theta2_end_deg"]}}}
-    data.pop("description", None)
+    return base, first, second
+
+
+def _paper_inline(values: Mapping[str, Any]) -> tuple[Motion, str]:
+    """The default robot's inline motion: its default motion file (the paper arm:
+    ``paper_90.yaml``) with the first two drives cycloidal from the planner node's
+    ``theta{1,2}_{start,end}_deg`` parameters over ``duration`` (the family of section 2)."""
+    base, first, second = _inline_base()
+    data = copy.deepcopy(base)
+    data.update(duration=values["duration"], simulated_time=values["duration"])
+    data["drives"] = {**data.get("drives", {}),
+                      first: {"law": "cycloidal", "start": values["theta1_start_deg"],
+                              "end": values["theta1_end_deg"]},
+                      second: {"law": "cycloidal", "start": values["theta2_start_deg"],
+                               "end": values["theta2_end_deg"]}}
     motion = bounded_motion(data, "motion parameters")
     return motion, motion_label(None, motion)

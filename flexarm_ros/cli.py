@@ -411,6 +411,13 @@ def cmd_urdf(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_compile(args: argparse.Namespace) -> int:
+    """``flexarm compile``: :func:`flexarm_ros.warmup.compile_command`."""
+    from flexarm_ros.warmup import compile_command
+
+    return compile_command(args.force, main)
+
+
 def cmd_report(args: argparse.Namespace) -> int:
     from flexarm_ros.report import write_report
 
@@ -510,6 +517,12 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("bag", help="bag directory (bags/simulator_...) or its .mcap file")
     r.add_argument("--out", help="output directory (default: BAG/report)")
     r.set_defaults(func=cmd_report)
+    c = sub.add_parser("compile", help="compile the model's kernels now (the set-up does it)")
+    c.add_argument("--force", action="store_true", help="run the warm-up even if cached")
+    c.set_defaults(func=cmd_compile)
+    from flexarm_ros.nodes import ros_cli  # rclpy is imported by its verbs only
+
+    ros_cli.add_parser(sub)
     return p
 
 
@@ -518,6 +531,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     args = parser.parse_args(argv)
     if getattr(args, "n", None) is not None and args.n < 0:
         parser.error(f"--n: {args.n} must be >= 0")
+    if args.func in (cmd_simulate, cmd_plan, cmd_batch, cmd_train):
+        from flexarm_ros.warmup import notice_if_cold
+
+        notice_if_cold(args.command)
     try:
         return args.func(args)
     except Exception as exc:

@@ -93,6 +93,18 @@ class Payload:
 
 
 @dataclass(frozen=True)
+class ElasticJoint:
+    """Joint (gearbox) elasticity of a drive: a spring-damper between the motor, whose position
+    follows the command (eq. 6), and the link, which is free to lag it: one more flexible
+    coordinate ``<joint>_elastic`` about (along) the joint's axis, a one-coordinate sde at the
+    drive. ``stiffness`` N m/rad (N/m for a prismatic joint), ``damping`` N m s/rad (N s/m)."""
+
+    joint: str
+    stiffness: float
+    damping: float = 0.0
+
+
+@dataclass(frozen=True)
 class EndPoint:
     """The end point P: a point ``offset`` (m) in the URDF frame ``frame``."""
 
@@ -171,6 +183,7 @@ class ManipulatorConfig:
     payload: Payload | None = None
     drives: tuple[str, ...] = ()
     urdf_source: str = "<string>"
+    elastic_joints: tuple[ElasticJoint, ...] = ()  # spec ``flexible_joints:``
     planning: Planning = field(default_factory=Planning)
 
     def with_flexible(self, **changes: Any) -> ManipulatorConfig:
@@ -373,7 +386,7 @@ def load_manipulator(path: str | Path | None = None, *, urdf: str | None = None)
     data = read_yaml(p, "flexible-link spec")
     f = Fields(data, "spec", ("description", "urdf", "motion", "gravity", "drives", "end_point",
                               "payload", "material", "flexible", "flexible_links", "integrator",
-                              "planning"))
+                              "flexible_joints", "planning"))
     if urdf is not None:
         text, source = (urdf, "<robot_description>") if urdf.lstrip().startswith("<") else \
             _urdf_text(urdf, Path.cwd(), "urdf")
@@ -419,6 +432,8 @@ def load_manipulator(path: str | Path | None = None, *, urdf: str | None = None)
             max_iterations=it.integer("max_iterations", b.max_iterations, minimum=1)),
         gravity=f.vector("gravity", (0.0, 0.0, -9.81)), end_point=end_point, payload=payload,
         drives=tuple(drives), urdf_source=source,
+        elastic_joints=parse_elastic_joints(f.sub("flexible_joints"), "flexible_joints")
+        if f.has("flexible_joints") else (),
         planning=parse_planning(f.sub("planning"), "planning", text) if f.has("planning")
         else Planning())
     validate(cfg)
@@ -477,6 +492,17 @@ def parse_planning(data: Any, path: str, urdf: str) -> Planning:
         if f.has("posture_deg") else (),
         seed=_joint_values(f.sub("ik_seed_deg"), path + ".ik_seed_deg", joints)
         if f.has("ik_seed_deg") else ())
+
+
+def parse_elastic_joints(data: Any, path: str) -> tuple[ElasticJoint, ...]:
+    """``flexible_joints: {JOINT: {stiffness: c, damping: d}}`` (URDF joint names of drives;
+    SI: N m/rad and N m s/rad, N/m and N s/m for a prismatic joint)."""
+    joints = []
+    for name in Fields(data, path, None).data:
+        e = Fields(Fields(data, path, None).sub(name), f"{path}.{name}", ("stiffness", "damping"))
+        joints.append(ElasticJoint(str(name), e.number("stiffness", positive=True),
+                                   e.number("damping", 0.0, nonneg=True)))
+    return tuple(joints)
 
 
 def parse_payload(data: Any, path: str) -> Payload:

@@ -137,6 +137,10 @@ PARAMETERS = (
     Param("theta1_end_deg", 90.0, "column angle at the end (deg; when motion_file is '')"),
     Param("theta2_start_deg", 45.0, "link-2 angle at the start (deg; when motion_file is '')"),
     Param("theta2_end_deg", 50.0, "link-2 angle at the end (deg; when motion_file is '')"),
+    Param("start_deg", [], "inline goal for any robot (when motion_file is ''): every drive's "
+          "start, one per drive in the model's order (deg; m for a prismatic drive); with "
+          "end_deg, cycloidal in duration; [] = the theta*_deg parameters (the paper arm)"),
+    Param("end_deg", [], "inline goal for any robot: every drive's end (see start_deg)"),
     Param("duration", 5.0, "motion time t_k in s (when motion_file is '')", low=1e-3,
           high=MAX_DURATION_S),
     Param("preset", DEFAULT_PRESET, "planner formulation: 'full' (drives 1-3, rest-to-rest, 3D error and "
@@ -393,7 +397,8 @@ class PlannerNode(Node):
                              f"{traj.duration:.3g} s", work)
 
     def _on_path(self, msg: PathMsg) -> None:
-        """``~/path``: P through the poses' positions (LINs), compensated."""
+        """``~/path``: P through the poses' positions (LINs) and, where the robot has the
+        drives, their orientations, compensated."""
         if len(msg.poses) > self._max_points:
             self._reject(f"path: {len(msg.poses)} poses exceed max_points ({self._max_points})",
                          f"Path with {len(msg.poses)} poses", "path")
@@ -401,10 +406,12 @@ class PlannerNode(Node):
         values = self._values()
         points = np.array([[p.pose.position.x, p.pose.position.y, p.pose.position.z]
                            for p in msg.poses], dtype=float).reshape(-1, 3)
+        quats = np.array([[p.pose.orientation.x, p.pose.orientation.y, p.pose.orientation.z,
+                           p.pose.orientation.w] for p in msg.poses], dtype=float).reshape(-1, 4)
         try:
             task = task_from_points(points, max_trans_vel=values["path_max_velocity"],
                                     max_trans_acc=values["path_max_acceleration"],
-                                    hold=float(values["filter_hold"]))
+                                    hold=float(values["filter_hold"]), orientations=quats)
         except TaskError as err:
             self._reject(str(err), f"Path with {len(msg.poses)} poses", "path")
             return

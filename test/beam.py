@@ -14,7 +14,7 @@ import numpy as np
 
 from flexarm_ros.description.sections import Material, Section, beam_properties
 from flexarm_ros.description.spec import BeamLink, FlexibleLink, ManipulatorConfig, paper_config
-from flexarm_ros.model.rfe import build_model
+from flexarm_ros.model.builder import build_model
 
 
 def cantilever_urdf(L: float, tip_mass: float) -> str:

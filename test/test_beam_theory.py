@@ -74,7 +74,7 @@ def test_free_vibration_period_matches_first_bending_mode():
     c = beam_constants(model)
     f1 = 1.8751**2 * np.sqrt(c["EI"] / (c["rhoA"] * c["L"] ** 4)) / (2 * np.pi)
     cfg = model.config.with_integrator(method="newmark", step=1.0 / f1 / 200)
-    from flexarm_ros.model.rfe import build_model
+    from flexarm_ros.model.builder import build_model
 
     model = build_model(cfg)
     t = time_grid(5.0 / f1, cfg.integrator.step)

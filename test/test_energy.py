@@ -6,8 +6,8 @@ import numpy as np
 import pytest
 
 from flexarm_ros.description.spec import paper_config
+from flexarm_ros.model.builder import build_model
 from flexarm_ros.model.dynamics import energy
-from flexarm_ros.model.rfe import build_model
 from flexarm_ros.model.simulate import simulate_drives, time_grid
 from flexarm_ros.model.statics import static_equilibrium
 

@@ -1,6 +1,6 @@
 """Equations of motion (5) of the RFE model, evaluated numerically: one function per term.
 
-All functions take the model of :func:`flexarm_ros.model.rfe.build_model` and vectors ordered as
+All functions take the model of :func:`flexarm_ros.model.builder.build_model` and vectors ordered as
 eq. (4) (``model.q_names``); they are thin wrappers over the compiled kernels.
 """
 

@@ -22,7 +22,7 @@ from typing import Any
 
 import numpy as np
 
-from flexarm_ros.model.rfe import build_model
+from flexarm_ros.model.builder import build_model
 from flexarm_ros.planner.library import Grid, ItemOutcome, Library, LibraryItem, plan_item
 
 

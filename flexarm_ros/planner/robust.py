@@ -18,7 +18,8 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
-from flexarm_ros.model.rfe import RfeModel, build_model
+from flexarm_ros.model.builder import build_model
+from flexarm_ros.model.rfe import RfeModel
 
 
 @dataclass(frozen=True)

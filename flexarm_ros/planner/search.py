@@ -299,11 +299,12 @@ def plan(model: RfeModel, motion: Motion | Reference, settings: PlanSettings = P
         problem.position_weight = POSITION_PENALTIES[1]  # a bound passed: press it home
         problem.best = None  # objectives under the lighter weight do not compare
         x = search.run(x, initial_step * 0.01)
-    if np.any(x0):  # no correction is a candidate too: the search never returns worse
-        search.objective(np.zeros(problem.size))
     if problem.best is not None:  # the best point seen (a solver may end elsewhere)
         x = problem.best[1]
     x, scales = within_bounds(problem, x)  # a soft penalty may leave a bound passed a little
+    zero = np.zeros(problem.size)
+    if np.any(x) and search.objective(zero) < search.objective(x):
+        x, scales = zero, {}  # no correction is a candidate too: the search never returns worse
     search_time = time.perf_counter() - start
     search_cpu_time = time.process_time() - cpu_start
     compensated = problem.simulate(x, moments=True)

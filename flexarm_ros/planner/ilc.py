@@ -1,0 +1,208 @@
+"""Learning from each run: model-based iterative learning control (ILC) of the feedforward.
+
+The planner's trajectory cancels the vibration of the *model*; on the real arm (a plant that
+differs: :mod:`flexarm_ros.execution.plant`) P misses the path by what the model got wrong.
+After each run the measured error of P is known; the next feedforward is one regularised
+Gauss-Newton step on the same decision vector the planner optimises (the decisive values of the
+spline corrections, eq. 9), with the model's sensitivity Jacobian as the learning matrix:
+
+    e_j = W (P_measured,j - P^0)                     (the planner's error vector, measured)
+    x_{j+1} = x_j - (J^T J + lambda^2 diag(J^T J))^-1 J^T [e_j; penalty(x_j)]
+
+J = d e / d x of the model at x_j (:meth:`Problem.jacobian`: forward sensitivities through the
+integrator, one pass), ``penalty`` the drive-limit penalty rows of the planner (the commanded
+drives are known exactly, so the limits are kept by the model's rows). The error is that of the
+planner's objective with a fixed target: over the motion window P against the rigid arm's path
+at the nominal angles (eq. 7), over the residual window P against the path's end, where the arm
+must come to rest (a :class:`Reference` of the motion). The model's error never enters: where
+the model is wrong only its slope is used, so the iteration converges where the model is wrong,
+as long as the Jacobian's direction is right (the Levenberg-Marquardt damping ``lambda`` keeps
+the step within what the Jacobian describes; the step is halved back at most ``max_halvings``
+times if the measured error grew: a run that got worse is not kept).
+
+No ROS: :class:`Learner` takes a :class:`~flexarm_ros.execution.plant.Measurement` and gives
+the next trajectory; ``flexarm learn`` and the loop in the tests use it.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from flexarm_ros.description.motion import Motion
+from flexarm_ros.errors import ConfigError
+from flexarm_ros.execution.metrics import path_metrics, rest_state, trapezoid
+from flexarm_ros.execution.plant import Measurement
+from flexarm_ros.model.drives import drive_arrays
+from flexarm_ros.model.simulate import simulate_drives
+from flexarm_ros.planner.problem import Problem, Reference
+from flexarm_ros.planner.settings import PlanSettings, corrected_drives
+from flexarm_ros.trajectory import JointTrajectory
+
+
+def motion_reference(model, motion: Motion) -> Reference:
+    """``motion`` as a :class:`Reference`: its drive functions, and as the desired path the
+    rigid arm at the nominal angles (eq. 7), which after t_k rests at the path's end."""
+    names, rigid = tuple(model.drive_names), model.rigid
+
+    def drives(t: np.ndarray):
+        return drive_arrays(motion, t, names)
+
+    def path(t: np.ndarray) -> np.ndarray:
+        return simulate_drives(rigid, t, *drives(t), moments=False).P
+
+    return Reference(motion.duration, drives, path)
+
+
+@dataclass(frozen=True)
+class LearningSettings:
+    """``damping``: the Levenberg-Marquardt lambda^2, relative to diag(J^T J) (0: plain
+    Gauss-Newton); ``max_halvings``: how often :meth:`Learner.next` may halve a step back
+    after a run that got worse."""
+
+    damping: float = 0.05
+    max_halvings: int = 3
+    evaluations: int = 40
+
+
+class Learner:
+    """The ILC of one motion on one model with the planner's settings (see the module
+    docstring). ``x`` vectors are the planner's decision vectors (:class:`Problem`)."""
+
+    def __init__(self, model, motion: Motion, settings: PlanSettings,
+                 learning: LearningSettings | None = None) -> None:
+        from dataclasses import replace
+
+        settings = replace(settings, drives=corrected_drives(model, settings))
+        self.model, self.motion, self.settings = model, motion, settings
+        self.learning = learning or LearningSettings()
+        self.problem = Problem(model, motion_reference(model, motion), settings)
+        self.history: list[tuple[np.ndarray, float]] = []  # (x, measured cost) of every run
+        self._step: np.ndarray | None = None
+
+    # --- what was run
+    def trajectory(self, x: np.ndarray) -> JointTrajectory:
+        """The published trajectory of the decision vector ``x`` (efforts: zero)."""
+        return self.problem.trajectory(x)
+
+    def decision_vector(self, traj: JointTrajectory, tolerance: float = 1e-6) -> np.ndarray:
+        """The decision vector whose trajectory is ``traj`` (a linear least-squares fit of its
+        positions to the spline basis; raises ConfigError if ``traj`` is not one of this
+        problem's trajectories, e.g. planned with other settings or for another motion)."""
+        p = self.problem
+        traj = traj.reordered(p.drive_names)
+        if abs(traj.duration - p.t_end) > 1e-6:
+            raise ConfigError(f"trajectory: {traj.duration:g} s, but the motion with the preset's "
+                              f"approach lasts {p.t_end:g} s; give the motion and --preset it "
+                              "was planned with")
+        from flexarm_ros.planner.problem import nominal_drives
+
+        nominal = nominal_drives(p.motion, traj.t - p.ta, p.drive_names)[0]
+        B = p._basis(traj.t, self.settings.boundary)[0]  # (K, n3): the values' basis
+        n3 = self.settings.knots
+        A = np.zeros((len(traj.t) * len(p.drive_names), p.size))
+        for c, col in enumerate(p.columns):
+            A[col::len(p.drive_names), c * n3:(c + 1) * n3] = B
+        b = (traj.positions - nominal).ravel()
+        x, *_ = np.linalg.lstsq(A, b, rcond=None)
+        misfit = float(np.abs(A @ x - b).max())
+        if misfit > tolerance:
+            raise ConfigError(f"trajectory: not a correction of this motion by the preset's "
+                              f"spline (misfit {misfit:.2e} rad); give the motion and --preset "
+                              "it was planned with")
+        return x
+
+    # --- what was measured
+    def measured_P(self, m: Measurement) -> np.ndarray:
+        """The measured P on the problem's grid (linear interpolation of the samples; held
+        at the last sample after the end of the measurement)."""
+        t = self.problem.t
+        if m.t[-1] < t[-1] - 1e-6:
+            raise ConfigError(f"measurement: {m.t[-1]:g} s recorded, the learning needs "
+                              f"{t[-1]:g} s (the trajectory and the residual window: hold at "
+                              f"least {self.settings.residual_time:g} s)")
+        return np.column_stack([np.interp(t, m.t, c) for c in m.P.T])
+
+    def errors(self, m: Measurement) -> np.ndarray:
+        """The planner's error vector with the measured P (whose squared norm is the objective
+        the learning minimises, without the limit penalties)."""
+        from types import SimpleNamespace
+
+        return self.problem.errors(SimpleNamespace(P=self.measured_P(m)))
+
+    def cost(self, m: Measurement) -> float:
+        e = self.errors(m)
+        return float(e @ e)
+
+    # --- the learning step
+    def next(self, x: np.ndarray, m: Measurement) -> np.ndarray:
+        """The decision vector of the next run after running ``x`` and measuring ``m`` (see the
+        module docstring), or -- if the measured cost grew against the previous run -- the
+        previous run's step halved (up to ``max_halvings`` times)."""
+        cost = self.cost(m)
+        if (self.history and cost > self.history[-1][1]
+                and self._halvings < self.learning.max_halvings):
+            x_prev, _ = self.history[-1]
+            self._halvings += 1
+            return x_prev + 0.5 * (x - x_prev)
+        self._halvings = 0
+        x = np.asarray(x, float).copy()
+        self.history.append((x, cost))
+        return self.step(x, self.errors(m))
+
+    def step(self, x: np.ndarray, measured: np.ndarray) -> np.ndarray:
+        """argmin_z |measured + e(z) - e(x)|^2 + |penalty(z)|^2 + mu^2 |S (z - x)|^2 on the
+        model (e: its error vector; S: the column norms of its Jacobian at x), by trust-region
+        Gauss-Newton with the sensitivity Jacobian: the measured error is the model's error
+        corrected by what the model got wrong at x."""
+        from scipy.optimize import least_squares
+
+        p, mu = self.problem, self.learning.damping
+        latest: dict[bytes, object] = {}
+
+        def simulate(z: np.ndarray):
+            key = z.tobytes()
+            if key not in latest:
+                latest.clear()
+                latest[key] = p.simulate(z)
+            return latest[key]
+
+        base = p.errors(simulate(x))
+        offset = measured - base
+        scale = np.linalg.norm(p.jacobian(x, simulate(x))[:base.size], axis=0)
+
+        def residuals(z: np.ndarray) -> np.ndarray:
+            sim = simulate(z)
+            return np.r_[p.errors(sim) + offset, p.limit_penalty(sim), mu * scale * (z - x)]
+
+        def jacobian(z: np.ndarray) -> np.ndarray:
+            return np.vstack([p.jacobian(z, simulate(z)), mu * np.diag(scale)])
+
+        res = least_squares(residuals, x, jac=jacobian, method="trf", x_scale="jac",
+                            ftol=1e-6, xtol=1e-8, gtol=1e-12,
+                            max_nfev=self.learning.evaluations)
+        return res.x
+
+    _halvings = 0
+
+
+def plant_metrics(model, motion: Motion, settings: PlanSettings, traj: JointTrajectory,
+                  sim) -> dict[str, float]:
+    """The figures of one run judged on the plant's truth ``sim`` (a noise-free simulation of
+    the plant ``model`` executing ``traj``; its own grid): RMS and max 3D error of P against the
+    desired path over the motion window, the peak residual vibration of P about where the
+    *plant* settles at the final angles (:func:`rest_state` of the plant) over the hold, and
+    how far that rest is from the path's end."""
+    ref = motion_reference(model, motion)
+    ta = settings.approach_time
+    t = sim.t
+    path = ref.path(t - ta)
+    motion_window = (t >= ta - 1e-9) & (t <= ta + motion.duration + 1e-9)
+    w = trapezoid(t[motion_window]) / motion.duration
+    out = path_metrics(sim.P[motion_window], path[motion_window], w)
+    hold = t > ta + motion.duration + 1e-9
+    P_rest, _ = rest_state(model, sim.theta[-1])
+    out["peak_residual_P_vibration_m"] = float(np.linalg.norm(sim.P[hold] - P_rest, axis=1).max())
+    out["final_P_offset_m"] = float(np.linalg.norm(P_rest - path[-1]))
+    return out

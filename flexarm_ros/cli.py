@@ -115,15 +115,19 @@ def write_simulation_csv(sim, path: str | Path) -> None:
 
 
 def cmd_simulate(args: argparse.Namespace) -> int:
+    from flexarm_ros.closed_loop_cli import check_plant_options, simulate_on_plant
     from flexarm_ros.execution.metrics import path_metrics, trapezoid
     from flexarm_ros.model import build_model, simulate
 
+    check_plant_options(args)
     cfg = _model_config(args)
     if args.step:
         cfg = cfg.with_integrator(step=args.step)
     model = build_model(cfg)
     motion_file = _default_motion(args)
     motion = load_motion(motion_file, drives=model.drive_names, prismatic=model.prismatic_drives)
+    if args.plant:  # the real arm, not the model: docs/closed_loop.md
+        return simulate_on_plant(args, cfg, motion)
     sim = simulate(model, motion, t_end=args.duration)
     s = path_metrics(sim.P, sim.P_rigid, trapezoid(sim.t) / sim.t[-1])  # vs the rigid arm
     if args.out:
@@ -445,6 +449,15 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--step", type=float, help="integrator step in s (default: the config's)")
     s.add_argument("--out", help="CSV file for the time histories")
     s.add_argument("--plot", help="PNG file for a plot of P and the deflection")
+    s.add_argument("--plant", help="plant YAML (config/plants/*.yaml): run on an arm that differs "
+                   "from the spec, measured with its noise (docs/closed_loop.md)")
+    s.add_argument("--trajectory", help="with --plant: a trajectory CSV (a plan's) to execute "
+                   "instead of the motion")
+    s.add_argument("--hold", type=float, help="with --plant: s held after the end (default: "
+                   "the motion's simulated_time - duration)")
+    s.add_argument("--record", help="with --plant: a run directory to write (for learn/identify)")
+    s.add_argument("--run", type=int, default=0, help="with --plant: the run number (seeds its noise)")
+    s.add_argument("--rate", type=float, help="with --plant: measurement rate, Hz (default 50)")
     s.set_defaults(func=cmd_simulate)
 
     pl = sub.add_parser("plan", help="plan the drive corrections that compensate the flexibility")
@@ -508,6 +521,9 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("bag", help="bag directory (bags/simulator_...) or its .mcap file")
     r.add_argument("--out", help="output directory (default: BAG/report)")
     r.set_defaults(func=cmd_report)
+
+    from flexarm_ros.closed_loop_cli import add_parsers
+    add_parsers(sub, common)
     return p
 
 

@@ -135,14 +135,25 @@ class Learner:
         e = self.errors(m)
         return float(e @ e)
 
+    def measured_path_error(self, m: Measurement) -> np.ndarray:
+        """P measured minus the desired path over the motion window (K, 3), m."""
+        p = self.problem
+        return (self.measured_P(m) - p.P_path)[p.motion_mask]
+
+    def remember(self, x: np.ndarray, m: Measurement) -> None:
+        """Record an earlier run (decision vector ``x``, measured ``m``), oldest first: the
+        run :meth:`next` compares the latest with."""
+        self.history.append((np.asarray(x, float).copy(), self.cost(m)))
+
     # --- the learning step
     def next(self, x: np.ndarray, m: Measurement) -> np.ndarray:
         """The decision vector of the next run after running ``x`` and measuring ``m`` (see the
         module docstring), or -- if the measured cost grew against the previous run -- the
         previous run's step halved (up to ``max_halvings`` times)."""
         cost = self.cost(m)
-        if (self.history and cost > self.history[-1][1]
-                and self._halvings < self.learning.max_halvings):
+        self.halved = bool(self.history and cost > self.history[-1][1]
+                           and self._halvings < self.learning.max_halvings)
+        if self.halved:
             x_prev, _ = self.history[-1]
             self._halvings += 1
             return x_prev + 0.5 * (x - x_prev)
@@ -185,17 +196,21 @@ class Learner:
         return res.x
 
     _halvings = 0
+    halved = False  # whether the last :meth:`next` halved a step back
 
 
-def plant_metrics(model, motion: Motion, settings: PlanSettings, traj: JointTrajectory,
-                  sim) -> dict[str, float]:
+def plant_metrics(model, motion: Motion, traj: JointTrajectory, sim) -> dict[str, float]:
     """The figures of one run judged on the plant's truth ``sim`` (a noise-free simulation of
-    the plant ``model`` executing ``traj``; its own grid): RMS and max 3D error of P against the
-    desired path over the motion window, the peak residual vibration of P about where the
-    *plant* settles at the final angles (:func:`rest_state` of the plant) over the hold, and
-    how far that rest is from the path's end."""
+    the plant ``model`` executing ``traj``, which ends with ``motion`` after an approach; its
+    own grid): RMS and max 3D error of P against the desired path over the motion window, the
+    peak residual vibration of P about where the *plant* settles at the final angles
+    (:func:`rest_state` of the plant) over the hold, and how far that rest is from the path's
+    end."""
     ref = motion_reference(model, motion)
-    ta = settings.approach_time
+    ta = traj.duration - motion.duration
+    if ta < -1e-9:
+        raise ConfigError(f"trajectory: {traj.duration:g} s is shorter than the motion "
+                          f"({motion.duration:g} s); give the motion it executes")
     t = sim.t
     path = ref.path(t - ta)
     motion_window = (t >= ta - 1e-9) & (t <= ta + motion.duration + 1e-9)

@@ -123,6 +123,18 @@ def load_plant(source: str | Path) -> Plant:
     return parse_plant(read_yaml(path, "plant file"), f"plant({path.name})", path.stem)
 
 
+def plant_parameter(value: str) -> Plant | None:
+    """The plant a node parameter names: None for '', else :func:`load_plant` of YAML text, a
+    path or the name of a shipped plant (``config/plants/``)."""
+    if not value:
+        return None
+    if "\n" in value or value.lstrip().startswith("{"):
+        return load_plant(value)
+    from flexarm_ros.description.paths import shipped
+
+    return load_plant(shipped(value, "plants", "plant"))
+
+
 def plant_config(cfg: ManipulatorConfig, plant: Plant) -> ManipulatorConfig:
     """The robot ``cfg`` as the plant really is: every flexible link's EI, GJ and damping
     scaled, the plant's payload, n and integrator step. Raises ConfigError for a link the spec

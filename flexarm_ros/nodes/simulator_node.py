@@ -77,6 +77,7 @@ from typing import Any
 
 import numpy as np
 from geometry_msgs.msg import PoseStamped, Vector3Stamped
+from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.event_handler import SubscriptionEventCallbacks
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
@@ -89,6 +90,7 @@ from flexarm_ros.errors import ConfigError
 from flexarm_ros.execution.clock import SimClock, seconds_per_step
 from flexarm_ros.execution.jobs import Job, JobQueue, Outcome
 from flexarm_ros.execution.metrics import rest_state, tracking_line
+from flexarm_ros.execution.plant import delayed, noisy_state, plant_model, plant_parameter
 from flexarm_ros.execution.run import (
     ArmState,
     Execution,
@@ -183,6 +185,10 @@ PARAMETERS = (
     Param("link3_frame", "", "frame_id of the tip deflection (the undeformed frame of the first "
           "flexible link); '' = that link's URDF frame (the paper arm: link3)", read_only=True),
     Param("bag_dir", "bags", "directory for this run's bag; '' = do not record", read_only=True),
+    Param("plant", "", "plant YAML (a path, a shipped name like issue_21, or its text): the arm "
+          "as it really is, unlike its spec -- EI/GJ/damping factors, payload, n, sensor noise, "
+          "command delay (docs/closed_loop.md); its text is recorded as plant_description; "
+          "'' = the spec itself", read_only=True),
 )
 
 
@@ -215,7 +221,13 @@ class SimulatorNode(Node):
         p = {q.name: self.get_parameter(q.name).value for q in PARAMETERS}
         if p["trajectory_qos"] not in TRAJECTORY_QOS:
             raise ConfigError(f"trajectory_qos: {p['trajectory_qos']!r} is not one of {list(TRAJECTORY_QOS)}")
-        self._model = build_model(manipulator_from(p))
+        self._plant = plant_parameter(p["plant"])
+        self._model = (build_model(manipulator_from(p)) if self._plant is None
+                       else plant_model(manipulator_from(p), self._plant))
+        if self._plant is not None:  # recorded in the bag's parameter snapshot with the rest
+            self.declare_parameter("plant_description", self._plant.text,
+                                   ParameterDescriptor(read_only=True, description="the plant"))
+            self._noise = self._plant.noise.rng()
         self._drives = tuple(self._model.drive_names)
         self._urdf_limits = urdf_position_limits(build_urdf(self._model), self._drives)
         self._position_limits(p)  # fail at start on bad limits
@@ -426,7 +438,8 @@ class SimulatorNode(Node):
             reference = self._reference
         if isinstance(item, Execution):
             return self._path(reference, item.traj, item.sim.t)
-        sim = simulate_run(self._model, item.traj, item.hold_time,
+        delay = self._plant.delay if self._plant is not None else 0.0
+        sim = simulate_run(self._model, delayed(item.traj, delay), max(item.hold_time - delay, 0.0),
                            item.state if item.moved else None)
         with self._lock:  # the latest: it may have come during the integration
             reference, seen = self._reference, self._reference_count
@@ -540,7 +553,10 @@ class SimulatorNode(Node):
             self._timer.timer_period_ns = int(1e9 / self._sim_clock.rate)
 
     def _publish(self, f: ArmState, sim_time: float) -> None:
-        """Publish one state (and /clock with real_time_factor 0), all with one stamp."""
+        """Publish one state (and /clock with real_time_factor 0), all with one stamp; on a
+        plant, as its sensors measure it."""
+        if self._plant is not None:
+            f = noisy_state(f, self._plant.noise, self._noise)
         if self._sim_clock.fast:
             stamp = seconds_to_time(sim_time)
             self._clock_pub.publish(clock_msg(stamp))

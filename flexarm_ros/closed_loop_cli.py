@@ -160,8 +160,9 @@ def add_parsers(sub, common) -> None:
     plan_options(le)
     le.add_argument("--identify", help="first identify these parameters from the runs "
                     "(e.g. ei,damping,payload) and learn with the identified model")
-    le.add_argument("--damping", type=float, default=0.05,
-                    help="regularisation mu of the learning step (default 0.05)")
+    le.add_argument("--damping", type=float, default=0.0,
+                    help="regularisation mu of the learning step, on top of the trust region "
+                    "(default 0; larger: smaller steps, for a model trusted less)")
     le.add_argument("--out", default="out/learn", help="output directory (default out/learn)")
     le.set_defaults(func=cmd_learn)
 

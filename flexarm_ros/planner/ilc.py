@@ -61,7 +61,7 @@ class LearningSettings:
     Gauss-Newton); ``max_halvings``: how often :meth:`Learner.next` may halve a step back
     after a run that got worse."""
 
-    damping: float = 0.05
+    damping: float = 0.0
     max_halvings: int = 3
     evaluations: int = 40
 

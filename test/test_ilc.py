@@ -1,0 +1,99 @@
+"""Learning from each run (flexarm_ros.planner.ilc) on a plant that differs from the model.
+
+The loop, without ROS: plan on the spec's model (n = 5) -> run on the plant (EI -15 %, payload
++20 % of link 4 at P, n = 10, issue 21's sensor noise) -> identify EI and the payload from that
+run -> learn (the identified model's sensitivity Jacobian as the learning matrix) -> run ->
+learn -> run. (With the spec's model as the learning matrix the loop does not converge on this
+plant: its first mode is ~16 % lower than the model's, so the model's corrections of the
+vibration come with the wrong phase; docs/closed_loop.md.)
+
+Independent truth: each run's trajectory re-simulated on the plant, noise-free,
+at h = 2.5 ms (the runs and the learning used 5 and 10 ms), judged against the desired path. The
+error the learning minimises (the planner's objective: P's 3D error over the motion, its
+distance from the goal over 2 s after it), measured and judged, must fall run by run, and the
+RMS error of P must end far below the nominal plan's on the plant; every trajectory must pass
+joint_trajectory_controller's rules (the oracle of test_jtc_rules.py).
+"""
+
+from __future__ import annotations
+
+from dataclasses import replace
+
+import numpy as np
+import pytest
+from test_jtc_rules import controller_message, execution_from_rest, validate_trajectory_msg
+
+from flexarm_ros.description.motion import paper_motion
+from flexarm_ros.description.spec import Payload, paper_config
+from flexarm_ros.execution.plant import (
+    LinkChange,
+    Measurement,
+    Noise,
+    Plant,
+    plant_model,
+    run_on_plant,
+)
+from flexarm_ros.identify import RecordedRun, identify
+from flexarm_ros.model import build_model
+from flexarm_ros.model.simulate import simulate_drives, time_grid
+from flexarm_ros.planner import PRESETS, plan
+from flexarm_ros.planner.ilc import Learner, plant_metrics
+from flexarm_ros.trajectory import commanded, validate
+
+DRIVES = ("theta1", "theta2", "theta3", "theta4y")
+HOLD = 2.5  # s: the residual window (2 s) and a margin
+
+
+@pytest.fixture(scope="module")
+def loop():
+    cfg = paper_config()
+    motion = paper_motion(90)
+    settings = replace(PRESETS["full"], drives=DRIVES, knots=16)
+    plant = Plant(links={"link3": LinkChange(EI=0.85)}, payload=Payload(frame="P", mass=3.37),
+                  n=10, noise=Noise(joint_position=1e-4, joint_effort=0.5, end_point=1e-4,
+                                    seed=11))
+    truth_model = plant_model(cfg, plant)
+    nominal = plan(build_model(cfg), motion, settings).trajectory
+    first = run_on_plant(truth_model, plant, nominal, HOLD, run=0)
+    ident = identify(cfg, [RecordedRun(first.trajectory, first.measurement)], ("ei", "payload"),
+                     max_evaluations=20)
+    learner = Learner(build_model(ident.config), motion, settings)
+    x = learner.decision_vector(nominal)
+    trajectories, costs, run = [nominal], [], first
+    for j in range(1, 4):
+        costs.append(learner.cost(run.measurement))
+        x = learner.next(x, run.measurement)
+        trajectories.append(learner.trajectory(x))
+        run = run_on_plant(truth_model, plant, trajectories[-1], HOLD, run=j)
+    costs.append(learner.cost(run.measurement))
+    judged = []
+    for traj in trajectories:  # the independent re-simulation: the plant, noise-free, finer h
+        t = time_grid(traj.duration + HOLD, 0.0025)
+        sim = simulate_drives(truth_model, t, *commanded(traj, t))
+        exact = Measurement(t, sim.theta, sim.theta_d, sim.moments, sim.P, sim.drive_names)
+        judged.append({**plant_metrics(truth_model, motion, traj, sim),
+                       "objective": learner.cost(exact)})
+    return settings, ident, trajectories, costs, judged
+
+
+def test_the_error_falls_run_by_run_far_below_the_nominal_plans(loop):
+    _, ident, _, costs, judged = loop
+    assert ident.values["ei"] == pytest.approx(0.85, rel=0.02)
+    assert ident.values["payload"] == pytest.approx(3.37, rel=0.02)
+    objective = [m["objective"] for m in judged]
+    assert all(b < a for a, b in zip(costs, costs[1:])), costs  # measured: monotone
+    assert all(b < a for a, b in zip(objective, objective[1:])), objective  # judged: monotone
+    rms = [m["rms_3d_error_m"] for m in judged]
+    assert max(rms[1:]) < rms[0] / 10 and rms[-1] < rms[0] / 30, rms
+    residual = [m["peak_residual_P_vibration_m"] for m in judged]
+    assert residual[-1] < residual[0] / 30, residual
+
+
+def test_every_run_is_a_trajectory_jtc_accepts(loop):
+    settings, _, trajectories, _, _ = loop
+    for traj in trajectories:
+        validate(traj, settings.limits)
+        msg = controller_message(traj, ["position"])
+        assert validate_trajectory_msg(msg, list(traj.joint_names), ["position"]) is None
+        assert execution_from_rest(msg) is None
+        assert np.all(np.isfinite(traj.positions))

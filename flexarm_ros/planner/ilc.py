@@ -199,7 +199,9 @@ class Learner:
     halved = False  # whether the last :meth:`next` halved a step back
 
 
-def plant_metrics(model, motion: Motion, traj: JointTrajectory, sim) -> dict[str, float]:
+def plant_metrics(model, motion: Motion, traj: JointTrajectory, sim, *,
+                  approach: float | None = None, motion_end: float | None = None,
+                  ) -> dict[str, float]:
     """The figures of one run judged on the plant's truth ``sim`` (a noise-free simulation of
     the plant ``model`` executing ``traj``, which ends with ``motion`` after an approach; its
     own grid): RMS and max 3D error of P against the desired path over the motion window, the
@@ -216,7 +218,7 @@ def plant_metrics(model, motion: Motion, traj: JointTrajectory, sim) -> dict[str
     motion_window = (t >= ta - 1e-9) & (t <= ta + motion.duration + 1e-9)
     w = trapezoid(t[motion_window]) / motion.duration
     out = path_metrics(sim.P[motion_window], path[motion_window], w)
-    hold = t > ta + motion.duration + 1e-9
+    hold = t > (ta + motion.duration if motion_end is None else motion_end) + 1e-9
     P_rest, _ = rest_state(model, sim.theta[-1])
     out["peak_residual_P_vibration_m"] = float(np.linalg.norm(sim.P[hold] - P_rest, axis=1).max())
     out["final_P_offset_m"] = float(np.linalg.norm(P_rest - path[-1]))

@@ -1,0 +1,120 @@
+"""Closing the loop with the arm: plans judged on plants that differ from the model.
+
+Run: ``python benchmarks/bench_closed_loop.py [--plants issue_21,stiff_delayed,sensors_only]
+[--no-robust]``. The paper's 90-degree motion, planned on the spec's model (n = 5) with the full
+preset correcting theta1-3 and theta4y at n3 = 24 knots (the plans the loop learns on; the
+full preset's own theta1-3 / n3 = 12 leave 8.7 mm RMS on the model itself: the stretched
+arm cannot reach the rigid path's end when it sags), and, for comparison, the robust preset
+(theta1-3, n3 = 20, 13 models) and the ZVD-shaped nominal motion. On each plant
+(``config/plants/``):
+
+* nominal: the plan on the spec's model;
+* robust, ZVD: as above;
+* identified: ``flexarm identify`` of EI, damping and payload from the nominal plan's run (one
+  run, noisy), then planned on the identified model;
+* identified + ILC k: k learning steps after it (each from the last run's measurement);
+* ILC on the spec's model k: the learning with the spec's model as the learning matrix.
+
+Every figure is that of the trajectory re-simulated on the plant noise-free at h = 1.25 ms
+(the runs: the plant's 5 ms with its noise; the learning: 10 ms): RMS and max 3D error of P
+against the desired path over the motion, the peak residual vibration of P about the plant's
+own rest over 2 s after the motion, and that rest's distance from the path's end. Prints a
+Markdown table.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from dataclasses import replace
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parent.parent))  # the source tree, not an install
+from flexarm_ros.description.motion import paper_motion
+from flexarm_ros.description.paths import shipped
+from flexarm_ros.description.spec import paper_config
+from flexarm_ros.execution.plant import load_plant, plant_model, run_on_plant
+from flexarm_ros.identify import RecordedRun, identify
+from flexarm_ros.model import build_model
+from flexarm_ros.model.simulate import simulate_drives, time_grid
+from flexarm_ros.planner import PRESETS, plan
+from flexarm_ros.planner.ilc import Learner, plant_metrics
+from flexarm_ros.planner.robust import ROBUST_SET, vary
+from flexarm_ros.planner.shaping import shaped_trajectory
+from flexarm_ros.trajectory import commanded
+
+HOLD = 2.5
+JUDGE_STEP = 0.00125
+
+
+def judged(model, motion, traj, **kw) -> dict:
+    t = time_grid(traj.duration + HOLD, JUDGE_STEP)
+    sim = simulate_drives(model, t, *commanded(traj, t))
+    return plant_metrics(model, motion, traj, sim, **kw)
+
+
+def row(plant: str, name: str, m: dict, note: str = "") -> str:
+    return (f"| {plant} | {name} | {1e3 * m['rms_3d_error_m']:.3f} | {1e3 * m['max_3d_error_m']:.3f} | "
+            f"{1e3 * m['peak_residual_P_vibration_m']:.4f} | {1e3 * m['final_P_offset_m']:.3f} | {note} |")
+
+
+def learn(learner: Learner, plant, truth, traj, runs: int, first_run: int, motion, out, label):
+    x = learner.decision_vector(traj)
+    run = run_on_plant(truth, plant, traj, HOLD, run=first_run)
+    for k in range(1, runs + 1):
+        x = learner.next(x, run.measurement)
+        traj = learner.trajectory(x)
+        run = run_on_plant(truth, plant, traj, HOLD, run=first_run + k)
+        out(row(plant.name, f"{label} {k}", judged(truth, motion, traj),
+                "halved back" if learner.halved else ""))
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--plants", default="issue_21,stiff_delayed,sensors_only")
+    ap.add_argument("--no-robust", action="store_true")
+    ap.add_argument("--ilc-runs", type=int, default=3)
+    args = ap.parse_args()
+    cfg = paper_config()
+    motion = paper_motion(90)
+    settings = replace(PRESETS["full"], drives=("theta1", "theta2", "theta3", "theta4y"), knots=24)
+    model = build_model(cfg)
+    t0 = time.perf_counter()
+    nominal = plan(model, motion, settings).trajectory
+    print(f"nominal plan: {time.perf_counter() - t0:.1f} s", file=sys.stderr)
+    robust = None
+    if not args.no_robust:
+        t0 = time.perf_counter()
+        robust = plan(model, motion, PRESETS["robust"],
+                      robust=tuple(vary(model, v) for v in ROBUST_SET)).trajectory
+        print(f"robust plan: {time.perf_counter() - t0:.1f} s", file=sys.stderr)
+    zvd, zs, zend, _ = shaped_trajectory(model, motion, "zvd", settings)
+    lines = ["| plant | trajectory | RMS 3D error (mm) | max 3D error (mm) | residual P vibration "
+             "(mm) | rest from the goal (mm) | note |", "|---|---|---|---|---|---|---|"]
+    out = lambda line: (lines.append(line), print(line, file=sys.stderr, flush=True))
+    for name in args.plants.split(","):
+        plant = load_plant(shipped(name, "plants", "--plants"))
+        truth = plant_model(cfg, plant)
+        out(row(plant.name, "nominal", judged(truth, motion, nominal)))
+        if robust is not None:
+            out(row(plant.name, "robust preset (theta1-3)", judged(truth, motion, robust)))
+        out(row(plant.name, "ZVD (nominal motion shaped)", judged(
+            truth, motion, zvd, approach=zs.approach_time, motion_end=zend)))
+        first = run_on_plant(truth, plant, nominal, HOLD, run=0)
+        t0 = time.perf_counter()
+        ident = identify(cfg, [RecordedRun(first.trajectory, first.measurement)])
+        values = ", ".join(f"{n} {ident.values[n]:.4g} +- {ident.sigma[n]:.1g}" for n in ident.names)
+        id_model = build_model(ident.config)
+        id_traj = plan(id_model, motion, settings).trajectory
+        out(row(plant.name, "identified (1 run) + replanned", judged(truth, motion, id_traj),
+                f"{values}; {time.perf_counter() - t0:.0f} s"))
+        learn(Learner(id_model, motion, settings), plant, truth, id_traj, args.ilc_runs, 1,
+              motion, out, "identified + ILC")
+        learn(Learner(model, motion, settings), plant, truth, nominal, args.ilc_runs, 10,
+              motion, out, "ILC on the spec's model")
+    print("\n".join(lines))
+
+
+if __name__ == "__main__":
+    main()

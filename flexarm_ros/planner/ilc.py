@@ -99,7 +99,9 @@ class Learner:
         from flexarm_ros.planner.problem import nominal_drives
 
         nominal = nominal_drives(p.motion, traj.t - p.ta, p.drive_names)[0]
-        B = p._basis(traj.t, self.settings.boundary)[0]  # (K, n3): the values' basis
+        s = self.settings
+        blend = 0.0 if s.boundary == "rest" else s.blend_time  # as Problem.trajectory samples
+        B = p._basis(traj.t, s.boundary, blend)[0]  # (K, n3): the values' basis
         n3 = self.settings.knots
         A = np.zeros((len(traj.t) * len(p.drive_names), p.size))
         for c, col in enumerate(p.columns):

@@ -2,23 +2,30 @@
 
 The planner's trajectory cancels the vibration of the *model*; on the real arm (a plant that
 differs: :mod:`flexarm_ros.execution.plant`) P misses the path by what the model got wrong.
-After each run the measured error of P is known; the next feedforward is one regularised
-Gauss-Newton step on the same decision vector the planner optimises (the decisive values of the
-spline corrections, eq. 9), with the model's sensitivity Jacobian as the learning matrix:
+After each run the measured error of P is known; the next feedforward keeps the planner's
+decision vector x (the decisive values of the spline corrections, eq. 9) and takes the
+model-based ILC step
 
-    e_j = W (P_measured,j - P^0)                     (the planner's error vector, measured)
-    x_{j+1} = x_j - (J^T J + lambda^2 diag(J^T J))^-1 J^T [e_j; penalty(x_j)]
+    e_j = W (P_measured,j - P^0)        (the planner's error vector, measured)
+    x_{j+1} = argmin_x |e_j + e(x) - e(x_j)|^2 + |penalty(x)|^2 + mu^2 |S (x - x_j)|^2
 
-J = d e / d x of the model at x_j (:meth:`Problem.jacobian`: forward sensitivities through the
-integrator, one pass), ``penalty`` the drive-limit penalty rows of the planner (the commanded
-drives are known exactly, so the limits are kept by the model's rows). The error is that of the
-planner's objective with a fixed target: over the motion window P against the rigid arm's path
-at the nominal angles (eq. 7), over the residual window P against the path's end, where the arm
-must come to rest (a :class:`Reference` of the motion). The model's error never enters: where
-the model is wrong only its slope is used, so the iteration converges where the model is wrong,
-as long as the Jacobian's direction is right (the Levenberg-Marquardt damping ``lambda`` keeps
-the step within what the Jacobian describes; the step is halved back at most ``max_halvings``
-times if the measured error grew: a run that got worse is not kept).
+with e the model's error vector: the measured error is the model's corrected by what the model
+got wrong at x_j. It is solved by trust-region Gauss-Newton (scipy's ``trf``: the trust region
+regularises each step) with the model's sensitivity Jacobian (:meth:`Problem.jacobian`:
+forward sensitivities through the integrator) as the learning matrix; mu (default 0) adds a
+Tikhonov term, S the Jacobian's column norms at x_j. The fixed point is where the measured
+error is stationary along the model's sensitivities, whatever the model's own error. The
+drive limits are kept by the planner's penalty rows (the commanded drives are known exactly).
+
+The error has a fixed target (a :class:`Reference` of the motion): over the motion window P
+against the rigid arm's path at the nominal angles (eq. 7), over the residual window P against
+the path's end, where the arm must come to rest. A run whose measured error grew is not built
+on: the next step goes back half-way (at most ``max_halvings`` times).
+
+The learning matrix must be right enough: with a model whose first mode is ~16 % off
+(issue 21's plant and the spec's model) the corrections of the vibration come with the wrong
+phase and the loop does not converge; identified first (:mod:`flexarm_ros.identify`), it does
+(docs/closed_loop.md).
 
 No ROS: :class:`Learner` takes a :class:`~flexarm_ros.execution.plant.Measurement` and gives
 the next trajectory; ``flexarm learn`` and the loop in the tests use it.
@@ -57,9 +64,9 @@ def motion_reference(model, motion: Motion) -> Reference:
 
 @dataclass(frozen=True)
 class LearningSettings:
-    """``damping``: the Levenberg-Marquardt lambda^2, relative to diag(J^T J) (0: plain
-    Gauss-Newton); ``max_halvings``: how often :meth:`Learner.next` may halve a step back
-    after a run that got worse."""
+    """``damping``: mu of the module docstring (0: the trust region alone regularises);
+    ``max_halvings``: how often :meth:`Learner.next` may halve a step back after a run that
+    got worse; ``evaluations``: the most model simulations of one step."""
 
     damping: float = 0.0
     max_halvings: int = 3

@@ -449,15 +449,8 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--step", type=float, help="integrator step in s (default: the config's)")
     s.add_argument("--out", help="CSV file for the time histories")
     s.add_argument("--plot", help="PNG file for a plot of P and the deflection")
-    s.add_argument("--plant", help="plant YAML (config/plants/*.yaml): run on an arm that differs "
-                   "from the spec, measured with its noise (docs/closed_loop.md)")
-    s.add_argument("--trajectory", help="with --plant: a trajectory CSV (a plan's) to execute "
-                   "instead of the motion")
-    s.add_argument("--hold", type=float, help="with --plant: s held after the end (default: "
-                   "the motion's simulated_time - duration)")
-    s.add_argument("--record", help="with --plant: a run directory to write (for learn/identify)")
-    s.add_argument("--run", type=int, default=0, help="with --plant: the run number (seeds its noise)")
-    s.add_argument("--rate", type=float, help="with --plant: measurement rate, Hz (default 50)")
+    from flexarm_ros.closed_loop_cli import add_parsers, add_plant_options
+    add_plant_options(s)
     s.set_defaults(func=cmd_simulate)
 
     pl = sub.add_parser("plan", help="plan the drive corrections that compensate the flexibility")
@@ -521,8 +514,6 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("bag", help="bag directory (bags/simulator_...) or its .mcap file")
     r.add_argument("--out", help="output directory (default: BAG/report)")
     r.set_defaults(func=cmd_report)
-
-    from flexarm_ros.closed_loop_cli import add_parsers
     add_parsers(sub, common)
     return p
 

@@ -181,6 +181,20 @@ def add_parsers(sub, common) -> None:
     ide.set_defaults(func=cmd_identify)
 
 
+def add_plant_options(s: argparse.ArgumentParser) -> None:
+    """``flexarm simulate``'s options for a run on a plant."""
+    s.add_argument("--plant", help="plant YAML (config/plants/*.yaml): run on an arm that differs "
+                   "from the spec, measured with its noise (docs/closed_loop.md)")
+    s.add_argument("--trajectory", help="with --plant: a trajectory CSV (a plan's) to execute "
+                   "instead of the motion")
+    s.add_argument("--hold", type=float, help="with --plant: s held after the end (default: "
+                   "the motion's simulated_time - duration)")
+    s.add_argument("--record", help="with --plant: a run directory to write (for learn/identify)")
+    s.add_argument("--run", type=int, default=0, help="with --plant: the run number (seeds its "
+                   "noise)")
+    s.add_argument("--rate", type=float, help="with --plant: measurement rate, Hz (default 50)")
+
+
 def check_plant_options(args: argparse.Namespace) -> None:
     """``--trajectory`` and ``--record`` need ``--plant``."""
     if (args.trajectory or args.record) and not args.plant:

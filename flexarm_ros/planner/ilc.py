@@ -42,7 +42,7 @@ from flexarm_ros.errors import ConfigError
 from flexarm_ros.execution.metrics import path_metrics, rest_state, trapezoid
 from flexarm_ros.execution.plant import Measurement
 from flexarm_ros.model.drives import drive_arrays
-from flexarm_ros.model.simulate import simulate_drives
+from flexarm_ros.model.simulate import SimulationError, simulate_drives
 from flexarm_ros.planner.problem import Problem, Reference
 from flexarm_ros.planner.settings import PlanSettings, corrected_drives
 from flexarm_ros.trajectory import JointTrajectory
@@ -192,8 +192,13 @@ class Learner:
         offset = measured - base
         scale = np.linalg.norm(p.jacobian(x, simulate(x))[:base.size], axis=0)
 
+        size = base.size + p.limit_penalty(simulate(x)).size + x.size
+
         def residuals(z: np.ndarray) -> np.ndarray:
-            sim = simulate(z)
+            try:
+                sim = simulate(z)
+            except SimulationError:  # a trial step the integrator cannot follow: worse than
+                return np.full(size, 1e3)  # anything simulated, so the trust region shrinks
             return np.r_[p.errors(sim) + offset, p.limit_penalty(sim), mu * scale * (z - x)]
 
         def jacobian(z: np.ndarray) -> np.ndarray:

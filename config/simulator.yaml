@@ -28,3 +28,4 @@ simulator:
     base_frame: base
     link3_frame: ""               # frame of ~/tip_deflection; "" = the first flexible link's (the paper arm: link3)
     bag_dir: bags                 # one bag per run in here; "" = do not record
+    plant: ""                     # a plant (config/plants/: issue_21, ...): the arm unlike its spec, noisy sensors; "" = the spec

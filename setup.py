@@ -39,6 +39,7 @@ setup(
         ("share/" + PACKAGE + "/config/motions", _files("config/motions", "*.yaml")),
         ("share/" + PACKAGE + "/config/tasks", _files("config/tasks", "*.yaml")),
         ("share/" + PACKAGE + "/config/grids", _files("config/grids", "*.yaml")),
+        ("share/" + PACKAGE + "/config/plants", _files("config/plants", "*.yaml")),
         *[("share/" + PACKAGE + "/" + str(d.relative_to(HERE)), _files(str(d.relative_to(HERE))))
           for d in sorted((HERE / "config" / "robots").iterdir()) if d.is_dir()],
         ("lib/" + PACKAGE, [f"scripts/ros/{name}" for name in ROS_EXECUTABLES]),

@@ -12,7 +12,8 @@ arm cannot reach the rigid path's end when it sags), and, for comparison, the ro
 * robust, ZVD: as above;
 * identified: ``flexarm identify`` of EI, damping and payload from the nominal plan's run (one
   run, noisy), then planned on the identified model;
-* identified + ILC k: k learning steps after it (each from the last run's measurement);
+* identified + ILC k: k learning steps after it (each from the last run's measurement; the
+  learning told the tracker's noise, 0.1 mm);
 * ILC on the spec's model k: the learning with the spec's model as the learning matrix.
 
 Every figure is that of the trajectory re-simulated on the plant noise-free at h = 1.25 ms
@@ -39,7 +40,7 @@ from flexarm_ros.identify import RecordedRun, identify
 from flexarm_ros.model import build_model
 from flexarm_ros.model.simulate import simulate_drives, time_grid
 from flexarm_ros.planner import PRESETS, plan
-from flexarm_ros.planner.ilc import Learner, plant_metrics
+from flexarm_ros.planner.ilc import Learner, LearningSettings, plant_metrics
 from flexarm_ros.planner.robust import ROBUST_SET, vary
 from flexarm_ros.planner.shaping import shaped_trajectory
 from flexarm_ros.trajectory import commanded
@@ -109,10 +110,12 @@ def main() -> None:
         id_traj = plan(id_model, motion, settings).trajectory
         out(row(plant.name, "identified (1 run) + replanned", judged(truth, motion, id_traj),
                 f"{values}; {time.perf_counter() - t0:.0f} s"))
-        learn(Learner(id_model, motion, settings), plant, truth, id_traj, args.ilc_runs, 1,
-              motion, out, "identified + ILC")
-        learn(Learner(model, motion, settings), plant, truth, nominal, args.ilc_runs, 10,
-              motion, out, "ILC on the spec's model")
+        # the learning knows the tracker's noise (its datasheet: the plant file's)
+        learning = LearningSettings(noise=plant.noise.end_point)
+        learn(Learner(id_model, motion, settings, learning), plant, truth, id_traj,
+              args.ilc_runs, 1, motion, out, "identified + ILC")
+        learn(Learner(model, motion, settings, learning), plant, truth, nominal, args.ilc_runs,
+              10, motion, out, "ILC on the spec's model")
     print("\n".join(lines))
 
 

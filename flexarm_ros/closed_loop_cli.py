@@ -82,7 +82,8 @@ def cmd_learn(args: argparse.Namespace) -> int:
     motion = load_motion(_default_motion(args), drives=model.drive_names,
                          prismatic=model.prismatic_drives)
     settings = plan_settings(args)
-    learner = Learner(model, motion, settings, LearningSettings(damping=args.damping))
+    learner = Learner(model, motion, settings, LearningSettings(damping=args.damping,
+                                                                noise=args.noise_p))
     xs = [learner.decision_vector(r.trajectory) for r in runs]
     for x, r in zip(xs[:-1], runs[:-1]):
         learner.remember(x, r.measurement)
@@ -163,6 +164,9 @@ def add_parsers(sub, common) -> None:
     le.add_argument("--damping", type=float, default=0.0,
                     help="regularisation mu of the learning step, on top of the trust region "
                     "(default 0; larger: smaller steps, for a model trusted less)")
+    le.add_argument("--noise-p", type=float, default=1e-4,
+                    help="standard deviation of the measured P, m (the tracker's; default 1e-4): "
+                    "near this noise floor the steps shrink (0: no such damping)")
     le.add_argument("--out", default="out/learn", help="output directory (default out/learn)")
     le.set_defaults(func=cmd_learn)
 

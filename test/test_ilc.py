@@ -37,7 +37,7 @@ from flexarm_ros.identify import RecordedRun, identify
 from flexarm_ros.model import build_model
 from flexarm_ros.model.simulate import simulate_drives, time_grid
 from flexarm_ros.planner import PRESETS, plan
-from flexarm_ros.planner.ilc import Learner, plant_metrics
+from flexarm_ros.planner.ilc import Learner, LearningSettings, plant_metrics
 from flexarm_ros.trajectory import commanded, validate
 
 DRIVES = ("theta1", "theta2", "theta3", "theta4y")
@@ -57,7 +57,7 @@ def loop():
     first = run_on_plant(truth_model, plant, nominal, HOLD, run=0)
     ident = identify(cfg, [RecordedRun(first.trajectory, first.measurement)], ("ei", "payload"),
                      max_evaluations=20)
-    learner = Learner(build_model(ident.config), motion, settings)
+    learner = Learner(build_model(ident.config), motion, settings, LearningSettings(noise=1e-4))
     x = learner.decision_vector(nominal)
     trajectories, costs, run = [nominal], [], first
     for j in range(1, 4):

@@ -12,8 +12,10 @@ model-based ILC step
 with e the model's error vector: the measured error is the model's corrected by what the model
 got wrong at x_j. It is solved by trust-region Gauss-Newton (scipy's ``trf``: the trust region
 regularises each step) with the model's sensitivity Jacobian (:meth:`Problem.jacobian`:
-forward sensitivities through the integrator) as the learning matrix; mu (default 0) adds a
-Tikhonov term, S the Jacobian's column norms at x_j. The fixed point is where the measured
+forward sensitivities through the integrator) as the learning matrix; mu adds a Tikhonov
+term (S: the Jacobian's column norms at x_j): ``damping`` plus the share of the measured cost
+the sensors' noise alone explains (with ``noise`` given), so that the steps shrink as the
+error approaches the noise floor instead of learning the noise. The fixed point is where the measured
 error is stationary along the model's sensitivities, whatever the model's own error. The
 drive limits are kept by the planner's penalty rows (the commanded drives are known exactly).
 
@@ -66,11 +68,15 @@ def motion_reference(model, motion: Motion) -> Reference:
 class LearningSettings:
     """``damping``: mu of the module docstring (0: the trust region alone regularises);
     ``max_halvings``: how often :meth:`Learner.next` may halve a step back after a run that
-    got worse; ``evaluations``: the most model simulations of one step."""
+    got worse; ``evaluations``: the most model simulations of one step; ``noise``: the
+    standard deviation of the measured P (m): mu grows by the share of the measured cost
+    that the noise alone explains (:meth:`Learner.noise_share`), so that near the noise floor
+    the steps shrink instead of learning the noise."""
 
     damping: float = 0.0
     max_halvings: int = 3
     evaluations: int = 40
+    noise: float = 0.0  # m, the standard deviation of each measured coordinate of P
 
 
 class Learner:
@@ -149,6 +155,18 @@ class Learner:
         p = self.problem
         return (self.measured_P(m) - p.P_path)[p.motion_mask]
 
+    def noise_share(self, m: Measurement) -> float:
+        """The expected cost of the noise alone, sigma^2 sum(w_i^2) (e = W (P - target)),
+        over the measured cost, at most 1."""
+        from types import SimpleNamespace
+
+        sigma = self.learning.noise
+        if not sigma > 0:
+            return 0.0
+        P = self.measured_P(m)
+        dw = self.problem.errors(SimpleNamespace(P=P + 1.0)) - self.errors(m)
+        return min(1.0, sigma**2 * float(dw @ dw) / max(self.cost(m), 1e-300))
+
     def remember(self, x: np.ndarray, m: Measurement) -> None:
         """Record an earlier run (decision vector ``x``, measured ``m``), oldest first: the
         run :meth:`next` compares the latest with."""
@@ -169,16 +187,17 @@ class Learner:
         self._halvings = 0
         x = np.asarray(x, float).copy()
         self.history.append((x, cost))
-        return self.step(x, self.errors(m))
+        return self.step(x, self.errors(m), self.learning.damping + self.noise_share(m))
 
-    def step(self, x: np.ndarray, measured: np.ndarray) -> np.ndarray:
+    def step(self, x: np.ndarray, measured: np.ndarray, mu: float | None = None) -> np.ndarray:
         """argmin_z |measured + e(z) - e(x)|^2 + |penalty(z)|^2 + mu^2 |S (z - x)|^2 on the
         model (e: its error vector; S: the column norms of its Jacobian at x), by trust-region
         Gauss-Newton with the sensitivity Jacobian: the measured error is the model's error
         corrected by what the model got wrong at x."""
         from scipy.optimize import least_squares
 
-        p, mu = self.problem, self.learning.damping
+        p = self.problem
+        mu = self.learning.damping if mu is None else mu
         latest: dict[bytes, object] = {}
 
         def simulate(z: np.ndarray):

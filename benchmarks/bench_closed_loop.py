@@ -16,7 +16,8 @@ arm cannot reach the rigid path's end when it sags), and, for comparison, the ro
   learning told the tracker's noise, 0.1 mm);
 * ILC on the spec's model k: the learning with the spec's model as the learning matrix.
 
-Every figure is that of the trajectory re-simulated on the plant noise-free at h = 1.25 ms
+Every figure is that of the trajectory re-executed on the plant (its delay included) noise-free
+at h = 1.25 ms
 (the runs: the plant's 5 ms with its noise; the learning: 10 ms): RMS and max 3D error of P
 against the desired path over the motion, the peak residual vibration of P about the plant's
 own rest over 2 s after the motion, and that rest's distance from the path's end. Prints a
@@ -38,20 +39,18 @@ from flexarm_ros.description.spec import paper_config
 from flexarm_ros.execution.plant import load_plant, plant_model, run_on_plant
 from flexarm_ros.identify import RecordedRun, identify
 from flexarm_ros.model import build_model
-from flexarm_ros.model.simulate import simulate_drives, time_grid
 from flexarm_ros.planner import PRESETS, plan
 from flexarm_ros.planner.ilc import Learner, LearningSettings, plant_metrics
 from flexarm_ros.planner.robust import ROBUST_SET, vary
 from flexarm_ros.planner.shaping import shaped_trajectory
-from flexarm_ros.trajectory import commanded
 
 HOLD = 2.5
 JUDGE_STEP = 0.00125
 
 
-def judged(model, motion, traj, **kw) -> dict:
-    t = time_grid(traj.duration + HOLD, JUDGE_STEP)
-    sim = simulate_drives(model, t, *commanded(traj, t))
+def judged(model, plant, motion, traj, **kw) -> dict:
+    """The figures of ``traj`` executed on the plant (with its delay), noise-free, finer h."""
+    sim = run_on_plant(model, plant, traj, HOLD, step=JUDGE_STEP).truth
     return plant_metrics(model, motion, traj, sim, **kw)
 
 
@@ -67,7 +66,7 @@ def learn(learner: Learner, plant, truth, traj, runs: int, first_run: int, motio
         x = learner.next(x, run.measurement)
         traj = learner.trajectory(x)
         run = run_on_plant(truth, plant, traj, HOLD, run=first_run + k)
-        out(row(plant.name, f"{label} {k}", judged(truth, motion, traj),
+        out(row(plant.name, f"{label} {k}", judged(truth, plant, motion, traj),
                 "halved back" if learner.halved else ""))
 
 
@@ -97,18 +96,18 @@ def main() -> None:
     for name in args.plants.split(","):
         plant = load_plant(shipped(name, "plants", "--plants"))
         truth = plant_model(cfg, plant)
-        out(row(plant.name, "nominal", judged(truth, motion, nominal)))
+        out(row(plant.name, "nominal", judged(truth, plant, motion, nominal)))
         if robust is not None:
-            out(row(plant.name, "robust preset (theta1-3)", judged(truth, motion, robust)))
+            out(row(plant.name, "robust preset (theta1-3)", judged(truth, plant, motion, robust)))
         out(row(plant.name, "ZVD (nominal motion shaped)", judged(
-            truth, motion, zvd, approach=zs.approach_time, motion_end=zend)))
+            truth, plant, motion, zvd, approach=zs.approach_time, motion_end=zend)))
         first = run_on_plant(truth, plant, nominal, HOLD, run=0)
         t0 = time.perf_counter()
         ident = identify(cfg, [RecordedRun(first.trajectory, first.measurement)])
         values = ", ".join(f"{n} {ident.values[n]:.4g} +- {ident.sigma[n]:.1g}" for n in ident.names)
         id_model = build_model(ident.config)
         id_traj = plan(id_model, motion, settings).trajectory
-        out(row(plant.name, "identified (1 run) + replanned", judged(truth, motion, id_traj),
+        out(row(plant.name, "identified (1 run) + replanned", judged(truth, plant, motion, id_traj),
                 f"{values}; {time.perf_counter() - t0:.0f} s"))
         # the learning knows the tracker's noise (its datasheet: the plant file's)
         learning = LearningSettings(noise=plant.noise.end_point)

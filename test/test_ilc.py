@@ -35,10 +35,9 @@ from flexarm_ros.execution.plant import (
 )
 from flexarm_ros.identify import RecordedRun, identify
 from flexarm_ros.model import build_model
-from flexarm_ros.model.simulate import simulate_drives, time_grid
 from flexarm_ros.planner import PRESETS, plan
 from flexarm_ros.planner.ilc import Learner, LearningSettings, plant_metrics
-from flexarm_ros.trajectory import commanded, validate
+from flexarm_ros.trajectory import validate
 
 DRIVES = ("theta1", "theta2", "theta3", "theta4y")
 HOLD = 2.5  # s: the residual window (2 s) and a margin
@@ -68,8 +67,8 @@ def loop():
     costs.append(learner.cost(run.measurement))
     judged = []
     for traj in trajectories:  # the independent re-simulation: the plant, noise-free, finer h
-        t = time_grid(traj.duration + HOLD, 0.0025)
-        sim = simulate_drives(truth_model, t, *commanded(traj, t))
+        sim = run_on_plant(truth_model, plant, traj, HOLD, step=0.0025).truth
+        t = sim.t
         exact = Measurement(t, sim.theta, sim.theta_d, sim.moments, sim.P, sim.drive_names)
         judged.append({**plant_metrics(truth_model, motion, traj, sim),
                        "objective": learner.cost(exact)})

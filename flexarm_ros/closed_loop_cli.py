@@ -132,9 +132,42 @@ def cmd_identify(args: argparse.Namespace) -> int:
     text = [f"identified from {len(runs)} run(s) of {', '.join(map(str, args.runs))} (n = "
             f"{build_model(cfg).n}):"] + [f"  {line}" for line in ident.lines()]
     (out / "report.txt").write_text("\n".join(text) + "\n")
+    fit_figure(cfg, ident.config, runs[0], out / "fit.png")
     print("\n".join(text))
-    print(f"written: {out / 'flexible.yaml'}, identification.json, report.txt")
+    print(f"written: {out / 'flexible.yaml'}, identification.json, report.txt, fit.png")
     return 0
+
+
+def fit_figure(before, after, run, path: Path) -> None:
+    """Measured against simulated (the spec ``before``, the identified arm ``after``) for one
+    run: the coordinates of P less their start, and the drive efforts."""
+    from flexarm_ros.identify import simulated_signals
+    from flexarm_ros.model import build_model
+    from flexarm_ros.plots import figure
+
+    m = run.measurement
+    sims = {label: simulated_signals(build_model(c), run) for label, c in
+            (("spec", before), ("identified", after))}
+    drives = list(build_model(before).drive_names)
+    cols = [drives.index(d) for d in drives[:3]]
+    fig = figure((15, 7))
+    axes = fig.subplots(2, 3, sharex=True)
+    for k, ax in enumerate(axes[0]):
+        ax.plot(m.t, 1e3 * (m.P[:, k] - m.P[0, k]), "k.", ms=1.5, label="measured")
+        for style, (label, (P, _)) in zip(("C1--", "C0"), sims.items()):
+            ax.plot(m.t, 1e3 * (P[:, k] - m.P[0, k]), style, lw=1, label=label)
+        ax.set(title=f"P {'xyz'[k]} - its start", ylabel="mm")
+    names = list(m.drive_names)
+    for ax, c in zip(axes[1], cols):
+        ax.plot(m.t, m.efforts[:, names.index(drives[c])], "k.", ms=1.5, label="measured")
+        for style, (label, (_, M)) in zip(("C1--", "C0"), sims.items()):
+            ax.plot(m.t, M[:, c], style, lw=1, label=label)
+        ax.set(title=f"effort {drives[c]}", ylabel="N m", xlabel="t [s]")
+    axes[0][0].legend(fontsize=8)
+    for ax in axes.ravel():
+        ax.grid(alpha=0.3)
+    fig.tight_layout()
+    fig.savefig(path, dpi=90)
 
 
 def plan_options(sp: argparse.ArgumentParser) -> None:

@@ -101,6 +101,16 @@ def payload_site(cfg: ManipulatorConfig) -> Payload:
     return Payload(frame=frame, mass=0.0, com=tuple(offset))
 
 
+def simulated_signals(model: Any, run: RecordedRun) -> tuple[np.ndarray, np.ndarray]:
+    """P and the drive efforts (columns ``model.drive_names``) of ``model`` executing the run's
+    trajectory from rest, noise-free, at the run's measurement instants."""
+    m = run.measurement
+    traj = run.trajectory.reordered(model.drive_names)
+    t = time_grid(m.t[-1], model.config.integrator.step)
+    sim = simulate_drives(model, t, *commanded(traj, t))
+    return _at(m.t, t, sim.P), _at(m.t, t, sim.moments)
+
+
 def _at(t_out: np.ndarray, t: np.ndarray, a: np.ndarray) -> np.ndarray:
     """The columns of ``a`` (on ``t``) interpolated linearly at ``t_out``."""
     return np.column_stack([np.interp(t_out, t, c) for c in a.T])
@@ -134,15 +144,8 @@ class _Fit:
     def signals(self, z: np.ndarray) -> list[tuple[np.ndarray, np.ndarray]]:
         """(P, efforts) of the model with parameters z at each run's measurement instants."""
         model = plant_model(self.cfg, self.plant(z))
-        out = []
-        for run in self.runs:
-            m = run.measurement
-            traj = run.trajectory.reordered(model.drive_names)
-            t = time_grid(m.t[-1], model.config.integrator.step)
-            sim = simulate_drives(model, t, *commanded(traj, t))
-            out.append((_at(m.t, t, sim.P), _at(m.t, t, sim.moments)))
         self.evaluations += 1
-        return out
+        return [simulated_signals(model, run) for run in self.runs]
 
     def misfits(self, z: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Unweighted misfits of P (m) and the efforts (N m), all runs stacked."""

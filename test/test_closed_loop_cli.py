@@ -37,6 +37,7 @@ def test_record_identify_learn(capsys, tmp_path):
     assert main(["simulate", "--plant", "sensors_only", "--hold", "2.5", "--record", str(run)]) == 0
     assert main(["identify", str(run), "--fit", "payload", "--out", str(tmp_path / "id")]) == 0
     ident = json.loads((tmp_path / "id" / "identification.json").read_text())
+    assert (tmp_path / "id" / "fit.png").stat().st_size > 10_000
     assert abs(ident["values"]["payload"]) < 4 * ident["sigma"]["payload"] < 0.05  # kg
     capsys.readouterr()
     # the nominal motion is no plan of the full preset (no approach): learn says so

@@ -140,14 +140,19 @@ def bag_runs(bag: str | Path, drives: tuple[str, ...]) -> list[RecordedRun]:
     pose_t, P = np.asarray(pose_t), np.asarray(P, dtype=float)
     runs = []
     for number, s in sorted(done.items()):
-        if not 0 < number <= len(valid):
-            continue
+        traj = valid[number - 1] if 0 < number <= len(valid) else None
+        if (traj is None or len(traj.t) != s.get("points", len(traj.t))
+                or abs(traj.duration - s["duration_s"]) > 1e-6):
+            raise ConfigError(f"{bag}: trajectory {number} of the summaries is not the "
+                              f"{number}th valid trajectory recorded (the simulator rejected "
+                              "one this reader accepts, e.g. by its limits); give a run directory "
+                              "or a bag of accepted trajectories only")
         start, end = s["start_stamp_s"], s["start_stamp_s"] + s["executed_s"]
         keep = (joint_t >= start - 1e-9) & (joint_t <= end + 1e-9)
         at = lambda a, t=joint_t[keep]: np.column_stack([np.interp(t, pose_t, c) for c in a.T])
         m = Measurement(joint_t[keep] - start, joint[keep, 0], joint[keep, 1], joint[keep, 2],
                         at(P), drives)
-        runs.append(RecordedRun(valid[number - 1], m))
+        runs.append(RecordedRun(traj, m))
     if not runs:
         raise ConfigError(f"{bag}: no completed trajectory recorded")
     return runs

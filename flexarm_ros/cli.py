@@ -16,6 +16,7 @@ from pathlib import Path
 
 import numpy as np
 
+from flexarm_ros import closed_loop_cli
 from flexarm_ros.description.motion import load_motion
 from flexarm_ros.description.paths import default_motion_file, shipped
 from flexarm_ros.description.spec import ManipulatorConfig, load_manipulator
@@ -115,19 +116,14 @@ def write_simulation_csv(sim, path: str | Path) -> None:
 
 
 def cmd_simulate(args: argparse.Namespace) -> int:
-    from flexarm_ros.closed_loop_cli import check_plant_options, simulate_on_plant
     from flexarm_ros.execution.metrics import path_metrics, trapezoid
     from flexarm_ros.model import build_model, simulate
 
-    check_plant_options(args)
+    if args.plant or args.trajectory or args.record:  # the real arm: docs/closed_loop.md
+        return closed_loop_cli.simulate_on_plant(args)
     cfg = _model_config(args)
-    if args.step:
-        cfg = cfg.with_integrator(step=args.step)
-    model = build_model(cfg)
-    motion_file = _default_motion(args)
-    motion = load_motion(motion_file, drives=model.drive_names, prismatic=model.prismatic_drives)
-    if args.plant:  # the real arm, not the model: docs/closed_loop.md
-        return simulate_on_plant(args, cfg, motion)
+    model = build_model(cfg.with_integrator(step=args.step) if args.step else cfg)
+    motion = load_motion(_default_motion(args), drives=model.drive_names, prismatic=model.prismatic_drives)
     sim = simulate(model, motion, t_end=args.duration)
     s = path_metrics(sim.P, sim.P_rigid, trapezoid(sim.t) / sim.t[-1])  # vs the rigid arm
     if args.out:
@@ -413,6 +409,13 @@ def cmd_urdf(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_compile(args: argparse.Namespace) -> int:
+    """``flexarm compile``: :func:`flexarm_ros.warmup.compile_command`."""
+    from flexarm_ros.warmup import compile_command
+
+    return compile_command(args.force, main)
+
+
 def cmd_report(args: argparse.Namespace) -> int:
     from flexarm_ros.report import write_report
 
@@ -449,10 +452,8 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--step", type=float, help="integrator step in s (default: the config's)")
     s.add_argument("--out", help="CSV file for the time histories")
     s.add_argument("--plot", help="PNG file for a plot of P and the deflection")
-    from flexarm_ros.closed_loop_cli import add_parsers, add_plant_options
-    add_plant_options(s)
     s.set_defaults(func=cmd_simulate)
-
+    closed_loop_cli.add_parsers(sub, common, s)  # simulate --plant, learn, identify
     pl = sub.add_parser("plan", help="plan the drive corrections that compensate the flexibility")
     common(pl)
     pl.add_argument("--motion", help="motion YAML (default: motion.yaml beside the robot's spec; the "
@@ -514,7 +515,12 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("bag", help="bag directory (bags/simulator_...) or its .mcap file")
     r.add_argument("--out", help="output directory (default: BAG/report)")
     r.set_defaults(func=cmd_report)
-    add_parsers(sub, common)
+    c = sub.add_parser("compile", help="compile the model's kernels now (the set-up does it)")
+    c.add_argument("--force", action="store_true", help="run the warm-up even if cached")
+    c.set_defaults(func=cmd_compile)
+    from flexarm_ros.nodes import ros_cli  # rclpy is imported by its verbs only
+
+    ros_cli.add_parser(sub)
     return p
 
 
@@ -523,6 +529,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     args = parser.parse_args(argv)
     if getattr(args, "n", None) is not None and args.n < 0:
         parser.error(f"--n: {args.n} must be >= 0")
+    if args.func in (cmd_simulate, cmd_plan, cmd_batch, cmd_train):
+        from flexarm_ros.warmup import notice_if_cold
+
+        notice_if_cold(args.command)
     try:
         return args.func(args)
     except Exception as exc:

@@ -14,18 +14,25 @@ from flexarm_ros.description.paths import shipped
 from flexarm_ros.errors import ConfigError
 
 
-def simulate_on_plant(args: argparse.Namespace, cfg, motion) -> int:
+def simulate_on_plant(args: argparse.Namespace) -> int:
     """``flexarm simulate --plant FILE``: the motion (or ``--trajectory CSV``) executed on the
     plant; with ``--record DIR`` a run directory for ``learn`` / ``identify``."""
-    from flexarm_ros.cli import nominal_samples
+    from flexarm_ros.cli import _default_motion, _model_config, nominal_samples
+    from flexarm_ros.description.motion import load_motion
     from flexarm_ros.execution.metrics import path_metrics, trapezoid
     from flexarm_ros.execution.plant import load_plant, plant_model, run_on_plant
-    from flexarm_ros.execution.recorded import read_trajectory_csv, write_run
+    from flexarm_ros.execution.recorded import write_run
+    from flexarm_ros.trajectory import JointTrajectory
 
+    if not args.plant:
+        raise ConfigError("--trajectory/--record: give --plant FILE (the run is executed on a plant)")
+    cfg = _model_config(args)
     plant = load_plant(shipped(args.plant, "plants", "--plant"))
-    model = plant_model(cfg, plant)
+    model = plant_model(cfg.with_integrator(step=args.step) if args.step else cfg, plant)
+    motion = load_motion(_default_motion(args), drives=model.drive_names,
+                         prismatic=model.prismatic_drives)
     if args.trajectory:
-        traj = read_trajectory_csv(args.trajectory)
+        traj = JointTrajectory.from_csv(args.trajectory)
     else:
         traj = nominal_samples(model, motion)
     hold = args.hold if args.hold is not None else max(0.0, motion.simulated_time - motion.duration)
@@ -182,9 +189,10 @@ def plan_options(sp: argparse.ArgumentParser) -> None:
                     max_acceleration=None)
 
 
-def add_parsers(sub, common) -> None:
+def add_parsers(sub, common, simulate: argparse.ArgumentParser) -> None:
     """Register ``learn`` and ``identify`` on the subparsers ``sub`` (``common``: the robot
-    options of every subcommand)."""
+    options of every subcommand) and the plant options of ``simulate``."""
+    add_plant_options(simulate)
     le = sub.add_parser("learn", help="the next feedforward from the measured error of the last "
                         "run (model-based iterative learning control)")
     common(le)
@@ -230,9 +238,3 @@ def add_plant_options(s: argparse.ArgumentParser) -> None:
     s.add_argument("--run", type=int, default=0, help="with --plant: the run number (seeds its "
                    "noise)")
     s.add_argument("--rate", type=float, help="with --plant: measurement rate, Hz (default 50)")
-
-
-def check_plant_options(args: argparse.Namespace) -> None:
-    """``--trajectory`` and ``--record`` need ``--plant``."""
-    if (args.trajectory or args.record) and not args.plant:
-        raise ConfigError("--trajectory/--record: give --plant FILE (the run is executed on a plant)")

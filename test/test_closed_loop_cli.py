@@ -12,7 +12,7 @@ import pytest
 from test_jtc_rules import controller_message, execution_from_rest, validate_trajectory_msg
 
 from flexarm_ros.cli import main
-from flexarm_ros.execution.recorded import read_trajectory_csv
+from flexarm_ros.trajectory import JointTrajectory
 
 
 def _fails(argv: list[str], capsys, words: str) -> None:
@@ -43,7 +43,7 @@ def test_record_identify_learn(capsys, tmp_path):
     # the nominal motion is no plan of the full preset (no approach): learn says so
     _fails(["learn", str(run), "--out", str(tmp_path / "l")], capsys, "approach")
     assert main(["learn", str(run), "--preset", "paper", "--out", str(tmp_path / "l")]) == 0
-    traj = read_trajectory_csv(tmp_path / "l" / "trajectory.csv")
+    traj = JointTrajectory.from_csv(tmp_path / "l" / "trajectory.csv")
     msg = controller_message(traj, ["position"])
     assert validate_trajectory_msg(msg, list(traj.joint_names), ["position"]) is None
     assert execution_from_rest(msg) is None

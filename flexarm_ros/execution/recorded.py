@@ -23,8 +23,6 @@ from flexarm_ros.execution.plant import Measurement
 from flexarm_ros.identify import RecordedRun
 from flexarm_ros.trajectory import JointTrajectory
 
-KINDS = (("pos", "rad"), ("vel", "rad_s"), ("acc", "rad_s2"), ("effort", "Nm"))
-
 
 def _table(path: Path) -> tuple[list[str], np.ndarray]:
     try:
@@ -33,19 +31,6 @@ def _table(path: Path) -> tuple[list[str], np.ndarray]:
         return rows[0], np.array(rows[1:], dtype=float)
     except (OSError, IndexError, ValueError) as exc:
         raise ConfigError(f"{path}: not a readable CSV table of numbers ({exc})") from exc
-
-
-def read_trajectory_csv(path: str | Path) -> JointTrajectory:
-    """A trajectory written by :meth:`JointTrajectory.to_csv` (a plan's ``trajectory.csv``)."""
-    header, a = _table(Path(path))
-    names = [h[:-len("_pos_rad")] for h in header if h.endswith("_pos_rad")]
-    if header[:1] != ["t_s"] or not names or a.ndim != 2:
-        raise ConfigError(f"{path}: not a trajectory CSV (columns t_s, <joint>_pos_rad, ...)")
-    cols = lambda kind, unit: a[:, [header.index(f"{d}_{kind}_{unit}") for d in names]]
-    try:
-        return JointTrajectory(a[:, 0], *(cols(k, u) for k, u in KINDS), tuple(names))
-    except ValueError as exc:
-        raise ConfigError(f"{path}: {exc}") from exc
 
 
 def write_measurement(m: Measurement, path: str | Path) -> None:
@@ -87,7 +72,7 @@ def read_runs(source: str | Path, drives: tuple[str, ...]) -> list[RecordedRun]:
     a robot with the drives ``drives``."""
     p = Path(source)
     if p.is_dir() and (p / "measurement.csv").is_file():
-        traj = read_trajectory_csv(p / "trajectory.csv")
+        traj = JointTrajectory.from_csv(p / "trajectory.csv")
         return [RecordedRun(traj.reordered(drives), read_measurement(p / "measurement.csv"))]
     return bag_runs(p, drives)
 

@@ -45,6 +45,9 @@ def test_the_shipped_plants_load_and_the_issue_plant_says_what_the_issue_says():
     assert p.payload.mass == pytest.approx(0.2 * link4, rel=1e-3)  # +20 % of link 4 at P
     assert (p.noise.end_point, p.noise.joint_position) == (1e-4, 1e-4)
     assert load_plant(p.text).links == p.links  # the recorded text is the plant
+    joint = plant_model(cfg, plant_parameter("issue_21_joint"))  # a gearbox spring at theta1
+    k = list(joint.flex_names).index("theta1_elastic")
+    assert (joint.stiffness[k], joint.damping[k]) == (7.9e4, 125.0)
 
 
 def test_payload_adds_its_mass_and_deflection_scales_as_one_over_EI():

@@ -25,7 +25,13 @@ import numpy as np
 import yaml
 
 from flexarm_ros.description.fields import Fields, read_yaml
-from flexarm_ros.description.spec import ManipulatorConfig, Payload, parse_payload
+from flexarm_ros.description.spec import (
+    ElasticJoint,
+    ManipulatorConfig,
+    Payload,
+    parse_elastic_joints,
+    parse_payload,
+)
 from flexarm_ros.errors import ConfigError
 from flexarm_ros.model.simulate import Simulation, simulate_drives, time_grid
 from flexarm_ros.trajectory import JointTrajectory, commanded
@@ -66,7 +72,9 @@ class Noise:
 @dataclass(frozen=True)
 class Plant:
     """A plant description (see the module docstring). ``links``: per flexible link name (or
-    :data:`ALL_LINKS`) its :class:`LinkChange`; ``payload``: what the plant really carries
+    :data:`ALL_LINKS`) its :class:`LinkChange`; ``joints``: joint (gearbox) elasticity of
+    drives, the spec's ``flexible_joints:`` entries (they replace the spec's of the same
+    joints); ``payload``: what the plant really carries
     (replaces the spec's and the motion's; None: theirs); ``n``/``step``: its discretisation
     and integrator step (None: the spec's); ``delay``: seconds between a command's receipt and
     the drives' response; ``text``: the YAML it came from (recorded by the simulator)."""
@@ -74,6 +82,7 @@ class Plant:
     name: str = "plant"
     description: str = ""
     links: dict[str, LinkChange] = field(default_factory=dict)
+    joints: tuple[ElasticJoint, ...] = ()
     payload: Payload | None = None
     n: int | None = None
     step: float | None = None
@@ -84,8 +93,8 @@ class Plant:
 
 def parse_plant(data: Any, where: str = "plant", name: str = "plant") -> Plant:
     """A :class:`Plant` from the mapping of a plant file (every field checked, errors name it)."""
-    f = Fields(data, where, ("description", "flexible_links", "payload", "n", "step", "noise",
-                             "delay"))
+    f = Fields(data, where, ("description", "flexible_links", "flexible_joints", "payload", "n",
+                             "step", "noise", "delay"))
     links: dict[str, LinkChange] = {}
     given = f.sub("flexible_links")
     if not isinstance(given, dict):
@@ -101,8 +110,10 @@ def parse_plant(data: Any, where: str = "plant", name: str = "plant") -> Plant:
     noise = Noise(*(nf.number(k, 0.0, nonneg=True) for k in
                     ("joint_position", "joint_velocity", "joint_effort", "end_point")),
                   seed=nf.integer("seed", 0, minimum=0))
+    joints = (parse_elastic_joints(f.sub("flexible_joints"), f"{where}.flexible_joints")
+              if f.has("flexible_joints") else ())
     return Plant(
-        name=name, description=str(f.data.get("description", "")), links=links,
+        name=name, description=str(f.data.get("description", "")), links=links, joints=joints,
         payload=parse_payload(f.sub("payload"), f"{where}.payload") if f.has("payload") else None,
         n=f.integer("n", 0, minimum=1) if f.has("n") else None,
         step=f.number("step", positive=True) if f.has("step") else None,
@@ -137,8 +148,8 @@ def plant_parameter(value: str) -> Plant | None:
 
 def plant_config(cfg: ManipulatorConfig, plant: Plant) -> ManipulatorConfig:
     """The robot ``cfg`` as the plant really is: every flexible link's EI, GJ and damping
-    scaled, the plant's payload, n and integrator step. Raises ConfigError for a link the spec
-    does not have."""
+    scaled, the plant's joint elasticity, payload, n and integrator step. Raises ConfigError for
+    a link the spec does not have."""
     names = {b.name for b in cfg.links}
     unknown = sorted(set(plant.links) - names - {ALL_LINKS})
     if unknown:
@@ -153,6 +164,10 @@ def plant_config(cfg: ManipulatorConfig, plant: Plant) -> ManipulatorConfig:
                        GJ=b.beam.GJ * ch.GJ)
         links.append(replace(b, beam=beam, damping=cfg.link_settings(b).damping * ch.damping))
     cfg = replace(cfg, links=tuple(links))
+    if plant.joints:
+        given = {j.joint for j in plant.joints}
+        cfg = replace(cfg, elastic_joints=tuple(j for j in cfg.elastic_joints
+                                                if j.joint not in given) + plant.joints)
     if plant.payload is not None:
         cfg = cfg.with_payload(plant.payload)
     if plant.step is not None:

@@ -16,6 +16,7 @@ from pathlib import Path
 
 import numpy as np
 
+from flexarm_ros import closed_loop_cli
 from flexarm_ros.description.motion import load_motion
 from flexarm_ros.description.paths import default_motion_file, shipped
 from flexarm_ros.description.spec import ManipulatorConfig, load_manipulator
@@ -120,14 +121,13 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     from flexarm_ros.model import build_model, simulate
     from flexarm_ros.planner.budget import check_simulation
 
+    if args.plant or args.trajectory or args.record:  # the real arm: docs/closed_loop.md
+        return closed_loop_cli.simulate_on_plant(args)
     cfg = _model_config(args)
-    if args.step:
-        cfg = cfg.with_integrator(step=args.step)
-    model = build_model(cfg)
-    motion_file = _default_motion(args)
-    motion = load_motion(motion_file, drives=model.drive_names, prismatic=model.prismatic_drives)
+    model = build_model(cfg.with_integrator(step=args.step) if args.step else cfg)
+    motion = load_motion(_default_motion(args), drives=model.drive_names, prismatic=model.prismatic_drives)
     within_joint_limits(model, nominal_samples(model, motion), "--motion")  # before simulating
-    check_simulation(model, args.duration or motion.simulated_time, cfg.integrator.step,
+    check_simulation(model, args.duration or motion.simulated_time, model.config.integrator.step,
                      bool(args.out), 1e9 * args.memory_budget)
     sim = simulate(model, motion, t_end=args.duration)
     within_joint_limits(model, simulated_drives(sim), "simulate: the drive moments M (eq. 5)")
@@ -455,7 +455,7 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--out", help="CSV file for the time histories")
     s.add_argument("--plot", help="PNG file for a plot of P and the deflection")
     s.set_defaults(func=cmd_simulate)
-
+    closed_loop_cli.add_parsers(sub, common, s)  # simulate --plant, learn, identify
     pl = sub.add_parser("plan", help="plan the drive corrections that compensate the flexibility")
     common(pl)
     pl.add_argument("--motion", help="motion YAML (default: motion.yaml beside the robot's spec; the "

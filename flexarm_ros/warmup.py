@@ -79,9 +79,11 @@ def compile_command(force: bool, run: Callable[[list[str]], int]) -> int:
     return 0
 
 
-def notice_if_cold(command: str) -> None:
-    """One line on stderr before a command that will compile the kernels first."""
-    if kernels_cached() is False:
+def notice_if_cold(command: str, stream=None) -> None:
+    """One line on a terminal's stderr before a command that will compile the kernels first
+    (a pipe or a log gets nothing: a command's output stays what it is, one line on error)."""
+    stream = sys.stderr if stream is None else stream
+    if stream.isatty() and kernels_cached() is False:
         print(f"flexarm {command}: compiling the model's kernels first (once after an install, "
               "1-3 min; `flexarm compile` does it ahead; cached in "
-              f"{cache_location() or 'numba cache'})", file=sys.stderr, flush=True)
+              f"{cache_location() or 'numba cache'})", file=stream, flush=True)

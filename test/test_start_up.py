@@ -178,7 +178,6 @@ def test_a_cold_kernel_cache_is_told_before_the_command_compiles(tmp_path):
     """``kernels_cached`` reads numba's own cache index: an empty cache directory is cold, and
     the CLI's notice is then one line naming ``flexarm compile``; a cache holding the integrator
     compiled from this source (by a 0.05 s simulation here) is warm, and nothing is said."""
-    import contextlib
     import io
 
     from flexarm_ros.description.motion import paper_motion
@@ -187,6 +186,7 @@ def test_a_cold_kernel_cache_is_told_before_the_command_compiles(tmp_path):
     from flexarm_ros.warmup import kernels_cached, notice_if_cold
 
     probe = ("from flexarm_ros.warmup import kernels_cached, notice_if_cold; import sys; "
+             "sys.stderr.isatty = lambda: True; "  # as on a terminal: a pipe is told nothing
              "sys.stdout.write(repr(kernels_cached())); notice_if_cold('plan')")
     cold = subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True,
                           env={**os.environ, "NUMBA_CACHE_DIR": str(tmp_path / "cold")})
@@ -197,6 +197,6 @@ def test_a_cold_kernel_cache_is_told_before_the_command_compiles(tmp_path):
     simulate(build_model(paper_config().with_flexible(n=1)), paper_motion(), t_end=0.05)
     assert kernels_cached() is True
     told = io.StringIO()
-    with contextlib.redirect_stderr(told):
-        notice_if_cold("plan")
+    told.isatty = lambda: True
+    notice_if_cold("plan", told)
     assert told.getvalue() == ""

@@ -10,18 +10,23 @@ and log a progress line about once a second. Each finished plan publishes
   local, depth 1), header.stamp zero, positions/velocities/accelerations/effort (feedforward
   drive moments) for the six drives: for tools that join late (simulator, recorder, Foxglove);
 * with ``controller_name`` set, the trajectory for a ``joint_trajectory_controller`` on
-  ``/<controller_name>/joint_trajectory``, reliable and volatile as the controller subscribes,
-  sent once as soon as the controller's subscription is matched (also when it starts after the
-  plan) and again on every ``~/execute``. It carries positions, velocities and accelerations and
-  no effort (the controller refuses effort unless its command interface is ``effort``;
-  ``include_effort: true`` adds it for such controllers). The feedforward moments go at the same
-  moments on ``feedforward_topic`` (a JointTrajectory with effort only, same times);
+  ``/<controller_name>/joint_trajectory`` (positions, velocities, accelerations; effort only with
+  ``include_effort``) and its feedforward moments on ``feedforward_topic``: to every subscriber
+  at once, to every one that joins later while the arm rests at its start, and on ``~/execute``
+  (:mod:`flexarm_ros.nodes.delivery`);
 * a summary (``std_msgs/String``, JSON; latched) on ``~/plan_summary`` and one log line: motion,
   objective before/after, reduction, evaluations, wall time.
 
 Every request gets exactly one outcome on ``~/plan_summary``: ``"status"`` is ``done``,
 ``failed`` (with ``error``), ``preempted`` (a newer request replaced it, as a new goal replaces
-the running one in ``joint_trajectory_controller``) or ``cancelled`` (``~/cancel``).
+the running one in ``joint_trajectory_controller``), ``cancelled`` (``~/cancel``) or
+``interrupted`` (the node was stopped, SIGINT/SIGTERM). Its state, last figures and rejections
+count go on ``/diagnostics`` (:mod:`flexarm_ros.nodes.diagnostics`).
+
+Every request is planned from where the arm rests (``joint_states_topic``; a request while it
+moves is refused; :mod:`flexarm_ros.nodes.arm_state`): ``~/replan``, tasks, filter mode and a
+new plan on ``~/execute`` (the arm elsewhere than the latest plan's start) approach the motion's
+start from there; a ``~/goal`` starts there (goals are ends).
 
 Requests: the ``~/replan`` service (``std_srvs/Trigger``) plans the motion and settings of the
 *current* parameters (change them first with the parameter API; invalid values are refused at
@@ -58,9 +63,10 @@ from typing import Any
 import numpy as np
 from nav_msgs.msg import Path as PathMsg
 from rcl_interfaces.msg import SetParametersResult
+from rclpy.duration import Duration
 from rclpy.node import Node
 from rclpy.parameter import Parameter
-from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.qos import QoSProfile
 from std_msgs.msg import String
 from std_srvs.srv import Trigger
 from trajectory_msgs.msg import JointTrajectory as JointTrajectoryMsg
@@ -70,6 +76,9 @@ from flexarm_ros.errors import ConfigError
 from flexarm_ros.execution.jobs import Job, JobQueue, Outcome, Submitted
 from flexarm_ros.execution.validation import TrajectoryRejectedError, msg_to_trajectory
 from flexarm_ros.model import RfeModel, build_model
+from flexarm_ros.nodes.arm_state import ArmMovingError, approach_settings, reanchor, start_of
+from flexarm_ros.nodes.delivery import DELIVERY_PARAMETERS, ArmWatch, ControllerDelivery
+from flexarm_ros.nodes.diagnostics import DiagnosticsPublisher, NodeStatus
 from flexarm_ros.nodes.messages import to_json, trajectory_to_msg
 from flexarm_ros.nodes.motions import (
     MAX_DURATION_S,
@@ -109,13 +118,6 @@ from flexarm_ros.planner.path_compensation import (
 from flexarm_ros.planner.settings import DEFAULT_PRESET, corrected_drives, settings_with_overrides
 from flexarm_ros.planner.tasks import TaskError, build_reference, parse_task, task_from_points
 
-CONTROLLER_QOS = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
-                            durability=DurabilityPolicy.VOLATILE)
-"""What ``joint_trajectory_controller`` subscribes with (system default: reliable, volatile)."""
-
-MATCH_POLL_S = 0.1
-"""How often the controller topic is checked for a newly matched subscription."""
-
 PARAMETERS = (
     Param("manipulator_config", "", "flexible-link spec YAML (names its URDF); '' = the paper arm's"),
     Param("robot_description", "", "the robot's URDF text (as robot_state_publisher takes it); '' "
@@ -152,13 +154,6 @@ PARAMETERS = (
           read_only=True),
     Param("nominal_topic", "/flexarm/nominal_trajectory", "uncompensated trajectory (latched)",
           read_only=True),
-    Param("controller_name", "", "joint_trajectory_controller to deliver to: publishes on "
-          "/<controller_name>/joint_trajectory (reliable, volatile) once it is matched and on "
-          "~/execute; '' = none", read_only=True),
-    Param("include_effort", False, "put the feedforward moments in the controller's message too "
-          "(only for a controller with the effort command interface)", read_only=True),
-    Param("feedforward_topic", "/flexarm/feedforward", "feedforward drive moments (effort only, "
-          "same times), sent with every controller delivery (reliable, volatile)", read_only=True),
     Param("max_goal_bytes", 65536, "longest ~/goal text accepted, bytes", read_only=True,
           low=64, high=10_000_000),
     Param("max_goal_depth", 16, "deepest nesting of a goal's YAML/JSON", read_only=True,
@@ -184,7 +179,7 @@ PARAMETERS = (
     Param("path_max_velocity", 0.5, "speed limit of P along a ~/path, m/s", low=1e-6, high=1e3),
     Param("path_max_acceleration", 0.5, "acceleration limit of P along a ~/path, m/s^2",
           low=1e-6, high=1e4),
-)
+) + DELIVERY_PARAMETERS
 
 
 class PlannerNode(Node):
@@ -213,14 +208,10 @@ class PlannerNode(Node):
             JointTrajectoryMsg, self.get_parameter("nominal_topic").value, LATCHED)
         self._summary_pub = rec.publisher(String, "~/plan_summary", LATCHED)
         self._rejection_pub = rec.publisher(String, "~/rejections", QoSProfile(depth=depth))
-        self._controller_pub = self._feedforward_pub = None
-        controller = self.get_parameter("controller_name").value.strip("/")
-        if controller:
-            self._controller_pub = rec.publisher(
-                JointTrajectoryMsg, f"/{controller}/joint_trajectory", CONTROLLER_QOS)
-            self._feedforward_pub = rec.publisher(
-                JointTrajectoryMsg, self.get_parameter("feedforward_topic").value, CONTROLLER_QOS)
-            self._match_timer = self.create_timer(MATCH_POLL_S, self._deliver_when_matched)
+        self.status = NodeStatus("planner")
+        self._diagnostics = DiagnosticsPublisher(self, self.status, "flexarm")
+        self.arm = ArmWatch(self, rec, lambda: build_model(manipulator_from(self._values())))
+        self._delivery = ControllerDelivery.of(self, rec, self.arm.not_at_start)
         rec.subscription(String, "~/goal", self._on_goal, QoSProfile(depth=depth))
         self._max_points = int(self.get_parameter("max_points").value)
         max_bytes = int(self.get_parameter("max_message_bytes").value)
@@ -248,18 +239,25 @@ class PlannerNode(Node):
         return values
 
     def _request(self, values: dict[str, Any], source: str, motion: Motion | None = None,
-                 label: str = "", model: RfeModel | None = None) -> PlanRequest:
+                 label: str = "", model: RfeModel | None = None,
+                 pose: np.ndarray | None = None) -> PlanRequest:
         """Build (and so validate) a plan request with its model (built here once unless
-        given); raises ConfigError naming the parameter."""
+        given), approaching the motion's start from the arm's ``pose``; raises ConfigError
+        naming the parameter."""
         model = model or build_model(manipulator_from(values))  # ~10 ms, once per request
         cfg = model.config
         if motion is None:
             motion, label = motion_from(values, self._bounds, model.drive_names,
                                         model.prismatic_drives)
-        settings = settings_from(values)
-        corrected_drives(model, settings)  # a preset's drive the robot lacks: refused here
+        plain = settings_from(values)
+        corrected_drives(model, plain)  # a preset's drive the robot lacks: refused here
+        settings = approach_settings(plain, start_of(motion, model.drive_names), pose,
+                                     model.drive_names, model.prismatic_drives)
         learned = None
         if values["method"] in LEARNED_METHODS:
+            if settings is not plain:
+                raise ConfigError("method: the learned planner plans from the motion's start, "
+                                  "and the arm rests elsewhere; send the motion as a ~/goal")
             learned = self._learned.get(values, cfg, motion)
         return PlanRequest(model, motion, label, settings, source, learned=learned)
 
@@ -276,16 +274,17 @@ class PlannerNode(Node):
         """One-shot: the first plan (``plan_on_start``), once the node spins."""
         self._start_timer.cancel()
         try:
-            self._submit(self._request(self._values(), "start"))
+            self._submit(self._from_here(self._values(), "start"))
         except ConfigError as err:  # e.g. the motion file vanished since the start check
             self.get_logger().error(f"no plan at start: {err}")
 
     def _on_replan(self, _request: Trigger.Request, response: Trigger.Response) -> Trigger.Response:
         """``~/replan``: queue a plan of the current parameters; answer at once."""
         try:
-            req = self._request(self._values(), "replan")
+            req = self._from_here(self._values(), "replan")
         except ConfigError as err:
-            response.success, response.message = False, f"invalid parameters: {err}"
+            moving = isinstance(err, ArmMovingError)
+            response.success, response.message = False, f"{'' if moving else 'invalid parameters: '}{err}"
             return response
         response.success, response.message = self._submit(req)
         return response
@@ -305,11 +304,19 @@ class PlannerNode(Node):
             model = build_model(manipulator_from(values))
             motion, label = motion_from_text(msg.data, self._bounds, model.drive_names,
                                              model.prismatic_drives)
-            req = self._request(values, "goal", motion, label, model)
+            req = self._from_here(values, "goal", model, lambda pose, source: self._request(
+                values, source, reanchor(motion, pose, model.drive_names), label, model, pose))
         except ConfigError as err:
             self._reject(str(err), msg.data)
             return
         self._submit(req)
+
+    def _from_here(self, values: dict[str, Any], source: str, model: RfeModel | None = None,
+                   make: Any = None) -> PlanRequest:
+        """``make(pose, source)`` (default: the parameters' motion) from the arm's pose."""
+        model = model or build_model(manipulator_from(values))
+        return self.arm.request(model, make or (
+            lambda pose, src: self._request(values, src, model=model, pose=pose)), source)
 
     def _oversize(self, topic: str, limit: int) -> Any:
         """The refusal of a ``topic`` sample larger than ``max_message_bytes`` (not decoded)."""
@@ -324,14 +331,17 @@ class PlannerNode(Node):
         """Log a refused goal and publish the reason on ``~/rejections``."""
         reason = quote(reason, 500)
         self.get_logger().warning(f"{source} rejected: {reason}")
+        self.status.count("rejections", warning=f"{source} rejected: {quote(reason, 80)}")
         self._rejection_pub.publish(String(data=to_json(
             {"reason": reason, "source": source, "data": quote(data)})))
 
     # -- tasks in space and filter mode ---------------------------------------------------
     def _spatial_settings(self, values: dict[str, Any], reference: Any, hold: float,
-                          task_limits: tuple[float, float] | None = None) -> PlanSettings:
+                          task_limits: tuple[float, float] | None, model: RfeModel,
+                          pose: Any) -> PlanSettings:
         """The task preset for ``reference`` with the parameters that are set (drive limits:
-        the task's, else the node's, else the preset's)."""
+        the task's, else the node's, else the preset's), approaching its start from the arm's
+        ``pose`` (of ``model``'s drives)."""
         vel, acc = task_limits or (0.0, 0.0)
         vel = vel if 0 < vel < float("inf") else values["max_velocity"]
         acc = acc if 0 < acc < float("inf") else values["max_acceleration"]
@@ -340,17 +350,22 @@ class PlannerNode(Node):
             "max_velocity": vel if vel > 0 else None, "max_acceleration": acc if acc > 0 else None,
             "max_evaluations": set_value(values, "max_evaluations"),
             "sample_rate": set_value(values, "sample_rate")})
-        return settings_with_overrides(task_settings(reference, hold, base),
-                                       {"knots": set_value(values, "knots")})
+        settings = settings_with_overrides(task_settings(reference, hold, base),
+                                           {"knots": set_value(values, "knots")})
+        return approach_settings(settings, start_of(reference, model.drive_names), pose,
+                                 model.drive_names, model.prismatic_drives)
 
     def _submit_spatial(self, source: str, label: str, work: Any) -> None:
-        """Queue a task/filter job; ``work(model, values, progress)`` -> (result, extras)."""
+        """Queue a task/filter job; ``work(model, values, pose, progress)`` -> (result,
+        extras), ``pose`` where the arm rests."""
         values = self._values()
+
+        def make(pose: Any, src: str) -> PlanRequest:
+            return PlanRequest(model, None, label, settings_from(values), src,
+                               spatial=lambda m, progress: work(m, values, pose, progress))
         try:
-            req = PlanRequest(build_model(manipulator_from(values)), None, label,
-                              settings_from(values),
-                              source, spatial=lambda model, progress: work(model, values,
-                                                                          progress))
+            model = build_model(manipulator_from(values))
+            req = self._from_here(values, source, model, make)
         except ConfigError as err:
             self._reject(str(err), label, source)
             return
@@ -366,9 +381,11 @@ class PlannerNode(Node):
             return
         names = list(msg.joint_names)
 
-        def work(model: Any, values: dict[str, Any], progress: Any) -> tuple[PlanResult, dict]:
+        def work(model: Any, values: dict[str, Any], pose: Any, progress: Any,
+                 ) -> tuple[PlanResult, dict]:
             hold = float(values["filter_hold"])
-            settings = self._spatial_settings(values, reference_from_trajectory(model, traj), hold)
+            settings = self._spatial_settings(values, reference_from_trajectory(model, traj), hold,
+                                              None, model, pose)
             out, p = compensate_trajectory(model, traj, hold=hold, settings=settings,
                                            progress=progress)
             return replace(p.result, trajectory=out.reordered(names)), p.summary()["path_metrics"]
@@ -405,10 +422,12 @@ class PlannerNode(Node):
         self._submit_task(task, "task", task.description or f"task of {len(task.commands)} motions")
 
     def _submit_task(self, task: Any, source: str, label: str) -> None:
-        def work(model: Any, values: dict[str, Any], progress: Any) -> tuple[PlanResult, dict]:
+        def work(model: Any, values: dict[str, Any], pose: Any, progress: Any,
+                 ) -> tuple[PlanResult, dict]:
             reference = build_reference(model, task).reference()
             settings = self._spatial_settings(values, reference, task.hold,
-                                              (task.max_velocity, task.max_acceleration))
+                                              (task.max_velocity, task.max_acceleration),
+                                              model, pose)
             p = plan_path(model, reference, hold=task.hold, settings=settings, progress=progress)
             return p.result, p.summary()["path_metrics"]
 
@@ -445,16 +464,20 @@ class PlannerNode(Node):
         reports (which stop it when asked to) and log."""
         req = job.request
         self.get_logger().info(f"plan {job.number} ({req.source}) started: {req.label}")
+        self.status.set("planning", plan=job.number, source=req.source, motion=req.label)
         return run_request(req, self._progress(job),
                            lambda text: self.get_logger().warning(f"plan {job.number}: {text}"))
 
     def _on_outcome(self, job: Job[PlanRequest], outcome: Outcome) -> None:
         """Publish a plan's outcome: the trajectories and summary of a finished one, the
-        summary of one that failed or was stopped. Nothing once shutting down (publishing may
-        fail, nobody listens)."""
-        if self.jobs.closed:
-            return
+        summary of one that failed or was stopped. Once shutting down (SIGINT, SIGTERM) only
+        the summary, status ``interrupted`` (see :meth:`destroy_node`)."""
         req = job.request
+        self.status.set("idle")
+        if self.jobs.closed:
+            self._stopped(job, "interrupted", "the planner node was shut down (SIGINT/SIGTERM) "
+                          + ("while planning" if outcome.started else "before the plan started"))
+            return
         if outcome.status == "done":
             if req.spatial is not None:
                 result, extras = outcome.result
@@ -484,8 +507,8 @@ class PlannerNode(Node):
         self._trajectory_pub.publish(trajectory_to_msg(a.trajectory))
         with self._lock:
             self._latest = Delivery(job.number, a)
-        if self._controller_pub is not None:
-            self._deliver_when_matched()
+        if self._delivery is not None:
+            self._delivery.offer(job.number, a.trajectory)
         self.get_logger().info(f"plan {job.number} ({req.source}) done: {req.label}: learned, "
                                f"inference {1e3 * a.inference_time:.1f} ms")
         self._summary_pub.publish(String(data=to_json(
@@ -495,6 +518,8 @@ class PlannerNode(Node):
         """Publish the summary of a plan that did not finish (``status`` and why)."""
         if status != "failed":
             self.get_logger().info(f"plan {job.number} ({job.request.source}) {status}: {reason}")
+        else:
+            self.status.set(warning=f"plan {job.number} failed: {quote(reason, 80)}")
         self._summary_pub.publish(String(data=to_json(
             stopped_summary(job.number, job.request, status, reason))))
 
@@ -507,13 +532,17 @@ class PlannerNode(Node):
         self._trajectory_pub.publish(trajectory_to_msg(result.trajectory))
         with self._lock:
             self._latest = Delivery(number, result)
-        if self._controller_pub is not None:
-            self._deliver_when_matched()
+        if self._delivery is not None:
+            self._delivery.offer(number, result.trajectory)
         topics = {"trajectory_topic": self._trajectory_pub.topic,
                   "nominal_topic": self._nominal_pub.topic,
-                  "controller_topic": (None if self._controller_pub is None
-                                       else self._controller_pub.topic)}
+                  "controller_topic": None if self._delivery is None else self._delivery.topic}
         summary = done_summary(number, req, result, topics, extras)
+        after = result.metrics_after
+        self.status.set(warning="", last_plan=number, objective_after=result.objective_after,
+                        reduction_percent=summary["reduction_percent"],
+                        **{k: after[k] for k in ("rms_3d_error_m", "peak_residual_deflection_m")
+                           if k in after})
         self.get_logger().info(
             f"plan {number} ({req.source}) done: {req.label}: objective {summary['objective']} "
             f"F {result.objective_before:.4g} -> {result.objective_after:.4g} "
@@ -521,57 +550,42 @@ class PlannerNode(Node):
             f"{result.wall_time:.2f} s")
         self._summary_pub.publish(String(data=to_json(summary)))
 
-    # -- delivery to a joint_trajectory_controller -----------------------------------------
-    def _deliver_when_matched(self) -> None:
-        """Send the latest plan to the controller once its subscription is matched."""
-        with self._lock:
-            latest = self._latest
-            due = (latest is not None and not latest.delivered
-                   and self._controller_pub.get_subscription_count() > 0)
-            if due:
-                latest.delivered = True
-        if due:
-            self._deliver(latest)
-
-    def _deliver(self, latest: Delivery) -> None:
-        """Publish plan ``latest`` on the controller topic and its moments on the feedforward
-        topic (same times)."""
-        traj = latest.result.trajectory
-        self._controller_pub.publish(trajectory_to_msg(
-            traj, effort=bool(self.get_parameter("include_effort").value)))
-        self._feedforward_pub.publish(trajectory_to_msg(traj, kinematics=False))
-        self.get_logger().info(
-            f"plan {latest.number} sent to {self._controller_pub.topic} "
-            f"({self._controller_pub.get_subscription_count()} subscriber(s)), moments on "
-            f"{self._feedforward_pub.topic}")
-
+    # -- delivery (:mod:`flexarm_ros.nodes.delivery`) -------------------------------------
     def _on_execute(self, _request: Trigger.Request, response: Trigger.Response) -> Trigger.Response:
         """``~/execute``: send the latest plan again (to the controller, or on the latched
-        trajectory topic when there is no ``controller_name``)."""
+        trajectory topic when there is no ``controller_name``); if the arm is not at its start,
+        plan that request again from where the arm is (sent when done)."""
         with self._lock:
             latest = self._latest
-            if latest is not None:
-                latest.delivered = True
         if latest is None:
             response.success, response.message = False, "no plan yet: call ~/replan or send a ~/goal"
             return response
-        if self._controller_pub is None:
-            self._trajectory_pub.publish(trajectory_to_msg(latest.result.trajectory))
-            response.success = True
-            response.message = (f"plan {latest.number} published again on "
-                                f"{self._trajectory_pub.topic}")
+        reason = self.arm.not_at_start(latest.result.trajectory)
+        if reason is not None:
+            try:
+                req = self.arm.request_again("execute")
+            except ConfigError as err:
+                response.success, response.message = False, f"{reason}; no new plan: {err}"
+                return response
+            ok, message = self._submit(req)
+            response.success = ok
+            response.message = (f"plan {latest.number}: {reason}; {message}: the same request "
+                                "from where the arm is, sent when done")
             return response
-        matched = self._controller_pub.get_subscription_count()
-        self._deliver(latest)
-        response.success = matched > 0
-        response.message = (f"plan {latest.number} sent to {self._controller_pub.topic} "
-                            f"({matched} subscriber(s))")
+        if self._delivery is not None:
+            response.success, response.message = self._delivery.resend()
+            return response
+        self._trajectory_pub.publish(trajectory_to_msg(latest.result.trajectory))
+        response.success = True
+        response.message = f"plan {latest.number} published again on {self._trajectory_pub.topic}"
         return response
 
     # -- shutdown --------------------------------------------------------------------------
     def destroy_node(self) -> None:
-        """Stop a running plan (at its next progress report), close the bag, destroy."""
+        """Stop a running plan (at its next progress report; its summary says
+        ``interrupted`` and is awaited by the subscribers, up to 2 s), close the bag, destroy."""
         self.jobs.close("shutdown")
+        self._summary_pub.publisher.wait_for_all_acked(Duration(seconds=2.0))
         self.recorder.close()
         super().destroy_node()
 

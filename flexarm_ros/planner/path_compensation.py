@@ -154,7 +154,7 @@ def plan_path(model: RfeModel, reference: Reference, *, hold: float,
     result = plan(model, reference, settings, progress=progress, initial=initial)
     planning_time = time.perf_counter() - start
     # the same scoring for the two baselines (no approach: they start where they rest)
-    still = replace(settings, approach_time=0.0)
+    still = replace(settings, approach_time=0.0, approach_from=())
     variants = {}
     for name, ref in (("uncompensated", reference),
                       ("static", statically_compensated(reference, times, offsets))):

@@ -42,6 +42,7 @@ from typing import Any
 import numpy as np
 
 from flexarm_ros.description.motion import Motion
+from flexarm_ros.errors import ConfigError
 from flexarm_ros.execution.metrics import path_metrics, residual_metrics, rest_state, trapezoid
 from flexarm_ros.model.drives import drive_arrays
 from flexarm_ros.model.rfe import RfeModel
@@ -78,6 +79,23 @@ def nominal_drives(motion: Motion | Reference, t: np.ndarray, drives: tuple[str,
     return motion.drives(t) if isinstance(motion, Reference) else drive_arrays(motion, t, drives)
 
 
+def approach_offset(delta: np.ndarray, t: np.ndarray, ta: float,
+                    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The offset of the nominal drives from the motion's start during an approach from
+    another rest pose (``delta`` = that pose minus the motion's start, one per drive), and its
+    rate and acceleration (K, drives) at the grid times ``t`` (0 = start of the approach):
+    delta (1 - s(t / ta)) with the minimum-jerk quintic s = 10 u^3 - 15 u^4 + 6 u^5, at rest at
+    both ends (zero rate and acceleration), delta before 0 and zero after ``ta``."""
+    u = np.clip(np.asarray(t, dtype=float) / ta, 0.0, 1.0)[:, None]
+    inside = (t >= 0) & (t <= ta)
+    s = u**3 * (10 - 15 * u + 6 * u**2)
+    s_d = 30 * u**2 * (1 - u) ** 2 / ta
+    s_dd = 60 * u * (1 - u) * (1 - 2 * u) / ta**2
+    d = np.asarray(delta, dtype=float)[None, :]
+    return d * (1 - s), np.where(inside[:, None], -d * s_d, 0.0), \
+        np.where(inside[:, None], -d * s_dd, 0.0)
+
+
 class Problem:
     """The compensation problem on a fixed time grid: decision vector -> simulation -> errors.
 
@@ -94,8 +112,7 @@ class Problem:
         h = settings.step or model.config.integrator.step
         self.t = time_grid(self.t_end + settings.residual_time, h)
         self.drive_names = tuple(model.drive_names)
-        self.theta0, self.theta0_d, self.theta0_dd = nominal_drives(motion, self.t - self.ta,
-                                                                    self.drive_names)
+        self.theta0, self.theta0_d, self.theta0_dd = self.nominal(self.t)
         self.columns = [self.drive_names.index(d) for d in corrected_drives(model, settings)]
         n3 = settings.knots
         # a pinned zero at spline_start (the paper's t0, or the start of the approach)
@@ -132,6 +149,21 @@ class Problem:
         self.start = time.perf_counter()
 
     # --- decision vector -> drive arrays
+    def nominal(self, t: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """alpha^(i,0), its rate and acceleration (K, drives) on this problem's times ``t`` (0 =
+        start of the approach): the motion from ``ta`` on; before, at rest at its start or, with
+        ``approach_from``, moving from that pose to the start (:func:`approach_offset`)."""
+        th, th_d, th_dd = nominal_drives(self.motion, t - self.ta, self.drive_names)
+        start = self.settings.approach_from
+        if not start:
+            return th, th_d, th_dd
+        if len(start) != len(self.drive_names):
+            raise ConfigError(f"plan.approach_from: {len(start)} positions; give one per drive "
+                              f"{list(self.drive_names)}")
+        at_start = nominal_drives(self.motion, np.zeros(1), self.drive_names)[0][0]
+        off, off_d, off_dd = approach_offset(np.asarray(start) - at_start, t, self.ta)
+        return th + off, th_d + off_d, th_dd + off_dd
+
     def _basis(self, t: np.ndarray, boundary: str, blend: float = 0.0) -> np.ndarray:
         """The spline basis on ``t`` for the free values (without the pinned zero)."""
         B = spline_basis(self.nodes, t, boundary, blend)
@@ -183,7 +215,7 @@ class Problem:
         drive moments of a simulation of this trajectory)."""
         rate = self.settings.sample_rate
         t = sample_times(self.t_end, rate)
-        th, th_d, th_dd = nominal_drives(self.motion, t - self.ta, self.drive_names)
+        th, th_d, th_dd = self.nominal(t)
         blend = 0.0 if as_optimised or self.settings.boundary == "rest" else self.settings.blend_time
         c, cd, cdd = self.corrections(x, self._basis(t, self.settings.boundary, blend))
         eff = np.zeros_like(th) if efforts is None else efforts(t)

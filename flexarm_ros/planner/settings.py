@@ -45,6 +45,12 @@ class PlanSettings:
       to a pre-compensated start; the trajectory then begins where the arm rests, and the
       objective starts with the motion. With 0 and ``rest`` the start value is free instead (the
       arm must already rest at the corrected start).
+    approach_from: the drive positions (rad; m for a prismatic drive; one per drive in the
+      model's drive order) at which the arm rests before the approach; empty: the motion's
+      start pose. Given, the nominal drives move from there to the motion's start during the
+      approach (the quintic 10 s^3 - 15 s^4 + 6 s^5, s = t / approach_time, at rest at both
+      ends), so the trajectory begins where the arm is (a planner node planning from the
+      robot's current state); needs ``approach_time`` > 0.
     limits: drive velocity/acceleration limits, enforced by a penalty and checked at the end.
     jacobian: least squares' Jacobian: ``sensitivities`` (exact, forward sensitivities through
       the integrator, :meth:`Problem.jacobian`: one pass instead of one simulation per value)
@@ -75,6 +81,7 @@ class PlanSettings:
     residual_time: float = 2.0
     residual_weight: float = 10.0
     approach_time: float = 0.0
+    approach_from: tuple[float, ...] = ()
     max_evaluations: int = 2000
     tolerance: float = 1e-6  # relative change of F that ends the search
     x_tolerance: float = 1e-5  # rad, simplex size (Nelder-Mead) / step (least squares)
@@ -100,6 +107,10 @@ class PlanSettings:
             (self.residual_time >= 0, "residual_time", ">= 0 s"),
             (self.approach_time >= 0 and (self.approach_time == 0 or self.boundary == "rest"),
              "approach_time", ">= 0 s, and 0 unless boundary is 'rest'"),
+            (isinstance(self.approach_from, tuple)
+             and all(math.isfinite(v) for v in self.approach_from)
+             and (not self.approach_from or self.approach_time > 0), "approach_from",
+             "finite drive positions, and empty unless approach_time > 0"),
             (self.max_evaluations >= 1, "max_evaluations", ">= 1"),
             (self.step is None or self.step > 0, "step", "> 0 s"),
             (self.tangent_interval >= 0, "tangent_interval", ">= 0 s"),
@@ -131,6 +142,7 @@ def settings_from_dict(data: Mapping[str, Any]) -> PlanSettings:
     known = {f.name for f in fields(PlanSettings)}
     d = {k: v for k, v in d.items() if k in known}
     d["drives"] = tuple(d["drives"])
+    d["approach_from"] = tuple(float(v) for v in d.get("approach_from", ()))
     return PlanSettings(**d, limits=Limits(unlimited(lim["velocity"]),
                                            unlimited(lim["acceleration"])))
 

@@ -12,7 +12,7 @@ volatile publisher cannot address one subscriber: every sample goes to every mat
 * sends a finished plan at once to every matched subscriber (positions, velocities,
   accelerations; effort only with ``include_effort``), and its feedforward moments on
   ``feedforward_topic`` (effort only, same times);
-* watches the compatible subscribers of the controller topic (reliable and volatile, by
+* watches the compatible subscribers of the controller topic (all but transient local, by
   endpoint GID, so a controller that restarts between two looks is a new one) and sends the
   latest plan again whenever a new one is matched -- **but only while the arm rests at that
   plan's start** (``ready``, from the followed joint states). ``joint_trajectory_controller``
@@ -39,7 +39,8 @@ from sensor_msgs.msg import JointState
 from trajectory_msgs.msg import JointTrajectory as JointTrajectoryMsg
 
 from flexarm_ros.errors import ConfigError
-from flexarm_ros.nodes.arm_state import ArmFollower, resting_pose, start_reason
+from flexarm_ros.nodes.arm_state import ArmFollower, moving_reason, resting_pose, start_reason
+from flexarm_ros.nodes.diagnostics import NodeStatus
 from flexarm_ros.nodes.messages import trajectory_to_msg
 from flexarm_ros.nodes.parameters import Param
 from flexarm_ros.nodes.recording import NodeRecorder
@@ -80,9 +81,13 @@ class ArmWatch:
     is the robot of the current parameters. Remembers the latest request's maker, so that
     ``~/execute`` can plan it again from elsewhere (:meth:`request_again`)."""
 
-    def __init__(self, node: Node, recorder: NodeRecorder, model: Callable[[], Any]) -> None:
+    def __init__(self, node: Node, recorder: NodeRecorder, model: Callable[[], Any],
+                 status: NodeStatus) -> None:
         self._node = node
         self._model = model
+        self._status = status
+        self._drives = tuple(model().drive_names)
+        self._resting: bool | None = None
         self._latest: tuple[Any, Callable[[np.ndarray | None, str], Any]] | None = None
         self.follower = ArmFollower()
         self._said_no_state = False
@@ -92,8 +97,21 @@ class ArmWatch:
                                   QoSProfile(depth=10))
 
     def _on_joint_state(self, msg: JointState) -> None:
+        """Follow the arm; the status says when it came to rest or started moving (``arm``,
+        ``arm_since_s``: the joint state's stamp)."""
         if (warning := self.follower.update(msg.name, msg.position, msg.velocity)) is not None:
             self._node.get_logger().warning(warning)
+        try:
+            pose = self.follower.pose(self._drives)
+        except ConfigError:
+            return
+        if pose is None:
+            return
+        resting = moving_reason(pose, self._drives, self._param("rest_velocity")) is None
+        if resting != self._resting:
+            self._resting = resting
+            stamp = msg.header.stamp.sec + 1e-9 * msg.header.stamp.nanosec
+            self._status.set(arm="resting" if resting else "moving", arm_since_s=stamp)
 
     def _param(self, name: str) -> Any:
         return self._node.get_parameter(name).value
@@ -102,6 +120,7 @@ class ArmWatch:
         """Where the arm rests (:class:`~flexarm_ros.nodes.arm_state.ArmMovingError` while it
         moves); None, said once, before the first joint state: plans then start at the
         motion's start."""
+        self._drives = tuple(model.drive_names)
         pose = resting_pose(self.follower, model.drive_names, self._param("rest_velocity"))
         if pose is None and not self._said_no_state:
             self._said_no_state = True
@@ -169,14 +188,12 @@ class ControllerDelivery:
         self._timer = node.create_timer(MATCH_POLL_S, self._poll)
 
     def _subscribers(self) -> set[bytes]:
-        """GIDs of the subscriptions the publisher can serve (reliable, volatile)."""
-        out = set()
-        for info in self._node.get_subscriptions_info_by_topic(self.topic):
-            qos = info.qos_profile
-            if (qos.reliability == ReliabilityPolicy.RELIABLE
-                    and qos.durability == DurabilityPolicy.VOLATILE):
-                out.add(bytes(info.endpoint_gid))
-        return out
+        """GIDs of the subscriptions the publisher can serve: all but transient-local ones
+        (incompatible with a volatile publisher). Reliability is not asked for: Fast DDS
+        reports a system-default subscription (JTC's) as best effort."""
+        return {bytes(info.endpoint_gid)
+                for info in self._node.get_subscriptions_info_by_topic(self.topic)
+                if info.qos_profile.durability != DurabilityPolicy.TRANSIENT_LOCAL}
 
     def offer(self, number: int, trajectory: JointTrajectory) -> None:
         """A new plan: send it to every subscriber now (and to those that join)."""

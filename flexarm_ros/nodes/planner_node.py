@@ -210,7 +210,7 @@ class PlannerNode(Node):
         self._rejection_pub = rec.publisher(String, "~/rejections", QoSProfile(depth=depth))
         self.status = NodeStatus("planner")
         self._diagnostics = DiagnosticsPublisher(self, self.status, "flexarm")
-        self.arm = ArmWatch(self, rec, lambda: build_model(manipulator_from(self._values())))
+        self.arm = ArmWatch(self, rec, lambda: build_model(manipulator_from(self._values())), self.status)
         self._delivery = ControllerDelivery.of(self, rec, self.arm.not_at_start)
         rec.subscription(String, "~/goal", self._on_goal, QoSProfile(depth=depth))
         self._max_points = int(self.get_parameter("max_points").value)

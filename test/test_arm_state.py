@@ -111,7 +111,8 @@ def test_a_goal_is_re_anchored_at_the_pose_and_keeps_its_ends():
     motion = paper_motion()  # theta1 0 -> 90, theta2 45 -> 50, theta3 0, theta4y 135
     goal = replace(motion, drives={**motion.drives, "theta3": DriveSpec(start=math.radians(10))})
     pose = np.radians([30.0, 40.0, 0.0, 0.0, 135.0, 0.0])
-    anchored = reanchor(goal, pose, DRIVES)
+    anchored, label = reanchor(goal, pose, DRIVES, "the goal")
+    assert label == "from the arm's pose: theta1 30->90 deg, theta2 40->50 deg, theta3 0->10 deg in 5 s"
     t = np.array([0.0, goal.duration])
     q = drive_arrays(anchored, t, DRIVES)[0]
     ends = np.radians([90.0, 50.0, 10.0, 0.0, 135.0, 0.0])
@@ -123,7 +124,10 @@ def test_a_goal_is_re_anchored_at_the_pose_and_keeps_its_ends():
         law="table", samples=((0.0, 0.7), (1.0, 0.8)))})
     with pytest.raises(ConfigError, match="theta2: a table"):
         reanchor(table, pose, DRIVES)
-    assert reanchor(goal, None, DRIVES) is goal  # no joint state yet: the goal as written
+    assert reanchor(goal, None, DRIVES, "g") == (goal, "g")  # no joint state yet: as written
+    start = drive_arrays(goal, np.zeros(1), DRIVES)[0][0]
+    start[2] = math.radians(10)  # where the held theta3 is
+    assert reanchor(goal, start, DRIVES, "g")[0].drives["theta1"] == goal.drives["theta1"]
 
 
 def test_the_follower_knows_rest_motion_and_a_foreign_robot():

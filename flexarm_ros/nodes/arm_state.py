@@ -32,6 +32,7 @@ import numpy as np
 
 from flexarm_ros.description.motion import DriveSpec, Motion
 from flexarm_ros.errors import ConfigError
+from flexarm_ros.nodes.motions import motion_label
 from flexarm_ros.planner.problem import Reference, nominal_drives
 from flexarm_ros.planner.settings import PlanSettings
 from flexarm_ros.trajectory import JointTrajectory, Limits
@@ -199,14 +200,15 @@ def approach_settings(settings: PlanSettings, start: np.ndarray, pose: np.ndarra
     return replace(settings, approach_time=ta, approach_from=tuple(float(v) for v in pose))
 
 
-def reanchor(motion: Motion, pose: np.ndarray | None, drives: Sequence[str]) -> Motion:
-    """The goal ``motion`` from where the arm rests: every drive starts at ``pose`` and ends
-    where the goal says (a held drive moves there with the law of the goal's moving drives,
-    cycloidal if none, over the motion time). Unchanged without a pose. Raises ConfigError for
-    a ``table`` drive that starts elsewhere (moving its samples would move its end) and for a
-    goal the arm is already at."""
+def reanchor(motion: Motion, pose: np.ndarray | None, drives: Sequence[str], label: str = "",
+             ) -> tuple[Motion, str]:
+    """The goal ``motion`` from where the arm rests, and its ``label`` (a new one if the goal
+    moved): every drive starts at ``pose`` and ends where the goal says (a held drive moves
+    there with the law of the goal's moving drives, cycloidal if none, over the motion time).
+    Unchanged without a pose. Raises ConfigError for a ``table`` drive that starts elsewhere
+    (moving its samples would move its end) and for a goal the arm is already at."""
     if pose is None:
-        return motion
+        return motion, label
     laws = Counter(s.law for s in motion.drives.values() if s.law not in ("constant", "table"))
     law = laws.most_common(1)[0][0] if laws else "cycloidal"
     out: dict[str, DriveSpec] = {}
@@ -229,7 +231,10 @@ def reanchor(motion: Motion, pose: np.ndarray | None, drives: Sequence[str]) -> 
     if not any(_moves(s) for s in anchored.drives.values()):
         raise ConfigError(f"goal: the arm is already there (every drive within {POSE_TOLERANCE:g} "
                           "of the goal's end): nothing to plan")
-    return anchored
+    if all(abs(a.start - b.start) <= POSE_TOLERANCE
+           for a, b in zip(anchored.drives.values(), motion.drives.values())):
+        return motion, label
+    return anchored, f"from the arm's pose: {motion_label(None, anchored)}"
 
 
 def _moves(spec: DriveSpec) -> bool:

@@ -305,7 +305,7 @@ class PlannerNode(Node):
             motion, label = motion_from_text(msg.data, self._bounds, model.drive_names,
                                              model.prismatic_drives)
             req = self._from_here(values, "goal", model, lambda pose, source: self._request(
-                values, source, reanchor(motion, pose, model.drive_names), label, model, pose))
+                values, source, *reanchor(motion, pose, model.drive_names, label), model, pose))
         except ConfigError as err:
             self._reject(str(err), msg.data)
             return

@@ -105,6 +105,7 @@ from flexarm_ros.execution.validation import (
 )
 from flexarm_ros.model import SimulationError, build_model
 from flexarm_ros.model.publish import build_urdf
+from flexarm_ros.nodes.diagnostics import DiagnosticsPublisher, NodeStatus
 from flexarm_ros.nodes.messages import (
     clock_msg,
     joint_state_msg,
@@ -243,6 +244,8 @@ class SimulatorNode(Node):
         self._next: _Next | None = None
 
         self.recorder = rec = NodeRecorder(self, p["bag_dir"])
+        self.status = NodeStatus("execution")  # on /diagnostics (diagnostics.py)
+        self._diagnostics = DiagnosticsPublisher(self, self.status, "flexarm")
         sensor = QoSProfile(depth=100)  # 0.1 s of slack at 1 kHz (real_time_factor 0)
         depth = int(p["queue_depth"])
         self._joint_pub = rec.publisher(JointState, p["joint_states_topic"], sensor)
@@ -399,6 +402,7 @@ class SimulatorNode(Node):
         """Log a rejected trajectory and publish the reason on ``~/rejections``."""
         reason = reason if len(reason) <= 500 else reason[:500] + "..."
         self.get_logger().warning(f"trajectory rejected: {reason}")
+        self.status.count("rejections", warning=f"trajectory rejected: {reason[:80]}")
         self._rejection_pub.publish(String(data=to_json({
             "reason": reason, "source": "trajectory", "joint_names": [n[:40] for n in joint_names[:20]],
             "points": points})))
@@ -471,6 +475,11 @@ class SimulatorNode(Node):
         summary = ex.summary(status, executed)
         summary["start_stamp_s"] = self._active_stamp
         self.get_logger().info(f"trajectory {ex.number} {status}: {tracking_line(summary)}")
+        nominal = summary["vs_nominal_path"] or {}
+        self.status.set("idle" if status == "completed" else None, warning="", trajectory=ex.number,
+                        outcome=status, **{f"{k}_vs_nominal_path": nominal.get(k) for k in
+                                           ("rms_3d_error_m", "max_3d_error_m") if k in nominal},
+                        peak_residual_deflection_m=summary.get("peak_residual_deflection_m"))
         self._summary_pub.publish(String(data=to_json(summary)))
         with self._lock:
             self._finished = (ex, status, executed)
@@ -500,6 +509,7 @@ class SimulatorNode(Node):
         with self._lock:
             self._active, self._active_start = job.execution, job.start_at
             self._moved = True
+        self.status.set("executing", trajectory=job.number, outcome="running")
         self._active_stamp = self._stamp_seconds(job.start_at)
         self.get_logger().info(
             f"trajectory {job.number} accepted: {len(job.traj.t)} points, {job.traj.duration:g} s "

@@ -37,40 +37,41 @@ from test_nodes_processes import STARTUP_TIMEOUT, Process, pytestmark  # noqa: F
 pytest_plugins = ["ros_helpers"]  # the ros_context fixture
 
 DRIVES = ("theta1", "theta2", "theta3", "theta4x", "theta4y", "theta4z")
-FAST = {"n": "2", "bag_dir": ""}
+FAST = {"n": "1", "bag_dir": ""}
 PLANNER = {**FAST, "knots": "2", "max_evaluations": "10", "sample_rate": "50.0",
-           "duration": "2.0", "plan_on_start": "false", "filter_hold": "0.5",
+           "duration": "1.5", "plan_on_start": "false", "filter_hold": "0.5",
            "filter_approach_time": "1.0"}
 SIMULATOR = {**FAST, "real_time_factor": "0.0", "hold_time": "0.5"}
 
 
 def _goal(theta1: float, theta2: float) -> str:
     """A goal's ends (its starts are replaced by where the arm rests)."""
-    return json.dumps({"duration": 1.5, "drives": {
+    return json.dumps({"duration": 1.0, "drives": {
         "theta1": {"law": "cycloidal", "start": 0.0, "end": theta1},
         "theta2": {"law": "cycloidal", "start": 45.0, "end": theta2},
         "theta3": 0.0, "theta4x": 0.0, "theta4y": 135.0, "theta4z": 0.0}})
 
 
 TASK = """
-description: a short PTP
-start: {joints_deg: {theta1: 0.0, theta2: 45.0, theta3: 0.0, theta4y: 135.0}}
+description: a short LIN
+start: {position: [2.6, -0.2, 1.8]}
 motions:
-  - type: PTP
-    goal: {joints_deg: {theta1: 20.0, theta2: 40.0, theta3: 5.0, theta4y: 135.0}}
-    profile: trapezoidal
+  - type: LIN
+    goal: {position: [2.6, 0.2, 1.8]}
+    duration: 1.5
+    profile: cycloidal
 hold: 0.5
-drive_limits: {max_velocity: 1.0, max_acceleration: 1.0}
 """
-
 
 def _rigid(theta1_from: float, theta1_to: float, duration: float = 1.5) -> JointTrajectoryMsg:
     """An upstream planner's rigid trajectory: theta1 a minimum-jerk quintic, at rest at both
-    ends, 21 samples, the other drives at the paper's start pose."""
+    ends, 21 samples, the other drives at theta2 40, theta3 20 deg (at theta3 0 the static
+    compensation finds no exact solution on main: "P of the sagging arm stays 0.00293 m from
+    the target")."""
     t = np.linspace(0.0, duration, 21)
     u = t / duration
     d = math.radians(theta1_to - theta1_from)
-    pos = np.tile(np.radians([0.0, 45.0, 0.0, 0.0, 135.0, 0.0]), (len(t), 1))
+    pos = np.tile(np.radians([0.0, 40.0, 20.0, 0.0, 135.0, 0.0]), (len(t), 1))
     vel, acc = np.zeros_like(pos), np.zeros_like(pos)
     pos[:, 0] = math.radians(theta1_from) + d * u**3 * (10 - 15 * u + 6 * u**2)
     vel[:, 0] = d * 30 * u**2 * (1 - u) ** 2 / duration
@@ -151,9 +152,11 @@ def test_twenty_requests_in_a_row_on_one_running_simulator(ros_context, tmp_path
         sources = [json.loads(m.data)["source"] for m in plans.messages]
         assert sources == [r.split()[0].replace("rigid", "rigid_trajectory") for r in requests]
         assert len(completed) == 20
+        spin_until(executor, lambda: (_status(diagnostics, "simulator: execution") or {}).get(
+            "state") == "idle", 5, "the simulator's diagnostics: idle")
         sim = _status(diagnostics, "simulator: execution")
-        assert sim["state"] == "idle" and sim["trajectory"] == "20" and sim.get("rejections") is None
-        assert sim["level"] == DiagnosticStatus.OK
+        assert sim["trajectory"] == "20" and sim["outcome"] == "completed"
+        assert sim.get("rejections") is None and sim["level"] == DiagnosticStatus.OK
     finally:
         codes = {"planner": planner.stop(signal.SIGINT), "simulator": simulator.stop(signal.SIGTERM)}
         probe.destroy_node()

@@ -21,7 +21,7 @@ planner:
     max_acceleration: 0.0         # rad/s^2 drive limit; 0 = the preset's (full: 3.0, paper: none)
     trajectory_topic: /flexarm/trajectory
     nominal_topic: /flexarm/nominal_trajectory
-    controller_name: ""           # joint_trajectory_controller: publish on /<name>/joint_trajectory once matched; "" = none
+    controller_name: ""           # joint_trajectory_controller: /<name>/joint_trajectory to every subscriber, new ones while the arm rests at the plan's start; "" = none
     include_effort: false         # effort in the controller's message (only for the effort command interface)
     feedforward_topic: /flexarm/feedforward   # moments alone (effort only), with every controller delivery
     max_goal_bytes: 65536         # ~/goal text longer than this is refused
@@ -37,3 +37,6 @@ planner:
     filter_approach_time: 2.0     # s of approach before a ~/rigid_trajectory, ~/path or ~/task
     path_max_velocity: 0.5        # m/s, speed of P along a ~/path (nav_msgs/Path)
     path_max_acceleration: 0.5    # m/s^2, acceleration of P along a ~/path
+    joint_states_topic: /joint_states   # the arm's state: every request is planned from there; "" = from the motion's start
+    rest_velocity: 0.001          # rad/s (m/s): faster, the arm is moving and a request is refused
+    start_tolerance_deg: 0.5      # deg (mm): farther from a plan's start, ~/execute plans it again from the arm's pose

@@ -31,7 +31,7 @@ from flexarm_ros.nodes.recording import LATCHED
 from flexarm_ros.trajectory import JointTrajectory
 
 pytest.register_assert_rewrite("ros_helpers")
-from ros_helpers import Inbox, executor_for, spin_until
+from ros_helpers import Inbox, executor_for, only_bag, read_bag, spin_until
 from test_nodes_processes import STARTUP_TIMEOUT, Process, pytestmark  # noqa: F401
 
 pytest_plugins = ["ros_helpers"]  # the ros_context fixture
@@ -163,3 +163,30 @@ def test_twenty_requests_in_a_row_on_one_running_simulator(ros_context, tmp_path
     for proc in (planner, simulator):
         assert codes[proc.name] == 0, f"{proc.name} exited {codes[proc.name]}:\n{proc.output()[-3000:]}"
         assert "Traceback" not in proc.output(), proc.output()[-3000:]
+
+
+def test_ctrl_c_while_planning_leaves_an_interrupted_outcome(ros_context, tmp_path):
+    bags = tmp_path / "bags"
+    # Nelder-Mead over 3 x 20 decisive values runs to max_evaluations: minutes, not seconds
+    planner = Process("planner", tmp_path, {"n": "2", "method": "nelder-mead", "knots": "20",
+                                             "max_evaluations": "1000000", "bag_dir": str(bags)})
+    probe = rclpy.create_node("probe", context=ros_context)
+    executor = executor_for(ros_context, probe)
+    plans = Inbox(probe, String, "/planner/plan_summary", LATCHED)
+    diagnostics = Inbox(probe, DiagnosticArray, "/diagnostics", QoSProfile(depth=100))
+    try:
+        spin_until(executor, lambda: (_status(diagnostics, "planner: planner") or {}).get(
+            "state") == "planning" or not planner.alive(), STARTUP_TIMEOUT, "the plan running")
+        assert planner.alive(), planner.output()[-3000:]
+        assert not plans.messages
+        code = planner.stop(signal.SIGINT)
+        spin_until(executor, lambda: len(plans) >= 1, 5, "the outcome on ~/plan_summary")
+    finally:
+        planner.stop(signal.SIGINT)
+        probe.destroy_node()
+    assert code == 0, planner.output()[-3000:]
+    outcome = json.loads(plans.last.data)
+    assert outcome["status"] == "interrupted" and outcome["plan"] == 1 and not outcome["ok"]
+    assert "while planning" in outcome["reason"]
+    recorded = read_bag(only_bag(bags, "planner"))["/planner/plan_summary"]
+    assert [json.loads(m.data)["status"] for m in recorded] == ["interrupted"]

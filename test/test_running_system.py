@@ -41,7 +41,7 @@ FAST = {"n": "1", "bag_dir": ""}
 PLANNER = {**FAST, "knots": "2", "max_evaluations": "10", "sample_rate": "50.0",
            "duration": "1.5", "plan_on_start": "false", "filter_hold": "0.5",
            "filter_approach_time": "1.0"}
-SIMULATOR = {**FAST, "real_time_factor": "0.0", "hold_time": "0.5"}
+SIMULATOR = {**FAST, "real_time_factor": "0.0", "hold_time": "0.2", "publish_rate": "20.0"}
 
 
 def _goal(theta1: float, theta2: float) -> str:

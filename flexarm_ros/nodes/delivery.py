@@ -92,9 +92,13 @@ class ArmWatch:
         self.follower = ArmFollower()
         self._said_no_state = False
         self.topic = node.get_parameter("joint_states_topic").value
-        if self.topic:
+        if self.topic:  # a joint state larger than max_message_bytes is not decoded
+            limit = int(node.get_parameter("max_message_bytes").value)
             recorder.subscription(JointState, self.topic, self._on_joint_state,
-                                  QoSProfile(depth=10))
+                                  QoSProfile(depth=10), max_bytes=limit,
+                                  on_oversize=lambda size: self._node.get_logger().warning(
+                                      f"joint state of {size} bytes ignored (max_message_bytes "
+                                      f"{limit})", throttle_duration_sec=10.0))
 
     def _on_joint_state(self, msg: JointState) -> None:
         """Follow the arm; the status says when it came to rest or started moving (``arm``,

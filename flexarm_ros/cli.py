@@ -276,12 +276,12 @@ def cmd_train(args: argparse.Namespace) -> int:
 
 
 def within_joint_limits(model, traj, what: str) -> None:
-    """Refuse a trajectory that leaves the URDF's joint limits of the robot's drives (raises
-    ConfigError naming ``what``, the joint, the time and the limits)."""
-    from flexarm_ros.execution.validation import check_positions, urdf_position_limits
+    """Refuse a trajectory that leaves the URDF's limits of the robot's drives (``model.limits``;
+    raises ConfigError naming ``what``, the joint, the time and the limits)."""
+    from flexarm_ros.execution.validation import check_limits
 
     try:
-        check_positions(traj, urdf_position_limits(model.config.urdf, model.drive_names))
+        check_limits(traj, model.limits)
     except ValueError as err:
         raise ConfigError(f"{what}: {err}") from None
 

@@ -15,17 +15,17 @@ from types import SimpleNamespace
 import numpy as np
 import pytest
 
+from flexarm_ros.description.limits import DriveLimits, urdf_drive_limits
 from flexarm_ros.description.motion import DRIVES
 from flexarm_ros.description.spec import load_manipulator
 from flexarm_ros.execution.run import Execution, resting_state, simulate_run
 from flexarm_ros.execution.validation import (
-    PositionLimits,
     TrajectoryRejectedError,
     msg_to_trajectory,
-    urdf_position_limits,
 )
 from flexarm_ros.model import build_model, simulate_drives
 from flexarm_ros.model.simulate import time_grid
+from flexarm_ros.model.urdf import parse_urdf
 from flexarm_ros.trajectory import commanded
 
 INITIAL = [0.0, math.radians(45.0), 0.0, 0.0, math.radians(135.0), 0.0]
@@ -57,30 +57,35 @@ def _cycloid(rate: float, span: float = math.radians(20.0), duration: float = 1.
 
 
 def test_urdf_limits_as_written_and_continuous_or_missing_unlimited():
-    urdf = """<robot name="r">
-      <joint name="theta1" type="continuous"><limit effort="1" velocity="1"/></joint>
-      <joint name="theta2" type="revolute"><limit lower="-0.5" upper="2.0" effort="1" velocity="1"/></joint>
-      <joint name="theta3" type="revolute"><limit effort="1" velocity="1"/></joint>
-      <joint name="sde1_phi1" type="revolute"><limit lower="-0.1" upper="0.1"/></joint>
-    </robot>"""
-    lim = urdf_position_limits(urdf, DRIVES)
+    joints = [("theta1", "continuous", 'effort="1" velocity="1"'),
+              ("theta2", "revolute", 'lower="-0.5" upper="2.0" effort="1" velocity="1"'),
+              ("theta3", "revolute", 'effort="1" velocity="1"'),
+              ("sde1_phi1", "prismatic", 'lower="-0.1" upper="0.1" effort="0" velocity="2"')]
+    urdf = '<robot name="r"><link name="l0"/>' + "".join(
+        f'<link name="l{k + 1}"/><joint name="{n}" type="{kind}"><parent link="l{k}"/>'
+        f'<child link="l{k + 1}"/><axis xyz="0 0 1"/><limit {lim}/></joint>'
+        for k, (n, kind, lim) in enumerate(joints)) + "</robot>"
+    lim = urdf_drive_limits(parse_urdf(urdf), ("theta1", "theta2", "theta3", "sde1_phi1"))
     assert lim.lower[1] == -0.5 and lim.upper[1] == 2.0
-    for j in (0, 2, 3, 4, 5):  # continuous, no bounds, or not in the URDF
+    assert lim.velocity[0] == 1.0 and lim.effort[1] == 1.0 and lim.velocity[3] == 2.0
+    assert lim.effort[3] == math.inf and lim.prismatic == ("sde1_phi1",) and lim.unit(3) == "m"
+    assert lim.lower[3] == -0.1 and lim.upper[3] == 0.1
+    for j in (0, 2):  # continuous, or no bounds
         assert lim.lower[j] == -math.inf and lim.upper[j] == math.inf
 
 
 def test_positions_are_checked_between_the_points_too():
     upper = (math.inf, math.radians(50.0), *(math.inf,) * 4)
-    limits = PositionLimits(upper=upper)
+    limits = DriveLimits.unlimited(DRIVES).narrowed(upper=upper)
     t = np.array([0.0, 1.0])
     pos = np.tile(INITIAL, (2, 1))
     pos[:, 1] = math.radians(49.0)  # both points inside the limit ...
     vel = np.zeros_like(pos)
     vel[0, 1] = 0.5  # ... but the quintic overshoots between them: 49 deg + ~5 deg
     with pytest.raises(TrajectoryRejectedError, match="theta2 at t = 0.[0-9]+ s.*outside"):
-        msg_to_trajectory(_msg(t, pos, vel, np.zeros_like(pos)), position_limits=limits)
+        msg_to_trajectory(_msg(t, pos, vel, np.zeros_like(pos)), limits=limits)
     vel[0, 1] = 0.0
-    msg_to_trajectory(_msg(t, pos, vel, np.zeros_like(pos)), position_limits=limits)
+    msg_to_trajectory(_msg(t, pos, vel, np.zeros_like(pos)), limits=limits)
 
 
 def test_rate_consistency_is_the_trapezoid_rule_with_its_end_correction():

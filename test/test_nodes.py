@@ -188,7 +188,7 @@ REASONS = {
     "unknown joint": "unknown joint", "missing joint": "missing joint", "NaN": "finite",
     "decreasing times": "increase strictly", "empty points": "no points",
     "mismatched lengths": "has 5 value", "velocities in some points only": "in every point or in none",
-    "too fast": "exceeds the limit", "jump at the start": "would jump",
+    "too fast": "rad/s is outside the limits", "jump at the start": "would jump",
 }
 
 

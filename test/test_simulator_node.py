@@ -200,9 +200,9 @@ def test_positions_beyond_the_limits_and_contradicting_velocities_are_refused(ro
         pub.publish(_sampled(20.0, velocity_scale=math.degrees(1.0)))  # deg/s for rad/s
         spin_until(executor, lambda: len(rejections) >= 4, 10, "four refusals")
         reasons = [r["reason"] for r in _json(rejections)]
-        assert "theta2" in reasons[0] and "outside the joint limits" in reasons[0]
-        assert f"{upper:.4g}" in reasons[0]
-        assert "theta1" in reasons[1] and "outside the joint limits" in reasons[1]
+        assert "position of joint theta2" in reasons[0] and "outside the limits" in reasons[0]
+        assert f"{upper:.6g}] rad" in reasons[0]
+        assert "position of joint theta1" in reasons[1] and "outside the limits" in reasons[1]
         assert "velocities (theta1)" in reasons[2] and "velocity_tolerance" in reasons[2]
         assert "velocities (theta1)" in reasons[3]
         pub.publish(_sampled(20.0))  # the same motion with its true velocities runs

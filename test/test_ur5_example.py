@@ -38,11 +38,7 @@ from flexarm_ros.description.paths import default_config_dir
 from flexarm_ros.description.spec import load_manipulator
 from flexarm_ros.errors import ConfigError
 from flexarm_ros.execution.run import simulate_run
-from flexarm_ros.execution.validation import (
-    check_positions,
-    msg_to_trajectory,
-    urdf_position_limits,
-)
+from flexarm_ros.execution.validation import check_limits, msg_to_trajectory
 from flexarm_ros.model import build_model
 from flexarm_ros.model.dynamics import points
 from flexarm_ros.nodes.planner_node import PlannerNode
@@ -126,7 +122,7 @@ def test_cli_plans_the_ur5_and_the_plan_reduces_the_error_of_P(cfg, tmp_path):
     assert model.drive_names == UR5_JOINTS
     for tr in (traj, nominal):  # rest to rest, within the UR5's joint limits
         assert np.abs(tr.velocities[[0, -1]]).max() < 1e-9
-        check_positions(tr, urdf_position_limits(model.config.urdf, model.drive_names))
+        check_limits(tr, model.limits)
     ta = summary["settings"]["approach_time"]
     motion = load_motion(MOTION, model.drive_names, model.prismatic_drives)
     window = (ta, ta + motion.duration)

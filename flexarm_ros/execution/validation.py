@@ -15,8 +15,10 @@ from bags. :func:`msg_to_trajectory` accepts a message with these rules:
   from its current state; a trajectory that starts at t = 0 starts exactly at its first point.
 * at most ``max_points`` points (checked first, before any array is built); every number
   finite; the duration at most ``max_duration``; velocities and accelerations (given or
-  derived) within ``limits``, positions within ``position_limits`` (the URDF's joint limits,
-  :func:`urdf_position_limits`), both at the points and between them on the interpolation;
+  derived) and positions within ``limits`` (:class:`~flexarm_ros.description.limits.DriveLimits`:
+  the URDF's, ``model.limits``, narrowed by the node's parameters), both at the points and
+  between them on the interpolation, efforts (when given) within the URDF's ``<limit effort>``
+  (:func:`check_limits`, the one limits check of every trajectory);
 * given velocities agree with the positions (``velocity_tolerance``, rad/s): on every segment
   the mean rate (p[k+1] - p[k]) / dt equals the rate the points imply, (v[k] + v[k+1]) / 2
   + (a[k] - a[k+1]) dt / 12 (the trapezoid rule with its end correction, exact for the quintic
@@ -40,7 +42,6 @@ and the joint.
 from __future__ import annotations
 
 import math
-import xml.etree.ElementTree as ET
 from collections import Counter
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -48,13 +49,8 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from flexarm_ros.trajectory import (
-    JointTrajectory,
-    Limits,
-    TrajectoryError,
-    sample,
-    validate,
-)
+from flexarm_ros.description.limits import DriveLimits
+from flexarm_ros.trajectory import JointTrajectory, TrajectoryError, sample
 
 if TYPE_CHECKING:
     from trajectory_msgs.msg import JointTrajectory as JointTrajectoryMsg
@@ -64,32 +60,6 @@ if TYPE_CHECKING:
 def _seconds(d: object) -> float:
     """A ``builtin_interfaces/Duration`` in seconds."""
     return d.sec + d.nanosec * 1e-9  # type: ignore[attr-defined]
-
-
-@dataclass(frozen=True)
-class PositionLimits:
-    """Lower and upper drive positions (rad; m for a prismatic drive), one per drive in the
-    model's drive order (a single value applies to every drive); ``inf`` = unlimited."""
-
-    lower: tuple[float, ...] = (-math.inf,)
-    upper: tuple[float, ...] = (math.inf,)
-
-
-def urdf_position_limits(urdf: str, drives: Sequence[str]) -> PositionLimits:
-    """The ``<limit lower upper>`` of the joints ``drives`` (in that order) of a URDF (the one
-    the simulator publishes on ``/robot_description``, so that it refuses what
-    robot_state_publisher's model forbids). A drive that is missing, ``continuous`` or without
-    bounds is unlimited."""
-    drives = list(drives)
-    lower, upper = [-math.inf] * len(drives), [math.inf] * len(drives)
-    for joint in ET.fromstring(urdf).iter("joint"):
-        name, limit = joint.get("name"), joint.find("limit")
-        if name not in drives or limit is None or joint.get("type") == "continuous":
-            continue
-        j = drives.index(name)
-        if limit.get("lower") is not None and limit.get("upper") is not None:
-            lower[j], upper[j] = float(limit.get("lower")), float(limit.get("upper"))
-    return PositionLimits(tuple(lower), tuple(upper))
 
 
 def _few(items: Sequence[str], count: int = 3, chars: int = 40) -> str:
@@ -138,12 +108,11 @@ def _field(points: Sequence[JointTrajectoryPoint], name: str, nj: int,
 
 
 def msg_to_trajectory(msg: JointTrajectoryMsg, *, joint_names: Sequence[str] | None = None,
-                      limits: Limits | None = None,
+                      limits: DriveLimits | None = None,
                       max_duration: float = math.inf,
                       start: StartState | None = None,
                       start_tolerance: float = math.inf,
                       max_points: int | None = None,
-                      position_limits: PositionLimits | None = None,
                       velocity_tolerance: float = 0.0) -> JointTrajectory:
     """Validate an incoming trajectory and convert it to the core's :class:`JointTrajectory`
     (columns in ``joint_names`` order, t[0] = 0). ``joint_names``: the robot's drives (the
@@ -184,14 +153,11 @@ def msg_to_trajectory(msg: JointTrajectoryMsg, *, joint_names: Sequence[str] | N
     if vel is not None and velocity_tolerance > 0:
         _check_rates(t, pos, vel, acc, velocity_tolerance, drives, given_t0=not prepended)
     traj = _completed(t, pos, vel, acc, eff, v_start, drives)
-    try:
-        if limits is not None:
-            validate(traj, limits)
+    if limits is not None:
+        try:
             check_limits(traj, limits)
-        if position_limits is not None:
-            check_positions(traj, position_limits)
-    except TrajectoryError as err:
-        raise TrajectoryRejectedError(str(err)) from None
+        except TrajectoryError as err:
+            raise TrajectoryRejectedError(str(err)) from None
     return traj
 
 
@@ -280,22 +246,6 @@ def _completed(t: np.ndarray, pos: np.ndarray, vel: np.ndarray | None, acc: np.n
         raise TrajectoryRejectedError(str(err)) from None
 
 
-def check_limits(traj: JointTrajectory, limits: Limits, per_segment: int = 16) -> None:
-    """Check the velocity and acceleration limits *between* the samples too, on the quintic the
-    drives follow (``sample()``), ``per_segment`` points per segment; raises TrajectoryError."""
-    s = np.arange(per_segment) / per_segment
-    t = np.r_[(traj.t[:-1, None] + s[None, :] * np.diff(traj.t)[:, None]).ravel(), traj.t[-1]]
-    _, vel, acc, _ = sample(traj, t)
-    for name, values, lim in zip(("velocities", "accelerations"), (vel, acc),
-                                 limits.per_drive(traj.joint_names)):
-        excess = np.abs(values) - lim[None, :]
-        if np.any(excess > 1e-9):
-            i, j = np.unravel_index(np.argmax(excess), excess.shape)
-            raise TrajectoryError(
-                f"{name} of joint {traj.joint_names[j]} at t = {t[i]:.3f} s (between the "
-                f"points): {values[i, j]:.4g} exceeds the limit {lim[j]:.4g}")
-
-
 def _check_rates(t: np.ndarray, pos: np.ndarray, vel: np.ndarray, acc: np.ndarray | None,
                  tolerance: float, drives: Sequence[str], given_t0: bool) -> None:
     """Given velocities against the positions (see the module docstring); the segment from a
@@ -317,19 +267,41 @@ def _check_rates(t: np.ndarray, pos: np.ndarray, vel: np.ndarray, acc: np.ndarra
             "velocities in rad/s that match the positions, or omit them")
 
 
-def check_positions(traj: JointTrajectory, limits: PositionLimits, per_segment: int = 16) -> None:
-    """Drive angles within ``limits`` at the points and between them, on the quintic the drives
-    follow; raises TrajectoryRejectedError naming the joint, the time and the limit."""
-    nj = len(traj.joint_names)
-    lower = np.broadcast_to(np.asarray(limits.lower, float), (nj,))
-    upper = np.broadcast_to(np.asarray(limits.upper, float), (nj,))
+def check_limits(traj: JointTrajectory, limits: DriveLimits, per_segment: int = 16) -> None:
+    """The one limits check of a trajectory (:class:`DriveLimits`, e.g. ``model.limits``):
+    positions, velocities and accelerations at the points and between them, on the quintic the
+    drives follow (:func:`~flexarm_ros.trajectory.sample`, ``per_segment`` points per segment),
+    and the feedforward efforts at the points (they are interpolated linearly, so the points
+    bound them). Raises :class:`TrajectoryError` naming the joint, the time, the value, the
+    bound and its unit (m for a prismatic drive)."""
+    limits = limits.reordered(traj.joint_names)
     s = np.arange(per_segment) / per_segment
     t = np.r_[(traj.t[:-1, None] + s[None, :] * np.diff(traj.t)[:, None]).ravel(), traj.t[-1]]
-    pos = sample(traj, t)[0]
-    excess = np.maximum(lower[None, :] - pos, pos - upper[None, :])
+    pos, vel, acc, _ = sample(traj, t)
+    _check_range("position", t, pos, limits.lower, limits.upper, limits, "", per_segment)
+    for name, values, bound, rate in (("velocity", vel, limits.velocity, "/s"),
+                                      ("acceleration", acc, limits.acceleration, "/s^2")):
+        _check_range(name, t, values, -bound, bound, limits, rate, per_segment)
+    _check_range("effort", traj.t, traj.efforts, -limits.effort, limits.effort, limits, None)
+
+
+def _check_range(name: str, t: np.ndarray, values: np.ndarray, lower: np.ndarray,
+                 upper: np.ndarray, limits: DriveLimits, rate: str | None,
+                 per_segment: int = 1) -> None:
+    """``values`` (K, nd) at the times ``t`` (``per_segment`` per segment of the trajectory)
+    within [lower, upper] per drive; ``rate`` appends to the position unit (None: an effort,
+    N m or N)."""
+    excess = np.maximum(lower[None, :] - values, values - upper[None, :])
     i, j = np.unravel_index(np.argmax(excess), excess.shape)
-    if excess[i, j] > 1e-9:
-        raise TrajectoryRejectedError(
-            f"positions of joint {traj.joint_names[j]} at t = {t[i]:.3f} s: {pos[i, j]:.4g} rad "
-            f"({math.degrees(pos[i, j]):.4g} deg) is outside the joint limits [{lower[j]:.4g}, "
-            f"{upper[j]:.4g}] rad of the URDF (position_min_deg / position_max_deg)")
+    if not excess[i, j] > 1e-9:
+        return
+    unit = limits.effort_unit(j) if rate is None else limits.unit(j) + rate
+    shown = f"{values[i, j]:.6g} {unit}"
+    if unit == "rad":
+        shown += f" ({math.degrees(values[i, j]):.4g} deg)"
+    k, between = divmod(int(i), per_segment)
+    point = f"between points {k} and {k + 1}" if between else f"point {k}"
+    raise TrajectoryError(
+        f"{name} of joint {limits.names[j]} at t = {t[i]:.4g} s ({point}): {shown} is outside "
+        f"the limits [{lower[j]:.6g}, {upper[j]:.6g}] {unit} (the URDF's <limit>, narrowed by "
+        "the configured limits)")

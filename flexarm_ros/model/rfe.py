@@ -34,6 +34,7 @@ from typing import Any
 
 import numpy as np
 
+from flexarm_ros.description.limits import DriveLimits, urdf_drive_limits
 from flexarm_ros.description.spec import FLEX_COORDINATES, BeamLink, ManipulatorConfig, Payload, paper_config
 from flexarm_ros.errors import ConfigError
 from flexarm_ros.model.kernels import Coordinates, KernelModel
@@ -116,7 +117,8 @@ class RfeModel:
     ``kernel`` (the chain) and ``coordinates`` (the drive/flexible split with C and D) are the
     arrays consumed by :mod:`flexarm_ros.model.kernels`; ``gravity`` is the vector g in {0}.
     ``frames`` places every frame of the published URDF (:func:`flexarm_ros.model.publish.build_urdf`);
-    P is ``p_offset`` in body ``p_body``; ``flexible_links`` describes each beam.
+    P is ``p_offset`` in body ``p_body``; ``flexible_links`` describes each beam; ``limits`` the
+    drives' URDF limits (:class:`~flexarm_ros.description.limits.DriveLimits`, drive order).
 
     The model owns its variants, built once and kept: :attr:`rigid` and :meth:`with_payload`.
     A model holds no workspace (every kernel allocates its own or takes it from the caller),
@@ -140,6 +142,7 @@ class RfeModel:
     p_frame: str
     p_body: int  # kernel body carrying P
     p_offset: np.ndarray  # P in that body's frame
+    limits: DriveLimits  # the drives' URDF limits, read once (description.limits)
     _variants: dict[Any, RfeModel] = field(default_factory=dict, init=False, repr=False,
                                            compare=False)
 
@@ -543,7 +546,7 @@ class RfeBuilder:
             kernel=kernel, coordinates=Coordinates(drive_index, flex_index, c_f, d_f),
             gravity=np.array(cfg.gravity, dtype=float), frames=self.frames,
             flexible_links=tuple(self.flexible_links), root=self.root, p_frame=p_frame,
-            p_body=p_body, p_offset=p_offset)
+            p_body=p_body, p_offset=p_offset, limits=urdf_drive_limits(self.robot, drive_names))
 
 
 def build_model(cfg: ManipulatorConfig | None = None) -> RfeModel:

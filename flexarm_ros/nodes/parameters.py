@@ -19,11 +19,11 @@ from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescri
 from rclpy.node import Node
 from rclpy.utilities import remove_ros_args
 
+from flexarm_ros.description.limits import DriveLimits
 from flexarm_ros.description.motion import load_motion
 from flexarm_ros.description.paths import default_motion_file
 from flexarm_ros.description.spec import ManipulatorConfig, load_manipulator
 from flexarm_ros.errors import ConfigError
-from flexarm_ros.execution.validation import PositionLimits
 from flexarm_ros.model.drives import drive_arrays
 from flexarm_ros.planner import PlanSettings
 from flexarm_ros.planner.settings import settings_with_overrides
@@ -133,10 +133,10 @@ def initial_positions(values: Mapping[str, Any], model: Any) -> np.ndarray:
     return drive_arrays(motion, np.zeros(1), drives)[0][0]
 
 
-def position_limits(values: Mapping[str, Any], drives: Sequence[str], prismatic: Sequence[str],
-                    urdf: PositionLimits) -> PositionLimits:
-    """The URDF's joint limits ``urdf`` narrowed by ``position_min_deg`` /
-    ``position_max_deg``; raises ConfigError naming the parameter."""
+def position_limits(values: Mapping[str, Any], urdf: DriveLimits) -> DriveLimits:
+    """The drives' URDF limits ``urdf`` (``model.limits``) with the position range narrowed by
+    ``position_min_deg`` / ``position_max_deg``; raises ConfigError naming the parameter."""
+    drives, prismatic = urdf.names, urdf.prismatic
     low = drive_positions(values["position_min_deg"], "position_min_deg", drives, prismatic,
                           single=True)
     high = drive_positions(values["position_max_deg"], "position_max_deg", drives, prismatic,
@@ -144,7 +144,7 @@ def position_limits(values: Mapping[str, Any], drives: Sequence[str], prismatic:
     if np.any(low > high):
         raise ConfigError("position_min_deg: each lower limit must be <= its upper limit "
                           "in position_max_deg")
-    return PositionLimits(tuple(np.maximum(low, urdf.lower)), tuple(np.minimum(high, urdf.upper)))
+    return urdf.narrowed(low, high)
 
 
 def wants_help(args: Sequence[str] | None) -> bool:

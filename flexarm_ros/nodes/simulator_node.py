@@ -18,8 +18,9 @@ It plays the role of the arm plus its ``joint_trajectory_controller``:
   ``max_message_bytes`` before decoding and ``max_points``, joint names a permutation of the
   robot's drives (its URDF's movable joints, ``RfeModel.drive_names``), consistent lengths,
   strictly increasing times, finite values, ``max_duration``,
-  ``max_velocity``/``max_acceleration``, positions within the URDF's joint limits narrowed by
-  ``position_min_deg``/``position_max_deg``, velocities consistent with the positions within
+  the one limits check (``check_limits``: the URDF's position, velocity and effort limits,
+  positions narrowed by ``position_min_deg``/``position_max_deg``, velocities and accelerations
+  by ``max_velocity``/``max_acceleration``), velocities consistent with the positions within
   ``velocity_tolerance``). A bad one is rejected: a logged reason and a JSON ``{"reason", ...}``
   on ``~/rejections``; the node keeps running.
 * Executes an accepted trajectory with the core (:mod:`flexarm_ros.execution.run`): the drives
@@ -85,6 +86,7 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import String
 from trajectory_msgs.msg import JointTrajectory as JointTrajectoryMsg
 
+from flexarm_ros.description.limits import DriveLimits
 from flexarm_ros.errors import ConfigError
 from flexarm_ros.execution.clock import SimClock, seconds_per_step
 from flexarm_ros.execution.jobs import Job, JobQueue, Outcome
@@ -97,14 +99,11 @@ from flexarm_ros.execution.run import (
     simulate_run,
 )
 from flexarm_ros.execution.validation import (
-    PositionLimits,
     StartState,
     TrajectoryRejectedError,
     msg_to_trajectory,
-    urdf_position_limits,
 )
 from flexarm_ros.model import SimulationError, build_model
-from flexarm_ros.model.publish import build_urdf
 from flexarm_ros.nodes.messages import (
     clock_msg,
     joint_state_msg,
@@ -217,7 +216,6 @@ class SimulatorNode(Node):
             raise ConfigError(f"trajectory_qos: {p['trajectory_qos']!r} is not one of {list(TRAJECTORY_QOS)}")
         self._model = build_model(manipulator_from(p))
         self._drives = tuple(self._model.drive_names)
-        self._urdf_limits = urdf_position_limits(build_urdf(self._model), self._drives)
         self._position_limits(p)  # fail at start on bad limits
         self.add_on_set_parameters_callback(self._check_parameters)
         self._sim_clock = SimClock(float(p["publish_rate"]), float(p["real_time_factor"]), 0.0)
@@ -300,10 +298,10 @@ class SimulatorNode(Node):
         transient-local subscription; the volatile one receives its messages."""
         self.get_logger().debug("volatile trajectory publisher: served by the volatile subscription")
 
-    def _position_limits(self, values: dict[str, Any]) -> PositionLimits:
-        """The URDF's joint limits narrowed by ``position_min_deg`` / ``position_max_deg``."""
-        return position_limits(values, self._drives, self._model.prismatic_drives,
-                               self._urdf_limits)
+    def _position_limits(self, values: dict[str, Any]) -> DriveLimits:
+        """The URDF's limits with the positions narrowed by ``position_min_deg`` /
+        ``position_max_deg``."""
+        return position_limits(values, self._model.limits)
 
     def _check_parameters(self, params: list[Any]) -> Any:
         """Refuse position limits that are not finite, ordered and one (or one per drive)."""
@@ -371,15 +369,14 @@ class SimulatorNode(Node):
         try:
             traj = msg_to_trajectory(
                 msg, joint_names=self._drives,
-                limits=limits_from(self.get_parameter("max_velocity").value,
-                                   self.get_parameter("max_acceleration").value),
+                limits=self._position_limits({q: self.get_parameter(q).value for q in (
+                    "position_min_deg", "position_max_deg")}).with_rates(*limits_from(
+                        self.get_parameter("max_velocity").value,
+                        self.get_parameter("max_acceleration").value).per_drive(self._drives)),
                 max_duration=self.get_parameter("max_duration").value,
                 start_tolerance=math.radians(self.get_parameter("start_tolerance_deg").value),
                 start=StartState(state.theta, state.theta_d, state.theta_dd),
                 max_points=self._max_points,
-                position_limits=self._position_limits(
-                    {q: self.get_parameter(q).value for q in ("position_min_deg",
-                                                              "position_max_deg")}),
                 velocity_tolerance=float(self.get_parameter("velocity_tolerance").value))
         except (TrajectoryRejectedError, ConfigError, ValueError) as err:
             self._reject(str(err), list(msg.joint_names), len(msg.points))

@@ -301,6 +301,9 @@ def cmd_plan(args: argparse.Namespace) -> int:
         return cmd_plan_task(args)
     if args.method in ("learned", "learned+refine"):
         return cmd_plan_learned(args)
+    if args.minimise_time:  # issue 22: flexarm_ros/cycle_command.py
+        from flexarm_ros.cycle_command import cmd_plan_minimise_time
+        return cmd_plan_minimise_time(args)
     from flexarm_ros.figure_process import close_figure_processes, start_figure_processes
 
     figure_processes = start_figure_processes()  # first: they import matplotlib meanwhile
@@ -476,6 +479,13 @@ def build_parser() -> argparse.ArgumentParser:
     pl.add_argument("--robust", action="store_true",
                     help="also minimise the residual vibration at payload +-10/20 %% and EI +-5/10 %% "
                          "(least squares, a residual window; docs/planner.md)")
+    pl.add_argument("--minimise-time", action="store_true", help="the shortest motion from the "
+                    "motion's start to its end pose within the limits and --residual-bound, with "
+                    "the rigid time-optimal, ZV and ZVD baselines (docs/planner.md, issue 22)")
+    pl.add_argument("--residual-bound", type=float, default=1e-4,
+                    help="with --minimise-time: peak residual vibration of P after the motion (m)")
+    pl.add_argument("--jerk-time", type=float, default=0.05, help="with --minimise-time: the "
+                    "shortest filter (s), over which the acceleration ramps from and to zero")
     pl.add_argument("--out", default="out/plan", help="output directory (default out/plan)")
     pl.set_defaults(func=cmd_plan)
 

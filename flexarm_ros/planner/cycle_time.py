@@ -1,0 +1,456 @@
+"""Cycle time (issue 22): the shortest rest-to-rest motion whose compensated trajectory keeps the
+drive limits and leaves P vibrating by at most a residual bound r after it.
+
+The motion from the start to the end pose of a motion file is a chain of moving-average filters
+(:mod:`flexarm_ros.planner.smoother`): every drive moves as start + Delta s(t) / Delta_max. The
+nominal at duration t_k (:func:`nominal_constants`) is the shortest such chain within the drive
+velocity and acceleration limits that contains a filter of a multiple of the first mode's
+period (which leaves that mode at rest; Biagiotti & Melchiorri 2012), its free filter stretched
+to t_k. On it the compensation planner (:func:`~flexarm_ros.planner.search.plan`, least squares
+with the exact sensitivities) corrects what the one-mode filter misses (the other modes, gravity,
+the coupling of the drives), with the residual window weighted ``residual_weight``.
+
+Duration is the *outer* variable: feasible(t_k) is "the step-converged published trajectory of
+the plan at t_k keeps every limit and its peak residual of P is <= r"; :func:`minimise_time`
+tries the chain's shortest t_k, brackets upwards in steps that grow by 1.5 and bisects the
+bracket down to ``tolerance``, each plan warm-started from the nearest feasible plan's decisive
+values (the knots sit at the same fractions of t_k). Why outer, not a decision variable: the
+residual bound and the limits are hard and checked on the published, step-converged
+trajectory, which a gradient on t_k (through the knot times, the grid and the nominal) would
+see only in the search's discretisation; feasibility is monotone in t_k for the family (longer:
+slower filters, more room for the corrections) except near the bound, so a bracket and a few
+bisections (each a warm-started plan of a few least-squares iterations) find it with no new
+derivative code; the price is 4-8 plans.
+
+Limits are plain per-drive arrays here (:class:`DriveBounds`: URDF velocity and effort, the
+configured acceleration): the published trajectory's velocities and accelerations (at its
+samples and on JTC's quintic interpolation between them, as the simulator's validation checks),
+and its feedforward moments (the efforts of the step-converged simulation) against them.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from dataclasses import dataclass, replace
+
+import numpy as np
+
+from flexarm_ros.execution.metrics import rest_state
+from flexarm_ros.model.dynamics import points
+from flexarm_ros.model.rfe import RfeModel
+from flexarm_ros.planner.problem import Problem, Reference, step_converged
+from flexarm_ros.planner.search import PlanResult, plan
+from flexarm_ros.planner.settings import PlanSettings
+from flexarm_ros.planner.smoother import (
+    limit_constants,
+    mode_matched_constants,
+    smoother,
+    stretched,
+    time_optimal_duration,
+)
+from flexarm_ros.trajectory import JointTrajectory, Limits, sample
+
+
+@dataclass(frozen=True)
+class DriveBounds:
+    """Per-drive limits in the model's drive order (inf: none): velocity (rad/s; URDF ``<limit
+    velocity>``), acceleration (rad/s^2; configured), effort (N m; URDF ``<limit effort>``), and
+    jerk_time (s): the smallest filter, over which the acceleration ramps from and to zero."""
+
+    velocity: np.ndarray
+    acceleration: np.ndarray
+    effort: np.ndarray
+    jerk_time: float = 0.05
+
+    def __post_init__(self) -> None:
+        for name in ("velocity", "acceleration", "effort"):
+            a = np.asarray(getattr(self, name), dtype=float)
+            if a.ndim != 1 or np.any(~(a > 0)):
+                raise ValueError(f"DriveBounds.{name}: {a} must be one value > 0 per drive")
+            object.__setattr__(self, name, a)
+        if not self.jerk_time > 0:
+            raise ValueError(f"DriveBounds.jerk_time: {self.jerk_time} must be > 0 s")
+
+
+@dataclass(frozen=True)
+class PointToPoint:
+    """A rest-to-rest move of every drive from ``start`` to ``end`` (rad, model drive order)."""
+
+    start: np.ndarray
+    end: np.ndarray
+
+    @property
+    def delta(self) -> np.ndarray:
+        return np.asarray(self.end, dtype=float) - np.asarray(self.start, dtype=float)
+
+    def lower_bound(self, bounds: DriveBounds) -> float:
+        """T*: no motion within the velocity and acceleration limits is shorter."""
+        return time_optimal_duration(self.delta, bounds.velocity, bounds.acceleration)
+
+    def rigid_constants(self, bounds: DriveBounds) -> tuple[float, float, float]:
+        """The rigid arm's time-optimal chain at the limits: (T_v, T_a, jerk_time)."""
+        Tv, Ta = limit_constants(self.delta, bounds.velocity, bounds.acceleration)
+        return tuple(sorted((Tv, Ta, bounds.jerk_time), reverse=True))  # type: ignore[return-value]
+
+    def drives(self, constants: tuple[float, ...], shaper: tuple[np.ndarray, np.ndarray] | None
+               = None):
+        """drives(t) of the chain ``constants`` (each drive start + its Delta times the unit
+        profile; a ``shaper`` (times, amplitudes) convolves it: sum_i A_i s(t - t_i), exact)."""
+        start, delta = np.asarray(self.start, dtype=float), self.delta
+        times, amps = shaper if shaper is not None else (np.zeros(1), np.ones(1))
+
+        def drives(t: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+            t = np.asarray(t, dtype=float)
+            parts = [smoother(t - ti, delta, constants) for ti in times]
+            pos, vel, acc = (sum(a * p[k] for a, p in zip(amps, parts)) for k in range(3))
+            return start + pos, vel, acc
+        return drives
+
+
+def quasi_static_path(model: RfeModel, move: PointToPoint, drives, duration: float):
+    """path(t) of a :class:`Reference`: P of the rigid arm at the nominal angles plus the sag of
+    the flexible arm at rest, interpolated from the start's to the end's with the motion's
+    progress; after the motion exactly where the flexible arm rests at the end pose (the
+    objective's residual target: vibration about that rest)."""
+    rigid = model.rigid
+    sag = [rest_state(model, th)[0] - _rigid_P(rigid, th) for th in (move.start, move.end)]
+    scale = np.abs(move.delta)
+    k = int(np.argmax(scale))
+
+    def path(t: np.ndarray) -> np.ndarray:
+        theta = drives(t)[0]
+        P = np.array([_rigid_P(rigid, th) for th in theta])
+        frac = np.clip((theta[:, k] - move.start[k]) / move.delta[k], 0.0, 1.0)[:, None]
+        return P + (1 - frac) * sag[0] + frac * sag[1]
+    return path
+
+
+def _rigid_P(rigid: RfeModel, theta: np.ndarray) -> np.ndarray:
+    q = np.zeros(rigid.nq)
+    q[rigid.drive_index] = theta
+    return points(rigid, q)["P"]
+
+
+def reference(model: RfeModel, move: PointToPoint, constants: tuple[float, ...],
+              shaper: tuple[np.ndarray, np.ndarray] | None = None) -> Reference:
+    """The :class:`Reference` of the chain ``constants`` (optionally shaped) for the planner."""
+    drives = move.drives(constants, shaper)
+    duration = float(sum(constants)) + (float(shaper[0][-1]) if shaper is not None else 0.0)
+    return Reference(duration, drives, quasi_static_path(model, move, drives, duration))
+
+
+def first_mode_period(model: RfeModel, theta: np.ndarray) -> float:
+    """The damped period (s) of the lowest mode about the rest at ``theta``
+    (:func:`~flexarm_ros.planner.shaping.first_mode`)."""
+    from flexarm_ros.planner.shaping import first_mode
+
+    omega, zeta = first_mode(model, theta)
+    return 2.0 * math.pi / (omega * math.sqrt(1.0 - zeta**2))
+
+
+# --- scoring a published trajectory against the limits and the residual bound
+
+LIMIT_NAMES = ("velocity", "acceleration", "effort")
+
+
+def limit_ratios(traj: JointTrajectory, bounds: DriveBounds, per_segment: int = 8,
+                 ) -> dict[str, float]:
+    """The largest |value| / limit over the drives of the published trajectory's velocities and
+    accelerations (at its samples and on the quintic between them that JTC and the simulator
+    follow) and of its feedforward moments (the efforts): <= 1 keeps the limit."""
+    s = np.arange(per_segment) / per_segment
+    t = np.r_[(traj.t[:-1, None] + s[None, :] * np.diff(traj.t)[:, None]).ravel(), traj.t[-1]]
+    _, vel, acc, _ = sample(traj, t)
+    return {"velocity": float(np.max(np.abs(vel) / bounds.velocity)),
+            "acceleration": float(np.max(np.abs(acc) / bounds.acceleration)),
+            "effort": float(np.max(np.abs(traj.efforts) / bounds.effort))}
+
+
+def converged_residual(model: RfeModel, ref: Reference, settings: PlanSettings,
+                       traj: JointTrajectory, *, rtol: float = 0.02, min_step: float = 1.25e-4,
+                       ) -> tuple[float, float]:
+    """Peak residual vibration of P (m, about its rest at the final pose, over the residual
+    window) of executing ``traj`` (:meth:`Problem.execute`), the step halved from the
+    configured one until it changes by < ``rtol``; returns (residual, step)."""
+    h = min(settings.step or math.inf, model.config.integrator.step)
+    prev = None
+    while True:
+        problem = Problem(model, ref, replace(settings, step=h), rigid=model.rigid)
+        sim = problem.execute(traj, moments=False)
+        value = problem.metrics(sim)["peak_residual_P_vibration_m"]
+        if prev is not None and (abs(value - prev) <= rtol * max(value, 1e-300)
+                                 or h / 2 < min_step):
+            return value, h
+        prev, h = value, h / 2
+
+
+@dataclass
+class Candidate:
+    """One plan at one duration: the published trajectory, its residual (step-converged), its
+    limit ratios, feasibility and the plan itself (None for an uncompensated profile)."""
+
+    duration: float
+    constants: tuple[float, ...]
+    trajectory: JointTrajectory
+    residual_m: float
+    residual_step_s: float
+    ratios: dict[str, float]
+    residual_bound_m: float
+    result: PlanResult | None = None
+    decisive: dict[str, np.ndarray] | None = None
+
+    @property
+    def violated(self) -> list[str]:
+        """The limits this candidate breaks ('residual' for the bound)."""
+        bad = [k for k in LIMIT_NAMES if self.ratios[k] > 1.0 + 1e-9]
+        return bad + (["residual"] if self.residual_m > self.residual_bound_m else [])
+
+    @property
+    def feasible(self) -> bool:
+        return not self.violated
+
+    def summary(self) -> dict:
+        return {"duration_s": self.duration, "time_constants_s": list(self.constants),
+                "peak_residual_P_vibration_m": self.residual_m,
+                "residual_step_s": self.residual_step_s,
+                "limit_ratios": self.ratios, "feasible": self.feasible,
+                "violated": self.violated,
+                "evaluations": self.result.evaluations if self.result else 0,
+                "search_time_s": self.result.search_time if self.result else 0.0}
+
+
+def score_profile(model: RfeModel, ref: Reference, settings: PlanSettings, bounds: DriveBounds,
+                  residual_bound: float, constants: tuple[float, ...]) -> Candidate:
+    """An uncompensated profile (a baseline) published like a plan, with its efforts (the drive
+    moments of the step-converged simulation) and scored."""
+    settings = replace(settings, residual_time=max(settings.residual_time, 0.0))
+    problem = Problem(model, ref, settings, rigid=model.rigid)
+    zero = np.zeros(problem.size)
+    traj = problem.trajectory(zero)
+    _, sim = step_converged(model, ref, settings, traj, rigid=model.rigid)
+    moments = lambda t: np.column_stack([np.interp(t, sim.t, c) for c in sim.moments.T])
+    traj = problem.trajectory(zero, efforts=moments)
+    residual, h = converged_residual(model, ref, settings, traj)
+    return Candidate(ref.duration + settings.approach_time, constants, traj, residual, h,
+                     limit_ratios(traj, bounds), residual_bound)
+
+
+# --- the search over the duration
+
+LIMIT_MARGIN = 0.99
+"""The planner's velocity/acceleration limits (penalties) are the drives' times this: the soft
+penalty may overshoot a little, the published trajectory is then checked against the true
+limits."""
+
+
+@dataclass
+class CycleTime:
+    """Outcome of :func:`minimise_time`: the shortest feasible candidate found (None: none up to
+    ``max_duration``), every candidate tried in order, the lower bound T*, the chain's shortest
+    duration and the first mode's period."""
+
+    best: Candidate | None
+    tried: list[Candidate]
+    lower_bound_s: float
+    shortest_chain_s: float
+    period_s: float
+    planning_time_s: float
+
+    @property
+    def active_limit(self) -> str:
+        """What stops a shorter motion: the constraint the longest infeasible candidate shorter
+        than the best broke (the residual bound or a drive limit), or, when the chain's shortest
+        duration was feasible, the drive limit that defines that chain."""
+        if self.best is None:
+            return "none feasible"
+        shorter = [c for c in self.tried if c.duration < self.best.duration and not c.feasible]
+        if shorter:
+            return ",".join(max(shorter, key=lambda c: c.duration).violated)
+        return max(("velocity", "acceleration"), key=lambda k: self.best.ratios[k])
+
+    def summary(self) -> dict:
+        b = self.best
+        return {"duration_s": b.duration if b else None, "active_limit": self.active_limit,
+                "peak_residual_P_vibration_m": b.residual_m if b else None,
+                "residual_step_s": b.residual_step_s if b else None,
+                "limit_ratios": b.ratios if b else None,
+                "time_constants_s": list(b.constants) if b else None,
+                "lower_bound_T_star_s": self.lower_bound_s,
+                "duration_over_T_star": b.duration / self.lower_bound_s if b else None,
+                "shortest_chain_s": self.shortest_chain_s, "mode_period_s": self.period_s,
+                "corrected_drives": list(b.result.settings.drives) if b and b.result else None,
+                "planning_time_s": self.planning_time_s,
+                "plans": [c.summary() for c in self.tried]}
+
+
+def inner_settings(settings: PlanSettings, bounds: DriveBounds, drives: tuple[str, ...],
+                   ) -> PlanSettings:
+    """The compensation problem of one duration: rest-to-rest quintic corrections of ``drives``,
+    the start pinned (an approach of one sample), the drive limits with :data:`LIMIT_MARGIN`."""
+    return replace(settings, boundary="rest", drives=drives,
+                   approach_time=1.0 / settings.sample_rate,
+                   limits=Limits(tuple(LIMIT_MARGIN * bounds.velocity),
+                                 tuple(LIMIT_MARGIN * bounds.acceleration)))
+
+
+def plan_at(model: RfeModel, move: PointToPoint, constants: tuple[float, ...],
+            settings: PlanSettings, bounds: DriveBounds, residual_bound: float,
+            warm: dict[str, np.ndarray] | None = None) -> Candidate:
+    """The compensation planner on the chain ``constants``, warm-started from the decisive
+    values ``warm`` (by drive; a drive without: zero), its published trajectory scored."""
+    ref = reference(model, move, constants)
+    warm = warm or {}
+    zero = np.zeros(settings.knots)
+    x0 = np.concatenate([warm.get(d, zero) for d in settings.drives])
+    result = plan(model, ref, settings, initial=lambda p: x0.copy())
+    residual, h = converged_residual(model, ref, settings, result.trajectory)
+    return Candidate(ref.duration + settings.approach_time, constants, result.trajectory,
+                     residual, h, limit_ratios(result.trajectory, bounds), residual_bound,
+                     result, dict(result.decisive_values))
+
+
+def corrected_for(model: RfeModel, move: PointToPoint, constants: tuple[float, ...],
+                  bounds: DriveBounds, drives: tuple[str, ...], headroom: float = 0.9,
+                  ) -> tuple[str, ...]:
+    """Of ``drives``, those whose nominal acceleration stays below ``headroom`` x their limit on
+    the chain ``constants``: a drive at its limit (the one that sets the chain) cannot take a
+    correction without breaking it; its own mode is left at rest by the chain's mode filter."""
+    t = np.linspace(0.0, sum(constants), 2001)
+    acc = np.abs(move.drives(constants)(t)[2]).max(axis=0) / bounds.acceleration
+    names = tuple(model.drive_names)
+    return tuple(d for d in drives if acc[names.index(d)] < headroom)
+
+
+def minimise_time(model: RfeModel, move: PointToPoint, bounds: DriveBounds,
+                  settings: PlanSettings, residual_bound: float = 1e-4, *,
+                  tolerance: float = 0.01, max_plans: int = 10, max_factor: float = 2.0,
+                  progress: Callable[[str], None] | None = None) -> CycleTime:
+    """The shortest duration (within ``tolerance`` s) whose compensated trajectory keeps
+    ``bounds`` and leaves a peak residual of P <= ``residual_bound`` (m): the chain's shortest
+    duration first, then upwards by 0.5, 1, 2 x ``tolerance`` x 10 ... until feasible (at most
+    ``max_factor`` x T*), then bisection; at most ``max_plans`` plans (module docstring)."""
+    import time
+
+    start = time.perf_counter()
+    say = progress or (lambda line: None)
+    period = first_mode_period(model, move.start)
+    base, free = mode_matched_constants(move.delta, bounds.velocity, bounds.acceleration,
+                                        bounds.jerk_time, period)
+    candidates = settings.drives or tuple(model.drive_names[:3])
+    approach = 1.0 / settings.sample_rate
+    T_star = move.lower_bound(bounds)
+    tried: list[Candidate] = []
+
+    def attempt(duration: float) -> Candidate:
+        feasible = [c for c in tried if c.feasible]
+        near = min(feasible or tried, key=lambda c: abs(c.duration - duration), default=None)
+        constants = stretched(base, free, duration - approach)
+        drives = corrected_for(model, move, constants, bounds, candidates)
+        c = plan_at(model, move, constants, inner_settings(settings, bounds, drives), bounds,
+                    residual_bound, near.decisive if near is not None else None)
+        tried.append(c)
+        say(f"  t = {c.duration:.3f} s: residual {1e3 * c.residual_m:.4f} mm, limits "
+            + ", ".join(f"{k} {v:.3f}" for k, v in c.ratios.items())
+            + (" feasible" if c.feasible else f" breaks {','.join(c.violated)}"))
+        return c
+
+    lo_t = sum(base) + approach
+    c = attempt(lo_t)
+    if c.feasible:
+        return CycleTime(c, tried, T_star, lo_t, period, time.perf_counter() - start)
+    step = 5 * tolerance
+    hi = None
+    lo = lo_t
+    while len(tried) < max_plans and lo + step <= max_factor * T_star:
+        c = attempt(lo + step)
+        if c.feasible:
+            hi = c.duration
+            break
+        lo, step = c.duration, 2 * step
+    while hi is not None and hi - lo > tolerance and len(tried) < max_plans:
+        c = attempt(0.5 * (lo + hi))
+        lo, hi = (lo, c.duration) if c.feasible else (c.duration, hi)
+    feasible = [c for c in tried if c.feasible]
+    best = min(feasible, key=lambda c: c.duration) if feasible else None
+    return CycleTime(best, tried, T_star, lo_t, period, time.perf_counter() - start)
+
+
+# --- the baselines: the rigid time-optimal chain at the limits, ZV- and ZVD-shaped
+
+
+def baselines(model: RfeModel, move: PointToPoint, bounds: DriveBounds, settings: PlanSettings,
+              residual_bound: float = 1e-4) -> dict[str, Candidate]:
+    """``rigid``: the time-optimal chain (T_v, T_a, jerk_time) at the limits, uncorrected; ``zv``,
+    ``zvd``: the same input-shaped for the first mode (:mod:`~flexarm_ros.planner.shaping`; a
+    convex combination of shifted copies: within the same limits, T_p / 2 or T_p longer)."""
+    from flexarm_ros.planner.shaping import first_mode, shaper
+
+    omega, zeta = first_mode(model, move.start)
+    base = move.rigid_constants(bounds)
+    s = replace(settings, approach_time=0.0, boundary="rest")
+    out = {"rigid": score_profile(model, reference(model, move, base), s, bounds,
+                                  residual_bound, base)}
+    for kind in ("zv", "zvd"):
+        imp = shaper(kind, omega, zeta)
+        out[kind] = score_profile(model, reference(model, move, base, imp), s, bounds,
+                                  residual_bound, base)
+    return out
+
+
+def bounds_from_limits(limits, jerk_time: float = 0.05) -> DriveBounds:
+    """:class:`DriveBounds` of a :class:`~flexarm_ros.description.limits.DriveLimits` (the
+    model's URDF limits with the configured rates applied: ``limits.with_rates``)."""
+    return DriveBounds(np.array(limits.velocity), np.array(limits.acceleration),
+                       np.array(limits.effort), jerk_time)
+
+
+def point(c: Candidate) -> dict:
+    """A candidate as a point of the duration-residual figure."""
+    return {"duration_s": c.duration, "peak_residual_P_vibration_m": c.residual_m,
+            "limit_ratios": c.ratios, "residual_step_s": c.residual_step_s}
+
+
+def study(model: RfeModel, move: PointToPoint, bounds: DriveBounds, settings: PlanSettings,
+          residual_bound: float = 1e-4, *, progress: Callable[[str], None] | None = None,
+          ) -> tuple[CycleTime, dict]:
+    """:func:`minimise_time` and :func:`baselines` on the same model and limits: the result and
+    the summary (the figure's points: ``minimise_time``, ``rigid``, ``zv``, ``zvd``)."""
+    found = minimise_time(model, move, bounds, settings, residual_bound, progress=progress)
+    base = baselines(model, move, bounds, settings, residual_bound)
+    points = ({"minimise_time": point(found.best)} if found.best else {})
+    points.update({k: point(c) for k, c in base.items()})
+    summary = {**found.summary(), "residual_bound_m": residual_bound,
+               "jerk_time_s": bounds.jerk_time,
+               "limits": {"velocity": bounds.velocity.tolist(),
+                          "acceleration": bounds.acceleration.tolist(),
+                          "effort": bounds.effort.tolist()},
+               "baselines": {k: c.summary() for k, c in base.items()}, "points": points}
+    return found, summary
+
+
+def move_of(model: RfeModel, motion, settings: PlanSettings, jerk_time: float = 0.05):
+    """The point-to-point move of a motion file (its drives' angles at 0 and at t_k), the
+    drives' limits (the model's URDF limits with the settings' configured velocity and
+    acceleration: the narrower wins) and their :class:`DriveBounds`."""
+    from flexarm_ros.model.drives import drive_arrays
+
+    names = tuple(model.drive_names)
+    ends = drive_arrays(motion, np.array([0.0, motion.duration]), names)[0]
+    vel, acc = settings.limits.per_drive(names)
+    limits = model.limits.with_rates(vel, acc)
+    return PointToPoint(ends[0], ends[1]), limits, bounds_from_limits(limits, jerk_time)
+
+
+def point_of_plan(model: RfeModel, motion, settings: PlanSettings) -> dict:
+    """The project's planner at the motion file's own t_k (``settings`` as given): its duration
+    (approach + t_k), its step-converged residual and its planning time."""
+    import time
+
+    start = time.perf_counter()
+    result = plan(model, motion, settings)
+    wall = time.perf_counter() - start
+    residual, h = converged_residual(model, motion, result.settings, result.trajectory)
+    return {"duration_s": settings.approach_time + motion.duration,
+            "peak_residual_P_vibration_m": residual, "residual_step_s": h,
+            "planning_time_s": wall, "evaluations": result.evaluations}

@@ -1,0 +1,139 @@
+"""Rest-to-rest drive profiles as chains of moving-average filters (Biagiotti & Melchiorri's
+"smoothers"), the rigid arm's time-optimal motion at the drive limits, and its lower bound T*.
+
+A step of height Delta passed through moving-average filters of time constants T_1..T_m (a box
+of width T_i, unit area, each) is a rest-to-rest motion of duration sum T_i; it is Delta times
+the distribution function of a sum of independent uniform variables U[0, T_i], so in closed form
+
+    s(t)    = Delta / (m! prod T_i)       sum_S (-1)^|S| (t - T_S)_+^m,
+    s^(k)(t) = Delta / ((m-k)! prod T_i)  sum_S (-1)^|S| (t - T_S)_+^(m-k),
+
+over the subsets S of the filters, T_S = sum_{i in S} T_i (the k-th derivative of a truncated
+power). With T_1 >= T_2 >= T_3 (L. Biagiotti, C. Melchiorri, *Trajectory Planning for Automatic
+Machines and Robots*, Springer 2008, sect. 4.2.2; *FIR filters for online trajectory planning
+with time- and frequency-domain specifications*, Control Eng. Practice 20 (2012) 1385-1399):
+
+* |s'| <= Delta / T_1, |s''| <= Delta / (T_1 T_2), |s'''| <= Delta / (T_1 T_2 T_3), each reached;
+  with three filters the acceleration is continuous and zero at both ends (the double-S /
+  seven-segment jerk-limited profile), with four it is C1;
+* a box of width T has transfer function (1 - e^{-sT}) / (sT), zero at s = i 2 pi k / T: a
+  filter whose time constant is a multiple of the period of an (undamped) mode leaves that mode
+  at rest after the motion -- the frequency-domain specification of the 2012 paper.
+
+The rigid arm's time-optimal rest-to-rest motion of a drive within |v| <= V, |a| <= A is the
+bang-bang/trapezoid velocity profile, duration (e.g. Biagiotti & Melchiorri 2008, eq. 3.9)
+
+    T* = Delta / V + V / A    if Delta >= V^2 / A,    else    T* = 2 sqrt(Delta / A);
+
+it starts and ends with an acceleration jump. Every motion within the limits lasts at least T*
+(also those that start and end with zero acceleration: the two filters (Delta / V, V / A) of the
+trapezoid with a third of width T_3 -> 0 reach it). Of several drives moving together, the
+slowest one's T* bounds the motion.
+"""
+
+from __future__ import annotations
+
+import itertools
+import math
+
+import numpy as np
+
+
+def smoother(t: np.ndarray, delta: np.ndarray | float, time_constants: tuple[float, ...],
+             ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """s(t), s'(t), s''(t) of a step of ``delta`` (per column: (K, drives) for a (drives,)
+    ``delta``) through moving-average filters of ``time_constants`` (s, each > 0, at least
+    three so that the acceleration is continuous), starting at t = 0 (module docstring)."""
+    T = tuple(float(x) for x in time_constants)
+    if len(T) < 3 or not all(x > 0 and math.isfinite(x) for x in T):
+        raise ValueError(f"time_constants: {T} must be at least three finite values > 0")
+    m = len(T)
+    t = np.asarray(t, dtype=float)
+    out = [np.zeros_like(t) for _ in range(3)]
+    for size in range(m + 1):
+        for subset in itertools.combinations(T, size):
+            x = np.maximum(t - sum(subset), 0.0)
+            sign = -1.0 if size % 2 else 1.0
+            for k in range(3):
+                out[k] += sign * x ** (m - k) / math.factorial(m - k)
+    scale = 1.0 / math.prod(T)
+    d = np.asarray(delta, dtype=float)
+    end = t >= sum(T) - 1e-12  # at rest at the end (the sum cancels only to rounding)
+    s = np.where(end, 1.0, out[0] * scale)
+    v = np.where(end, 0.0, out[1] * scale)
+    a = np.where(end, 0.0, out[2] * scale)
+    if d.ndim == 0:
+        return d * s, d * v, d * a
+    return s[:, None] * d, v[:, None] * d, a[:, None] * d
+
+
+def time_optimal_duration(delta: np.ndarray, velocity: np.ndarray, acceleration: np.ndarray,
+                          ) -> float:
+    """T*: the rigid arm's minimum duration of the rest-to-rest move ``delta`` (per drive) within
+    the drive limits (bang-bang / trapezoid, module docstring), the slowest drive's."""
+    d = np.abs(np.asarray(delta, dtype=float))
+    V = np.asarray(velocity, dtype=float) * np.ones_like(d)
+    A = np.asarray(acceleration, dtype=float) * np.ones_like(d)
+    moving = d > 0
+    d, V, A = d[moving], V[moving], A[moving]
+    if not d.size:
+        return 0.0
+    trapezoid = d >= V**2 / A
+    T = np.where(trapezoid, d / V + V / A, 2.0 * np.sqrt(d / np.where(trapezoid, 1.0, A)))
+    return float(T.max())
+
+
+def limit_constants(delta: np.ndarray, velocity: np.ndarray, acceleration: np.ndarray,
+                    ) -> tuple[float, float]:
+    """(T_v, T_a): the two filters of the synchronised time-optimal profile (every drive moves
+    along s(t) / Delta together): T_v = max Delta_i / V_i (the velocity limit, or the triangle's
+    sqrt(Delta / A) when it is never reached), T_a = the smallest with Delta_i / (T_v T_a) <= A_i;
+    T_v + T_a = T* when one drive is the slowest in both."""
+    d = np.abs(np.asarray(delta, dtype=float))
+    V = np.asarray(velocity, dtype=float) * np.ones_like(d)
+    A = np.asarray(acceleration, dtype=float) * np.ones_like(d)
+    c = float(np.max(d / A))  # T_v T_a >= c
+    Tv = max(float(np.max(d / V)), math.sqrt(c))
+    return Tv, c / Tv
+
+
+def mode_matched_constants(delta: np.ndarray, velocity: np.ndarray, acceleration: np.ndarray,
+                           jerk_time: float, period: float, max_multiple: int = 8,
+                           ) -> tuple[tuple[float, float, float], int]:
+    """The shortest three filters (T_1, T_2, T_3) within the limits of which one is a multiple
+    k T_p of the mode's ``period`` T_p (module docstring: that mode is left at rest), the third
+    at least ``jerk_time``: every k <= ``max_multiple`` in every slot tried, the others the
+    smallest the velocity and acceleration limits allow. Returns the filters largest first and
+    the index of the free one (the largest that is neither the mode's nor the jerk filter),
+    which :func:`stretched` lengthens."""
+    d = np.abs(np.asarray(delta, dtype=float))
+    V = np.asarray(velocity, dtype=float) * np.ones_like(d)
+    A = np.asarray(acceleration, dtype=float) * np.ones_like(d)
+    c = float(np.max(d / A))
+    vmin = float(np.max(d / V))
+    best: tuple[float, float, float] | None = None
+    free = 0
+    for k in range(1, max_multiple + 1):
+        Tm = k * period
+        candidates = []
+        if Tm >= jerk_time:  # the mode filter as the jerk filter; the free one: T_v
+            Tv, Ta = limit_constants(d, V, A)
+            candidates.append(((Tv, Ta, Tm), 0))
+        # the mode filter as one of the two large ones: the other (free) the smallest allowed
+        other = max(c / Tm, vmin if Tm < vmin else 0.0, jerk_time)
+        candidates.append(((Tm, other, jerk_time), 1))
+        for cand, k_free in candidates:
+            if best is None or sum(cand) < sum(best) - 1e-12:
+                best, free = cand, k_free
+    assert best is not None
+    order = sorted(range(3), key=lambda i: -best[i])
+    return tuple(best[i] for i in order), order.index(free)  # type: ignore[return-value]
+
+
+def stretched(constants: tuple[float, ...], free: int, duration: float) -> tuple[float, ...]:
+    """``constants`` with the filter ``free`` lengthened so that they last ``duration`` (>= their
+    sum): slower, so the limits still hold, the mode's filter and the jerk filter unchanged."""
+    extra = duration - sum(constants)
+    if extra < -1e-12:
+        raise ValueError(f"duration {duration} is shorter than the chain's {sum(constants)} s")
+    return tuple(c + max(extra, 0.0) if i == free else c for i, c in enumerate(constants))

@@ -20,7 +20,7 @@ def cmd_plan_minimise_time(args: argparse.Namespace) -> int:
     from flexarm_ros.cycle_figures import plot_duration_residual
     from flexarm_ros.description.motion import load_motion
     from flexarm_ros.model import build_model
-    from flexarm_ros.planner.cycle_time import move_of, point_of_plan, study
+    from flexarm_ros.planner.cycle_time import cycle_settings, move_of, point_of_plan, study
     from flexarm_ros.trajectory import validate
 
     if not args.residual_bound > 0:
@@ -38,18 +38,21 @@ def cmd_plan_minimise_time(args: argparse.Namespace) -> int:
     say = lambda line: print(line, file=sys.stderr, flush=True)
     say(f"minimising the duration: T* = {move.lower_bound(bounds):.3f} s, residual bound "
         f"{1e3 * args.residual_bound:g} mm, n = {model.n}")
-    found, summary = study(model, move, bounds, settings, args.residual_bound, progress=say)
+    cycle = cycle_settings(settings, knots=args.knots, max_evaluations=args.max_evaluations)
+    found, summary = study(model, move, bounds, cycle, args.residual_bound, progress=say,
+                           with_baselines=not args.no_baseline)
     if found.best is None:
         raise ConfigError(f"--minimise-time: no duration up to 2 T* kept the limits and the "
                           f"residual bound {args.residual_bound:g} m; raise --residual-bound")
     traj = found.best.trajectory
     validate(traj)
     within_joint_limits(model, traj, "plan --minimise-time: the trajectory")  # URDF limits
-    start = time.perf_counter()
-    summary["points"]["file_plan"] = point_of_plan(model, motion, settings)
-    fixed = time.perf_counter() - start
-    summary.update(motion=str(motion_file), n=model.n, fixed_time_plan_s=fixed,
-                   planning_time_ratio=found.planning_time_s / fixed)
+    summary.update(motion=str(motion_file), n=model.n)
+    if not args.no_baseline:  # the project's planner at the file's t_k, timed
+        start = time.perf_counter()
+        summary["points"]["file_plan"] = point_of_plan(model, motion, settings)
+        fixed = time.perf_counter() - start
+        summary.update(fixed_time_plan_s=fixed, planning_time_ratio=found.planning_time_s / fixed)
     (out / "result.json").write_text(json.dumps(summary, indent=2))
     traj.to_csv(out / "trajectory.csv")
     fig = plot_duration_residual(summary, out / "cycle_time.png", Path(motion_file).stem)
@@ -58,12 +61,14 @@ def cmd_plan_minimise_time(args: argparse.Namespace) -> int:
           f"(T* = {found.lower_bound_s:.3f} s), active limit: {found.active_limit}; residual "
           f"{1e3 * b.residual_m:.4f} mm (h = {1e3 * b.residual_step_s:g} ms, step-converged); "
           "limits used " + ", ".join(f"{k} {100 * v:.1f} %" for k, v in b.ratios.items()))
-    for k in ("rigid", "zv", "zvd", "file_plan"):
+    for k in ("rigid", "zv", "zvd", "file_plan")[:0 if args.no_baseline else 4]:
         p = summary["points"][k]
         print(f"{k:>10}: {p['duration_s']:.3f} s, residual "
               f"{1e3 * p['peak_residual_P_vibration_m']:.4f} mm")
-    print(f"planned in {found.planning_time_s:.1f} s ({len(found.tried)} plans; the fixed-time "
-          f"plan: {fixed:.1f} s); written: {out / 'result.json'}, trajectory.csv, {fig.name}")
+    fixed = summary.get("fixed_time_plan_s")
+    print(f"planned in {found.planning_time_s:.1f} s ({len(found.tried)} plans"
+          + (f"; the fixed-time plan: {fixed:.1f} s" if fixed else "")
+          + f"); written: {out / 'result.json'}, trajectory.csv, {fig.name}")
     return 0
 
 

@@ -284,30 +284,56 @@ class CycleTime:
                 "plans": [c.summary() for c in self.tried]}
 
 
+CYCLE_SETTINGS = {"knots": 16, "residual_weight": 1e6, "tolerance": 1e-6, "max_evaluations": 3000}
+"""What ``flexarm plan --minimise-time`` changes in the preset for the plans of
+:func:`minimise_time`: 16 knots per drive (a knot per ~0.1 s of a 1.6 s motion), the residual window weighted 1e6 (the path error
+during the motion is not a goal of a point-to-point move; at 1e4 it still outweighed a residual
+of 0.6 mm), least squares to a relative change of 1e-6 within 3000 simulations."""
+
+
+def cycle_settings(settings: PlanSettings, **given) -> PlanSettings:
+    """``settings`` with :data:`CYCLE_SETTINGS`, except the fields ``given`` (not None)."""
+    return replace(settings, **{**CYCLE_SETTINGS,
+                                **{k: v for k, v in given.items() if v is not None}})
+
+
 def inner_settings(settings: PlanSettings, bounds: DriveBounds, drives: tuple[str, ...],
                    ) -> PlanSettings:
     """The compensation problem of one duration: rest-to-rest quintic corrections of ``drives``,
-    the start pinned (an approach of one sample), the drive limits with :data:`LIMIT_MARGIN`."""
+    the start pinned (an approach of one sample); the limits are set by :func:`plan_at`."""
     return replace(settings, boundary="rest", drives=drives,
-                   approach_time=1.0 / settings.sample_rate,
-                   limits=Limits(tuple(LIMIT_MARGIN * bounds.velocity),
-                                 tuple(LIMIT_MARGIN * bounds.acceleration)))
+                   approach_time=1.0 / settings.sample_rate)
 
 
 def plan_at(model: RfeModel, move: PointToPoint, constants: tuple[float, ...],
             settings: PlanSettings, bounds: DriveBounds, residual_bound: float,
-            warm: dict[str, np.ndarray] | None = None) -> Candidate:
+            warm: dict[str, np.ndarray] | None = None, retries: int = 2) -> Candidate:
     """The compensation planner on the chain ``constants``, warm-started from the decisive
-    values ``warm`` (by drive; a drive without: zero), its published trajectory scored."""
+    values ``warm`` (by drive; a drive without: zero), its published trajectory scored. The
+    planner's limits are soft (a penalty): if the published trajectory breaks a velocity or
+    acceleration limit by the ratio rho, the plan is repeated from its own values with the
+    planner's limits narrowed by rho^2 (at most ``retries`` times)."""
     ref = reference(model, move, constants)
-    warm = warm or {}
-    zero = np.zeros(settings.knots)
-    x0 = np.concatenate([warm.get(d, zero) for d in settings.drives])
-    result = plan(model, ref, settings, initial=lambda p: x0.copy())
+    warm = dict(warm or {})
+    margin = LIMIT_MARGIN
+    evaluations = 0
+    for attempt in range(retries + 1):
+        s = replace(settings, limits=Limits(tuple(margin * bounds.velocity),
+                                            tuple(margin * bounds.acceleration)))
+        zero = np.zeros(s.knots)
+        x0 = np.concatenate([warm.get(d, zero) for d in s.drives])
+        result = plan(model, ref, s, initial=lambda p, x0=x0: x0.copy())
+        evaluations += result.evaluations
+        ratios = limit_ratios(result.trajectory, bounds)
+        warm = dict(result.decisive_values)
+        over = max(ratios["velocity"], ratios["acceleration"])
+        if over <= 1.0 or attempt == retries:
+            break
+        margin /= over**2
     residual, h = converged_residual(model, ref, settings, result.trajectory)
+    result.evaluations = evaluations
     return Candidate(ref.duration + settings.approach_time, constants, result.trajectory,
-                     residual, h, limit_ratios(result.trajectory, bounds), residual_bound,
-                     result, dict(result.decisive_values))
+                     residual, h, ratios, residual_bound, result, warm)
 
 
 def corrected_for(model: RfeModel, move: PointToPoint, constants: tuple[float, ...],
@@ -413,11 +439,12 @@ def point(c: Candidate) -> dict:
 
 def study(model: RfeModel, move: PointToPoint, bounds: DriveBounds, settings: PlanSettings,
           residual_bound: float = 1e-4, *, progress: Callable[[str], None] | None = None,
-          ) -> tuple[CycleTime, dict]:
-    """:func:`minimise_time` and :func:`baselines` on the same model and limits: the result and
-    the summary (the figure's points: ``minimise_time``, ``rigid``, ``zv``, ``zvd``)."""
+          with_baselines: bool = True) -> tuple[CycleTime, dict]:
+    """:func:`minimise_time` (``settings``: e.g. :func:`cycle_settings` of a preset) and
+    :func:`baselines` on the same model and limits: the result and the summary (the figure's
+    points: ``minimise_time``, ``rigid``, ``zv``, ``zvd``)."""
     found = minimise_time(model, move, bounds, settings, residual_bound, progress=progress)
-    base = baselines(model, move, bounds, settings, residual_bound)
+    base = baselines(model, move, bounds, settings, residual_bound) if with_baselines else {}
     points = ({"minimise_time": point(found.best)} if found.best else {})
     points.update({k: point(c) for k, c in base.items()})
     summary = {**found.summary(), "residual_bound_m": residual_bound,

@@ -1,0 +1,137 @@
+"""Cycle time (issue 22): the smoother chains against their closed forms and an independent
+integration, and the shortest motion of ``minimise_time`` checked on its output by this test:
+T* from the bang-bang formula written here, every limit from the published samples (finite
+differences, and the drive moments of a re-simulation), the residual re-simulated at a finer
+step than the code's, JTC's rules (test_jtc_rules' oracle), and shorter than ZV shaping."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import replace
+
+import numpy as np
+import pytest
+from scipy.integrate import solve_ivp
+from test_jtc_rules import controller_message, execution_from_rest, validate_trajectory_msg
+
+from flexarm_ros.description.motion import DRIVES, paper_motion
+from flexarm_ros.description.spec import paper_config
+from flexarm_ros.model import build_model
+from flexarm_ros.model.simulate import simulate_drives, time_grid
+from flexarm_ros.model.statics import static_equilibrium
+from flexarm_ros.model.dynamics import points
+from flexarm_ros.planner.cycle_time import DriveBounds, PointToPoint, minimise_time
+from flexarm_ros.planner.settings import PRESETS
+from flexarm_ros.planner.smoother import smoother
+from flexarm_ros.trajectory import commanded
+
+
+def bang_bang_time(delta: float, v: float, a: float) -> float:
+    """The rigid time-optimal rest-to-rest time within |v| <= V, |a| <= A: triangle or
+    trapezoid velocity profile (accelerate at A, coast at V, brake at A)."""
+    if delta <= v * v / a:  # V is never reached: accelerate for half the move, brake for half
+        return 2.0 * math.sqrt(delta / a)
+    return 2.0 * v / a + (delta - v * v / a) / v
+
+
+def test_the_smoother_is_a_rest_to_rest_motion_with_the_filters_peaks():
+    T = (0.8, 0.5, 0.1)
+    t = np.linspace(-0.1, 1.6, 170001)
+    s, v, a = smoother(t, 2.0, T)
+    # integrated independently: the rate of s and the rate of v
+    assert np.allclose(np.gradient(s, t)[1:-1], v[1:-1], atol=1e-6)
+    assert np.allclose(np.gradient(v, t)[2:-2], a[2:-2], atol=1e-3)
+    assert s[0] == 0 and s[-1] == 2.0 and v[-1] == 0 and a[-1] == 0
+    assert a[np.searchsorted(t, 0.0)] == 0 and abs(a[np.searchsorted(t, sum(T)) - 1]) < 1e-3
+    assert math.isclose(v.max(), 2.0 / 0.8, rel_tol=1e-6)
+    assert math.isclose(a.max(), 2.0 / (0.8 * 0.5), rel_tol=1e-6)
+
+
+def test_a_filter_of_the_modes_period_leaves_an_undamped_oscillator_at_rest():
+    """y'' + w^2 y = -s''(t) (a mode driven by the drive's acceleration), integrated by scipy:
+    after the motion it rests when a filter is 2 pi / w long, and not when it is 10 % off."""
+    w = 2 * math.pi * 1.3
+    amplitude = {}
+    for name, Tm in (("matched", 2 * math.pi / w), ("off", 1.1 * 2 * math.pi / w)):
+        T = (Tm, 0.4, 0.05)
+        rhs = lambda t, y: [y[1], -w * w * y[0] - float(smoother(np.array([t]), 1.0, T)[2][0])]
+        sol = solve_ivp(rhs, (0.0, sum(T)), [0.0, 0.0], rtol=1e-10, atol=1e-12, max_step=1e-3)
+        y, yd = sol.y[:, -1]
+        amplitude[name] = math.hypot(y, yd / w)
+    assert amplitude["matched"] < 1e-3 * amplitude["off"]
+
+
+@pytest.fixture(scope="module")
+def found():
+    """The paper's 90-degree move at 2 rad/s and 3 rad/s^2, n = 2, 6 knots, residual bound
+    1 mm: a small problem (the goals' runs are in benchmarks/bench_cycle_time.py)."""
+    model = build_model(paper_config().with_flexible(n=2))
+    motion = paper_motion(90)
+    from flexarm_ros.model.drives import drive_arrays
+
+    ends = drive_arrays(motion, np.array([0.0, motion.duration]), model.drive_names)[0]
+    move = PointToPoint(ends[0], ends[1])
+    nd = len(model.drive_names)
+    bounds = DriveBounds(np.full(nd, 2.0), np.full(nd, 3.0), np.full(nd, 3000.0))
+    settings = replace(PRESETS["full"], knots=6, residual_time=1.5, residual_weight=1e6,
+                       tolerance=1e-5)
+    result = minimise_time(model, move, bounds, settings, 1e-3, max_plans=5)
+    return model, move, bounds, result
+
+
+def test_the_shortest_motion_is_within_t_star_and_zv(found):
+    model, move, bounds, result = found
+    assert result.best is not None, [c.summary() for c in result.tried]
+    T_star = bang_bang_time(abs(move.delta[0]), 2.0, 3.0)
+    assert math.isclose(result.lower_bound_s, T_star, rel_tol=1e-12)
+    duration = result.best.trajectory.duration
+    assert duration >= T_star
+    # ZV shaping of the time-optimal motion adds half the first mode's period, measured here
+    # from the arm's free vibration (zero crossings of the tip deflection), not from the code
+    t = time_grid(4.0, 0.005)
+    theta = np.tile(move.start, (len(t), 1))
+    phi0 = 1.01 * static_equilibrium(model, move.start)  # released from a 1 % larger sag
+    sim = simulate_drives(model, t, theta, 0 * theta, 0 * theta, phi0=phi0, moments=False)
+    z = sim.tip_deflection[:, 2] - sim.tip_deflection[-400:, 2].mean()
+    crossings = t[1:][np.diff(np.sign(z)) != 0]
+    period = 2 * np.mean(np.diff(crossings))
+    assert duration < T_star + period / 2
+
+
+def test_the_published_trajectory_keeps_every_limit(found):
+    model, move, bounds, result = found
+    traj = result.best.trajectory
+    # rates of the positions by central differences of JTC's interpolation at 1 ms
+    t = np.arange(0.0, traj.duration, 1e-3)
+    pos = commanded(traj, t)[0]
+    vel = np.gradient(pos, t, axis=0)
+    acc = np.gradient(vel, t, axis=0)
+    assert np.abs(vel).max() <= 2.0 * 1.002
+    assert np.abs(acc[2:-2]).max() <= 3.0 * 1.01  # differences of a differences: 1 %
+    # the drive moments of executing it, simulated here at 2.5 ms
+    tt = time_grid(traj.duration, 0.0025)
+    p, v, a = commanded(traj, tt)
+    moments = simulate_drives(model, tt, p, v, a).moments
+    assert np.abs(moments).max() <= 3000.0
+    assert np.all(p[0] == traj.positions[0]) and np.allclose(p[0], move.start, atol=0.02)
+
+
+def test_the_residual_holds_at_a_finer_step_and_jtc_accepts_it(found):
+    model, move, bounds, result = found
+    traj, best = result.best.trajectory, result.best
+    h = best.residual_step_s / 2
+    t = time_grid(traj.duration + 1.5, h)
+    p, v, a = commanded(traj, t)
+    sim = simulate_drives(model, t, p, v, a, moments=False)
+    q = np.zeros(model.nq)
+    q[model.drive_index] = p[-1]
+    q[model.flex_index] = static_equilibrium(model, p[-1])
+    P_rest = points(model, q)["P"]
+    after = t > traj.duration
+    residual = np.linalg.norm(sim.P[after] - P_rest, axis=1).max()
+    assert residual <= 1e-3 * 1.02
+    assert math.isclose(residual, best.residual_m, rel_tol=0.05)
+    for interfaces in (["position"], ["position", "velocity", "acceleration"], ["effort"]):
+        msg = controller_message(traj, interfaces)
+        assert validate_trajectory_msg(msg, list(DRIVES), interfaces) is None
+        assert execution_from_rest(msg) is None

@@ -17,9 +17,9 @@ from test_jtc_rules import controller_message, execution_from_rest, validate_tra
 from flexarm_ros.description.motion import DRIVES, paper_motion
 from flexarm_ros.description.spec import paper_config
 from flexarm_ros.model import build_model
+from flexarm_ros.model.dynamics import points
 from flexarm_ros.model.simulate import simulate_drives, time_grid
 from flexarm_ros.model.statics import static_equilibrium
-from flexarm_ros.model.dynamics import points
 from flexarm_ros.planner.cycle_time import DriveBounds, PointToPoint, minimise_time
 from flexarm_ros.planner.settings import PRESETS
 from flexarm_ros.planner.smoother import smoother
@@ -54,7 +54,7 @@ def test_a_filter_of_the_modes_period_leaves_an_undamped_oscillator_at_rest():
     amplitude = {}
     for name, Tm in (("matched", 2 * math.pi / w), ("off", 1.1 * 2 * math.pi / w)):
         T = (Tm, 0.4, 0.05)
-        rhs = lambda t, y: [y[1], -w * w * y[0] - float(smoother(np.array([t]), 1.0, T)[2][0])]
+        rhs = lambda t, y, T=T: [y[1], -w * w * y[0] - float(smoother(np.array([t]), 1.0, T)[2][0])]
         sol = solve_ivp(rhs, (0.0, sum(T)), [0.0, 0.0], rtol=1e-10, atol=1e-12, max_step=1e-3)
         y, yd = sol.y[:, -1]
         amplitude[name] = math.hypot(y, yd / w)

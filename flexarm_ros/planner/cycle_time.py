@@ -286,9 +286,10 @@ class CycleTime:
 
 CYCLE_SETTINGS = {"knots": 16, "residual_weight": 1e6, "tolerance": 1e-6, "max_evaluations": 3000}
 """What ``flexarm plan --minimise-time`` changes in the preset for the plans of
-:func:`minimise_time`: 16 knots per drive (a knot per ~0.1 s of a 1.6 s motion), the residual window weighted 1e6 (the path error
-during the motion is not a goal of a point-to-point move; at 1e4 it still outweighed a residual
-of 0.6 mm), least squares to a relative change of 1e-6 within 3000 simulations."""
+:func:`minimise_time`: 16 knots per drive (one per ~0.1 s of a 1.6 s motion); the residual
+window weighted 1e6 (the path error during the motion is no goal of a point-to-point move; at
+1e4 it still outweighed a residual of 0.6 mm); least squares to a relative change of 1e-6
+within 3000 simulations."""
 
 
 def cycle_settings(settings: PlanSettings, **given) -> PlanSettings:

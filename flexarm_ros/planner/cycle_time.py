@@ -43,10 +43,10 @@ from flexarm_ros.planner.problem import Problem, Reference, step_converged
 from flexarm_ros.planner.search import PlanResult, plan
 from flexarm_ros.planner.settings import PlanSettings
 from flexarm_ros.planner.smoother import (
+    Chain,
     limit_constants,
-    mode_matched_constants,
-    smoother,
-    stretched,
+    mode_matched_chain,
+    stretched_chain,
     time_optimal_duration,
 )
 from flexarm_ros.trajectory import JointTrajectory, Limits, sample
@@ -88,21 +88,20 @@ class PointToPoint:
         """T*: no motion within the velocity and acceleration limits is shorter."""
         return time_optimal_duration(self.delta, bounds.velocity, bounds.acceleration)
 
-    def rigid_constants(self, bounds: DriveBounds) -> tuple[float, float, float]:
-        """The rigid arm's time-optimal chain at the limits: (T_v, T_a, jerk_time)."""
+    def rigid_chain(self, bounds: DriveBounds) -> Chain:
+        """The rigid arm's time-optimal chain at the limits: boxes (T_v, T_a, jerk_time)."""
         Tv, Ta = limit_constants(self.delta, bounds.velocity, bounds.acceleration)
-        return tuple(sorted((Tv, Ta, bounds.jerk_time), reverse=True))  # type: ignore[return-value]
+        return Chain((Tv, Ta, bounds.jerk_time))
 
-    def drives(self, constants: tuple[float, ...], shaper: tuple[np.ndarray, np.ndarray] | None
-               = None):
-        """drives(t) of the chain ``constants`` (each drive start + its Delta times the unit
+    def drives(self, chain: Chain, shaper: tuple[np.ndarray, np.ndarray] | None = None):
+        """drives(t) of the ``chain`` (each drive start + its Delta times the unit
         profile; a ``shaper`` (times, amplitudes) convolves it: sum_i A_i s(t - t_i), exact)."""
         start, delta = np.asarray(self.start, dtype=float), self.delta
         times, amps = shaper if shaper is not None else (np.zeros(1), np.ones(1))
 
         def drives(t: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
             t = np.asarray(t, dtype=float)
-            parts = [smoother(t - ti, delta, constants) for ti in times]
+            parts = [chain.profile(t - ti, delta) for ti in times]
             pos, vel, acc = (sum(a * p[k] for a, p in zip(amps, parts)) for k in range(3))
             return start + pos, vel, acc
         return drives
@@ -132,21 +131,21 @@ def _rigid_P(rigid: RfeModel, theta: np.ndarray) -> np.ndarray:
     return points(rigid, q)["P"]
 
 
-def reference(model: RfeModel, move: PointToPoint, constants: tuple[float, ...],
+def reference(model: RfeModel, move: PointToPoint, chain: Chain,
               shaper: tuple[np.ndarray, np.ndarray] | None = None) -> Reference:
-    """The :class:`Reference` of the chain ``constants`` (optionally shaped) for the planner."""
-    drives = move.drives(constants, shaper)
-    duration = float(sum(constants)) + (float(shaper[0][-1]) if shaper is not None else 0.0)
+    """The :class:`Reference` of the ``chain`` (optionally shaped) for the planner."""
+    drives = move.drives(chain, shaper)
+    duration = chain.duration + (float(shaper[0][-1]) if shaper is not None else 0.0)
     return Reference(duration, drives, quasi_static_path(model, move, drives, duration))
 
 
-def first_mode_period(model: RfeModel, theta: np.ndarray) -> float:
-    """The damped period (s) of the lowest mode about the rest at ``theta``
-    (:func:`~flexarm_ros.planner.shaping.first_mode`)."""
+def first_mode_period(model: RfeModel, theta: np.ndarray) -> tuple[float, float]:
+    """The damped period T_d (s) of the lowest mode about the rest at ``theta`` and its decay
+    rate sigma = zeta omega (1/s) (:func:`~flexarm_ros.planner.shaping.first_mode`)."""
     from flexarm_ros.planner.shaping import first_mode
 
     omega, zeta = first_mode(model, theta)
-    return 2.0 * math.pi / (omega * math.sqrt(1.0 - zeta**2))
+    return 2.0 * math.pi / (omega * math.sqrt(1.0 - zeta**2)), zeta * omega
 
 
 # --- scoring a published trajectory against the limits and the residual bound
@@ -191,7 +190,7 @@ class Candidate:
     limit ratios, feasibility and the plan itself (None for an uncompensated profile)."""
 
     duration: float
-    constants: tuple[float, ...]
+    chain: Chain
     trajectory: JointTrajectory
     residual_m: float
     residual_step_s: float
@@ -211,7 +210,7 @@ class Candidate:
         return not self.violated
 
     def summary(self) -> dict:
-        return {"duration_s": self.duration, "time_constants_s": list(self.constants),
+        return {"duration_s": self.duration, "chain": self.chain.summary(),
                 "peak_residual_P_vibration_m": self.residual_m,
                 "residual_step_s": self.residual_step_s,
                 "limit_ratios": self.ratios, "feasible": self.feasible,
@@ -221,7 +220,7 @@ class Candidate:
 
 
 def score_profile(model: RfeModel, ref: Reference, settings: PlanSettings, bounds: DriveBounds,
-                  residual_bound: float, constants: tuple[float, ...]) -> Candidate:
+                  residual_bound: float, chain: Chain) -> Candidate:
     """An uncompensated profile (a baseline) published like a plan, with its efforts (the drive
     moments of the step-converged simulation) and scored."""
     settings = replace(settings, residual_time=max(settings.residual_time, 0.0))
@@ -232,7 +231,7 @@ def score_profile(model: RfeModel, ref: Reference, settings: PlanSettings, bound
     moments = lambda t: np.column_stack([np.interp(t, sim.t, c) for c in sim.moments.T])
     traj = problem.trajectory(zero, efforts=moments)
     residual, h = converged_residual(model, ref, settings, traj)
-    return Candidate(ref.duration + settings.approach_time, constants, traj, residual, h,
+    return Candidate(ref.duration + settings.approach_time, chain, traj, residual, h,
                      limit_ratios(traj, bounds), residual_bound)
 
 
@@ -275,7 +274,7 @@ class CycleTime:
                 "peak_residual_P_vibration_m": b.residual_m if b else None,
                 "residual_step_s": b.residual_step_s if b else None,
                 "limit_ratios": b.ratios if b else None,
-                "time_constants_s": list(b.constants) if b else None,
+                "chain": b.chain.summary() if b else None,
                 "lower_bound_T_star_s": self.lower_bound_s,
                 "duration_over_T_star": b.duration / self.lower_bound_s if b else None,
                 "shortest_chain_s": self.shortest_chain_s, "mode_period_s": self.period_s,
@@ -306,15 +305,15 @@ def inner_settings(settings: PlanSettings, bounds: DriveBounds, drives: tuple[st
                    approach_time=1.0 / settings.sample_rate)
 
 
-def plan_at(model: RfeModel, move: PointToPoint, constants: tuple[float, ...],
+def plan_at(model: RfeModel, move: PointToPoint, chain: Chain,
             settings: PlanSettings, bounds: DriveBounds, residual_bound: float,
             warm: dict[str, np.ndarray] | None = None, retries: int = 2) -> Candidate:
-    """The compensation planner on the chain ``constants``, warm-started from the decisive
+    """The compensation planner on the ``chain``, warm-started from the decisive
     values ``warm`` (by drive; a drive without: zero), its published trajectory scored. The
     planner's limits are soft (a penalty): if the published trajectory breaks a velocity or
     acceleration limit by the ratio rho, the plan is repeated from its own values with the
     planner's limits narrowed by rho^2 (at most ``retries`` times)."""
-    ref = reference(model, move, constants)
+    ref = reference(model, move, chain)
     warm = dict(warm or {})
     margin = LIMIT_MARGIN
     evaluations = 0
@@ -333,18 +332,18 @@ def plan_at(model: RfeModel, move: PointToPoint, constants: tuple[float, ...],
         margin /= over**2
     residual, h = converged_residual(model, ref, settings, result.trajectory)
     result.evaluations = evaluations
-    return Candidate(ref.duration + settings.approach_time, constants, result.trajectory,
+    return Candidate(ref.duration + settings.approach_time, chain, result.trajectory,
                      residual, h, ratios, residual_bound, result, warm)
 
 
-def corrected_for(model: RfeModel, move: PointToPoint, constants: tuple[float, ...],
+def corrected_for(model: RfeModel, move: PointToPoint, chain: Chain,
                   bounds: DriveBounds, drives: tuple[str, ...], headroom: float = 0.9,
                   ) -> tuple[str, ...]:
     """Of ``drives``, those whose nominal acceleration stays below ``headroom`` x their limit on
-    the chain ``constants``: a drive at its limit (the one that sets the chain) cannot take a
+    the ``chain``: a drive at its limit (the one that sets the chain) cannot take a
     correction without breaking it; its own mode is left at rest by the chain's mode filter."""
-    t = np.linspace(0.0, sum(constants), 2001)
-    acc = np.abs(move.drives(constants)(t)[2]).max(axis=0) / bounds.acceleration
+    t = np.linspace(0.0, chain.duration, 2001)
+    acc = np.abs(move.drives(chain)(t)[2]).max(axis=0) / bounds.acceleration
     names = tuple(model.drive_names)
     return tuple(d for d in drives if acc[names.index(d)] < headroom)
 
@@ -361,9 +360,9 @@ def minimise_time(model: RfeModel, move: PointToPoint, bounds: DriveBounds,
 
     start = time.perf_counter()
     say = progress or (lambda line: None)
-    period = first_mode_period(model, move.start)
-    base, free = mode_matched_constants(move.delta, bounds.velocity, bounds.acceleration,
-                                        bounds.jerk_time, period)
+    period, decay = first_mode_period(model, move.start)
+    base, free = mode_matched_chain(move.delta, bounds.velocity, bounds.acceleration,
+                                    bounds.jerk_time, period, decay)
     candidates = settings.drives or tuple(model.drive_names[:3])
     approach = 1.0 / settings.sample_rate
     T_star = move.lower_bound(bounds)
@@ -372,9 +371,9 @@ def minimise_time(model: RfeModel, move: PointToPoint, bounds: DriveBounds,
     def attempt(duration: float) -> Candidate:
         feasible = [c for c in tried if c.feasible]
         near = min(feasible or tried, key=lambda c: abs(c.duration - duration), default=None)
-        constants = stretched(base, free, duration - approach)
-        drives = corrected_for(model, move, constants, bounds, candidates)
-        c = plan_at(model, move, constants, inner_settings(settings, bounds, drives), bounds,
+        chain = stretched_chain(base, free, duration - approach)
+        drives = corrected_for(model, move, chain, bounds, candidates)
+        c = plan_at(model, move, chain, inner_settings(settings, bounds, drives), bounds,
                     residual_bound, near.decisive if near is not None else None)
         tried.append(c)
         say(f"  t = {c.duration:.3f} s: residual {1e3 * c.residual_m:.4f} mm, limits "
@@ -382,7 +381,7 @@ def minimise_time(model: RfeModel, move: PointToPoint, bounds: DriveBounds,
             + (" feasible" if c.feasible else f" breaks {','.join(c.violated)}"))
         return c
 
-    lo_t = sum(base) + approach
+    lo_t = base.duration + approach
     c = attempt(lo_t)
     if c.feasible:
         return CycleTime(c, tried, T_star, lo_t, period, time.perf_counter() - start)
@@ -414,7 +413,7 @@ def baselines(model: RfeModel, move: PointToPoint, bounds: DriveBounds, settings
     from flexarm_ros.planner.shaping import first_mode, shaper
 
     omega, zeta = first_mode(model, move.start)
-    base = move.rigid_constants(bounds)
+    base = move.rigid_chain(bounds)
     s = replace(settings, approach_time=0.0, boundary="rest")
     out = {"rigid": score_profile(model, reference(model, move, base), s, bounds,
                                   residual_bound, base)}

@@ -2,30 +2,32 @@
 drive limits and leaves P vibrating by at most a residual bound r after it.
 
 The motion from the start to the end pose of a motion file is a chain of moving-average filters
-(:mod:`flexarm_ros.planner.smoother`): every drive moves as start + Delta s(t) / Delta_max. The
-nominal at duration t_k (:func:`nominal_constants`) is the shortest such chain within the drive
-velocity and acceleration limits that contains a filter of a multiple of the first mode's
-period (which leaves that mode at rest; Biagiotti & Melchiorri 2012), its free filter stretched
-to t_k. On it the compensation planner (:func:`~flexarm_ros.planner.search.plan`, least squares
-with the exact sensitivities) corrects what the one-mode filter misses (the other modes, gravity,
-the coupling of the drives), with the residual window weighted ``residual_weight``.
+(:mod:`flexarm_ros.planner.smoother`): every drive moves as start + Delta_i s(t). The nominal at
+duration t_k is the shortest chain within the drive velocity and acceleration limits that holds
+a filter of k damped periods of the first mode, weighted e^{-sigma t} (:class:`Chain`: it leaves
+that damped mode at rest; the frequency-domain specification of Biagiotti & Melchiorri 2012,
+for a damped mode), its free box stretched to t_k (:func:`mode_matched_chain`). On it the
+compensation planner (:func:`~flexarm_ros.planner.search.plan`, least squares with the exact
+sensitivities) corrects what the one-mode filter misses (the other modes, the centrifugal and
+gravity terms of eq. 5, the coupling of the drives), with the residual window weighted
+:data:`CYCLE_SETTINGS` and the start pinned.
 
 Duration is the *outer* variable: feasible(t_k) is "the step-converged published trajectory of
 the plan at t_k keeps every limit and its peak residual of P is <= r"; :func:`minimise_time`
-tries the chain's shortest t_k, brackets upwards in steps that grow by 1.5 and bisects the
-bracket down to ``tolerance``, each plan warm-started from the nearest feasible plan's decisive
-values (the knots sit at the same fractions of t_k). Why outer, not a decision variable: the
-residual bound and the limits are hard and checked on the published, step-converged
-trajectory, which a gradient on t_k (through the knot times, the grid and the nominal) would
-see only in the search's discretisation; feasibility is monotone in t_k for the family (longer:
-slower filters, more room for the corrections) except near the bound, so a bracket and a few
-bisections (each a warm-started plan of a few least-squares iterations) find it with no new
-derivative code; the price is 4-8 plans.
+tries the chain's shortest t_k, brackets upwards (steps 5, 10, 20 x ``tolerance``) and bisects
+the bracket down to ``tolerance``, each plan warm-started from the nearest feasible plan's
+decisive values (the knots sit at the same fractions of t_k). Why outer, not a decision
+variable: the residual bound and the limits are hard and checked on the published,
+step-converged trajectory, which a gradient on t_k (through the knot times, the grid and the
+nominal) would see only in the search's discretisation; the planner's limits are penalties that
+may overshoot (a plan is repeated with narrower ones, :func:`plan_at`), which a smooth
+constrained formulation in t_k would not remove; a bracket and a few bisections reuse the
+planner as it is (no new derivative code) for the price of 3-8 plans.
 
-Limits are plain per-drive arrays here (:class:`DriveBounds`: URDF velocity and effort, the
-configured acceleration): the published trajectory's velocities and accelerations (at its
-samples and on JTC's quintic interpolation between them, as the simulator's validation checks),
-and its feedforward moments (the efforts of the step-converged simulation) against them.
+Limits are plain per-drive arrays here (:class:`DriveBounds`, e.g. from ``model.limits``: URDF
+velocity and effort, the configured acceleration): the published trajectory's velocities and
+accelerations (at its samples and on JTC's quintic interpolation between them) and its
+feedforward moments (the efforts of the step-converged simulation).
 """
 
 from __future__ import annotations
@@ -215,6 +217,7 @@ class Candidate:
                 "residual_step_s": self.residual_step_s,
                 "limit_ratios": self.ratios, "feasible": self.feasible,
                 "violated": self.violated,
+                "compensated": self.result is not None,
                 "evaluations": self.result.evaluations if self.result else 0,
                 "search_time_s": self.result.search_time if self.result else 0.0}
 
@@ -298,11 +301,15 @@ def cycle_settings(settings: PlanSettings, **given) -> PlanSettings:
 
 
 def inner_settings(settings: PlanSettings, bounds: DriveBounds, drives: tuple[str, ...],
-                   ) -> PlanSettings:
+                   period: float = math.inf) -> PlanSettings:
     """The compensation problem of one duration: rest-to-rest quintic corrections of ``drives``,
-    the start pinned (an approach of one sample); the limits are set by :func:`plan_at`."""
+    the start pinned (an approach of one sample), the search's step at most 1/40 of the mode's
+    ``period`` (the UR5's 6 Hz mode at the full preset's 10 ms: the search saw another residual
+    than the step-converged scoring); the limits are set by :func:`plan_at`."""
+    step = min(settings.step or math.inf, period / 40.0)
     return replace(settings, boundary="rest", drives=drives,
-                   approach_time=1.0 / settings.sample_rate)
+                   approach_time=1.0 / settings.sample_rate,
+                   step=None if math.isinf(step) else step)
 
 
 def plan_at(model: RfeModel, move: PointToPoint, chain: Chain,
@@ -373,10 +380,15 @@ def minimise_time(model: RfeModel, move: PointToPoint, bounds: DriveBounds,
         near = min(feasible or tried, key=lambda c: abs(c.duration - duration), default=None)
         chain = stretched_chain(base, free, duration - approach)
         drives = corrected_for(model, move, chain, bounds, candidates)
-        c = plan_at(model, move, chain, inner_settings(settings, bounds, drives), bounds,
-                    residual_bound, near.decisive if near is not None else None)
+        inner = inner_settings(settings, bounds, drives, period)
+        c = score_profile(model, reference(model, move, chain), inner, bounds, residual_bound,
+                          chain)  # the chain alone: no plan needed if it keeps the bound
+        if not c.feasible:
+            c = plan_at(model, move, chain, inner, bounds, residual_bound,
+                        near.decisive if near is not None else None)
         tried.append(c)
-        say(f"  t = {c.duration:.3f} s: residual {1e3 * c.residual_m:.4f} mm, limits "
+        say(f"  t = {c.duration:.3f} s ({'planned' if c.result else 'the chain alone'}): "
+            f"residual {1e3 * c.residual_m:.4f} mm, limits "
             + ", ".join(f"{k} {v:.3f}" for k, v in c.ratios.items())
             + (" feasible" if c.feasible else f" breaks {','.join(c.violated)}"))
         return c

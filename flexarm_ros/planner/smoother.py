@@ -18,7 +18,10 @@ with time- and frequency-domain specifications*, Control Eng. Practice 20 (2012)
   seven-segment jerk-limited profile), with four it is C1;
 * a box of width T has transfer function (1 - e^{-sT}) / (sT), zero at s = i 2 pi k / T: a
   filter whose time constant is a multiple of the period of an (undamped) mode leaves that mode
-  at rest after the motion -- the frequency-domain specification of the 2012 paper.
+  at rest after the motion -- the frequency-domain specification of the 2012 paper. For a
+  damped mode (pole -sigma + i omega_d) the box leaves about zeta of the vibration; weighted
+  e^{-sigma t} over a damped period it vanishes at the pole (:class:`Chain`), the residual
+  of a mode being the input's Laplace transform at its pole.
 
 The rigid arm's time-optimal rest-to-rest motion of a drive within |v| <= V, |a| <= A is the
 bang-bang/trapezoid velocity profile, duration (e.g. Biagiotti & Melchiorri 2008, eq. 3.9)
@@ -227,45 +230,3 @@ def stretched_chain(chain: Chain, free: int, duration: float) -> Chain:
         raise ValueError(f"duration {duration} is shorter than the chain's {chain.duration} s")
     boxes = tuple(c + max(extra, 0.0) if i == free else c for i, c in enumerate(chain.uniforms))
     return replace(chain, uniforms=boxes)
-
-
-def mode_matched_constants(delta: np.ndarray, velocity: np.ndarray, acceleration: np.ndarray,
-                           jerk_time: float, period: float, max_multiple: int = 8,
-                           ) -> tuple[tuple[float, float, float], int]:
-    """The shortest three filters (T_1, T_2, T_3) within the limits of which one is a multiple
-    k T_p of the mode's ``period`` T_p (module docstring: that mode is left at rest), the third
-    at least ``jerk_time``: every k <= ``max_multiple`` in every slot tried, the others the
-    smallest the velocity and acceleration limits allow. Returns the filters largest first and
-    the index of the free one (the largest that is neither the mode's nor the jerk filter),
-    which :func:`stretched` lengthens."""
-    d = np.abs(np.asarray(delta, dtype=float))
-    V = np.asarray(velocity, dtype=float) * np.ones_like(d)
-    A = np.asarray(acceleration, dtype=float) * np.ones_like(d)
-    c = float(np.max(d / A))
-    vmin = float(np.max(d / V))
-    best: tuple[float, float, float] | None = None
-    free = 0
-    for k in range(1, max_multiple + 1):
-        Tm = k * period
-        candidates = []
-        if Tm >= jerk_time:  # the mode filter as the jerk filter; the free one: T_v
-            Tv, Ta = limit_constants(d, V, A)
-            candidates.append(((Tv, Ta, Tm), 0))
-        # the mode filter as one of the two large ones: the other (free) the smallest allowed
-        other = max(c / Tm, vmin if Tm < vmin else 0.0, jerk_time)
-        candidates.append(((Tm, other, jerk_time), 1))
-        for cand, k_free in candidates:
-            if best is None or sum(cand) < sum(best) - 1e-12:
-                best, free = cand, k_free
-    assert best is not None
-    order = sorted(range(3), key=lambda i: -best[i])
-    return tuple(best[i] for i in order), order.index(free)  # type: ignore[return-value]
-
-
-def stretched(constants: tuple[float, ...], free: int, duration: float) -> tuple[float, ...]:
-    """``constants`` with the filter ``free`` lengthened so that they last ``duration`` (>= their
-    sum): slower, so the limits still hold, the mode's filter and the jerk filter unchanged."""
-    extra = duration - sum(constants)
-    if extra < -1e-12:
-        raise ValueError(f"duration {duration} is shorter than the chain's {sum(constants)} s")
-    return tuple(c + max(extra, 0.0) if i == free else c for i, c in enumerate(constants))

@@ -37,7 +37,7 @@ def run(name: str, args: list[str], bound: float, out: Path, baselines: bool) ->
     start = time.perf_counter()
     code = main(argv + ([] if baselines else ["--no-baseline"]))
     wall = time.perf_counter() - start
-    if code != 0:
+    if not (d / "result.json").is_file():
         return {"duration_s": None, "residual_bound_m": bound, "failed": code}
     result = json.loads((d / "result.json").read_text())
     result["wall_s"] = wall
@@ -74,33 +74,44 @@ def main_bench() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true")
     ap.add_argument("--out", default="out/bench_cycle_time")
+    ap.add_argument("--case", choices=sorted(CASES), help="run this motion only (with --bound)")
+    ap.add_argument("--bound", type=float, help="run this residual bound only (m)")
+    ap.add_argument("--collect", action="store_true", help="only read the runs' result.json "
+                    "files in --out, print the tables and draw the figures")
     args = ap.parse_args()
     out = Path(args.out)
     img = ROOT / "docs" / "img"
     cases = dict(list(CASES.items())[:1]) if args.quick else CASES
-    main_runs, sweeps = {}, {}
+    if args.case:
+        cases = {args.case: CASES[args.case]}
+    bounds = (args.bound,) if args.bound else ((1e-4,) if args.quick else BOUNDS)
+    results: dict[str, dict[float, dict]] = {}
     for name, cargs in cases.items():
-        r = run(name, cargs, 1e-4, out, baselines=True)
-        main_runs[name] = r
+        for b in bounds:
+            d = out / f"{name.split()[0].lower()}_{b:g}"
+            if args.collect:
+                if (d / "result.json").is_file():
+                    results.setdefault(name, {})[b] = json.loads((d / "result.json").read_text())
+                continue
+            results.setdefault(name, {})[b] = run(name, cargs, b, out, baselines=b == 1e-4)
+    main_runs = {n: r[1e-4] for n, r in results.items() if 1e-4 in r}
+    for name, r in main_runs.items():
         if r.get("duration_s") is not None:
             slug = name.split()[0].lower()
             plot_duration_residual(r, img / f"cycle_time_{slug}.png", f"{name}: duration vs residual")
-        if not args.quick:
-            sweeps[name] = [run(name, cargs, b, out, baselines=False) if b != 1e-4 else r
-                            for b in BOUNDS]
     print("\n".join(table(main_runs)))
+    sweeps = {n: [r[b] for b in BOUNDS if b in r] for n, r in results.items()
+              if all(b in r for b in BOUNDS)}
     if sweeps:
         print("\n| motion | r = 1 mm | r = 0.1 mm | r = 0.01 mm |\n|---|---|---|---|")
         for name, rows in sweeps.items():
-            cell = lambda r: ("none" if r.get("duration_s") is None else
-                              f"{r['duration_s']:.3f} s ({r['duration_s'] / r['lower_bound_T_star_s']:.3f}"
-                              f" T*, {1e3 * r['peak_residual_P_vibration_m']:.4f} mm, "
+            cell = lambda r: ("none feasible" if r.get("duration_s") is None else
+                              f"{r['duration_s']:.3f} s ({r['duration_over_T_star']:.3f} T*, "
+                              f"{1e3 * r['peak_residual_P_vibration_m']:.4f} mm, "
                               f"{r['active_limit']})")
             print(f"| {name} | " + " | ".join(cell(r) for r in rows) + " |")
-        plot_bound_sweep({n: [{**r, "residual_bound_m": b} for r, b in zip(rows, BOUNDS)
-                              if r.get("duration_s") is not None] for n, rows in sweeps.items()},
-                         img / "cycle_time_sweep.png")
-    (out / "bench.json").write_text(json.dumps({"main": main_runs, "sweeps": sweeps}, indent=1))
+        plot_bound_sweep({n: [r for r in rows if r.get("duration_s") is not None]
+                          for n, rows in sweeps.items()}, img / "cycle_time_sweep.png")
     return 0
 
 

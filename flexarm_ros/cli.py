@@ -484,7 +484,7 @@ def build_parser() -> argparse.ArgumentParser:
                     "the rigid time-optimal, ZV and ZVD baselines (docs/planner.md, issue 22)")
     pl.add_argument("--residual-bound", type=float, default=1e-4,
                     help="with --minimise-time: peak residual vibration of P after the motion (m)")
-    pl.add_argument("--jerk-time", type=float, default=0.05, help="with --minimise-time: the "
+    pl.add_argument("--jerk-time", type=float, default=0.03, help="with --minimise-time: the "
                     "shortest filter (s), over which the acceleration ramps from and to zero")
     pl.add_argument("--out", default="out/plan", help="output directory (default out/plan)")
     pl.set_defaults(func=cmd_plan)

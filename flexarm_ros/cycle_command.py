@@ -42,6 +42,7 @@ def cmd_plan_minimise_time(args: argparse.Namespace) -> int:
     found, summary = study(model, move, bounds, cycle, args.residual_bound, progress=say,
                            with_baselines=not args.no_baseline)
     if found.best is None:
+        (out / "result.json").write_text(json.dumps(summary, indent=2))  # every candidate
         raise ConfigError(f"--minimise-time: no duration up to 2 T* kept the limits and the "
                           f"residual bound {args.residual_bound:g} m; raise --residual-bound")
     traj = found.best.trajectory

@@ -63,7 +63,7 @@ class DriveBounds:
     velocity: np.ndarray
     acceleration: np.ndarray
     effort: np.ndarray
-    jerk_time: float = 0.05
+    jerk_time: float = 0.03
 
     def __post_init__(self) -> None:
         for name in ("velocity", "acceleration", "effort"):
@@ -91,8 +91,10 @@ class PointToPoint:
         return time_optimal_duration(self.delta, bounds.velocity, bounds.acceleration)
 
     def rigid_chain(self, bounds: DriveBounds) -> Chain:
-        """The rigid arm's time-optimal chain at the limits: boxes (T_v, T_a, jerk_time)."""
-        Tv, Ta = limit_constants(self.delta, bounds.velocity, bounds.acceleration)
+        """The rigid arm's time-optimal chain at the limits (x :data:`CHAIN_MARGIN`): boxes
+        (T_v, T_a, jerk_time)."""
+        Tv, Ta = limit_constants(self.delta, CHAIN_MARGIN * bounds.velocity,
+                                 CHAIN_MARGIN * bounds.acceleration)
         return Chain((Tv, Ta, bounds.jerk_time))
 
     def drives(self, chain: Chain, shaper: tuple[np.ndarray, np.ndarray] | None = None):
@@ -240,6 +242,11 @@ def score_profile(model: RfeModel, ref: Reference, settings: PlanSettings, bound
 
 # --- the search over the duration
 
+CHAIN_MARGIN = 0.995
+"""The chains (the nominal and the rigid baseline) are built for the limits times this: sampled
+at 100 Hz and interpolated by JTC's quintic, a chain exactly at a limit overshoots it by ~0.1 %
+between the samples."""
+
 LIMIT_MARGIN = 0.99
 """The planner's velocity/acceleration limits (penalties) are the drives' times this: the soft
 penalty may overshoot a little, the published trajectory is then checked against the true
@@ -286,12 +293,14 @@ class CycleTime:
                 "plans": [c.summary() for c in self.tried]}
 
 
-CYCLE_SETTINGS = {"knots": 16, "residual_weight": 1e6, "tolerance": 1e-6, "max_evaluations": 3000}
+CYCLE_SETTINGS = {"knots": 16, "residual_weight": 1e6, "tolerance": 1e-6, "max_evaluations": 3000,
+                  "step": 0.0025}
 """What ``flexarm plan --minimise-time`` changes in the preset for the plans of
 :func:`minimise_time`: 16 knots per drive (one per ~0.1 s of a 1.6 s motion); the residual
 window weighted 1e6 (the path error during the motion is no goal of a point-to-point move; at
 1e4 it still outweighed a residual of 0.6 mm); least squares to a relative change of 1e-6
-within 3000 simulations."""
+within 3000 simulations; the search at h = 2.5 ms (the paper's 90-degree move at 1.635 s: 0.70
+mm after a search at 10 ms, 0.23 mm at 5 ms, scored step-converged)."""
 
 
 def cycle_settings(settings: PlanSettings, **given) -> PlanSettings:
@@ -344,7 +353,7 @@ def plan_at(model: RfeModel, move: PointToPoint, chain: Chain,
 
 
 def corrected_for(model: RfeModel, move: PointToPoint, chain: Chain,
-                  bounds: DriveBounds, drives: tuple[str, ...], headroom: float = 0.9,
+                  bounds: DriveBounds, drives: tuple[str, ...], headroom: float = 0.95,
                   ) -> tuple[str, ...]:
     """Of ``drives``, those whose nominal acceleration stays below ``headroom`` x their limit on
     the ``chain``: a drive at its limit (the one that sets the chain) cannot take a
@@ -368,8 +377,9 @@ def minimise_time(model: RfeModel, move: PointToPoint, bounds: DriveBounds,
     start = time.perf_counter()
     say = progress or (lambda line: None)
     period, decay = first_mode_period(model, move.start)
-    base, free = mode_matched_chain(move.delta, bounds.velocity, bounds.acceleration,
-                                    bounds.jerk_time, period, decay)
+    base, free = mode_matched_chain(move.delta, CHAIN_MARGIN * bounds.velocity,
+                                    CHAIN_MARGIN * bounds.acceleration, bounds.jerk_time,
+                                    period, decay)
     candidates = settings.drives or tuple(model.drive_names[:3])
     approach = 1.0 / settings.sample_rate
     T_star = move.lower_bound(bounds)
@@ -436,7 +446,7 @@ def baselines(model: RfeModel, move: PointToPoint, bounds: DriveBounds, settings
     return out
 
 
-def bounds_from_limits(limits, jerk_time: float = 0.05) -> DriveBounds:
+def bounds_from_limits(limits, jerk_time: float = 0.03) -> DriveBounds:
     """:class:`DriveBounds` of a :class:`~flexarm_ros.description.limits.DriveLimits` (the
     model's URDF limits with the configured rates applied: ``limits.with_rates``)."""
     return DriveBounds(np.array(limits.velocity), np.array(limits.acceleration),
@@ -468,7 +478,7 @@ def study(model: RfeModel, move: PointToPoint, bounds: DriveBounds, settings: Pl
     return found, summary
 
 
-def move_of(model: RfeModel, motion, settings: PlanSettings, jerk_time: float = 0.05):
+def move_of(model: RfeModel, motion, settings: PlanSettings, jerk_time: float = 0.03):
     """The point-to-point move of a motion file (its drives' angles at 0 and at t_k), the
     drives' limits (the model's URDF limits with the settings' configured velocity and
     acceleration: the narrower wins) and their :class:`DriveBounds`."""

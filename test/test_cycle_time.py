@@ -22,7 +22,7 @@ from flexarm_ros.model.simulate import simulate_drives, time_grid
 from flexarm_ros.model.statics import static_equilibrium
 from flexarm_ros.planner.cycle_time import DriveBounds, PointToPoint, minimise_time
 from flexarm_ros.planner.settings import PRESETS
-from flexarm_ros.planner.smoother import smoother
+from flexarm_ros.planner.smoother import Chain, smoother
 from flexarm_ros.trajectory import commanded
 
 
@@ -59,6 +59,27 @@ def test_a_filter_of_the_modes_period_leaves_an_undamped_oscillator_at_rest():
         y, yd = sol.y[:, -1]
         amplitude[name] = math.hypot(y, yd / w)
     assert amplitude["matched"] < 1e-3 * amplitude["off"]
+
+
+def test_the_damped_mode_filter_leaves_a_damped_oscillator_at_rest():
+    """y'' + 2 sigma y' + (sigma^2 + w_d^2) y = -s''(t), integrated by scipy: the chain whose mode
+    filter is weighted e^{-sigma t} over three damped periods leaves it at rest; the plain box
+    of the same width leaves about zeta of it (module docstring of planner/smoother.py)."""
+    wd, zeta = 2 * math.pi * 6.0, 0.04
+    sigma = zeta * wd / math.sqrt(1 - zeta**2)
+    Td = 2 * math.pi / wd
+    amplitude = {}
+    for name, decay in (("damped", sigma), ("box", 0.0)):
+        chain = Chain((0.38, 0.03), Td, decay, 3)
+
+        def rhs(t, y, chain=chain):
+            a = float(chain.profile(np.array([t]), 1.0)[2][0])
+            return [y[1], -2 * sigma * y[1] - (sigma**2 + wd**2) * y[0] - a]
+        sol = solve_ivp(rhs, (0.0, chain.duration), [0.0, 0.0], rtol=1e-10, atol=1e-13,
+                        max_step=2e-3)
+        y, yd = sol.y[:, -1]
+        amplitude[name] = math.hypot(y, (yd + sigma * y) / wd)
+    assert amplitude["damped"] < 2e-3 * amplitude["box"]
 
 
 @pytest.fixture(scope="module")
@@ -113,7 +134,7 @@ def test_the_published_trajectory_keeps_every_limit(found):
     p, v, a = commanded(traj, tt)
     moments = simulate_drives(model, tt, p, v, a).moments
     assert np.abs(moments).max() <= 3000.0
-    assert np.all(p[0] == traj.positions[0]) and np.allclose(p[0], move.start, atol=0.02)
+    assert np.allclose(traj.positions[0], move.start, atol=1e-12)  # starts where the arm rests
 
 
 def test_the_residual_holds_at_a_finer_step_and_jtc_accepts_it(found):

@@ -381,18 +381,18 @@ def minimise_time(model: RfeModel, move: PointToPoint, bounds: DriveBounds,
                                     CHAIN_MARGIN * bounds.acceleration, bounds.jerk_time,
                                     period, decay)
     candidates = settings.drives or tuple(model.drive_names[:3])
-    approach = 1.0 / settings.sample_rate
     T_star = move.lower_bound(bounds)
     tried: list[Candidate] = []
 
     def attempt(duration: float) -> Candidate:
         feasible = [c for c in tried if c.feasible]
         near = min(feasible or tried, key=lambda c: abs(c.duration - duration), default=None)
-        chain = stretched_chain(base, free, duration - approach)
+        chain = stretched_chain(base, free, duration)
         drives = corrected_for(model, move, chain, bounds, candidates)
         inner = inner_settings(settings, bounds, drives, period)
-        c = score_profile(model, reference(model, move, chain), inner, bounds, residual_bound,
-                          chain)  # the chain alone: no plan needed if it keeps the bound
+        # the chain alone (from rest at the start: no approach): no plan if it keeps the bound
+        c = score_profile(model, reference(model, move, chain), replace(inner, approach_time=0.0),
+                          bounds, residual_bound, chain)
         if not c.feasible:
             c = plan_at(model, move, chain, inner, bounds, residual_bound,
                         near.decisive if near is not None else None)
@@ -403,7 +403,7 @@ def minimise_time(model: RfeModel, move: PointToPoint, bounds: DriveBounds,
             + (" feasible" if c.feasible else f" breaks {','.join(c.violated)}"))
         return c
 
-    lo_t = base.duration + approach
+    lo_t = base.duration  # the chain's duration (a plan adds its one-sample approach)
     c = attempt(lo_t)
     if c.feasible:
         return CycleTime(c, tried, T_star, lo_t, period, time.perf_counter() - start)
@@ -413,12 +413,12 @@ def minimise_time(model: RfeModel, move: PointToPoint, bounds: DriveBounds,
     while len(tried) < max_plans and lo + step <= max_factor * T_star:
         c = attempt(lo + step)
         if c.feasible:
-            hi = c.duration
+            hi = c.chain.duration
             break
-        lo, step = c.duration, 2 * step
+        lo, step = c.chain.duration, 2 * step
     while hi is not None and hi - lo > tolerance and len(tried) < max_plans:
         c = attempt(0.5 * (lo + hi))
-        lo, hi = (lo, c.duration) if c.feasible else (c.duration, hi)
+        lo, hi = (lo, c.chain.duration) if c.feasible else (c.chain.duration, hi)
     feasible = [c for c in tried if c.feasible]
     best = min(feasible, key=lambda c: c.duration) if feasible else None
     return CycleTime(best, tried, T_star, lo_t, period, time.perf_counter() - start)

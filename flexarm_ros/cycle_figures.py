@@ -19,6 +19,11 @@ def plot_duration_residual(study: dict, path: str | Path, title: str = "") -> Pa
     the residual bound."""
     fig = figure((7.5, 4.8))
     ax = fig.subplots()
+    tried = study.get("plans", [])
+    if tried:  # every duration the search tried (feasible or not)
+        ax.plot([c["duration_s"] for c in tried],
+                [1e3 * c["peak_residual_P_vibration_m"] for c in tried], "x", color="0.5",
+                label="durations tried by --minimise-time")
     for k, (name, p) in enumerate(study["points"].items()):
         ax.plot(p["duration_s"], 1e3 * p["peak_residual_P_vibration_m"], "o*sD^"[k % 5],
                 ms=9, label=LABELS.get(name, name))

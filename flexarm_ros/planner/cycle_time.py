@@ -370,8 +370,10 @@ def minimise_time(model: RfeModel, move: PointToPoint, bounds: DriveBounds,
                   progress: Callable[[str], None] | None = None) -> CycleTime:
     """The shortest duration (within ``tolerance`` s) whose compensated trajectory keeps
     ``bounds`` and leaves a peak residual of P <= ``residual_bound`` (m): the chain's shortest
-    duration first, then upwards by 0.5, 1, 2 x ``tolerance`` x 10 ... until feasible (at most
-    ``max_factor`` x T*), then bisection; at most ``max_plans`` plans (module docstring)."""
+    duration first, then upwards by 5, 10, 20 ... x ``tolerance`` until feasible (at most
+    ``max_factor`` x T*), then bisection; at each duration the chain alone, and the
+    compensation planner on it if that does not keep the bound; at most ``max_plans``
+    durations (module docstring)."""
     import time
 
     start = time.perf_counter()

@@ -100,12 +100,14 @@ def main_bench() -> int:
             slug = name.split()[0].lower()
             plot_duration_residual(r, img / f"cycle_time_{slug}.png", f"{name}: duration vs residual")
     print("\n".join(table(main_runs)))
-    sweeps = {n: [r[b] for b in BOUNDS if b in r] for n, r in results.items()
-              if all(b in r for b in BOUNDS)}
+    missing = {"duration_s": None, "not_run": True}
+    sweeps = {n: [r.get(b, missing) for b in BOUNDS] for n, r in results.items()
+              if len(r) > 1}
     if sweeps:
         print("\n| motion | r = 1 mm | r = 0.1 mm | r = 0.01 mm |\n|---|---|---|---|")
         for name, rows in sweeps.items():
-            cell = lambda r: ("none feasible" if r.get("duration_s") is None else
+            cell = lambda r: ("not run" if r.get("not_run") else "none feasible"
+                              if r.get("duration_s") is None else
                               f"{r['duration_s']:.3f} s ({r['duration_over_T_star']:.3f} T*, "
                               f"{1e3 * r['peak_residual_P_vibration_m']:.4f} mm, "
                               f"{r['active_limit']})")

@@ -156,3 +156,14 @@ def test_the_residual_holds_at_a_finer_step_and_jtc_accepts_it(found):
         msg = controller_message(traj, interfaces)
         assert validate_trajectory_msg(msg, list(DRIVES), interfaces) is None
         assert execution_from_rest(msg) is None
+
+
+@pytest.mark.parametrize("flag, value", [("--residual-bound", "-1e-4"), ("--jerk-time", "0")])
+def test_a_bad_minimise_time_option_is_one_line_and_exit_2(flag, value, tmp_path, capsys):
+    from flexarm_ros.cli import main
+
+    with pytest.raises(SystemExit) as exit_:
+        main(["plan", "--minimise-time", f"{flag}={value}", "--out", str(tmp_path)])
+    err = capsys.readouterr().err.strip().splitlines()
+    assert exit_.value.code == 2 and len(err) == 1 and flag in err[0]
+    assert err[0].startswith("flexarm: error:")

@@ -54,7 +54,9 @@ def test_a_filter_of_the_modes_period_leaves_an_undamped_oscillator_at_rest():
     amplitude = {}
     for name, Tm in (("matched", 2 * math.pi / w), ("off", 1.1 * 2 * math.pi / w)):
         T = (Tm, 0.4, 0.05)
-        rhs = lambda t, y, T=T: [y[1], -w * w * y[0] - float(smoother(np.array([t]), 1.0, T)[2][0])]
+        grid = np.linspace(0.0, sum(T), 100001)  # the input sampled at 12 us, then interpolated
+        acc = smoother(grid, 1.0, T)[2]
+        rhs = lambda t, y, g=grid, a=acc: [y[1], -w * w * y[0] - np.interp(t, g, a)]
         sol = solve_ivp(rhs, (0.0, sum(T)), [0.0, 0.0], rtol=1e-10, atol=1e-12, max_step=1e-3)
         y, yd = sol.y[:, -1]
         amplitude[name] = math.hypot(y, yd / w)
@@ -71,10 +73,11 @@ def test_the_damped_mode_filter_leaves_a_damped_oscillator_at_rest():
     amplitude = {}
     for name, decay in (("damped", sigma), ("box", 0.0)):
         chain = Chain((0.38, 0.03), Td, decay, 3)
+        grid = np.linspace(0.0, chain.duration, 100001)  # the input sampled at 9 us
+        acc = chain.profile(grid, 1.0)[2]
 
-        def rhs(t, y, chain=chain):
-            a = float(chain.profile(np.array([t]), 1.0)[2][0])
-            return [y[1], -2 * sigma * y[1] - (sigma**2 + wd**2) * y[0] - a]
+        def rhs(t, y, g=grid, acc=acc):
+            return [y[1], -2 * sigma * y[1] - (sigma**2 + wd**2) * y[0] - np.interp(t, g, acc)]
         sol = solve_ivp(rhs, (0.0, chain.duration), [0.0, 0.0], rtol=1e-10, atol=1e-13,
                         max_step=2e-3)
         y, yd = sol.y[:, -1]

@@ -14,9 +14,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from flexarm_ros.cli import nominal_samples
 from flexarm_ros.description.motion import paper_motion
 from flexarm_ros.description.spec import Payload, load_manipulator, paper_config
+from flexarm_ros.execution.checks import nominal_samples
 from flexarm_ros.execution.plant import LinkChange, Noise, Plant, plant_model, run_on_plant
 from flexarm_ros.identify import RecordedRun, identified_spec, identify
 

@@ -14,10 +14,10 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
-from flexarm_ros.cli import nominal_samples
 from flexarm_ros.description.motion import paper_motion
 from flexarm_ros.description.spec import Payload, paper_config
 from flexarm_ros.errors import ConfigError
+from flexarm_ros.execution.checks import nominal_samples
 from flexarm_ros.execution.metrics import rest_state
 from flexarm_ros.execution.plant import (
     LinkChange,

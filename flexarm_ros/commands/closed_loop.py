@@ -17,8 +17,9 @@ from flexarm_ros.errors import ConfigError
 def simulate_on_plant(args: argparse.Namespace) -> int:
     """``flexarm simulate --plant FILE``: the motion (or ``--trajectory CSV``) executed on the
     plant; with ``--record DIR`` a run directory for ``learn`` / ``identify``."""
-    from flexarm_ros.cli import _default_motion, _model_config, nominal_samples
+    from flexarm_ros.cli import _default_motion, _model_config
     from flexarm_ros.description.motion import load_motion
+    from flexarm_ros.execution.checks import nominal_samples
     from flexarm_ros.execution.metrics import path_metrics, trapezoid
     from flexarm_ros.execution.plant import load_plant, plant_model, run_on_plant
     from flexarm_ros.execution.recorded import write_run
@@ -68,8 +69,9 @@ def simulate_on_plant(args: argparse.Namespace) -> int:
 
 def cmd_learn(args: argparse.Namespace) -> int:
     """``flexarm learn RUN...``: the next feedforward from the measured error of the last run."""
-    from flexarm_ros.cli import _default_motion, _model_config, plan_settings, within_joint_limits
+    from flexarm_ros.cli import _default_motion, _model_config, plan_settings
     from flexarm_ros.description.motion import load_motion
+    from flexarm_ros.execution.checks import within_joint_limits
     from flexarm_ros.execution.recorded import read_runs
     from flexarm_ros.model import build_model
     from flexarm_ros.planner.ilc import Learner, LearningSettings

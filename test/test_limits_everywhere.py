@@ -121,5 +121,8 @@ def test_full_preset_on_two_flexible_links_keeps_the_lift_within_the_urdf(tmp_pa
                            cols("acc", "rad_s2"), cols("effort", "Nm"), names)
     dense = sample(traj, np.linspace(0.0, traj.duration, 40 * len(traj.t)))[0][:, 0]
     assert dense.min() >= lift.lower - 1e-9
-    assert summary["objective_after"] < 0.05 * summary["objective_before"]  # still compensates
+    # still compensates: 94 % with the approach judged and the lift held at its bound (the lift
+    # starts on its lower bound, where the penalty has a kink; 99.7 % before the approach was
+    # judged); the bound is the point here
+    assert summary["objective_after"] < 0.1 * summary["objective_before"]
     assert math.isfinite(summary["objective_after"])

@@ -121,7 +121,7 @@ class _Fit:
 
     def __init__(self, cfg: ManipulatorConfig, runs: list[RecordedRun], names: tuple[str, ...],
                  sigma_P: float, sigma_effort: float) -> None:
-        from flexarm_ros.model.rfe import build_model
+        from flexarm_ros.model.builder import build_model
 
         self.cfg, self.runs, self.names = cfg, runs, names
         self.drive_names = tuple(build_model(cfg).drive_names)

@@ -130,7 +130,9 @@ def test_bad_bags_fail_with_one_clear_line(recorded, tmp_path):
     missing = _cli("report", str(tmp_path / "nope"))
     assert missing.returncode == 2 and "does not exist" in missing.stderr
     foreign = _cli("report", str(planner_bag), "--out", str(tmp_path / "r"))
-    assert foreign.returncode == 2 and "JointState" in foreign.stderr
+    # a planner bag (it records the /joint_states it follows, but no pose of P): one line
+    assert foreign.returncode == 2 and len(foreign.stderr.strip().splitlines()) == 1
+    assert "is it a simulator bag?" in foreign.stderr
     cut = tmp_path / "cut"
     cut.mkdir()
     data = next(simulator_bag.glob("*.mcap")).read_bytes()

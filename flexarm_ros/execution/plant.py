@@ -177,7 +177,7 @@ def plant_config(cfg: ManipulatorConfig, plant: Plant) -> ManipulatorConfig:
 
 def plant_model(cfg: ManipulatorConfig, plant: Plant) -> Any:
     """The RFE model of the plant (:func:`plant_config` discretised)."""
-    from flexarm_ros.model.rfe import build_model
+    from flexarm_ros.model.builder import build_model
 
     return build_model(plant_config(cfg, plant))
 

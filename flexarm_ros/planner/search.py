@@ -299,12 +299,16 @@ def plan(model: RfeModel, motion: Motion | Reference, settings: PlanSettings = P
         problem.position_weight = POSITION_PENALTIES[1]  # a bound passed: press it home
         problem.best = None  # objectives under the lighter weight do not compare
         x = search.run(x, initial_step * 0.01)
+    f_best = None
     if problem.best is not None:  # the best point seen (a solver may end elsewhere)
-        x = problem.best[1]
+        f_best, x = problem.best
     x, scales = within_bounds(problem, x)  # a soft penalty may leave a bound passed a little
-    zero = np.zeros(problem.size)
-    if np.any(x) and search.objective(zero) < search.objective(x):
-        x, scales = zero, {}  # no correction is a candidate too: the search never returns worse
+    if np.any(x):  # no correction is a candidate too: the search never returns worse
+        f_x = search.objective(x) if scales or f_best is None else f_best
+        zero = np.zeros(problem.size)
+        f_zero = problem.history[0][1] if not np.any(x0) else search.objective(zero)
+        if f_zero < f_x:
+            x, scales = zero, {}
     search_time = time.perf_counter() - start
     search_cpu_time = time.process_time() - cpu_start
     compensated = problem.simulate(x, moments=True)

@@ -38,15 +38,16 @@ pytest_plugins = ["ros_helpers"]  # the ros_context fixture
 
 DRIVES = ("theta1", "theta2", "theta3", "theta4x", "theta4y", "theta4z")
 FAST = {"n": "1", "bag_dir": ""}
+# the motion (theta1 0 -> 90 deg) at 2.5 s peaks at 1.26 rad/s, within the full preset's 2 rad/s
 PLANNER = {**FAST, "knots": "2", "max_evaluations": "10", "sample_rate": "50.0",
-           "duration": "1.5", "plan_on_start": "false", "filter_hold": "0.5",
+           "duration": "2.5", "plan_on_start": "false", "filter_hold": "0.5",
            "filter_approach_time": "1.0"}
 SIMULATOR = {**FAST, "real_time_factor": "0.0", "hold_time": "0.2", "publish_rate": "20.0"}
 
 
 def _goal(theta1: float, theta2: float) -> str:
     """A goal's ends (its starts are replaced by where the arm rests)."""
-    return json.dumps({"duration": 1.0, "drives": {
+    return json.dumps({"duration": 2.0, "drives": {
         "theta1": {"law": "cycloidal", "start": 0.0, "end": theta1},
         "theta2": {"law": "cycloidal", "start": 45.0, "end": theta2},
         "theta3": 0.0, "theta4x": 0.0, "theta4y": 135.0, "theta4z": 0.0}})
@@ -135,7 +136,7 @@ def test_twenty_requests_in_a_row_on_one_running_simulator(ros_context, tmp_path
                        f"request {k} ({kind}): its plan")
             assert not refusals.messages, [m.data for m in refusals.messages]
             summary = json.loads(plans.messages[k - 1].data)
-            assert summary["status"] == "done", (kind, summary)
+            assert summary["status"] == "done", (kind, summary.get("error"), summary)
 
             def executed(k: int = k) -> bool:
                 done = [json.loads(m.data) for m in tracking.messages]

@@ -64,7 +64,7 @@ def _msg(t: np.ndarray, arrays: np.ndarray) -> JointTrajectory:
     return msg
 
 
-def _rms_against_rigid(model, traj, t_in: np.ndarray, rigid: np.ndarray, offset: float) -> float:
+def rms_against_rigid(model, traj, t_in: np.ndarray, rigid: np.ndarray, offset: float) -> float:
     """Execute ``traj`` (drive order) as the controller does and compare P at the input's
     sample times (shifted by ``offset``) with the rigid arm's P there."""
     t = time_grid(traj.duration + HOLD, model.config.integrator.step)
@@ -114,9 +114,9 @@ def test_filter_mode_compensates_a_rigid_trajectory_keeping_names_and_timing(pla
     model = build_model(load_manipulator(None).with_flexible(n=N))
     rigid = np.array([closed_form_P(th) for th in arrays[0]])
     drives = model.drive_names  # the columns in the model's order, as the simulator reads them
-    compensated = _rms_against_rigid(model, msg_to_trajectory(msg, joint_names=drives), t_in,
+    compensated = rms_against_rigid(model, msg_to_trajectory(msg, joint_names=drives), t_in,
                                      rigid, APPROACH)
-    uncompensated = _rms_against_rigid(model, msg_to_trajectory(_msg(t_in, arrays),
+    uncompensated = rms_against_rigid(model, msg_to_trajectory(_msg(t_in, arrays),
                                                                 joint_names=drives),
                                        t_in, rigid, 0.0)
     assert compensated < 0.3 * uncompensated

@@ -21,14 +21,13 @@ from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 from flexarm_ros.description.paths import default_config_dir
 from flexarm_ros.description.spec import load_manipulator
 from flexarm_ros.execution.validation import msg_to_trajectory
-from flexarm_ros.model import build_model, simulate_drives
-from flexarm_ros.model.simulate import time_grid
+from flexarm_ros.model import build_model
 from flexarm_ros.nodes.planner_node import PlannerNode
 from flexarm_ros.nodes.recording import LATCHED
-from flexarm_ros.trajectory import sample
 
 pytest.register_assert_rewrite("ros_helpers")
 from ros_helpers import Inbox, executor_for, overrides, spin_until
+from test_filter_node import rms_against_rigid  # the same execution and comparison
 
 pytest_plugins = ["ros_helpers"]  # the ros_context fixture
 pin = pytest.importorskip("pinocchio")
@@ -81,16 +80,6 @@ def _pinocchio_P(cfg, names, positions):
     return np.array(out)
 
 
-def _rms(model, traj, t_in, rigid, offset):
-    t = time_grid(traj.duration + HOLD, model.config.integrator.step)
-    pos, vel, acc, _ = sample(traj, t)
-    vel[t > traj.duration] = 0.0
-    acc[t > traj.duration] = 0.0
-    sim = simulate_drives(model, t, pos, vel, acc)
-    P = np.column_stack([np.interp(t_in + offset, t, sim.P[:, i]) for i in range(3)])
-    return float(np.sqrt(np.mean(np.sum((P - rigid) ** 2, axis=1))))
-
-
 def test_ur5_filter_mode_and_task_through_the_planner_node(ros_context, tmp_path):
     cfg = load_manipulator(SPEC)
     node = PlannerNode(context=ros_context, parameter_overrides=overrides(
@@ -121,9 +110,9 @@ def test_ur5_filter_mode_and_task_through_the_planner_node(ros_context, tmp_path
         model = build_model(cfg.with_flexible(n=N))
         rigid = _pinocchio_P(cfg, names, arrays[0])
         drives = model.drive_names
-        compensated = _rms(model, msg_to_trajectory(msg, joint_names=drives), t_in, rigid,
+        compensated = rms_against_rigid(model, msg_to_trajectory(msg, joint_names=drives), t_in, rigid,
                            APPROACH)
-        uncompensated = _rms(model, msg_to_trajectory(_msg(names, t_in, arrays),
+        uncompensated = rms_against_rigid(model, msg_to_trajectory(_msg(names, t_in, arrays),
                                                       joint_names=drives), t_in, rigid, 0.0)
         assert compensated < 0.5 * uncompensated
         # a task in space on the UR5: a short LIN of the extension's tip

@@ -327,6 +327,13 @@ class Problem:
         start = per * int(self.motion_mask.sum())
         return slice(start, start + per * int(self.residual_mask.sum()))
 
+    def passes_a_bound(self, x: np.ndarray) -> bool:
+        """Whether the drives of ``x`` leave a position bound (``limits.lower``/``upper``) on the
+        search's grid: the position part of :meth:`limit_penalty`, from the prescribed drives
+        alone (they are the simulation's inputs, so nothing needs simulating)."""
+        theta = self.drives(x)[0]
+        return bool(np.any(theta < self.limits.lower) or np.any(theta > self.limits.upper))
+
     def limit_penalty(self, sim: Simulation) -> np.ndarray:
         """Violations of the drive limits by the simulated drives (the URDF's positions and
         velocities, ``model.limits``, and the settings' velocity/acceleration limits: the

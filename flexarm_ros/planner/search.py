@@ -295,7 +295,7 @@ def plan(model: RfeModel, motion: Motion | Reference, settings: PlanSettings = P
     search = _Search(problem, ensemble, progress)
     x0 = (initial or initial_guess)(problem)
     x = search.run(x0, initial_step)
-    if problem.limit_penalty(problem.simulate(x))[:len(problem.drive_names)].max(initial=0.0) > 0:
+    if problem.passes_a_bound(x):
         problem.position_weight = POSITION_PENALTIES[1]  # a bound passed: press it home
         problem.best = None  # objectives under the lighter weight do not compare
         x = search.run(x, initial_step * 0.01)

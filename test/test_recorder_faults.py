@@ -160,6 +160,38 @@ def test_metadata_yaml_is_never_left_cut_on_a_full_disk(tmpfs: Path, tmp_path: P
     assert sorted(p.name for p in bag.iterdir()) == ["killed_0.mcap", "metadata.yaml"]
 
 
+def test_a_full_disk_without_room_for_metadata_cuts_the_bag_back_to_what_it_lists(
+        tmpfs: Path, tmp_path: Path) -> None:
+    """The CI failure of 2026-12-18: a simulator bag on a full disk, whose last flush's
+    metadata.yaml lists fewer topics than the MCAP holds and has no room for the final one.
+    Left so, rosbags reads only the topics listed (it skipped /joint_states) while mcap reads
+    them all. The bag is cut back until its metadata.yaml fits: both readers then read the
+    same messages, as many as it counts."""
+    source = BagRecorder(tmp_path / "src").open()
+    source.add_topic("/t0", "std_msgs/msg/String")
+    source.write_message("/t0", String(data="0"), log_time_ns=1)
+    source.flush()
+    stale = (source.path / "metadata.yaml").read_text().rstrip("\n") + "\n"  # no room kept
+    for k in range(1, 9):  # later topics, in a chunk of about 24 KiB
+        source.add_topic(f"/t{k}", "std_msgs/msg/String")
+        source.write_message(f"/t{k}", String(data=f"{k} " + "x" * 3000), log_time_ns=1 + k)
+    source.flush()
+    killed = source.mcap_path.read_bytes()
+    source.close()
+
+    bag = tmpfs / "killed"
+    bag.mkdir()
+    junk = 4096 - len(killed) % 4096  # a cut record up to the page end: truncating frees none
+    (bag / "killed_0.mcap").write_bytes(killed + b"\x05" * (junk + (4096 if junk < 64 else 0)))
+    (bag / "metadata.yaml").write_text(stale)
+    _fill(tmpfs, leave=0)
+    kept = recover_bag(bag)
+    numbers = _assert_readable(bag, kept=[0], exact_count=True)
+    assert kept == len(numbers)
+    with Reader(bag) as reader:  # every topic of the MCAP is one metadata.yaml lists
+        assert {c.topic for c in reader.connections} == {f"/t{n}" for n in numbers}
+
+
 # -- an exception at any point inside write_message ----------------------------------------------
 
 

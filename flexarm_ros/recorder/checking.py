@@ -63,6 +63,9 @@ __all__ = [
 CHUNK_SIZE: Final = 256 * 1024
 _OP_HEADER, _OP_FOOTER, _OP_SCHEMA, _OP_CHANNEL, _OP_MESSAGE, _OP_CHUNK = 1, 2, 3, 4, 5, 6
 _OP_MESSAGE_INDEX, _OP_METADATA, _OP_DATA_END = 0x07, 0x0C, 0x0F
+#: At most this many bytes of valid records are dropped from the end of a bag finished in place
+#: on a full disk, to make room for its final ``metadata.yaml`` (four chunks).
+_MOST_DROPPED: Final = 4 * CHUNK_SIZE
 RECORD_HEAD: Final = struct.Struct("<BQ")  # opcode, length
 _MESSAGE_HEAD: Final = struct.Struct("<HIQQ")  # channel id, sequence, log time, publish time
 _CHUNK_HEAD: Final = struct.Struct("<QQQI")  # start time, end time, uncompressed size, crc
@@ -80,11 +83,14 @@ class BagCheck:
     ``complete``: a valid footer was reached and nothing was wrong before it;
     ``lost``: messages that the file's own message indexes or statistics list but no chunk holds
     (a chunk sealed without its data, as mcap's ``Writer`` did after an exception inside it),
-    ``lost_in``: the offsets of the chunks whose indexes list more messages than they hold.
+    ``lost_in``: the offsets of the chunks whose indexes list more messages than they hold;
+    ``cuts``: ``(offset, records)`` after each valid top-level record: where the file can be cut
+    and how many of ``records`` precede that point (a full disk may need an earlier cut).
     """
 
     records: list[Any] = field(default_factory=list)
     end: int = 0
+    cuts: list[tuple[int, int]] = field(default_factory=list)
     defect: str | None = None
     complete: bool = False
     lost: int = 0
@@ -219,6 +225,7 @@ def _scan_mcap(data: memoryview) -> BagCheck:
         if op not in (_OP_CHUNK, _OP_MESSAGE_INDEX):
             chunk_counts = None
         pos = scan.end = body_start + length
+        scan.cuts.append((pos, len(scan.records)))
     counted = None if summary is None else summary.statistics.message_count
     found = sum(isinstance(r, Message) for r in scan.records)
     if counted is not None and counted - found > scan.lost:
@@ -328,9 +335,10 @@ def recover_bag(directory: str | Path) -> int:
       rosbags do).
 
     ``metadata.yaml`` becomes the recovered one and is never left cut
-    (:func:`~flexarm_ros.recorder.metadata.replace_file`: when even that has no room, the
-    previous complete file stays, whose counts are those of the last flush). No temporary
-    file is left behind. Only call it when the recording process is gone.
+    (:func:`~flexarm_ros.recorder.metadata.replace_file`). When the full disk has no room for
+    it, the file is cut before its last chunk(s) until it has (:func:`_finish_in_place`): fewer
+    messages, but a ``metadata.yaml`` that lists every topic kept (rosbags reads only the
+    topics it lists). No temporary file is left behind. Only call it when the recording process is gone.
 
     Returns:
         The number of messages in the bag afterwards.
@@ -360,11 +368,7 @@ def recover_bag(directory: str | Path) -> int:
         with suppress(OSError):
             tmp.unlink()
         try:
-            os.truncate(source, scan.end)  # frees what the cut-off record held
-            # then metadata.yaml (atomically in that space, or in the room a flush left,
-            # which frees a block), then the footer
-            written = replace_file(metadata_path, dump_yaml(metadata))
-            _append_footer(source, scan.end)
+            stats, written = _finish_in_place(source, metadata_path, scan)
         except OSError as err:
             msg = (
                 f"cannot recover {path}: a rewritten copy failed ({copy_error.strerror}) and "
@@ -383,6 +387,42 @@ def recover_bag(directory: str | Path) -> int:
     if scan.lost:
         raise LostMessagesError(stats.count, scan.lost, path, scan.lost_in)
     return stats.count
+
+
+def _finish_in_place(source: Path, metadata_path: Path, scan: BagCheck) -> tuple[BagStats, bool]:
+    """Finish ``source`` in place on a full disk: cut it after its last valid record (which
+    frees what a cut-off record held), write ``metadata.yaml`` (in that space, or in the room a
+    flush left), then append DataEnd + footer. When the disk has no room for the final
+    ``metadata.yaml`` or the footer, the file is cut before its last chunk, and so on back: the
+    bag keeps fewer messages, and its ``metadata.yaml`` lists every topic they are on (a stale
+    one from an earlier flush lacks later topics, whose messages rosbags then never yields).
+
+    It gives up cutting after :data:`_MOST_DROPPED` bytes (something else is filling the disk):
+    the file is then finished at the last cut tried, with the previous ``metadata.yaml``.
+
+    Returns the statistics of what is kept and whether ``metadata.yaml`` holds them; raises
+    ``OSError`` when not even the footer can be appended.
+    """
+    cuts = [(scan.end, len(scan.records))]
+    cuts += [(end, kept) for end, kept in reversed(scan.cuts)
+             if scan.end - _MOST_DROPPED <= end < scan.end]
+    fault: OSError | None = None
+    stats = BagStats()
+    for end, kept in cuts:
+        os.truncate(source, end)
+        stats, metadata = _recovered_metadata(source.name, scan.records[:kept])
+        if not replace_file(metadata_path, dump_yaml(metadata)):
+            continue
+        try:
+            _append_footer(source, end)
+        except OSError as err:
+            fault = err
+            continue
+        return stats, True
+    if fault is not None:
+        raise fault
+    _append_footer(source, cuts[-1][0])
+    return stats, False
 
 
 def _recovered_metadata(file_name: str, records: list[Any]) -> tuple[BagStats, dict[str, Any]]:

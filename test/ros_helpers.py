@@ -4,7 +4,10 @@
   at the end. The domain is the per-run ``ROS_DOMAIN_ID`` that ``conftest.py`` sets (with
   localhost-only discovery), so parallel runs do not talk to each other.
 * :func:`spin_until`: spin an executor until a predicate holds; every wait has a deadline and a
-  timeout fails the test with a message saying what was awaited.
+  timeout fails the test with a message saying what was awaited. The deadlines are there so
+  that a hang fails, not to time anything: each is stretched by :data:`PATIENCE` (environment
+  ``FLEXARM_TEST_PATIENCE``, default 3), which a passing test never waits for, so the suite
+  passes on a machine whose cores are busy with other work.
 * :class:`Inbox`: a subscription that keeps every message it receives.
 * :func:`big_trajectory_cdr`: the CDR bytes of a huge JointTrajectory, fast (publish them raw).
 * :func:`read_bag`: read a bag with two independent readers (rosbags, strict CDR; mcap_ros2,
@@ -51,8 +54,14 @@ def executor_for(context: Context, *nodes: Node) -> SingleThreadedExecutor:
     return executor
 
 
+#: How many times each :func:`spin_until` deadline is stretched (see the module docstring).
+PATIENCE = float(os.environ.get("FLEXARM_TEST_PATIENCE", "3"))
+
+
 def spin_until(executor: Executor, predicate: Callable[[], bool], timeout: float, what: str) -> None:
-    """Spin ``executor`` until ``predicate()`` is true; fail after ``timeout`` s naming ``what``."""
+    """Spin ``executor`` until ``predicate()`` is true; fail after ``timeout`` s (times
+    :data:`PATIENCE`) naming ``what``."""
+    timeout *= PATIENCE
     deadline = time.monotonic() + timeout
     while not predicate():
         remaining = deadline - time.monotonic()

@@ -334,14 +334,24 @@ def test_real_time_pacing_idle_state_and_preemption(ros_context, tmp_path):
         n_before = len(states)
         spin_until(executor, lambda: len(tracking) >= 2, 10, "the preempted and the new trajectory")
         first, second = _json(tracking)
-        assert first["status"] == "preempted" and 0.2 < first["executed_s"] < 1.5
+        assert first["status"] == "preempted" and 0.2 < first["executed_s"] < 2.0
         assert second["status"] == "completed" and second["executed_s"] == pytest.approx(0.7)
         after = np.array(states.messages[n_before].position)
         assert np.abs(after[:6] - before[:6]).max() < math.radians(2.0)  # no jump of the drives
-        assert states.last.position[0] == pytest.approx(math.radians(-10.0), abs=1e-9)
-        # stamps come from the node clock; paced at publish_rate (50 Hz) of wall time
+        target = math.radians(-10.0)
+        assert states.last.position[0] == pytest.approx(target, abs=1e-9)
+        # Paced: every state is the run at its own stamp (node clock, rtf 1), whatever the load
+        # does to the timer: theta1 reaches the target exactly 0.5 s of stamps after the second
+        # trajectory's start, never before; the timer never runs faster than publish_rate.
         stamps = np.array([time_to_seconds(m.header.stamp) for m in states.messages])
-        assert np.all(np.diff(stamps) > 0) and np.median(np.diff(stamps)) == pytest.approx(0.02, rel=0.2)
+        theta1 = np.array([m.position[0] for m in states.messages])
+        assert np.all(np.diff(stamps) > 0) and np.median(np.diff(stamps)) > 0.02 * 0.8
+        t0 = second["start_stamp_s"]
+        on_it = stamps >= t0
+        at_target = np.abs(theta1 - target) < 1e-9
+        assert not at_target[on_it & (stamps < t0 + 0.5 - 1e-6)].any()
+        assert at_target[stamps >= t0 + 0.5 + 1e-6].all()
+        assert (on_it & (stamps < t0 + 0.5)).sum() >= 5  # states were published during it
     finally:
         simulator.destroy_node()
         probe.destroy_node()

@@ -202,3 +202,31 @@ def test_a_urdf_the_model_cannot_take_is_one_config_error_line():
     text = str(info.value)
     assert text.startswith("robot_description: ") and "Multiple roots" in text
     assert "\n" not in text
+
+
+def test_a_manipulator_config_naming_another_kind_of_yaml_quotes_none_of_it(tmp_path):
+    """``manipulator_config`` may name any file on the host: a YAML mapping of another kind (a
+    credentials file, /etc/shadow parsed as YAML) is refused in one line that names the
+    parameter's field and quotes none of its keys; a spec with one misspelt key still names it."""
+    from flexarm_ros.nodes.robot_models import RobotModels
+
+    secret = tmp_path / "secrets.yaml"
+    secret.write_text("password: hunter2\nroot:$6$salt$hash:19000:0:99999:7::: x\napi_key: abc\n")
+    values = {"manipulator_config": str(secret), "robot_description": "",
+              "max_description_bytes": 1 << 20, "n": 2, "variant": ""}
+    with pytest.raises(ConfigError) as info:
+        RobotModels().get(values)
+    text = str(info.value)
+    assert "\n" not in text and "not this kind of file" in text, text
+    for leaked in ("password", "hunter2", "root", "salt", "api_key"):
+        assert leaked not in text, text
+
+    import shutil
+
+    from flexarm_ros.description.paths import robot_spec
+
+    robot = shutil.copytree(robot_spec("paper_arm", "manipulator_config").parent, tmp_path / "arm")
+    typo = robot / "flexible.yaml"
+    typo.write_text(typo.read_text().replace("flexible_links:", "flexble_links:", 1))
+    with pytest.raises(ConfigError, match=r"unknown key\(s\) \['flexble_links'\]"):
+        RobotModels().get({**values, "manipulator_config": str(typo)})

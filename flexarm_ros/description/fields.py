@@ -9,6 +9,7 @@ an ``OverflowError``), unknown keys are named with the allowed ones.
 from __future__ import annotations
 
 import math
+import re
 from pathlib import Path
 from typing import Any
 
@@ -59,21 +60,43 @@ def key_names(data: dict, path: str) -> None:
                               "drive or joint names)")
 
 
+_NAME = re.compile(r"[A-Za-z_][A-Za-z0-9_]{0,63}")
+
+
+def unknown_keys(unknown: list[str], count: int, *, top_level: bool) -> str:
+    """The error's account of ``unknown`` keys out of ``count``, without echoing another file.
+
+    A parameter may name any YAML file on the host (``manipulator_config``): when not one key at
+    its top level is a field, the file is not of this kind and none of its keys is quoted
+    (``/etc/shadow``'s lines would be); else the keys that look like misspelt field names are,
+    the others counted.
+    """
+    if top_level and len(unknown) == count:
+        return (f"not this kind of file: none of its {count} top-level key(s) is a field "
+                "(keys not quoted)")
+    names = [k for k in unknown if _NAME.fullmatch(k)][:8]
+    rest = len(unknown) - len(names)
+    return f"unknown key(s) {names}" + (f" and {rest} more that are not field names" if rest else "")
+
+
 class Fields:
     """A YAML mapping read field by field, remembering the dotted path for error messages.
 
-    ``allowed``: the field names; None accepts any string key (a mapping keyed by joint names).
+    ``allowed``: the field names; None accepts any string key (a mapping keyed by joint names);
+    ``top``: the mapping is a whole file's (see :func:`unknown_keys`: a file of another kind is
+    refused without quoting it).
     """
 
-    def __init__(self, data: Any, path: str, allowed: tuple[str, ...] | None) -> None:
+    def __init__(self, data: Any, path: str, allowed: tuple[str, ...] | None, *,
+                 top: bool = False) -> None:
         if not isinstance(data, dict):
             raise ConfigError(f"{path}: expected a mapping, got {shown(data)}")
         key_names(data, path)
         if allowed is not None:
             unknown = sorted(set(data) - set(allowed))
             if unknown:
-                raise ConfigError(f"{path}: unknown key(s) {shown(unknown)}; allowed keys are "
-                                  f"{list(allowed)}")
+                account = unknown_keys(unknown, len(data), top_level=top)
+                raise ConfigError(f"{path}: {account}; allowed keys are {list(allowed)}")
         self.data, self.path = data, path
 
     def has(self, key: str) -> bool:

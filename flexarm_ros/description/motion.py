@@ -116,7 +116,7 @@ def parse_motion(data: dict[str, Any], where: str = "motion",
     ``prismatic`` drives are metres, not degrees."""
     if drives is None:
         drives, prismatic = default_drives()
-    f = Fields(data, where, ("duration", "simulated_time", "drives", "description", "payload"))
+    f = Fields(data, where, ("duration", "simulated_time", "drives", "description", "payload"), top=True)
     duration = f.number("duration", positive=True)
     sim = f.number("simulated_time", duration, positive=True)
     if sim < duration:

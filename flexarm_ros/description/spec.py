@@ -386,7 +386,7 @@ def load_manipulator(path: str | Path | None = None, *, urdf: str | None = None)
     data = read_yaml(p, "flexible-link spec")
     f = Fields(data, "spec", ("description", "urdf", "motion", "gravity", "drives", "end_point",
                               "payload", "material", "flexible", "flexible_links", "integrator",
-                              "flexible_joints", "planning"))
+                              "flexible_joints", "planning"), top=True)
     if urdf is not None:
         text, source = (urdf, "<robot_description>") if urdf.lstrip().startswith("<") else \
             _urdf_text(urdf, Path.cwd(), "urdf")

@@ -131,29 +131,41 @@ def test_a_disk_filling_at_any_point_leaves_a_readable_bag(tmpfs: Path) -> None:
         (tmpfs / "filler").unlink()
 
 
-def test_metadata_yaml_is_never_left_cut_on_a_full_disk(tmpfs: Path, tmp_path: Path) -> None:
-    """A recording killed on a full disk after it added topics: the recovered metadata.yaml is
-    longer than the last flush's and needs a block the disk has not got (issue 24: it was
-    rewritten in place and cut at 4096 bytes). It is complete, and every reader reads all."""
+def _killed_on_a_full_disk(tmpfs: Path, tmp_path: Path, *, payload: int,
+                           room: bool) -> tuple[Path, BagRecorder]:
+    """A bag killed after a flush that followed 8 topics added after the first flush (message
+    ``k`` on ``/tk``, ``payload`` bytes more each), left on a full tmpfs with a cut record up
+    to its page end (truncating frees none) and the first flush's ``metadata.yaml`` (``room``:
+    with the room a flush keeps, else without). Returns the bag and the recorder that made it
+    (closed: its own ``metadata.yaml`` is the complete one)."""
     source = BagRecorder(tmp_path / "src").open()
     source.add_topic("/t0", "std_msgs/msg/String")
     source.write_message("/t0", String(data="0"), log_time_ns=1)
     source.flush()
-    last_flush = (source.path / "metadata.yaml").read_bytes()
+    last_flush = (source.path / "metadata.yaml").read_text()
+    if not room:
+        last_flush = last_flush.rstrip("\n") + "\n"
     for k in range(1, 9):  # later topics: a longer metadata.yaml
         source.add_topic(f"/t{k}", "std_msgs/msg/String")
-        source.write_message(f"/t{k}", String(data=str(k)), log_time_ns=1 + k)
+        source.write_message(f"/t{k}", String(data=f"{k} " + "x" * payload), log_time_ns=1 + k)
     source.flush()
     killed = source.mcap_path.read_bytes()  # what a SIGKILL leaves after this flush
     source.close()
-    assert len((source.path / "metadata.yaml").read_bytes()) > 4096  # one block more
-
     bag = tmpfs / "killed"
     bag.mkdir()
-    junk = 4096 - len(killed) % 4096  # a cut record up to the page end: truncating frees none
+    junk = 4096 - len(killed) % 4096
     (bag / "killed_0.mcap").write_bytes(killed + b"\x05" * (junk + (4096 if junk < 64 else 0)))
-    (bag / "metadata.yaml").write_bytes(last_flush)
+    (bag / "metadata.yaml").write_text(last_flush)
     _fill(tmpfs, leave=0)
+    return bag, source
+
+
+def test_metadata_yaml_is_never_left_cut_on_a_full_disk(tmpfs: Path, tmp_path: Path) -> None:
+    """A recording killed on a full disk after it added topics: the recovered metadata.yaml is
+    longer than the last flush's and needs a block the disk has not got (issue 24: it was
+    rewritten in place and cut at 4096 bytes). It is complete, and every reader reads all."""
+    bag, source = _killed_on_a_full_disk(tmpfs, tmp_path, payload=0, room=True)
+    assert len((source.path / "metadata.yaml").read_bytes()) > 4096  # one block more
     recover_bag(bag)
     assert _metadata_count(bag) == 9  # the final one, complete: written in the room kept
     _assert_readable(bag, kept=list(range(9)))
@@ -167,24 +179,7 @@ def test_a_full_disk_without_room_for_metadata_cuts_the_bag_back_to_what_it_list
     Left so, rosbags reads only the topics listed (it skipped /joint_states) while mcap reads
     them all. The bag is cut back until its metadata.yaml fits: both readers then read the
     same messages, as many as it counts."""
-    source = BagRecorder(tmp_path / "src").open()
-    source.add_topic("/t0", "std_msgs/msg/String")
-    source.write_message("/t0", String(data="0"), log_time_ns=1)
-    source.flush()
-    stale = (source.path / "metadata.yaml").read_text().rstrip("\n") + "\n"  # no room kept
-    for k in range(1, 9):  # later topics, in a chunk of about 24 KiB
-        source.add_topic(f"/t{k}", "std_msgs/msg/String")
-        source.write_message(f"/t{k}", String(data=f"{k} " + "x" * 3000), log_time_ns=1 + k)
-    source.flush()
-    killed = source.mcap_path.read_bytes()
-    source.close()
-
-    bag = tmpfs / "killed"
-    bag.mkdir()
-    junk = 4096 - len(killed) % 4096  # a cut record up to the page end: truncating frees none
-    (bag / "killed_0.mcap").write_bytes(killed + b"\x05" * (junk + (4096 if junk < 64 else 0)))
-    (bag / "metadata.yaml").write_text(stale)
-    _fill(tmpfs, leave=0)
+    bag, _ = _killed_on_a_full_disk(tmpfs, tmp_path, payload=3000, room=False)  # ~24 KiB chunk
     kept = recover_bag(bag)
     numbers = _assert_readable(bag, kept=[0], exact_count=True)
     assert kept == len(numbers)

@@ -1,7 +1,8 @@
 """Closing the loop with the arm: plans judged on plants that differ from the model.
 
-Run: ``python benchmarks/bench_closed_loop.py [--plants issue_21,stiff_delayed,sensors_only]
-[--no-robust]``. The paper's 90-degree motion, planned on the spec's model (n = 5) with the full
+Run: ``python benchmarks/bench_closed_loop.py [--plants issue_21,issue_21_joint,stiff_delayed,
+sensors_only] [--no-robust] [--no-fixed] [--ident-n 5,10] [--excitation identification]``. The
+paper's 90-degree motion, planned on the spec's model (n = 5) with the full
 preset correcting theta1-3 and theta4y at n3 = 24 knots (the plans the loop learns on; the
 full preset's own theta1-3 / n3 = 12 leave 8.7 mm RMS on the model itself: the stretched
 arm cannot reach the rigid path's end when it sags), and, for comparison, the robust preset
@@ -10,11 +11,16 @@ arm cannot reach the rigid path's end when it sags), and, for comparison, the ro
 
 * nominal: the plan on the spec's model;
 * robust, ZVD: as above;
-* identified: ``flexarm identify`` of EI, damping and payload from the nominal plan's run (one
-  run, noisy), then planned on the identified model;
+* identified: ``flexarm identify`` of EI, damping and payload (and, on a plant with a joint
+  spring, its stiffness and damping from a catalogue value 40 % low) from the nominal plan's run
+  (noisy; with ``--excitation`` also from a run of that motion), with a model of each
+  ``--ident-n``, then planned on the identified model;
 * identified + ILC k: k learning steps after it (each from the last run's measurement; the
   learning told the tracker's noise, 0.1 mm);
-* ILC on the spec's model k: the learning with the spec's model as the learning matrix.
+* ILC on the spec's model k: the learning with the fixed spec's model as the learning matrix;
+* ILC re-identifying every run k: the learning from the nominal plan's run, the spec's
+  parameters identified again from every run so far before each step (``flexarm learn
+  --identify``): no replanning.
 
 Every figure is that of the trajectory re-executed on the plant (its delay included) noise-free
 at h = 1.25 ms
@@ -33,9 +39,10 @@ from dataclasses import replace
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))  # the source tree, not an install
-from flexarm_ros.description.motion import paper_motion
+from flexarm_ros.description.motion import load_motion, paper_motion
 from flexarm_ros.description.paths import shipped
 from flexarm_ros.description.spec import paper_config
+from flexarm_ros.execution.checks import nominal_samples
 from flexarm_ros.execution.plant import load_plant, plant_model, run_on_plant
 from flexarm_ros.identify import RecordedRun, identify
 from flexarm_ros.model import build_model
@@ -63,58 +70,105 @@ def learn(learner: Learner, plant, truth, traj, runs: int, first_run: int, motio
     x = learner.decision_vector(traj)
     run = run_on_plant(truth, plant, traj, HOLD, run=first_run)
     for k in range(1, runs + 1):
+        t0 = time.process_time()
         x = learner.next(x, run.measurement)
         traj = learner.trajectory(x)
         run = run_on_plant(truth, plant, traj, HOLD, run=first_run + k)
+        note = "halved back; " if learner.halved else ""
+        if learner.identified is not None and not learner.halved:
+            note += values_note(learner.identified) + "; "
         out(row(plant.name, f"{label} {k}", judged(truth, plant, motion, traj),
-                "halved back" if learner.halved else ""))
+                f"{note}{time.process_time() - t0:.0f} s CPU"))
+
+
+def values_note(ident) -> str:
+    return ", ".join(f"{n} {ident.values[n]:.4g} +- {ident.sigma[n]:.1g}" for n in ident.names)
+
+
+def spec_guess(cfg, plant):
+    """The spec the loop starts from, with the plant's joint springs as a catalogue would give
+    them: stiffness and damping 40 % low (the spec itself for a plant without one), and the
+    parameters to fit."""
+    fit = ("ei", "damping", "payload")
+    if not plant.joints:
+        return cfg, fit
+    guess = tuple(replace(j, stiffness=0.6 * j.stiffness, damping=0.6 * j.damping)
+                  for j in plant.joints)
+    return replace(cfg, elastic_joints=guess), fit + ("joint_stiffness", "joint_damping")
+
+
+def one_plant(name: str, cfg, motion, settings, plans: dict, args, out) -> None:
+    """Every row of one plant."""
+    plant = load_plant(shipped(name, "plants", "--plants"))
+    truth = plant_model(cfg, plant)
+    spec, fit = spec_guess(cfg, plant)  # what identification starts from
+    model, nominal = build_model(cfg), plans["nominal"]
+    out(row(plant.name, "nominal", judged(truth, plant, motion, nominal)))
+    if plans.get("robust") is not None:
+        out(row(plant.name, "robust preset (theta1-3)", judged(truth, plant, motion,
+                                                               plans["robust"])))
+    zvd, zs, zend = plans["zvd"]
+    out(row(plant.name, "ZVD (nominal motion shaped)", judged(
+        truth, plant, motion, zvd, approach=zs.approach_time, motion_end=zend)))
+    first = run_on_plant(truth, plant, nominal, HOLD, run=0)
+    runs = [RecordedRun(first.trajectory, first.measurement)]
+    if args.excitation:
+        exc_motion = load_motion(shipped(args.excitation, "motions", "--excitation"),
+                                 drives=truth.drive_names)
+        exc = run_on_plant(truth, plant, nominal_samples(truth, exc_motion),
+                           exc_motion.simulated_time - exc_motion.duration, run=100)
+        runs.append(RecordedRun(exc.trajectory, exc.measurement))
+    for n in args.ident_n:
+        t0 = time.process_time()
+        ident = identify(spec.with_flexible(n=n), runs, fit)
+        id_model = build_model(ident.config)
+        id_traj = plan(id_model, motion, settings).trajectory
+        out(row(plant.name, f"identified ({len(runs)} run(s), n = {n}) + replanned",
+                judged(truth, plant, motion, id_traj),
+                f"{values_note(ident)}; cond {ident.condition:.3g}; "
+                f"{time.process_time() - t0:.0f} s CPU"))
+    # the learning knows the tracker's noise (its datasheet: the plant file's)
+    learning = LearningSettings(noise=plant.noise.end_point)
+    learn(Learner(id_model, motion, settings, learning), plant, truth, id_traj,
+          args.ilc_runs, 1, motion, out, "identified + ILC")
+    if not args.no_fixed:
+        learn(Learner(model, motion, settings, learning), plant, truth, nominal, args.ilc_runs,
+              10, motion, out, "ILC on the spec's model")
+    learn(Learner(build_model(spec), motion, settings, replace(learning, refit=fit), spec=spec),
+          plant,
+          truth, nominal, args.ilc_runs, 20, motion, out, "ILC re-identifying every run")
 
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--plants", default="issue_21,stiff_delayed,sensors_only")
+    ap.add_argument("--plants", default="issue_21,issue_21_joint,stiff_delayed,sensors_only")
     ap.add_argument("--no-robust", action="store_true")
+    ap.add_argument("--no-fixed", action="store_true", help="no ILC on the fixed spec's model")
     ap.add_argument("--ilc-runs", type=int, default=3)
+    ap.add_argument("--ident-n", default="5", help="comma-separated n of the identified model; "
+                    "the last one is learned with")
+    ap.add_argument("--excitation", default="", help="also identify from a run of this motion "
+                    "(e.g. identification: config/motions/identification.yaml)")
     args = ap.parse_args()
+    args.ident_n = [int(v) for v in args.ident_n.split(",")]
     cfg = paper_config()
     motion = paper_motion(90)
     settings = replace(PRESETS["full"], drives=("theta1", "theta2", "theta3", "theta4y"), knots=24)
     model = build_model(cfg)
     t0 = time.perf_counter()
-    nominal = plan(model, motion, settings).trajectory
+    plans = {"nominal": plan(model, motion, settings).trajectory}
     print(f"nominal plan: {time.perf_counter() - t0:.1f} s", file=sys.stderr)
-    robust = None
     if not args.no_robust:
         t0 = time.perf_counter()
-        robust = plan(model, motion, PRESETS["robust"],
-                      robust=tuple(vary(model, v) for v in ROBUST_SET)).trajectory
+        plans["robust"] = plan(model, motion, PRESETS["robust"],
+                               robust=tuple(vary(model, v) for v in ROBUST_SET)).trajectory
         print(f"robust plan: {time.perf_counter() - t0:.1f} s", file=sys.stderr)
-    zvd, zs, zend, _ = shaped_trajectory(model, motion, "zvd", settings)
+    plans["zvd"] = shaped_trajectory(model, motion, "zvd", settings)[:3]
     lines = ["| plant | trajectory | RMS 3D error (mm) | max 3D error (mm) | residual P vibration "
              "(mm) | rest from the goal (mm) | note |", "|---|---|---|---|---|---|---|"]
     out = lambda line: (lines.append(line), print(line, file=sys.stderr, flush=True))
     for name in args.plants.split(","):
-        plant = load_plant(shipped(name, "plants", "--plants"))
-        truth = plant_model(cfg, plant)
-        out(row(plant.name, "nominal", judged(truth, plant, motion, nominal)))
-        if robust is not None:
-            out(row(plant.name, "robust preset (theta1-3)", judged(truth, plant, motion, robust)))
-        out(row(plant.name, "ZVD (nominal motion shaped)", judged(
-            truth, plant, motion, zvd, approach=zs.approach_time, motion_end=zend)))
-        first = run_on_plant(truth, plant, nominal, HOLD, run=0)
-        t0 = time.perf_counter()
-        ident = identify(cfg, [RecordedRun(first.trajectory, first.measurement)])
-        values = ", ".join(f"{n} {ident.values[n]:.4g} +- {ident.sigma[n]:.1g}" for n in ident.names)
-        id_model = build_model(ident.config)
-        id_traj = plan(id_model, motion, settings).trajectory
-        out(row(plant.name, "identified (1 run) + replanned", judged(truth, plant, motion, id_traj),
-                f"{values}; {time.perf_counter() - t0:.0f} s"))
-        # the learning knows the tracker's noise (its datasheet: the plant file's)
-        learning = LearningSettings(noise=plant.noise.end_point)
-        learn(Learner(id_model, motion, settings, learning), plant, truth, id_traj,
-              args.ilc_runs, 1, motion, out, "identified + ILC")
-        learn(Learner(model, motion, settings, learning), plant, truth, nominal, args.ilc_runs,
-              10, motion, out, "ILC on the spec's model")
+        one_plant(name, cfg, motion, settings, plans, args, out)
     print("\n".join(lines))
 
 

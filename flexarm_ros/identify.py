@@ -11,15 +11,20 @@ deflection and its vibration, i.e. EI and the damping). The drive positions of
 The parameters (``--fit``): ``ei`` a factor on the bending stiffness EI of every flexible link,
 ``gj`` on its torsional stiffness GJ, ``damping`` on the sdes' damping coefficient, and
 ``payload`` the mass (kg) of a point payload at the spec's payload frame and centre of mass
-(without one in the spec: at P). The factors are fitted as logarithms (positive by
+(without one in the spec: at P), ``joint_stiffness`` and ``joint_damping`` factors on the
+stiffness and damping of every joint (gearbox) spring of the spec (``flexible_joints:``: its
+catalogue values are the start). The factors are fitted as logarithms (positive by
 construction), the mass unbounded (a negative one lightens the body that carries it: a
-spec heavier than the arm).
+spec heavier than the arm). The joint springs are seen in P (the link side lags the motor by
+the twist) and in the efforts (the spring's moment is the drive's): the drive positions of a
+simulator are the motor side's.
 
 Output error: for each run, the model with parameters p executes the commanded trajectory from
 rest (:func:`~flexarm_ros.execution.plant.run_on_plant`'s execution, noise-free) and its P and
 efforts at the measurement's instants are compared with the measured ones, each signal divided
 by its noise level sigma (P: m, efforts: N m). Levenberg-Marquardt / trust-region least squares
-with forward-difference sensitivities (one simulation per parameter per iteration). Each value's
+with forward-difference sensitivities (one simulation per parameter per iteration), each factor
+kept within 1/20 and 20 times the spec's value (:data:`FACTOR_RANGE`). Each value's
 uncertainty is the square root of the diagonal of the inverse Fisher information (J^T J)^-1 of
 the weighted residuals at the optimum, with each signal's sigma re-estimated from its residuals
 (the noise a real arm has is not known beforehand).
@@ -40,8 +45,10 @@ from flexarm_ros.execution.plant import ALL_LINKS, LinkChange, Measurement, Plan
 from flexarm_ros.model.simulate import simulate_drives, time_grid
 from flexarm_ros.trajectory import JointTrajectory, commanded
 
-PARAMETERS = ("ei", "gj", "damping", "payload")
+PARAMETERS = ("ei", "gj", "damping", "payload", "joint_stiffness", "joint_damping")
 """What ``--fit`` may name (see the module docstring)."""
+FACTOR_RANGE = 20.0
+"""A fitted factor stays within 1/20 and 20 times the spec's value."""
 
 
 @dataclass(frozen=True)
@@ -55,7 +62,9 @@ class RecordedRun:
 @dataclass
 class Identification:
     """The fit: ``values`` (factor or kg) and ``sigma`` (one standard deviation, from the Fisher
-    information) by parameter, their correlation matrix, the noise levels found in the
+    information) by parameter, their correlation matrix and its condition number (the Fisher
+    information's in units of each value's own uncertainty: 1 when the runs tell every value
+    apart, large when some combination of them is hardly seen), the noise levels found in the
     residuals, and the RMS misfit of each signal before (at the spec) and after."""
 
     names: tuple[str, ...]
@@ -67,12 +76,14 @@ class Identification:
     misfit_after: dict[str, float]
     evaluations: int
     payload: Payload | None = None
+    condition: float = 1.0  # of the correlation matrix: how well the runs separate the values
     config: ManipulatorConfig | None = field(default=None, repr=False)
 
     def lines(self) -> list[str]:
         unit = {"payload": "kg"}
         out = [f"{n}: {self.values[n]:.5g} +- {self.sigma[n]:.2g} {unit.get(n, '(factor)')}"
                for n in self.names]
+        out.append(f"correlation condition number {self.condition:.3g}")
         out.append("noise found: P {:.3g} mm, efforts {:.3g} N m".format(
             1e3 * self.noise["P"], self.noise["effort"]))
         out.append("RMS misfit P {:.3f} -> {:.3f} mm, efforts {:.3f} -> {:.3f} N m ({} "
@@ -85,7 +96,7 @@ class Identification:
         return {"values": self.values, "sigma": self.sigma, "correlation":
                 self.correlation.tolist(), "noise": self.noise, "misfit_before":
                 self.misfit_before, "misfit_after": self.misfit_after,
-                "evaluations": self.evaluations}
+                "evaluations": self.evaluations, "condition": self.condition}
 
 
 def payload_site(cfg: ManipulatorConfig) -> Payload:
@@ -129,8 +140,11 @@ class _Fit:
         self.sigma = {"P": sigma_P, "effort": sigma_effort}
         self.evaluations = 0
 
-    def start(self) -> np.ndarray:
-        return np.array([self.site.mass if n == "payload" else 0.0 for n in self.names])
+    def start(self, values: dict[str, float] | None = None) -> np.ndarray:
+        """z of ``values`` (missing ones: the spec's)."""
+        v = {"payload": self.site.mass, **(values or {})}
+        return np.array([v.get(n, 1.0) if n == "payload" else math.log(v.get(n, 1.0))
+                         for n in self.names])
 
     def values(self, z: np.ndarray) -> dict[str, float]:
         return {n: (float(v) if n == "payload" else math.exp(v)) for n, v in zip(self.names, z)}
@@ -139,7 +153,10 @@ class _Fit:
         v = self.values(z)
         change = LinkChange(EI=v.get("ei", 1.0), GJ=v.get("gj", 1.0), damping=v.get("damping", 1.0))
         payload = replace(self.site, mass=v["payload"]) if "payload" in v else None
-        return Plant(links={ALL_LINKS: change}, payload=payload)
+        ks, kd = v.get("joint_stiffness", 1.0), v.get("joint_damping", 1.0)
+        joints = tuple(replace(j, stiffness=j.stiffness * ks, damping=j.damping * kd)
+                       for j in self.cfg.elastic_joints)
+        return Plant(links={ALL_LINKS: change}, payload=payload, joints=joints)
 
     def signals(self, z: np.ndarray) -> list[tuple[np.ndarray, np.ndarray]]:
         """(P, efforts) of the model with parameters z at each run's measurement instants."""
@@ -184,10 +201,12 @@ class _Fit:
 
 def identify(cfg: ManipulatorConfig, runs: list[RecordedRun], fit: tuple[str, ...] = (
         "ei", "damping", "payload"), *, sigma_P: float = 1e-4, sigma_effort: float = 0.5,
-             max_evaluations: int = 60) -> Identification:
+             max_evaluations: int = 60, start: dict[str, float] | None = None
+             ) -> Identification:
     """Fit the parameters ``fit`` (of :data:`PARAMETERS`) of ``cfg`` to ``runs`` (see the
     module docstring); ``sigma_P`` (m) and ``sigma_effort`` (N m): the noise levels that weigh
-    the signals against each other (re-estimated from the residuals for the uncertainties)."""
+    the signals against each other (re-estimated from the residuals for the uncertainties);
+    ``start``: values to start from (an earlier fit's; default: the spec's)."""
     from scipy.optimize import least_squares
 
     names = tuple(dict.fromkeys(fit))
@@ -197,12 +216,25 @@ def identify(cfg: ManipulatorConfig, runs: list[RecordedRun], fit: tuple[str, ..
                           "comma-separated (e.g. ei,damping,payload)")
     if not runs:
         raise ConfigError("identify: no run to fit (give bags with completed trajectories)")
+    joint_names = [n for n in names if n.startswith("joint_")]
+    if joint_names and not cfg.elastic_joints:
+        raise ConfigError(f"--fit {joint_names[0]}: the spec has no joint spring; add "
+                          "`flexible_joints: {JOINT: {stiffness: ..., damping: ...}}` with the "
+                          "gearbox's catalogue values (the start of the fit)")
+    if "joint_damping" in names and not all(j.damping > 0 for j in cfg.elastic_joints):
+        raise ConfigError("--fit joint_damping: a joint spring of the spec has damping 0; give "
+                          "it a positive catalogue value (the fit scales it)")
     problem = _Fit(cfg, runs, names, sigma_P, sigma_effort)
-    z0 = problem.start()
-    before = problem.misfits(z0)
+    before = problem.misfits(problem.start())
+    z0 = problem.start(start)
     scale = np.array([max(1.0, problem.site.mass) if n == "payload" else 0.1 for n in names])
-    res = least_squares(problem.residuals, z0, jac=problem.jacobian, method="lm", x_scale=scale,
-                        ftol=1e-10, xtol=1e-10, max_nfev=max_evaluations)
+    # factors between 1/FACTOR_RANGE and FACTOR_RANGE times the spec's: a run that hardly sees
+    # a joint spring must not send it to zero stiffness (a damper); the mass is unbounded
+    wide = math.log(FACTOR_RANGE)
+    lower = np.array([-np.inf if n == "payload" else -wide for n in names])
+    z0 = np.clip(z0, lower + 1e-9, -lower - 1e-9)
+    res = least_squares(problem.residuals, z0, jac=problem.jacobian, method="trf", x_scale=scale,
+                        bounds=(lower, -lower), ftol=1e-10, xtol=1e-10, max_nfev=max_evaluations)
     dP, dM = problem.misfits(res.x)
     noise = {"P": float(np.sqrt(np.mean(dP**2))), "effort": float(np.sqrt(np.mean(dM**2)))}
     nP = dP.size
@@ -224,7 +256,8 @@ def identify(cfg: ManipulatorConfig, runs: list[RecordedRun], fit: tuple[str, ..
         names=names, values=values, sigma=dict(zip(names, sd.tolist())), correlation=corr,
         noise=noise, misfit_before={"P": rms(before[0]), "effort": rms(before[1])},
         misfit_after={"P": noise["P"], "effort": noise["effort"]}, evaluations=problem.evaluations,
-        payload=ident_plant.payload, config=plant_config(cfg, ident_plant))
+        payload=ident_plant.payload, config=plant_config(cfg, ident_plant),
+        condition=float(np.linalg.cond(corr)) if np.isfinite(corr).all() else math.inf)
 
 
 def identified_spec(spec_path: str | Path, cfg: ManipulatorConfig, ident: Identification
@@ -232,8 +265,8 @@ def identified_spec(spec_path: str | Path, cfg: ManipulatorConfig, ident: Identi
     """The spec file ``spec_path`` rewritten with the identified values (a mapping to dump
     as YAML): EI and GJ by scaling each flexible link's Young's modulus / shear modulus (a
     section's material made explicit) or its stiffness entries, the damping per link, the
-    payload; its URDF and motion as absolute paths; the values with their uncertainties in a
-    comment at its top."""
+    payload, the joint springs; its URDF and motion as absolute paths; the values with their
+    uncertainties in a comment at its top."""
     import yaml
 
     from flexarm_ros.description.fields import read_yaml
@@ -265,6 +298,10 @@ def identified_spec(spec_path: str | Path, cfg: ManipulatorConfig, ident: Identi
             G = float(mat.get("shear_modulus", E / (2.0 * (1.0 + nu))))
             mat["youngs_modulus"], mat["shear_modulus"] = E * kE, G * kG
             entry["material"] = mat
+    if any(n.startswith("joint_") for n in ident.names) and ident.config is not None:
+        data["flexible_joints"] = {j.joint: {"stiffness": float(j.stiffness),
+                                             "damping": float(j.damping)}
+                                   for j in ident.config.elastic_joints}
     if ident.payload is not None:
         pl = ident.payload
         data["payload"] = {"frame": pl.frame, "mass": float(pl.mass), "com": list(pl.com),

@@ -11,11 +11,15 @@ deviations must be small (EI and payload better than 0.5 %, damping than 5 %: th
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 import numpy as np
 import pytest
 
-from flexarm_ros.description.motion import paper_motion
-from flexarm_ros.description.spec import Payload, load_manipulator, paper_config
+from flexarm_ros.description.motion import load_motion, paper_motion
+from flexarm_ros.description.paths import shipped
+from flexarm_ros.description.spec import ElasticJoint, Payload, load_manipulator, paper_config
+from flexarm_ros.errors import ConfigError
 from flexarm_ros.execution.checks import nominal_samples
 from flexarm_ros.execution.plant import LinkChange, Noise, Plant, plant_model, run_on_plant
 from flexarm_ros.identify import RecordedRun, identified_spec, identify
@@ -60,3 +64,58 @@ def test_the_identified_spec_loads_and_is_the_identified_arm(fitted, tmp_path):
     assert loaded.payload.mass == pytest.approx(ident.values["payload"], rel=1e-12)
     assert text.startswith("#") and "+-" in text.splitlines()[1]  # the uncertainties, atop
     assert np.isfinite(ident.correlation).all()
+
+
+JOINT = {"joint_stiffness": 7.9e4, "joint_damping": 125.0}  # N m/rad, N m s/rad: a ~4 Hz mode
+CATALOGUE = ElasticJoint("theta1", 5.0e4, 80.0)  # the spec's start, 37 % low
+
+
+@pytest.fixture(scope="module")
+def excited():
+    """A run of the excitation motion on a plant with a gearbox spring at theta1 (and EI -15 %),
+    of the model's structure at n = 2 (small and exact: the fit must be consistent)."""
+    cfg = paper_config().with_flexible(n=2)
+    motion = load_motion(shipped("identification", "motions", "motion"))
+    plant = Plant(links={"link3": LinkChange(EI=0.85)}, joints=(
+        ElasticJoint("theta1", JOINT["joint_stiffness"], JOINT["joint_damping"]),),
+                  noise=Noise(joint_position=1e-4, joint_effort=0.5, end_point=1e-4, seed=6))
+    model = plant_model(cfg, plant)
+    traj = nominal_samples(model, motion)
+    run = run_on_plant(model, plant, traj, motion.simulated_time - motion.duration)
+    spec = replace(cfg, elastic_joints=(CATALOGUE,))
+    return spec, traj, identify(spec, [RecordedRun(run.trajectory, run.measurement)],
+                                ("ei", "joint_stiffness", "joint_damping"))
+
+
+def test_the_excitation_motion_is_within_the_limits(excited):
+    from flexarm_ros.execution.checks import within_joint_limits
+    from flexarm_ros.model import build_model
+    from flexarm_ros.planner import PRESETS
+    from flexarm_ros.trajectory import validate
+
+    spec, traj, _ = excited
+    validate(traj, PRESETS["full"].limits)  # raises past 2 rad/s or 3 rad/s^2
+    within_joint_limits(build_model(spec), traj, "the excitation motion")
+
+
+def test_a_joint_spring_is_identified_within_its_uncertainty(excited, tmp_path):
+    spec, _, ident = excited
+    truth = {"ei": 0.85, "joint_stiffness": JOINT["joint_stiffness"] / CATALOGUE.stiffness,
+             "joint_damping": JOINT["joint_damping"] / CATALOGUE.damping}
+    for name, value in truth.items():
+        assert abs(ident.values[name] - value) <= 4 * ident.sigma[name], (name, ident.values)
+        assert ident.sigma[name] / value < (0.1 if name == "joint_damping" else 0.02), name
+    (j,) = ident.config.elastic_joints
+    assert j.stiffness == pytest.approx(JOINT["joint_stiffness"], rel=0.02)
+    assert ident.condition < 100  # the excitation tells the three apart
+    from flexarm_ros.description.paths import PAPER_ARM, default_config_dir
+
+    (tmp_path / "flexible.yaml").write_text(
+        identified_spec(default_config_dir() / PAPER_ARM, spec, ident))
+    loaded = load_manipulator(tmp_path / "flexible.yaml")
+    assert loaded.elastic_joints[0].stiffness == pytest.approx(j.stiffness, rel=1e-12)
+
+
+def test_a_joint_parameter_without_a_spring_in_the_spec_is_one_line():
+    with pytest.raises(ConfigError, match="flexible_joints"):
+        identify(paper_config(), [None], ("joint_stiffness",))

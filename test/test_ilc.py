@@ -1,11 +1,12 @@
 """Learning from each run (flexarm_ros.planner.ilc) on a plant that differs from the model.
 
 The loop, without ROS: plan on the spec's model (n = 5) -> run on the plant (EI -15 %, payload
-+20 % of link 4 at P, n = 10, issue 21's sensor noise) -> identify EI and the payload from that
-run -> learn (the identified model's sensitivity Jacobian as the learning matrix) -> run ->
-learn -> run. (With the spec's model as the learning matrix the loop does not converge on this
-plant: its first mode is ~16 % lower than the model's, so the model's corrections of the
-vibration come with the wrong phase; docs/closed_loop.md.)
++20 % of link 4 at P, n = 10, issue 21's sensor noise) -> learn: identify EI and the payload
+from the runs so far, then the ILC step with the identified model's sensitivity Jacobian as the
+learning matrix -> run -> learn -> run -> learn -> run. (With the fixed spec's model as the
+learning matrix the loop does not converge on this plant: its first mode is ~16 % lower than the
+model's, so the model's corrections of the vibration come with the wrong phase;
+docs/closed_loop.md.)
 
 Independent truth: each run's trajectory re-simulated on the plant, noise-free,
 at h = 2.5 ms (the runs and the learning used 5 and 10 ms), judged against the desired path. The
@@ -33,7 +34,6 @@ from flexarm_ros.execution.plant import (
     plant_model,
     run_on_plant,
 )
-from flexarm_ros.identify import RecordedRun, identify
 from flexarm_ros.model import build_model
 from flexarm_ros.planner import PRESETS, plan
 from flexarm_ros.planner.ilc import Learner, LearningSettings, plant_metrics
@@ -54,14 +54,16 @@ def loop():
     truth_model = plant_model(cfg, plant)
     nominal = plan(build_model(cfg), motion, settings).trajectory
     first = run_on_plant(truth_model, plant, nominal, HOLD, run=0)
-    ident = identify(cfg, [RecordedRun(first.trajectory, first.measurement)], ("ei", "payload"),
-                     max_evaluations=20)
-    learner = Learner(build_model(ident.config), motion, settings, LearningSettings(noise=1e-4))
+    # the learning starts from the spec's model and identifies EI and the payload again from
+    # every run so far before each step
+    learner = Learner(build_model(cfg), motion, settings,
+                      LearningSettings(noise=1e-4, refit=("ei", "payload")), spec=cfg)
     x = learner.decision_vector(nominal)
-    trajectories, costs, run = [nominal], [], first
+    trajectories, costs, run, idents = [nominal], [], first, []
     for j in range(1, 4):
         costs.append(learner.cost(run.measurement))
         x = learner.next(x, run.measurement)
+        idents.append(learner.identified)
         trajectories.append(learner.trajectory(x))
         run = run_on_plant(truth_model, plant, trajectories[-1], HOLD, run=j)
     costs.append(learner.cost(run.measurement))
@@ -72,13 +74,14 @@ def loop():
         exact = Measurement(t, sim.theta, sim.theta_d, sim.moments, sim.P, sim.drive_names)
         judged.append({**plant_metrics(truth_model, motion, traj, sim),
                        "objective": learner.cost(exact)})
-    return settings, ident, trajectories, costs, judged
+    return settings, idents, trajectories, costs, judged
 
 
 def test_the_error_falls_run_by_run_far_below_the_nominal_plans(loop):
-    _, ident, _, costs, judged = loop
-    assert ident.values["ei"] == pytest.approx(0.85, rel=0.02)
-    assert ident.values["payload"] == pytest.approx(3.37, rel=0.02)
+    _, idents, _, costs, judged = loop
+    for ident in idents:  # from the first run on, and as the runs accumulate
+        assert ident.values["ei"] == pytest.approx(0.85, rel=0.02)
+        assert ident.values["payload"] == pytest.approx(3.37, rel=0.02)
     objective = [m["objective"] for m in judged]
     assert all(b < a for a, b in zip(costs, costs[1:])), costs  # measured: monotone
     assert all(b < a for a, b in zip(objective, objective[1:])), objective  # judged: monotone

@@ -87,7 +87,8 @@ def cmd_learn(args: argparse.Namespace) -> int:
 
         identified = identify(cfg, runs, tuple(n.strip() for n in args.identify.split(",")))
         model = build_model(identified.config)
-        print("identified from {} run(s): {}".format(len(runs), "; ".join(identified.lines()[:-2])))
+        values = identified.lines()[:len(identified.names)]
+        print("identified from {} run(s): {}".format(len(runs), "; ".join(values)))
     motion = load_motion(_default_motion(args), drives=model.drive_names,
                          prismatic=model.prismatic_drives)
     settings = plan_settings(args)
@@ -218,8 +219,8 @@ def add_parsers(sub, common, simulate: argparse.ArgumentParser) -> None:
     common(ide)
     ide.add_argument("runs", nargs="+", help="simulator bags or run directories")
     ide.add_argument("--fit", default="ei,damping,payload",
-                     help="comma-separated parameters: ei, gj, damping, payload (default "
-                     "ei,damping,payload)")
+                     help="comma-separated parameters: ei, gj, damping, payload, joint_stiffness, "
+                     "joint_damping (default ei,damping,payload)")
     ide.add_argument("--sigma-p", type=float, default=1e-4,
                      help="assumed noise of P, m (weighs P against the efforts; default 1e-4)")
     ide.add_argument("--sigma-effort", type=float, default=0.5,

@@ -27,7 +27,11 @@ on: the next step goes back half-way (at most ``max_halvings`` times).
 The learning matrix must be right enough: with a model whose first mode is ~16 % off
 (issue 21's plant and the spec's model) the corrections of the vibration come with the wrong
 phase and the loop does not converge; identified first (:mod:`flexarm_ros.identify`), it does
-(docs/closed_loop.md).
+(docs/closed_loop.md). With ``LearningSettings.refit`` the learner re-linearises about what was
+measured: before each step it identifies the spec's parameters again from every run so far
+(each run is an experiment the fit can use, the learned ones included) and takes the step with
+the fitted model's sensitivities, so that it converges from the spec's model without a
+separate identification and replanning.
 
 No ROS: :class:`Learner` takes a :class:`~flexarm_ros.execution.plant.Measurement` and gives
 the next trajectory; ``flexarm learn`` and the loop in the tests use it.
@@ -40,9 +44,12 @@ from dataclasses import dataclass
 import numpy as np
 
 from flexarm_ros.description.motion import Motion
+from flexarm_ros.description.spec import ManipulatorConfig
 from flexarm_ros.errors import ConfigError
 from flexarm_ros.execution.metrics import path_metrics, rest_state, trapezoid
 from flexarm_ros.execution.plant import Measurement
+from flexarm_ros.identify import Identification, RecordedRun, identify
+from flexarm_ros.model.builder import build_model
 from flexarm_ros.model.drives import drive_arrays
 from flexarm_ros.model.simulate import SimulationError, simulate_drives
 from flexarm_ros.planner.problem import Problem, Reference
@@ -71,12 +78,16 @@ class LearningSettings:
     got worse; ``evaluations``: the most model simulations of one step; ``noise``: the
     standard deviation of the measured P (m): mu grows by the share of the measured cost
     that the noise alone explains (:meth:`Learner.noise_share`), so that near the noise floor
-    the steps shrink instead of learning the noise."""
+    the steps shrink instead of learning the noise; ``refit``: the spec's parameters
+    (:data:`flexarm_ros.identify.PARAMETERS`) identified again from every run so far before
+    each step, so that the learning matrix is that of the model fitted to what was measured
+    (empty: the model given is kept)."""
 
     damping: float = 0.0
     max_halvings: int = 3
     evaluations: int = 40
     noise: float = 0.0  # m, the standard deviation of each measured coordinate of P
+    refit: tuple[str, ...] = ()  # parameters (identify.PARAMETERS) re-identified before each step
 
 
 class Learner:
@@ -84,15 +95,20 @@ class Learner:
     docstring). ``x`` vectors are the planner's decision vectors (:class:`Problem`)."""
 
     def __init__(self, model, motion: Motion, settings: PlanSettings,
-                 learning: LearningSettings | None = None) -> None:
+                 learning: LearningSettings | None = None, *,
+                 spec: ManipulatorConfig | None = None) -> None:
         from dataclasses import replace
 
         settings = replace(settings, drives=corrected_drives(model, settings))
         self.model, self.motion, self.settings = model, motion, settings
         self.learning = learning or LearningSettings()
+        if self.learning.refit and spec is None:
+            raise ConfigError("learning.refit: give the spec the parameters are identified in")
+        self.spec = spec
         self.problem = Problem(model, motion_reference(model, motion), settings)
         self.history: list[tuple[np.ndarray, float]] = []  # (x, measured cost) of every run
-        self._step: np.ndarray | None = None
+        self.runs: list[RecordedRun] = []  # every run's trajectory and measurement, oldest first
+        self.identified: Identification | None = None  # the last refit
 
     # --- what was run
     def trajectory(self, x: np.ndarray) -> JointTrajectory:
@@ -171,6 +187,16 @@ class Learner:
         """Record an earlier run (decision vector ``x``, measured ``m``), oldest first: the
         run :meth:`next` compares the latest with."""
         self.history.append((np.asarray(x, float).copy(), self.cost(m)))
+        self.runs.append(RecordedRun(self.trajectory(x), m))
+
+    def refit(self) -> None:
+        """Identify ``learning.refit`` from every run so far (:func:`identify`, from the spec)
+        and make the fitted model the learning's: its sensitivities become the learning matrix."""
+        start = self.identified.values if self.identified is not None else None
+        self.identified = identify(self.spec, self.runs, self.learning.refit, start=start)
+        self.model = build_model(self.identified.config)
+        self.problem = Problem(self.model, motion_reference(self.model, self.motion),
+                               self.settings)
 
     # --- the learning step
     def next(self, x: np.ndarray, m: Measurement) -> np.ndarray:
@@ -178,6 +204,7 @@ class Learner:
         module docstring), or -- if the measured cost grew against the previous run -- the
         previous run's step halved (up to ``max_halvings`` times)."""
         cost = self.cost(m)
+        self.runs.append(RecordedRun(self.trajectory(x), m))
         self.halved = bool(self.history and cost > self.history[-1][1]
                            and self._halvings < self.learning.max_halvings)
         if self.halved:
@@ -187,6 +214,8 @@ class Learner:
         self._halvings = 0
         x = np.asarray(x, float).copy()
         self.history.append((x, cost))
+        if self.learning.refit:
+            self.refit()
         return self.step(x, self.errors(m), self.learning.damping + self.noise_share(m))
 
     def step(self, x: np.ndarray, measured: np.ndarray, mu: float | None = None) -> np.ndarray:

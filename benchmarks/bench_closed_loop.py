@@ -74,8 +74,8 @@ def learn(learner: Learner, plant, truth, traj, runs: int, first_run: int, motio
         x = learner.next(x, run.measurement)
         traj = learner.trajectory(x)
         run = run_on_plant(truth, plant, traj, HOLD, run=first_run + k)
-        note = "halved back; " if learner.halved else ""
-        if learner.identified is not None and not learner.halved:
+        note = "halved back; " if learner.halved else "at the noise floor; " if learner.at_floor else ""
+        if learner.identified is not None and not (learner.halved or learner.at_floor):
             note += values_note(learner.identified) + "; "
         out(row(plant.name, f"{label} {k}", judged(truth, plant, motion, traj),
                 f"{note}{time.process_time() - t0:.0f} s CPU"))
@@ -134,6 +134,7 @@ def one_plant(name: str, cfg, motion, settings, plans: dict, args, out) -> None:
     if not args.no_fixed:
         learn(Learner(model, motion, settings, learning), plant, truth, nominal, args.ilc_runs,
               10, motion, out, "ILC on the spec's model")
+    spec = spec.with_flexible(n=args.ident_n[-1])
     learn(Learner(build_model(spec), motion, settings, replace(learning, refit=fit), spec=spec),
           plant,
           truth, nominal, args.ilc_runs, 20, motion, out, "ILC re-identifying every run")

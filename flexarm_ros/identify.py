@@ -62,10 +62,10 @@ class RecordedRun:
 @dataclass
 class Identification:
     """The fit: ``values`` (factor or kg) and ``sigma`` (one standard deviation, from the Fisher
-    information) by parameter, their correlation matrix and its condition number (the Fisher
-    information's in units of each value's own uncertainty: 1 when the runs tell every value
-    apart, large when some combination of them is hardly seen), the noise levels found in the
-    residuals, and the RMS misfit of each signal before (at the spec) and after."""
+    information) by parameter, their correlation matrix, the condition number of the Fisher
+    information in relative units (:func:`relative_condition`: how evenly the runs determine
+    the values), the noise levels found in the residuals, and the RMS misfit of each signal
+    before (at the spec) and after."""
 
     names: tuple[str, ...]
     values: dict[str, float]
@@ -76,14 +76,14 @@ class Identification:
     misfit_after: dict[str, float]
     evaluations: int
     payload: Payload | None = None
-    condition: float = 1.0  # of the correlation matrix: how well the runs separate the values
+    condition: float = 1.0  # of the relative Fisher information: :func:`relative_condition`
     config: ManipulatorConfig | None = field(default=None, repr=False)
 
     def lines(self) -> list[str]:
         unit = {"payload": "kg"}
         out = [f"{n}: {self.values[n]:.5g} +- {self.sigma[n]:.2g} {unit.get(n, '(factor)')}"
                for n in self.names]
-        out.append(f"correlation condition number {self.condition:.3g}")
+        out.append(f"condition number of the relative Fisher information {self.condition:.3g}")
         out.append("noise found: P {:.3g} mm, efforts {:.3g} N m".format(
             1e3 * self.noise["P"], self.noise["effort"]))
         out.append("RMS misfit P {:.3f} -> {:.3f} mm, efforts {:.3f} -> {:.3f} N m ({} "
@@ -257,7 +257,18 @@ def identify(cfg: ManipulatorConfig, runs: list[RecordedRun], fit: tuple[str, ..
         noise=noise, misfit_before={"P": rms(before[0]), "effort": rms(before[1])},
         misfit_after={"P": noise["P"], "effort": noise["effort"]}, evaluations=problem.evaluations,
         payload=ident_plant.payload, config=plant_config(cfg, ident_plant),
-        condition=float(np.linalg.cond(corr)) if np.isfinite(corr).all() else math.inf)
+        condition=relative_condition(cov, names, values))
+
+
+def relative_condition(cov: np.ndarray, names: tuple[str, ...], values: dict[str, float]
+                       ) -> float:
+    """The condition number of the Fisher information (the inverse of ``cov``) in relative
+    units: each factor per its value, the payload per max(|m|, 1 kg). Large when some
+    combination of the values is far less determined than another (the excitation's measure)."""
+    scale = np.array([max(abs(values[n]), 1.0) if n == "payload" else abs(values[n])
+                      for n in names])
+    rel = cov / np.outer(scale, scale)
+    return float(np.linalg.cond(rel)) if np.isfinite(rel).all() else math.inf
 
 
 def identified_spec(spec_path: str | Path, cfg: ManipulatorConfig, ident: Identification

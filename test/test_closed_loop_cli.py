@@ -43,7 +43,13 @@ def test_record_identify_learn(capsys, tmp_path):
     # the nominal motion is no plan of the full preset (no approach): learn says so
     _fails(["learn", str(run), "--out", str(tmp_path / "l")], capsys, "approach")
     assert main(["learn", str(run), "--preset", "paper", "--out", str(tmp_path / "l")]) == 0
-    traj = JointTrajectory.from_csv(tmp_path / "l" / "trajectory.csv")
-    msg = controller_message(traj, ["position"])
-    assert validate_trajectory_msg(msg, list(traj.joint_names), ["position"]) is None
-    assert execution_from_rest(msg) is None
+    # identified from the run and an excitation run (here: the same one) before learning
+    assert main(["learn", str(run), "--preset", "paper", "--identify", "payload",
+                 "--excitation", str(run), "--out", str(tmp_path / "li")]) == 0
+    learned = json.loads((tmp_path / "li" / "learn.json").read_text())["identified"]
+    assert abs(learned["values"]["payload"]) < 4 * learned["sigma"]["payload"] < 0.05  # kg
+    for d in ("l", "li"):
+        traj = JointTrajectory.from_csv(tmp_path / d / "trajectory.csv")
+        msg = controller_message(traj, ["position"])
+        assert validate_trajectory_msg(msg, list(traj.joint_names), ["position"]) is None
+        assert execution_from_rest(msg) is None

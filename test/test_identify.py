@@ -107,7 +107,6 @@ def test_a_joint_spring_is_identified_within_its_uncertainty(excited, tmp_path):
         assert ident.sigma[name] / value < (0.1 if name == "joint_damping" else 0.02), name
     (j,) = ident.config.elastic_joints
     assert j.stiffness == pytest.approx(JOINT["joint_stiffness"], rel=0.02)
-    assert ident.condition < 100  # the excitation tells the three apart
     from flexarm_ros.description.paths import PAPER_ARM, default_config_dir
 
     (tmp_path / "flexible.yaml").write_text(

@@ -99,3 +99,28 @@ def test_every_run_is_a_trajectory_jtc_accepts(loop):
         assert validate_trajectory_msg(msg, list(traj.joint_names), ["position"]) is None
         assert execution_from_rest(msg) is None
         assert np.all(np.isfinite(traj.positions))
+
+
+def test_at_the_noise_floor_the_learning_keeps_the_trajectory():
+    """The plant is the model itself (n = 2), measured by a 1 mm tracker. Far from the goal (a
+    plan of the planner's own objective, several mm from the learning's fixed target) the
+    learning steps; once it has converged on the noise-free measurement, what is left is below
+    what one noisy run can tell from the noise, and it must not step (it would learn the
+    noise)."""
+    cfg = paper_config().with_flexible(n=2)
+    model, motion = build_model(cfg), paper_motion(90)
+    settings = replace(PRESETS["full"], drives=DRIVES, knots=8)
+    plant = Plant(noise=Noise(end_point=1e-3, seed=3))
+    traj = plan(model, motion, settings).trajectory
+
+    def measured(traj, noise=True):
+        p = plant if noise else Plant()
+        return run_on_plant(plant_model(cfg, p), p, traj, HOLD).measurement
+
+    learner = Learner(model, motion, settings, LearningSettings(noise=1e-3))
+    x = learner.decision_vector(traj)
+    converged = learner.step(x, learner.errors(measured(traj, noise=False)), 0.0)
+    assert not np.array_equal(learner.next(x, measured(traj)), x) and not learner.at_floor
+    learner.history.clear()  # no halving back against the far run
+    again = measured(learner.trajectory(converged))
+    assert np.array_equal(learner.next(converged, again), converged) and learner.at_floor

@@ -85,7 +85,8 @@ def cmd_learn(args: argparse.Namespace) -> int:
     if args.identify:
         from flexarm_ros.identify import identify
 
-        identified = identify(cfg, runs, tuple(n.strip() for n in args.identify.split(",")))
+        extra = [r for source in args.excitation for r in read_runs(source, tuple(model.drive_names))]
+        identified = identify(cfg, extra + runs, tuple(n.strip() for n in args.identify.split(",")))
         model = build_model(identified.config)
         values = identified.lines()[:len(identified.names)]
         print("identified from {} run(s): {}".format(len(runs), "; ".join(values)))
@@ -109,12 +110,15 @@ def cmd_learn(args: argparse.Namespace) -> int:
     rms = float(np.sqrt(np.mean(np.sum(learner.measured_path_error(runs[-1].measurement) ** 2, 1))))
     summary = {"runs": [str(s) for s in args.runs], "measured_cost": before,
                "measured_rms_3d_error_m": rms, "halved": learner.halved,
+               "at_noise_floor": learner.at_floor,
                "settings": settings_to_dict(learner.settings), "error_entries": int(errors.size),
                "identified": identified.summary() if identified else None}
     (out / "learn.json").write_text(json.dumps(summary, indent=2))
+    outcome = ("its step was too long: halved back" if learner.halved else "at the noise floor: "
+               "the same trajectory again" if learner.at_floor else "next step taken")
     print(f"learned from {len(runs)} run(s): the last one's measured cost {before:.4e}, RMS 3D "
           f"error of P {1e3 * rms:.2f} mm (measured, noise included); "
-          f"{'its step was too long: halved back' if learner.halved else 'next step taken'}; "
+          f"{outcome}; "
           f"written: {out / 'trajectory.csv'}, {out / 'learn.json'}")
     return 0
 
@@ -205,6 +209,9 @@ def add_parsers(sub, common, simulate: argparse.ArgumentParser) -> None:
     plan_options(le)
     le.add_argument("--identify", help="first identify these parameters from the runs "
                     "(e.g. ei,damping,payload) and learn with the identified model")
+    le.add_argument("--excitation", action="append", default=[], metavar="RUN",
+                    help="with --identify: a run of another motion (the excitation, "
+                    "config/motions/identification.yaml) to identify from too; repeatable")
     le.add_argument("--damping", type=float, default=0.0,
                     help="regularisation mu of the learning step, on top of the trust region "
                     "(default 0; larger: smaller steps, for a model trusted less)")

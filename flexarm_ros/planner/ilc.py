@@ -81,13 +81,19 @@ class LearningSettings:
     the steps shrink instead of learning the noise; ``refit``: the spec's parameters
     (:data:`flexarm_ros.identify.PARAMETERS`) identified again from every run so far before
     each step, so that the learning matrix is that of the model fitted to what was measured
-    (empty: the model given is kept)."""
+    (empty: the model given is kept); ``floor``: a step whose predicted decrease of the
+    measured cost is less than ``floor`` times the decrease the same step would predict from
+    the noise alone (:meth:`Learner.noise_decrease`, with ``noise`` given) is not taken: what is
+    left to learn is below what one run can tell apart from the noise, and :meth:`Learner.next`
+    gives the same decision vector again instead of learning the noise (the figures stay where
+    they are: monotone)."""
 
     damping: float = 0.0
     max_halvings: int = 3
     evaluations: int = 40
     noise: float = 0.0  # m, the standard deviation of each measured coordinate of P
     refit: tuple[str, ...] = ()  # parameters (identify.PARAMETERS) re-identified before each step
+    floor: float = 2.0  # no step that promises less than this many times what noise would
 
 
 class Learner:
@@ -174,14 +180,13 @@ class Learner:
     def noise_share(self, m: Measurement) -> float:
         """The expected cost of the noise alone, sigma^2 sum(w_i^2) (e = W (P - target)),
         over the measured cost, at most 1."""
+        if not self.learning.noise > 0:
+            return 0.0
         from types import SimpleNamespace
 
-        sigma = self.learning.noise
-        if not sigma > 0:
-            return 0.0
         P = self.measured_P(m)
         dw = self.problem.errors(SimpleNamespace(P=P + 1.0)) - self.errors(m)
-        return min(1.0, sigma**2 * float(dw @ dw) / max(self.cost(m), 1e-300))
+        return min(1.0, self.learning.noise**2 * float(dw @ dw) / max(self.cost(m), 1e-300))
 
     def remember(self, x: np.ndarray, m: Measurement) -> None:
         """Record an earlier run (decision vector ``x``, measured ``m``), oldest first: the
@@ -202,7 +207,8 @@ class Learner:
     def next(self, x: np.ndarray, m: Measurement) -> np.ndarray:
         """The decision vector of the next run after running ``x`` and measuring ``m`` (see the
         module docstring), or -- if the measured cost grew against the previous run -- the
-        previous run's step halved (up to ``max_halvings`` times)."""
+        previous run's step halved (up to ``max_halvings`` times), or ``x`` itself if the run
+        is at the noise floor (``learning.floor``)."""
         cost = self.cost(m)
         self.runs.append(RecordedRun(self.trajectory(x), m))
         self.halved = bool(self.history and cost > self.history[-1][1]
@@ -216,7 +222,10 @@ class Learner:
         self.history.append((x, cost))
         if self.learning.refit:
             self.refit()
-        return self.step(x, self.errors(m), self.learning.damping + self.noise_share(m))
+        z = self.step(x, self.errors(m), self.learning.damping + self.noise_share(m))
+        self.at_floor = bool(self.learning.noise > 0 and self.predicted_decrease
+                             < self.learning.floor * self.noise_decrease(m))
+        return x if self.at_floor else z
 
     def step(self, x: np.ndarray, measured: np.ndarray, mu: float | None = None) -> np.ndarray:
         """argmin_z |measured + e(z) - e(x)|^2 + |penalty(z)|^2 + mu^2 |S (z - x)|^2 on the
@@ -238,7 +247,8 @@ class Learner:
 
         base = p.errors(simulate(x))
         offset = measured - base
-        scale = np.linalg.norm(p.jacobian(x, simulate(x))[:base.size], axis=0)
+        J0 = p.jacobian(x, simulate(x))[:base.size]
+        scale = np.linalg.norm(J0, axis=0)
 
         size = base.size + p.limit_penalty(simulate(x)).size + x.size
 
@@ -255,10 +265,32 @@ class Learner:
         res = least_squares(residuals, x, jac=jacobian, method="trf", x_scale="jac",
                             ftol=1e-6, xtol=1e-8, gtol=1e-12,
                             max_nfev=self.learning.evaluations)
+        self.predicted_decrease = float(measured @ measured - res.fun[:base.size] @ res.fun[:base.size])
+        self._linear = (J0, mu * scale)
         return res.x
+
+    def noise_decrease(self, m: Measurement, draws: int = 16) -> float:
+        """The decrease of the measured cost that the last :meth:`step` would predict from the
+        noise alone: the mean over ``draws`` seeded draws of tracker noise n (``learning.noise``
+        on every sample of ``m``, carried through the interpolation onto the problem's grid and
+        the error vector: dn) of dn^T (2H - H^2) dn, with H = J (J^T J + mu^2 S^2)^-1 J^T the
+        regularised step's hat matrix at its start."""
+        from dataclasses import replace
+
+        J, reg = self._linear
+        Minv = np.linalg.pinv(J.T @ J + np.diag(reg**2))
+        rng, base, out = np.random.default_rng(0), self.errors(m), []
+        for _ in range(draws):
+            dn = self.errors(replace(m, P=m.P + rng.normal(0.0, self.learning.noise, m.P.shape)))
+            y = J.T @ (dn - base)
+            u = Minv @ y
+            out.append(2.0 * y @ u - float(np.sum((J @ u) ** 2)))
+        return float(np.mean(out))
 
     _halvings = 0
     halved = False  # whether the last :meth:`next` halved a step back
+    at_floor = False  # whether the last :meth:`next` found the run at the noise floor
+    predicted_decrease = 0.0  # of the measured cost by the last :meth:`step`, on the model
 
 
 def plant_metrics(model, motion: Motion, traj: JointTrajectory, sim, *,

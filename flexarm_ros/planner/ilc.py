@@ -212,7 +212,8 @@ class Learner:
         cost = self.cost(m)
         self.runs.append(RecordedRun(self.trajectory(x), m))
         self.halved = bool(self.history and cost > self.history[-1][1]
-                           and self._halvings < self.learning.max_halvings)
+                           and self._halvings < self.learning.max_halvings
+                           and not np.array_equal(x, self.history[-1][0]))  # a repeat: noise
         if self.halved:
             x_prev, _ = self.history[-1]
             self._halvings += 1

@@ -6,7 +6,6 @@ preset on ``two_flexible_links`` keeps its prismatic lift within the URDF's [0, 
 from __future__ import annotations
 
 import json
-import math
 from types import SimpleNamespace
 
 import numpy as np
@@ -121,8 +120,9 @@ def test_full_preset_on_two_flexible_links_keeps_the_lift_within_the_urdf(tmp_pa
                            cols("acc", "rad_s2"), cols("effort", "Nm"), names)
     dense = sample(traj, np.linspace(0.0, traj.duration, 40 * len(traj.t)))[0][:, 0]
     assert dense.min() >= lift.lower - 1e-9
-    # still compensates: 94 % with the approach judged and the lift held at its bound (the lift
-    # starts on its lower bound, where the penalty has a kink; 99.7 % before the approach was
-    # judged); the bound is the point here
-    assert summary["objective_after"] < 0.1 * summary["objective_before"]
-    assert math.isfinite(summary["objective_after"])
+    # and compensates as well as without the bound: the lift starts on its lower bound, which
+    # the search keeps as a constraint (a penalty's kink there stalled it at 94 %, RMS 1.35 mm;
+    # unbounded it reached 99.7 %, 0.3 mm), re-simulated step-converged
+    assert summary["objective_after"] < 0.01 * summary["objective_before"]
+    assert summary["metrics_after"]["rms_3d_error_m"] < 0.1e-3
+    assert summary["metrics_after"]["step_change"] <= 0.01

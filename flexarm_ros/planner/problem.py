@@ -23,9 +23,10 @@ Formulations (:class:`PlanSettings`):
   ``boundary="rest"`` (quintic spline with zero correction rate and acceleration at both ends:
   the trajectory starts and ends at rest without a jump of velocity or acceleration, as
   joint_trajectory_controller needs), drive limits (the URDF's positions and velocities, the
-  settings' velocity/acceleration limits) as penalties, and a
-  Gauss-Newton/trust-region least-squares solver with finite-difference Jacobians whose columns
-  are simulated in parallel threads (the compiled integrator releases the GIL).
+  settings' velocity/acceleration limits; linear in the decisive values: constraints of the
+  least-squares search, penalties of Nelder-Mead's), and a Levenberg-Marquardt least-squares
+  solver with sensitivity or finite-difference Jacobians (whose columns are simulated in
+  parallel threads: the compiled integrator releases the GIL).
 
 Every figure :func:`~flexarm_ros.planner.search.plan` reports is that of the published trajectory
 executed again with a step-converged integrator (:func:`step_converged`), not the search's.
@@ -56,13 +57,14 @@ from flexarm_ros.planner.splines import spline_basis
 from flexarm_ros.trajectory import JointTrajectory, commanded, sample_times
 
 POSITION_PENALTIES = (10.0, 1e5)
-"""Weights of a drive's largest excursion beyond its position limits (per rad or m) in the
-residuals: the search, then (if a bound is still passed) the search again from its optimum with
-the second. A quadratic penalty leaves an optimum that gains from passing a bound beyond it by
-about (dF/dx) / (2 w^2). The full preset on ``two_flexible_links``, whose lift starts at its
-lower bound 0 m: unpenalised -24.7 mm; w = 10: -0.47 um (F 1.1e-7); then 1e5: -3.7e-11 m, inside
-the check's tolerance, F 1.09e-7 (nominal 3.28e-5). 1e3 from the start stalls the trust region
-(F 1.9e-6); 1e3 as the second stage stops at -5e-9 m."""
+"""Nelder-Mead's weights of a drive's largest excursion beyond its position limits (per rad or
+m) in the residuals: the search, then (if a bound is still passed) the search again from its
+optimum with the second. A quadratic penalty leaves an optimum that gains from passing a bound
+beyond it by about (dF/dx) / (2 w^2). Least squares keeps the limits as linear constraints
+instead (:mod:`flexarm_ros.planner.constrained_lsq`): the penalty's kink at the bound stalled
+it -- the full preset on ``two_flexible_links``, whose lift starts at its lower bound 0 m,
+stopped at 94 % reduction (RMS 1.35 mm) with these weights, and reaches 99.98 % (0.032 mm)
+with the constraints."""
 
 
 @dataclass(frozen=True)
@@ -128,6 +130,9 @@ class Problem:
         self.columns = [self.drive_names.index(d) for d in corrected_drives(model, settings)]
         self.limits = plan_limits(model.limits, settings.limits)  # what the drives must keep
         self.position_weight = POSITION_PENALTIES[0]
+        # the limits as penalties in the residuals (Nelder-Mead); a search that keeps them as
+        # constraints (least squares, planner.constrained_lsq) turns them off
+        self.penalised = True
         n3 = settings.knots
         # a pinned zero at spline_start (the paper's t0, or the start of the approach)
         self.pinned = settings.boundary == "natural" or self.ta > 0
@@ -192,6 +197,11 @@ class Problem:
         """The spline basis on ``t`` for the free values (without the pinned zero)."""
         B = spline_basis(self.nodes, t, boundary, blend)
         return B[:, :, 1:] if self.pinned else B
+
+    def basis_at(self, t: np.ndarray) -> np.ndarray:
+        """The correction spline's basis (3, len(t), free values) at the times ``t``: value,
+        rate and acceleration of Delta alpha per decisive value, as the search uses it."""
+        return self._basis(t, self.settings.boundary)
 
     def values(self, x: np.ndarray) -> np.ndarray:
         """The decisive values as (corrected drives, n3)."""
@@ -315,8 +325,9 @@ class Problem:
         L2 = float(u @ u)
         s = np.clip((P - a) @ u / L2, 0.0, 1.0) if L2 > 0 else np.zeros(len(P))
         D = np.repeat(np.eye(3)[None], len(P), axis=0)
-        inside = (s > 0.0) & (s < 1.0)
-        D[inside] -= np.outer(u, u) / L2  # on the segment's span: only the distance across
+        inside = (s > 0.0) & (s < 1.0)  # never for a segment of no length (L2 = 0)
+        if L2 > 0:
+            D[inside] -= np.outer(u, u) / L2  # on the segment's span: only the distance across
         return (sw[:, None] * (P - (a + s[:, None] * u))).ravel(), D
 
     @property
@@ -362,8 +373,9 @@ class Problem:
         return pen.reshape(-1, m)
 
     def residual_vector(self, sim: Simulation) -> np.ndarray:
-        """Errors and limit penalties: the objective is its squared norm."""
-        r = np.r_[self.errors(sim), self.limit_penalty(sim)]
+        """Errors and limit penalties (if :attr:`penalised`): the objective is its squared
+        norm."""
+        r = np.r_[self.errors(sim), self.limit_penalty(sim)] if self.penalised else self.errors(sim)
         self._residual_size = r.size
         return r
 
@@ -449,7 +461,7 @@ class Problem:
             sa = np.sqrt(self.approach_weights)
             rows.append(sa[:, None] * D[:, None] * d_radius(sim.P[a], dP[a]) if radial else
                         (sa[:, None, None] * np.einsum("kij,kjm->kim", D, dP[a])).reshape(-1, m))
-        if self.limit_penalty(sim).size:
+        if self.penalised and self.limit_penalty(sim).size:
             rows.append(self._penalty_rows(sim, U, m))
         return np.vstack(rows)
 

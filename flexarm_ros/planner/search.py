@@ -1,5 +1,6 @@
 """Solving the compensation problem (:func:`plan`): the starting guess, Nelder-Mead (the paper's
-solver) or trust-region least squares with the exact sensitivity Jacobian, then the published
+solver) or Levenberg-Marquardt least squares with the exact sensitivity Jacobian and the drive
+limits as linear constraints (:mod:`flexarm_ros.planner.constrained_lsq`), then the published
 trajectories scored step-converged (:class:`PlanResult`).
 """
 
@@ -19,8 +20,9 @@ from flexarm_ros.errors import ConfigError
 from flexarm_ros.model.rfe import RfeModel
 from flexarm_ros.model.simulate import Simulation, model_for
 from flexarm_ros.model.statics import static_equilibrium
-from flexarm_ros.planner.bounds import within_bounds
+from flexarm_ros.planner.bounds import limit_constraints, within_bounds
 from flexarm_ros.planner.budget import check_plan
+from flexarm_ros.planner.constrained_lsq import constrained_least_squares
 from flexarm_ros.planner.ensemble import Ensemble
 from flexarm_ros.planner.nelder_mead import nelder_mead
 from flexarm_ros.planner.problem import (
@@ -247,14 +249,19 @@ class _Search:
         return self.least_squares(x0)
 
     def least_squares(self, x0: np.ndarray) -> np.ndarray:
-        """Trust-region least squares (scipy's ``trf``) from ``x0``."""
-        from scipy.optimize import least_squares  # ~0.3 s to import: not for Nelder-Mead
-
+        """Levenberg-Marquardt from ``x0`` with the drive limits as linear constraints on the
+        decisive values (:func:`~flexarm_ros.planner.bounds.limit_constraints`), kept exactly
+        at every iterate (:func:`~flexarm_ros.planner.constrained_lsq.constrained_least_squares`):
+        no penalty, so no kink in the objective where the optimum presses against a bound."""
         settings = self.problem.settings
-        res = least_squares(self.residuals, x0, jac=self.jacobian, method="trf", x_scale="jac",
-                            ftol=settings.tolerance, xtol=settings.x_tolerance, gtol=1e-12,
-                            max_nfev=max(1, settings.max_evaluations // (self.problem.size + 1)))
-        return res.x
+        for p in self.ensemble.problems if self.ensemble is not None else [self.problem]:
+            p.penalised = False
+        G, g = limit_constraints(self.problem)
+        x, _ = constrained_least_squares(
+            self.residuals, self.jacobian, x0, G, g, ftol=settings.tolerance,
+            xtol=settings.x_tolerance,
+            max_nfev=max(1, settings.max_evaluations // (self.problem.size + 1)))
+        return x
 
 
 def plan(model: RfeModel, motion: Motion | Reference, settings: PlanSettings = PAPER, *,
@@ -295,7 +302,7 @@ def plan(model: RfeModel, motion: Motion | Reference, settings: PlanSettings = P
     search = _Search(problem, ensemble, progress)
     x0 = (initial or initial_guess)(problem)
     x = search.run(x0, initial_step)
-    if problem.passes_a_bound(x):
+    if settings.method == "nelder-mead" and problem.passes_a_bound(x):
         problem.position_weight = POSITION_PENALTIES[1]  # a bound passed: press it home
         problem.best = None  # objectives under the lighter weight do not compare
         x = search.run(x, initial_step * 0.01)

@@ -1,0 +1,65 @@
+"""The constrained least squares of the planner's search (:mod:`flexarm_ros.planner.constrained_lsq`)
+against independent solvers and closed forms: the linear subproblem (Lawson & Hanson's LSI)
+against scipy's bounded least squares (``lsq_linear``) on box constraints and against SLSQP on a
+general polytope; the nonlinear search against a constrained optimum known in closed form, from
+a start on the active bound (where a penalty has its kink) and from one outside."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from scipy.optimize import lsq_linear, minimize
+
+from flexarm_ros.planner.constrained_lsq import constrained_least_squares, lsi
+
+
+def test_lsi_with_box_constraints_is_scipys_bounded_least_squares():
+    rng = np.random.default_rng(7)
+    for _ in range(20):
+        A, b = rng.normal(size=(15, 6)), 3 * rng.normal(size=15)
+        lo, hi = -rng.uniform(0.05, 0.5, 6), rng.uniform(0.05, 0.5, 6)
+        G, g = np.vstack([np.eye(6), -np.eye(6)]), np.r_[hi, -lo]
+        ref = lsq_linear(A, b, bounds=(lo, hi), tol=1e-14, method="bvls").x
+        assert np.allclose(lsi(A, b, G, g), ref, atol=1e-9)
+
+
+def _slsqp(A: np.ndarray, b: np.ndarray, G: np.ndarray, g: np.ndarray) -> np.ndarray:
+    """min |A x - b|^2 subject to G x <= g by scipy's SLSQP (another algorithm)."""
+    return minimize(lambda z: np.sum((A @ z - b) ** 2), np.zeros(A.shape[1]),
+                    jac=lambda z: 2 * A.T @ (A @ z - b), method="SLSQP",
+                    constraints={"type": "ineq", "fun": lambda z: g - G @ z,
+                                 "jac": lambda z: -G},
+                    options={"ftol": 1e-14, "maxiter": 500}).x
+
+
+def test_lsi_on_a_polytope_is_slsqps_optimum_and_feasible():
+    rng = np.random.default_rng(11)
+    for _ in range(10):
+        A, b = rng.normal(size=(12, 5)), 2 * rng.normal(size=12)
+        G, g = rng.normal(size=(30, 5)), rng.uniform(0.1, 1.0, 30)  # x = 0 inside
+        x = lsi(A, b, G, g, feasible=np.zeros(5))
+        ref = _slsqp(A, b, G, g)
+        assert np.all(G @ x <= g + 1e-10)
+        assert np.sum((A @ x - b) ** 2) <= np.sum((A @ ref - b) ** 2) + 1e-9
+        assert np.allclose(x, ref, atol=1e-5)
+
+
+def _rosenbrock(x: np.ndarray) -> np.ndarray:
+    return np.array([10.0 * (x[1] - x[0] ** 2), 1.0 - x[0]])
+
+
+def _rosenbrock_jacobian(x: np.ndarray) -> np.ndarray:
+    return np.array([[-20.0 * x[0], 10.0], [-1.0, 0.0]])
+
+
+@pytest.mark.parametrize("x0", [[0.5, -1.0], [0.5, 0.25], [2.0, 3.0]])
+def test_the_search_finds_the_constrained_optimum_from_on_and_off_the_bound(x0):
+    """Rosenbrock's valley with x_1 <= 1/2: the optimum is on the bound at x_1 = 1/2, x_2 = 1/4
+    (there the first residual vanishes and the second is as small as the bound lets it be).
+    Starts: on the bound, at the optimum itself, and outside the bound (projected first)."""
+    G, g = np.array([[1.0, 0.0]]), np.array([0.5])
+    x, nfev = constrained_least_squares(_rosenbrock, _rosenbrock_jacobian, np.array(x0), G, g,
+                                        ftol=1e-12, xtol=1e-12, max_nfev=200)
+    assert x[0] <= 0.5 + 1e-12
+    assert np.allclose(x, [0.5, 0.25], atol=1e-6)
+    assert nfev < 200

@@ -61,13 +61,16 @@ def ur5_quintic_ptp(names: tuple[str, ...], duration: float = 3.0, rate: float =
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("cases", nargs="*", default=list(CASES), choices=list(CASES))
+    ap.add_argument("cases", nargs="*", help=f"of {list(CASES)}; default: all")
     ap.add_argument("--n", type=int, default=None, help="sdes per flexible link (default: spec)")
     args = ap.parse_args()
+    unknown = sorted(set(args.cases) - set(CASES))
+    if unknown:  # checked here: argparse's choices refuse an empty list for nargs="*" (3.11)
+        ap.error(f"cases: {unknown} are not among {list(CASES)}")
     print("| case | variant | max 3-D error of P | RMS 3-D error | residual vibration of P "
           "| rest offset from goal | step | planning time |")
     print("|---|---|---|---|---|---|---|---|", flush=True)
-    for case in args.cases:
+    for case in args.cases or list(CASES):
         robot, task_name, label = CASES[case]
         cfg = load_manipulator(ROBOTS / robot / "flexible.yaml")
         model = build_model(cfg if args.n is None else cfg.with_flexible(n=args.n))

@@ -1,5 +1,6 @@
 """The exported URDF is the model (issue 20): MuJoCo loading ``build_urdf`` of every shipped robot
-at n = 3, with the sde joints' stiffness read from the export itself (the SDFormat extension
+at n = 3 (and of one with elastic drives, spec ``flexible_joints``), with the sde joints' and
+the elastic drives' stiffness read from the export itself (the SDFormat extension
 ``<gazebo reference><springStiffness>``, as Gazebo reads it) and its gravity, finds the model's
 static sag of P (to 1e-6 relative) and its first natural frequency about that equilibrium, drives
 held (to 1e-4). MuJoCo's side uses only MuJoCo: its inverse dynamics (gravity and the joint
@@ -134,12 +135,11 @@ def _model_tangent(model, q: np.ndarray, eps: float = 1e-6) -> np.ndarray:
     return np.diag(model.stiffness) + np.column_stack(cols)
 
 
-@pytest.mark.parametrize("name", SHIPPED)
-def test_mujoco_loading_the_export_has_the_models_sag_and_first_mode(name):
-    model = _model(name)
-    text = build_urdf(model, meshes="drop")
+def _sag_and_first_mode(model, text: str) -> tuple[np.ndarray, np.ndarray, float, float]:
+    """The static sag of P and the first natural frequency about the equilibrium (drives held)
+    at random drive angles: the model's, and MuJoCo's loading the export ``text``."""
     arm = MujocoArm(text, model)
-    assert sorted(arm.springs) == sorted(model.flex_names)  # every sde joint carries its spring
+    assert sorted(arm.springs) == sorted(model.flex_names)  # every spring joint carries its c
     theta = np.random.default_rng(3).uniform(-0.6, 0.6, len(model.drive_names))
     # the model: its equilibrium, sag of P, tangent and mass matrix
     phi = static_equilibrium(model, theta)
@@ -155,9 +155,43 @@ def test_mujoco_loading_the_export_has_the_models_sag_and_first_mode(name):
     phi_mj = arm.equilibrium(theta)
     sag_mj = arm.point(link, model.p_offset, phi_mj) - arm.point(link, model.p_offset, 0 * phi_mj)
     f1_mj = _first_frequency(arm.tangent(phi_mj), arm.mass(phi_mj))
+    return sag, sag_mj, f1, f1_mj
+
+
+@pytest.mark.parametrize("name", SHIPPED)
+def test_mujoco_loading_the_export_has_the_models_sag_and_first_mode(name):
+    model = _model(name)
+    sag, sag_mj, f1, f1_mj = _sag_and_first_mode(model, build_urdf(model, meshes="drop"))
     assert np.linalg.norm(sag) > 1e-4  # a sag worth comparing (m)
     assert np.linalg.norm(sag_mj - sag) <= 1e-6 * np.linalg.norm(sag), (name, sag, sag_mj)
     assert f1_mj == pytest.approx(f1, rel=1e-4), name
+
+
+def test_elastic_drives_are_exported_as_motor_and_spring_joints():
+    """Joint elasticity (spec ``flexible_joints``) on two_flexible_links' prismatic lift and on
+    its elbow, which sits on the flexible upper arm: the export has the motor links and the
+    ``<joint>_elastic`` joints of the drives' types, and MuJoCo loading it finds the model's
+    sag and first mode. The springs are soft enough to matter: the first mode is 1.37 Hz with
+    both (the elbow's spring), 5.98 Hz with the lift's alone, 6.56 Hz with neither (the links),
+    and the lift's spring lowers P by about 1 mm, so a spring left out or misplaced fails."""
+    from dataclasses import replace
+
+    from flexarm_ros.description.spec import ElasticJoint
+
+    base = _model("two_flexible_links", n=2)
+    elastic = (ElasticJoint("lift", 3.0e4, 5.0), ElasticJoint("elbow", 150.0, 0.5))
+    model = build_model(replace(base.config, elastic_joints=elastic))
+    text = build_urdf(model, meshes="drop")
+    joints = {j.get("name"): j for j in ET.fromstring(text).findall("joint")}
+    for e, kind in zip(elastic, ("prismatic", "revolute")):
+        spring = joints[f"{e.joint}_elastic"]
+        assert spring.get("type") == kind
+        assert spring.find("parent").get("link") == f"{e.joint}_motor"
+        assert joints[e.joint].find("child").get("link") == f"{e.joint}_motor"
+        assert float(spring.find("dynamics").get("damping")) == e.damping
+    sag, sag_mj, f1, f1_mj = _sag_and_first_mode(model, text)
+    assert np.linalg.norm(sag_mj - sag) <= 1e-6 * np.linalg.norm(sag), (sag, sag_mj)
+    assert f1_mj == pytest.approx(f1, rel=1e-4)
 
 
 def test_ur5_payload_sits_on_the_rfe_holding_its_centre():

@@ -5,7 +5,9 @@ The published URDF is the user's with every flexible link replaced by its rfe ch
 keeps its name and frame (the undeformed link frame; it carries rfe 0), each sde becomes one
 revolute joint per flexible coordinate named as in ``/joint_states`` (``<link>_sde<i>_<phi>``)
 with massless frame links ``<joint>_frame`` between them, rfe i is the link ``<link>_rfe<i>``, and
-the link's children are re-attached to the rfe that holds them. Masses and inertia tensors are the
+the link's children are re-attached to the rfe that holds them. An elastic drive (spec
+``flexible_joints``) moves a massless ``<joint>_motor`` link, and ``<joint>_elastic`` (its spring)
+carries the drive's link. Masses and inertia tensors are the
 model's. Frame links carry tiny inertials (:data:`FRAME_MASS`) so MuJoCo accepts them.
 :func:`tf_transforms` gives every frame's transform from its URDF parent (what /tf carries);
 :func:`describe` the bodies, joints and sdes (``flexarm model --json``).
@@ -109,6 +111,53 @@ def _add_payload(model: RfeModel, root: ET.Element, relative: Callable[[str, str
     _set_inertial(el, m, c, I0 + m0 * steiner(c0 - c) + Ip + pl.mass * steiner(pc - c))
 
 
+def _spring_joint(root: ET.Element, name: str, kind: str, parent: str, child: str,
+                  origin: tuple[np.ndarray, np.ndarray], axis: np.ndarray,
+                  spring: tuple[float, float]) -> ET.Element:
+    """A joint of the discretised robot's elasticity (an sde coordinate, or a drive's
+    ``<joint>_elastic``): ``kind`` revolute (or continuous, or prismatic) from ``parent`` to
+    ``child`` at ``origin`` (R, p) about (along) ``axis``, its damping d as ``<dynamics
+    damping>`` and its stiffness c, about the spring's rest at 0, as SDFormat's extension
+    ``<gazebo reference><springStiffness>`` (the URDF has no joint spring; Gazebo reads it, and
+    an engine such as MuJoCo takes it from there into its joint stiffness)."""
+    el = ET.SubElement(root, "joint", name=name, type=kind)
+    ET.SubElement(el, "parent", link=parent)
+    ET.SubElement(el, "child", link=child)
+    _origin(el, *origin)
+    ET.SubElement(el, "axis", xyz=_f(axis))
+    if kind != "continuous":
+        ET.SubElement(el, "limit", lower="-0.5", upper="0.5", effort="10000", velocity="10")
+    c, d = spring
+    ET.SubElement(el, "dynamics", damping=f"{d:.17g}", friction="0")
+    gz = ET.SubElement(root, "gazebo", reference=name)
+    ET.SubElement(gz, "springStiffness").text = f"{c:.17g}"
+    ET.SubElement(gz, "springReference").text = "0"
+    return el
+
+
+def _elastic_drives(model: RfeModel, root: ET.Element, joints: dict[str, ET.Element],
+                    links: dict[str, ET.Element], springs: dict[str, tuple[float, float]],
+                    relative: Callable[[str, str], Any]) -> None:
+    """Joint elasticity (spec ``flexible_joints``) as the model has it: the drive's URDF joint
+    moves a massless motor link ``<joint>_motor`` (:data:`FRAME_MASS`), and a joint of the
+    drive's type about (along) the same axis, ``<joint>_elastic`` (the flexible coordinate of
+    ``/joint_states``), carries the drive's child link with the spring-damper c, d
+    (:func:`_spring_joint`)."""
+    for elastic in model.config.elastic_joints:
+        el = joints[elastic.joint]
+        child = el.find("child").get("link")
+        motor = f"{elastic.joint}_motor"
+        links[motor] = new = ET.SubElement(root, "link", name=motor)
+        _set_inertial(new, 0.0, np.zeros(3), np.zeros((3, 3)))
+        el.find("child").set("link", motor)
+        axis = el.find("axis")
+        axis = np.array([float(v) for v in axis.get("xyz").split()]) if axis is not None \
+            else np.array([1.0, 0.0, 0.0])  # the URDF's default axis
+        coord = f"{elastic.joint}_elastic"
+        joints[coord] = _spring_joint(root, coord, el.get("type"), motor, child,
+                                      relative(motor, child), axis, springs[coord])
+
+
 MESH_MODES = ("resolve", "path", "keep", "drop")
 """What :func:`build_urdf` does with the user's mesh references: ``resolve`` writes every
 ``package://PKG/...`` as the ``file://`` URI of the installed file (what a reader without the ROS
@@ -171,10 +220,12 @@ def _meshes(root: ET.Element, mode: str, urdf_source: str) -> None:
 
 def build_urdf(model: RfeModel, robot_name: str | None = None, *, meshes: str = "keep") -> str:
     """The URDF text of the discretised ``model``: the user's URDF with the flexible links'
-    rfe chains (joint names as in ``/joint_states``); loads in MuJoCo, urdf_parser_py, yourdfpy.
-    Each sde joint carries its damping d (``<dynamics damping>``) and its stiffness c as the
-    SDFormat extension ``<gazebo reference="JOINT"><springStiffness>`` (the URDF itself has no
-    joint spring; Gazebo reads it, other engines from there). The config's payload joins the
+    rfe chains (joint names as in ``/joint_states``) and the elastic drives' motor links and
+    spring joints (:func:`_elastic_drives`); loads in MuJoCo, urdf_parser_py, yourdfpy.
+    Each sde joint and each elastic drive's ``<joint>_elastic`` carries its damping d
+    (``<dynamics damping>``) and its stiffness c as the SDFormat extension
+    ``<gazebo reference="JOINT"><springStiffness>`` (the URDF itself has no joint spring;
+    Gazebo reads it, other engines from there). The config's payload joins the
     link whose body carries it in the model (:func:`_add_payload`). ``meshes``: one of
     :data:`MESH_MODES` (default ``keep``: what the nodes publish as ``robot_description``)."""
     root = ET.fromstring(model.config.urdf)
@@ -192,7 +243,8 @@ def build_urdf(model: RfeModel, robot_name: str | None = None, *, meshes: str = 
         (Rp, pp), (Rc, pc) = poses0[parent], poses0[child]
         return Rp.T @ Rc, Rp.T @ (pc - pp)
 
-    for fl in model.flexible_links:
+    _elastic_drives(model, root, joints, links, springs, relative)  # before the re-attachment:
+    for fl in model.flexible_links:  # a drive on a flexible link hangs its motor from the rfe
         link = links[fl.name]
         Rb = fl.beam_rotation
         for v in link.findall("visual") + link.findall("collision"):
@@ -210,17 +262,8 @@ def build_urdf(model: RfeModel, robot_name: str | None = None, *, meshes: str = 
                 _rfe_visual(new, float(fl.lengths[i]), fl.section, np.eye(3))
             else:
                 _set_inertial(new, 0.0, np.zeros(3), np.zeros((3, 3)))
-            el = ET.SubElement(root, "joint", name=frame.joint, type="revolute")
-            ET.SubElement(el, "parent", link=frame.parent)
-            ET.SubElement(el, "child", link=name)
-            _origin(el, *relative(frame.parent, name))
-            ET.SubElement(el, "axis", xyz=_f(K.axis[kj]))
-            ET.SubElement(el, "limit", lower="-0.5", upper="0.5", effort="10000", velocity="10")
-            c, d = springs[frame.joint]
-            ET.SubElement(el, "dynamics", damping=f"{d:.17g}", friction="0")
-            gz = ET.SubElement(root, "gazebo", reference=frame.joint)  # SDFormat's extension
-            ET.SubElement(gz, "springStiffness").text = f"{c:.17g}"
-            ET.SubElement(gz, "springReference").text = "0"
+            _spring_joint(root, frame.joint, "revolute", frame.parent, name,
+                          relative(frame.parent, name), K.axis[kj], springs[frame.joint])
         for el in joints.values():  # re-attach the link's children to the rfe holding them
             child = el.find("child").get("link")
             f = model.frames.get(child)

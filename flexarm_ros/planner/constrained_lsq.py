@@ -82,15 +82,14 @@ steps of :func:`lsi` end on active constraints to round-off, which a strict rati
 take for a blocking one and cut to nothing."""
 
 
-def _ratio_test(G: np.ndarray, g: np.ndarray, x: np.ndarray, dx: np.ndarray) -> float:
-    """The largest s in [0, 1] with G (x + s dx) <= g + FEASIBILITY, x feasible: the step cut
-    back where it would leave the polytope by more than rounding."""
-    Gd = G @ dx
-    slack = np.maximum(g - G @ x, 0.0) + FEASIBILITY
+def _ratio_test(slack: np.ndarray, Gd: np.ndarray) -> float:
+    """The largest s in [0, 1] with s G dx <= slack + FEASIBILITY (``Gd`` = G dx, ``slack`` =
+    g - G x >= 0 at the feasible x): the step cut back where it would leave the polytope by
+    more than rounding."""
     up = Gd > 0
     if not up.any():
         return 1.0
-    return float(min(1.0, np.min(slack[up] / Gd[up])))
+    return float(min(1.0, np.min((slack[up] + FEASIBILITY) / Gd[up])))
 
 
 def project(x0: np.ndarray, G: np.ndarray, g: np.ndarray, scale: np.ndarray) -> np.ndarray:
@@ -115,21 +114,19 @@ def constrained_least_squares(fun: Callable[[np.ndarray], np.ndarray],
     nfev += 1
     F = float(r @ r)
     J = jac(x)
-    scale = np.zeros(x.size)
+    scale = _column_scale(J)
+    Rj, c = _reduced(J / scale, r)
     lam, nu = 1e-3, 2.0  # Marquardt's start, relative to the scaled columns' unit norms
+    n = x.size
+    slack = np.maximum(g - G @ x, 0.0)
     while nfev < max_nfev and F > 0:
-        scale = np.maximum(scale, _column_scale(J))  # the largest seen, as scipy's trf
-        Js = J / scale  # columns of unit norm: lambda is relative
-        n = x.size
-        A = np.vstack([Js, np.sqrt(lam) * np.eye(n)])
-        b = np.r_[-r, np.zeros(n)]
-        Gs = G / scale
-        slack = np.maximum(g - G @ x, 0.0)
-        dz = lsi(A, b, Gs, slack, feasible=np.zeros(n))
+        dz = lsi(np.vstack([Rj, np.sqrt(lam) * np.eye(n)]), np.r_[-c, np.zeros(n)], G / scale,
+                 slack, feasible=np.zeros(n))
         dx = dz / scale
-        dx *= _ratio_test(G, g, x, dx)
-        dz = dx * scale
-        if np.linalg.norm(dz) < xtol * (xtol + np.linalg.norm(x * scale)):
+        Gd = G @ dx
+        cut = _ratio_test(slack, Gd)
+        dx, Gd = cut * dx, cut * Gd
+        if np.linalg.norm(dx * scale) < xtol * (xtol + np.linalg.norm(x * scale)):
             break
         lin = r + J @ dx
         predicted = F - float(lin @ lin)
@@ -141,15 +138,31 @@ def constrained_least_squares(fun: Callable[[np.ndarray], np.ndarray],
         rho = (F - F_new) / predicted
         if rho > 0:
             x, r, F_old, F = x + dx, r_new, F, F_new
+            slack = np.maximum(slack - Gd, 0.0)
             lam *= max(1.0 / 3.0, 1.0 - (2.0 * rho - 1.0) ** 3)
             nu = 2.0
             if F_old - F < ftol * F_old and rho > 0.25:  # a trusted step that barely helped
                 break
             J = jac(x)
+            scale = np.maximum(scale, _column_scale(J))  # the largest seen, as scipy's trf
+            Rj, c = _reduced(J / scale, r)
         else:
             lam *= nu
             nu *= 2.0
     return x, nfev
+
+
+def _reduced(Js: np.ndarray, r: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """R and c with |Js dz + r|^2 = |R dz + c|^2 + const for every dz: the triangle of the QR
+    factorisation of [Js r] (one per linearisation; the many rows of the residuals are not
+    carried into each damped step)."""
+    from scipy.linalg import qr  # LAPACK's dgeqrf without forming Q: 4x numpy's qr here
+
+    n = Js.shape[1]
+    T = np.zeros((n + 1, n + 1))
+    R = qr(np.column_stack([Js, r]), mode="r", check_finite=False)[0]
+    T[:R.shape[0]] = R[:n + 1]
+    return T[:n, :n], T[:n, n]
 
 
 def _column_scale(J: np.ndarray) -> np.ndarray:

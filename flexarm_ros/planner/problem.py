@@ -513,6 +513,14 @@ def rigid_model(model: RfeModel) -> RfeModel:
 
 
 CONVERGED_KEYS = ("objective", "F_paper_m2", "rms_3d_error_m", "peak_residual_deflection_m")
+LENGTH_KEYS = ("rms_3d_error_m", "peak_residual_deflection_m")
+LENGTH_SCALE = 1e-6
+"""m: the change of a length of :data:`CONVERGED_KEYS` is taken relative to at least this, so
+with ``rtol`` = 1 % a length has converged once it changes by < 10 nm (below the 0.1 um the
+tables print). A residual deflection of a few 10 nm never converges relatively: on the UR5's
+CIRC plan it went 16.7, 24.0, 28.6, 30.9 nm as the step halved from 1.25 ms (the HHT damping
+of a high mode that the step resolves better), while P's residual vibration, 5.27 um, and the
+RMS error, 14.05 um, changed by < 0.01 % -- and the search ran to the smallest step for it."""
 
 
 def step_converged(model: RfeModel, motion: Motion | Reference, settings: PlanSettings,
@@ -522,11 +530,12 @@ def step_converged(model: RfeModel, motion: Motion | Reference, settings: PlanSe
     """Objective and metrics of executing the published trajectory ``traj`` (see
     :meth:`Problem.execute`), with the integrator step halved from ``step`` (default: the
     search's or the manipulator config's, the finer: a coarse search step must not make the
-    scoring coarser) until none of :data:`CONVERGED_KEYS` changes by more than ``rtol`` (relative), or
-    the step reaches ``min_step``. Returns the metrics of the finest run, with its
-    ``objective``, ``step_s`` and ``step_change`` (the largest relative change of the last
-    halving), and that run's simulation (with drive moments). ``motion_end``: where the
-    residual metrics start (default ta + t_k; see :meth:`Problem.metrics`)."""
+    scoring coarser) until none of :data:`CONVERGED_KEYS` changes by more than ``rtol``
+    (relative; a length relative to at least :data:`LENGTH_SCALE`), or the step reaches
+    ``min_step``. Returns the metrics of the finest run, with its ``objective``, ``step_s`` and
+    ``step_change`` (the largest relative change of the last halving), and that run's
+    simulation (with drive moments). ``motion_end``: where the residual metrics start (default
+    ta + t_k; see :meth:`Problem.metrics`)."""
     h = step or min(settings.step or math.inf, model.config.integrator.step)
     rigid = rigid or rigid_model(model)
     prev: dict[str, float] | None = None
@@ -537,7 +546,8 @@ def step_converged(model: RfeModel, motion: Motion | Reference, settings: PlanSe
         m = {"objective": float(r @ r), **problem.metrics(sim, motion_end),
              "step_s": float(problem.t[1])}
         if prev is not None:
-            m["step_change"] = max(abs(m[k] - prev[k]) / max(abs(m[k]), 1e-300)
+            m["step_change"] = max(abs(m[k] - prev[k]) / max(abs(m[k]), 1e-300,
+                                                             LENGTH_SCALE * (k in LENGTH_KEYS))
                                    for k in CONVERGED_KEYS if k in m)
             if m["step_change"] <= rtol or h / 2 < min_step * (1 - 1e-9):
                 return m, sim

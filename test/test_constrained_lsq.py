@@ -63,3 +63,40 @@ def test_the_search_finds_the_constrained_optimum_from_on_and_off_the_bound(x0):
     assert x[0] <= 0.5 + 1e-12
     assert np.allclose(x, [0.5, 0.25], atol=1e-6)
     assert nfev < 200
+
+
+def test_the_limit_rows_are_the_published_samples_against_the_limits():
+    """``limit_constraints`` is linear algebra on the spline basis; the truth is the published
+    trajectory itself (``Problem.trajectory``, sampled from the drive functions): for random
+    corrections large enough to break the 2 rad/s and 3 rad/s^2 limits, G x - g is each sample's
+    excess over its bound, so the largest row is the largest excess and as many rows are
+    positive as sample values are beyond a limit."""
+    from dataclasses import replace
+
+    from flexarm_ros.description.motion import paper_motion
+    from flexarm_ros.description.spec import paper_config
+    from flexarm_ros.model import build_model
+    from flexarm_ros.planner.bounds import limit_constraints
+    from flexarm_ros.planner.problem import Problem
+    from flexarm_ros.planner.settings import PRESETS
+
+    model = build_model(paper_config().with_flexible(n=1))
+    settings = replace(PRESETS["full"], knots=4, step=0.02, sample_rate=20.0)
+    problem = Problem(model, paper_motion(), settings)
+    G, g = limit_constraints(problem)
+    lim = problem.limits
+    rng = np.random.default_rng(5)
+    for _ in range(3):
+        x = rng.normal(scale=4.0, size=problem.size)
+        traj = problem.trajectory(x)
+        excess = []
+        for values, lo, hi in ((traj.positions, lim.lower, lim.upper),
+                               (traj.velocities, -lim.velocity, lim.velocity),
+                               (traj.accelerations, -lim.acceleration, lim.acceleration)):
+            for col in problem.columns:
+                for e in (values[:, col] - hi[col], lo[col] - values[:, col]):
+                    excess.append(e[np.isfinite(e)])
+        excess = np.concatenate(excess)
+        assert excess.max() > 0  # some limit broken: the case the rows are for
+        assert (G @ x - g).max() == pytest.approx(excess.max(), rel=1e-9)
+        assert np.sum(G @ x - g > 1e-12) == np.sum(excess > 1e-12)

@@ -70,8 +70,8 @@ def lsi(A: np.ndarray, b: np.ndarray, G: np.ndarray, g: np.ndarray, *,
     u, _ = nnls(M, e, maxiter=50 * M.shape[1] + 100)
     rho = M @ u - e
     if abs(rho[-1]) < 1e-12:
-        raise ConfigError("the drive limits leave no feasible correction (the nominal motion "
-                            "itself leaves them?); check the motion against the URDF's limits")
+        raise ConfigError("plan: the drive limits (the URDF's <limit>, plan.limits) leave no "
+                          "feasible correction; check the motion against them")
     y = -rho[:-1] / rho[-1]
     return np.linalg.solve(R, y + c)
 

@@ -59,11 +59,12 @@ def loop():
     learner = Learner(build_model(cfg), motion, settings,
                       LearningSettings(noise=1e-4, refit=("ei", "payload")), spec=cfg)
     x = learner.decision_vector(nominal)
-    trajectories, costs, run, idents = [nominal], [], first, []
+    trajectories, costs, run, idents, repeats = [nominal], [], first, [], []
     for j in range(1, 4):
         costs.append(learner.cost(run.measurement))
         x = learner.next(x, run.measurement)
         idents.append(learner.identified)
+        repeats.append(learner.at_floor)  # at the noise floor: the same trajectory again
         trajectories.append(learner.trajectory(x))
         run = run_on_plant(truth_model, plant, trajectories[-1], HOLD, run=j)
     costs.append(learner.cost(run.measurement))
@@ -74,17 +75,25 @@ def loop():
         exact = Measurement(t, sim.theta, sim.theta_d, sim.moments, sim.P, sim.drive_names)
         judged.append({**plant_metrics(truth_model, motion, traj, sim),
                        "objective": learner.cost(exact)})
-    return settings, idents, trajectories, costs, judged
+    return settings, idents, trajectories, costs, judged, repeats
 
 
 def test_the_error_falls_run_by_run_far_below_the_nominal_plans(loop):
-    _, idents, _, costs, judged = loop
+    _, idents, trajectories, costs, judged, repeats = loop
     for ident in idents:  # from the first run on, and as the runs accumulate
         assert ident.values["ei"] == pytest.approx(0.85, rel=0.02)
         assert ident.values["payload"] == pytest.approx(3.37, rel=0.02)
     objective = [m["objective"] for m in judged]
-    assert all(b < a for a, b in zip(costs, costs[1:])), costs  # measured: monotone
-    assert all(b < a for a, b in zip(objective, objective[1:])), objective  # judged: monotone
+    assert not repeats[0], "the first learned run must step"
+    for k, repeat in enumerate(repeats):  # run k -> k + 1: a step, or the same trajectory again
+        a, b = costs[k], costs[k + 1]
+        if repeat:  # at the noise floor: the same trajectory, measured again with other noise
+            assert np.array_equal(trajectories[k + 1].positions, trajectories[k].positions)
+            assert objective[k + 1] == pytest.approx(objective[k], rel=1e-9)
+            assert b == pytest.approx(a, rel=0.05), (k, costs)  # the noise's share, no more
+        else:
+            assert b < a, (k, costs)  # measured: monotone
+            assert objective[k + 1] < objective[k], (k, objective)  # judged: monotone
     rms = [m["rms_3d_error_m"] for m in judged]
     assert max(rms[1:]) < rms[0] / 10 and rms[-1] < rms[0] / 30, rms
     residual = [m["peak_residual_P_vibration_m"] for m in judged]
@@ -92,7 +101,7 @@ def test_the_error_falls_run_by_run_far_below_the_nominal_plans(loop):
 
 
 def test_every_run_is_a_trajectory_jtc_accepts(loop):
-    settings, _, trajectories, _, _ = loop
+    settings, _, trajectories, _, _, _ = loop
     for traj in trajectories:
         validate(traj, settings.limits)
         msg = controller_message(traj, ["position"])

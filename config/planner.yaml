@@ -19,6 +19,8 @@ planner:
     sample_rate: 100.0            # Hz, samples of the published trajectory; 0 = the preset's
     max_velocity: 0.0             # rad/s drive limit; 0 = the preset's (full: 2.0, paper: none)
     max_acceleration: 0.0         # rad/s^2 drive limit; 0 = the preset's (full: 3.0, paper: none)
+    minimise_time: false          # plan the shortest motion to the motion's end pose within the limits and residual_bound (flexarm plan --minimise-time)
+    residual_bound: 0.0001        # m, with minimise_time: peak residual vibration of P after the motion
     trajectory_topic: /flexarm/trajectory
     nominal_topic: /flexarm/nominal_trajectory
     controller_name: ""           # joint_trajectory_controller: /<name>/joint_trajectory to every subscriber, new ones while the arm rests at the plan's start; "" = none

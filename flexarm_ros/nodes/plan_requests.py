@@ -36,6 +36,7 @@ class PlanRequest:
     source: str
     spatial: Any = None  # (model, progress) -> (PlanResult, summary extras): a task or filter job
     learned: Any = None  # (LearnedPlanner, method, payload kg) for method learned / learned+refine
+    residual_bound: float | None = None  # m: minimise the duration (issue 22) within this bound
 
     @property
     def predicts(self) -> bool:
@@ -137,6 +138,11 @@ def _planned(req: PlanRequest, progress: Progress, warn: Callable[[str], None]) 
     """The work of :func:`run_request`."""
     if req.spatial is not None:  # a task in space or a rigid trajectory to compensate
         return req.spatial(req.model, progress)
+    if req.residual_bound is not None:  # minimise_time
+        from flexarm_ros.planner.cycle_answer import minimum_time_plan
+
+        return minimum_time_plan(req.model, req.motion, req.settings, req.residual_bound,
+                                 progress=progress)
     if req.learned is None:
         return plan(req.model, req.motion, req.settings, progress=progress)
     from flexarm_ros.planner.learned import answer, refine
@@ -154,6 +160,32 @@ def _planned(req: PlanRequest, progress: Progress, warn: Callable[[str], None]) 
         warn(f"learned prediction withheld: it scores F {a.check[0]:.4e} > {a.check[1]:.4e} "
              "without correction; none published (use method learned+refine)")
     return result
+
+
+def minimum_time_task(model: RfeModel, reference: Any, values: dict[str, Any], pose: Any,
+                      task_limits: tuple[float, float], residual_bound: float,
+                      progress: Progress) -> tuple[Any, dict]:
+    """A task's ``minimise_time`` (one PTP, :mod:`~flexarm_ros.planner.cycle_answer`): the
+    shortest motion from its start to its goal within the task's drive limits (else the node's,
+    else the preset's), from rest at the start (the arm must rest there). Returns (the answer,
+    its search summary as the task's extras)."""
+    from flexarm_ros.nodes.arm_state import approach_settings, start_of
+    from flexarm_ros.nodes.parameters import set_value
+    from flexarm_ros.planner.cycle_answer import minimum_time_plan
+
+    vel, acc = task_limits
+    vel = vel if 0 < vel < float("inf") else values["max_velocity"]
+    acc = acc if 0 < acc < float("inf") else values["max_acceleration"]
+    settings = settings_with_overrides(values["preset"], {
+        "max_velocity": vel if vel > 0 else None, "max_acceleration": acc if acc > 0 else None,
+        "sample_rate": set_value(values, "sample_rate"), "memory_budget": values["memory_budget"]})
+    start = start_of(reference, model.drive_names)
+    if approach_settings(settings, start, pose, model.drive_names,
+                         model.prismatic_drives) is not settings:
+        raise ConfigError("task.minimise_time: plans from rest at the task's start, and the arm "
+                          "rests elsewhere; start the task where the arm is")
+    answer = minimum_time_plan(model, reference, settings, residual_bound, progress=progress)
+    return answer, {"minimise_time": answer.search}
 
 
 def done_summary(number: int, req: PlanRequest, result: Any, topics: dict[str, str | None],

@@ -105,6 +105,7 @@ from flexarm_ros.nodes.plan_requests import (
     PlanRequest,
     done_summary,
     learned_summary,
+    minimum_time_task,
     run_request,
     spatial_settings,
     stopped_summary,
@@ -204,7 +205,15 @@ class PlannerNode(Node):
                 raise ConfigError("method: the learned planner plans from the motion's start, "
                                   "and the arm rests elsewhere; send the motion as a ~/goal")
             learned = self._learned.get(values, cfg, motion)
-        return PlanRequest(model, motion, label, settings, source, learned=learned)
+        bound = None
+        if values["minimise_time"]:
+            if settings is not plain or learned is not None:
+                raise ConfigError("minimise_time: plans from rest at the motion's start with the "
+                                  "preset's optimiser; the arm rests elsewhere (send the motion "
+                                  "as a ~/goal) or method is learned (set method '')")
+            bound = float(values["residual_bound"])
+        return PlanRequest(model, motion, label, settings, source, learned=learned,
+                           residual_bound=bound)
 
     def _check_parameters(self, params: list[Parameter]) -> SetParametersResult:
         """Refuse a change that would make the next plan fail to set up."""
@@ -381,6 +390,10 @@ class PlannerNode(Node):
                  ) -> tuple[PlanResult, dict]:
             check_task(model, task, values["memory_budget"])  # before the inverse kinematics
             reference = build_reference(model, task).reference()
+            if task.minimise_time is not None:  # the shortest PTP (issue 22)
+                return minimum_time_task(model, reference, values, pose,
+                                         (task.max_velocity, task.max_acceleration),
+                                         task.minimise_time, progress)
             settings = self._spatial_settings(values, reference, task.hold,
                                               (task.max_velocity, task.max_acceleration),
                                               model, pose)

@@ -7,6 +7,7 @@ from __future__ import annotations
 from flexarm_ros.nodes.delivery import DELIVERY_PARAMETERS
 from flexarm_ros.nodes.motions import MAX_DURATION_S
 from flexarm_ros.nodes.parameters import MAX_DESCRIPTION_BYTES, Param
+from flexarm_ros.planner.cycle_answer import DEFAULT_RESIDUAL_BOUND
 from flexarm_ros.planner.settings import DEFAULT_PRESET
 
 PARAMETERS = (
@@ -51,6 +52,12 @@ PARAMETERS = (
     Param("max_velocity", 0.0, "drive velocity limit in rad/s; 0 = the preset's", low=0.0, high=1e6),
     Param("max_acceleration", 0.0, "drive acceleration limit in rad/s^2; 0 = the preset's",
           low=0.0, high=1e9),
+    Param("minimise_time", False, "plan the shortest motion from the motion's start to its end "
+          "pose that keeps the drive limits and leaves P within residual_bound after it "
+          "(flexarm plan --minimise-time; the motion's own duration is ignored); the arm must "
+          "rest at the motion's start"),
+    Param("residual_bound", DEFAULT_RESIDUAL_BOUND, "with minimise_time: the largest peak "
+          "residual vibration of P after the motion, m", low=1e-7, high=1.0),
     Param("trajectory_topic", "/flexarm/trajectory", "compensated trajectory (latched)",
           read_only=True),
     Param("nominal_topic", "/flexarm/nominal_trajectory", "uncompensated trajectory (latched)",

@@ -5,29 +5,30 @@ The motion from the start to the end pose of a motion file is a chain of moving-
 (:mod:`flexarm_ros.planner.smoother`): every drive moves as start + Delta_i s(t). The nominal at
 duration t_k is the shortest chain within the drive velocity and acceleration limits that holds
 a filter of k damped periods of the first mode, weighted e^{-sigma t} (:class:`Chain`: it leaves
-that damped mode at rest; the frequency-domain specification of Biagiotti & Melchiorri 2012,
-for a damped mode), its free box stretched to t_k (:func:`mode_matched_chain`). On it the
-compensation planner (:func:`~flexarm_ros.planner.search.plan`, least squares with the exact
-sensitivities) corrects what the one-mode filter misses (the other modes, the centrifugal and
-gravity terms of eq. 5, the coupling of the drives), with the residual window weighted
-:data:`CYCLE_SETTINGS` and the start pinned.
+that damped mode at rest; Biagiotti & Melchiorri 2012's frequency-domain specification, for a
+damped mode), its free box stretched to t_k (:func:`mode_matched_chain`). On it the
+compensation (eqs. 7-9: spline corrections of the drives, least squares with the exact
+sensitivities, :mod:`~flexarm_ros.planner.cycle_solve`) cancels what the one-mode filter
+misses (the higher modes, the centrifugal and gravity terms of eq. 5, the coupling of the
+drives), searched on a coarse grid and defect-corrected against the published trajectory
+executed at the fine (step-converged) step, the start pinned, :data:`CYCLE_SETTINGS`.
 
-Duration is the *outer* variable: feasible(t_k) is "the step-converged published trajectory of
-the plan at t_k keeps every limit and its peak residual of P is <= r"; :func:`minimise_time`
-tries the chain's shortest t_k, brackets upwards (steps 5, 10, 20 x ``tolerance``) and bisects
-the bracket down to ``tolerance``, each plan warm-started from the nearest feasible plan's
-decisive values (the knots sit at the same fractions of t_k). Why outer, not a decision
-variable: the residual bound and the limits are hard and checked on the published,
-step-converged trajectory, which a gradient on t_k (through the knot times, the grid and the
-nominal) would see only in the search's discretisation; the planner's limits are penalties that
-may overshoot (a plan is repeated with narrower ones, :func:`plan_at`), which a smooth
-constrained formulation in t_k would not remove; a bracket and a few bisections reuse the
-planner as it is (no new derivative code) for the price of 3-8 plans.
+Duration is the *outer* variable: feasible(t_k) is "the published trajectory at t_k keeps every
+limit and its peak residual of P, at the fine step, is <= r"; :func:`minimise_time` tries the
+chain's shortest t_k, brackets upwards (steps 5, 10, 20 x ``tolerance``), bisects down to
+``tolerance``, each plan warm-started from the nearest feasible plan's decisive values (the knots
+sit at the same fractions of t_k), and confirms the shortest feasible one by halving the step
+again (:func:`confirmed`). Why outer, not a decision variable: the bound and the limits are hard
+and checked on the published, step-converged trajectory, which a gradient in t_k (through the
+knot times, the grid and the nominal) sees only in the search's discretisation; the residual is
+not monotone in t_k (the free box passes through multiples of the higher modes' periods), which
+a bracket tolerates and a local gradient does not; the planner's limits are penalties that may
+overshoot (repeated with narrower ones, :func:`plan_at`). The price, 4-8 coarse searches, is
+small against the fine scoring (one simulation at the fine step per iterate).
 
-Limits are plain per-drive arrays here (:class:`DriveBounds`, e.g. from ``model.limits``: URDF
-velocity and effort, the configured acceleration): the published trajectory's velocities and
-accelerations (at its samples and on JTC's quintic interpolation between them) and its
-feedforward moments (the efforts of the step-converged simulation).
+Limits are per-drive arrays (:class:`DriveBounds`, from ``model.limits``: URDF velocity and
+effort, the configured acceleration), checked on the published trajectory: velocities and
+accelerations at its samples and on JTC's quintic between them, its feedforward moments.
 """
 
 from __future__ import annotations
@@ -41,8 +42,8 @@ import numpy as np
 from flexarm_ros.execution.metrics import rest_state
 from flexarm_ros.model.dynamics import points
 from flexarm_ros.model.rfe import RfeModel
-from flexarm_ros.planner.problem import Problem, Reference, step_converged
-from flexarm_ros.planner.search import PlanResult, plan
+from flexarm_ros.planner.problem import Problem, Reference
+from flexarm_ros.planner.search import plan
 from flexarm_ros.planner.settings import PlanSettings
 from flexarm_ros.planner.smoother import (
     Chain,
@@ -190,8 +191,9 @@ def converged_residual(model: RfeModel, ref: Reference, settings: PlanSettings,
 
 @dataclass
 class Candidate:
-    """One plan at one duration: the published trajectory, its residual (step-converged), its
-    limit ratios, feasibility and the plan itself (None for an uncompensated profile)."""
+    """One duration's motion: the published trajectory, its residual (at the fine step), its
+    limit ratios, feasibility; for a compensated one the decisive values by drive, the
+    simulations the coarse searches ran and the residual after each defect correction."""
 
     duration: float
     chain: Chain
@@ -200,8 +202,16 @@ class Candidate:
     residual_step_s: float
     ratios: dict[str, float]
     residual_bound_m: float
-    result: PlanResult | None = None
     decisive: dict[str, np.ndarray] | None = None
+    evaluations: int = 0
+    corrections: list[dict] | None = None
+    nominal_trajectory: JointTrajectory | None = None  # the chain uncorrected (compensated ones)
+    nominal_residual_m: float | None = None
+    scored_on: tuple[Reference, PlanSettings] | None = None  # what its residual was scored on
+
+    @property
+    def compensated(self) -> bool:
+        return self.decisive is not None
 
     @property
     def violated(self) -> list[str]:
@@ -218,26 +228,10 @@ class Candidate:
                 "peak_residual_P_vibration_m": self.residual_m,
                 "residual_step_s": self.residual_step_s,
                 "limit_ratios": self.ratios, "feasible": self.feasible,
-                "violated": self.violated,
-                "compensated": self.result is not None,
-                "evaluations": self.result.evaluations if self.result else 0,
-                "search_time_s": self.result.search_time if self.result else 0.0}
-
-
-def score_profile(model: RfeModel, ref: Reference, settings: PlanSettings, bounds: DriveBounds,
-                  residual_bound: float, chain: Chain) -> Candidate:
-    """An uncompensated profile (a baseline) published like a plan, with its efforts (the drive
-    moments of the step-converged simulation) and scored."""
-    settings = replace(settings, residual_time=max(settings.residual_time, 0.0))
-    problem = Problem(model, ref, settings, rigid=model.rigid)
-    zero = np.zeros(problem.size)
-    traj = problem.trajectory(zero)
-    _, sim = step_converged(model, ref, settings, traj, rigid=model.rigid)
-    moments = lambda t: np.column_stack([np.interp(t, sim.t, c) for c in sim.moments.T])
-    traj = problem.trajectory(zero, efforts=moments)
-    residual, h = converged_residual(model, ref, settings, traj)
-    return Candidate(ref.duration + settings.approach_time, chain, traj, residual, h,
-                     limit_ratios(traj, bounds), residual_bound)
+                "violated": self.violated, "compensated": self.compensated,
+                "corrected_drives": sorted(self.decisive) if self.decisive else [],
+                "evaluations": self.evaluations,
+                "defect_corrections": self.corrections or []}
 
 
 # --- the search over the duration
@@ -251,6 +245,11 @@ LIMIT_MARGIN = 0.99
 """The planner's velocity/acceleration limits (penalties) are the drives' times this: the soft
 penalty may overshoot a little, the published trajectory is then checked against the true
 limits."""
+
+
+HOPELESS = 3.0
+"""If the shortest chain alone leaves more than this times the residual bound, the longer ones
+are not scored alone (each scoring is a step-converged simulation): they are compensated."""
 
 
 @dataclass
@@ -288,7 +287,7 @@ class CycleTime:
                 "lower_bound_T_star_s": self.lower_bound_s,
                 "duration_over_T_star": b.duration / self.lower_bound_s if b else None,
                 "shortest_chain_s": self.shortest_chain_s, "mode_period_s": self.period_s,
-                "corrected_drives": list(b.result.settings.drives) if b and b.result else None,
+                "corrected_drives": sorted(b.decisive) if b and b.decisive else None,
                 "planning_time_s": self.planning_time_s,
                 "plans": [c.summary() for c in self.tried]}
 
@@ -321,35 +320,97 @@ def inner_settings(settings: PlanSettings, bounds: DriveBounds, drives: tuple[st
                    step=None if math.isinf(step) else step)
 
 
+class FineGrid:
+    """The fine step at which candidates are scored: found once, step-converged (halved from the
+    search's until the residual changes by < 2 %, :func:`converged_residual`) on the first
+    compensated candidate, then reused for every candidate (one execution each: the published
+    trajectory's residual and its feedforward moments), and confirmed by one halving on the
+    candidate reported (:func:`minimise_time`)."""
+
+    def __init__(self) -> None:
+        self.step: float | None = None
+
+    def score(self, model: RfeModel, ref: Reference, settings: PlanSettings,
+              traj: JointTrajectory, learn: bool = True) -> tuple[float, float, JointTrajectory]:
+        """(residual m, step s, ``traj`` with the efforts of the execution at that step); the
+        first call with ``learn`` finds the step (without: step-converged for this one)."""
+        step = self.step
+        if step is None:
+            step = converged_residual(model, ref, settings, traj)[1]
+            self.step = step if learn else None
+        problem = Problem(model, ref, replace(settings, step=step), rigid=model.rigid)
+        sim = problem.execute(traj, moments=True)
+        residual = problem.metrics(sim)["peak_residual_P_vibration_m"]
+        moments = np.column_stack([np.interp(traj.t, sim.t, c) for c in sim.moments.T])
+        return residual, float(problem.t[1]), replace(traj, efforts=moments)
+
+
 def plan_at(model: RfeModel, move: PointToPoint, chain: Chain,
             settings: PlanSettings, bounds: DriveBounds, residual_bound: float,
-            warm: dict[str, np.ndarray] | None = None, retries: int = 2) -> Candidate:
-    """The compensation planner on the ``chain``, warm-started from the decisive
-    values ``warm`` (by drive; a drive without: zero), its published trajectory scored. The
-    planner's limits are soft (a penalty): if the published trajectory breaks a velocity or
-    acceleration limit by the ratio rho, the plan is repeated from its own values with the
-    planner's limits narrowed by rho^2 (at most ``retries`` times)."""
+            warm: dict[str, np.ndarray] | None = None, fine: FineGrid | None = None,
+            retries: int = 2) -> Candidate:
+    """The compensation of the ``chain`` (:mod:`~flexarm_ros.planner.cycle_solve`): least
+    squares on the search's grid from the decisive values ``warm`` (by drive; a drive without:
+    zero), then defect-corrected against the published trajectory executed at the ``fine``
+    step, each iterate scored there. The planner's limits are soft (a penalty): if the
+    published trajectory breaks a velocity or acceleration limit by the ratio rho, the solve is
+    repeated from its own values with the planner's limits narrowed by rho^2 (at most
+    ``retries`` times)."""
+    from flexarm_ros.planner.cycle_solve import WeightedProblem, defect_corrected
+
+    fine = fine or FineGrid()
     ref = reference(model, move, chain)
     warm = dict(warm or {})
     margin = LIMIT_MARGIN
     evaluations = 0
+    zero = np.zeros(settings.knots)
+    x = np.concatenate([warm.get(d, zero) for d in settings.drives])
+    fine_settings = replace(settings, step=None)
     for attempt in range(retries + 1):
         s = replace(settings, limits=Limits(tuple(margin * bounds.velocity),
                                             tuple(margin * bounds.acceleration)))
-        zero = np.zeros(s.knots)
-        x0 = np.concatenate([warm.get(d, zero) for d in s.drives])
-        result = plan(model, ref, s, initial=lambda p, x0=x0: x0.copy())
-        evaluations += result.evaluations
-        ratios = limit_ratios(result.trajectory, bounds)
-        warm = dict(result.decisive_values)
+        problem = Problem(model, ref, s, rigid=model.rigid)
+        weighted = WeightedProblem(problem)
+        budget = max(1, settings.max_evaluations // (problem.size + 1))
+        x = weighted.solve(x, budget, settings.tolerance)
+        scored: dict[bytes, tuple] = {}
+
+        def score(x: np.ndarray, problem=problem, scored=scored) -> tuple[float, bool, None]:
+            if x.tobytes() not in scored:
+                traj = problem.trajectory(x)
+                residual, h, traj = fine.score(model, ref, fine_settings, traj)
+                scored[x.tobytes()] = (residual, h, traj, limit_ratios(traj, bounds))
+            residual, _, _, ratios = scored[x.tobytes()]
+            ok = residual <= residual_bound and all(v <= 1.0 for v in ratios.values())
+            return residual, ok, None
+        score(x)  # the first candidate: finds the fine step
+        fine_problem = Problem(model, ref, replace(s, step=fine.step), rigid=model.rigid)
+        x, history = defect_corrected(weighted, fine_problem, x, score=score)
+        evaluations += problem.evaluations
+        residual, h, traj, ratios = scored[x.tobytes()]
         over = max(ratios["velocity"], ratios["acceleration"])
         if over <= 1.0 or attempt == retries:
             break
         margin /= over**2
-    residual, h = converged_residual(model, ref, settings, result.trajectory)
-    result.evaluations = evaluations
-    return Candidate(ref.duration + settings.approach_time, chain, result.trajectory,
-                     residual, h, ratios, residual_bound, result, warm)
+    values = {problem.drive_names[c]: row.copy() for c, row in zip(problem.columns,
+                                                                     problem.values(x))}
+    return Candidate(ref.duration + settings.approach_time, chain, traj, residual, h, ratios,
+                     residual_bound, values, evaluations, history,
+                     scored_on=(ref, fine_settings))
+
+
+def score_chain(model: RfeModel, move: PointToPoint, chain: Chain, settings: PlanSettings,
+                bounds: DriveBounds, residual_bound: float, fine: FineGrid,
+                shaper: tuple[np.ndarray, np.ndarray] | None = None) -> Candidate:
+    """The ``chain`` alone (optionally ``shaper``-shaped; no correction, from rest:
+    ``settings.approach_time`` 0) published like a plan (efforts: the drive moments of its
+    execution) and scored on the ``fine`` grid (step-converged if it has no step yet)."""
+    ref = reference(model, move, chain, shaper)
+    problem = Problem(model, ref, settings, rigid=model.rigid)
+    residual, h, traj = fine.score(model, ref, settings, problem.trajectory(
+        np.zeros(problem.size)), learn=False)
+    return Candidate(ref.duration, chain, traj, residual, h, limit_ratios(traj, bounds),
+                     residual_bound, scored_on=(ref, settings))
 
 
 def corrected_for(model: RfeModel, move: PointToPoint, chain: Chain,
@@ -385,6 +446,8 @@ def minimise_time(model: RfeModel, move: PointToPoint, bounds: DriveBounds,
     candidates = settings.drives or tuple(model.drive_names[:3])
     T_star = move.lower_bound(bounds)
     tried: list[Candidate] = []
+    fine = FineGrid()
+    hopeless: list[Candidate] = []  # the shortest chain alone, if far beyond the bound
 
     def attempt(duration: float) -> Candidate:
         feasible = [c for c in tried if c.feasible]
@@ -393,13 +456,18 @@ def minimise_time(model: RfeModel, move: PointToPoint, bounds: DriveBounds,
         drives = corrected_for(model, move, chain, bounds, candidates)
         inner = inner_settings(settings, bounds, drives, period)
         # the chain alone (from rest at the start: no approach): no plan if it keeps the bound
-        c = score_profile(model, reference(model, move, chain), replace(inner, approach_time=0.0),
-                          bounds, residual_bound, chain)
-        if not c.feasible:
+        alone = None if hopeless else score_chain(
+            model, move, chain, replace(inner, approach_time=0.0), bounds, residual_bound, fine)
+        if alone is not None and alone.residual_m > HOPELESS * residual_bound:
+            hopeless.append(alone)  # stretching the chain will not bring it within the bound
+        c = alone
+        if c is None or not c.feasible:
             c = plan_at(model, move, chain, inner, bounds, residual_bound,
-                        near.decisive if near is not None else None)
+                        near.decisive if near is not None else None, fine)
+            if alone is not None:
+                c.nominal_trajectory, c.nominal_residual_m = alone.trajectory, alone.residual_m
         tried.append(c)
-        say(f"  t = {c.duration:.3f} s ({'planned' if c.result else 'the chain alone'}): "
+        say(f"  t = {c.duration:.3f} s ({'planned' if c.compensated else 'the chain alone'}): "
             f"residual {1e3 * c.residual_m:.4f} mm, limits "
             + ", ".join(f"{k} {v:.3f}" for k, v in c.ratios.items())
             + (" feasible" if c.feasible else f" breaks {','.join(c.violated)}"))
@@ -421,9 +489,21 @@ def minimise_time(model: RfeModel, move: PointToPoint, bounds: DriveBounds,
     while hi is not None and hi - lo > tolerance and len(tried) < max_plans:
         c = attempt(0.5 * (lo + hi))
         lo, hi = (lo, c.chain.duration) if c.feasible else (c.chain.duration, hi)
-    feasible = [c for c in tried if c.feasible]
-    best = min(feasible, key=lambda c: c.duration) if feasible else None
+    best = confirmed(model, tried)
     return CycleTime(best, tried, T_star, lo_t, period, time.perf_counter() - start)
+
+
+def confirmed(model: RfeModel, tried: list[Candidate]) -> Candidate | None:
+    """The shortest feasible candidate whose residual stays within the bound when its step is
+    halved again (until it changes by < 2 %, :func:`converged_residual`): the figure reported
+    is step-converged; one that fails is marked with its finer residual and the next tried."""
+    for c in sorted((c for c in tried if c.feasible), key=lambda c: c.duration):
+        ref, settings = c.scored_on
+        c.residual_m, c.residual_step_s = converged_residual(
+            model, ref, replace(settings, step=c.residual_step_s), c.trajectory)
+        if c.feasible:
+            return c
+    return None
 
 
 # --- the baselines: the rigid time-optimal chain at the limits, ZV- and ZVD-shaped
@@ -438,14 +518,11 @@ def baselines(model: RfeModel, move: PointToPoint, bounds: DriveBounds, settings
 
     omega, zeta = first_mode(model, move.start)
     base = move.rigid_chain(bounds)
-    s = replace(settings, approach_time=0.0, boundary="rest")
-    out = {"rigid": score_profile(model, reference(model, move, base), s, bounds,
-                                  residual_bound, base)}
-    for kind in ("zv", "zvd"):
-        imp = shaper(kind, omega, zeta)
-        out[kind] = score_profile(model, reference(model, move, base, imp), s, bounds,
-                                  residual_bound, base)
-    return out
+    s = replace(settings, approach_time=0.0, boundary="rest", residual_time=max(
+        settings.residual_time, 0.0))
+    return {kind: score_chain(model, move, base, s, bounds, residual_bound, FineGrid(),
+                              None if kind == "rigid" else shaper(kind, omega, zeta))
+            for kind in ("rigid", "zv", "zvd")}
 
 
 def bounds_from_limits(limits, jerk_time: float = 0.03) -> DriveBounds:
@@ -481,13 +558,14 @@ def study(model: RfeModel, move: PointToPoint, bounds: DriveBounds, settings: Pl
 
 
 def move_of(model: RfeModel, motion, settings: PlanSettings, jerk_time: float = 0.03):
-    """The point-to-point move of a motion file (its drives' angles at 0 and at t_k), the
+    """The point-to-point move of a motion file or a :class:`Reference` (a task's PTP: its
+    drives' angles at 0 and at t_k), the
     drives' limits (the model's URDF limits with the settings' configured velocity and
     acceleration: the narrower wins) and their :class:`DriveBounds`."""
-    from flexarm_ros.model.drives import drive_arrays
+    from flexarm_ros.planner.problem import nominal_drives
 
     names = tuple(model.drive_names)
-    ends = drive_arrays(motion, np.array([0.0, motion.duration]), names)[0]
+    ends = nominal_drives(motion, np.array([0.0, motion.duration]), names)[0]
     vel, acc = settings.limits.per_drive(names)
     limits = model.limits.with_rates(vel, acc)
     return PointToPoint(ends[0], ends[1]), limits, bounds_from_limits(limits, jerk_time)

@@ -100,6 +100,7 @@ class Task:
     joint_limits: dict[str, tuple[float, float]] = field(default_factory=dict)
     description: str = ""
     orientations_if_possible: bool = False  # dropped on a robot that cannot turn P's frame
+    minimise_time: float | None = None  # m: the residual bound of the shortest PTP (issue 22)
 
 
 MAX_POSITION_M = 1e3
@@ -146,7 +147,7 @@ def _goal(data: Any, path: str) -> Goal:
 def parse_task(data: Any, where: str = "task") -> Task:
     """A :class:`Task` from a mapping as found in ``config/tasks/*.yaml``."""
     f = Fields(data, where, ("description", "start", "motions", "hold", "cartesian_limits",
-                           "drive_limits", "joint_limits_deg"))
+                           "drive_limits", "joint_limits_deg", "minimise_time"))
     if "start" not in f.data:
         raise TaskError(f"{where}.start: missing; give position: [x, y, z] or joints_deg")
     start = _goal(f.data["start"], where + ".start")
@@ -202,11 +203,32 @@ def parse_task(data: Any, where: str = "task") -> Task:
         if value is not None and value > MAX_TASK_SECONDS:
             raise TaskError(f"{where}.{key}: {value:g} s exceeds {MAX_TASK_SECONDS:g} s")
     return Task(start=start, commands=tuple(commands), hold=hold,
+                minimise_time=_minimise_time(f.data.get("minimise_time"), where, commands),
                 max_trans_vel=cl.number("max_trans_vel", inf, positive=True),
                 max_trans_acc=cl.number("max_trans_acc", inf, positive=True),
                 max_velocity=dl.number("max_velocity", inf, positive=True),
                 max_acceleration=dl.number("max_acceleration", inf, positive=True),
                 joint_limits=joint_limits, description=str(f.data.get("description", "")))
+
+
+def _minimise_time(value: Any, where: str, commands: list[Command]) -> float | None:
+    """The task option ``minimise_time`` (issue 22): ``true`` (the residual bound 0.1 mm), a
+    mapping ``{residual_bound: r}`` (m), or absent/``false``: the residual bound of the
+    shortest motion, for a task of one PTP (its own duration and time law are then ignored)."""
+    from flexarm_ros.planner.cycle_answer import DEFAULT_RESIDUAL_BOUND
+
+    key = f"{where}.minimise_time"
+    if value is None or value is False:
+        return None
+    if value is True:
+        bound = DEFAULT_RESIDUAL_BOUND
+    else:
+        bound = Fields(value, key, ("residual_bound",)).number(
+            "residual_bound", DEFAULT_RESIDUAL_BOUND, positive=True)
+    if len(commands) != 1 or commands[0].type != "PTP":
+        raise TaskError(f"{key}: the shortest motion is planned for a task of one PTP, not "
+                        f"{[c.type for c in commands]}; split the task or drop minimise_time")
+    return bound
 
 
 def load_task(path: str | Path) -> Task:

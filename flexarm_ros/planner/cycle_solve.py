@@ -1,0 +1,128 @@
+"""The compensation of one duration in the cycle-time search (issue 22): least squares on the
+search's coarse grid, then corrected for what the coarse grid gets wrong (defect correction).
+
+Why: a rest-to-rest move near T* leaves P vibrating by centimetres (the paper arm's rigid
+S-curve at 1.49 s: 331 mm), and the bound asks for 0.1 mm, a cancellation to ~3e-4. The HHT
+integrator's error at the search's step (2.5 ms) is larger than that (the paper move at 1.635 s:
+0.70 mm after a search at 10 ms, 0.23 mm at 5 ms, scored step-converged), so a search at a
+coarse step stops at a residual floor set by the step, not by the physics, and searching at the
+converged step costs 8-16 x per simulation. Defect correction (the multigrid idea; e.g.
+Hackbusch, *Multi-grid methods*, 1985, ch. 15) keeps the coarse search and its exact Jacobian
+and moves the target instead: with r_c(x) the coarse residual vector (eq. 8's errors, the
+residual window, the limit penalties) and r_f(x) the same errors of the *published* trajectory
+executed at the fine (converged) step,
+
+    x_{j+1} = argmin_x || r_c(x) + d_j ||^2,    d_j = r_f(x_j) - r_c(x_j),
+
+whose fixed point has J_c^T r_f = 0: the fine problem's optimum up to the difference of the two
+Jacobians (small: the step changes the vibration's phase and amplitude by a little). Each
+correction costs one fine execution and a warm-started coarse solve of a few iterations. d also
+carries the difference between the optimised spline and the published trajectory (sampled at
+``sample_rate``, interpolated by JTC's quintic).
+
+The path rows (eq. 8 over [0, t_k]) may be weighted ``motion_weight`` (default 1: as planned;
+measured on the paper's 90-degree move at 1.578 s, 1e-2 changed the residual by < 1 %).
+"""
+
+from __future__ import annotations
+
+from dataclasses import replace
+
+import numpy as np
+
+from flexarm_ros.model.simulate import Simulation, SimulationError
+from flexarm_ros.planner.problem import Problem
+from flexarm_ros.trajectory import JointTrajectory, commanded
+
+MOTION_WEIGHT = 1.0
+"""Weight of the motion window's rows (the path error during the move) relative to the plan's."""
+
+
+class WeightedProblem:
+    """``problem``'s residual vector and Jacobian with the motion rows scaled by ``motion_weight``
+    and a constant ``offset`` added (the defect d_j), the latest simulation reused for the
+    Jacobian (least squares asks for it at the point it has just evaluated)."""
+
+    def __init__(self, problem: Problem, motion_weight: float = MOTION_WEIGHT) -> None:
+        self.problem = problem
+        self.offset: np.ndarray | float = 0.0
+        self._latest: tuple[bytes, Simulation] | None = None
+        self._size = 0
+        self.motion_weight = motion_weight
+
+    def weights(self, size: int) -> np.ndarray:
+        w = np.ones(size)
+        w[:self.problem.vibration_rows.start] = self.motion_weight
+        return w
+
+    def raw(self, sim: Simulation) -> np.ndarray:
+        """The weighted residual vector of ``sim`` without the offset."""
+        r = self.problem.residual_vector(sim)
+        return self.weights(r.size) * r
+
+    def residuals(self, x: np.ndarray) -> np.ndarray:
+        try:
+            sim = self.problem.simulate(x)
+        except SimulationError:  # a wild trial step: worse than anything simulated
+            if not self._size:
+                raise
+            return np.full(self._size, 1e3)
+        self._latest = (x.tobytes(), sim)
+        r = self.raw(sim) + self.offset
+        self._size = r.size
+        self.problem.record(float(r @ r), x)
+        return r
+
+    def jacobian(self, x: np.ndarray) -> np.ndarray:
+        sim = self._latest[1] if self._latest and self._latest[0] == x.tobytes() else None
+        J = self.problem.jacobian(x, sim)
+        return self.weights(J.shape[0])[:, None] * J
+
+    def solve(self, x0: np.ndarray, max_nfev: int, tolerance: float) -> np.ndarray:
+        """Trust-region least squares (scipy's ``trf``, as the planner's) from ``x0``."""
+        from scipy.optimize import least_squares
+
+        res = least_squares(self.residuals, x0, jac=self.jacobian, method="trf", x_scale="jac",
+                            ftol=tolerance, xtol=1e-9, gtol=1e-12, max_nfev=max(1, max_nfev))
+        return res.x
+
+
+def on_grid(coarse: Problem, traj: JointTrajectory, fine: Simulation) -> Simulation:
+    """The fine execution ``fine`` of ``traj`` seen on the coarse problem's grid: P interpolated
+    (the fine grid is a refinement; P is smooth), the drives as JTC commands them there: what
+    :meth:`Problem.residual_vector` reads (P, the drive angles, rates and accelerations)."""
+    t = coarse.t
+    P = np.column_stack([np.interp(t, fine.t, fine.P[:, k]) for k in range(3)])
+    pos, vel, acc = commanded(traj, t)
+    return replace(fine, t=t, theta=pos, theta_d=vel, theta_dd=acc, P=P, P_rigid=None,
+                   tip_deflection=None, phi=fine.phi[:0], phi_d=fine.phi_d[:0])
+
+
+def defect_corrected(weighted: WeightedProblem, fine: Problem, x: np.ndarray, *,
+                     score, iterations: int = 2, max_nfev: int = 30, tolerance: float = 1e-8,
+                     ) -> tuple[np.ndarray, list[dict]]:
+    """Module docstring: up to ``iterations`` corrections of ``x`` (the coarse optimum),
+    ``score(x) -> (residual m, ok bool, extra)`` scores a decision vector on the fine grid
+    (the published trajectory, executed there) and says whether it is good enough (stops);
+    keeps the best scored. Returns (x, the history of scores)."""
+    coarse = weighted.problem
+    best_x, history = x, []
+    best = score(x)
+    history.append({"residual_m": best[0], "ok": best[1]})
+    for _ in range(iterations):
+        if best[1]:
+            break
+        traj = coarse.trajectory(x)
+        r_f = weighted.raw(on_grid(coarse, traj, fine.execute(traj, moments=False)))
+        weighted.offset = 0.0
+        r_c = weighted.raw(coarse.simulate(x))
+        weighted.offset = r_f - r_c
+        x = weighted.solve(x, max_nfev, tolerance)
+        weighted.offset = 0.0
+        s = score(x)
+        history.append({"residual_m": s[0], "ok": s[1]})
+        if (s[1] and not best[1]) or (s[1] == best[1] and s[0] < best[0]):
+            best_x, best = x, s
+        elif not s[1] and s[0] >= best[0]:
+            break  # no progress: the Jacobians differ too much here
+    return best_x, history

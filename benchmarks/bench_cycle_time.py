@@ -47,7 +47,8 @@ def run(name: str, args: list[str], bound: float, out: Path, baselines: bool) ->
 def table(results: dict[str, dict]) -> list[str]:
     rows = ["| motion | T* | --minimise-time (r = 0.1 mm) | active limit | its residual | "
             "limits used (v / a / effort) | rigid S-curve: duration, residual | + ZV | + ZVD | "
-            "planner at the file's t_k | planning time (ratio to the fixed-time plan) |",
+            "planner at the file's t_k | planning time, process CPU (ratio to the fixed-time plan); "
+            "wall |",
             "|---|---|---|---|---|---|---|---|---|---|---|"]
     for name, r in results.items():
         if r.get("duration_s") is None:
@@ -65,8 +66,9 @@ def table(results: dict[str, dict]) -> list[str]:
             f"{p['rigid']['duration_s']:.3f} s, {mm('rigid')} | {p['zv']['duration_s']:.3f} s, "
             f"{mm('zv')} | {p['zvd']['duration_s']:.3f} s, {mm('zvd')} | "
             f"{p['file_plan']['duration_s']:.2f} s, {mm('file_plan')} | "
-            f"{r['planning_time_s']:.0f} s ({r['planning_time_ratio']:.1f}x of "
-            f"{r['fixed_time_plan_s']:.1f} s) |")
+            f"CPU {r['planning_cpu_s']:.0f} s ({r['planning_cpu_ratio']:.1f}x of "
+            f"{r['fixed_time_plan_cpu_s']:.1f} s); wall {r['planning_time_s']:.0f} s "
+            f"({r['planning_time_ratio']:.1f}x) |")
     return rows
 
 

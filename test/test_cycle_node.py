@@ -79,7 +79,7 @@ def test_the_node_parameter_minimise_time_publishes_the_shortest_motion(ros_cont
         traj = msg_to_trajectory(trajectories.last)
         T_star = bang_bang_time(math.radians(20.0), 2.0, 3.0)
         assert traj.duration >= T_star
-        assert math.isclose(summary["minimise_time"]["duration_s"], traj.duration, rel_tol=1e-9)
+        assert math.isclose(summary["minimise_time"]["duration_s"], traj.duration, abs_tol=1e-8)
         assert summary["minimise_time"]["peak_residual_P_vibration_m"] <= 0.02
         model = build_model(planner._models.get(planner._values()).config)
         check_limits(traj, plan_limits(model.limits, Limits.uniform(2.0, 3.0)))
@@ -87,6 +87,22 @@ def test_the_node_parameter_minimise_time_publishes_the_shortest_motion(ros_cont
         assert validate_trajectory_msg(msg, list(DRIVES),
                                        ["position", "velocity", "acceleration"]) is None
         assert np.allclose(traj.positions[-1][0], math.radians(20.0), atol=1e-9)
+        # the task option, on a node without the parameter: the same move as one PTP
+        planner.set_parameters([rclpy.parameter.Parameter("minimise_time", value=False)])
+        task = probe.create_publisher(String, "/planner/task", 10)
+        spin_until(executor, lambda: task.get_subscription_count() > 0, 10, "the task topic")
+        task.publish(String(data=json.dumps({
+            **PTP, "minimise_time": {"residual_bound": 0.02},
+            "drive_limits": {"max_velocity": 2.0, "max_acceleration": 3.0}})))
+        spin_until(executor, lambda: len(plans) >= 2 and len(trajectories) >= 2, 120,
+                   "the task's minimum-time plan")
+        summary = json.loads(plans.messages[1].data)
+        assert summary["status"] == "done", summary
+        by_task = msg_to_trajectory(trajectories.last)
+        assert by_task.duration >= T_star
+        assert math.isclose(summary["path_metrics"]["minimise_time"]["duration_s"],
+                            by_task.duration, abs_tol=1e-8)  # the message's ns
+        check_limits(by_task, plan_limits(model.limits, Limits.uniform(2.0, 3.0)))
     finally:
         planner.destroy_node()
         probe.destroy_node()

@@ -51,10 +51,12 @@ def cmd_plan_minimise_time(args: argparse.Namespace) -> int:
     within_joint_limits(model, traj, "plan --minimise-time: the trajectory")  # URDF limits
     summary.update(motion=str(motion_file), n=model.n)
     if not args.no_baseline:  # the project's planner at the file's t_k, timed
-        start = time.perf_counter()
+        start, cpu = time.perf_counter(), time.process_time()
         summary["points"]["file_plan"] = point_of_plan(model, motion, settings)
-        fixed = time.perf_counter() - start
-        summary.update(fixed_time_plan_s=fixed, planning_time_ratio=found.planning_time_s / fixed)
+        fixed, fixed_cpu = time.perf_counter() - start, time.process_time() - cpu
+        summary.update(fixed_time_plan_s=fixed, planning_time_ratio=found.planning_time_s / fixed,
+                       fixed_time_plan_cpu_s=fixed_cpu,
+                       planning_cpu_ratio=found.planning_cpu_s / fixed_cpu)
     (out / "result.json").write_text(json.dumps(summary, indent=2))
     traj.to_csv(out / "trajectory.csv")
     fig = plot_duration_residual(summary, out / "cycle_time.png", Path(motion_file).stem)
@@ -68,8 +70,10 @@ def cmd_plan_minimise_time(args: argparse.Namespace) -> int:
         print(f"{k:>10}: {p['duration_s']:.3f} s, residual "
               f"{1e3 * p['peak_residual_P_vibration_m']:.4f} mm")
     fixed = summary.get("fixed_time_plan_s")
-    print(f"planned in {found.planning_time_s:.1f} s ({len(found.tried)} plans"
-          + (f"; the fixed-time plan: {fixed:.1f} s" if fixed else "")
+    print(f"planned in {found.planning_time_s:.1f} s, CPU {found.planning_cpu_s:.1f} s "
+          f"({len(found.tried)} plans"
+          + (f"; the fixed-time plan: {fixed:.1f} s, CPU {summary['fixed_time_plan_cpu_s']:.1f} s"
+             if fixed else "")
           + f"); written: {out / 'result.json'}, trajectory.csv, {fig.name}")
     return 0
 

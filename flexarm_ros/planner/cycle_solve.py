@@ -20,8 +20,12 @@ correction costs one fine execution and a warm-started coarse solve of a few ite
 carries the difference between the optimised spline and the published trajectory (sampled at
 ``sample_rate``, interpolated by JTC's quintic).
 
-The path rows (eq. 8 over [0, t_k]) may be weighted ``motion_weight`` (default 1: as planned;
-measured on the paper's 90-degree move at 1.578 s, 1e-2 changed the residual by < 1 %).
+For a point-to-point move the path during the motion is no goal: its rows (eq. 8 over
+[0, t_k]) are weighted ``motion_weight`` (1e-2), so that the residual window and the limit
+penalties decide. The paper's 90-degree move: at 1.578 s (theta1 at its limit, not corrected)
+it changes the residual by < 1 %; with theta1 corrected, 1e-2 left 0.072 mm at 1.728 s within the
+limits, 1.0 0.157 mm and broke the acceleration limit (runs of 2026-12-25; the second also with
+a larger budget of the defect correction).
 """
 
 from __future__ import annotations
@@ -34,8 +38,9 @@ from flexarm_ros.model.simulate import Simulation, SimulationError
 from flexarm_ros.planner.problem import Problem
 from flexarm_ros.trajectory import JointTrajectory, commanded
 
-MOTION_WEIGHT = 1.0
-"""Weight of the motion window's rows (the path error during the move) relative to the plan's."""
+MOTION_WEIGHT = 1e-2
+"""Weight of the motion window's rows (the path error during the move) relative to the plan's:
+the residual window and the limits decide a point-to-point move (module docstring)."""
 
 
 class WeightedProblem:
@@ -101,16 +106,17 @@ def on_grid(coarse: Problem, traj: JointTrajectory, fine: Simulation) -> Simulat
 def defect_corrected(weighted: WeightedProblem, fine: Problem, x: np.ndarray, *,
                      score, iterations: int = 2, max_nfev: int = 30, tolerance: float = 1e-8,
                      ) -> tuple[np.ndarray, list[dict]]:
-    """Module docstring: up to ``iterations`` corrections of ``x`` (the coarse optimum),
-    ``score(x) -> (residual m, ok bool, extra)`` scores a decision vector on the fine grid
-    (the published trajectory, executed there) and says whether it is good enough (stops);
-    keeps the best scored. Returns (x, the history of scores)."""
+    """Module docstring: up to ``iterations`` corrections of ``x`` (the coarse optimum).
+    ``score(x) -> (residual m, within the limits, within the bound too)`` scores a decision
+    vector on the fine grid (the published trajectory, executed there); the best kept is the
+    first that keeps both, else the least residual of those within the limits, else the least
+    residual. Returns (x, the history of scores)."""
     coarse = weighted.problem
-    best_x, history = x, []
-    best = score(x)
-    history.append({"residual_m": best[0], "ok": best[1]})
+    rank = lambda s: (s[2], s[1], -s[0])  # feasible, within the limits, the least residual
+    best_x, best = x, score(x)
+    history = [{"residual_m": best[0], "within_limits": best[1]}]
     for _ in range(iterations):
-        if best[1]:
+        if best[2]:
             break
         traj = coarse.trajectory(x)
         r_f = weighted.raw(on_grid(coarse, traj, fine.execute(traj, moments=False)))
@@ -120,9 +126,9 @@ def defect_corrected(weighted: WeightedProblem, fine: Problem, x: np.ndarray, *,
         x = weighted.solve(x, max_nfev, tolerance)
         weighted.offset = 0.0
         s = score(x)
-        history.append({"residual_m": s[0], "ok": s[1]})
-        if (s[1] and not best[1]) or (s[1] == best[1] and s[0] < best[0]):
+        history.append({"residual_m": s[0], "within_limits": s[1]})
+        if rank(s) > rank(best):
             best_x, best = x, s
-        elif not s[1] and s[0] >= best[0]:
-            break  # no progress: the Jacobians differ too much here
+        else:
+            break  # no progress: the Jacobians differ too much here, or the limits bind
     return best_x, history

@@ -264,6 +264,7 @@ class CycleTime:
     shortest_chain_s: float
     period_s: float
     planning_time_s: float
+    planning_cpu_s: float = float("nan")  # process CPU time (all threads): load-independent
 
     @property
     def active_limit(self) -> str:
@@ -289,6 +290,7 @@ class CycleTime:
                 "shortest_chain_s": self.shortest_chain_s, "mode_period_s": self.period_s,
                 "corrected_drives": sorted(b.decisive) if b and b.decisive else None,
                 "planning_time_s": self.planning_time_s,
+                "planning_cpu_s": self.planning_cpu_s,
                 "plans": [c.summary() for c in self.tried]}
 
 
@@ -375,14 +377,14 @@ def plan_at(model: RfeModel, move: PointToPoint, chain: Chain,
         x = weighted.solve(x, budget, settings.tolerance)
         scored: dict[bytes, tuple] = {}
 
-        def score(x: np.ndarray, problem=problem, scored=scored) -> tuple[float, bool, None]:
+        def score(x: np.ndarray, problem=problem, scored=scored) -> tuple[float, bool, bool]:
             if x.tobytes() not in scored:
                 traj = problem.trajectory(x)
                 residual, h, traj = fine.score(model, ref, fine_settings, traj)
                 scored[x.tobytes()] = (residual, h, traj, limit_ratios(traj, bounds))
             residual, _, _, ratios = scored[x.tobytes()]
-            ok = residual <= residual_bound and all(v <= 1.0 for v in ratios.values())
-            return residual, ok, None
+            kept = all(v <= 1.0 for v in ratios.values())
+            return residual, kept, kept and residual <= residual_bound
         score(x)  # the first candidate: finds the fine step
         fine_problem = Problem(model, ref, replace(s, step=fine.step), rigid=model.rigid)
         x, history = defect_corrected(weighted, fine_problem, x, score=score)
@@ -437,7 +439,7 @@ def minimise_time(model: RfeModel, move: PointToPoint, bounds: DriveBounds,
     durations (module docstring)."""
     import time
 
-    start = time.perf_counter()
+    start, cpu = time.perf_counter(), time.process_time()
     say = progress or (lambda line: None)
     period, decay = first_mode_period(model, move.start)
     base, free = mode_matched_chain(move.delta, CHAIN_MARGIN * bounds.velocity,
@@ -476,7 +478,8 @@ def minimise_time(model: RfeModel, move: PointToPoint, bounds: DriveBounds,
     lo_t = base.duration  # the chain's duration (a plan adds its one-sample approach)
     c = attempt(lo_t)
     if c.feasible:
-        return CycleTime(c, tried, T_star, lo_t, period, time.perf_counter() - start)
+        return CycleTime(c, tried, T_star, lo_t, period, time.perf_counter() - start,
+                         time.process_time() - cpu)
     step = 5 * tolerance
     hi = None
     lo = lo_t
@@ -490,7 +493,8 @@ def minimise_time(model: RfeModel, move: PointToPoint, bounds: DriveBounds,
         c = attempt(0.5 * (lo + hi))
         lo, hi = (lo, c.chain.duration) if c.feasible else (c.chain.duration, hi)
     best = confirmed(model, tried)
-    return CycleTime(best, tried, T_star, lo_t, period, time.perf_counter() - start)
+    return CycleTime(best, tried, T_star, lo_t, period, time.perf_counter() - start,
+                     time.process_time() - cpu)
 
 
 def confirmed(model: RfeModel, tried: list[Candidate]) -> Candidate | None:
@@ -576,10 +580,10 @@ def point_of_plan(model: RfeModel, motion, settings: PlanSettings) -> dict:
     (approach + t_k), its step-converged residual and its planning time."""
     import time
 
-    start = time.perf_counter()
+    start, cpu = time.perf_counter(), time.process_time()
     result = plan(model, motion, settings)
-    wall = time.perf_counter() - start
+    wall, cpu = time.perf_counter() - start, time.process_time() - cpu
     residual, h = converged_residual(model, motion, result.settings, result.trajectory)
     return {"duration_s": settings.approach_time + motion.duration,
             "peak_residual_P_vibration_m": residual, "residual_step_s": h,
-            "planning_time_s": wall, "evaluations": result.evaluations}
+            "planning_time_s": wall, "planning_cpu_s": cpu, "evaluations": result.evaluations}

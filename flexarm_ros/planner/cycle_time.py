@@ -247,6 +247,10 @@ penalty may overshoot a little, the published trajectory is then checked against
 limits."""
 
 
+WARM_BUDGET = 3
+"""A warm-started plan (from the nearest feasible one's decisive values) gets 1/this of the
+least-squares budget: it starts near an optimum."""
+
 HOPELESS = 3.0
 """If the shortest chain alone leaves more than this times the residual bound, the longer ones
 are not scored alone (each scoring is a step-converged simulation): they are compensated."""
@@ -374,6 +378,8 @@ def plan_at(model: RfeModel, move: PointToPoint, chain: Chain,
         problem = Problem(model, ref, s, rigid=model.rigid)
         weighted = WeightedProblem(problem)
         budget = max(1, settings.max_evaluations // (problem.size + 1))
+        if warm and attempt == 0:  # started near an optimum: a third of the budget
+            budget = max(1, budget // WARM_BUDGET)
         x = weighted.solve(x, budget, settings.tolerance)
         scored: dict[bytes, tuple] = {}
 

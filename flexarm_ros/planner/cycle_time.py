@@ -328,10 +328,10 @@ def inner_settings(settings: PlanSettings, bounds: DriveBounds, drives: tuple[st
 
 class FineGrid:
     """The fine step at which candidates are scored: found once, step-converged (halved from the
-    search's until the residual changes by < 2 %, :func:`converged_residual`) on the first
-    compensated candidate, then reused for every candidate (one execution each: the published
-    trajectory's residual and its feedforward moments), and confirmed by one halving on the
-    candidate reported (:func:`minimise_time`)."""
+    model's configured step until the residual changes by < 2 %, :func:`converged_residual`) on
+    the first compensated candidate, then reused for every candidate (one execution each: the
+    published trajectory's residual and its feedforward moments); the candidate reported is
+    confirmed by halving it again (:func:`confirmed`)."""
 
     def __init__(self) -> None:
         self.step: float | None = None
@@ -391,7 +391,7 @@ def plan_at(model: RfeModel, move: PointToPoint, chain: Chain,
             residual, _, _, ratios = scored[x.tobytes()]
             kept = all(v <= 1.0 for v in ratios.values())
             return residual, kept, kept and residual <= residual_bound
-        score(x)  # the first candidate: finds the fine step
+        score(x)  # the coarse optimum (the first call of a search also finds the fine step)
         fine_problem = Problem(model, ref, replace(s, step=fine.step), rigid=model.rigid)
         x, history = defect_corrected(weighted, fine_problem, x, score=score)
         evaluations += problem.evaluations

@@ -93,3 +93,38 @@ def test_tree_with_prismatic_joints_matches_mujoco():
             assert np.allclose(R[j], d.xmat[j + 1].reshape(3, 3), atol=1e-12)
         mujoco.mj_energyPos(m, d)
         assert kernels.potential_gravity(K, R, p, g) == pytest.approx(d.energy[0], rel=1e-9)
+
+
+def test_articulated_solve_matches_mujocos_mass_matrix():
+    """The integrator's Newton solve (A_ff + diag(k)) x_f = b_f by the articulated-body recursion,
+    on the branched tree with prismatic joints, some coordinates held (the drives), against a
+    dense solve with MuJoCo's mass matrix; k = 0 too (the start's A_ff phi''_0 = -f_0)."""
+    from flexarm_ros.model.articulated import articulated_data, articulated_solve
+
+    rng = np.random.default_rng(11)
+    K = _random_tree(rng)
+    m = mujoco.MjModel.from_xml_string(_mjcf(K, np.zeros(3)))
+    d = mujoco.MjData(m)
+    nj = len(PARENT)
+    order = [int(K.qidx[m.jnt_bodyid[k] - 1]) for k in range(m.njnt)]
+    R, p, z = np.empty((nj, 3, 3)), np.empty((nj, 3)), np.empty((nj, 3))
+    w = articulated_data(nj)
+    for trial in range(4):
+        q = rng.uniform(-1, 1, nj)
+        d.qpos[:] = q[order]
+        mujoco.mj_forward(m, d)
+        M = np.zeros((nj, nj))
+        mujoco.mj_fullM(m, d, M) if not hasattr(d, "qM") else mujoco.mj_fullM(m, M, d.qM)
+        A = np.zeros((nj, nj))
+        A[np.ix_(order, order)] = M  # indexed like q
+        free = rng.uniform(size=nj) < 0.7
+        free[rng.integers(nj)] = True
+        f = np.flatnonzero(free)
+        k = np.zeros(nj) if trial == 0 else rng.uniform(0.0, 2.0, nj)
+        b = rng.normal(size=nj)
+        x = np.full(nj, np.nan)
+        kernels.fk(K, q, R, p, z)
+        assert articulated_solve(K, R, p, z, free, k, b, x, w)
+        expected = np.linalg.solve(A[np.ix_(f, f)] + np.diag(k[f]), b[f])
+        assert np.allclose(x[f], expected, rtol=1e-9, atol=1e-9 * np.abs(expected).max())
+        assert np.all(np.isnan(x[~free]))  # the held coordinates are not written

@@ -16,9 +16,9 @@ from typing import NamedTuple
 
 import numpy as np
 
+from flexarm_ros.model.articulated import ArticulatedData, articulated_data, articulated_solve
 from flexarm_ros.model.jit import JIT, njit
-from flexarm_ros.model.kernels import ChainData, Coordinates, KernelModel, chain_data, crba_block, fk, rnea
-from flexarm_ros.model.linalg import cholesky_solve
+from flexarm_ros.model.kernels import ChainData, Coordinates, KernelModel, chain_data, fk, rnea
 
 # Status codes of integrate()
 OK, NOT_CONVERGED, NOT_FINITE = 0, 1, 2
@@ -60,14 +60,17 @@ class Response(NamedTuple):
 
 
 class _Buffers(NamedTuple):
-    """Work arrays of one :func:`integrate`: the chain's (:class:`ChainData`); the Newton system
-    S, r, delta; f of the last step (f_old) and of the current iterate (f_it), the iterate's
-    phi, phi' (ph, phd) and phi'' (a_new), all (nf,); is_flex (nq,) marks the flexible
-    coordinates."""
+    """Work arrays of one :func:`integrate`: the chain's (:class:`ChainData`) and the
+    articulated-body solve's (:class:`ArticulatedData`); the Newton system's diagonal k, right-hand
+    side r and solution x (nq,, indexed like q), the correction delta; f of the last step (f_old)
+    and of the current iterate (f_it), the iterate's phi, phi' (ph, phd) and phi'' (a_new), all
+    (nf,); is_flex (nq,) marks the flexible coordinates."""
 
     chain: ChainData
-    S: np.ndarray
+    art: ArticulatedData
+    k: np.ndarray
     r: np.ndarray
+    x: np.ndarray
     delta: np.ndarray
     f_old: np.ndarray
     f_it: np.ndarray
@@ -85,8 +88,9 @@ def _buffers(nj: int, coords: Coordinates) -> _Buffers:
     is_flex = np.zeros(nq, dtype=np.bool_)
     for i in range(nf):
         is_flex[coords.flex_index[i]] = True
-    return _Buffers(chain_data(nj, nq), np.empty((nf, nf)), np.empty(nf), np.empty(nf),
-                    np.empty(nf), np.empty(nf), np.empty(nf), np.empty(nf), np.empty(nf), is_flex)
+    return _Buffers(chain_data(nj, nq), articulated_data(nj), np.zeros(nq), np.zeros(nq),
+                    np.zeros(nq), np.empty(nf), np.empty(nf), np.empty(nf), np.empty(nf),
+                    np.empty(nf), np.empty(nf), is_flex)
 
 
 @njit(**JIT)
@@ -109,14 +113,14 @@ def _forces(K: KernelModel, coords: Coordinates, gravity: np.ndarray, linear: bo
             drives: Drives, k: int, ph: np.ndarray, phd: np.ndarray, b: _Buffers) -> None:
     """The configuration-dependent part of f at step k's drives and the flexible state
     (ph, phd): b.chain.tau = [B q' + G]_f + A_f,theta theta'' (phi'' = 0; the linear variant at
-    phi = 0 without B q'), and the flexible block A_ff of b.chain.A."""
+    phi = 0 without B q'), with the kinematics b.chain.R, p, z at that configuration (what
+    :func:`~flexarm_ros.model.articulated.articulated_solve` needs for A_ff)."""
     flex_idx, c = coords.flex_index, b.chain
     for i in range(flex_idx.shape[0]):
         c.qdd[flex_idx[i]] = 0.0
     load_state(k, ph, phd, drives, coords, linear, c.q, c.qd, c.qdd)
     fk(K, c.q, c.R, c.p, c.z)
     rnea(K, c.q, c.zero if linear else c.qd, c.qdd, gravity, c.R, c.p, c.z, c.tau)
-    crba_block(K, c.R, c.p, c.z, c.A, b.is_flex)
 
 
 @njit(**JIT)
@@ -140,22 +144,27 @@ def _start(K: KernelModel, coords: Coordinates, gravity: np.ndarray, settings: N
            drives: Drives, phi0: np.ndarray, phid0: np.ndarray, out: Response,
            b: _Buffers) -> bool:
     """Step 0: phi, phi' from phi0, phid0, the initial accelerations from A_ff phi''_0 = -f_0
-    and f_0 into b.f_old (and the drive moments); False if A_ff is not positive definite."""
+    and f_0 into b.f_old (and the drive moments), the Newton matrix's diagonal k of the later
+    steps into b.k; False if A_ff is not positive definite."""
     flex_idx, c_f, d_f = coords.flex_index, coords.stiffness, coords.damping
     nf = flex_idx.shape[0]
     for i in range(nf):
         out.phi[0, i] = phi0[i]
         out.phi_d[0, i] = phid0[i]
     _forces(K, coords, gravity, settings.linear, drives, 0, out.phi[0], out.phi_d[0], b)
+    c = b.chain
     for i in range(nf):
-        b.f_old[i] = b.chain.tau[flex_idx[i]] + c_f[i] * out.phi[0, i] + d_f[i] * out.phi_d[0, i]
-        b.r[i] = -b.f_old[i]
-        for jj in range(nf):
-            b.S[i, jj] = b.chain.A[flex_idx[i], flex_idx[jj]]
-    if not cholesky_solve(b.S, b.r, b.delta):
+        b.f_old[i] = c.tau[flex_idx[i]] + c_f[i] * out.phi[0, i] + d_f[i] * out.phi_d[0, i]
+        b.r[flex_idx[i]] = -b.f_old[i]
+        b.k[flex_idx[i]] = 0.0
+    if not articulated_solve(K, c.R, c.p, c.z, b.is_flex, b.k, b.r, b.x, b.art):
         return False
     for i in range(nf):
-        out.phi_dd[0, i] = b.delta[i]
+        out.phi_dd[0, i] = b.delta[i] = b.x[flex_idx[i]]
+    gamma_n, beta_n, h = 0.5 - settings.hht_alpha, 0.25 * (1.0 - settings.hht_alpha) ** 2, settings.h
+    for i in range(nf):  # the Newton matrix's diagonal of the later steps (see _step)
+        b.k[flex_idx[i]] = (1.0 + settings.hht_alpha) * (gamma_n * h * d_f[i]
+                                                        + beta_n * h * h * c_f[i])
     out.iterations[0] = 0
     if settings.with_moments:
         _drive_moments(K, coords, gravity, drives, 0, out.phi[0], out.phi_d[0], b.delta, b,
@@ -172,8 +181,8 @@ def _step(K: KernelModel, coords: Coordinates, gravity: np.ndarray, settings: Ne
     flex_idx, c_f, d_f = coords.flex_index, coords.stiffness, coords.damping
     h, hht_alpha = settings.h, settings.hht_alpha
     phi, phi_d, phi_dd = out.phi, out.phi_d, out.phi_dd
-    S, r, delta, f_old, f_it, ph, phd, a_new = b.S, b.r, b.delta, b.f_old, b.f_it, b.ph, b.phd, b.a_new
-    tau, A = b.chain.tau, b.chain.A
+    r, x, delta, f_old, f_it, ph, phd, a_new = b.r, b.x, b.delta, b.f_old, b.f_it, b.ph, b.phd, b.a_new
+    c = b.chain
     nf = flex_idx.shape[0]
     beta_n = 0.25 * (1.0 - hht_alpha) ** 2
     gamma_n = 0.5 - hht_alpha
@@ -188,21 +197,18 @@ def _step(K: KernelModel, coords: Coordinates, gravity: np.ndarray, settings: Ne
                      + h * h * ((0.5 - beta_n) * phi_dd[k, i] + beta_n * a_new[i]))
             phd[i] = phi_d[k, i] + h * ((1.0 - gamma_n) * phi_dd[k, i] + gamma_n * a_new[i])
         _forces(K, coords, gravity, settings.linear, drives, k + 1, ph, phd, b)
+        # Newton: S (a + delta) = S a - (A_ff a + (1 + alpha_H) f - alpha_H f_k) = k a - (...)
+        # with S = A_ff + diag(k): the matrix-vector product A_ff a cancels
         for i in range(nf):
-            fi = tau[flex_idx[i]] + c_f[i] * ph[i] + d_f[i] * phd[i]
-            inert = 0.0
-            for jj in range(nf):
-                Aij = A[flex_idx[i], flex_idx[jj]]
-                inert += Aij * a_new[jj]
-                S[i, jj] = Aij
-            S[i, i] += (1.0 + hht_alpha) * (gamma_n * h * d_f[i] + beta_n * h * h * c_f[i])
-            r[i] = -(inert + (1.0 + hht_alpha) * fi - hht_alpha * f_old[i])
+            fi = c.tau[flex_idx[i]] + c_f[i] * ph[i] + d_f[i] * phd[i]
+            r[flex_idx[i]] = b.k[flex_idx[i]] * a_new[i] - ((1.0 + hht_alpha) * fi - hht_alpha * f_old[i])
             f_it[i] = fi  # f at this iterate, for the next step's f_old
-        if not cholesky_solve(S, r, delta):
+        if not articulated_solve(K, c.R, c.p, c.z, b.is_flex, b.k, r, x, b.art):
             return NOT_FINITE
         corr = 0.0
         for i in range(nf):
-            a_new[i] += delta[i]
+            delta[i] = x[flex_idx[i]] - a_new[i]
+            a_new[i] = x[flex_idx[i]]
             corr = max(corr, abs(delta[i]) * beta_n * h * h)
         if not math.isfinite(corr):
             return NOT_FINITE
@@ -242,7 +248,11 @@ def integrate(K: KernelModel, coords: Coordinates, gravity: np.ndarray, settings
     gamma_N = 1/2); for alpha_H < 0, beta_N = (1 - alpha_H)^2 / 4, gamma_N = 1/2 - alpha_H. The
     predictor extrapolates phi'' linearly; the iteration stops when the position correction
     beta_N h^2 |d phi''| <= tolerance; f_k of the next step is the last iterate's, updated exactly
-    in its linear part C phi + D phi'.
+    in its linear part C phi + D phi'. The Newton matrix S = A_ff + diag(k) is never formed:
+    each iteration solves S phi''_new = k phi'' - ((1 + alpha_H) f - alpha_H f_k) (the same
+    Newton step, without the product A_ff phi'') by the articulated-body recursion
+    (:func:`~flexarm_ros.model.articulated.articulated_solve`, O(n) where composite bodies and
+    Cholesky were O(n^2) and O(n^3); equal to them to rounding).
 
     ``settings.linear`` selects the linear variant (eq. 3): A and the forcing are evaluated at the
     undeformed configuration phi = 0 with the velocity-product terms B q' dropped, so the

@@ -54,14 +54,15 @@ def articulated_data(nj: int) -> ArticulatedData:
 
 
 @njit(**JIT)
-def _add_body_inertia(K: KernelModel, R, p, j: int, IA: np.ndarray) -> None:
-    """IA += the spatial inertia of body j about the origin of {0}, in {0} (its upper
-    triangle: the articulated inertias are symmetric and only r <= c is kept)."""
-    m = K.mass[j]
-    Rj, com, I = R[j], K.com[j], K.inertia[j]
-    c0 = p[j, 0] + Rj[0, 0] * com[0] + Rj[0, 1] * com[1] + Rj[0, 2] * com[2]
-    c1 = p[j, 1] + Rj[1, 0] * com[0] + Rj[1, 1] * com[1] + Rj[1, 2] * com[2]
-    c2 = p[j, 2] + Rj[2, 0] * com[0] + Rj[2, 1] * com[1] + Rj[2, 2] * com[2]
+def _add_body_inertia(mass, com, I, R, p, j: int, IA: np.ndarray) -> None:
+    """IA[j] += the spatial inertia of body j (KernelModel's mass, com, inertia I) about the
+    origin of {0}, in {0} (its upper triangle: the articulated inertias are symmetric and only
+    r <= c is kept). Arrays indexed in place, no views or model fields taken per joint: each
+    costs an atomic reference count."""
+    m = mass[j]
+    c0 = p[j, 0] + R[j, 0, 0] * com[j, 0] + R[j, 0, 1] * com[j, 1] + R[j, 0, 2] * com[j, 2]
+    c1 = p[j, 1] + R[j, 1, 0] * com[j, 0] + R[j, 1, 1] * com[j, 1] + R[j, 1, 2] * com[j, 2]
+    c2 = p[j, 2] + R[j, 2, 0] * com[j, 0] + R[j, 2, 1] * com[j, 1] + R[j, 2, 2] * com[j, 2]
     mc0, mc1, mc2 = m * c0, m * c1, m * c2
     cc = c0 * c0 + c1 * c1 + c2 * c2
     for r in range(3):  # R I R^T + m (|c|^2 1 - c c^T), upper left
@@ -69,27 +70,28 @@ def _add_body_inertia(K: KernelModel, R, p, j: int, IA: np.ndarray) -> None:
         for col in range(r, 3):
             acc = 0.0
             for k in range(3):
-                acc += Rj[r, k] * (I[k, 0] * Rj[col, 0] + I[k, 1] * Rj[col, 1] + I[k, 2] * Rj[col, 2])
+                acc += R[j, r, k] * (I[j, k, 0] * R[j, col, 0] + I[j, k, 1] * R[j, col, 1]
+                                     + I[j, k, 2] * R[j, col, 2])
             acc -= (mc0 if col == 0 else (mc1 if col == 1 else mc2)) * cr
             if r == col:
                 acc += m * cc
-            IA[r, col] += acc
+            IA[j, r, col] += acc
     # m [c]x (upper right); m 1 (lower right)
-    IA[0, 4] -= mc2
-    IA[0, 5] += mc1
-    IA[1, 3] += mc2
-    IA[1, 5] -= mc0
-    IA[2, 3] -= mc1
-    IA[2, 4] += mc0
+    IA[j, 0, 4] -= mc2
+    IA[j, 0, 5] += mc1
+    IA[j, 1, 3] += mc2
+    IA[j, 1, 5] -= mc0
+    IA[j, 2, 3] -= mc1
+    IA[j, 2, 4] += mc0
     for r in range(3, 6):
-        IA[r, r] += m
+        IA[j, r, r] += m
 
 
 @njit(**JIT)
-def _motion_axis(K: KernelModel, p, z, j: int, s: np.ndarray) -> None:
+def _motion_axis(prismatic: bool, p, z, j: int, s: np.ndarray) -> None:
     """s = joint j's motion subspace in {0}: (z; p x z) if revolute, (0; z) if prismatic."""
     zx, zy, zz = z[j, 0], z[j, 1], z[j, 2]
-    if K.prismatic[j]:
+    if prismatic:
         s[0] = s[1] = s[2] = 0.0
         s[3], s[4], s[5] = zx, zy, zz
     else:
@@ -107,7 +109,8 @@ def articulated_solve(K: KernelModel, R, p, z, free: np.ndarray, k: np.ndarray, 
     Needs the kinematics (R, p, z) of :func:`~flexarm_ros.model.kernels.fk` at q. The same
     matrix as the flexible block of :func:`~flexarm_ros.model.kernels.crba` plus diag(k);
     returns False if it is not positive definite (a free joint moving no mass, k = 0)."""
-    parent, qidx = K.parent, K.qidx
+    parent, qidx, prismatic, mass, com, inertia = (K.parent, K.qidx, K.prismatic, K.mass, K.com,
+                                                   K.inertia)
     nj = qidx.shape[0]
     IA, pA, U, D, u, acc, s = w.IA, w.pA, w.U, w.D, w.u, w.acc, w.s
     for j in range(nj):
@@ -116,21 +119,20 @@ def articulated_solve(K: KernelModel, R, p, z, free: np.ndarray, k: np.ndarray, 
             for c in range(r, 6):
                 IA[j, r, c] = 0.0
     for j in range(nj - 1, -1, -1):  # children first: their articulated inertias are in IA[j]
-        Ij = IA[j]
-        if K.mass[j] != 0.0:
-            _add_body_inertia(K, R, p, j, Ij)
+        if mass[j] != 0.0:
+            _add_body_inertia(mass, com, inertia, R, p, j, IA)
         kj = qidx[j]
         pj = parent[j]
         if free[kj]:
-            _motion_axis(K, p, z, j, s)
+            _motion_axis(prismatic[j], p, z, j, s)
             d = k[kj]
             uj = b[kj]
             for r in range(6):  # U = IA s from the upper triangle of the symmetric IA
                 v = 0.0
                 for c in range(r):
-                    v += Ij[c, r] * s[c]
+                    v += IA[j, c, r] * s[c]
                 for c in range(r, 6):
-                    v += Ij[r, c] * s[c]
+                    v += IA[j, r, c] * s[c]
                 U[j, r] = v
                 d += s[r] * v
                 uj -= s[r] * pA[j, r]
@@ -144,17 +146,17 @@ def articulated_solve(K: KernelModel, R, p, z, free: np.ndarray, k: np.ndarray, 
                     Urd = Ur / d
                     pA[pj, r] += pA[j, r] + Ur * f
                     for c in range(r, 6):
-                        IA[pj, r, c] += Ij[r, c] - Urd * U[j, c]
+                        IA[pj, r, c] += IA[j, r, c] - Urd * U[j, c]
         elif pj >= 0:  # a prescribed joint hands its whole articulated body to the parent
             for r in range(6):
                 pA[pj, r] += pA[j, r]
                 for c in range(r, 6):
-                    IA[pj, r, c] += Ij[r, c]
+                    IA[pj, r, c] += IA[j, r, c]
     for j in range(nj):  # accelerations from the base outwards (the base at rest)
         pj = parent[j]
         kj = qidx[j]
         if free[kj]:
-            _motion_axis(K, p, z, j, s)
+            _motion_axis(prismatic[j], p, z, j, s)
             v = u[j]
             if pj >= 0:
                 for r in range(6):

@@ -73,55 +73,47 @@ class Coordinates(NamedTuple):
 
 
 @njit(**JIT)
-def _rotation(a: np.ndarray, q: float, out: np.ndarray) -> None:
-    """Rotation by q about the unit axis a (Rodrigues): out = I + sin q K + (1 - cos q) K^2."""
-    s, c = math.sin(q), math.cos(q)
-    v = 1.0 - c
-    x, y, z = a[0], a[1], a[2]
-    out[0, 0] = c + x * x * v
-    out[0, 1] = x * y * v - z * s
-    out[0, 2] = x * z * v + y * s
-    out[1, 0] = y * x * v + z * s
-    out[1, 1] = c + y * y * v
-    out[1, 2] = y * z * v - x * s
-    out[2, 0] = z * x * v - y * s
-    out[2, 1] = z * y * v + x * s
-    out[2, 2] = c + z * z * v
-
-
-@njit(**JIT)
 def fk(K: KernelModel, q: np.ndarray, R: np.ndarray, p: np.ndarray, z: np.ndarray) -> None:
     """Forward kinematics: body frames (R[j], p[j]) in {0} and joint axes z[j] in {0}.
 
     Body frame j = frame of its parent * fixed placement (Rfix, pfix) * the joint's motion
     (rotation about, or translation along, axis[j] by its coordinate): the product of
-    homogeneous transformations of eq. (2) along the chain.
+    homogeneous transformations of eq. (2) along the chain. The rotation by q about the unit
+    axis a (Rodrigues, cos q I + sin q [a]x + (1 - cos q) a a^T) is applied to the placed
+    frame T = R_parent Rfix row by row: row_r (T Rot) = cos q row_r + sin q (row_r x a) +
+    (1 - cos q) (row_r . a) a, with row_r . a = z_r; no temporary arrays.
     """
     parent, qidx, prismatic, axis, Rfix, pfix = K.parent, K.qidx, K.prismatic, K.axis, K.Rfix, K.pfix
     nj = qidx.shape[0]
-    Rj = np.empty((3, 3))
-    eye = np.eye(3)
-    origin = np.zeros(3)
     for j in range(nj):
         pj = parent[j]
-        Rp = R[pj] if pj >= 0 else eye
-        pp = p[pj] if pj >= 0 else origin
+        if pj >= 0:
+            for r in range(3):
+                a0, a1, a2 = R[pj, r, 0], R[pj, r, 1], R[pj, r, 2]
+                for c in range(3):
+                    R[j, r, c] = a0 * Rfix[j, 0, c] + a1 * Rfix[j, 1, c] + a2 * Rfix[j, 2, c]
+                p[j, r] = p[pj, r] + a0 * pfix[j, 0] + a1 * pfix[j, 1] + a2 * pfix[j, 2]
+        else:
+            for r in range(3):
+                for c in range(3):
+                    R[j, r, c] = Rfix[j, r, c]
+                p[j, r] = pfix[j, r]
+        x, y, w = axis[j, 0], axis[j, 1], axis[j, 2]
         for r in range(3):
-            for c in range(3):
-                R[j, r, c] = Rp[r, 0] * Rfix[j, 0, c] + Rp[r, 1] * Rfix[j, 1, c] + Rp[r, 2] * Rfix[j, 2, c]
-        for r in range(3):
-            p[j, r] = pp[r] + Rp[r, 0] * pfix[j, 0] + Rp[r, 1] * pfix[j, 1] + Rp[r, 2] * pfix[j, 2]
-            z[j, r] = R[j, r, 0] * axis[j, 0] + R[j, r, 1] * axis[j, 1] + R[j, r, 2] * axis[j, 2]
+            z[j, r] = R[j, r, 0] * x + R[j, r, 1] * y + R[j, r, 2] * w
         qj = q[qidx[j]]
         if prismatic[j]:
             for r in range(3):
                 p[j, r] += z[j, r] * qj
             continue
-        _rotation(axis[j], qj, Rj)
+        sq, cq = math.sin(qj), math.cos(qj)
+        vq = 1.0 - cq
         for r in range(3):
-            a0, a1, a2 = R[j, r, 0], R[j, r, 1], R[j, r, 2]
-            for c in range(3):
-                R[j, r, c] = a0 * Rj[0, c] + a1 * Rj[1, c] + a2 * Rj[2, c]
+            t0, t1, t2 = R[j, r, 0], R[j, r, 1], R[j, r, 2]
+            zr = vq * z[j, r]
+            R[j, r, 0] = cq * t0 + sq * (t1 * w - t2 * y) + zr * x
+            R[j, r, 1] = cq * t1 + sq * (t2 * x - t0 * w) + zr * y
+            R[j, r, 2] = cq * t2 + sq * (t0 * y - t1 * x) + zr * w
 
 
 @njit(**JIT)
@@ -144,14 +136,22 @@ def rnea(K: KernelModel, q, qd, qdd, gravity: np.ndarray, R, p, z, tau: np.ndarr
     kinematics (R, p, z) of :func:`fk` at the same q; ``gravity`` is the vector g in {0}.
     ``tau`` is indexed like q (eq. 4).
     """
+    rnea_buffered(K, q, qd, qdd, gravity, R, p, z, tau, np.empty((5, K.qidx.shape[0], 3)))
+
+
+@njit(**JIT)
+def rnea_buffered(K: KernelModel, q, qd, qdd, gravity: np.ndarray, R, p, z, tau: np.ndarray,
+                  work: np.ndarray) -> None:
+    """:func:`rnea` with its work arrays passed in (``work`` (5, nj, 3), e.g. ChainData.work):
+    what the integrator's loop calls, allocation-free."""
     parent, qidx, prismatic, mass, com, inertia = (K.parent, K.qidx, K.prismatic, K.mass, K.com,
                                                    K.inertia)
     nj = qidx.shape[0]
-    W = np.empty((nj, 3))  # angular velocity of body j
-    E = np.empty((nj, 3))  # angular acceleration
-    Acc = np.empty((nj, 3))  # linear acceleration of the origin (gravity trick)
-    F = np.empty((nj, 3))  # force on the subtree of j (own, then summed)
-    N = np.empty((nj, 3))  # moment about the origin of j (own, then summed)
+    W = work[0]  # angular velocity of body j
+    E = work[1]  # angular acceleration
+    Acc = work[2]  # linear acceleration of the origin (gravity trick)
+    F = work[3]  # force on the subtree of j (own, then summed)
+    N = work[4]  # moment about the origin of j (own, then summed)
     for j in range(nj):
         pj = parent[j]
         if pj >= 0:
@@ -187,10 +187,9 @@ def rnea(K: KernelModel, q, qd, qdd, gravity: np.ndarray, R, p, z, tau: np.ndarr
             F[j, 0] = F[j, 1] = F[j, 2] = 0.0
             N[j, 0] = N[j, 1] = N[j, 2] = 0.0
             continue
-        Rj = R[j]
-        c0 = Rj[0, 0] * com[j, 0] + Rj[0, 1] * com[j, 1] + Rj[0, 2] * com[j, 2]
-        c1 = Rj[1, 0] * com[j, 0] + Rj[1, 1] * com[j, 1] + Rj[1, 2] * com[j, 2]
-        c2 = Rj[2, 0] * com[j, 0] + Rj[2, 1] * com[j, 1] + Rj[2, 2] * com[j, 2]
+        c0 = R[j, 0, 0] * com[j, 0] + R[j, 0, 1] * com[j, 1] + R[j, 0, 2] * com[j, 2]
+        c1 = R[j, 1, 0] * com[j, 0] + R[j, 1, 1] * com[j, 1] + R[j, 1, 2] * com[j, 2]
+        c2 = R[j, 2, 0] * com[j, 0] + R[j, 2, 1] * com[j, 1] + R[j, 2, 2] * com[j, 2]
         t0, t1, t2 = cross(e0, e1, e2, c0, c1, c2)
         u0, u1, u2 = cross(w0, w1, w2, c0, c1, c2)
         v0, v1, v2 = cross(w0, w1, w2, u0, u1, u2)
@@ -198,25 +197,24 @@ def rnea(K: KernelModel, q, qd, qdd, gravity: np.ndarray, R, p, z, tau: np.ndarr
         f1 = m * (a1 + t1 + v1)
         f2 = m * (a2 + t2 + v2)
         # body-frame angular velocity/acceleration, inertia product, back to {0}
-        bw0 = Rj[0, 0] * w0 + Rj[1, 0] * w1 + Rj[2, 0] * w2
-        bw1 = Rj[0, 1] * w0 + Rj[1, 1] * w1 + Rj[2, 1] * w2
-        bw2 = Rj[0, 2] * w0 + Rj[1, 2] * w1 + Rj[2, 2] * w2
-        be0 = Rj[0, 0] * e0 + Rj[1, 0] * e1 + Rj[2, 0] * e2
-        be1 = Rj[0, 1] * e0 + Rj[1, 1] * e1 + Rj[2, 1] * e2
-        be2 = Rj[0, 2] * e0 + Rj[1, 2] * e1 + Rj[2, 2] * e2
-        I = inertia[j]
-        h0 = I[0, 0] * bw0 + I[0, 1] * bw1 + I[0, 2] * bw2
-        h1 = I[1, 0] * bw0 + I[1, 1] * bw1 + I[1, 2] * bw2
-        h2 = I[2, 0] * bw0 + I[2, 1] * bw1 + I[2, 2] * bw2
+        bw0 = R[j, 0, 0] * w0 + R[j, 1, 0] * w1 + R[j, 2, 0] * w2
+        bw1 = R[j, 0, 1] * w0 + R[j, 1, 1] * w1 + R[j, 2, 1] * w2
+        bw2 = R[j, 0, 2] * w0 + R[j, 1, 2] * w1 + R[j, 2, 2] * w2
+        be0 = R[j, 0, 0] * e0 + R[j, 1, 0] * e1 + R[j, 2, 0] * e2
+        be1 = R[j, 0, 1] * e0 + R[j, 1, 1] * e1 + R[j, 2, 1] * e2
+        be2 = R[j, 0, 2] * e0 + R[j, 1, 2] * e1 + R[j, 2, 2] * e2
+        h0 = inertia[j, 0, 0] * bw0 + inertia[j, 0, 1] * bw1 + inertia[j, 0, 2] * bw2
+        h1 = inertia[j, 1, 0] * bw0 + inertia[j, 1, 1] * bw1 + inertia[j, 1, 2] * bw2
+        h2 = inertia[j, 2, 0] * bw0 + inertia[j, 2, 1] * bw1 + inertia[j, 2, 2] * bw2
         g0, g1, g2 = cross(bw0, bw1, bw2, h0, h1, h2)
-        n0 = I[0, 0] * be0 + I[0, 1] * be1 + I[0, 2] * be2 + g0
-        n1 = I[1, 0] * be0 + I[1, 1] * be1 + I[1, 2] * be2 + g1
-        n2 = I[2, 0] * be0 + I[2, 1] * be1 + I[2, 2] * be2 + g2
+        n0 = inertia[j, 0, 0] * be0 + inertia[j, 0, 1] * be1 + inertia[j, 0, 2] * be2 + g0
+        n1 = inertia[j, 1, 0] * be0 + inertia[j, 1, 1] * be1 + inertia[j, 1, 2] * be2 + g1
+        n2 = inertia[j, 2, 0] * be0 + inertia[j, 2, 1] * be1 + inertia[j, 2, 2] * be2 + g2
         x0, x1, x2 = cross(c0, c1, c2, f0, f1, f2)
         F[j, 0], F[j, 1], F[j, 2] = f0, f1, f2
-        N[j, 0] = Rj[0, 0] * n0 + Rj[0, 1] * n1 + Rj[0, 2] * n2 + x0
-        N[j, 1] = Rj[1, 0] * n0 + Rj[1, 1] * n1 + Rj[1, 2] * n2 + x1
-        N[j, 2] = Rj[2, 0] * n0 + Rj[2, 1] * n1 + Rj[2, 2] * n2 + x2
+        N[j, 0] = R[j, 0, 0] * n0 + R[j, 0, 1] * n1 + R[j, 0, 2] * n2 + x0
+        N[j, 1] = R[j, 1, 0] * n0 + R[j, 1, 1] * n1 + R[j, 1, 2] * n2 + x1
+        N[j, 2] = R[j, 2, 0] * n0 + R[j, 2, 1] * n1 + R[j, 2, 2] * n2 + x2
     for j in range(nj - 1, -1, -1):  # children have larger indices: all summed into N[j], F[j]
         if prismatic[j]:
             tau[qidx[j]] = z[j, 0] * F[j, 0] + z[j, 1] * F[j, 1] + z[j, 2] * F[j, 2]
@@ -353,7 +351,8 @@ def potential_gravity(K: KernelModel, R, p, gravity: np.ndarray) -> float:
 class ChainData(NamedTuple):
     """The workspace of evaluating the chain (Pinocchio's ``Data``): the kinematics R (nj, 3, 3),
     p, z (nj, 3) of :func:`fk`; q, q', q'', a zero vector and the RNEA output tau (nq,), indexed
-    like q; the mass matrix A (nq, nq). Allocated once per kernel call, never shared."""
+    like q; the mass matrix A (nq, nq); the work arrays of :func:`rnea_buffered` (5, nj, 3).
+    Allocated once per kernel call, never shared."""
 
     R: np.ndarray
     p: np.ndarray
@@ -364,6 +363,7 @@ class ChainData(NamedTuple):
     zero: np.ndarray
     tau: np.ndarray
     A: np.ndarray
+    work: np.ndarray
 
 
 @njit(**JIT)
@@ -371,7 +371,7 @@ def chain_data(nj: int, nq: int) -> ChainData:
     """A fresh :class:`ChainData` for nj bodies and nq coordinates (all zero but R, p, z)."""
     R, p, z = frame_buffers(nj)
     return ChainData(R, p, z, np.zeros(nq), np.zeros(nq), np.zeros(nq), np.zeros(nq), np.zeros(nq),
-                     np.zeros((nq, nq)))
+                     np.zeros((nq, nq)), np.empty((5, nj, 3)))
 
 
 @njit(**JIT)

@@ -18,7 +18,7 @@ import numpy as np
 
 from flexarm_ros.model.articulated import ArticulatedData, articulated_data, articulated_solve
 from flexarm_ros.model.jit import JIT, njit
-from flexarm_ros.model.kernels import ChainData, Coordinates, KernelModel, chain_data, fk, rnea
+from flexarm_ros.model.kernels import ChainData, Coordinates, KernelModel, chain_data, fk, rnea_buffered
 
 # Status codes of integrate()
 OK, NOT_CONVERGED, NOT_FINITE = 0, 1, 2
@@ -99,10 +99,11 @@ def load_state(k: int, ph: np.ndarray, phd: np.ndarray, drives: Drives, coords: 
     """Fill q, q', q'' (eq. 4 order) with the drive values of step k and the flexible state; the
     flexible accelerations in q'' are left as they are. ``undeformed`` puts phi = phi' = 0."""
     drive_idx, flex_idx = coords.drive_index, coords.flex_index
+    theta, theta_d, theta_dd = drives.theta, drives.theta_d, drives.theta_dd
     for i in range(drive_idx.shape[0]):
-        q[drive_idx[i]] = drives.theta[k, i]
-        qd[drive_idx[i]] = drives.theta_d[k, i]
-        qdd[drive_idx[i]] = drives.theta_dd[k, i]
+        q[drive_idx[i]] = theta[k, i]
+        qd[drive_idx[i]] = theta_d[k, i]
+        qdd[drive_idx[i]] = theta_dd[k, i]
     for i in range(flex_idx.shape[0]):
         q[flex_idx[i]] = 0.0 if undeformed else ph[i]
         qd[flex_idx[i]] = 0.0 if undeformed else phd[i]
@@ -120,7 +121,7 @@ def _forces(K: KernelModel, coords: Coordinates, gravity: np.ndarray, linear: bo
         c.qdd[flex_idx[i]] = 0.0
     load_state(k, ph, phd, drives, coords, linear, c.q, c.qd, c.qdd)
     fk(K, c.q, c.R, c.p, c.z)
-    rnea(K, c.q, c.zero if linear else c.qd, c.qdd, gravity, c.R, c.p, c.z, c.tau)
+    rnea_buffered(K, c.q, c.zero if linear else c.qd, c.qdd, gravity, c.R, c.p, c.z, c.tau, c.work)
 
 
 @njit(**JIT)
@@ -134,7 +135,7 @@ def _drive_moments(K: KernelModel, coords: Coordinates, gravity: np.ndarray, dri
         c.qdd[flex_idx[i]] = a[i]
     load_state(k, ph, phd, drives, coords, False, c.q, c.qd, c.qdd)
     fk(K, c.q, c.R, c.p, c.z)
-    rnea(K, c.q, c.qd, c.qdd, gravity, c.R, c.p, c.z, c.tau)
+    rnea_buffered(K, c.q, c.qd, c.qdd, gravity, c.R, c.p, c.z, c.tau, c.work)
     for i in range(drive_idx.shape[0]):
         out[i] = c.tau[drive_idx[i]]
 
@@ -173,6 +174,14 @@ def _start(K: KernelModel, coords: Coordinates, gravity: np.ndarray, settings: N
 
 
 @njit(**JIT)
+def _newton_solve(K: KernelModel, b: _Buffers) -> bool:
+    """b.x = S^-1 b.r at the kinematics of b.chain (the iterate's): the articulated-body solve
+    with the diagonal b.k (False: S is not positive definite)."""
+    c = b.chain
+    return articulated_solve(K, c.R, c.p, c.z, b.is_flex, b.k, b.r, b.x, b.art)
+
+
+@njit(**JIT)
 def _step(K: KernelModel, coords: Coordinates, gravity: np.ndarray, settings: NewmarkSettings,
           drives: Drives, k: int, out: Response, b: _Buffers) -> int:
     """The HHT-alpha step from k to k + 1 (see :func:`integrate`): Newton iterations on
@@ -182,7 +191,7 @@ def _step(K: KernelModel, coords: Coordinates, gravity: np.ndarray, settings: Ne
     h, hht_alpha = settings.h, settings.hht_alpha
     phi, phi_d, phi_dd = out.phi, out.phi_d, out.phi_dd
     r, x, delta, f_old, f_it, ph, phd, a_new = b.r, b.x, b.delta, b.f_old, b.f_it, b.ph, b.phd, b.a_new
-    c = b.chain
+    tau, kd = b.chain.tau, b.k
     nf = flex_idx.shape[0]
     beta_n = 0.25 * (1.0 - hht_alpha) ** 2
     gamma_n = 0.5 - hht_alpha
@@ -200,10 +209,10 @@ def _step(K: KernelModel, coords: Coordinates, gravity: np.ndarray, settings: Ne
         # Newton: S (a + delta) = S a - (A_ff a + (1 + alpha_H) f - alpha_H f_k) = k a - (...)
         # with S = A_ff + diag(k): the matrix-vector product A_ff a cancels
         for i in range(nf):
-            fi = c.tau[flex_idx[i]] + c_f[i] * ph[i] + d_f[i] * phd[i]
-            r[flex_idx[i]] = b.k[flex_idx[i]] * a_new[i] - ((1.0 + hht_alpha) * fi - hht_alpha * f_old[i])
+            fi = tau[flex_idx[i]] + c_f[i] * ph[i] + d_f[i] * phd[i]
+            r[flex_idx[i]] = kd[flex_idx[i]] * a_new[i] - ((1.0 + hht_alpha) * fi - hht_alpha * f_old[i])
             f_it[i] = fi  # f at this iterate, for the next step's f_old
-        if not articulated_solve(K, c.R, c.p, c.z, b.is_flex, b.k, r, x, b.art):
+        if not _newton_solve(K, b):
             return NOT_FINITE
         corr = 0.0
         for i in range(nf):

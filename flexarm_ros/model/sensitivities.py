@@ -53,7 +53,7 @@ from flexarm_ros.model.kernels import (
     cross,
     fk,
     point,
-    rnea,
+    rnea_buffered,
 )
 from flexarm_ros.model.linalg import lu_factor, lu_solve
 from flexarm_ros.model.pipeline import pass_threads, pipeline
@@ -194,7 +194,7 @@ def _linearise(K: KernelModel, coords: Coordinates, gravity: np.ndarray, run: Ru
         qd[flex_idx[i]] = phd[i]
         qdd[flex_idx[i]] = 0.0
     fk(K, q, R, p, z)
-    rnea(K, q, qd, qdd, gravity, R, p, z, tau)
+    rnea_buffered(K, q, qd, qdd, gravity, R, p, z, tau, c.work)
     for i in range(nf):
         tau0[i] = tau[flex_idx[i]]
     crba(K, R, p, z, A)
@@ -219,7 +219,7 @@ def _linearise(K: KernelModel, coords: Coordinates, gravity: np.ndarray, run: Ru
         kq = flex_idx[d] if d < nfd else drive_idx[cols[d - nfd]]
         col = o.f_qd + d if d < nfd else o.f_thetad + d - nfd
         qd[kq] += EPS
-        rnea(K, q, qd, qdd, gravity, R, p, z, tau2)
+        rnea_buffered(K, q, qd, qdd, gravity, R, p, z, tau2, c.work)
         qd[kq] -= EPS
         for i in range(nf):
             L[i, col] = (tau2[flex_idx[i]] - tau0[i]) / EPS
@@ -230,8 +230,8 @@ def _linearise(K: KernelModel, coords: Coordinates, gravity: np.ndarray, run: Ru
         ch = o.h_q + d if d < nfd else o.h_theta + d - nfd
         q[kq] += EPS
         fk(K, q, R, p, z)
-        rnea(K, q, qd, qdd, gravity, R, p, z, tau2)
-        rnea(K, q, c.zero, qz, 0.0 * gravity, R, p, z, tau)
+        rnea_buffered(K, q, qd, qdd, gravity, R, p, z, tau2, c.work)
+        rnea_buffered(K, q, c.zero, qz, 0.0 * gravity, R, p, z, tau, c.work)
         q[kq] -= EPS
         for i in range(nf):
             L[i, cf] = (tau2[flex_idx[i]] - tau0[i]) / EPS

@@ -1,15 +1,18 @@
 """Benchmark of the model core: one 5 s simulation of the paper's 90-degree motion (the paper
 arm read from config/robots/paper_arm, URDF + flexible spec), of the UR5 with two flexible links
 (config/robots/ur5_flexible, needs example-robot-data) and one evaluation of the equations of
-motion (5). Run: ``python benchmarks/bench_model.py``.
+motion (5), and the cost of the simulation against the number of rfe n (1, 2, 5, 10, 20: 3 to 60
+flexible coordinates). Run: ``python benchmarks/bench_model.py`` (``--n 5 20`` for some n only).
 
-Prints a Markdown table (median of repeats, after a warm-up call that loads the compiled
-kernels) to paste into docs/BENCHMARKS.md.
+Prints a Markdown table to paste into docs/BENCHMARKS.md: per row the median wall time and the
+least process CPU time of the repeats (after a warm-up call that loads the compiled kernels); on
+the shared machine the CPU minimum is the figure that survives the load (state ``uptime``).
 """
 
 from __future__ import annotations
 
 import argparse
+import os
 import platform
 import statistics
 import sys
@@ -27,14 +30,16 @@ from flexarm_ros.errors import ConfigError
 from flexarm_ros.model import build_model, kernels, simulate
 
 
-def _median_time(fn, repeats: int) -> float:
+def _times(fn, repeats: int) -> tuple[float, float]:
+    """(median wall time, least process CPU time) of ``repeats`` calls after a warm-up call."""
     fn()
-    times = []
+    wall, cpu = [], []
     for _ in range(repeats):
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         fn()
-        times.append(time.perf_counter() - t0)
-    return statistics.median(times)
+        cpu.append(time.process_time() - c0)
+        wall.append(time.perf_counter() - t0)
+    return statistics.median(wall), min(cpu)
 
 
 def _eom_1000(K, g, q, qd, qdd, R, p, z, tau, A) -> None:
@@ -47,17 +52,20 @@ def _eom_1000(K, g, q, qd, qdd, R, p, z, tau, A) -> None:
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--repeats", type=int, default=20)
+    ap.add_argument("--n", type=int, nargs="+", default=[1, 2, 5, 10, 20],
+                    help="numbers of rfe of the flexible link to simulate")
     args = ap.parse_args()
     motion = paper_motion()
     rows = []
-    for n in (5, 10, 20):
+    for n in args.n:
         for variant in ("nonlinear", "linear"):
             cfg = paper_config().with_flexible(n=n, variant=variant)
             model = build_model(cfg)
-            t = _median_time(lambda m=model: simulate(m, motion), args.repeats)
+            t = _times(lambda m=model: simulate(m, motion), args.repeats)
             steps = round(motion.simulated_time / cfg.integrator.step)
-            rows.append((f"5 s simulation, paper 90 deg, n = {n}, {variant}, h = "
-                         f"{cfg.integrator.step * 1e3:g} ms ({steps} steps)", t))
+            rows.append((f"5 s simulation, paper 90 deg, n = {n} ({len(model.flex_index)} flexible "
+                         f"coordinates), {variant}, h = {cfg.integrator.step * 1e3:g} ms "
+                         f"({steps} steps)", t))
     robot = Path(default_config_dir()) / "robots" / "ur5_flexible"
     try:
         ur5 = build_model(load_manipulator(robot / "flexible.yaml"))
@@ -65,7 +73,7 @@ def main() -> None:
         print(f"skipping the UR5: {exc}", file=sys.stderr)
     else:
         ur5_motion = load_motion(robot / "motion.yaml", drives=ur5.drive_names)
-        t = _median_time(lambda: simulate(ur5, ur5_motion, t_end=5.0), args.repeats)
+        t = _times(lambda: simulate(ur5, ur5_motion, t_end=5.0), args.repeats)
         rows.append((f"5 s simulation, UR5 (example-robot-data) with flexible forearm + 1 m "
                      f"extension, n = 5 each ({len(ur5.flex_index)} flexible coordinates), "
                      f"h = {ur5.config.integrator.step * 1e3:g} ms", t))
@@ -76,14 +84,20 @@ def main() -> None:
         q = np.random.default_rng(0).uniform(-1, 1, model.nq)
         qd, qdd, tau, A = q.copy(), q.copy(), np.zeros(model.nq), np.zeros((model.nq, model.nq))
 
-        t = _median_time(partial(_eom_1000, model.kernel, model.gravity, q, qd, qdd, R, p, z, tau, A),
-                         max(3, args.repeats // 4)) / 1000
+        t = _times(partial(_eom_1000, model.kernel, model.gravity, q, qd, qdd, R, p, z, tau, A),
+                   max(3, args.repeats // 4))
+        t = (t[0] / 1000, t[1] / 1000)
         rows.append((f"one evaluation of eq. (5): kinematics + RNEA + mass matrix, n = {n} "
                      f"({model.nq} coordinates)", t))
     print(f"machine: {platform.processor() or platform.machine()}, python {platform.python_version()}")
-    print("| what | median wall time |\n|---|---|")
-    for what, t in rows:
-        print(f"| {what} | {t * 1e3:.3f} ms |" if t > 1e-4 else f"| {what} | {t * 1e6:.2f} µs |")
+    print(f"load average (uptime): {' '.join(f'{x:.2f}' for x in os.getloadavg())}")
+    print("| what | median wall time | least CPU time |\n|---|---|---|")
+    for what, (wall, cpu) in rows:
+        print(f"| {what} | {_fmt(wall)} | {_fmt(cpu)} |")
+
+
+def _fmt(t: float) -> str:
+    return f"{t * 1e3:.3f} ms" if t > 1e-4 else f"{t * 1e6:.2f} µs"
 
 
 if __name__ == "__main__":

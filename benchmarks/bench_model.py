@@ -28,6 +28,9 @@ from flexarm_ros.description.paths import default_config_dir
 from flexarm_ros.description.spec import load_manipulator, paper_config
 from flexarm_ros.errors import ConfigError
 from flexarm_ros.model import build_model, kernels, simulate
+from flexarm_ros.model.drives import drive_arrays
+from flexarm_ros.model.sensitivities import trajectory_sensitivities
+from flexarm_ros.model.simulate import simulate_drives, time_grid
 
 
 def _times(fn, repeats: int) -> tuple[float, float]:
@@ -47,6 +50,29 @@ def _eom_1000(K, g, q, qd, qdd, R, p, z, tau, A) -> None:
         kernels.fk(K, q, R, p, z)
         kernels.rnea(K, q, qd, qdd, g, R, p, z, tau)
         kernels.crba(K, R, p, z, A)
+
+
+def _search_rows(motion, repeats: int) -> list[tuple[str, tuple[float, float]]]:
+    """What the full preset's search runs: a 9 s simulation at h = 10 ms, n = 5, without drive
+    moments and of P alone, and one forward-sensitivity pass through it for 36 values on the
+    corrected drives (linearised every 16th step, one thread): the pass in simulations."""
+    model = build_model(paper_config())
+    t = time_grid(9.0, 0.01)
+    th, thd, thdd = drive_arrays(motion, t, model.drive_names)
+
+    def sim():
+        return simulate_drives(model, t, th, thd, thdd, moments=False, only_P=True)
+
+    run, cols, m = sim(), np.array([0, 1, 2]), 36
+    U = np.random.default_rng(0).normal(size=(t.size, 3, cols.size, m)) * 1e-3
+    Phi0 = np.zeros((model.flex_index.size, m))
+    t_sim = _times(sim, repeats)
+    t_pass = _times(lambda: trajectory_sensitivities(model, run, cols, U, Phi0, every=16, threads=1),
+                    repeats)
+    return [(f"9 s simulation as the search runs it (n = 5, h = 10 ms, {t.size - 1} steps, P only)",
+             t_sim),
+            (f"one sensitivity pass through it (36 values, every 16th step linearised, one thread): "
+             f"{t_pass[1] / t_sim[1]:.2f} simulations (CPU)", t_pass)]
 
 
 def main() -> None:
@@ -77,6 +103,7 @@ def main() -> None:
         rows.append((f"5 s simulation, UR5 (example-robot-data) with flexible forearm + 1 m "
                      f"extension, n = 5 each ({len(ur5.flex_index)} flexible coordinates), "
                      f"h = {ur5.config.integrator.step * 1e3:g} ms", t))
+    rows += _search_rows(motion, args.repeats)
     for n in (5, 10):
         model = build_model(paper_config().with_flexible(n=n))
         nj = model.kernel.qidx.shape[0]

@@ -35,7 +35,8 @@ class ArticulatedData(NamedTuple):
     """The workspace of :func:`articulated_solve` for nj bodies (preallocated once per run):
     IA (nj, 6, 6) the articulated inertias (symmetric, the upper triangle kept), pA (nj, 6)
     the articulated forces, U (nj, 6) = IA s, D (nj,) = s . U + k, u (nj,) = b - s . pA,
-    acc (nj, 6) the spatial accelerations; s (6,) a joint's motion subspace."""
+    acc (nj, 6) the spatial accelerations; s (6,) a joint's motion subspace; inside (nj,) whether
+    body j lies in the subtree of a free joint (its own or an ancestor's)."""
 
     IA: np.ndarray
     pA: np.ndarray
@@ -44,13 +45,15 @@ class ArticulatedData(NamedTuple):
     u: np.ndarray
     acc: np.ndarray
     s: np.ndarray
+    inside: np.ndarray
 
 
 @njit(**JIT)
 def articulated_data(nj: int) -> ArticulatedData:
     """A fresh :class:`ArticulatedData` for nj bodies."""
     return ArticulatedData(np.empty((nj, 6, 6)), np.empty((nj, 6)), np.empty((nj, 6)),
-                           np.empty(nj), np.empty(nj), np.empty((nj, 6)), np.empty(6))
+                           np.empty(nj), np.empty(nj), np.empty((nj, 6)), np.empty(6),
+                           np.empty(nj, dtype=np.bool_))
 
 
 @njit(**JIT)
@@ -112,13 +115,18 @@ def articulated_solve(K: KernelModel, R, p, z, free: np.ndarray, k: np.ndarray, 
     parent, qidx, prismatic, mass, com, inertia = (K.parent, K.qidx, K.prismatic, K.mass, K.com,
                                                    K.inertia)
     nj = qidx.shape[0]
-    IA, pA, U, D, u, acc, s = w.IA, w.pA, w.U, w.D, w.u, w.acc, w.s
-    for j in range(nj):
+    IA, pA, U, D, u, acc, s, inside = w.IA, w.pA, w.U, w.D, w.u, w.acc, w.s, w.inside
+    for j in range(nj):  # bodies outside every free subtree (the drives at the base) take no part
+        inside[j] = free[qidx[j]] or (parent[j] >= 0 and inside[parent[j]])
+        if not inside[j]:
+            continue
         for r in range(6):
             pA[j, r] = 0.0
             for c in range(r, 6):
                 IA[j, r, c] = 0.0
     for j in range(nj - 1, -1, -1):  # children first: their articulated inertias are in IA[j]
+        if not inside[j]:
+            continue
         if mass[j] != 0.0:
             _add_body_inertia(mass, com, inertia, R, p, j, IA)
         kj = qidx[j]
@@ -139,7 +147,7 @@ def articulated_solve(K: KernelModel, R, p, z, free: np.ndarray, k: np.ndarray, 
             if not d > 0.0:
                 return False
             D[j], u[j] = d, uj
-            if pj >= 0:
+            if pj >= 0 and inside[pj]:
                 f = uj / d
                 for r in range(6):
                     Ur = U[j, r]
@@ -147,7 +155,7 @@ def articulated_solve(K: KernelModel, R, p, z, free: np.ndarray, k: np.ndarray, 
                     pA[pj, r] += pA[j, r] + Ur * f
                     for c in range(r, 6):
                         IA[pj, r, c] += IA[j, r, c] - Urd * U[j, c]
-        elif pj >= 0:  # a prescribed joint hands its whole articulated body to the parent
+        elif pj >= 0 and inside[pj]:  # a held joint hands its whole articulated body on
             for r in range(6):
                 pA[pj, r] += pA[j, r]
                 for c in range(r, 6):
@@ -167,5 +175,5 @@ def articulated_solve(K: KernelModel, R, p, z, free: np.ndarray, k: np.ndarray, 
                 acc[j, r] = (acc[pj, r] if pj >= 0 else 0.0) + s[r] * xj
         else:
             for r in range(6):
-                acc[j, r] = acc[pj, r] if pj >= 0 else 0.0
+                acc[j, r] = acc[pj, r] if pj >= 0 and inside[pj] else 0.0
     return True

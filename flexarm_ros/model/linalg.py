@@ -1,46 +1,12 @@
-"""Dense linear solvers of the compiled kernels, in place and allocation-free: Cholesky for the
-integrator's symmetric positive definite Newton matrix (:mod:`~flexarm_ros.model.newmark`), LU with
-partial pivoting for the non-symmetric tangents of the static equilibrium and the sensitivities.
+"""Dense linear solvers of the compiled kernels, in place and allocation-free: LU with partial
+pivoting for the non-symmetric tangents of the static equilibrium and the sensitivities. (The
+integrator's symmetric Newton matrix is solved without forming it, by the articulated-body
+recursion of :mod:`~flexarm_ros.model.articulated`.)
 """
 
 from __future__ import annotations
 
-import math
-
-import numpy as np
-
 from flexarm_ros.model.jit import JIT, njit
-
-
-@njit(**JIT)
-def cholesky_solve(S: np.ndarray, b: np.ndarray, x: np.ndarray) -> bool:
-    """Solve S x = b for symmetric positive definite S in place (S is overwritten by its
-    Cholesky factor). Returns False if S is not positive definite."""
-    n = S.shape[0]
-    for j in range(n):
-        d = S[j, j]
-        for k in range(j):
-            d -= S[j, k] * S[j, k]
-        if not d > 0.0:
-            return False
-        d = math.sqrt(d)
-        S[j, j] = d
-        for i in range(j + 1, n):
-            v = S[i, j]
-            for k in range(j):
-                v -= S[i, k] * S[j, k]
-            S[i, j] = v / d
-    for i in range(n):
-        v = b[i]
-        for k in range(i):
-            v -= S[i, k] * x[k]
-        x[i] = v / S[i, i]
-    for i in range(n - 1, -1, -1):
-        v = x[i]
-        for k in range(i + 1, n):
-            v -= S[k, i] * x[k]
-        x[i] = v / S[i, i]
-    return True
 
 
 @njit(**JIT)

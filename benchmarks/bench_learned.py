@@ -1,14 +1,16 @@
 """Benchmark of the learned planner on a library's held-out motions.
 
-Run: ``python benchmarks/bench_learned.py LIBRARY [--refine 20] [--nelder-mead 6]``
-(LIBRARY: a ``flexarm batch`` directory of the paper arm, n = 5, e.g. of
-``config/grids/paper_library.yaml``). Trains with 20 % of the motions held out, then prints for
-docs/BENCHMARKS.md, on the held-out motions:
+Run: ``python benchmarks/bench_learned.py LIBRARY [--robot DIR] [--n N] [--metric hessian|plain]
+[--refine 20] [--nelder-mead 6]`` (LIBRARY: a ``flexarm batch`` directory, e.g. of
+``config/grids/full_small.yaml``; ``--robot``/``--n``: its robot, default the paper arm at the
+spec's n). Trains with 20 % of the motions held out, then prints for docs/BENCHMARKS.md, on the
+held-out motions:
 
 * the objective each reaches, every trajectory executed again step-converged: no correction,
   the optimiser (the library's), the learned prediction; the learned planner's share of the
   optimiser's reduction, (F_0 - F_learned) / (F_0 - F_optimiser);
-* the inference time of a learned answer (prediction + trajectory, in this process, warm);
+* the inference time of a learned answer (prediction + trajectory, in this process, warm),
+  without and with the self-check (two simulations);
 * simulations of the optimiser from its cold start vs from the prediction (``learned+refine``),
   with least squares on ``--refine`` motions and with the paper's Nelder-Mead on
   ``--nelder-mead`` motions: until the search ends (its tolerances), and until its best
@@ -26,22 +28,28 @@ from pathlib import Path
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))  # the source tree, not an install
-from flexarm_ros.description.spec import paper_config
+from flexarm_ros.description.spec import load_manipulator
 from flexarm_ros.model import build_model
 from flexarm_ros.planner import PlanResult, plan
 from flexarm_ros.planner.learned import answer, library_data, parameters_at, refine, train
-from flexarm_ros.planner.library import family_motion, item_model
+from flexarm_ros.planner.library import item_model
 
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("library")
+    ap.add_argument("--robot", help="robot directory (default: the paper arm)")
+    ap.add_argument("--n", type=int, help="sdes of every flexible link (the library's)")
+    ap.add_argument("--metric", choices=("hessian", "plain"), default="hessian")
     ap.add_argument("--refine", type=int, default=20)
     ap.add_argument("--nelder-mead", type=int, default=6)
     args = ap.parse_args()
-    base = build_model(paper_config())
+    cfg = load_manipulator(Path(args.robot) / "flexible.yaml" if args.robot else None)
+    cfg = cfg.with_payload(None)
+    base = build_model(cfg.with_flexible(n=args.n) if args.n is not None else cfg)
     t0 = time.perf_counter()
-    planner, report = train(args.library, base, held_out=0.2, evaluate=None)
+    planner, report = train(args.library, base, held_out=0.2, evaluate=None,
+                            weighted=args.metric == "hessian")
     train_time = time.perf_counter() - t0
     s = report.summary()
     print("\n".join(report.lines()))
@@ -49,19 +57,23 @@ def main() -> None:
 
     cols, _, _, _ = library_data(args.library)
     motions = []
+    family = planner.family
     for i in report.held_out_rows:
-        p = parameters_at(cols, i)
-        motions.append((i, p, item_model(base, p.payload), family_motion(p)))
+        p = parameters_at(cols, i, family)
+        motions.append((i, p, item_model(base, p.payload), family.motion(p)))
 
-    times = []
-    for _, p, model, motion in motions:
-        answer(planner, model, motion, p.payload)  # warm: the rigid model of this payload
-        t = time.perf_counter()
-        answer(planner, model, motion, p.payload)
-        times.append(time.perf_counter() - t)
-    times_ms = 1e3 * np.asarray(times)
-    print(f"inference (prediction + trajectory), {len(times)} held-out motions: median "
-          f"{np.median(times_ms):.2f} ms, max {times_ms.max():.2f} ms\n")
+    for check in (False, True):
+        times = []
+        for _, p, model, motion in motions:
+            answer(planner, model, motion, p.payload, check=check)  # warm: this payload's models
+            t = time.perf_counter()
+            answer(planner, model, motion, p.payload, check=check)
+            times.append(time.perf_counter() - t)
+        times_ms = 1e3 * np.asarray(times)
+        print(f"inference (prediction + trajectory{' + self-check' if check else ''}), "
+              f"{len(times)} held-out motions: median {np.median(times_ms):.2f} ms, max "
+              f"{times_ms.max():.2f} ms")
+    print()
 
     print("| optimiser | motions | simulations to the end of the search: cold start / from "
           "the prediction (median; ratio) | to reach the cold start's final objective + 0.1 %: "

@@ -176,6 +176,7 @@ def cmd_train(args: argparse.Namespace) -> int:
     model = build_model(_model_config(args))
     planner, report = train(args.library, model, preset=args.preset, held_out=args.held_out,
                             evaluate=args.evaluate, seed=args.seed,
+                            weighted=args.metric == "hessian",
                             progress=lambda line: print(line, file=sys.stderr, flush=True))
     path = planner.save(args.out)
     print("\n".join(report.lines()))
@@ -326,6 +327,9 @@ def build_parser() -> argparse.ArgumentParser:
     t.add_argument("--evaluate", type=int, help="re-simulate at most this many held-out "
                    "motions for the objective (default: all)")
     t.add_argument("--seed", type=int, default=0, help="seed of the held-out split")
+    t.add_argument("--metric", choices=("hessian", "plain"), default="hessian",
+                   help="fit in the metric of the objective (each item's Gauss-Newton Hessian; "
+                   "default) or plain least squares on the decisive values")
     t.set_defaults(func=cmd_train)
 
     u = sub.add_parser("urdf", help="URDF of the discretised arm (joint names = /joint_states)")

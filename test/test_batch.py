@@ -24,14 +24,7 @@ import yaml
 
 from flexarm_ros.model import build_model
 from flexarm_ros.planner import plan
-from flexarm_ros.planner.library import (
-    Library,
-    family_motion,
-    item_model,
-    load_grid,
-    plan_item,
-    read_columns,
-)
+from flexarm_ros.planner.library import Library, item_model, load_grid, plan_item, read_columns
 
 ray = pytest.importorskip("ray")
 
@@ -39,8 +32,16 @@ ray = pytest.importorskip("ray")
 CHEAP = {"n": 2, "presets": ["paper"], "overrides": {"method": "least-squares", "step": 0.01}}
 
 
+def paper_grid(theta1_end: list, theta2_start: list, theta2_end: list, duration: list,
+               payload: list | None = None) -> dict:
+    """A ``grid:`` of the paper arm's family (config/robots/paper_arm/family.yaml), degrees."""
+    return {"drives": {"theta1": {"start": [0.0], "end": theta1_end},
+                       "theta2": {"start": theta2_start, "end": theta2_end}},
+            "duration": duration, "payload": payload or [0.0]}
+
+
 def write_grid(path: Path, grid: dict, **extra) -> Path:
-    path.write_text(yaml.safe_dump({**CHEAP, **extra, "grid": grid}))
+    path.write_text(yaml.safe_dump({**CHEAP, **extra, "grid": paper_grid(**grid)}))
     return path
 
 
@@ -50,7 +51,7 @@ def local_ray(tmp_path_factory):
     in this process first, so the two workers load them instead of compiling both."""
     grid = load_grid(write_grid(tmp_path_factory.mktemp("warm") / "g.yaml", {
         "theta1_end": [30.0], "theta2_start": [45.0], "theta2_end": [46.0], "duration": [2.0]}))
-    plan_item(build_model(grid.robot), grid.settings, grid.items[0])
+    plan_item(build_model(grid.robot), grid.settings, grid.family, grid.items[0])
     ray.init(num_cpus=2, include_dashboard=False, log_to_driver=False, logging_level="ERROR")
     yield
     ray.shutdown()
@@ -70,7 +71,7 @@ def test_batch_on_ray_equals_the_serial_planner(local_ray, tmp_path):
     for item in grid.items:
         i = list(cols["key"]).index(item.key)
         p = item.parameters
-        result = plan(item_model(base, p.payload), family_motion(p), grid.settings["paper"])
+        result = plan(item_model(base, p.payload), grid.family.motion(p), grid.settings["paper"])
         np.testing.assert_allclose(cols["knots_rad"][i], result.decisive_values["theta2"],
                                    rtol=1e-9, atol=1e-12)
         assert cols["objective_after"][i] == pytest.approx(result.objective_after, rel=1e-9)
@@ -154,9 +155,9 @@ def test_a_killed_batch_resumes_without_losing_a_finished_item(local_ray, tmp_pa
 
 @pytest.mark.parametrize("content, field", [
     ({"presets": ["fastest"], "grid": {}}, "presets"),
-    ({"grid": {"theta1_end": [90], "theta2_start": [45], "theta2_end": [50],
-               "duration": [-1]}}, "duration"),
-    ({"sample": {"count": 3, "theta1_travel": [90, 30]}}, "theta1_travel"),
+    ({"grid": paper_grid([90], [45], [50], [-1])}, "duration"),
+    ({"sample": {"count": 3, "drives": {"theta1": {"travel": [90, 30]}}}}, "theta1.travel"),
+    ({"sample": {"count": 3, "drives": {"wrist": {"start": [0, 1], "end": [0, 1]}}}}, "drives"),
     ({"grid": {}, "sample": {}}, "either"),
 ])
 def test_bad_grids_exit_2_with_one_line_naming_the_field(tmp_path, content, field):
@@ -168,3 +169,36 @@ def test_bad_grids_exit_2_with_one_line_naming_the_field(tmp_path, content, fiel
     line = run.stderr.strip().splitlines()[-1]
     assert line.startswith("flexarm: error: ") and field in line
     assert not (tmp_path / "lib").exists()
+
+
+@pytest.mark.parametrize("robot", ["paper_arm", "ur5_flexible"])
+def test_a_robots_family_is_its_data_and_holds_its_own_motion(robot):
+    """Issue 20, knowledge as data: the grid of a robot varies the drives its family.yaml names
+    (URDF joint names), keyed ``<joint>_start_deg``; the robot's own motion file is a member of
+    its family (its parameters give that motion back, drive for drive); a motion whose held
+    drive moves is refused naming that drive."""
+    from dataclasses import replace
+
+    from flexarm_ros.description.motion import load_motion
+    from flexarm_ros.description.paths import default_config_dir
+    from flexarm_ros.errors import ConfigError
+
+    grid = load_grid(default_config_dir() / "grids" / (
+        "full_small.yaml" if robot == "paper_arm" else "ur5_full_small.yaml"))
+    family, model = grid.family, build_model(grid.robot)
+    assert set(family.varied) < set(model.drive_names)
+    keys = set(grid.items[0].parameters.degrees())
+    assert keys == {f"{d}_{e}_deg" for d in family.varied for e in ("start", "end")} | {
+        "duration_s", "payload_kg"}
+    source = Path(family.source)
+    motion = load_motion(source.parent / yaml.safe_load(source.read_text())["motion"],
+                         drives=model.drive_names)
+    member = replace(motion, simulated_time=motion.duration)
+    p = family.parameters_of(member)
+    assert family.motion(p).drives == member.drives
+    held = next(d for d in model.drive_names if d not in family.varied)
+    moved = replace(member, drives={**member.drives, held: replace(
+        member.drives[held], law="cycloidal", end=member.drives[held].start + 0.1,
+        duration=member.duration)})
+    with pytest.raises(ConfigError, match=f"motion.drives.{held}: "):
+        family.parameters_of(moved)

@@ -30,7 +30,7 @@ import pytest
 from flexarm_ros.cli import main
 from flexarm_ros.description.spec import paper_config
 from flexarm_ros.errors import ConfigError
-from flexarm_ros.planner.learned import FEATURES, FORMAT, LEARNED_VERSION, LearnedPlanner
+from flexarm_ros.planner.learned import FORMAT, LEARNED_VERSION, LearnedPlanner
 from flexarm_ros.planner.library import robot_fingerprint
 from flexarm_ros.planner.settings import PRESETS, settings_to_dict
 
@@ -43,17 +43,22 @@ def cfg():
 
 
 def valid_arrays(cfg) -> dict[str, Any]:
-    """The arrays of a valid model file: a linear map (6 monomials of 5 inputs) to the 5
-    decisive values of the paper preset (theta2, n3 = 5)."""
+    """The arrays of a valid model file: a linear map (7 monomials of the paper family's 6
+    inputs) to the 5 decisive values of the paper preset (theta2, n3 = 5)."""
+    from flexarm_ros.model import build_model
+    from flexarm_ros.planner.family import load_family
+
+    model = build_model(cfg)
+    family = load_family(Path(cfg.urdf_source).parent, tuple(model.drive_names))
     settings = replace(PRESETS["paper"], drives=("theta2",))
     meta = {"format": FORMAT, "version": LEARNED_VERSION, "robot": robot_fingerprint(cfg),
             "robot_source": cfg.urdf_source, "n": N, "preset": "paper",
-            "settings": settings_to_dict(settings), "features": list(FEATURES),
-            "report": {"validation_rms_deg": 0.1}}
-    return {"coefficients": np.full((6, 5), 1e-3),
-            "exponents": np.vstack([np.zeros(5), np.eye(5)]).astype(np.int64),
-            "low": np.array([60.0, 40.0, 40.0, 3.0, 0.0]),
-            "high": np.array([120.0, 50.0, 50.0, 4.0, 10.0]), "meta": meta}
+            "settings": settings_to_dict(settings), "family": family.to_dict(),
+            "features": family.feature_names(), "report": {"validation_rms_deg": 0.1}}
+    return {"coefficients": np.full((7, 5), 1e-3),
+            "exponents": np.vstack([np.zeros(6), np.eye(6)]).astype(np.int64),
+            "low": np.array([0.0, 60.0, 40.0, -10.0, 3.0, 0.0]),
+            "high": np.array([0.0, 120.0, 50.0, 10.0, 4.0, 10.0]), "meta": meta}
 
 
 def write_npz(path: Path, arrays: dict[str, Any]) -> Path:
@@ -132,16 +137,17 @@ def bad_files(d: Path, cfg) -> dict[str, tuple[Path, str]]:
     del a["meta"]
     add("no meta", write_npz(d / "no_meta.npz", a), "'meta'")
     for name, key, value, word in [
-        ("coefficients columns", "coefficients", np.zeros((6, 4)), "coefficients: shape"),
+        ("coefficients columns", "coefficients", np.zeros((7, 4)), "coefficients: shape"),
         ("coefficients 1-D", "coefficients", np.zeros(30), "coefficients: shape"),
         ("exponents rows", "exponents", np.zeros((7, 5), dtype=np.int64), "exponents: shape"),
         ("low shape", "low", np.zeros(4), "low: shape"),
         ("nan", "coefficients", np.full((6, 5), np.nan), "coefficients: 30 values are NaN"),
-        ("inf range", "high", np.array([1.0, 1.0, 1.0, np.inf, 1.0]), "high: 1 values are NaN"),
+        ("inf range", "high", np.array([1.0, 1.0, 1.0, np.inf, 1.0, 1.0]),
+         "high: 1 values are NaN"),
         ("negative exponents", "exponents", -np.ones((6, 5), dtype=np.int64), "exponents: range"),
         ("float exponents", "exponents", np.zeros((6, 5)), "exponents: dtype"),
         ("text coefficients", "coefficients", np.full((6, 5), "x"), "coefficients: dtype"),
-        ("low > high", "low", np.full(5, 1e3), "low/high"),
+        ("low > high", "low", np.full(6, 1e3), "low/high"),
     ]:
         a = valid_arrays(cfg)
         a[key] = value
@@ -170,7 +176,7 @@ def hostile(tmp_path_factory, cfg):
 def test_the_valid_model_file_loads(hostile, cfg):
     d, _ = hostile
     model = LearnedPlanner.load(d / "good.npz", cfg)
-    assert model.coefficients.shape == (6, 5) and model.settings.knots == 5
+    assert model.coefficients.shape == (7, 5) and model.settings.knots == 5
 
 
 def test_every_bad_model_file_is_one_config_error_naming_the_file_and_field(hostile, cfg):
@@ -233,8 +239,7 @@ def small_grid(count: int):
     from flexarm_ros.planner.library import parse_grid
 
     ends = [30.0 + 10.0 * i for i in range(count)]
-    return parse_grid({**CHEAP, "grid": {"theta1_end": ends, "theta2_start": [45.0],
-                                         "theta2_end": [46.0], "duration": [2.0]}})
+    return parse_grid({**CHEAP, "grid": paper_grid([0.0], ends, [45.0], [46.0], [2.0], [0.0])})
 
 
 def fake_record(key: str) -> dict[str, Any]:
@@ -244,6 +249,7 @@ def fake_record(key: str) -> dict[str, Any]:
             "theta2_start_deg": 45.0, "theta2_end_deg": 46.0, "duration_s": 2.0,
             "payload_kg": 0.0, "status": "done", "failure": "", "wall_time_s": 0.5,
             "knots_rad": [0.01] * 5, "knot_times_s": [0.4, 0.8, 1.2, 1.6, 2.0],
+            "gauss_newton_hessian": np.eye(5).tolist(),
             "summary": {"objective_before": 2.0, "objective_after": 1.0,
                         "reduction_percent": 50.0, "evaluations": 10, "search_time_s": 0.4,
                         "search_objective": 1.0, "metrics_before": metrics,
@@ -306,7 +312,9 @@ def test_an_append_after_a_torn_line_starts_a_line_of_its_own(tmp_path):
 @pytest.mark.parametrize("line, field", [
     ("[1, 2]", "a JSON list"), ('"text"', "a JSON str"), ("null", "a JSON NoneType"),
     ('{"key": 3}', "key: 3"), ('{"key": "k", "preset": "paper", "failure": ""}', "status"),
-    ('{"key": "k", "preset": "paper", "failure": "", "status": "done"}', "theta1_start_deg"),
+    ('{"key": "k", "preset": "paper", "failure": "", "status": "done"}', "duration_s"),
+    (json.dumps({**fake_record("k"), "theta1_end_deg": "x"}), "theta1_end_deg"),
+    (json.dumps({**fake_record("k"), "gauss_newton_hessian": [[1]]}), "gauss_newton_hessian"),
     (json.dumps({**fake_record("k"), "summary": [1]}), "summary"),
     (json.dumps({**fake_record("k"), "knots_rad": "x"}), "knots_rad"),
 ])
@@ -319,7 +327,7 @@ def test_a_journal_line_that_is_json_but_not_a_record_is_one_line(tmp_path, caps
 
 
 @pytest.mark.parametrize("header, field", [
-    ("[1, 2]", "a JSON list"), ("{not json", "not JSON"), ('{"version": 1}', "'robot'"),
+    ("[1, 2]", "a JSON list"), ("{not json", "not JSON"), ('{"version": 2}', "'family'"),
     (None, "version 99"), ("", "not JSON"),
 ])
 def test_a_bad_library_json_is_one_line(tmp_path, capsys, header, field):
@@ -352,16 +360,24 @@ def test_a_truncated_library_npz_is_rebuilt_from_the_journal_or_refused(tmp_path
 # Grids: the item count bounded before any item is built
 # --------------------------------------------------------------------------------------------
 TEN = [float(v) for v in range(30, 40)]
-RANGES = {"theta1_travel": [60.0, 120.0], "theta2_start": [40.0, 50.0],
-          "theta2_end": [40.0, 50.0], "duration": [3.0, 4.0]}
+RANGES = {"drives": {"theta1": {"start": [0.0, 0.0], "travel": [60.0, 120.0]},
+                     "theta2": {"start": [40.0, 50.0], "end": [40.0, 50.0]}},
+          "duration": [3.0, 4.0]}
+
+
+def paper_grid(theta1_start: list, theta1_end: list, theta2_start: list, theta2_end: list,
+               duration: list, payload: list) -> dict:
+    """A ``grid:`` of the paper arm's family (config/robots/paper_arm/family.yaml), degrees."""
+    return {"drives": {"theta1": {"start": theta1_start, "end": theta1_end},
+                       "theta2": {"start": theta2_start, "end": theta2_end}},
+            "duration": duration, "payload": payload}
 
 
 @pytest.mark.parametrize("content", [
-    pytest.param({"grid": {k: TEN for k in ("theta1_start", "theta1_end", "theta2_start",
-                                            "theta2_end", "duration", "payload")}}, id="1e6"),
+    pytest.param({"grid": paper_grid(TEN, TEN, TEN, TEN, TEN, TEN)}, id="1e6"),
     pytest.param({"sample": {"count": 10**8, **RANGES}}, id="count 1e8"),
-    pytest.param({"grid": {"theta1_end": TEN, "theta2_start": TEN, "theta2_end": TEN,
-                           "duration": TEN, "payload": [0.0, 1.0]}}, id="just over grid"),
+    pytest.param({"grid": paper_grid([0.0], TEN, TEN, TEN, TEN, [0.0, 1.0])},
+                 id="just over grid"),
     pytest.param({"sample": {"count": 10_001, **RANGES}}, id="just over count"),
     pytest.param({"presets": ["paper", "full"], "sample": {"count": 5001, **RANGES}},
                  id="just over presets"),
@@ -455,9 +471,8 @@ def test_a_signalled_batch_shuts_down_the_ray_it_started(tmp_path, sig, code, wo
     import yaml
 
     grid = tmp_path / "g.yaml"
-    grid.write_text(yaml.safe_dump({**CHEAP, "grid": {
-        "theta1_end": [30.0 + 10.0 * i for i in range(12)], "theta2_start": [45.0],
-        "theta2_end": [50.0], "duration": [3.0]}}))
+    grid.write_text(yaml.safe_dump({**CHEAP, "grid": paper_grid(
+        [0.0], [30.0 + 10.0 * i for i in range(12)], [45.0], [50.0], [3.0], [0.0])}))
     journal = tmp_path / "lib" / "items.jsonl"
     rc, err, running = signalled_run(
         ["batch", "--grid", str(grid), "--out", str(tmp_path / "lib"), "--workers", "1"],

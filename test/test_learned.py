@@ -24,13 +24,22 @@ from flexarm_ros.description.spec import Payload, paper_config
 from flexarm_ros.errors import ConfigError
 from flexarm_ros.model import build_model
 from flexarm_ros.planner.batch import run_serial
+from flexarm_ros.planner.family import MotionParameters
 from flexarm_ros.planner.learned import LearnedPlanner, answer, refine, score
-from flexarm_ros.planner.library import MotionParameters, family_motion, item_model, load_grid
+from flexarm_ros.planner.library import item_model, load_grid
 from flexarm_ros.planner.problem import Problem
 
 N = 2
-RANGES = {"theta1_travel": [60.0, 120.0], "theta2_start": [40.0, 50.0],
-          "theta2_end": [40.0, 50.0], "duration": [3.0, 4.0], "payload": [0.0, 10.0]}
+RANGES = {"drives": {"theta1": {"start": [0.0, 0.0], "travel": [60.0, 120.0]},
+                     "theta2": {"start": [40.0, 50.0], "end": [40.0, 50.0]}},
+          "duration": [3.0, 4.0], "payload": [0.0, 10.0]}
+
+
+def paper_motion(travel_deg: float, start2_deg: float, end2_deg: float, tk: float,
+                 payload: float) -> MotionParameters:
+    """A motion of the paper arm's family (config/robots/paper_arm/family.yaml)."""
+    return MotionParameters(("theta1", "theta2"), (0.0, math.radians(start2_deg)),
+                            (math.radians(travel_deg), math.radians(end2_deg)), tk, payload)
 
 
 @pytest.fixture(scope="module")
@@ -57,10 +66,9 @@ def test_predictions_beat_no_correction_on_new_motions(trained):
     rng = np.random.default_rng(11)
     settings = loaded.settings
     for _ in range(3):  # motions inside the trained ranges that are not in the library
-        travel, start2, end2, tk, mass = rng.uniform(loaded.low, loaded.high)
-        p = MotionParameters(0.0, math.radians(travel), math.radians(start2), math.radians(end2),
-                             tk, mass)
-        model, motion = item_model(base, p.payload), family_motion(p)
+        _, travel, start2, travel2, tk, mass = rng.uniform(loaded.low, loaded.high)
+        p = paper_motion(travel, start2, start2 + travel2, tk, mass)
+        model, motion = item_model(base, p.payload), loaded.family.motion(p)
         a = answer(loaded, model, motion, p.payload)
         assert a.warnings == []
         learned, _ = score(model, motion, settings, a.trajectory)
@@ -74,8 +82,8 @@ def test_a_prediction_worse_than_no_correction_is_withheld(trained):
     publishes no correction, the trained one its prediction. Truth: the objective of both
     decision vectors evaluated directly on the compensation problem."""
     base, planner, *_ = trained
-    p = MotionParameters(0.0, math.radians(90), math.radians(45), math.radians(47), 3.5, 5.0)
-    model, motion = item_model(base, p.payload), family_motion(p)
+    p = paper_motion(90.0, 45.0, 47.0, 3.5, 5.0)
+    model, motion = item_model(base, p.payload), planner.family.motion(p)
     wild = np.zeros_like(planner.coefficients)
     wild[0] = math.radians(10.0)  # the constant monomial
     bad = LearnedPlanner(wild, planner.exponents, planner.low, planner.high, planner.meta)
@@ -93,8 +101,8 @@ def test_a_prediction_worse_than_no_correction_is_withheld(trained):
 
 def test_learned_plus_refine_starts_the_optimiser_at_the_prediction(trained):
     base, planner, *_ = trained
-    p = MotionParameters(0.0, math.radians(90), math.radians(45), math.radians(47), 3.5, 5.0)
-    model, motion = item_model(base, p.payload), family_motion(p)
+    p = paper_motion(90.0, 45.0, 47.0, 3.5, 5.0)
+    model, motion = item_model(base, p.payload), planner.family.motion(p)
     result, a = refine(planner, model, motion, p.payload)
     first = result.history[0][1]
     assert first == pytest.approx(Problem(model, motion, planner.settings).objective(a.decision),
@@ -112,7 +120,7 @@ def test_a_model_of_another_robot_or_version_is_refused_with_a_reason(trained, t
     newer = LearnedPlanner(planner.coefficients, planner.exponents, planner.low, planner.high,
                            {**planner.meta, "version": planner.meta["version"] + 1})
     newer.save(tmp_path / "v2.npz")
-    with pytest.raises(ConfigError, match="format version 2, this flexarm reads version 1"):
+    with pytest.raises(ConfigError, match="format version 3, this flexarm reads version 2"):
         LearnedPlanner.load(tmp_path / "v2.npz", base.config)
     run = subprocess.run([sys.executable, "-m", "flexarm_ros.cli", "plan", "--method", "learned",
                           "--model", str(path), "--n", "3", "--out", str(tmp_path / "o")],
@@ -143,3 +151,72 @@ def test_cli_plan_learned_writes_the_trajectory_and_warns_when_extrapolating(tra
         knots, rows[:, 0], np.loadtxt(out / "nominal_trajectory.csv", delimiter=",",
                                       skiprows=1)[:, 2]),
         np.radians(result["decisive_values_deg"]["theta2"]), atol=1e-9)
+
+
+def test_the_gauss_newton_hessian_predicts_the_objective_near_the_optimum(trained):
+    """The metric of the fit (library.gauss_newton_hessian, J^T J by forward sensitivities):
+    the objective simulated at x* +- delta rises by delta^T H delta (the even part of F about
+    x*, so the small gradient left at the search's tolerance cancels). Truth: the compensation
+    problem's objective, simulated."""
+    from flexarm_ros.planner.library import gauss_newton_hessian
+    from flexarm_ros.planner.search import plan
+
+    base, planner, *_ = trained
+    p = paper_motion(90.0, 45.0, 47.0, 3.5, 5.0)
+    model, motion = item_model(base, p.payload), planner.family.motion(p)
+    s = planner.settings
+    result = plan(model, motion, s)
+    x = np.concatenate([result.decisive_values[d] for d in s.drives])
+    H = gauss_newton_hessian(model, motion, s, x)
+    problem = Problem(model, motion, s, rigid=model.rigid)
+    F0 = problem.objective(x)
+    rng = np.random.default_rng(2)
+    for _ in range(2):
+        delta = rng.normal(size=x.size) * math.radians(0.2)
+        rise = 0.5 * (problem.objective(x + delta) + problem.objective(x - delta)) - F0
+        assert rise == pytest.approx(delta @ H @ delta, rel=0.1)
+
+
+def test_the_ur5_library_and_learned_planner_speak_its_joint_names(tmp_path):
+    """Issue 20: the library and the learned planner on another robot, the UR5 with its
+    flexible extension (its family: config/robots/ur5_flexible/family.yaml): the library's
+    columns are named by its URDF joints, a prediction for a motion not in the library,
+    executed again step-converged, beats no correction, and its trajectory passes
+    joint_trajectory_controller's validation for the UR5's joints (test_jtc_rules' oracle)."""
+    from test_jtc_rules import controller_message, execution_from_rest, validate_trajectory_msg
+
+    from flexarm_ros.description.paths import default_config_dir
+    from flexarm_ros.description.spec import load_manipulator
+    from flexarm_ros.planner.learned import train
+    from flexarm_ros.planner.library import read_columns
+
+    robot = default_config_dir() / "robots" / "ur5_flexible"
+    (tmp_path / "grid.yaml").write_text(yaml.safe_dump({
+        "robot": str(robot), "n": 1, "presets": ["full"],
+        "overrides": {"knots": 4, "step": 0.02},
+        "sample": {"count": 8, "seed": 4, "drives": {
+            "shoulder_pan_joint": {"start": [0.0, 0.0], "travel": [40.0, 60.0]},
+            "shoulder_lift_joint": {"start": [-90.0, -90.0], "end": [-80.0, -70.0]},
+            "elbow_joint": {"start": [90.0, 90.0], "end": [70.0, 80.0]}},
+            "duration": [2.5, 3.0], "payload": [0.0, 0.0]}}))
+    run_serial(load_grid(tmp_path / "grid.yaml"), tmp_path / "lib", write=lambda line: None)
+    cols = read_columns(tmp_path / "lib")
+    assert {"shoulder_pan_joint_end_deg", "elbow_joint_start_deg"} <= set(cols)
+    assert not any(k.startswith("theta") for k in cols)
+    base = build_model(load_manipulator(robot / "flexible.yaml").with_payload(None)
+                       .with_flexible(n=1))
+    planner, _ = train(tmp_path / "lib", base, held_out=0.0, evaluate=0)
+    family = planner.family
+    p = MotionParameters(family.varied, (0.0, math.radians(-90.0), math.radians(90.0)),
+                         (math.radians(50.0), math.radians(-75.0), math.radians(75.0)), 2.75)
+    motion = family.motion(p)
+    a = answer(planner, base, motion)
+    assert not a.withheld and a.warnings == []
+    learned, traj = score(base, motion, planner.settings, a.trajectory)
+    nominal, _ = score(base, motion, planner.settings, a.nominal_trajectory)
+    assert learned["objective"] < 0.5 * nominal["objective"]
+    assert list(traj.joint_names) == list(base.drive_names)
+    for interfaces in (["position"], ["position", "velocity", "acceleration"], ["effort"]):
+        msg = controller_message(traj, interfaces)
+        assert validate_trajectory_msg(msg, list(base.drive_names), interfaces) is None
+        assert execution_from_rest(msg) is None

@@ -303,20 +303,23 @@ def test_method_learned_publishes_the_prediction_and_refuses_another_robot(ros_c
     from flexarm_ros.description.spec import paper_config
     from flexarm_ros.model import build_model
     from flexarm_ros.planner.batch import run_serial
+    from flexarm_ros.planner.family import MotionParameters
     from flexarm_ros.planner.learned import answer, train
-    from flexarm_ros.planner.library import MotionParameters, family_motion, load_grid
+    from flexarm_ros.planner.library import load_grid
 
     (tmp_path / "grid.yaml").write_text(yaml.safe_dump({
         "n": N, "presets": ["paper"], "overrides": {"method": "least-squares", "step": 0.01},
-        "sample": {"count": 8, "seed": 5, "theta1_travel": [60.0, 120.0],
-                   "theta2_start": [40.0, 50.0], "theta2_end": [45.0, 55.0],
-                   "duration": [4.0, 6.0]}}))
+        "sample": {"count": 8, "seed": 5, "drives": {
+            "theta1": {"start": [0.0, 0.0], "travel": [60.0, 120.0]},
+            "theta2": {"start": [40.0, 50.0], "end": [45.0, 55.0]}},
+            "duration": [4.0, 6.0], "payload": [0.0, 0.0]}}))
     run_serial(load_grid(tmp_path / "grid.yaml"), tmp_path / "lib", write=lambda line: None)
     model = build_model(paper_config().with_flexible(n=N))
     learned, _ = train(tmp_path / "lib", model, held_out=0.0, evaluate=0)
     path = learned.save(tmp_path / "model.npz")
-    expected = answer(learned, model, family_motion(MotionParameters(
-        0.0, math.radians(90.0), math.radians(45.0), math.radians(50.0), 5.0)))
+    expected = answer(learned, model, learned.family.motion(MotionParameters(
+        ("theta1", "theta2"), (0.0, math.radians(45.0)), (math.radians(90.0), math.radians(50.0)),
+        5.0)))
 
     bags = tmp_path / "bags"
     planner = _planner(ros_context, bags, method="learned", learned_model=str(path))

@@ -5,14 +5,11 @@
 # (~8 s per item on one core). Items whose nominal theta1 breaks the 2 rad/s limit (cycloidal
 # peak 2 travel / t_k) are recorded as failed.
 description: random motions of the paper arm planned with the full preset
+robot: ../robots/paper_arm
 n: 5
 presets: [full]
 sample:
   count: 150
   seed: 14
-  theta1_start: [0.0, 0.0]
-  theta1_travel: [30.0, 180.0]
-  theta2_start: [30.0, 60.0]
-  theta2_end: [30.0, 60.0]
-  duration: [3.0, 8.0]
-  payload: [0.0, 25.0]
+  # the ranges of config/robots/paper_arm/family.yaml: theta1 travel 30-180 deg, theta2
+  # start and end 30-60 deg, t_k 3-8 s, payload 0-25 kg

@@ -4,15 +4,12 @@
 #   flexarm batch --grid config/grids/paper_library.yaml --out ../library
 # Angles in DEGREES, durations in s, payload in kg at P. theta1 ends at start + travel.
 description: 500 random motions of the paper arm for training the learned planner
+robot: ../robots/paper_arm
 n: 5
 presets: [paper]
 overrides: {method: least-squares}
 sample:
   count: 500
   seed: 13
-  theta1_start: [0.0, 0.0]     # the arm is symmetric about the column axis (gravity along it)
-  theta1_travel: [30.0, 180.0]
-  theta2_start: [30.0, 60.0]
-  theta2_end: [30.0, 60.0]
-  duration: [3.0, 8.0]
-  payload: [0.0, 25.0]
+  # the ranges of config/robots/paper_arm/family.yaml: theta1 travel 30-180 deg, theta2
+  # start and end 30-60 deg, t_k 3-8 s, payload 0-25 kg

@@ -81,9 +81,10 @@ def cmd_plan_learned(args: argparse.Namespace) -> int:
     cfg = _model_config(args)
     planner = learned.LearnedPlanner.load(args.model, cfg)
     motion_file = _default_motion(args)
-    motion = load_motion(motion_file)
+    base = build_model(cfg.with_payload(None))
+    motion = load_motion(motion_file, drives=base.drive_names, prismatic=base.prismatic_drives)
     payload = payload_mass(cfg, motion.payload or cfg.payload)
-    model = item_model(build_model(cfg.with_payload(None)), payload)
+    model = item_model(base, payload)
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     cold = learned.answer(planner, model, motion, payload)  # loads the compiled kernels

@@ -74,17 +74,17 @@ class LearnedPlanners:
         """(planner, method, payload kg) for the parameter ``values``, checked against the
         robot and the motion (one of its family); raises ConfigError."""
         from flexarm_ros.planner.learned import answer
-        from flexarm_ros.planner.library import item_model, parameters_of, payload_mass
+        from flexarm_ros.planner.library import item_model, payload_mass
 
         path = values["learned_model"]
         if not path:
             raise ConfigError(f"learned_model: method {values['method']!r} needs a model file "
                               "(flexarm train)")
         payload = payload_mass(cfg, motion.payload or cfg.payload)
-        parameters_of(motion, payload)  # refuse a motion outside the family at request time
         if self._cache is None or self._cache[0] != (path, robot_fingerprint(cfg)):
             self.load(path, cfg)
         planner = self._cache[1]
+        planner.family.parameters_of(motion, payload)  # refuse a motion outside the family now
         if not self._warm:  # one answer now loads the compiled kernels (~0.4 s): requests warm
             answer(planner, item_model(build_model(cfg.with_payload(None)), payload), motion,
                    payload)

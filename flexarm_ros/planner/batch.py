@@ -117,7 +117,7 @@ def run_serial(grid: Grid, out: str | Path, *, write: Callable[[str], None] = _s
     model = build_model(grid.robot)
     progress = Progress(len(todo), write)
     for item in todo:
-        _record(report, lib, plan_item(model, grid.settings, item), progress)
+        _record(report, lib, plan_item(model, grid.settings, grid.family, item), progress)
     report.columns_file = lib.write_columns()
     report.wall_time = time.perf_counter() - start
     return report
@@ -173,9 +173,9 @@ def run_batch(grid: Grid, out: str | Path, *, address: str | None = None,
     pending: dict[Any, LibraryItem] = {}
     try:
         model_ref = ray.put(build_model(grid.robot))  # shipped to the workers once
-        settings_ref = ray.put(grid.settings)
+        settings_ref, family_ref = ray.put(grid.settings), ray.put(grid.family)
         task = ray.remote(num_cpus=1, max_retries=0)(plan_item)
-        pending = {task.remote(model_ref, settings_ref, it): it for it in todo}
+        pending = {task.remote(model_ref, settings_ref, family_ref, it): it for it in todo}
         while pending:
             ready, _ = ray.wait(list(pending), num_returns=1)
             for ref in ready:

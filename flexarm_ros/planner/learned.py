@@ -3,30 +3,34 @@ compensation (eq. 9), trained on a trajectory library (:mod:`flexarm_ros.planner
 the paper's closing proposal ("it can be used for training a neural network which then could be
 used for control problems").
 
-The map. Inputs: the theta1 travel, theta2's start and end angles, the motion time t_k and the
-payload at P (:data:`FEATURES`; theta1's start is not one: gravity is along the column axis, so
-the arm's dynamics do not change with it), scaled to [-1, 1] over the training ranges. Outputs:
-the decision vector of the library's formulation (the decisive values of every corrected drive
-at the knots, rad). The model is ridge regression on the monomials of the scaled inputs up to a
-total degree d, with d and the ridge weight chosen by k-fold cross-validation on the training
-motions: a few lines of numpy, solved in closed form, deterministic, evaluated in microseconds,
-and stored as plain arrays (no pickles) -- a 5-input smooth map sampled by a few hundred
-optimisations needs no network framework.
+The map. Inputs: start and travel of every varied drive of the robot's motion family
+(:mod:`flexarm_ros.planner.family`, by URDF joint name), the motion time t_k and the payload at
+P (:meth:`~flexarm_ros.planner.family.MotionFamily.feature_names`), scaled to [-1, 1] over the
+training ranges (an input the library did not vary, such as a start about the gravity axis, is
+left out). Outputs: the decision vector of the library's formulation (the decisive values of
+every corrected drive at the knots, rad). The model is a polynomial of the scaled inputs fitted
+in the metric of the objective (:mod:`flexarm_ros.planner.regression`: each motion's error
+weighted by the Gauss-Newton Hessian of its optimum, so that the fit minimises the share of the
+optimiser's reduction it loses, not the distance to an x* that wanders where the objective is
+flat), degree and ridge weight chosen by cross-validation of that loss. Not a neural network:
+with 100-300 optimisations (what a library of the full preset costs on a few cores) a closed-form
+fit in the right metric is deterministic, needs no training schedule, evaluates in microseconds
+and is stored as plain arrays; docs/BENCHMARKS.md compares it with the plain fit.
 
 Its limits: it knows one robot (the library's fingerprint: URDF, beams, discretisation,
-integrator), one formulation (the library's preset and settings), the motion family of
-:func:`flexarm_ros.planner.library.family_motion`, and the ranges it was trained on; outside
-them it extrapolates a polynomial (a warning says which input), and ``learned+refine`` (the
-optimiser started from the prediction) is the safe choice. See docs/planner.md.
+integrator), one formulation (the library's preset and settings), one motion family and the
+ranges it was trained on; outside them it extrapolates a polynomial (a warning says which
+input), and :func:`answer`'s self-check (two simulations) withholds a prediction that scores
+worse than no correction; ``learned+refine`` (the optimiser started from the prediction) is the
+safe choice. See docs/planner.md.
 """
 
 from __future__ import annotations
 
-import itertools
 import json
 import math
 import time
-from collections.abc import Callable, Sequence
+from collections.abc import Callable
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
@@ -38,60 +42,21 @@ from flexarm_ros.description.motion import Motion
 from flexarm_ros.description.spec import ManipulatorConfig
 from flexarm_ros.errors import ConfigError
 from flexarm_ros.model.rfe import RfeModel
+from flexarm_ros.planner.family import MotionFamily, MotionParameters, family_from_dict
 from flexarm_ros.planner.files import read_npz
-from flexarm_ros.planner.library import (
-    Library,
-    MotionParameters,
-    family_motion,
-    item_model,
-    read_columns,
-    robot_fingerprint,
-)
+from flexarm_ros.planner.library import Library, item_model, read_columns, robot_fingerprint
+from flexarm_ros.planner.library_format import parameter_columns
 from flexarm_ros.planner.problem import Problem, step_converged
+from flexarm_ros.planner.regression import design, select
 from flexarm_ros.planner.search import INITIAL_SIMPLEX_STEP, PlanResult, plan
 from flexarm_ros.planner.settings import PlanSettings, settings_from_dict, settings_to_dict
 from flexarm_ros.trajectory import JointTrajectory
 
-LEARNED_VERSION = 1
-"""Format version of a learned-planner file; another version is refused."""
+LEARNED_VERSION = 2
+"""Format version of a learned-planner file; another version is refused. Version 2: the inputs
+are the family's (``meta.features``, ``meta.family``)."""
 
 FORMAT = "flexarm learned planner"
-FEATURES = ("theta1_travel_deg", "theta2_start_deg", "theta2_end_deg", "duration_s", "payload_kg")
-"""The regression's inputs, in the units of the library's columns."""
-
-DEGREES = (1, 2, 3, 4)
-RIDGE = (1e-8, 1e-6, 1e-4, 1e-2)
-
-
-def features(p: MotionParameters) -> np.ndarray:
-    """The inputs :data:`FEATURES` of one motion."""
-    d = p.degrees()
-    return np.array([d["theta1_end_deg"] - d["theta1_start_deg"], d["theta2_start_deg"],
-                     d["theta2_end_deg"], d["duration_s"], d["payload_kg"]])
-
-
-def _monomials(dim: int, degree: int) -> np.ndarray:
-    """Exponents (P, dim) of every monomial of total degree <= ``degree``, the constant first."""
-    rows = [e for total in range(degree + 1)
-            for e in itertools.product(range(total + 1), repeat=dim) if sum(e) == total]
-    return np.array(rows, dtype=np.int64)
-
-
-def _design(z: np.ndarray, exponents: np.ndarray) -> np.ndarray:
-    """The monomials of the scaled inputs z (N, dim): (N, P)."""
-    return np.prod(z[:, None, :] ** exponents[None, :, :], axis=2)
-
-
-def _ridge(A: np.ndarray, Y: np.ndarray, lam: float) -> np.ndarray:
-    """argmin |A W - Y|^2 + lam |W[1:]|^2 (the constant term unpenalised), by the normal
-    equations scaled to unit column norms."""
-    scale = np.linalg.norm(A, axis=0)
-    scale[scale == 0] = 1.0
-    As = A / scale
-    penalty = lam * np.eye(A.shape[1]) * len(A)
-    penalty[0, 0] = 0.0
-    W = np.linalg.solve(As.T @ As + penalty, As.T @ Y)
-    return W / scale[:, None]
 
 
 @dataclass
@@ -100,10 +65,15 @@ class LearnedPlanner:
     format, version, robot fingerprint and source, preset, settings, training report)."""
 
     coefficients: np.ndarray  # (P, outputs)
-    exponents: np.ndarray  # (P, len(FEATURES))
-    low: np.ndarray  # training ranges of the FEATURES
+    exponents: np.ndarray  # (P, inputs)
+    low: np.ndarray  # training ranges of the inputs (meta["features"])
     high: np.ndarray
     meta: dict[str, Any] = field(default_factory=dict)
+
+    @property
+    def family(self) -> MotionFamily:
+        """The motion family the library was planned for (what a prediction is for)."""
+        return family_from_dict(self.meta["family"], "--model: meta.family")
 
     @property
     def settings(self) -> PlanSettings:
@@ -119,20 +89,20 @@ class LearnedPlanner:
         return np.where(varied, z, 0.0)
 
     def predict_features(self, X: np.ndarray) -> np.ndarray:
-        """Decision vectors (N, outputs) for the inputs X (N, len(FEATURES))."""
-        return _design(self.scaled(X), self.exponents) @ self.coefficients
+        """Decision vectors (N, outputs) for the inputs X (N, inputs)."""
+        return design(self.scaled(X), self.exponents) @ self.coefficients
 
     def predict(self, p: MotionParameters) -> np.ndarray:
         """The decision vector (rad) for one motion."""
-        return self.predict_features(features(p))[0]
+        return self.predict_features(p.features())[0]
 
     def extrapolation(self, p: MotionParameters) -> list[str]:
         """One message per input outside the training range (empty inside)."""
-        x = features(p)
+        x = p.features()
         tol = 1e-9 * np.maximum(1.0, np.abs(self.high))
         return [f"{name} = {v:g} outside the training range [{lo:g}, {hi:g}]"
-                for name, v, lo, hi in zip(FEATURES, x, self.low, self.high)
-                if v < lo - tol[FEATURES.index(name)] or v > hi + tol[FEATURES.index(name)]]
+                for name, v, lo, hi, t in zip(self.meta["features"], x, self.low, self.high, tol)
+                if v < lo - t or v > hi + t]
 
     def save(self, path: str | Path) -> Path:
         """Write the model as a numpy ``.npz`` (plain arrays and a JSON ``meta``; no pickles)."""
@@ -170,7 +140,7 @@ MAX_MODEL_BYTES = 4 * 2**20
 outputs is 126 x 60 coefficients, about 60 kB."""
 
 MAX_EXPONENT = 16
-"""Largest exponent of a monomial in a model file (:data:`DEGREES` go to 4)."""
+"""Largest exponent of a monomial in a model file (the degrees tried go to 4)."""
 
 _ARRAYS = {"coefficients": 2, "exponents": 2, "low": 1, "high": 1, "meta": 0}
 
@@ -180,8 +150,9 @@ def checked_model(arrays: dict[str, np.ndarray], where: str) -> LearnedPlanner:
     arrays present with their dimensions, ``meta`` a JSON object of this format and version
     with ``settings`` that are a valid formulation, a ``robot`` and a ``preset``; finite float
     coefficients (P, outputs) with outputs = corrected drives x knots of those settings;
-    integer exponents (P, len(FEATURES)) in [0, :data:`MAX_EXPONENT`]; finite ranges
-    low <= high of len(FEATURES). Raises one :class:`ConfigError` line naming the field."""
+    integer exponents (P, inputs) in [0, :data:`MAX_EXPONENT`]; finite ranges low <= high of
+    the inputs (``meta.features``, as many as the family's). Raises one :class:`ConfigError`
+    line naming the field."""
     retrain = "retrain it with flexarm train"
     for name, ndim in _ARRAYS.items():
         if name not in arrays:
@@ -206,7 +177,7 @@ def checked_model(arrays: dict[str, np.ndarray], where: str) -> LearnedPlanner:
     if exponents.size and not 0 <= exponents.min() <= exponents.max() <= MAX_EXPONENT:
         raise ConfigError(f"{where}: exponents: range [{exponents.min()}, {exponents.max()}], "
                           f"must be in [0, {MAX_EXPONENT}]; {retrain}")
-    dim = len(FEATURES)
+    dim = len(meta["features"])
     for name, a, shape in (("exponents", exponents, (len(coefficients), dim)),
                            ("coefficients", coefficients, (len(exponents), outputs)),
                            ("low", low, (dim,)), ("high", high, (dim,))):
@@ -245,6 +216,12 @@ def _checked_meta(array: np.ndarray, where: str) -> dict[str, Any]:
         if not isinstance(meta.get(name), str):
             raise ConfigError(f"{where}: meta.{name}: {shown(meta.get(name))}, expected a "
                               "string; retrain it with flexarm train")
+    family = family_from_dict(meta.get("family") if isinstance(meta.get("family"), dict)
+                              else {}, f"{where}: meta.family")
+    if meta.get("features") != family.feature_names():
+        raise ConfigError(f"{where}: meta.features: {shown(meta.get('features'))}, expected "
+                          f"{family.feature_names()} (its family's); retrain it with flexarm "
+                          "train")
     if not isinstance(meta.get("settings"), dict):
         raise ConfigError(f"{where}: meta.settings: {shown(meta.get('settings'))}, expected an "
                           "object (the library's settings); retrain it with flexarm train")
@@ -264,38 +241,22 @@ def _checked_meta(array: np.ndarray, where: str) -> dict[str, Any]:
     return meta
 
 
-def fit(X: np.ndarray, Y: np.ndarray, *, folds: int = 5, seed: int = 0,
-        degrees: Sequence[int] = DEGREES, ridges: Sequence[float] = RIDGE,
-        ) -> tuple[LearnedPlanner, dict[str, Any]]:
-    """Fit the ridge polynomial to inputs X (N, len(FEATURES)) and decision vectors Y (N, m):
-    the degree and ridge weight with the least ``folds``-fold cross-validated RMS error, then
-    refitted on all of X. Returns the model and {degree, ridge, cv_rms_rad}."""
+def fit(X: np.ndarray, Y: np.ndarray, H: np.ndarray | None = None, *, folds: int = 5,
+        seed: int = 0, **choices: Any) -> tuple[LearnedPlanner, dict[str, Any]]:
+    """Fit the polynomial to inputs X (N, inputs) and decision vectors Y (N, m), in the metric
+    H (N, m, m; each motion's Gauss-Newton Hessian over its optimiser's reduction, None: plain
+    least squares): degree and ridge weight of least ``folds``-fold cross-validated loss
+    (:func:`flexarm_ros.planner.regression.select`; ``choices``: its ``degrees``/``ridges``),
+    then refitted on all of X. Returns the model and {degree, ridge, cv_loss, cv_loss_max,
+    fit_rms_rad (on the training motions)}."""
     low, high = X.min(axis=0), X.max(axis=0)
-    model = LearnedPlanner(np.zeros((1, Y.shape[1])), _monomials(X.shape[1], 0), low, high)
+    model = LearnedPlanner(np.zeros((1, Y.shape[1])), np.zeros((1, X.shape[1]), np.int64),
+                           low, high)
     Z = model.scaled(X)
-    order = np.random.default_rng(seed).permutation(len(X))
-    parts = np.array_split(order, max(2, min(folds, len(X))))
-    best: tuple[float, int, float] | None = None
-    for d in degrees:
-        E = _monomials(X.shape[1], d)
-        A = _design(Z, E)
-        if A.shape[1] >= len(X) * (1 - 1 / len(parts)):
-            continue  # as many terms as a fold's motions: nothing left to validate
-        for lam in ridges:
-            sq = 0.0
-            for k, test in enumerate(parts):
-                train = np.concatenate([q for j, q in enumerate(parts) if j != k])
-                W = _ridge(A[train], Y[train], lam)
-                sq += float(np.sum((A[test] @ W - Y[test]) ** 2))
-            rms = math.sqrt(sq / Y.size)
-            if best is None or rms < best[0]:
-                best = (rms, d, lam)
-    if best is None:
-        raise ConfigError(f"train: {len(X)} motions are too few to fit even a linear map")
-    rms, d, lam = best
-    E = _monomials(X.shape[1], d)
-    model.exponents, model.coefficients = E, _ridge(_design(Z, E), Y, lam)
-    return model, {"degree": d, "ridge": lam, "cv_rms_rad": rms}
+    E, W, info = select(Z, Y, H, high > low, folds=folds, seed=seed, **choices)
+    model.exponents, model.coefficients = E, W
+    info["fit_rms_rad"] = float(np.sqrt(np.mean((design(Z, E) @ W - Y) ** 2)))
+    return model, info
 
 
 @dataclass
@@ -342,10 +303,8 @@ def answer(planner: LearnedPlanner, model: RfeModel, motion: Motion, payload: fl
     ``check``: the prediction is simulated against no correction (:func:`self_check`, two
     simulations on the search's grid) and withheld, with a warning, when it scores worse: a
     learned plan is never worse than none there."""
-    from flexarm_ros.planner.library import parameters_of
-
     start = time.perf_counter()
-    p = parameters_of(motion, payload)
+    p = planner.family.parameters_of(motion, payload)
     x = planner.predict(p)
     s = planner.settings
     warnings = planner.extrapolation(p)
@@ -407,14 +366,14 @@ class TrainReport:
     held_out: int
     degree: int
     ridge: float
-    cv_rms_deg: float
+    cv_loss: float  # cross-validated mean share of the optimiser's reduction lost (predicted)
     validation_rms_deg: float
     evaluated: list[dict[str, float]] = field(default_factory=list)
     held_out_rows: list[int] = field(default_factory=list)  # rows of the library's columns
 
     def summary(self) -> dict[str, Any]:
         out: dict[str, Any] = {k: getattr(self, k) for k in (
-            "train", "held_out", "degree", "ridge", "cv_rms_deg", "validation_rms_deg")}
+            "train", "held_out", "degree", "ridge", "cv_loss", "validation_rms_deg")}
         if self.evaluated:
             F0 = np.array([e["objective_nominal"] for e in self.evaluated])
             Fo = np.array([e["objective_optimiser"] for e in self.evaluated])
@@ -435,8 +394,8 @@ class TrainReport:
     def lines(self) -> list[str]:
         s = self.summary()
         out = [f"trained on {s['train']} motions (degree {s['degree']}, ridge {s['ridge']:g}; "
-               f"cross-validated RMS {s['cv_rms_deg']:.4f} deg); {s['held_out']} held out: "
-               f"RMS error of the decisive values {s['validation_rms_deg']:.4f} deg"]
+               f"cross-validated loss {s['cv_loss']:.4g}); {s['held_out']} held out: RMS error "
+               f"of the decisive values {s['validation_rms_deg']:.4f} deg"]
         if self.evaluated:
             out.append(
                 f"held-out motions re-simulated (step-converged): {s['evaluated']}; objective "
@@ -468,60 +427,79 @@ def library_data(path: str | Path, preset: str | None = None,
     return cols, rows, preset, header
 
 
-def _inputs(cols: dict[str, np.ndarray], rows: np.ndarray) -> np.ndarray:
-    return np.column_stack([cols["theta1_end_deg"][rows] - cols["theta1_start_deg"][rows],
-                            cols["theta2_start_deg"][rows], cols["theta2_end_deg"][rows],
-                            cols["duration_s"][rows], cols["payload_kg"][rows]])
+def _inputs(cols: dict[str, np.ndarray], rows: np.ndarray, family: MotionFamily) -> np.ndarray:
+    """The regression's inputs of the library's ``rows`` (the family's feature order)."""
+    out = []
+    for d in family.varied:
+        start, end = (cols[k][rows] for k in parameter_columns([d]))
+        out += [start, end - start]
+    return np.column_stack(out + [cols["duration_s"][rows], cols["payload_kg"][rows]])
 
 
-def parameters_at(cols: dict[str, np.ndarray], i: int) -> MotionParameters:
+def parameters_at(cols: dict[str, np.ndarray], i: int, family: MotionFamily) -> MotionParameters:
     """The motion parameters of row ``i`` of a library's columns."""
-    return MotionParameters(*(math.radians(float(cols[k][i])) for k in (
-        "theta1_start_deg", "theta1_end_deg", "theta2_start_deg", "theta2_end_deg")),
-        float(cols["duration_s"][i]), float(cols["payload_kg"][i]))
+    values = [math.radians(float(cols[k][i])) for k in parameter_columns(list(family.varied))]
+    return MotionParameters(family.varied, tuple(values[0::2]), tuple(values[1::2]),
+                            float(cols["duration_s"][i]), float(cols["payload_kg"][i]))
+
+
+def hessian_metric(cols: dict[str, np.ndarray], idx: np.ndarray, width: int) -> np.ndarray | None:
+    """Each row's Gauss-Newton Hessian over its optimiser's reduction F0 - F* (step-converged;
+    the metric of :mod:`flexarm_ros.planner.regression`); None if any row has none."""
+    H = cols["gauss_newton_hessian"][idx, :width, :width]
+    gain = cols["objective_before"][idx] - cols["objective_after"][idx]
+    if not np.all(np.isfinite(H)) or np.any(gain <= 0):
+        return None
+    H = 0.5 * (H + np.swapaxes(H, 1, 2))
+    return H / gain[:, None, None]
 
 
 def train(path: str | Path, base: RfeModel, *, preset: str | None = None,
           held_out: float = 0.2, evaluate: int | None = None, seed: int = 0,
-          progress: Callable[[str], None] | None = None) -> tuple[LearnedPlanner, TrainReport]:
+          weighted: bool = True, progress: Callable[[str], None] | None = None,
+          ) -> tuple[LearnedPlanner, TrainReport]:
     """Train on a library of ``base``'s robot: a ``held_out`` fraction of its planned motions
     (seeded) is kept out of the fit; on them the report gives the RMS error of the decisive
     values and, for up to ``evaluate`` of them (None: all), the objective the prediction reaches
     when its trajectory is executed (re-simulated, step-converged) next to the optimiser's and
-    no correction's (the library's, scored the same way)."""
+    no correction's (the library's, scored the same way). ``weighted``: the fit in the metric of
+    the objective (each item's Gauss-Newton Hessian); False, or a library without them, plain
+    least squares."""
     cols, rows, preset, header = library_data(path, preset)
     if header["robot"] != robot_fingerprint(base.config):
         raise ConfigError(f"library {path}: planned for robot {header['robot']}, this robot is "
                           f"{robot_fingerprint(base.config)}; train with its --robot and --n")
+    family = family_from_dict(header["family"], f"library {path}: library.json family")
     idx = np.flatnonzero(rows)
     width = int(np.max(np.sum(np.isfinite(cols["knots_rad"][idx]), axis=1)))
-    X, Y = _inputs(cols, rows), cols["knots_rad"][idx, :width]
+    X, Y = _inputs(cols, rows, family), cols["knots_rad"][idx, :width]
+    H = hessian_metric(cols, idx, width) if weighted else None
     order = np.random.default_rng(seed).permutation(len(idx))
     n_out = int(round(held_out * len(idx)))
     if len(idx) - n_out < 2 or (held_out > 0 and n_out < 1):
         raise ConfigError(f"library {path}: {len(idx)} planned motions of preset {preset!r} are "
                           "too few to train and hold some out")
     test, fit_rows = order[:n_out], order[n_out:]
-    planner, info = fit(X[fit_rows], Y[fit_rows], seed=seed)
+    planner, info = fit(X[fit_rows], Y[fit_rows], None if H is None else H[fit_rows], seed=seed)
     settings = settings_from_dict(header["settings"][preset])
     planner.meta = {"format": FORMAT, "version": LEARNED_VERSION, "robot": header["robot"],
                     "robot_source": header.get("robot_source"), "n": base.config.flexible.n,
                     "preset": preset, "settings": header["settings"][preset],
-                    "features": list(FEATURES), "library": str(path),
+                    "family": header["family"], "features": family.feature_names(),
+                    "library": str(path), "metric": "hessian" if H is not None else "plain",
                     "outputs": [f"{d}[{j}]" for d in settings.drives for j in range(settings.knots)]}
     pred = planner.predict_features(X[test]) if n_out else np.zeros((0, width))
-    report = TrainReport(len(fit_rows), n_out, info["degree"], info["ridge"],
-                         math.degrees(info["cv_rms_rad"]),
+    report = TrainReport(len(fit_rows), n_out, info["degree"], info["ridge"], info["cv_loss"],
                          math.degrees(float(np.sqrt(np.mean((pred - Y[test]) ** 2))))
                          if n_out else float("nan"), held_out_rows=idx[test].tolist())
     for j, k in enumerate(test[:evaluate] if evaluate is not None else test):
         i = idx[k]
-        p = parameters_at(cols, i)
-        model = item_model(base, p.payload)
-        problem = Problem(model, family_motion(p), settings, rigid=model.rigid)
-        F_pred, F_none = problem.objective(pred[j]), problem.objective(np.zeros(problem.size))
-        withheld = F_pred > F_none  # as answer() publishes it (self_check)
-        m, _ = score(model, family_motion(p), settings,
+        p = parameters_at(cols, i, family)
+        model, motion = item_model(base, p.payload), family.motion(p)
+        F_pred, F_none = self_check(model, motion, settings, pred[j])
+        withheld = F_pred > F_none  # as answer() publishes it
+        problem = Problem(model, motion, settings, rigid=model.rigid)
+        m, _ = score(model, motion, settings,
                      problem.trajectory(np.zeros_like(pred[j]) if withheld else pred[j]))
         report.evaluated.append({"objective_nominal": float(cols["objective_before"][i]),
                                  "objective_optimiser": float(cols["objective_after"][i]),

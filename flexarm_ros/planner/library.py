@@ -1,15 +1,17 @@
-"""A trajectory library: many compensation problems (eqs. 7-9) of the paper arm's motion family,
+"""A trajectory library: many compensation problems (eqs. 7-9) of a robot's motion family,
 planned once and stored for reuse and for training the learned planner (the paper's conclusion:
 the optimisation is too slow for control, but can train a network that is fast enough).
 
 ROS-free and Ray-free: a *grid* (``GRID.yaml``, :func:`load_grid`) lists the items; one item is
-a motion of the family of section 2 (:func:`family_motion`: cycloidal theta1 and theta2 over the
-motion time t_k, theta3 = 0, the wrist as in ``config/motions/paper_90.yaml``) with a payload at
-P and a planner preset; :func:`plan_item` plans it with :func:`flexarm_ros.planner.plan` and
-returns the record to store or the reason it failed. :class:`Library` is the directory on disk:
+a motion of the robot's family (:mod:`flexarm_ros.planner.family`, declared as data in
+``config/robots/<robot>/family.yaml``: for the paper arm cycloidal theta1 and theta2 over the
+motion time t_k as in section 2) with a payload at P and a planner preset; :func:`plan_item`
+plans it with :func:`flexarm_ros.planner.plan` and returns the record to store or the reason it
+failed. :class:`Library` is the directory on disk:
 
-* ``library.json``: what the library is (robot fingerprint, the settings of every preset, the
-  format version); a directory of another robot or other settings is refused;
+* ``library.json``: what the library is (robot fingerprint, motion family, the settings of
+  every preset, the format version); a directory of another robot, family or settings is
+  refused;
 * ``items.jsonl``: the journal, one JSON record per finished item, appended and flushed to disk
   as each finishes (a killed run loses at most the items in flight; a torn last line is ignored);
 * ``trajectories/<key>.csv``: the published trajectory of each planned item (written before
@@ -31,17 +33,24 @@ import os
 import time
 from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass, field, replace
-from functools import lru_cache
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 from flexarm_ros.description.fields import Fields, finite_number, read_yaml
-from flexarm_ros.description.motion import Motion, load_motion
+from flexarm_ros.description.motion import Motion
 from flexarm_ros.description.spec import ManipulatorConfig, Payload
 from flexarm_ros.errors import ConfigError
 from flexarm_ros.model.rfe import RfeModel
+from flexarm_ros.planner.family import (
+    MotionFamily,
+    MotionParameters,
+    drive_ranges,
+    family_from_dict,
+    load_family,
+    sample,
+)
 from flexarm_ros.planner.files import read_npz
 from flexarm_ros.planner.library_format import (
     LIBRARY_FORMAT,
@@ -63,9 +72,6 @@ from flexarm_ros.planner.settings import (
 )
 from flexarm_ros.trajectory import JointTrajectory, validate
 
-PARAMETERS = ("theta1_start", "theta1_end", "theta2_start", "theta2_end", "duration", "payload")
-"""The motion parameters of one item (angles in rad, duration t_k in s, payload in kg at P)."""
-
 MAX_GRID_ITEMS = 10_000
 """Most items (motions x presets) one grid may have, checked before any item is built: the
 benchmark library has 500; 10 000 items are hours to days of planning. A larger library is
@@ -78,27 +84,6 @@ OVERRIDES = ("method", "knots", "max_evaluations", "tolerance", "step", "sample_
              "max_velocity", "max_acceleration")
 """What a grid may override for every preset: PlanSettings fields, and uniform drive limits
 (rad/s, rad/s^2) that the published trajectory must keep."""
-
-
-@dataclass(frozen=True)
-class MotionParameters:
-    """One motion of the family (:func:`family_motion`): theta1 and theta2 from ``*_start`` to
-    ``*_end`` (rad, cycloidal over t_k = ``duration`` s) carrying ``payload`` kg at P."""
-
-    theta1_start: float
-    theta1_end: float
-    theta2_start: float
-    theta2_end: float
-    duration: float
-    payload: float = 0.0
-
-    def degrees(self) -> dict[str, float]:
-        """The parameters as in a grid file: angles in degrees (``*_deg``), t_k in s, kg."""
-        return {"theta1_start_deg": math.degrees(self.theta1_start),
-                "theta1_end_deg": math.degrees(self.theta1_end),
-                "theta2_start_deg": math.degrees(self.theta2_start),
-                "theta2_end_deg": math.degrees(self.theta2_end),
-                "duration_s": self.duration, "payload_kg": self.payload}
 
 
 @dataclass(frozen=True)
@@ -117,71 +102,38 @@ class Grid:
     robot: ManipulatorConfig
     settings: dict[str, PlanSettings]
     items: tuple[LibraryItem, ...]
+    family: MotionFamily
     source: str = "<grid>"
 
 
 # --------------------------------------------------------------------------------------------
 # The motion family and the robot
 # --------------------------------------------------------------------------------------------
-@lru_cache(maxsize=1)
-def _paper_motion() -> Motion:
-    return load_motion()  # config/motions/paper_90.yaml: the one source of the paper's motion
-
-
-def family_motion(p: MotionParameters) -> Motion:
-    """The paper's motion (section 2, ``paper_90.yaml``: cycloidal theta1 and theta2, fig. 4)
-    with its start and end angles and its motion time t_k replaced by ``p``'s (simulated time
-    = t_k). The payload is not part of the motion: :func:`item_model` puts it on the model."""
-    base = _paper_motion()
-    drives = dict(base.drives)
-    for name, start, end in (("theta1", p.theta1_start, p.theta1_end),
-                             ("theta2", p.theta2_start, p.theta2_end)):
-        drives[name] = replace(drives[name], start=float(start), end=float(end), t0=0.0,
-                               duration=float(p.duration))
-    return replace(base, duration=float(p.duration), simulated_time=float(p.duration),
-                   drives=drives, payload=None)
-
-
-def parameters_of(motion: Motion, payload: float = 0.0) -> MotionParameters:
-    """The inverse of :func:`family_motion`: the parameters of ``motion`` if it is one of the
-    family, else :class:`ConfigError` naming the drive that is not."""
-    params = MotionParameters(
-        motion.drives["theta1"].start, motion.drives["theta1"].end or 0.0,
-        motion.drives["theta2"].start, motion.drives["theta2"].end or 0.0,
-        motion.duration, payload)
-    expected = family_motion(params)
-    for name, spec in motion.drives.items():
-        if spec != expected.drives.get(name):
-            raise ConfigError(
-                f"motion.drives.{name}: {spec.law} from {math.degrees(spec.start):g} deg is not of "
-                "the learned planner's family (cycloidal theta1/theta2 from t = 0 over the motion "
-                "time, theta3 = 0, the wrist at (0, 135, 0) deg); plan it with --method "
-                "least-squares")
-    return params
+def payload_at_p(cfg: ManipulatorConfig, mass: float) -> Payload:
+    """A point mass of ``mass`` kg at the end point P (its frame, at its offset)."""
+    if cfg.end_point is None or not cfg.end_point.frame:
+        raise ConfigError("payload: the robot has no end point P to carry it (end_point)")
+    return Payload(frame=cfg.end_point.frame, mass=float(mass),
+                   com=tuple(float(v) for v in cfg.end_point.offset))
 
 
 def payload_mass(cfg: ManipulatorConfig, payload: Payload | None) -> float:
     """The payload as a point mass at P (kg), the only kind the family carries; 0 for none."""
     if payload is None:
         return 0.0
-    frame = cfg.end_point.frame if cfg.end_point else None
-    if (payload.frame != frame or any(payload.com)
-            or any(any(row) for row in payload.inertia)):
-        raise ConfigError(f"payload: a point mass at P (frame {frame!r}, com 0, inertia 0) is "
-                          f"what the library and the learned planner know; got {payload!r}")
+    if payload != payload_at_p(cfg, payload.mass):
+        raise ConfigError(f"payload: a point mass at P ({payload_at_p(cfg, 0.0)!r} with a mass) "
+                          f"is what the library and the learned planner know; got {payload!r}")
     return float(payload.mass)
 
 
 def item_model(base: RfeModel, payload: float) -> RfeModel:
-    """``base`` carrying a point mass of ``payload`` kg at P (the base itself for 0): the
-    model's payload variant, built once per payload."""
+    """``base`` (built without a payload, :func:`parse_grid`) carrying a point mass of
+    ``payload`` kg at P (the base itself for 0): the model's payload variant, built once per
+    payload."""
     if payload == 0.0:
         return base
-    cfg = base.config
-    frame = cfg.end_point.frame if cfg.end_point else None
-    if frame is None:
-        raise ConfigError("payload: the robot has no end point P to carry it (end_point)")
-    return base.with_payload(Payload(frame=frame, mass=float(payload)))
+    return base.with_payload(payload_at_p(base.config, payload))
 
 
 def robot_fingerprint(cfg: ManipulatorConfig) -> str:
@@ -199,7 +151,7 @@ def settings_hash(settings: PlanSettings) -> str:
 def item_key(p: MotionParameters, preset: str, settings: PlanSettings, robot: str) -> str:
     """The identity of an item: a hash of its parameters (rounded to 1e-9), its preset's
     settings and the robot fingerprint."""
-    data = {"parameters": [round(float(getattr(p, k)), 9) for k in PARAMETERS],
+    data = {"parameters": [round(float(v), 9) for v in p.values()],
             "preset": preset, "settings": settings_hash(settings), "robot": robot}
     return hashlib.sha256(json.dumps(data, sort_keys=True).encode()).hexdigest()[:16]
 
@@ -207,7 +159,7 @@ def item_key(p: MotionParameters, preset: str, settings: PlanSettings, robot: st
 # --------------------------------------------------------------------------------------------
 # Grid files
 # --------------------------------------------------------------------------------------------
-def _degree_list(f: Fields, key: str, default: Sequence[float] | None = None) -> list[float]:
+def _values(f: Fields, key: str, default: Sequence[float] | None = None) -> list[float]:
     where = f"{f.path}.{key}"
     values = f.data.get(key, default)
     if values is None:
@@ -217,17 +169,6 @@ def _degree_list(f: Fields, key: str, default: Sequence[float] | None = None) ->
     if not values:
         raise ConfigError(f"{where}: empty; give at least one value")
     return [finite_number(v, f"{where}.{i}") for i, v in enumerate(values)]
-
-
-def _range(f: Fields, key: str, default: tuple[float, float] | None = None) -> tuple[float, float]:
-    where = f"{f.path}.{key}"
-    values = f.data.get(key, list(default) if default is not None else None)
-    if not isinstance(values, list) or len(values) != 2:
-        raise ConfigError(f"{where}: {values!r} must be a range [low, high]")
-    low, high = (finite_number(values[i], f"{where}.{i}") for i in (0, 1))
-    if high < low:
-        raise ConfigError(f"{where}: {values!r} must have low <= high")
-    return low, high
 
 
 def _check(p: MotionParameters, where: str) -> MotionParameters:
@@ -246,55 +187,64 @@ def _bounded(motions: int, presets: int, where: str, what: str) -> None:
                           "of fewer items, each with its own --out")
 
 
-def _grid_motions(data: Any, where: str, presets: int = 1) -> list[MotionParameters]:
-    """The Cartesian product of the listed values (degrees, s, kg), at most
-    :data:`MAX_GRID_ITEMS` items with ``presets`` presets (counted before any is built)."""
-    f = Fields(data, where, ("theta1_start", "theta1_end", "theta2_start", "theta2_end",
-                              "duration", "payload"))
-    sizes = [len(v) if isinstance(v, list) else 1 for v in f.data.values()]
-    _bounded(math.prod(sizes), presets, where, " x ".join(map(str, sizes)) + " values")
-    lists = [_degree_list(f, "theta1_start", [0.0]), _degree_list(f, "theta1_end"),
-             _degree_list(f, "theta2_start"), _degree_list(f, "theta2_end"),
-             _degree_list(f, "duration"), _degree_list(f, "payload", [0.0])]
-    return [_check(MotionParameters(math.radians(a), math.radians(b), math.radians(c),
-                                    math.radians(d), t, m), where)
-            for a, b, c, d, t, m in itertools.product(*lists)]
+def _grid_motions(data: Any, where: str, family: MotionFamily, presets: int = 1,
+                  ) -> list[MotionParameters]:
+    """The Cartesian product of the listed values: ``drives: {NAME: {start: [...], end:
+    [...]}}`` for every varied drive of ``family`` (degrees), ``duration`` (s), ``payload`` (kg);
+    at most :data:`MAX_GRID_ITEMS` items with ``presets`` presets (counted before building)."""
+    f = Fields(data, where, ("drives", "duration", "payload"))
+    given = f.data.get("drives")
+    if not isinstance(given, dict) or sorted(given) != sorted(family.varied):
+        raise ConfigError(f"{where}.drives: give start and end lists (degrees) for each of the "
+                          f"family's varied drives {list(family.varied)}")
+    lists = []
+    for d in family.varied:
+        g = Fields(given[d], f"{where}.drives.{d}", ("start", "end"))
+        lists += [[math.radians(v) for v in _values(g, "start")],
+                  [math.radians(v) for v in _values(g, "end")]]
+    lists += [_values(f, "duration"), _values(f, "payload", [0.0])]
+    _bounded(math.prod(map(len, lists)), presets, where,
+             " x ".join(str(len(v)) for v in lists) + " values")
+    k = len(family.varied)
+    return [_check(MotionParameters(family.varied, tuple(c[0:2 * k:2]), tuple(c[1:2 * k:2]),
+                                    c[-2], c[-1]), where)
+            for c in itertools.product(*lists)]
 
 
-def _sampled_motions(data: Any, where: str, presets: int = 1) -> list[MotionParameters]:
-    """``count`` motions drawn uniformly (seeded) from the ranges; theta1's end is its start
-    plus a travel drawn from ``theta1_travel``; at most :data:`MAX_GRID_ITEMS` items with
-    ``presets`` presets (checked before drawing)."""
-    f = Fields(data, where, ("count", "seed", "theta1_start", "theta1_travel", "theta2_start",
-                              "theta2_end", "duration", "payload"))
+def _sampled_motions(data: Any, where: str, family: MotionFamily, presets: int = 1,
+                     ) -> list[MotionParameters]:
+    """``count`` motions drawn uniformly (seeded) from the family's ranges, each replaced by
+    the grid's where it gives one (:func:`~flexarm_ros.planner.family.drive_ranges`); at most
+    :data:`MAX_GRID_ITEMS` items with ``presets`` presets (checked before drawing)."""
+    f = Fields(data, where, ("count", "seed", "drives", "duration", "payload"))
     count = f.integer("count", 0, minimum=1)
     _bounded(count, presets, f"{where}.count", f"{count} motions")
-    rng = np.random.default_rng(f.integer("seed", 0, minimum=0))
-    ranges = [_range(f, "theta1_start", (0.0, 0.0)), _range(f, "theta1_travel"),
-              _range(f, "theta2_start"), _range(f, "theta2_end"), _range(f, "duration"),
-              _range(f, "payload", (0.0, 0.0))]
-    draws = np.column_stack([rng.uniform(lo, hi, count) for lo, hi in ranges])
-    return [_check(MotionParameters(math.radians(a), math.radians(a + b), math.radians(c),
-                                    math.radians(d), float(t), float(m)), where)
-            for a, b, c, d, t, m in draws]
+    ranges = drive_ranges(data, where, family.varied, family.ranges)
+    return [_check(p, where) for p in sample(family, ranges, count,
+                                             f.integer("seed", 0, minimum=0))]
 
 
 def parse_grid(data: Any, where: str = "grid", base: Path | None = None) -> Grid:
     """A :class:`Grid` from a grid mapping (see docs/planner.md, "Trajectory library"):
-    ``robot`` (directory or flexible spec; default the paper arm), ``n``, ``presets`` (list of
+    ``robot`` (a robot directory; default the paper arm), ``family`` (its motion family file;
+    default ``family.yaml`` in the robot directory), ``n``, ``presets`` (list of
     :data:`PRESETS` names), ``overrides`` (:data:`OVERRIDES` applied to every preset) and either
-    ``grid`` (lists: every combination) or ``sample`` (``count``, ``seed`` and ranges)."""
-    from flexarm_ros.description.spec import load_manipulator
+    ``grid`` (lists: every combination) or ``sample`` (``count``, ``seed``, and ranges that
+    replace the family's)."""
+    from flexarm_ros.description.paths import default_config_dir
+    from flexarm_ros.description.spec import PAPER_ARM, load_manipulator
 
-    f = Fields(data, where, ("description", "robot", "n", "presets", "overrides", "grid",
-                              "sample"))
-    robot = f.data.get("robot")
-    if robot is not None:
-        path = Path(str(robot))
-        path = path if path.is_absolute() or base is None else base / path
-        cfg = load_manipulator(path / "flexible.yaml" if path.is_dir() else path)
-    else:
-        cfg = load_manipulator(None)
+    f = Fields(data, where, ("description", "robot", "family", "n", "presets", "overrides",
+                              "grid", "sample"))
+
+    def relative(value: Any) -> Path:
+        path = Path(str(value))
+        return path if path.is_absolute() or base is None else base / path
+
+    robot_dir = (relative(f.data["robot"]) if f.has("robot") else
+                 (default_config_dir() / PAPER_ARM).parent)
+    robot_dir = robot_dir if robot_dir.is_dir() else robot_dir.parent
+    cfg = load_manipulator(robot_dir / "flexible.yaml").with_payload(None)
     if f.has("n"):
         cfg = cfg.with_flexible(n=f.integer("n", 0, minimum=0))
     presets = f.data.get("presets", ["paper"])
@@ -312,6 +262,9 @@ def parse_grid(data: Any, where: str = "grid", base: Path | None = None) -> Grid
     from flexarm_ros.model import build_model
 
     robot_model = build_model(cfg)  # the drives each preset corrects, by name (stored so)
+    family = load_family(robot_dir, tuple(robot_model.drive_names),
+                         tuple(robot_model.prismatic_drives),
+                         relative(f.data["family"]) if f.has("family") else None)
     try:
         settings = {p: settings_with_overrides(PRESETS[p], {
             **given, "drives": corrected_drives(robot_model, PRESETS[p])}) for p in presets}
@@ -319,12 +272,13 @@ def parse_grid(data: Any, where: str = "grid", base: Path | None = None) -> Grid
         raise ConfigError(f"{where}.overrides: {exc}") from exc
     if f.has("grid") == f.has("sample"):
         raise ConfigError(f"{where}: give either 'grid' (lists of values) or 'sample' (ranges)")
-    motions = (_grid_motions(f.sub("grid"), f"{where}.grid", len(presets)) if f.has("grid")
-               else _sampled_motions(f.sub("sample"), f"{where}.sample", len(presets)))
+    motions = (_grid_motions(f.sub("grid"), f"{where}.grid", family, len(presets))
+               if f.has("grid") else
+               _sampled_motions(f.sub("sample"), f"{where}.sample", family, len(presets)))
     fp = robot_fingerprint(cfg)
     items = tuple(LibraryItem(m, p, item_key(m, p, settings[p], fp))
                   for m, p in itertools.product(motions, presets))
-    return Grid(cfg, settings, items)
+    return Grid(cfg, settings, items, family)
 
 
 def load_grid(path: str | Path) -> Grid:
@@ -341,6 +295,20 @@ def load_grid(path: str | Path) -> Grid:
 # --------------------------------------------------------------------------------------------
 # One item
 # --------------------------------------------------------------------------------------------
+def gauss_newton_hessian(model: RfeModel, motion: Motion, settings: PlanSettings, x: np.ndarray,
+                         ) -> np.ndarray:
+    """J^T J at the decision vector ``x``: J the Jacobian of the residual vector (the objective
+    F = |r|^2 of eqs. 8-9 on the search's grid, limit penalties included) by the forward
+    sensitivities (:meth:`Problem.jacobian`, one pass). Near the optimum x*,
+    F(x) - F(x*) ~ (x - x*)^T J^T J (x - x*): the metric in which the learned planner's error
+    costs objective (:func:`flexarm_ros.planner.learned.fit`); directions the objective does not
+    see, along which the optimiser's x* wanders from motion to motion, weigh nothing."""
+    from flexarm_ros.planner.problem import Problem
+
+    J = Problem(model, motion, settings, rigid=model.rigid).jacobian(np.asarray(x, float))
+    return J.T @ J
+
+
 @dataclass
 class ItemOutcome:
     """What planning one item gives: its record (plain data, see :func:`plan_item`) and the
@@ -350,9 +318,10 @@ class ItemOutcome:
     trajectory: JointTrajectory | None = None
 
 
-def plan_item(base: RfeModel, settings: Mapping[str, PlanSettings], item: LibraryItem,
-              ) -> ItemOutcome:
-    """Plan ``item`` on ``base`` (with its payload at P) with ``settings[item.preset]`` and check
+def plan_item(base: RfeModel, settings: Mapping[str, PlanSettings], family: MotionFamily,
+              item: LibraryItem) -> ItemOutcome:
+    """Plan ``item`` (a motion of ``family``) on ``base`` (with its payload at P) with
+    ``settings[item.preset]`` and check
     the published trajectory against the drive limits. Never raises for a bad item: the record
     then has ``status: failed`` and the ``failure`` reason (exception type and message).
 
@@ -367,16 +336,18 @@ def plan_item(base: RfeModel, settings: Mapping[str, PlanSettings], item: Librar
                               **item.parameters.degrees()}
     try:
         s = settings[item.preset]
-        result = plan(item_model(base, item.parameters.payload), family_motion(item.parameters), s)
+        model, motion = item_model(base, item.parameters.payload), family.motion(item.parameters)
+        result = plan(model, motion, s)
         validate(result.trajectory, s.limits)
     except Exception as exc:  # a failed item is recorded, never ends the batch
         record.update(status="failed", failure=f"{type(exc).__name__}: {exc}",
                       wall_time_s=time.perf_counter() - start)
         return ItemOutcome(record)
     x = np.concatenate([result.decisive_values[d] for d in s.drives])
-    record.update(status="done", failure="", wall_time_s=time.perf_counter() - start,
-                  knots_rad=x.tolist(), knot_times_s=result.knot_times.tolist(),
-                  summary=result.summary())
+    record.update(status="done", failure="", knots_rad=x.tolist(),
+                  knot_times_s=result.knot_times.tolist(), summary=result.summary(),
+                  gauss_newton_hessian=gauss_newton_hessian(model, motion, s, x).tolist(),
+                  wall_time_s=time.perf_counter() - start)
     return ItemOutcome(record, result.trajectory)
 
 
@@ -412,7 +383,7 @@ class Library:
         header_file = p / "library.json"
         if grid is not None:
             header = {"format": LIBRARY_FORMAT, "version": LIBRARY_VERSION,
-                      "robot": robot_fingerprint(grid.robot),
+                      "robot": robot_fingerprint(grid.robot), "family": grid.family.to_dict(),
                       "robot_source": grid.robot.urdf_source,
                       "settings": json.loads(json.dumps(
                           {k: settings_to_dict(v) for k, v in grid.settings.items()}))}
@@ -421,6 +392,9 @@ class Library:
                 if old["robot"] != header["robot"]:
                     raise ConfigError(f"--out {p}: holds a library of robot {old['robot']!r}, "
                                       f"this grid's is {header['robot']!r}; use another directory")
+                if family_from_dict(old["family"]).fingerprint() != grid.family.fingerprint():
+                    raise ConfigError(f"--out {p}: holds a library of another motion family "
+                                      f"({old['family'].get('source')}); use another directory")
                 for preset, s in header["settings"].items():
                     if preset in old["settings"] and old["settings"][preset] != s:
                         raise ConfigError(f"--out {p}: its preset {preset!r} was planned with "
@@ -528,18 +502,20 @@ class Library:
 
 def columns(records: Iterable[dict[str, Any]]) -> dict[str, np.ndarray]:
     """The records as columns: strings ``key``, ``preset``, ``status``, ``failure``,
-    ``trajectory`` and ``summary_json``; floats :data:`SCALAR_COLUMNS`,
+    ``trajectory`` and ``summary_json``; floats :data:`SCALAR_COLUMNS` and the parameters
+    (``<drive>_start_deg``, ``<drive>_end_deg``),
     :data:`SUMMARY_COLUMNS` (NaN for a failed item) and ``before.<metric>``/``after.<metric>``
     (the summary's metrics_before/after); ``knots_rad`` and ``knot_times_s`` as 2-D arrays padded
-    with NaN to the widest item."""
+    with NaN to the widest item; ``gauss_newton_hessian`` (items, width, width) likewise."""
     records = list(records)
     n = len(records)
     out: dict[str, np.ndarray] = {
         k: np.array([str(r.get(k, "")) for r in records], dtype=str)
         for k in ("key", "preset", "status", "failure", "trajectory")}
     out["summary_json"] = np.array([json.dumps(r.get("summary")) for r in records], dtype=str)
-    for k in SCALAR_COLUMNS:
-        out[k] = np.array([float(r[k]) for r in records], dtype=float)
+    params = sorted({k for r in records for k in r if k.endswith(("_start_deg", "_end_deg"))})
+    for k in (*SCALAR_COLUMNS, *params):
+        out[k] = np.array([float(r.get(k, np.nan)) for r in records], dtype=float)
     for k in SUMMARY_COLUMNS:
         out[k] = np.array([float(r["summary"][k]) if r.get("summary") else np.nan
                            for r in records], dtype=float)
@@ -557,6 +533,13 @@ def columns(records: Iterable[dict[str, Any]]) -> dict[str, np.ndarray]:
             v = r.get(k, [])
             a[i, :len(v)] = v
         out[k] = a
+    width = out["knots_rad"].shape[1]
+    H = np.full((n, width, width), np.nan)
+    for i, r in enumerate(records):
+        h = np.asarray(r.get("gauss_newton_hessian", []), dtype=float)
+        if h.ndim == 2 and h.size:
+            H[i, :len(h), :len(h)] = h
+    out["gauss_newton_hessian"] = H
     return out
 
 

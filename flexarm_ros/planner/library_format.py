@@ -17,8 +17,11 @@ from flexarm_ros.description.fields import shown
 from flexarm_ros.errors import ConfigError
 from flexarm_ros.planner.files import open_regular
 
-LIBRARY_VERSION = 1
-"""Format version of a library directory (``library.json``, the journal's records)."""
+LIBRARY_VERSION = 2
+"""Format version of a library directory (``library.json``, the journal's records). Version 2:
+the motion family is the robot's (``library.json``'s ``family``; parameters
+``<drive>_start_deg``/``<drive>_end_deg`` by URDF joint name) and a planned record holds the
+Gauss-Newton Hessian of its optimum (``gauss_newton_hessian``)."""
 
 LIBRARY_FORMAT = "flexarm trajectory library"
 MAX_HEADER_BYTES = 2**20
@@ -26,14 +29,15 @@ MAX_HEADER_BYTES = 2**20
 MAX_COLUMNS_BYTES = 2**30
 """Largest ``library.npz`` read, on disk and inflated (bytes; ~12 kB per item)."""
 
-SCALAR_COLUMNS = ("theta1_start_deg", "theta1_end_deg", "theta2_start_deg", "theta2_end_deg",
-                  "duration_s", "payload_kg", "wall_time_s")
+SCALAR_COLUMNS = ("duration_s", "payload_kg", "wall_time_s")
+"""Numbers of every record; besides them ``<drive>_start_deg`` and ``<drive>_end_deg`` for each
+varied drive of the library's family (:func:`parameter_columns`)."""
 SUMMARY_COLUMNS = ("objective_before", "objective_after", "reduction_percent", "evaluations",
                    "search_time_s", "search_objective")
 
 
 COLUMNS = ("key", "preset", "status", "failure", "trajectory", "summary_json", "knots_rad",
-           "knot_times_s", *SCALAR_COLUMNS, *SUMMARY_COLUMNS)
+           "knot_times_s", "gauss_newton_hessian", *SCALAR_COLUMNS, *SUMMARY_COLUMNS)
 """The columns every ``library.npz`` has (:func:`flexarm_ros.planner.library.columns`)."""
 
 
@@ -69,6 +73,8 @@ def read_header(path: Path, where: str = "library") -> dict[str, Any]:
         raise ConfigError(f"{at}: format version {shown(header.get('version'))}, this flexarm "
                           f"reads version {LIBRARY_VERSION}; {fix}")
     settings = header.get("settings")
+    if not isinstance(header.get("family"), dict):
+        raise ConfigError(f"{at}: 'family' (the motion family, an object) missing; {fix}")
     if not isinstance(header.get("robot"), str) or not isinstance(settings, dict) or not all(
             isinstance(v, dict) for v in settings.values()):
         raise ConfigError(f"{at}: 'robot' (a string) and 'settings' (an object per preset) "
@@ -79,6 +85,11 @@ def read_header(path: Path, where: str = "library") -> dict[str, Any]:
 def _numbers(value: Any) -> bool:
     return isinstance(value, list) and all(
         isinstance(v, (int, float)) and not isinstance(v, bool) for v in value)
+
+
+def parameter_columns(varied: list[str]) -> list[str]:
+    """The parameter columns of a family varying the drives ``varied``."""
+    return [f"{d}_{end}_deg" for d in varied for end in ("start", "end")]
 
 
 def record_problem(r: Any) -> str | None:
@@ -94,7 +105,9 @@ def record_problem(r: Any) -> str | None:
             return f"{k}: {shown(r.get(k))} is not a string"
     if r.get("status") not in ("done", "failed"):
         return f"status: {shown(r.get('status'))} is not 'done' or 'failed'"
-    bad = [k for k in SCALAR_COLUMNS if not _numbers([r.get(k)])]
+    bad = [k for k in (*SCALAR_COLUMNS, *(k for k in r if str(k).endswith(("_start_deg",
+                                                                             "_end_deg"))))
+           if not _numbers([r.get(k)])]
     if bad:
         return f"{bad[0]}: {shown(r.get(bad[0]))} is not a number"
     if r["status"] == "failed":
@@ -109,4 +122,8 @@ def record_problem(r: Any) -> str | None:
     for k in ("knots_rad", "knot_times_s"):
         if not _numbers(r.get(k)):
             return f"{k}: {shown(r.get(k))} is not a list of numbers"
+    H, m = r.get("gauss_newton_hessian"), len(r["knots_rad"])
+    if not (isinstance(H, list) and len(H) == m and all(_numbers(row) and len(row) == m
+                                                         for row in H)):
+        return f"gauss_newton_hessian: not a {m} x {m} list of numbers"
     return None

@@ -41,6 +41,7 @@ def main() -> None:
     ap.add_argument("--robot", help="robot directory (default: the paper arm)")
     ap.add_argument("--n", type=int, help="sdes of every flexible link (the library's)")
     ap.add_argument("--metric", choices=("hessian", "plain"), default="hessian")
+    ap.add_argument("--seed", type=int, default=0, help="seed of the held-out split")
     ap.add_argument("--refine", type=int, default=20)
     ap.add_argument("--nelder-mead", type=int, default=6)
     args = ap.parse_args()
@@ -48,7 +49,7 @@ def main() -> None:
     cfg = cfg.with_payload(None)
     base = build_model(cfg.with_flexible(n=args.n) if args.n is not None else cfg)
     t0 = time.perf_counter()
-    planner, report = train(args.library, base, held_out=0.2, evaluate=None,
+    planner, report = train(args.library, base, held_out=0.2, evaluate=None, seed=args.seed,
                             weighted=args.metric == "hessian")
     train_time = time.perf_counter() - t0
     s = report.summary()
@@ -63,16 +64,18 @@ def main() -> None:
         motions.append((i, p, item_model(base, p.payload), family.motion(p)))
 
     for check in (False, True):
-        times = []
+        times, cpu = [], []
         for _, p, model, motion in motions:
             answer(planner, model, motion, p.payload, check=check)  # warm: this payload's models
-            t = time.perf_counter()
+            t, c = time.perf_counter(), time.process_time()
             answer(planner, model, motion, p.payload, check=check)
             times.append(time.perf_counter() - t)
-        times_ms = 1e3 * np.asarray(times)
+            cpu.append(time.process_time() - c)
+        wall_ms, cpu_ms = 1e3 * np.asarray(times), 1e3 * np.asarray(cpu)
         print(f"inference (prediction + trajectory{' + self-check' if check else ''}), "
-              f"{len(times)} held-out motions: median {np.median(times_ms):.2f} ms, max "
-              f"{times_ms.max():.2f} ms")
+              f"{len(times)} held-out motions: process CPU time median {np.median(cpu_ms):.2f} "
+              f"ms, max {cpu_ms.max():.2f} ms; wall median {np.median(wall_ms):.2f} ms, max "
+              f"{wall_ms.max():.2f} ms")
     print()
 
     print("| optimiser | motions | simulations to the end of the search: cold start / from "

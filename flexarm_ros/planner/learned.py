@@ -32,6 +32,7 @@ import math
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field, replace
+from functools import cached_property
 from pathlib import Path
 from typing import Any
 
@@ -267,7 +268,7 @@ class LearnedAnswer:
     :func:`score`)."""
 
     trajectory: JointTrajectory
-    nominal_trajectory: JointTrajectory
+    problem: Problem  # on a coarse grid: what samples the trajectories
     decision: np.ndarray
     knot_times: np.ndarray
     decisive_values: dict[str, np.ndarray]
@@ -276,6 +277,12 @@ class LearnedAnswer:
     settings: PlanSettings
     check: tuple[float, float] | None = None  # (F predicted, F no correction), search's grid
     withheld: bool = False  # the prediction scored worse than none: none is published
+
+    @cached_property
+    def nominal_trajectory(self) -> JointTrajectory:
+        """The uncompensated trajectory, sampled as the compensated one (when first asked:
+        the prediction itself does not need it)."""
+        return self.problem.trajectory(np.zeros(self.problem.size))
 
     def summary(self) -> dict[str, Any]:
         return {"method": "learned", "inference_time_s": self.inference_time,
@@ -316,8 +323,8 @@ def answer(planner: LearnedPlanner, model: RfeModel, motion: Motion, payload: fl
     # coarse grid (10 steps) skips the search's set-up (the desired path on the fine grid)
     coarse = replace(s, step=(s.approach_time + motion.duration + s.residual_time) / 10)
     problem = Problem(model, motion, coarse, rigid=model.rigid)
-    traj, nominal = problem.trajectory(x), problem.trajectory(np.zeros(problem.size))
-    return LearnedAnswer(traj, nominal, x, problem.knot_times, problem.decisive_values(x),
+    return LearnedAnswer(problem.trajectory(x), problem, x, problem.knot_times,
+                         problem.decisive_values(x),
                          time.perf_counter() - start, warnings, s, checked, withheld)
 
 
@@ -341,17 +348,71 @@ def warm_simplex_step(planner: LearnedPlanner) -> float:
     return min(INITIAL_SIMPLEX_STEP, 2.0 * math.radians(rms_deg))
 
 
+GAUSS_NEWTON_STEPS = 3
+"""Simulations ``learned+refine`` spends in Levenberg-Marquardt steps from the prediction
+before least squares (:func:`gauss_newton`)."""
+
+
+def gauss_newton(problem: Problem, x: np.ndarray, steps: int = GAUSS_NEWTON_STEPS) -> np.ndarray:
+    """Levenberg-Marquardt on F = |r|^2 (eqs. 8-9) from ``x``, ``steps`` trial simulations at
+    most: the step -(J^T J + mu I)^-1 J^T r with J by the forward sensitivities
+    (:meth:`Problem.jacobian`), mu from 1e-5 of J^T J's mean eigenvalue, a step kept when it
+    lowers F (then a new J) and mu x 10 when not. Every simulation is recorded as an evaluation
+    of ``problem`` like the optimiser's. A prediction at ~95 % of the optimiser's reduction lies
+    where F is nearly quadratic: one step reaches within ~1 % of the optimum's objective, where
+    a trust region started there spends most of its simulations growing to the step
+    (docs/BENCHMARKS.md)."""
+    from flexarm_ros.model.simulate import SimulationError
+
+    try:
+        sim = problem.simulate(x)
+    except SimulationError:
+        return x
+    r = problem.residual_vector(sim)
+    problem.record(float(r @ r), x)
+    mu, J = 1e-5, None
+    for _ in range(steps):
+        if J is None:
+            J = problem.jacobian(x, sim)
+            A, g = J.T @ J, J.T @ r
+            scale = np.trace(A) / len(A)
+        trial = x - np.linalg.solve(A + mu * scale * np.eye(len(A)), g)
+        try:
+            sim_t = problem.simulate(trial)
+            r_t = problem.residual_vector(sim_t)
+        except SimulationError:
+            mu *= 10.0
+            continue
+        problem.record(float(r_t @ r_t), trial)
+        if r_t @ r_t < r @ r:
+            x, sim, r, J = trial, sim_t, r_t, None
+        else:
+            mu *= 10.0
+    return x
+
+
 def refine(planner: LearnedPlanner, model: RfeModel, motion: Motion, payload: float = 0.0, *,
            settings: PlanSettings | None = None,
            progress: Callable[[int, float, float], None] | None = None,
            ) -> tuple[PlanResult, LearnedAnswer]:
     """``learned+refine``: the optimiser (:func:`plan`, ``settings`` default the planner's)
-    started from the prediction instead of its cold start, Nelder-Mead with a simplex the size
-    of the prediction's error (:func:`warm_simplex_step`)."""
+    started from the prediction instead of its cold start: for least squares after
+    :func:`gauss_newton` steps from it (their simulations counted in the result's evaluations
+    and history), for Nelder-Mead with a simplex the size of the prediction's error
+    (:func:`warm_simplex_step`)."""
     a = answer(planner, model, motion, payload, check=False)
     s = settings or planner.settings
-    result = plan(model, motion, s, progress=progress, initial=lambda problem: a.decision.copy(),
+    start = a.decision.copy()
+    pre: Problem | None = None
+    if s.method != "nelder-mead":
+        pre = Problem(model, motion, s, rigid=model.rigid)
+        start = gauss_newton(pre, start)
+    result = plan(model, motion, s, progress=progress, initial=lambda problem: start.copy(),
                   initial_step=warm_simplex_step(planner))  # plan() keeps no correction if better
+    if pre is not None and pre.history:
+        k, best, elapsed = pre.history[-1]
+        result = replace(result, evaluations=result.evaluations + k, history=list(pre.history) + [
+            (e + k, min(b, best), t + elapsed) for e, b, t in result.history])
     return result, a
 
 
@@ -443,15 +504,29 @@ def parameters_at(cols: dict[str, np.ndarray], i: int, family: MotionFamily) -> 
                             float(cols["duration_s"][i]), float(cols["payload_kg"][i]))
 
 
-def hessian_metric(cols: dict[str, np.ndarray], idx: np.ndarray, width: int) -> np.ndarray | None:
+PLAIN_SHARE = 0.3
+"""Weight of the plain metric in :func:`hessian_metric`: each motion's Hessian metric plus this
+times its mean eigenvalue times the identity. The Gauss-Newton Hessian is the objective's
+curvature at x* only: a direction it hardly sees at x* (a limit penalty not yet active, the
+nonlinearity of the residual vibration at short t_k) costs at 1-2 deg off. Measured on the
+paper arm's full-preset library (n = 3, held-out motions re-simulated, docs/BENCHMARKS.md):
+the Hessian alone reached 88 % of the optimiser's reduction (median; 7 of 19 withheld), the plain
+fit 86 % (worst -23 %); with 0.1 of the plain metric the median was 97.7 % (worst 62.7 %), with
+0.3 96.5 % (worst 75.5 %) on 32 held-out motions."""
+
+
+def hessian_metric(cols: dict[str, np.ndarray], idx: np.ndarray, width: int,
+                   plain: float = PLAIN_SHARE) -> np.ndarray | None:
     """Each row's Gauss-Newton Hessian over its optimiser's reduction F0 - F* (step-converged;
-    the metric of :mod:`flexarm_ros.planner.regression`); None if any row has none."""
+    the metric of :mod:`flexarm_ros.planner.regression`), plus ``plain`` times its mean
+    eigenvalue times the identity (:data:`PLAIN_SHARE`); None if any row has none."""
     H = cols["gauss_newton_hessian"][idx, :width, :width]
     gain = cols["objective_before"][idx] - cols["objective_after"][idx]
     if not np.all(np.isfinite(H)) or np.any(gain <= 0):
         return None
-    H = 0.5 * (H + np.swapaxes(H, 1, 2))
-    return H / gain[:, None, None]
+    H = 0.5 * (H + np.swapaxes(H, 1, 2)) / gain[:, None, None]
+    mean = np.trace(H, axis1=1, axis2=2) / width
+    return H + plain * mean[:, None, None] * np.eye(width)
 
 
 def train(path: str | Path, base: RfeModel, *, preset: str | None = None,

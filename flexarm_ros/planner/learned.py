@@ -533,7 +533,8 @@ def train(path: str | Path, base: RfeModel, *, preset: str | None = None,
           held_out: float = 0.2, evaluate: int | None = None, seed: int = 0,
           weighted: bool = True, progress: Callable[[str], None] | None = None,
           ) -> tuple[LearnedPlanner, TrainReport]:
-    """Train on a library of ``base``'s robot: a ``held_out`` fraction of its planned motions
+    """Train on a library of ``base``'s robot (built without a payload: each motion carries
+    its own, :func:`~flexarm_ros.planner.library.item_model`): a ``held_out`` fraction of its planned motions
     (seeded) is kept out of the fit; on them the report gives the RMS error of the decisive
     values and, for up to ``evaluate`` of them (None: all), the objective the prediction reaches
     when its trajectory is executed (re-simulated, step-converged) next to the optimiser's and

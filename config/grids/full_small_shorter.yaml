@@ -1,0 +1,13 @@
+# 80 more motions of the paper arm at short motion times (t_k 3-4 s: where the residual
+# vibration makes the learned planner's map steepest, docs/BENCHMARKS.md), into the same library
+# as full_small.yaml (the same robot, n, family and preset):
+#   flexarm batch --grid config/grids/full_small_shorter.yaml --out ../library_full_small --workers 2
+# (after full_small.yaml and full_small_short.yaml: 300 motions in all)
+description: 80 short motions of the paper arm planned with the full preset at n = 3
+robot: ../robots/paper_arm
+n: 3
+presets: [full]
+sample:
+  count: 80
+  seed: 23
+  duration: [3.0, 4.0]

@@ -200,3 +200,27 @@ def test_a_cold_kernel_cache_is_told_before_the_command_compiles(tmp_path):
     told.isatty = lambda: True
     notice_if_cold("plan", told)
     assert told.getvalue() == ""
+
+
+def test_kernel_caches_compiled_from_other_sources_are_emptied(tmp_path):
+    """numba checks a cached kernel against its own file only: a cached integrator kept the
+    chain dynamics of an older kernels.py compiled in. ``drop_stale_caches`` empties every
+    kernel's cache once when the kernels' sources differ from the stamp beside the cache, and
+    leaves it alone while they match."""
+    from types import SimpleNamespace
+
+    from flexarm_ros.model.jit import STAMP_NAME, drop_stale_caches, kernel_dispatchers
+
+    flushed: list[str] = []
+
+    def kernel(name: str) -> SimpleNamespace:
+        cache = SimpleNamespace(_cache_path=str(tmp_path), flush=lambda: flushed.append(name))
+        return SimpleNamespace(py_func=None, _cache=cache)
+
+    kernels = [kernel("integrate"), kernel("rnea"), SimpleNamespace(py_func=None)]  # + uncached
+    assert drop_stale_caches(kernels, "sources A") == 2 and flushed == ["integrate", "rnea"]
+    assert (tmp_path / STAMP_NAME).read_text() == "sources A"
+    assert drop_stale_caches(kernels, "sources A") == 0 and len(flushed) == 2  # still valid
+    assert drop_stale_caches(kernels, "sources B") == 2 and len(flushed) == 4  # an edit
+    found = {d.py_func.__name__ for d in kernel_dispatchers()}  # the model's, looked after
+    assert {"integrate", "rnea", "rnea_buffered"} <= found, found

@@ -7,3 +7,17 @@ from flexarm_ros.model.simulate import Simulation, SimulationError, simulate, si
 
 __all__ = ["RfeModel", "Simulation", "SimulationError", "build_model", "describe", "simulate",
            "simulate_drives"]
+
+
+def _drop_stale_kernel_caches() -> None:
+    """Before any kernel runs: empty the disk caches compiled from other kernel sources
+    (:func:`~flexarm_ros.model.jit.drop_stale_caches`)."""
+    from flexarm_ros.model import jit
+
+    try:
+        jit.drop_stale_caches(jit.kernel_dispatchers(), jit.kernel_sources_fingerprint())
+    except OSError:  # a source that cannot be read: numba's own check stays
+        pass
+
+
+_drop_stale_kernel_caches()

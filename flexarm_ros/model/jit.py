@@ -10,6 +10,10 @@ The kernels themselves: :mod:`~flexarm_ros.model.kernels` (the chain's kinematic
 
 from __future__ import annotations
 
+import sys
+from collections.abc import Iterable
+from typing import Any, Final
+
 try:  # numba is optional: same code, interpreted, if it is missing or disabled
     from numba import njit
 except ImportError:  # pragma: no cover - exercised only without numba
@@ -63,3 +67,66 @@ if njit.__module__.startswith("numba"):
 
 
 JIT = {"cache": True, "fastmath": False, "nogil": True}
+
+#: The modules whose kernels call each other's: a cached kernel holds the code of every kernel
+#: it calls, compiled in (the integrator holds the chain dynamics and the articulated solve).
+KERNEL_MODULES: Final = ("articulated", "kernels", "linalg", "newmark", "sensitivities",
+                         "statics", "trajectory_points")
+STAMP_NAME: Final = "flexarm_kernels.sources"
+
+
+def kernel_sources_fingerprint() -> str:
+    """A hash of the source of every module in :data:`KERNEL_MODULES` (and numba's version)."""
+    import hashlib
+    from pathlib import Path
+
+    here = Path(__file__).resolve().parent
+    digest = hashlib.sha256(getattr(sys.modules.get("numba"), "__version__", "").encode())
+    for name in KERNEL_MODULES:
+        digest.update(name.encode() + b"\0" + (here / f"{name}.py").read_bytes())
+    return digest.hexdigest()
+
+
+def drop_stale_caches(dispatchers: Iterable[Any], fingerprint: str) -> int:
+    """Empty numba's disk cache of every ``dispatchers`` kernel when the kernels' sources
+    changed since it was written (``fingerprint``, :func:`kernel_sources_fingerprint`, against
+    the stamp kept beside the cache); returns how many caches were emptied.
+
+    Why: numba checks a cached kernel against its own file only, so after an edit of
+    ``kernels.py`` alone a cached ``newmark.integrate`` kept running the old chain dynamics
+    compiled into it (issue 23: a benchmark, and a test, ran the old integrator). A reinstall
+    gives every file a new time, so this matters in a checkout; a cache that cannot be read or
+    written is left to numba (this is a safeguard, never an error)."""
+    from pathlib import Path
+
+    by_place: dict[str, list[Any]] = {}
+    for d in dispatchers:
+        try:
+            by_place.setdefault(str(d._cache._cache_path), []).append(d)
+        except AttributeError:  # not a caching numba dispatcher (numba missing or disabled)
+            continue
+    emptied = 0
+    for place, group in by_place.items():
+        stamp = Path(place) / STAMP_NAME
+        try:
+            if stamp.is_file() and stamp.read_text() == fingerprint:
+                continue
+            for d in group:
+                d._cache.flush()
+                emptied += 1
+            stamp.parent.mkdir(parents=True, exist_ok=True)
+            stamp.write_text(fingerprint)
+        except OSError:
+            continue
+    return emptied
+
+
+def kernel_dispatchers() -> list[Any]:
+    """Every compiled kernel of :data:`KERNEL_MODULES` (imports them; nothing is compiled)."""
+    import importlib
+
+    out = []
+    for name in KERNEL_MODULES:
+        module = importlib.import_module(f"flexarm_ros.model.{name}")
+        out += [v for v in vars(module).values() if hasattr(v, "py_func") and hasattr(v, "_cache")]
+    return out

@@ -53,14 +53,20 @@ def main() -> None:
     data = yaml.safe_load(Path(args.grid).read_text())
     rows, libs = [], []
     with tempfile.TemporaryDirectory() as tmp:
-        # the first --items combinations: trim the grid's lists from the last axis
-        grid = dict(data["grid"])
-        while np.prod([len(v) for v in grid.values()]) > args.items:
-            key = max((k for k, v in grid.items() if len(v) > 1), key=lambda k: len(grid[k]))
-            grid[key] = grid[key][:-1]
-        items = int(np.prod([len(v) for v in grid.values()]))
+        if "sample" in data:  # a random sample: its first --items draws
+            data["sample"] = {**data["sample"], "count": min(args.items, data["sample"]["count"])}
+            items = data["sample"]["count"]
+        else:  # the first --items combinations: trim the grid's lists (and its drives')
+            grid = data["grid"] = yaml.safe_load(yaml.safe_dump(data["grid"]))
+            axes = [grid[k] for k in grid if isinstance(grid[k], list)]
+            axes += [box for d in grid.get("drives", {}).values() for box in d.values()]
+            while np.prod([len(v) for v in axes]) > args.items:
+                max((v for v in axes if len(v) > 1), key=len).pop()
+            items = int(np.prod([len(v) for v in axes]))
         gfile = Path(tmp) / "grid.yaml"
-        gfile.write_text(yaml.safe_dump({**data, "grid": grid}))
+        if "robot" in data:  # relative to the grid file, which is copied elsewhere
+            data["robot"] = str((Path(args.grid).resolve().parent / data["robot"]).resolve())
+        gfile.write_text(yaml.safe_dump(data))
         batch(gfile, Path(tmp) / "warm_up", "--workers", "1")  # kernels compiled and cached
         for workers in (1, 2):
             out = Path(tmp) / f"local{workers}"

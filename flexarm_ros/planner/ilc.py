@@ -131,9 +131,7 @@ class Learner:
             raise ConfigError(f"trajectory: {traj.duration:g} s, but the motion with the preset's "
                               f"approach lasts {p.t_end:g} s; give the motion and --preset it "
                               "was planned with")
-        from flexarm_ros.planner.problem import nominal_drives
-
-        nominal = nominal_drives(p.motion, traj.t - p.ta, p.drive_names)[0]
+        nominal = p.nominal(traj.t)[0]  # with the approach from settings.approach_from
         s = self.settings
         blend = 0.0 if s.boundary == "rest" else s.blend_time  # as Problem.trajectory samples
         B = p._basis(traj.t, s.boundary, blend)[0]  # (K, n3): the values' basis

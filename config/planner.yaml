@@ -42,3 +42,6 @@ planner:
     joint_states_topic: /joint_states   # the arm's state: every request is planned from there; "" = from the motion's start
     rest_velocity: 0.001          # rad/s (m/s): faster, the arm is moving and a request is refused
     start_tolerance_deg: 0.5      # deg (mm): farther from a plan's start, ~/execute plans it again from the arm's pose
+    measured_pose_topic: /simulator/end_effector_pose   # measured P (PoseStamped, base frame) ~/learn learns from; "" = no ~/learn
+    learn_noise: 0.0001           # m, the tracker's noise of P: near this floor ~/learn repeats the trajectory
+    learn_refit: ""               # e.g. ei,damping,payload: re-identified from the runs before each ~/learn step

@@ -91,6 +91,7 @@ class ArmWatch:
         self._resting: bool | None = None
         self._latest: tuple[Any, Callable[[np.ndarray | None, str], Any]] | None = None
         self.follower = ArmFollower()
+        self.listeners: list[Callable[[JointState], None]] = []  # every joint state, first
         self._said_no_state = False
         self.topic = node.get_parameter("joint_states_topic").value
         if self.topic:  # a joint state larger than max_message_bytes is not decoded
@@ -108,7 +109,9 @@ class ArmWatch:
 
     def _on_joint_state(self, msg: JointState) -> None:
         """Follow the arm; the status says when it came to rest or started moving (``arm``,
-        ``arm_since_s``: the joint state's stamp)."""
+        ``arm_since_s``: the joint state's stamp). The :attr:`listeners` get it first."""
+        for listener in self.listeners:
+            listener(msg)
         if (warning := self.follower.update(msg.name, msg.position, msg.velocity)) is not None:
             self._node.get_logger().warning(warning)
         try:

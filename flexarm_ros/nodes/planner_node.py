@@ -41,6 +41,11 @@ breaks a bound (``max_goal_bytes``, ``max_goal_depth``, ``max_goal_aliases``, du
 ``{"reason", "source", "data"}`` on ``~/rejections`` (``data`` cut to 200 characters).
 Everything is recorded (:mod:`flexarm_ros.nodes.recording`).
 
+Learning from each run (:mod:`flexarm_ros.nodes.learning`): ``~/learn`` (Trigger) takes the
+last completed run of the latest published plan as measured on the graph (``joint_states_topic``
+and P on ``measured_pose_topic``; the run found in the joint states, docs/closed_loop.md) and
+queues the next iterative-learning trajectory like a plan; it is published as a plan is.
+
 Tasks in space and filter mode (:mod:`flexarm_ros.planner.path_compensation`): the node also
 compensates a rigid ``trajectory_msgs/JointTrajectory`` from an upstream planner (MoveIt, ...)
 received on ``~/rigid_trajectory``: it publishes its compensated version on ``trajectory_topic``
@@ -85,6 +90,7 @@ from flexarm_ros.nodes.guards import (
     guarded_service,
     quoted_input,
 )
+from flexarm_ros.nodes.learning import LearnService, RunMeasurements, refit_names
 from flexarm_ros.nodes.messages import to_json, trajectory_to_msg
 from flexarm_ros.nodes.motions import (
     MAX_DURATION_S,
@@ -155,6 +161,10 @@ class PlannerNode(Node):
         self._diagnostics = DiagnosticsPublisher(self, self.status, "flexarm")
         self.arm = ArmWatch(self, rec, lambda: self._models.get(self._values()), self.status)
         self._delivery = ControllerDelivery.of(self, rec, self.arm.not_at_start)
+        measured = RunMeasurements(self, rec, tuple(self._models.get(self._values()).drive_names))
+        self.arm.listeners.append(measured.on_joint_state)
+        self.learning = LearnService(self, measured, lambda model, label, settings, work: PlanRequest(
+            model, None, label, settings, "learn", spatial=work), self._submit)
         rec.subscription(String, "~/goal", self._guard(self._on_goal, "goal"),
                          QoSProfile(depth=depth))
         self._max_points = int(self.get_parameter("max_points").value)
@@ -168,7 +178,7 @@ class PlannerNode(Node):
                          QoSProfile(depth=depth))
         services = QoSProfile(depth=depth)
         for name, serve in (("~/replan", self._on_replan), ("~/cancel", self._on_cancel),
-                            ("~/execute", self._on_execute)):
+                            ("~/execute", self._on_execute), ("~/learn", self.learning.serve)):
             self.create_service(Trigger, name, guarded_service(
                 serve, name[2:], lambda text: self.get_logger().error(text)), qos_profile=services)
         self.jobs: JobQueue[PlanRequest] = JobQueue(
@@ -197,6 +207,7 @@ class PlannerNode(Node):
                                         model.prismatic_drives)
         plain = settings_from(values)
         corrected_drives(model, plain)  # a preset's drive the robot lacks: refused here
+        refit_names(values["learn_refit"])  # ~/learn's: refused at set time too
         settings = approach_settings(plain, start_of(motion, model.drive_names), pose,
                                      model.drive_names, model.prismatic_drives)
         learned = None
@@ -476,6 +487,7 @@ class PlannerNode(Node):
         self._trajectory_pub.publish(trajectory_to_msg(a.trajectory))
         with self._lock:
             self._latest = Delivery(job.number, a)
+        self.learning.published(job.number, req, a)
         if self._delivery is not None:
             self._delivery.offer(job.number, a.trajectory)
         self.get_logger().info(f"plan {job.number} ({req.source}) done: {req.label}: learned, "
@@ -501,6 +513,7 @@ class PlannerNode(Node):
         self._trajectory_pub.publish(trajectory_to_msg(result.trajectory))
         with self._lock:
             self._latest = Delivery(number, result)
+        self.learning.published(number, req, result)
         if self._delivery is not None:
             self._delivery.offer(number, result.trajectory)
         topics = {"trajectory_topic": self._trajectory_pub.topic,

@@ -5,6 +5,7 @@ them."""
 from __future__ import annotations
 
 from flexarm_ros.nodes.delivery import DELIVERY_PARAMETERS
+from flexarm_ros.nodes.learning import LEARN_PARAMETERS
 from flexarm_ros.nodes.motions import MAX_DURATION_S
 from flexarm_ros.nodes.parameters import MAX_DESCRIPTION_BYTES, Param
 from flexarm_ros.planner.cycle_answer import DEFAULT_RESIDUAL_BOUND
@@ -87,4 +88,4 @@ PARAMETERS = (
     Param("path_max_velocity", 0.5, "speed limit of P along a ~/path, m/s", low=1e-6, high=1e3),
     Param("path_max_acceleration", 0.5, "acceleration limit of P along a ~/path, m/s^2",
           low=1e-6, high=1e4),
-) + DELIVERY_PARAMETERS
+) + DELIVERY_PARAMETERS + LEARN_PARAMETERS

@@ -44,4 +44,4 @@ planner:
     start_tolerance_deg: 0.5      # deg (mm): farther from a plan's start, ~/execute plans it again from the arm's pose
     measured_pose_topic: /simulator/end_effector_pose   # measured P (PoseStamped, base frame) ~/learn learns from; "" = no ~/learn
     learn_noise: 0.0001           # m, the tracker's noise of P: near this floor ~/learn repeats the trajectory
-    learn_refit: ""               # e.g. ei,damping,payload: re-identified from the runs before each ~/learn step
+    learn_refit: "ei,damping,payload"   # re-identified from the runs before each ~/learn step ('' = the spec's model)

@@ -158,6 +158,8 @@ def test_learning_from_the_run_lowers_the_error_of_P_on_the_plant(ros_context):
     judged = [_judged(t) for t in (plan, learned)]
     assert judged[1]["rms_3d_error_m"] < 0.5 * judged[0]["rms_3d_error_m"], judged
     assert judged[1]["final_P_offset_m"] < 0.5 * judged[0]["final_P_offset_m"], judged
+    # re-identified (the default learn_refit): the residual vibration falls too
+    assert judged[1]["peak_residual_P_vibration_m"] < 0.5 * judged[0]["peak_residual_P_vibration_m"]
     assert learned.duration == pytest.approx(plan.duration)
     for interfaces in (["position"], ["position", "velocity"], ["position", "effort"]):
         msg = controller_message(learned, interfaces)

@@ -47,10 +47,11 @@ LEARN_PARAMETERS = (
     Param("learn_noise", 1e-4, "standard deviation of the measured P, m (the tracker's): near "
           "this noise floor ~/learn's steps shrink, then it repeats the trajectory; 0 = none",
           low=0.0, high=1.0),
-    Param("learn_refit", "", "comma-separated spec parameters ~/learn identifies again from "
-          "every run before each step (ei, gj, damping, payload, joint_stiffness, "
-          "joint_damping): the learning matrix of the fitted model; '' = the planner's model",
-          read_only=False),
+    Param("learn_refit", "ei,damping,payload", "comma-separated spec parameters ~/learn "
+          "identifies again from every run before each step (ei, gj, damping, payload, "
+          "joint_stiffness, joint_damping): the learning matrix of the fitted model (with the "
+          "spec's alone the loop diverges where the arm differs: docs/closed_loop.md); '' = the "
+          "planner's model", read_only=False),
 )
 """The planner's parameters of ``~/learn`` (appended to its own)."""
 

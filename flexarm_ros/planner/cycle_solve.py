@@ -9,7 +9,8 @@ coarse step stops at a residual floor set by the step, not by the physics, and s
 converged step costs 8-16 x per simulation. Defect correction (the multigrid idea; e.g.
 Hackbusch, *Multi-grid methods*, 1985, ch. 15) keeps the coarse search and its exact Jacobian
 and moves the target instead: with r_c(x) the coarse residual vector (eq. 8's errors, the
-residual window, the limit penalties) and r_f(x) the same errors of the *published* trajectory
+residual window; the drive limits are linear constraints of every solve, G x <= g:
+:mod:`~flexarm_ros.planner.constrained_lsq`) and r_f(x) the same errors of the *published* trajectory
 executed at the fine (converged) step,
 
     x_{j+1} = argmin_x || r_c(x) + d_j ||^2,    d_j = r_f(x_j) - r_c(x_j),
@@ -21,8 +22,8 @@ carries the difference between the optimised spline and the published trajectory
 ``sample_rate``, interpolated by JTC's quintic).
 
 For a point-to-point move the path during the motion is no goal: its rows (eq. 8 over
-[0, t_k]) are weighted ``motion_weight`` (1e-2), so that the residual window and the limit
-penalties decide. The paper's 90-degree move: at 1.578 s (theta1 at its limit, not corrected)
+[0, t_k]) are weighted ``motion_weight`` (1e-2), so that the residual window and the limits
+decide. The paper's 90-degree move: at 1.578 s (theta1 at its limit, not corrected)
 it changes the residual by < 1 %; with theta1 corrected, 1e-2 left 0.072 mm at 1.728 s within the
 limits, 1.0 0.157 mm and broke the acceleration limit (runs of 2026-12-25; the second also with
 a larger budget of the defect correction).
@@ -84,12 +85,18 @@ class WeightedProblem:
         return self.weights(J.shape[0])[:, None] * J
 
     def solve(self, x0: np.ndarray, max_nfev: int, tolerance: float) -> np.ndarray:
-        """Trust-region least squares (scipy's ``trf``, as the planner's) from ``x0``."""
-        from scipy.optimize import least_squares
+        """Levenberg-Marquardt from ``x0`` with the drive limits as linear constraints (as the
+        planner's least squares): every iterate keeps them at the published samples, so the
+        correction may use a drive's slack up to its limit (a penalty kept a margin free)."""
+        from flexarm_ros.planner.bounds import limit_constraints
+        from flexarm_ros.planner.constrained_lsq import constrained_least_squares
 
-        res = least_squares(self.residuals, x0, jac=self.jacobian, method="trf", x_scale="jac",
-                            ftol=tolerance, xtol=1e-9, gtol=1e-12, max_nfev=max(1, max_nfev))
-        return res.x
+        self.problem.penalised = False
+        G, g = limit_constraints(self.problem)
+        self._size = 0
+        x, _ = constrained_least_squares(self.residuals, self.jacobian, x0, G, g, ftol=tolerance,
+                                         xtol=1e-9, max_nfev=max(1, max_nfev))
+        return x
 
 
 def on_grid(coarse: Problem, traj: JointTrajectory, fine: Simulation) -> Simulation:

@@ -22,9 +22,10 @@ again (:func:`confirmed`). Why outer, not a decision variable: the bound and the
 and checked on the published, step-converged trajectory, which a gradient in t_k (through the
 knot times, the grid and the nominal) sees only in the search's discretisation; the residual is
 not monotone in t_k (the free box passes through multiples of the higher modes' periods), which
-a bracket tolerates and a local gradient does not; the planner's limits are penalties that may
-overshoot (repeated with narrower ones, :func:`plan_at`). The price, 4-8 coarse searches, is
-small against the fine scoring (one simulation at the fine step per iterate).
+a bracket tolerates and a local gradient does not; the planner's limits hold at its samples,
+and JTC's interpolation between them may overshoot (repeated with narrower ones,
+:func:`plan_at`). The price, 4-8 coarse searches, is small against the fine scoring (one
+simulation at the fine step per iterate).
 
 Limits are per-drive arrays (:class:`DriveBounds`, from ``model.limits``: URDF velocity and
 effort, the configured acceleration), checked on the published trajectory: velocities and
@@ -242,9 +243,9 @@ at 100 Hz and interpolated by JTC's quintic, a chain exactly at a limit overshoo
 between the samples."""
 
 LIMIT_MARGIN = 0.99
-"""The planner's velocity/acceleration limits (penalties) are the drives' times this: the soft
-penalty may overshoot a little, the published trajectory is then checked against the true
-limits."""
+"""The planner's velocity/acceleration limits (constraints at the published samples) are the
+drives' times this: JTC's quintic between the samples may overshoot a little, the published
+trajectory is then checked against the true limits."""
 
 
 WARM_BUDGET = 3
@@ -358,7 +359,7 @@ def plan_at(model: RfeModel, move: PointToPoint, chain: Chain,
     """The compensation of the ``chain`` (:mod:`~flexarm_ros.planner.cycle_solve`): least
     squares on the search's grid from the decisive values ``warm`` (by drive; a drive without:
     zero), then defect-corrected against the published trajectory executed at the ``fine``
-    step, each iterate scored there. The planner's limits are soft (a penalty): if the
+    step, each iterate scored there. The planner's limits hold at the samples only: if the
     published trajectory breaks a velocity or acceleration limit by the ratio rho, the solve is
     repeated from its own values with the planner's limits narrowed by rho^2 (at most
     ``retries`` times)."""

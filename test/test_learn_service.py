@@ -2,14 +2,17 @@
 simulator playing a plant that differs from the planner's model (link 3's EI -10 % and damping
 x3, 3.37 kg more at P, issue 21's sensor noise; the ``plant`` parameter as YAML text; n = 3).
 
-plan -> the simulator runs it -> the arm is brought back to the start (the run's reverse, sent
-to the simulator directly) -> ``~/learn`` -> the learned trajectory is published (as a plan is:
-``~/plan_summary``, latched trajectory topic) and the simulator runs it.
+plan -> the simulator runs it -> ``~/learn`` -> the learned trajectory is published (as a plan
+is: ``~/plan_summary``, latched trajectory topic), starting where the arm rests (the motion's
+end) with an approach to the learned motion's start, and the simulator runs it -> ``~/learn``
+again -> the simulator runs that: the loop repeats with nothing sent but the service calls.
 
 Independent truth: the plan and the learned trajectory as the simulator received them,
 re-simulated on the plant noise-free at a finer step and judged against the motion's desired
-path (not the planner's figures): the learned one must halve the RMS error of P over the
-motion and the distance of the plant's rest from the path's end, and pass
+path (not the planner's figures; with their approaches): each learned one must halve the RMS
+error of P over the motion, the distance of the plant's rest from the path's end and the
+residual vibration; every trajectory must start within start_tolerance_deg of where the arm
+rested (and the simulator completes it: it refuses one that starts elsewhere) and pass
 joint_trajectory_controller's rules (the oracle of test_jtc_rules.py). And the refusal before
 any run.
 """
@@ -33,7 +36,6 @@ from flexarm_ros.description.motion import paper_motion
 from flexarm_ros.description.spec import paper_config
 from flexarm_ros.execution.plant import load_plant, plant_model, run_on_plant
 from flexarm_ros.execution.validation import msg_to_trajectory
-from flexarm_ros.nodes.messages import trajectory_to_msg
 from flexarm_ros.nodes.planner_node import PlannerNode
 from flexarm_ros.nodes.simulator_node import SimulatorNode
 from flexarm_ros.planner.ilc import plant_metrics
@@ -62,13 +64,6 @@ def _call(executor, client) -> Trigger.Response:
     future = client.call_async(Trigger.Request())
     spin_until(executor, future.done, 10, f"the answer of {client.srv_name}")
     return future.result()
-
-
-def _reverse(traj: JointTrajectory) -> JointTrajectory:
-    """``traj`` backwards: from its end (where the arm rests after the run) to its start."""
-    return JointTrajectory(traj.t, traj.positions[::-1], -traj.velocities[::-1],
-                           traj.accelerations[::-1], np.zeros_like(traj.efforts),
-                           traj.joint_names)
 
 
 def _judged(traj: JointTrajectory) -> dict[str, float]:
@@ -108,7 +103,9 @@ def test_learn_before_any_run_is_refused_in_one_line(ros_context):
         probe.destroy_node()
 
 
-def test_learning_from_the_run_lowers_the_error_of_P_on_the_plant(ros_context):
+def test_learning_from_the_runs_lowers_the_error_of_P_on_the_plant(ros_context):
+    """plan -> run -> learn -> run -> learn -> run, nothing sent but the service calls: each
+    learned trajectory starts where the arm rests (the motion's end) with an approach."""
     planner = PlannerNode(context=ros_context, parameter_overrides=overrides(**PLANNER))
     simulator = SimulatorNode(context=ros_context, parameter_overrides=overrides(**SIMULATOR))
     probe = rclpy.create_node("probe", context=ros_context)
@@ -116,9 +113,9 @@ def test_learning_from_the_run_lowers_the_error_of_P_on_the_plant(ros_context):
     plans = Inbox(probe, String, "/planner/plan_summary", LATCHED)
     runs = Inbox(probe, String, "/simulator/tracking_summary", LATCHED)
     trajectories = Inbox(probe, JointTrajectoryMsg, "/flexarm/trajectory", LATCHED)
-    send = probe.create_publisher(JointTrajectoryMsg, "/flexarm/trajectory", QoSProfile(depth=10))
     learn = probe.create_client(Trigger, "/planner/learn")
     replan = probe.create_client(Trigger, "/planner/replan")
+    drives = tuple(plant_model(paper_config().with_flexible(n=N), load_plant(PLANT)).drive_names)
 
     def completed(number: int) -> dict | None:
         done = [json.loads(m.data) for m in runs.messages]
@@ -129,39 +126,52 @@ def test_learning_from_the_run_lowers_the_error_of_P_on_the_plant(ros_context):
         s = completed(number)
         return s is not None and s.get("vs_nominal_path") is not None
 
+    rests, summaries = [], []
     try:
         spin_until(executor, lambda: replan.service_is_ready() and learn.service_is_ready()
                    and simulator.count_subscribers("/flexarm/trajectory") > 0, 10, "the nodes")
         spin_until(executor, lambda: planner.arm.follower.pose(("theta1",)) is not None, 10,
                    "the planner's first joint state")
+        rests.append(planner.arm.follower.pose(drives).positions.copy())
         assert _call(executor, replan).success
         spin_until(executor, lambda: len(plans) >= 1, 60, "the plan")
         assert json.loads(plans.last.data)["status"] == "done"
         spin_until(executor, lambda: completed_with_nominal(1), 60, "the plan's run")
-        plan = msg_to_trajectory(trajectories.messages[0])
-        send.publish(trajectory_to_msg(_reverse(plan)))  # back to the start
-        spin_until(executor, lambda: completed(2) is not None, 60, "the way back")
-
-        answer = _call(executor, learn)
-        assert answer.success, answer.message
-        spin_until(executor, lambda: len(plans) >= 2, 120, "the learned trajectory")
-        summary = json.loads(plans.last.data)
-        assert summary["status"] == "done" and summary["source"] == "learn", summary
-        assert summary["learning"]["from_plan"] == 1
-        spin_until(executor, lambda: completed_with_nominal(3), 60, "the learned run")
-        learned = msg_to_trajectory(trajectories.last)
+        for k in (2, 3):  # the arm rests where the last run left it: no move back is sent
+            rests.append(planner.arm.follower.pose(drives).positions.copy())
+            answer = _call(executor, learn)
+            assert answer.success, answer.message
+            spin_until(executor, lambda k=k: len(plans) >= k, 120, f"learned trajectory {k}")
+            summaries.append(json.loads(plans.last.data))
+            assert summaries[-1]["status"] == "done" and summaries[-1]["source"] == "learn"
+            assert summaries[-1]["learning"]["from_plan"] == 1
+            spin_until(executor, lambda k=k: completed_with_nominal(k), 60, f"learned run {k}")
+        sent = [msg_to_trajectory(m) for m in trajectories.messages]
     finally:
         executor.shutdown()
         planner.destroy_node()
         simulator.destroy_node()
         probe.destroy_node()
-    judged = [_judged(t) for t in (plan, learned)]
-    assert judged[1]["rms_3d_error_m"] < 0.5 * judged[0]["rms_3d_error_m"], judged
-    assert judged[1]["final_P_offset_m"] < 0.5 * judged[0]["final_P_offset_m"], judged
-    # re-identified (the default learn_refit): the residual vibration falls too
-    assert judged[1]["peak_residual_P_vibration_m"] < 0.5 * judged[0]["peak_residual_P_vibration_m"]
-    assert learned.duration == pytest.approx(plan.duration)
-    for interfaces in (["position"], ["position", "velocity"], ["position", "effort"]):
-        msg = controller_message(learned, interfaces)
-        assert validate_trajectory_msg(msg, list(learned.joint_names), interfaces) is None
-        assert execution_from_rest(msg) is None
+    assert len(sent) == 3
+    plan = sent[0]
+    # every trajectory starts where the arm rested when it was asked for (start_tolerance_deg)
+    for traj, rest in zip(sent, rests):
+        assert np.abs(traj.reordered(drives).positions[0] - rest).max() < math.radians(0.5)
+    # the learned ones after an approach from the motion's end: the learned motion as long as
+    # the plan, and the arm far from the plan's start (else the test would not test it)
+    for traj, summary, rest in zip(sent[1:], summaries, rests[1:]):
+        assert np.abs(rest - rests[0]).max() > 1.0
+        ta = summary["learning"]["approach_time_s"]
+        assert traj.duration == pytest.approx(plan.duration + ta)
+    judged = [_judged(t) for t in sent]
+    for after in judged[1:]:
+        assert after["rms_3d_error_m"] < 0.5 * judged[0]["rms_3d_error_m"], judged
+        assert after["final_P_offset_m"] < 0.5 * judged[0]["final_P_offset_m"], judged
+        # re-identified (the default learn_refit): the residual vibration falls too
+        assert (after["peak_residual_P_vibration_m"]
+                < 0.5 * judged[0]["peak_residual_P_vibration_m"]), judged
+    for traj in sent:
+        for interfaces in (["position"], ["position", "velocity"], ["position", "effort"]):
+            msg = controller_message(traj, interfaces)
+            assert validate_trajectory_msg(msg, list(traj.joint_names), interfaces) is None
+            assert execution_from_rest(msg) is None

@@ -12,7 +12,11 @@ ends). :class:`LearnService` follows the latest published plan (a
 run and queues the learning step in the planner's job queue (like a plan: it preempts and is
 preempted, ``~/cancel`` stops it, one outcome on ``~/plan_summary``); the answer comes at once,
 or a one-line refusal: no plan, a plan that cannot learn, no completed run of it, a run too
-short.
+short, the arm moving. The next trajectory starts where the arm rests (at the motion's end
+after a run): an approach from there to the learned motion's start, as plans have
+(:func:`~flexarm_ros.nodes.arm_state.approach_time`;
+:func:`~flexarm_ros.planner.ilc_plan.approached`), but at least as long as the learned
+trajectory, so the loop repeats without a move back.
 """
 
 from __future__ import annotations
@@ -23,18 +27,21 @@ from collections.abc import Callable
 from dataclasses import replace
 from typing import Any
 
+import numpy as np
 from geometry_msgs.msg import PoseStamped
 from rclpy.node import Node
 from rclpy.qos import QoSProfile
 
 from flexarm_ros.errors import ConfigError
 from flexarm_ros.execution.measured import MeasuredSamples, last_run, sample_capacity
+from flexarm_ros.nodes.arm_state import POSE_TOLERANCE, approach_time
 from flexarm_ros.nodes.parameters import Param
 from flexarm_ros.nodes.recording import NodeRecorder
 from flexarm_ros.planner.ilc import LearningSettings
 from flexarm_ros.planner.ilc_plan import (
     LearnedPlan,
     LearningLine,
+    approached,
     check_learning,
     learn_step,
     learnable,
@@ -101,12 +108,15 @@ class RunMeasurements:
 class LearnService:
     """``~/learn`` of the planner node (module docstring). ``submit(request)`` queues a
     request in the node's job queue and returns (success, message); ``make_request(model,
-    label, settings, work)`` builds one whose work is ``work(model, progress)``."""
+    label, settings, work)`` builds one whose work is ``work(model, progress)``; ``pose(model)``
+    is where the arm rests (:meth:`~flexarm_ros.nodes.delivery.ArmWatch.pose`: ArmMovingError
+    while it moves, None before a joint state)."""
 
     def __init__(self, node: Node, measurements: RunMeasurements,
                  make_request: Callable[..., Any], submit: Callable[[Any], tuple[bool, str]],
-                 ) -> None:
+                 pose: Callable[[Any], Any] = lambda _model: None) -> None:
         self._node = node
+        self._pose = pose
         self._measurements = measurements
         self._make_request = make_request
         self._submit = submit
@@ -121,7 +131,7 @@ class LearnService:
             line = self._line
             if (isinstance(result, LearnedPlan) and line is not None
                     and result.learning["from_plan"] == line.plan):
-                line.number, line.trajectory = number, result.trajectory
+                line.number, line.trajectory = number, result.learned
                 line.x, line.learner = result.x, result.learner
                 return
             why = learnable(req)
@@ -143,6 +153,11 @@ class LearnService:
             tolerance = math.radians(float(self._node.get_parameter("start_tolerance_deg").value))
             found = last_run(self._measurements.samples, line.trajectory, line.window, tolerance,
                              f"plan {line.number}")
+            pose = self._pose(line.model)
+            if pose is not None and line.settings.boundary != "rest":
+                raise ConfigError("the paper's natural spline (boundary 'natural', preset "
+                                  "'paper') plans no approach from where the arm rests: use "
+                                  "preset 'full'")
         except ConfigError as err:
             response.success, response.message = False, str(err)
             return response
@@ -150,7 +165,16 @@ class LearnService:
                "samples": len(found.measurement.t)}
 
         def work(_model: Any, _progress: Any) -> tuple[LearnedPlan, None]:
-            return learn_step(line, found.measurement, run), None
+            plan = learn_step(line, found.measurement, run)
+            drives = tuple(line.model.drive_names)
+            delta = pose - plan.learned.reordered(drives).positions[0] if pose is not None else 0
+            if np.all(np.abs(delta) <= POSE_TOLERANCE):
+                return plan, None  # the arm rests at the start: the learned motion alone
+            # the plans' rule, but no faster than the way there: a plan's approach is
+            # compensated, this one is not (in 2 s it left the paper arm vibrating ~70 mm)
+            ta = max(approach_time(delta, line.settings.limits, drives,
+                                   line.settings.approach_time), plan.learned.duration)
+            return approached(plan, line.model, pose, ta), None
 
         label = f"learned from the run of plan {line.number} at {found.start_stamp:.3f} s"
         req = self._make_request(line.model, label, line.settings, work)

@@ -164,7 +164,7 @@ class PlannerNode(Node):
         measured = RunMeasurements(self, rec, tuple(self._models.get(self._values()).drive_names))
         self.arm.listeners.append(measured.on_joint_state)
         self.learning = LearnService(self, measured, lambda model, label, settings, work: PlanRequest(
-            model, None, label, settings, "learn", spatial=work), self._submit)
+            model, None, label, settings, "learn", spatial=work), self._submit, self.arm.pose)
         rec.subscription(String, "~/goal", self._guard(self._on_goal, "goal"),
                          QoSProfile(depth=depth))
         self._max_points = int(self.get_parameter("max_points").value)

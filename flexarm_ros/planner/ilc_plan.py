@@ -14,6 +14,14 @@ along it (the drive moments of its simulation from rest, interpolated at its poi
 plan's are; the figures ``metrics_after`` are that simulation's on the model (what the model
 predicts), ``learning`` holds the measured ones (the last run's cost and RMS error of P, noise
 included).
+
+The learned trajectory starts where the line's does, at rest; a run of it ends elsewhere. So
+that the loop repeats without outside help, :func:`approached` puts before it an approach from
+where the arm rests (the quintic of :func:`~flexarm_ros.planner.problem.approach_offset`, as
+a plan's ``approach_from``; its length by the plans' rule, the node's): that is what is
+published. The approach is not learned: the line follows the learned motion alone
+(``LearnedPlan.learned``), whose run :func:`~flexarm_ros.execution.measured.last_run` finds
+where the drives leave its first point.
 """
 
 from __future__ import annotations
@@ -72,6 +80,7 @@ class LearnedPlan:
     learning: dict[str, Any]
     x: np.ndarray
     learner: Learner
+    learned: JointTrajectory  # the learned motion: ``trajectory`` less an approach (if any)
 
     def summary(self) -> dict[str, Any]:
         reduction = 1.0 - self.objective_after / self.objective_before
@@ -85,12 +94,17 @@ class LearnedPlan:
 
 def _with_feedforward(learner: Learner, traj: JointTrajectory) -> tuple[JointTrajectory, Any]:
     """``traj`` with the model's drive moments along it at its points, and that simulation."""
+    return _feedforward(learner.model, traj, learner.settings.residual_time)
+
+
+def _feedforward(model: Any, traj: JointTrajectory, hold: float) -> tuple[JointTrajectory, Any]:
+    """``traj`` with the drive moments of ``model`` simulated along it from rest (and ``hold``
+    s after) at its points, and that simulation."""
     from flexarm_ros.model.simulate import simulate_drives, time_grid
     from flexarm_ros.trajectory import commanded
 
-    model = learner.model
     traj = traj.reordered(tuple(model.drive_names))
-    t = time_grid(traj.duration + learner.settings.residual_time, model.config.integrator.step)
+    t = time_grid(traj.duration + hold, model.config.integrator.step)
     sim = simulate_drives(model, t, *commanded(traj, t))
     efforts = np.column_stack([np.interp(traj.t, sim.t, c) for c in sim.moments.T])
     return replace(traj, efforts=efforts), sim
@@ -160,7 +174,47 @@ def learn_step(line: LearningLine, m: Measurement, run: dict[str, Any]) -> Learn
                 "identified": learner.identified.summary() if learner.identified else None}
     return LearnedPlan(line.settings, traj, line.nominal_trajectory, before, after,
                        int(learner.learning.evaluations), time.perf_counter() - start, metrics,
-                       learning, x_next, learner)
+                       learning, x_next, learner, traj)
+
+
+def _joined(first: JointTrajectory, then: JointTrajectory) -> JointTrajectory:
+    """``first``, then ``then`` from where ``first`` ends (its first point, the same as
+    ``first``'s last, is dropped); both in ``first``'s joint order."""
+    then = then.reordered(first.joint_names)
+    return JointTrajectory(
+        np.r_[first.t, first.duration + then.t[1:]],
+        *(np.vstack([a, b[1:]]) for a, b in
+          ((first.positions, then.positions), (first.velocities, then.velocities),
+           (first.accelerations, then.accelerations), (first.efforts, then.efforts))),
+        joint_names=first.joint_names)
+
+
+def approached(plan: LearnedPlan, model: Any, pose: np.ndarray, approach_time: float,
+               ) -> LearnedPlan:
+    """``plan`` to be published from the arm resting at ``pose`` (the model's drive order):
+    its trajectory (and nominal) after an approach of ``approach_time`` s (rounded up to the
+    trajectory's sample step) from ``pose`` to the learned motion's first point, at rest at
+    both ends (the quintic of :func:`~flexarm_ros.planner.problem.approach_offset`), with the
+    model's drive moments along it; ``learned`` stays the learned motion alone."""
+    from flexarm_ros.planner.problem import approach_offset
+    from flexarm_ros.trajectory import sample_times
+
+    learned = plan.learned.reordered(tuple(model.drive_names))
+    step = float(learned.t[1] - learned.t[0])
+    ta = float(np.ceil(approach_time / step - 1e-6) * step)
+    if not ta > 0:
+        raise ConfigError(f"the approach to the learned trajectory's start: {approach_time!r} s; "
+                          "give the plan drive limits or an approach_time > 0")
+    t = sample_times(ta, 1.0 / step)
+    t[-1] = ta
+    first = learned.positions[0]
+    off, off_d, off_dd = approach_offset(np.asarray(pose, float) - first, t, ta)
+    approach, _ = _feedforward(model, JointTrajectory(
+        t, first + off, off_d, off_dd, np.zeros_like(off), learned.joint_names), 0.0)
+    return replace(plan, trajectory=_joined(approach, learned),
+                   nominal_trajectory=_joined(approach, plan.nominal_trajectory),
+                   learning={**plan.learning, "approach_time_s": ta,
+                             "approach_from": [float(v) for v in pose]})
 
 
 def learnable(req: Any) -> str | None:

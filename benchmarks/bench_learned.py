@@ -46,7 +46,6 @@ def main() -> None:
     ap.add_argument("--nelder-mead", type=int, default=6)
     args = ap.parse_args()
     cfg = load_manipulator(Path(args.robot) / "flexible.yaml" if args.robot else None)
-    cfg = cfg.with_payload(None)
     base = build_model(cfg.with_flexible(n=args.n) if args.n is not None else cfg)
     t0 = time.perf_counter()
     planner, report = train(args.library, base, held_out=0.2, evaluate=None, seed=args.seed,

@@ -173,7 +173,7 @@ def cmd_train(args: argparse.Namespace) -> int:
         raise ConfigError(f"--held-out: {args.held_out} must be in [0, 1)")
     if args.evaluate is not None and args.evaluate < 0:
         raise ConfigError(f"--evaluate: {args.evaluate} must be >= 0")
-    model = build_model(_model_config(args).with_payload(None))  # each item carries its own
+    model = build_model(_model_config(args))  # its own payload; each item adds its own at P
     planner, report = train(args.library, model, preset=args.preset, held_out=args.held_out,
                             evaluate=args.evaluate, seed=args.seed,
                             weighted=args.metric == "hessian",

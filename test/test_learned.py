@@ -14,6 +14,7 @@ import json
 import math
 import subprocess
 import sys
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -116,7 +117,8 @@ def test_a_model_of_another_robot_or_version_is_refused_with_a_reason(trained, t
         LearnedPlanner.load(path, base.config.with_flexible(n=3))
     with pytest.raises(ConfigError, match="trained for robot"):  # another payload is no other robot
         LearnedPlanner.load(path, base.config.with_flexible(damping=0.01))
-    LearnedPlanner.load(path, base.config.with_payload(Payload("P", 3.0)))
+    with pytest.raises(ConfigError, match="trained for robot"):  # an own payload is part of it
+        LearnedPlanner.load(path, base.config.with_payload(Payload("P", 3.0)))
     newer = LearnedPlanner(planner.coefficients, planner.exponents, planner.low, planner.high,
                            {**planner.meta, "version": planner.meta["version"] + 1})
     newer.save(tmp_path / "v2.npz")
@@ -179,16 +181,21 @@ def test_the_gauss_newton_hessian_predicts_the_objective_near_the_optimum(traine
 
 def test_the_ur5_library_and_learned_planner_speak_its_joint_names(tmp_path):
     """Issue 20: the library and the learned planner on another robot, the UR5 with its
-    flexible extension (its family: config/robots/ur5_flexible/family.yaml): the library's
-    columns are named by its URDF joints, a prediction for a motion not in the library,
-    executed again step-converged, beats no correction, and its trajectory passes
+    flexible extension as shipped (its family: config/robots/ur5_flexible/family.yaml; its spec
+    carries its own 0.5 kg payload at P, part of the base model, the family's payload axis a
+    point mass at P on top): the library's columns are named by its URDF joints; a motion file
+    carrying the spec's payload plus 0.2 kg at P is planned by ``flexarm plan --method learned``
+    on the model ``flexarm plan`` simulates for it (its payload instead of the spec's); the
+    prediction, executed again step-converged, beats no correction, and its trajectory passes
     joint_trajectory_controller's validation for the UR5's joints (test_jtc_rules' oracle)."""
     from test_jtc_rules import controller_message, execution_from_rest, validate_trajectory_msg
 
+    from flexarm_ros.description.motion import load_motion
     from flexarm_ros.description.paths import default_config_dir
     from flexarm_ros.description.spec import load_manipulator
+    from flexarm_ros.model.simulate import model_for
     from flexarm_ros.planner.learned import train
-    from flexarm_ros.planner.library import read_columns
+    from flexarm_ros.planner.library import payload_mass, read_columns
 
     robot = default_config_dir() / "robots" / "ur5_flexible"
     (tmp_path / "grid.yaml").write_text(yaml.safe_dump({
@@ -198,25 +205,72 @@ def test_the_ur5_library_and_learned_planner_speak_its_joint_names(tmp_path):
             "shoulder_pan_joint": {"start": [0.0, 0.0], "travel": [40.0, 60.0]},
             "shoulder_lift_joint": {"start": [-90.0, -90.0], "end": [-80.0, -70.0]},
             "elbow_joint": {"start": [90.0, 90.0], "end": [70.0, 80.0]}},
-            "duration": [2.5, 3.0], "payload": [0.0, 0.0]}}))
+            "duration": [2.5, 3.0], "payload": [0.0, 0.4]}}))
     run_serial(load_grid(tmp_path / "grid.yaml"), tmp_path / "lib", write=lambda line: None)
     cols = read_columns(tmp_path / "lib")
     assert {"shoulder_pan_joint_end_deg", "elbow_joint_start_deg"} <= set(cols)
     assert not any(k.startswith("theta") for k in cols)
-    base = build_model(load_manipulator(robot / "flexible.yaml").with_payload(None)
-                       .with_flexible(n=1))
+    cfg = load_manipulator(robot / "flexible.yaml").with_flexible(n=1)
+    assert cfg.payload is not None and cfg.payload.mass > 0  # the UR5 as shipped
+    base = build_model(cfg)
     planner, _ = train(tmp_path / "lib", base, held_out=0.0, evaluate=0)
-    family = planner.family
-    p = MotionParameters(family.varied, (0.0, math.radians(-90.0), math.radians(90.0)),
-                         (math.radians(50.0), math.radians(-75.0), math.radians(75.0)), 2.75)
-    motion = family.motion(p)
-    a = answer(planner, base, motion)
+    own = yaml.safe_load((robot / "flexible.yaml").read_text())["payload"]
+    data = yaml.safe_load((robot / "motion.yaml").read_text())
+    data.update(duration=2.75, simulated_time=2.75, payload={**own, "mass": own["mass"] + 0.2})
+    data["drives"].update(shoulder_pan_joint={"law": "cycloidal", "start": 0.0, "end": 50.0},
+                          shoulder_lift_joint={"law": "cycloidal", "start": -90.0, "end": -75.0},
+                          elbow_joint={"law": "cycloidal", "start": 90.0, "end": 75.0})
+    (tmp_path / "m.yaml").write_text(yaml.safe_dump(data))
+    motion = load_motion(tmp_path / "m.yaml", drives=base.drive_names)
+    m = payload_mass(cfg, motion.payload)
+    assert m == pytest.approx(0.2)
+    model = item_model(base, m)  # what flexarm plan simulates for this motion: its own payload
+    assert model.config.payload.frame == motion.payload.frame
+    assert model.config.payload.mass == pytest.approx(motion.payload.mass)
+    assert np.allclose(model.config.payload.com, motion.payload.com)
+    assert np.allclose(model.config.payload.inertia, model_for(base, motion).config.payload.inertia)
+    path = planner.save(tmp_path / "model.npz")
+    assert main(["plan", "--method", "learned", "--robot", str(robot), "--n", "1", "--model",
+                 str(path), "--motion", str(tmp_path / "m.yaml"),
+                 "--out", str(tmp_path / "plan")]) == 0
+    a = answer(planner, model, motion, m)
     assert not a.withheld and a.warnings == []
-    learned, traj = score(base, motion, planner.settings, a.trajectory)
-    nominal, _ = score(base, motion, planner.settings, a.nominal_trajectory)
+    learned, traj = score(model, motion, planner.settings, a.trajectory)
+    nominal, _ = score(model, motion, planner.settings, a.nominal_trajectory)
     assert learned["objective"] < 0.5 * nominal["objective"]
     assert list(traj.joint_names) == list(base.drive_names)
     for interfaces in (["position"], ["position", "velocity", "acceleration"], ["effort"]):
         msg = controller_message(traj, interfaces)
         assert validate_trajectory_msg(msg, list(base.drive_names), interfaces) is None
         assert execution_from_rest(msg) is None
+
+
+def test_the_payload_axis_is_a_point_mass_at_p_on_top_of_the_robots_own():
+    """The lumped payload (``item_payload``) against the truth that inertias about one point
+    add: the own payload (off P, with its own inertia) plus m at P, each taken about the frame's
+    origin by the parallel-axis theorem, is the lumped body about the origin; a motion payload
+    that is not the own payload plus a point mass at P is refused in one line."""
+    from flexarm_ros.description.spec import EndPoint
+    from flexarm_ros.planner.library import item_payload, payload_mass
+
+    def about_origin(mass, com, inertia):
+        c = np.asarray(com)
+        return np.asarray(inertia) + mass * (c @ c * np.eye(3) - np.outer(c, c))
+
+    own = Payload("P", 0.5, (0.1, 0.0, 0.2), ((1e-3, 1e-5, 0.0), (1e-5, 2e-3, 0.0),
+                                              (0.0, 0.0, 3e-3)))
+    cfg = replace(paper_config().with_payload(own), end_point=EndPoint("P", (0.3, 0.0, -0.1)))
+    p = np.asarray(cfg.end_point.offset)
+    lumped = item_payload(cfg, 2.0)
+    assert lumped.mass == pytest.approx(2.5)
+    assert np.allclose(lumped.com, (0.5 * np.asarray(own.com) + 2.0 * p) / 2.5)
+    assert np.allclose(about_origin(lumped.mass, lumped.com, lumped.inertia),
+                       about_origin(own.mass, own.com, own.inertia) + about_origin(2.0, p, 0.0))
+    assert payload_mass(cfg, lumped) == pytest.approx(2.0)
+    assert payload_mass(cfg, own) == 0.0 and payload_mass(cfg, None) == 0.0
+    for wrong in (Payload(cfg.end_point.frame, 2.5, tuple(p)), Payload("P", 0.2, own.com)):
+        with pytest.raises(ConfigError, match=r"^payload: the robot's own payload") as exc:
+            payload_mass(cfg, wrong)
+        assert "\n" not in str(exc.value)
+
+

@@ -81,9 +81,9 @@ def cmd_plan_learned(args: argparse.Namespace) -> int:
     cfg = _model_config(args)
     planner = learned.LearnedPlanner.load(args.model, cfg)
     motion_file = _default_motion(args)
-    base = build_model(cfg.with_payload(None))
+    base = build_model(cfg)  # the robot's own payload is part of the arm
     motion = load_motion(motion_file, drives=base.drive_names, prismatic=base.prismatic_drives)
-    payload = payload_mass(cfg, motion.payload or cfg.payload)
+    payload = payload_mass(cfg, motion.payload)  # kg at P on top of the own
     model = item_model(base, payload)
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)

@@ -81,13 +81,13 @@ class LearnedPlanners:
         if not path:
             raise ConfigError(f"learned_model: method {values['method']!r} needs a model file "
                               "(flexarm train)")
-        payload = payload_mass(cfg, motion.payload or cfg.payload)
+        payload = payload_mass(cfg, motion.payload)  # kg at P on top of the own
         if self._cache is None or self._cache[0] != (path, robot_fingerprint(cfg)):
             self.load(path, cfg)
         planner = self._cache[1]
         planner.family.parameters_of(motion, payload)  # refuse a motion outside the family now
         if not self._warm:  # one answer now loads the compiled kernels (~0.4 s): requests warm
-            answer(planner, item_model(build_model(cfg.with_payload(None)), payload), motion,
+            answer(planner, item_model(build_model(cfg), payload), motion,
                    payload)
             self._warm = True
         return planner, values["method"], payload
@@ -149,7 +149,7 @@ def _planned(req: PlanRequest, progress: Progress, warn: Callable[[str], None]) 
     from flexarm_ros.planner.library import item_model
 
     planner, method, payload = req.learned
-    model = item_model(build_model(req.model.config.with_payload(None)), payload)
+    model = item_model(build_model(req.model.config), payload)
     if method == "learned+refine":
         result, a = refine(planner, model, req.motion, payload, progress=progress)
     else:

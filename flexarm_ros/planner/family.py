@@ -5,9 +5,9 @@ which some drives, the *varied* ones (URDF joint names), move by one law (cycloi
 eq. 6) from a start to an end angle over the motion time t_k, starting at t = 0; every other
 drive keeps its function from the base motion. One motion of the family is its
 :class:`MotionParameters`: the start and end of every varied drive, t_k and a payload (a point
-mass at the end point P, kg). A robot declares its family in ``config/robots/<robot>/family.yaml``
-(see :func:`load_family`): which drives vary and the ranges a sampled grid draws from; nothing
-here names a joint of any particular arm.
+mass at the end point P, kg, on top of the robot's own payload, which is part of the arm). A
+robot declares its family in ``config/robots/<robot>/family.yaml`` (see :func:`load_family`):
+which drives vary and the ranges a sampled grid draws from; nothing here names a joint of any particular arm.
 """
 
 from __future__ import annotations
@@ -24,6 +24,7 @@ import numpy as np
 
 from flexarm_ros.description.fields import Fields, finite_number, read_yaml
 from flexarm_ros.description.motion import DriveSpec, Motion, load_motion
+from flexarm_ros.description.spec import ManipulatorConfig, Payload
 from flexarm_ros.errors import ConfigError
 
 FAMILY_FILE = "family.yaml"
@@ -36,7 +37,8 @@ Range = tuple[float, float]
 @dataclass(frozen=True)
 class MotionParameters:
     """One motion of a family: the varied ``drives`` from ``starts`` to ``ends`` (rad, by the
-    family's law over t_k = ``duration`` s), carrying ``payload`` kg at P."""
+    family's law over t_k = ``duration`` s), carrying ``payload`` kg at P (on top of the
+    robot's own payload)."""
 
     drives: tuple[str, ...]
     starts: tuple[float, ...]
@@ -244,3 +246,63 @@ def sample(family: MotionFamily, ranges: dict[str, Any], count: int, seed: int,
     return [MotionParameters(family.varied, tuple(float(v) for v in row[0:2 * k:2]),
                              tuple(float(v) for v in row[1:2 * k:2]), float(row[-2]),
                              float(row[-1])) for row in a]
+
+
+# --------------------------------------------------------------------------------------------
+# The payload axis: a point mass at P on top of the robot's own payload
+# --------------------------------------------------------------------------------------------
+def payload_at_p(cfg: ManipulatorConfig, mass: float) -> Payload:
+    """A point mass of ``mass`` kg at the end point P (its frame, at its offset)."""
+    if cfg.end_point is None or not cfg.end_point.frame:
+        raise ConfigError("payload: the robot has no end point P to carry it (end_point)")
+    return Payload(frame=cfg.end_point.frame, mass=float(mass),
+                   com=tuple(float(v) for v in cfg.end_point.offset))
+
+
+def item_payload(cfg: ManipulatorConfig, mass: float) -> Payload:
+    """What a motion of the family carrying ``mass`` kg (its payload axis) carries: the robot's
+    own payload (``cfg.payload``, part of the arm and of the library's base model) with a point
+    mass of ``mass`` kg at P on top, lumped into one rigid body (the masses added, the centre of
+    mass their weighted mean, the inertia about it by the parallel-axis theorem). Without an own
+    payload: the point mass at P alone."""
+    at_p = payload_at_p(cfg, mass)
+    own = cfg.payload
+    if own is None:
+        return at_p
+    if own.frame != at_p.frame:
+        raise ConfigError(f"payload.frame: the robot's own payload is in {own.frame!r}, the "
+                          f"library adds its point mass at P in {at_p.frame!r}; give the "
+                          "robot's payload in P's frame")
+    c0, p = np.array(own.com, dtype=float), np.array(at_p.com, dtype=float)
+    total = own.mass + at_p.mass
+    c = p if np.array_equal(c0, p) or total <= 0 else (own.mass * c0 + at_p.mass * p) / total
+
+    def steiner(m: float, d: np.ndarray) -> np.ndarray:  # a point mass m at d from the centre
+        return m * (float(d @ d) * np.eye(3) - np.outer(d, d))
+
+    inertia = np.array(own.inertia, dtype=float) + steiner(own.mass, c0 - c) + steiner(
+        at_p.mass, p - c)
+    return Payload(frame=own.frame, mass=float(total), com=tuple(float(v) for v in c),
+                   inertia=tuple(tuple(float(v) for v in row) for row in inertia))
+
+
+def _same_payload(a: Payload, b: Payload) -> bool:
+    return (a.frame == b.frame and math.isclose(a.mass, b.mass, rel_tol=1e-9, abs_tol=1e-12)
+            and np.allclose(a.com, b.com, rtol=1e-9, atol=1e-12)
+            and np.allclose(a.inertia, b.inertia, rtol=1e-9, atol=1e-15))
+
+
+def payload_mass(cfg: ManipulatorConfig, payload: Payload | None) -> float:
+    """A motion's payload (which replaces the robot's own, as :func:`flexarm_ros.model.simulate.model_for`
+    runs it; None: the robot's own) as the family's payload axis: the kg of the point mass at
+    P on top of the robot's own payload (:func:`item_payload`), the only kind the library and
+    the learned planner know; 0 for None."""
+    if payload is None:
+        return 0.0
+    own = 0.0 if cfg.payload is None else cfg.payload.mass
+    mass = max(float(payload.mass) - own, 0.0)
+    if payload.mass < own - 1e-12 or not _same_payload(payload, item_payload(cfg, mass)):
+        raise ConfigError(f"payload: the robot's own payload with a point mass at P on top "
+                          f"({item_payload(cfg, 0.0)!r} with more mass) is what the library and "
+                          f"the learned planner know; got {payload!r}")
+    return mass

@@ -5,8 +5,9 @@ used for control problems").
 
 The map. Inputs: start and travel of every varied drive of the robot's motion family
 (:mod:`flexarm_ros.planner.family`, by URDF joint name), the motion time t_k and the payload at
-P (:meth:`~flexarm_ros.planner.family.MotionFamily.feature_names`), scaled to [-1, 1] over the
-training ranges (an input the library did not vary, such as a start about the gravity axis, is
+P on top of the robot's own (:meth:`~flexarm_ros.planner.family.MotionFamily.feature_names`),
+scaled to [-1, 1] over the training ranges (an input the library did not vary, such as a start about
+the gravity axis, is
 left out). Outputs: the decision vector of the library's formulation (the decisive values of
 every corrected drive at the knots, rad). The model is a polynomial of the scaled inputs fitted
 in the metric of the objective (:mod:`flexarm_ros.planner.regression`: each motion's error
@@ -304,7 +305,8 @@ def self_check(model: RfeModel, motion: Motion, settings: PlanSettings, x: np.nd
 
 def answer(planner: LearnedPlanner, model: RfeModel, motion: Motion, payload: float = 0.0, *,
            check: bool = True) -> LearnedAnswer:
-    """The learned plan of ``motion`` (one of the family, carrying ``payload`` kg at P) on
+    """The learned plan of ``motion`` (one of the family, carrying ``payload`` kg at P on top of
+    the robot's own payload, :func:`~flexarm_ros.planner.library.payload_mass`) on
     ``model`` (the robot the planner was trained for): predict the decisive values and sample
     the trajectory the optimiser's result would be published as (:meth:`Problem.trajectory`).
     ``check``: the prediction is simulated against no correction (:func:`self_check`, two
@@ -533,9 +535,10 @@ def train(path: str | Path, base: RfeModel, *, preset: str | None = None,
           held_out: float = 0.2, evaluate: int | None = None, seed: int = 0,
           weighted: bool = True, progress: Callable[[str], None] | None = None,
           ) -> tuple[LearnedPlanner, TrainReport]:
-    """Train on a library of ``base``'s robot (built without a payload: each motion carries
-    its own, :func:`~flexarm_ros.planner.library.item_model`): a ``held_out`` fraction of its planned motions
-    (seeded) is kept out of the fit; on them the report gives the RMS error of the decisive
+    """Train on a library of ``base``'s robot (its own payload kept; each motion
+    adds one at P, :func:`~flexarm_ros.planner.library.item_model`): a ``held_out``
+    fraction of its planned motions (seeded) is kept out of the fit; on them the report gives the
+    RMS error of the decisive
     values and, for up to ``evaluate`` of them (None: all), the objective the prediction reaches
     when its trajectory is executed (re-simulated, step-converged) next to the optimiser's and
     no correction's (the library's, scored the same way). ``weighted``: the fit in the metric of

@@ -40,7 +40,7 @@ import numpy as np
 
 from flexarm_ros.description.fields import Fields, finite_number, read_yaml
 from flexarm_ros.description.motion import Motion
-from flexarm_ros.description.spec import ManipulatorConfig, Payload
+from flexarm_ros.description.spec import ManipulatorConfig
 from flexarm_ros.errors import ConfigError
 from flexarm_ros.model.rfe import RfeModel
 from flexarm_ros.planner.family import (
@@ -48,7 +48,10 @@ from flexarm_ros.planner.family import (
     MotionParameters,
     drive_ranges,
     family_from_dict,
+    item_payload,
     load_family,
+    payload_at_p,  # noqa: F401 (the payload axis: callers import it from the library)
+    payload_mass,  # noqa: F401
     sample,
 )
 from flexarm_ros.planner.files import read_npz
@@ -109,38 +112,23 @@ class Grid:
 # --------------------------------------------------------------------------------------------
 # The motion family and the robot
 # --------------------------------------------------------------------------------------------
-def payload_at_p(cfg: ManipulatorConfig, mass: float) -> Payload:
-    """A point mass of ``mass`` kg at the end point P (its frame, at its offset)."""
-    if cfg.end_point is None or not cfg.end_point.frame:
-        raise ConfigError("payload: the robot has no end point P to carry it (end_point)")
-    return Payload(frame=cfg.end_point.frame, mass=float(mass),
-                   com=tuple(float(v) for v in cfg.end_point.offset))
-
-
-def payload_mass(cfg: ManipulatorConfig, payload: Payload | None) -> float:
-    """The payload as a point mass at P (kg), the only kind the family carries; 0 for none."""
-    if payload is None:
-        return 0.0
-    if payload != payload_at_p(cfg, payload.mass):
-        raise ConfigError(f"payload: a point mass at P ({payload_at_p(cfg, 0.0)!r} with a mass) "
-                          f"is what the library and the learned planner know; got {payload!r}")
-    return float(payload.mass)
-
-
 def item_model(base: RfeModel, payload: float) -> RfeModel:
-    """``base`` (built without a payload, :func:`parse_grid`) carrying a point mass of
-    ``payload`` kg at P (the base itself for 0): the model's payload variant, built once per
-    payload."""
+    """``base`` (the robot as its spec has it, its own payload included, :func:`parse_grid`)
+    carrying ``payload`` kg more as a point mass at P (:func:`item_payload`; the base itself
+    for 0): the model's payload variant, built once per payload."""
     if payload == 0.0:
         return base
-    return base.with_payload(payload_at_p(base.config, payload))
+    return base.with_payload(item_payload(base.config, payload))
 
 
 def robot_fingerprint(cfg: ManipulatorConfig) -> str:
     """A hash of everything that defines the arm's dynamics (URDF text, beams, discretisation,
-    integrator, gravity, P), without where the files were read from and without the payload
-    (a parameter of each item): a library or a learned model is for this fingerprint only."""
-    return hashlib.sha256(repr(replace(cfg, urdf_source="", payload=None)).encode()).hexdigest()[:16]
+    integrator, gravity, P, the robot's own payload), without where the files were read from
+    (the family's payload at P is a parameter of each item): a library or a learned model is
+    for this fingerprint only. An arm without an own payload hashes as before the own payload
+    joined the base model (its libraries and models keep their meaning); one with it does not
+    (a library or model made when the base dropped it is refused as another robot)."""
+    return hashlib.sha256(repr(replace(cfg, urdf_source="")).encode()).hexdigest()[:16]
 
 
 def settings_hash(settings: PlanSettings) -> str:
@@ -244,7 +232,7 @@ def parse_grid(data: Any, where: str = "grid", base: Path | None = None) -> Grid
     robot_dir = (relative(f.data["robot"]) if f.has("robot") else
                  (default_config_dir() / PAPER_ARM).parent)
     robot_dir = robot_dir if robot_dir.is_dir() else robot_dir.parent
-    cfg = load_manipulator(robot_dir / "flexible.yaml").with_payload(None)
+    cfg = load_manipulator(robot_dir / "flexible.yaml")  # its own payload is part of the arm
     if f.has("n"):
         cfg = cfg.with_flexible(n=f.integer("n", 0, minimum=0))
     presets = f.data.get("presets", ["paper"])
@@ -320,7 +308,7 @@ class ItemOutcome:
 
 def plan_item(base: RfeModel, settings: Mapping[str, PlanSettings], family: MotionFamily,
               item: LibraryItem) -> ItemOutcome:
-    """Plan ``item`` (a motion of ``family``) on ``base`` (with its payload at P) with
+    """Plan ``item`` (a motion of ``family``) on ``base`` (its payload at P on top of the robot's own) with
     ``settings[item.preset]`` and check
     the published trajectory against the drive limits. Never raises for a bad item: the record
     then has ``status: failed`` and the ``failure`` reason (exception type and message).

@@ -2,7 +2,8 @@
 # "Trajectory library"): motion.yaml with the pan, lift and elbow moved by the cycloidal law from
 # their start to their end angle over the motion time t_k, from t = 0; the wrist held as there.
 # The ranges are the defaults of a sampled grid: angles in DEGREES (a travel: end = start +
-# travel), t_k in s, payload in kg (a point mass at P, the extension's free end).
+# travel), t_k in s, payload in kg (a point mass at P, the extension's free end, on top of the
+# 0.5 kg the spec's own payload puts there: that is part of the arm).
 motion: motion.yaml
 law: cycloidal
 drives:

@@ -230,6 +230,8 @@ def test_the_ur5_library_and_learned_planner_speak_its_joint_names(tmp_path):
     assert np.allclose(model.config.payload.com, motion.payload.com)
     assert np.allclose(model.config.payload.inertia, model_for(base, motion).config.payload.inertia)
     path = planner.save(tmp_path / "model.npz")
+    with pytest.raises(ConfigError, match="trained for robot"):  # a base without the own payload
+        LearnedPlanner.load(path, cfg.with_payload(None))  # (how old UR5 files were made)
     assert main(["plan", "--method", "learned", "--robot", str(robot), "--n", "1", "--model",
                  str(path), "--motion", str(tmp_path / "m.yaml"),
                  "--out", str(tmp_path / "plan")]) == 0

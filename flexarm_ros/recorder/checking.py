@@ -403,9 +403,9 @@ def _finish_in_place(source: Path, metadata_path: Path, scan: BagCheck) -> tuple
     Returns the statistics of what is kept and whether ``metadata.yaml`` holds them; raises
     ``OSError`` when not even the footer can be appended.
     """
-    cuts = [(scan.end, len(scan.records))]
-    cuts += [(end, kept) for end, kept in reversed(scan.cuts)
-             if scan.end - _MOST_DROPPED <= end < scan.end]
+    # the last cut is scan.end; the records it counts are those in the file before it (a
+    # defective chunk's good records, which a rewrite keeps, are cut off here)
+    cuts = [(end, kept) for end, kept in reversed(scan.cuts) if end >= scan.end - _MOST_DROPPED]
     fault: OSError | None = None
     stats = BagStats()
     for end, kept in cuts:

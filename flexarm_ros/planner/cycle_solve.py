@@ -55,6 +55,7 @@ class WeightedProblem:
         self._latest: tuple[bytes, Simulation] | None = None
         self._size = 0
         self.motion_weight = motion_weight
+        self._limits: tuple[np.ndarray, np.ndarray] | None = None  # G, g: built at the first solve
 
     def weights(self, size: int) -> np.ndarray:
         w = np.ones(size)
@@ -92,7 +93,9 @@ class WeightedProblem:
         from flexarm_ros.planner.constrained_lsq import constrained_least_squares
 
         self.problem.penalised = False
-        G, g = limit_constraints(self.problem)
+        if self._limits is None:  # the same problem for the solve and its defect corrections
+            self._limits = limit_constraints(self.problem)
+        G, g = self._limits
         self._size = 0
         x, _ = constrained_least_squares(self.residuals, self.jacobian, x0, G, g, ftol=tolerance,
                                          xtol=1e-9, max_nfev=max(1, max_nfev))

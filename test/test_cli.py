@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import csv
 import json
+import math
 import subprocess
 import sys
 
@@ -72,6 +73,24 @@ def test_plan_refuses_a_motion_beyond_the_urdf_joint_limits(tmp_path):
     last = run.stderr.strip().splitlines()[-1]
     assert last.startswith("flexarm: error: --motion: position of joint theta2")
     assert "3.14159] rad" in last and not (tmp_path / "plan" / "result.json").exists()
+
+
+def test_plan_refuses_a_motion_faster_than_the_presets_limits_and_names_the_fix(tmp_path):
+    """The full preset limits the drives to 2 rad/s; a cycloid of 90 deg in 1 s peaks at
+    2 (pi / 2) / 1 = pi rad/s (the cycloid's peak is twice the mean speed). Refused before the
+    search (it once searched, then refused what it published), naming the options that fix it."""
+    motion = tmp_path / "fast.yaml"
+    motion.write_text("duration: 1.0\ndrives:\n  theta1: {law: cycloidal, start: 0, end: 90}\n"
+                      "  theta2: 45\n  theta4y: 135\n")
+    run = subprocess.run([sys.executable, "-m", "flexarm_ros.cli", "plan", "--n", "1", "--preset",
+                          "full", "--motion", str(motion), "--out", str(tmp_path / "plan")],
+                         capture_output=True, text=True, timeout=300)
+    assert run.returncode == 2
+    last = run.stderr.strip().splitlines()[-1]
+    assert "--max-velocity" in last and "velocity of joint theta1" in last
+    shown = float(last.split("velocity of joint theta1")[1].split(": ")[1].split(" rad/s")[0])
+    assert shown == pytest.approx(math.pi, rel=1e-3)
+    assert "evaluation" not in run.stderr and not (tmp_path / "plan" / "result.json").exists()
 
 
 def _cli(args: list[str], cwd) -> subprocess.CompletedProcess:

@@ -161,7 +161,11 @@ def _plan_with_figures(args: argparse.Namespace, figure_processes) -> int:
     model = build_model(_model_config(args))
     motion_file = _default_motion(args)
     motion = load_motion(motion_file, drives=model.drive_names, prismatic=model.prismatic_drives)
-    within_joint_limits(model, nominal_samples(model, motion), "--motion")  # before the search
+    nominal = nominal_samples(model, motion)
+    within_joint_limits(model, nominal, "--motion")  # before the search
+    within_joint_limits(model, nominal, "--motion, under the plan's drive limits (the preset's, "
+                        "or --max-velocity / --max-acceleration: raise them, or give the motion "
+                        "a longer duration)", settings.limits)
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
 

@@ -42,7 +42,7 @@ def main() -> None:
         rows.append(("serial loop (this process)", "-", serial.wall_time))
         for workers in (1, 2):
             t0 = time.perf_counter()
-            ray.init(num_cpus=workers, include_dashboard=False, log_to_driver=False,
+            ray.init(address="local", num_cpus=workers, include_dashboard=False, log_to_driver=False,
                      logging_level="ERROR", _system_config={"worker_niceness": os.nice(0)})
             started = time.perf_counter() - t0
             run_batch(replace(grid, items=grid.items[:workers]), Path(tmp) / f"warm{workers}",

@@ -52,7 +52,7 @@ def local_ray(tmp_path_factory):
     grid = load_grid(write_grid(tmp_path_factory.mktemp("warm") / "g.yaml", {
         "theta1_end": [30.0], "theta2_start": [45.0], "theta2_end": [46.0], "duration": [2.0]}))
     plan_item(build_model(grid.robot), grid.settings, grid.family, grid.items[0])
-    ray.init(num_cpus=2, include_dashboard=False, log_to_driver=False, logging_level="ERROR")
+    ray.init(address="local", num_cpus=2, include_dashboard=False, log_to_driver=False, logging_level="ERROR")
     yield
     ray.shutdown()
 

@@ -39,6 +39,7 @@ class BatchReport:
     item_times: list[float] = field(default_factory=list)
     reductions: list[float] = field(default_factory=list)
     columns_file: Path | None = None
+    nodes: dict[str, int] = field(default_factory=dict)
 
     def lines(self) -> list[str]:
         """The summary printed at the end of a run."""
@@ -52,6 +53,10 @@ class BatchReport:
             r = np.asarray(self.reductions)
             out.append(f"objective reduction (re-simulated, step-converged): median "
                        f"{np.median(r):.1f} %, min {r.min():.1f} %")
+        if len(self.nodes) > 1:  # a cluster: how the items were shared
+            shares = ", ".join(f"{node[:8]} {count}" for node, count in
+                               sorted(self.nodes.items(), key=lambda kv: -kv[1]))
+            out.append(f"planned on {len(self.nodes)} Ray nodes (items per node id): {shares}")
         out += [f"failed {k}: {why}" for k, why in self.failed[:10]]
         if self.columns_file is not None:
             out.append(f"written: {self.columns_file}")
@@ -90,6 +95,8 @@ def _record(report: BatchReport, lib: Library, outcome: ItemOutcome, progress: P
     r = outcome.record
     report.planned += 1
     report.item_times.append(r["wall_time_s"])
+    if r.get("node"):
+        report.nodes[r["node"]] = report.nodes.get(r["node"], 0) + 1
     if r["status"] == "failed":
         report.failed.append((r["key"], r["failure"]))
     else:
@@ -121,6 +128,16 @@ def run_serial(grid: Grid, out: str | Path, *, write: Callable[[str], None] = _s
     report.columns_file = lib.write_columns()
     report.wall_time = time.perf_counter() - start
     return report
+
+
+def _plan_on_a_node(base, settings, family, item: LibraryItem) -> ItemOutcome:
+    """:func:`plan_item` as a Ray task: its record also names the Ray node that planned it
+    (``node``, the node id in hex), so a cluster run says how its items were shared."""
+    import ray
+
+    outcome = plan_item(base, settings, family, item)
+    outcome.record["node"] = ray.get_runtime_context().get_node_id()
+    return outcome
 
 
 def _failed_outcome(item: LibraryItem, exc: BaseException) -> ItemOutcome:
@@ -164,9 +181,11 @@ def run_batch(grid: Grid, out: str | Path, *, address: str | None = None,
         if address:
             ray.init(address=address, **options)
         else:  # workers at this process's priority (Ray's default is nice 15: starved on a
-            # busy machine; `nice -n 10 flexarm batch` runs them at 10)
+            # busy machine; `nice -n 10 flexarm batch` runs them at 10). address "local": a
+            # Ray of this run's own; without it ray.init joins any Ray running on the machine
+            # (another user's cluster, another batch) and refuses num_cpus there
             options.setdefault("_system_config", {"worker_niceness": os.nice(0)})
-            ray.init(num_cpus=workers or os.cpu_count() or 1, **options)
+            ray.init(address="local", num_cpus=workers or os.cpu_count() or 1, **options)
         if sigterm is not None:
             signal.signal(signal.SIGTERM, sigterm)
     progress = Progress(len(todo), write)
@@ -174,7 +193,7 @@ def run_batch(grid: Grid, out: str | Path, *, address: str | None = None,
     try:
         model_ref = ray.put(build_model(grid.robot))  # shipped to the workers once
         settings_ref, family_ref = ray.put(grid.settings), ray.put(grid.family)
-        task = ray.remote(num_cpus=1, max_retries=0)(plan_item)
+        task = ray.remote(num_cpus=1, max_retries=0)(_plan_on_a_node)
         pending = {task.remote(model_ref, settings_ref, family_ref, it): it for it in todo}
         while pending:
             ready, _ = ray.wait(list(pending), num_returns=1)

@@ -29,7 +29,9 @@ from flexarm_ros.planner.library import Grid, ItemOutcome, Library, LibraryItem,
 @dataclass
 class BatchReport:
     """What a batch run did: items of the grid, skipped (finished before), planned now, failed
-    now (with their reasons), the run's wall time, the library's columnar file."""
+    now (with their reasons), the run's wall time, the library's columnar file; on Ray also the
+    planning time (from the tasks' submission to the last result: what scales with workers,
+    without Ray's start and the robot's build) and the items each Ray node planned."""
 
     total: int
     skipped: int
@@ -40,6 +42,7 @@ class BatchReport:
     reductions: list[float] = field(default_factory=list)
     columns_file: Path | None = None
     nodes: dict[str, int] = field(default_factory=dict)
+    planning_time: float = 0.0
 
     def lines(self) -> list[str]:
         """The summary printed at the end of a run."""
@@ -49,6 +52,10 @@ class BatchReport:
             t = np.asarray(self.item_times)
             out.append(f"item wall time: mean {t.mean():.2f} s, max {t.max():.2f} s; "
                        f"{self.planned / max(self.wall_time, 1e-9):.2f} items/s")
+            if self.planning_time > 0:
+                out.append(f"planning (after Ray's start): {self.planning_time:.1f} s, "
+                           f"{self.planned / self.planning_time:.2f} items/s, "
+                           f"{t.sum() / self.planning_time:.2f} items in flight on average")
         if self.reductions:
             r = np.asarray(self.reductions)
             out.append(f"objective reduction (re-simulated, step-converged): median "
@@ -190,10 +197,12 @@ def run_batch(grid: Grid, out: str | Path, *, address: str | None = None,
             signal.signal(signal.SIGTERM, sigterm)
     progress = Progress(len(todo), write)
     pending: dict[Any, LibraryItem] = {}
+    submitted = 0.0
     try:
         model_ref = ray.put(build_model(grid.robot))  # shipped to the workers once
         settings_ref, family_ref = ray.put(grid.settings), ray.put(grid.family)
         task = ray.remote(num_cpus=1, max_retries=0)(_plan_on_a_node)
+        submitted = time.perf_counter()
         pending = {task.remote(model_ref, settings_ref, family_ref, it): it for it in todo}
         while pending:
             ready, _ = ray.wait(list(pending), num_returns=1)
@@ -208,6 +217,7 @@ def run_batch(grid: Grid, out: str | Path, *, address: str | None = None,
         if not started:  # a Ray of the caller's runs on: stop this batch's tasks in it
             for ref in pending:
                 ray.cancel(ref, force=True)
+        report.planning_time = time.perf_counter() - submitted if submitted else 0.0
         report.columns_file = lib.write_columns()
         report.wall_time = time.perf_counter() - start
         if started:

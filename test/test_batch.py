@@ -13,6 +13,7 @@ import json
 import math
 import os
 import signal
+import socket
 import subprocess
 import sys
 import time
@@ -168,6 +169,25 @@ def test_bad_grids_exit_2_with_one_line_naming_the_field(tmp_path, content, fiel
     assert run.returncode == 2
     line = run.stderr.strip().splitlines()[-1]
     assert line.startswith("flexarm: error: ") and field in line
+    assert not (tmp_path / "lib").exists()
+
+
+@pytest.mark.parametrize("address, said", [("127.0.0.1:{port}", "no Ray cluster answers"),
+                                            ("ray://127.0.0.1:{port}", "no Ray cluster answers"),
+                                            ("headnode", "not host:port")])
+def test_a_cluster_address_nothing_answers_at_exits_2_naming_it(tmp_path, address, said):
+    """ray.init retried a dead address for minutes; refused before any work, one line."""
+    with socket.socket() as s:  # a port nothing listens at: bound, never listening
+        s.bind(("127.0.0.1", 0))
+        address = address.format(port=s.getsockname()[1])
+        grid = write_grid(tmp_path / "g.yaml", {"theta1_end": [30.0], "theta2_start": [45.0],
+                                                "theta2_end": [46.0], "duration": [2.0]})
+        run = subprocess.run([sys.executable, "-m", "flexarm_ros.cli", "batch", "--grid",
+                              str(grid), "--out", str(tmp_path / "lib"), "--address", address],
+                             capture_output=True, text=True, timeout=120)
+    assert run.returncode == 2
+    line = run.stderr.strip().splitlines()[-1]
+    assert line.startswith(f"flexarm: error: --address {address}") and said in line
     assert not (tmp_path / "lib").exists()
 
 

@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import os
 import signal
+import socket
 import sys
 import threading
 import time
@@ -22,6 +23,7 @@ from typing import Any
 
 import numpy as np
 
+from flexarm_ros.errors import ConfigError
 from flexarm_ros.model.builder import build_model
 from flexarm_ros.planner.library import Grid, ItemOutcome, Library, LibraryItem, plan_item
 
@@ -154,6 +156,25 @@ def _failed_outcome(item: LibraryItem, exc: BaseException) -> ItemOutcome:
                         "wall_time_s": float("nan")})
 
 
+def check_address(address: str, timeout: float = 5.0) -> None:
+    """Refuse, in one line, a cluster address nothing answers at: ``ray.init`` retries a dead
+    address for minutes, printing C++ warnings. ``host:port`` (the GCS of ``ray start --head``)
+    or ``ray://host:port`` (Ray Client) is probed with one TCP connection; ``auto`` is Ray's
+    own search and is left to it."""
+    if address == "auto":
+        return
+    host, sep, port = address.split("://", 1)[-1].rpartition(":")
+    if not sep or not host or not port.isdigit():
+        raise ConfigError(f"--address {address}: not host:port (the address `ray start --head` "
+                          "prints, e.g. 127.0.0.1:6379, or ray://host:10001)")
+    try:
+        socket.create_connection((host.strip("[]"), int(port)), timeout).close()
+    except OSError as exc:
+        raise ConfigError(f"--address {address}: no Ray cluster answers there "
+                          f"({exc.strerror or exc}); start one with `ray start --head "
+                          f"--port={port}`, or give the address it printed") from None
+
+
 def run_batch(grid: Grid, out: str | Path, *, address: str | None = None,
               workers: int | None = None, write: Callable[[str], None] = _stderr,
               ray_options: dict[str, Any] | None = None) -> BatchReport:
@@ -166,6 +187,8 @@ def run_batch(grid: Grid, out: str | Path, *, address: str | None = None,
     rewritten at the end (also after Ctrl-C: the finished items are kept), and a Ray started
     here is shut down on every way out (end, exception, Ctrl-C, SIGTERM with the caller's
     handler raising as ``flexarm``'s does)."""
+    if address:
+        check_address(address)
     import ray  # lazily: only a batch pays Ray's import
 
     start = time.perf_counter()

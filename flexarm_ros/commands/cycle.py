@@ -21,7 +21,8 @@ def cmd_plan_minimise_time(args: argparse.Namespace) -> int:
     from flexarm_ros.description.motion import load_motion
     from flexarm_ros.execution.checks import within_joint_limits
     from flexarm_ros.model import build_model
-    from flexarm_ros.planner.cycle_time import cycle_settings, move_of, point_of_plan, study
+    from flexarm_ros.planner.cycle_baselines import point_of_plan, study
+    from flexarm_ros.planner.cycle_time import cycle_settings, move_of
     from flexarm_ros.trajectory import validate
 
     if not args.residual_bound > 0:

@@ -44,6 +44,11 @@ MOTION_WEIGHT = 1e-2
 the residual window and the limits decide a point-to-point move (module docstring)."""
 
 
+STOP_MARGIN = 0.8
+"""A defect-corrected solve ends once its predicted peak residual is below this times the
+bound: the prediction is the fine residual to first order (the two grids' Jacobians differ)."""
+
+
 class WeightedProblem:
     """``problem``'s residual vector and Jacobian with the motion rows scaled by ``motion_weight``
     and a constant ``offset`` added (the defect d_j), the latest simulation reused for the
@@ -56,6 +61,19 @@ class WeightedProblem:
         self._size = 0
         self.motion_weight = motion_weight
         self._limits: tuple[np.ndarray, np.ndarray] | None = None  # G, g: built at the first solve
+        self.stop_at: float | None = None  # m: end a solve once the predicted peak is below
+
+    def predicted_peak(self, r: np.ndarray) -> float:
+        """The peak residual of P (m) that the weighted vector ``r`` (offset included) says:
+        the largest distance from the rest over the residual window's rows, unweighted (with
+        the defect as offset, the fine grid's to first order); inf for the radial objective,
+        whose rows are not the distance."""
+        p = self.problem
+        if p.settings.objective == "radial":
+            return float("inf")
+        sr = np.sqrt(p.settings.residual_weight * p.residual_weights)
+        e = r[p.vibration_rows].reshape(-1, 3) / sr[:, None]
+        return float(np.linalg.norm(e, axis=1).max())
 
     def weights(self, size: int) -> np.ndarray:
         w = np.ones(size)
@@ -78,6 +96,8 @@ class WeightedProblem:
         r = self.raw(sim) + self.offset
         self._size = r.size
         self.problem.record(float(r @ r), x)
+        if self.stop_at is not None and self.predicted_peak(r) <= self.stop_at:
+            raise _EarlyStopError(x.copy())  # good enough: the fine scoring decides
         return r
 
     def jacobian(self, x: np.ndarray) -> np.ndarray:
@@ -97,9 +117,21 @@ class WeightedProblem:
             self._limits = limit_constraints(self.problem)
         G, g = self._limits
         self._size = 0
-        x, _ = constrained_least_squares(self.residuals, self.jacobian, x0, G, g, ftol=tolerance,
-                                         xtol=1e-9, max_nfev=max(1, max_nfev))
+        try:
+            x, _ = constrained_least_squares(self.residuals, self.jacobian, x0, G, g,
+                                             ftol=tolerance, xtol=1e-9, max_nfev=max(1, max_nfev))
+        except _EarlyStopError as met:  # every point the search evaluates keeps G x <= g
+            x = met.x
         return x
+
+
+class _EarlyStopError(Exception):
+    """Raised by :meth:`WeightedProblem.residuals` at a point whose predicted peak residual is
+    below ``stop_at``: the solve ends there (an early stop, not an error)."""
+
+    def __init__(self, x: np.ndarray) -> None:
+        super().__init__("the residual bound is met")
+        self.x = x
 
 
 def on_grid(coarse: Problem, traj: JointTrajectory, fine: Simulation) -> Simulation:
@@ -115,12 +147,17 @@ def on_grid(coarse: Problem, traj: JointTrajectory, fine: Simulation) -> Simulat
 
 def defect_corrected(weighted: WeightedProblem, fine: Problem, x: np.ndarray, *,
                      score, iterations: int = 2, max_nfev: int = 30, tolerance: float = 1e-8,
+                     bound: float | None = None, stop_margin: float = STOP_MARGIN,
                      ) -> tuple[np.ndarray, list[dict]]:
     """Module docstring: up to ``iterations`` corrections of ``x`` (the coarse optimum).
     ``score(x) -> (residual m, within the limits, within the bound too)`` scores a decision
     vector on the fine grid (the published trajectory, executed there); the best kept is the
     first that keeps both, else the least residual of those within the limits, else the least
-    residual. Returns (x, the history of scores)."""
+    residual. With the residual ``bound`` (m) given, a corrected solve ends as soon as its
+    predicted peak (the coarse residual plus the defect) is below ``stop_margin`` x ``bound``
+    (the fine scoring decides; a converged solve costs 2-3 x more), and the corrections end
+    when the last one gained less than the residual still above the bound (the next, gaining
+    as much, would not reach it: the candidate is infeasible). Returns (x, the history)."""
     coarse = weighted.problem
     rank = lambda s: (s[2], s[1], -s[0])  # feasible, within the limits, the least residual
     best_x, best = x, score(x)
@@ -133,12 +170,18 @@ def defect_corrected(weighted: WeightedProblem, fine: Problem, x: np.ndarray, *,
         weighted.offset = 0.0
         r_c = weighted.raw(coarse.simulate(x))
         weighted.offset = r_f - r_c
-        x = weighted.solve(x, max_nfev, tolerance)
-        weighted.offset = 0.0
+        weighted.stop_at = None if bound is None else stop_margin * bound
+        try:
+            x = weighted.solve(x, max_nfev, tolerance)
+        finally:
+            weighted.offset, weighted.stop_at = 0.0, None
+        previous = best[0]
         s = score(x)
         history.append({"residual_m": s[0], "within_limits": s[1]})
         if rank(s) > rank(best):
             best_x, best = x, s
         else:
             break  # no progress: the Jacobians differ too much here, or the limits bind
+        if bound is not None and s[0] > bound and previous - s[0] < s[0] - bound:
+            break  # too slow to reach the bound
     return best_x, history

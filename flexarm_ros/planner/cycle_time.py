@@ -43,8 +43,8 @@ import numpy as np
 from flexarm_ros.execution.metrics import rest_state
 from flexarm_ros.model.dynamics import points
 from flexarm_ros.model.rfe import RfeModel
+from flexarm_ros.model.simulate import Simulation
 from flexarm_ros.planner.problem import Problem, Reference
-from flexarm_ros.planner.search import plan
 from flexarm_ros.planner.settings import PlanSettings
 from flexarm_ros.planner.smoother import (
     Chain,
@@ -123,11 +123,25 @@ def quasi_static_path(model: RfeModel, move: PointToPoint, drives, duration: flo
     scale = np.abs(move.delta)
     k = int(np.argmax(scale))
 
+    ends = [_rigid_P(rigid, th) for th in drives(np.array([-1.0, duration + 1.0]))[0]]
+    cache: dict[bytes, np.ndarray] = {}  # the same grid asked again (every fine scoring)
+
     def path(t: np.ndarray) -> np.ndarray:
-        theta = drives(t)[0]
-        P = np.array([_rigid_P(rigid, th) for th in theta])
-        frac = np.clip((theta[:, k] - move.start[k]) / move.delta[k], 0.0, 1.0)[:, None]
-        return P + (1 - frac) * sag[0] + frac * sag[1]
+        t = np.asarray(t, dtype=float)
+        key = t.tobytes()
+        if key not in cache:
+            theta = drives(t)[0]
+            frac = np.clip((theta[:, k] - move.start[k]) / move.delta[k], 0.0, 1.0)[:, None]
+            P = np.empty((t.size, 3))
+            # at rest before and after the motion the drives are exactly at the end poses
+            before, after = t <= 0.0, t >= duration
+            P[before], P[after] = ends[0], ends[1]
+            moving = ~(before | after)
+            P[moving] = [_rigid_P(rigid, th) for th in theta[moving]]
+            cache[key] = P + (1 - frac) * sag[0] + frac * sag[1]
+            if len(cache) > 8:
+                cache.pop(next(iter(cache)))
+        return cache[key].copy()
     return path
 
 
@@ -178,15 +192,27 @@ def converged_residual(model: RfeModel, ref: Reference, settings: PlanSettings,
     """Peak residual vibration of P (m, about its rest at the final pose, over the residual
     window) of executing ``traj`` (:meth:`Problem.execute`), the step halved from the
     configured one until it changes by < ``rtol``; returns (residual, step)."""
+    return converged_execution(model, ref, settings, traj, rtol=rtol, min_step=min_step)[:2]
+
+
+def converged_execution(model: RfeModel, ref: Reference, settings: PlanSettings,
+                        traj: JointTrajectory, *, rtol: float = 0.02, min_step: float = 1.25e-4,
+                        moments: bool = False, known: float | None = None,
+                        ) -> tuple[float, float, Problem, Simulation]:
+    """:func:`converged_residual` with the problem and the execution at the converged step
+    (with the drive moments if ``moments``): what a scoring at that step would simulate again.
+    ``known``: the residual at the starting step, already scored (halving starts below it)."""
     h = min(settings.step or math.inf, model.config.integrator.step)
-    prev = None
+    prev = known
+    if known is not None:
+        h /= 2
     while True:
         problem = Problem(model, ref, replace(settings, step=h), rigid=model.rigid)
-        sim = problem.execute(traj, moments=False)
+        sim = problem.execute(traj, moments=moments)
         value = problem.metrics(sim)["peak_residual_P_vibration_m"]
         if prev is not None and (abs(value - prev) <= rtol * max(value, 1e-300)
                                  or h / 2 < min_step):
-            return value, h
+            return value, h, problem, sim
         prev, h = value, h / 2
 
 
@@ -341,13 +367,14 @@ class FineGrid:
               traj: JointTrajectory, learn: bool = True) -> tuple[float, float, JointTrajectory]:
         """(residual m, step s, ``traj`` with the efforts of the execution at that step); the
         first call with ``learn`` finds the step (without: step-converged for this one)."""
-        step = self.step
-        if step is None:
-            step = converged_residual(model, ref, settings, traj)[1]
+        if self.step is None:  # the execution at the converged step is the scoring's
+            residual, step, problem, sim = converged_execution(model, ref, settings, traj,
+                                                               moments=True)
             self.step = step if learn else None
-        problem = Problem(model, ref, replace(settings, step=step), rigid=model.rigid)
-        sim = problem.execute(traj, moments=True)
-        residual = problem.metrics(sim)["peak_residual_P_vibration_m"]
+        else:
+            problem = Problem(model, ref, replace(settings, step=self.step), rigid=model.rigid)
+            sim = problem.execute(traj, moments=True)
+            residual = problem.metrics(sim)["peak_residual_P_vibration_m"]
         moments = np.column_stack([np.interp(traj.t, sim.t, c) for c in sim.moments.T])
         return residual, float(problem.t[1]), replace(traj, efforts=moments)
 
@@ -394,12 +421,13 @@ def plan_at(model: RfeModel, move: PointToPoint, chain: Chain,
             return residual, kept, kept and residual <= residual_bound
         score(x)  # the coarse optimum (the first call of a search also finds the fine step)
         fine_problem = Problem(model, ref, replace(s, step=fine.step), rigid=model.rigid)
-        x, history = defect_corrected(weighted, fine_problem, x, score=score)
+        x, history = defect_corrected(weighted, fine_problem, x, score=score,
+                                      bound=residual_bound)
         evaluations += problem.evaluations
         residual, h, traj, ratios = scored[x.tobytes()]
         over = max(ratios["velocity"], ratios["acceleration"])
-        if over <= 1.0 or attempt == retries:
-            break
+        if over <= 1.0 or attempt == retries or residual > residual_bound:
+            break  # (narrower limits do not lower a residual already beyond the bound)
         margin /= over**2
     values = {problem.drive_names[c]: row.copy() for c, row in zip(problem.columns,
                                                                      problem.values(x))}
@@ -510,30 +538,12 @@ def confirmed(model: RfeModel, tried: list[Candidate]) -> Candidate | None:
     is step-converged; one that fails is marked with its finer residual and the next tried."""
     for c in sorted((c for c in tried if c.feasible), key=lambda c: c.duration):
         ref, settings = c.scored_on
-        c.residual_m, c.residual_step_s = converged_residual(
-            model, ref, replace(settings, step=c.residual_step_s), c.trajectory)
+        c.residual_m, c.residual_step_s = converged_execution(
+            model, ref, replace(settings, step=c.residual_step_s), c.trajectory,
+            known=c.residual_m)[:2]
         if c.feasible:
             return c
     return None
-
-
-# --- the baselines: the rigid time-optimal chain at the limits, ZV- and ZVD-shaped
-
-
-def baselines(model: RfeModel, move: PointToPoint, bounds: DriveBounds, settings: PlanSettings,
-              residual_bound: float = 1e-4) -> dict[str, Candidate]:
-    """``rigid``: the time-optimal chain (T_v, T_a, jerk_time) at the limits, uncorrected; ``zv``,
-    ``zvd``: the same input-shaped for the first mode (:mod:`~flexarm_ros.planner.shaping`; a
-    convex combination of shifted copies: within the same limits, T_p / 2 or T_p longer)."""
-    from flexarm_ros.planner.shaping import first_mode, shaper
-
-    omega, zeta = first_mode(model, move.start)
-    base = move.rigid_chain(bounds)
-    s = replace(settings, approach_time=0.0, boundary="rest", residual_time=max(
-        settings.residual_time, 0.0))
-    return {kind: score_chain(model, move, base, s, bounds, residual_bound, FineGrid(),
-                              None if kind == "rigid" else shaper(kind, omega, zeta))
-            for kind in ("rigid", "zv", "zvd")}
 
 
 def bounds_from_limits(limits, jerk_time: float = 0.03) -> DriveBounds:
@@ -541,31 +551,6 @@ def bounds_from_limits(limits, jerk_time: float = 0.03) -> DriveBounds:
     model's URDF limits with the configured rates applied: ``limits.with_rates``)."""
     return DriveBounds(np.array(limits.velocity), np.array(limits.acceleration),
                        np.array(limits.effort), jerk_time)
-
-
-def point(c: Candidate) -> dict:
-    """A candidate as a point of the duration-residual figure."""
-    return {"duration_s": c.duration, "peak_residual_P_vibration_m": c.residual_m,
-            "limit_ratios": c.ratios, "residual_step_s": c.residual_step_s}
-
-
-def study(model: RfeModel, move: PointToPoint, bounds: DriveBounds, settings: PlanSettings,
-          residual_bound: float = 1e-4, *, progress: Callable[[str], None] | None = None,
-          with_baselines: bool = True) -> tuple[CycleTime, dict]:
-    """:func:`minimise_time` (``settings``: e.g. :func:`cycle_settings` of a preset) and
-    :func:`baselines` on the same model and limits: the result and the summary (the figure's
-    points: ``minimise_time``, ``rigid``, ``zv``, ``zvd``)."""
-    found = minimise_time(model, move, bounds, settings, residual_bound, progress=progress)
-    base = baselines(model, move, bounds, settings, residual_bound) if with_baselines else {}
-    points = ({"minimise_time": point(found.best)} if found.best else {})
-    points.update({k: point(c) for k, c in base.items()})
-    summary = {**found.summary(), "residual_bound_m": residual_bound,
-               "jerk_time_s": bounds.jerk_time,
-               "limits": {"velocity": bounds.velocity.tolist(),
-                          "acceleration": bounds.acceleration.tolist(),
-                          "effort": bounds.effort.tolist()},
-               "baselines": {k: c.summary() for k, c in base.items()}, "points": points}
-    return found, summary
 
 
 def move_of(model: RfeModel, motion, settings: PlanSettings, jerk_time: float = 0.03):
@@ -580,17 +565,3 @@ def move_of(model: RfeModel, motion, settings: PlanSettings, jerk_time: float = 
     vel, acc = settings.limits.per_drive(names)
     limits = model.limits.with_rates(vel, acc)
     return PointToPoint(ends[0], ends[1]), limits, bounds_from_limits(limits, jerk_time)
-
-
-def point_of_plan(model: RfeModel, motion, settings: PlanSettings) -> dict:
-    """The project's planner at the motion file's own t_k (``settings`` as given): its duration
-    (approach + t_k), its step-converged residual and its planning time."""
-    import time
-
-    start, cpu = time.perf_counter(), time.process_time()
-    result = plan(model, motion, settings)
-    wall, cpu = time.perf_counter() - start, time.process_time() - cpu
-    residual, h = converged_residual(model, motion, result.settings, result.trajectory)
-    return {"duration_s": settings.approach_time + motion.duration,
-            "peak_residual_P_vibration_m": residual, "residual_step_s": h,
-            "planning_time_s": wall, "planning_cpu_s": cpu, "evaluations": result.evaluations}

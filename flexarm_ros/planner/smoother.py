@@ -206,6 +206,8 @@ def mode_matched_chain(delta: np.ndarray, velocity: np.ndarray, acceleration: np
     best: tuple[Chain, int] | None = None
     for k in range(1, max_multiple + 1):
         for other, free in (((jerk_time,), 0), (limit_constants(d, V, A)[1:], 0)):
+            if best is not None and k * period + jerk_time + sum(other) >= best[0].duration:
+                continue  # the free box is at least jerk_time: no shorter chain here
             make = lambda x, other=other, k=k: Chain((x, *other), period, decay, k)
             hi = 1.0
             while not _within(make(hi), vmax, amax):
@@ -213,7 +215,7 @@ def mode_matched_chain(delta: np.ndarray, velocity: np.ndarray, acceleration: np
             lo = jerk_time
             if _within(make(lo), vmax, amax):
                 hi = lo
-            for _ in range(40):
+            while hi - lo > 1e-9:  # s
                 mid = 0.5 * (lo + hi)
                 lo, hi = (lo, mid) if _within(make(mid), vmax, amax) else (mid, hi)
             chain = make(hi)

@@ -325,10 +325,12 @@ class CycleTime:
                 "plans": [c.summary() for c in self.tried]}
 
 
-CYCLE_SETTINGS = {"knots": 16, "residual_weight": 1e6, "tolerance": 1e-6, "max_evaluations": 3000,
+CYCLE_SETTINGS = {"knots": 24, "residual_weight": 1e6, "tolerance": 1e-6, "max_evaluations": 3000,
                   "step": 0.0025}
 """What ``flexarm plan --minimise-time`` changes in the preset for the plans of
-:func:`minimise_time`: 16 knots per drive (one per ~0.1 s of a 1.6 s motion); the residual
+:func:`minimise_time`: 24 knots per drive (one per ~0.07 s of a 1.6 s motion: the paper arm's
+second horizontal mode, 6.8 Hz, which only theta1 excites and cancels, has a period of 0.15 s; with
+16 knots and theta1 corrected its shortest chain left 0.19 mm, with 24 0.050 mm); the residual
 window weighted 1e6 (the path error during the motion is no goal of a point-to-point move; at
 1e4 it still outweighed a residual of 0.6 mm); least squares to a relative change of 1e-6
 within 3000 simulations; the search at h = 2.5 ms (the paper's 90-degree move at 1.635 s: 0.70
@@ -385,8 +387,10 @@ def plan_at(model: RfeModel, move: PointToPoint, chain: Chain,
             retries: int = 2) -> Candidate:
     """The compensation of the ``chain`` (:mod:`~flexarm_ros.planner.cycle_solve`): least
     squares on the search's grid from the decisive values ``warm`` (by drive; a drive without:
-    zero), then defect-corrected against the published trajectory executed at the ``fine``
-    step, each iterate scored there. The planner's limits hold at the samples only: if the
+    zero; every drive of ``settings.drives`` corrected, the one at its limit too: the limits
+    are constraints, a start beyond the planner's narrower ones is projected onto them), then
+    defect-corrected against the published trajectory executed at the ``fine`` step, each
+    iterate scored there. The planner's limits hold at the samples only: if the
     published trajectory breaks a velocity or acceleration limit by the ratio rho, the solve is
     repeated from its own values with the planner's limits narrowed by rho^2 (at most
     ``retries`` times)."""
@@ -450,18 +454,6 @@ def score_chain(model: RfeModel, move: PointToPoint, chain: Chain, settings: Pla
                      residual_bound, scored_on=(ref, settings))
 
 
-def corrected_for(model: RfeModel, move: PointToPoint, chain: Chain,
-                  bounds: DriveBounds, drives: tuple[str, ...], headroom: float = 0.95,
-                  ) -> tuple[str, ...]:
-    """Of ``drives``, those whose nominal acceleration stays below ``headroom`` x their limit on
-    the ``chain``: a drive at its limit (the one that sets the chain) cannot take a
-    correction without breaking it; its own mode is left at rest by the chain's mode filter."""
-    t = np.linspace(0.0, chain.duration, 2001)
-    acc = np.abs(move.drives(chain)(t)[2]).max(axis=0) / bounds.acceleration
-    names = tuple(model.drive_names)
-    return tuple(d for d in drives if acc[names.index(d)] < headroom)
-
-
 def minimise_time(model: RfeModel, move: PointToPoint, bounds: DriveBounds,
                   settings: PlanSettings, residual_bound: float = 1e-4, *,
                   tolerance: float = 0.01, max_plans: int = 10, max_factor: float = 2.0,
@@ -490,8 +482,7 @@ def minimise_time(model: RfeModel, move: PointToPoint, bounds: DriveBounds,
         feasible = [c for c in tried if c.feasible]
         near = min(feasible or tried, key=lambda c: abs(c.duration - duration), default=None)
         chain = stretched_chain(base, free, duration)
-        drives = corrected_for(model, move, chain, bounds, candidates)
-        inner = inner_settings(settings, bounds, drives, period)
+        inner = inner_settings(settings, bounds, candidates, period)
         # the chain alone (from rest at the start: no approach): no plan if it keeps the bound
         alone = None if hopeless else score_chain(
             model, move, chain, replace(inner, approach_time=0.0), bounds, residual_bound, fine)

@@ -170,3 +170,37 @@ def test_a_bad_minimise_time_option_is_one_line_and_exit_2(flag, value, tmp_path
     err = capsys.readouterr().err.strip().splitlines()
     assert exit_.value.code == 2 and len(err) == 1 and flag in err[0]
     assert err[0].startswith("flexarm: error:")
+
+
+def test_the_quasi_static_path_rests_where_the_flexible_arm_rests_and_follows_the_rigid_arm():
+    """The reference P of a point-to-point move: before the motion and after it where the
+    flexible arm rests in static equilibrium at the start and end poses (statics, not the
+    path code); during it the rigid arm's P at the chain's drive angles plus the sag,
+    interpolated with the progress; the same on every grid asked (the path is cached)."""
+    from flexarm_ros.execution.metrics import rest_state
+    from flexarm_ros.planner.cycle_time import quasi_static_path
+
+    model = build_model(paper_config().with_flexible(n=2))
+    ends = np.zeros((2, len(model.drive_names)))
+    ends[1, 0] = math.pi / 2
+    move = PointToPoint(ends[0], ends[1])
+    chain = Chain((0.3, 0.03), 0.5, 0.1)
+    drives = move.drives(chain)
+    path = quasi_static_path(model, move, drives, chain.duration)
+    rest = [rest_state(model, th)[0] for th in ends]
+    rigid = build_model(paper_config().with_flexible(n=0))
+
+    def rigid_P(theta: np.ndarray) -> np.ndarray:
+        q = np.zeros(rigid.nq)
+        q[rigid.drive_index] = theta
+        return points(rigid, q)["P"]
+    sag = [r - rigid_P(th) for r, th in zip(rest, ends)]
+    for t in (np.linspace(-0.1, chain.duration + 0.5, 77), np.linspace(-0.05, 1.5, 31)):
+        P = path(t)
+        assert np.allclose(P[t <= 0], rest[0], atol=1e-12)
+        assert np.allclose(P[t >= chain.duration], rest[1], atol=1e-12)
+        theta = drives(t)[0]
+        for k in np.flatnonzero((t > 0) & (t < chain.duration)):
+            frac = theta[k, 0] / ends[1, 0]
+            assert np.allclose(P[k], rigid_P(theta[k]) + (1 - frac) * sag[0] + frac * sag[1],
+                               atol=1e-12)

@@ -36,9 +36,8 @@ def test_the_task_option_minimise_time_parses_and_refuses_what_it_cannot_plan():
     assert parse_task(PTP).minimise_time is None
     assert parse_task({**PTP, "minimise_time": True}).minimise_time == 1e-4
     assert parse_task({**PTP, "minimise_time": {"residual_bound": 1e-3}}).minimise_time == 1e-3
-    lin = {**PTP, "minimise_time": True,
-           "motions": [{"type": "LIN", "goal": {"position": [1.0, 0.0, 1.0]}}]}
-    for task, field in ((lin, "task.minimise_time"),
+    two = {**PTP, "minimise_time": True, "motions": PTP["motions"] * 2}
+    for task, field in ((two, "task.minimise_time"),
                         ({**PTP, "minimise_time": {"residual_bound": -1.0}},
                          "task.minimise_time.residual_bound"),
                         ({**PTP, "minimise_time": {"bound": 1e-3}}, "task.minimise_time")):
@@ -103,6 +102,18 @@ def test_the_node_parameter_minimise_time_publishes_the_shortest_motion(ros_cont
         assert math.isclose(summary["path_metrics"]["minimise_time"]["duration_s"],
                             by_task.duration, abs_tol=1e-8)  # the message's ns
         check_limits(by_task, plan_limits(model.limits, Limits.uniform(2.0, 3.0)))
+        # a LIN with loose bounds (planner/cycle_path.py): the time law's own duration keeps them
+        task.publish(String(data=json.dumps({
+            "start": {"position": [2.6, -0.3, 1.8]}, "hold": 1.0,
+            "motions": [{"type": "LIN", "goal": {"position": [2.6, 0.3, 1.8]}}],
+            "cartesian_limits": {"max_trans_vel": 0.5, "max_trans_acc": 0.8},
+            "minimise_time": {"residual_bound": 0.02, "path_error_bound": 0.1}})))
+        spin_until(executor, lambda: len(plans) >= 3, 120, "the LIN's minimum-time plan")
+        summary = json.loads(plans.messages[2].data)
+        assert summary["status"] == "done", summary
+        search = summary["path_metrics"]["minimise_time"]
+        assert search["plans"][0]["feasible"] and len(search["plans"]) == 1, search
+        assert summary["path_metrics"]["full"]["max_3d_error_m"] <= 0.1
     finally:
         planner.destroy_node()
         probe.destroy_node()

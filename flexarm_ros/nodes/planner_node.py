@@ -121,6 +121,7 @@ from flexarm_ros.nodes.process import run_node
 from flexarm_ros.nodes.recording import LATCHED, NodeRecorder
 from flexarm_ros.nodes.robot_models import RobotModels
 from flexarm_ros.planner import PlanResult
+from flexarm_ros.planner.cycle_path import minimum_time_path
 from flexarm_ros.planner.path_compensation import (
     check_task,
     compensate_trajectory,
@@ -401,14 +402,20 @@ class PlannerNode(Node):
                  ) -> tuple[PlanResult, dict]:
             check_task(model, task, values["memory_budget"])  # before the inverse kinematics
             reference = build_reference(model, task).reference()
+            limits = (task.max_velocity, task.max_acceleration)
+
+            def plan_for(ref: Any) -> Any:
+                settings = self._spatial_settings(values, ref, task.hold, limits, model, pose)
+                return plan_path(model, ref, hold=task.hold, settings=settings, progress=progress)
+            if task.path_error_bound is not None:  # the shortest LIN/CIRC (issue 22)
+                best, search = minimum_time_path(model, task, plan_for, task.minimise_time,
+                                                 task.path_error_bound)
+                return best.plan.result, {**best.plan.summary()["path_metrics"],
+                                          "minimise_time": search}
             if task.minimise_time is not None:  # the shortest PTP (issue 22)
-                return minimum_time_task(model, reference, values, pose,
-                                         (task.max_velocity, task.max_acceleration),
+                return minimum_time_task(model, reference, values, pose, limits,
                                          task.minimise_time, progress)
-            settings = self._spatial_settings(values, reference, task.hold,
-                                              (task.max_velocity, task.max_acceleration),
-                                              model, pose)
-            p = plan_path(model, reference, hold=task.hold, settings=settings, progress=progress)
+            p = plan_for(reference)
             return p.result, p.summary()["path_metrics"]
 
         self._submit_spatial(source, label, work)

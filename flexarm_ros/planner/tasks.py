@@ -100,7 +100,8 @@ class Task:
     joint_limits: dict[str, tuple[float, float]] = field(default_factory=dict)
     description: str = ""
     orientations_if_possible: bool = False  # dropped on a robot that cannot turn P's frame
-    minimise_time: float | None = None  # m: the residual bound of the shortest PTP (issue 22)
+    minimise_time: float | None = None  # m: the residual bound of the shortest motion (issue 22)
+    path_error_bound: float | None = None  # m: of the shortest LIN/CIRC (planner/cycle_path.py)
 
 
 MAX_POSITION_M = 1e3
@@ -202,8 +203,10 @@ def parse_task(data: Any, where: str = "task") -> Task:
                                           for i, c in enumerate(commands)]:
         if value is not None and value > MAX_TASK_SECONDS:
             raise TaskError(f"{where}.{key}: {value:g} s exceeds {MAX_TASK_SECONDS:g} s")
+    residual_bound, path_error_bound = _minimise_time(f.data.get("minimise_time"), where,
+                                                      commands)
     return Task(start=start, commands=tuple(commands), hold=hold,
-                minimise_time=_minimise_time(f.data.get("minimise_time"), where, commands),
+                minimise_time=residual_bound, path_error_bound=path_error_bound,
                 max_trans_vel=cl.number("max_trans_vel", inf, positive=True),
                 max_trans_acc=cl.number("max_trans_acc", inf, positive=True),
                 max_velocity=dl.number("max_velocity", inf, positive=True),
@@ -211,24 +214,32 @@ def parse_task(data: Any, where: str = "task") -> Task:
                 joint_limits=joint_limits, description=str(f.data.get("description", "")))
 
 
-def _minimise_time(value: Any, where: str, commands: list[Command]) -> float | None:
+def _minimise_time(value: Any, where: str, commands: list[Command],
+                   ) -> tuple[float | None, float | None]:
     """The task option ``minimise_time`` (issue 22): ``true`` (the residual bound 0.1 mm), a
-    mapping ``{residual_bound: r}`` (m), or absent/``false``: the residual bound of the
-    shortest motion, for a task of one PTP (its own duration and time law are then ignored)."""
+    mapping ``{residual_bound: r, path_error_bound: e}`` (m; e for a LIN/CIRC only, default
+    1 mm), or absent/``false``: (the residual bound, the path error bound) of the shortest
+    motion, for a task of one PTP, LIN or CIRC (its own duration is then ignored; a PTP's time
+    law too). Returns (None, None) without the option."""
     from flexarm_ros.planner.cycle_answer import DEFAULT_RESIDUAL_BOUND
+    from flexarm_ros.planner.cycle_path import DEFAULT_PATH_ERROR_BOUND
 
     key = f"{where}.minimise_time"
     if value is None or value is False:
-        return None
-    if value is True:
-        bound = DEFAULT_RESIDUAL_BOUND
-    else:
-        bound = Fields(value, key, ("residual_bound",)).number(
-            "residual_bound", DEFAULT_RESIDUAL_BOUND, positive=True)
-    if len(commands) != 1 or commands[0].type != "PTP":
-        raise TaskError(f"{key}: the shortest motion is planned for a task of one PTP, not "
+        return None, None
+    if len(commands) != 1:
+        raise TaskError(f"{key}: the shortest motion is planned for a task of one command, not "
                         f"{[c.type for c in commands]}; split the task or drop minimise_time")
-    return bound
+    path = commands[0].type != "PTP"
+    if value is True:
+        return DEFAULT_RESIDUAL_BOUND, DEFAULT_PATH_ERROR_BOUND if path else None
+    f = Fields(value, key, ("residual_bound", "path_error_bound"))
+    bound = f.number("residual_bound", DEFAULT_RESIDUAL_BOUND, positive=True)
+    if not path and "path_error_bound" in f.data:
+        raise TaskError(f"{key}.path_error_bound: a PTP has no path to keep; drop it (it "
+                        "bounds a LIN or CIRC)")
+    return bound, (f.number("path_error_bound", DEFAULT_PATH_ERROR_BOUND, positive=True)
+                   if path else None)
 
 
 def load_task(path: str | Path) -> Task:

@@ -88,3 +88,20 @@ def test_the_shortest_lin_keeps_the_path_and_residual_bounds_when_simulated_agai
         msg = controller_message(traj, interfaces)
         assert validate_trajectory_msg(msg, list(DRIVES), interfaces) is None
         assert execution_from_rest(msg) is None
+
+
+def test_flexarm_plan_task_refuses_a_ptp_with_minimise_time_in_one_line(tmp_path, capsys):
+    """(A PTP's shortest motion is ``flexarm plan --motion M --minimise-time`` or the node's
+    task; the LIN branch of ``flexarm plan --task`` runs in docs/BENCHMARKS.md's command.)"""
+    import yaml
+
+    from flexarm_ros.cli import main
+
+    path = tmp_path / "ptp.yaml"
+    path.write_text(yaml.safe_dump({**LINE, "minimise_time": True, "motions": [
+        {"type": "PTP", "goal": {"position": B.tolist()}}]}))
+    with pytest.raises(SystemExit) as exc:
+        main(["plan", "--task", str(path), "--n", "1", "--out", str(tmp_path / "out")])
+    assert exc.value.code == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "minimise_time" in err[0], err

@@ -31,26 +31,48 @@ def cmd_plan_task(args: argparse.Namespace) -> int:
     check_task(model, task, 1e9 * args.memory_budget)  # before the inverse kinematics
     reference = build_reference(model, task).reference()
     finite = lambda v: v if np.isfinite(v) else None
-    settings = settings_with_overrides(task_settings(reference, task.hold), {
-        "knots": args.knots, "max_evaluations": args.max_evaluations, "step": args.step,
-        "sample_rate": args.rate, "drives": args.drives,
-        "max_velocity": args.max_velocity or finite(task.max_velocity),
-        "max_acceleration": args.max_acceleration or finite(task.max_acceleration),
-        "memory_budget": 1e9 * args.memory_budget})
+    given = {"knots": args.knots, "max_evaluations": args.max_evaluations, "step": args.step,
+             "sample_rate": args.rate, "drives": args.drives,
+             "max_velocity": args.max_velocity or finite(task.max_velocity),
+             "max_acceleration": args.max_acceleration or finite(task.max_acceleration),
+             "memory_budget": 1e9 * args.memory_budget}
+    settings_for = lambda ref: settings_with_overrides(task_settings(ref, task.hold), given)
+    settings = settings_for(reference)
+    if task.minimise_time is not None and task.path_error_bound is None:
+        raise ConfigError(f"--task {args.task}: minimise_time of a PTP is planned by the planner "
+                          "node's ~/task, or here as flexarm plan --motion M --minimise-time")
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     from flexarm_ros.planner.settings import corrected_drives
     print(f"planning task {args.task}: {reference.duration:.2f} s + {task.hold:g} s hold, drives "
           f"{','.join(corrected_drives(model, settings))}, n3 = {settings.knots}, n = {model.n}",
           file=sys.stderr)
-    p = plan_path(model, reference, hold=task.hold, settings=settings, progress=lambda e, f, t:
-                  print(f"  evaluation {e:5d}  F = {f:.6e}  {t:6.1f} s", file=sys.stderr,
-                        flush=True))
+    search = None
+    if task.path_error_bound is not None:  # the shortest LIN/CIRC (issue 22)
+        from flexarm_ros.planner.cycle_path import minimum_time_path
+
+        best, search = minimum_time_path(
+            model, task, lambda ref: plan_path(model, ref, hold=task.hold,
+                                               settings=settings_for(ref)),
+            task.minimise_time, task.path_error_bound, progress=lambda c: print(
+                f"  t = {c.duration:.3f} s: path error {1e3 * c.path_error_m:.3f} mm, residual "
+                f"{1e3 * c.residual_m:.4f} mm, limits " + ", ".join(
+                    f"{k} {v:.3f}" for k, v in c.ratios.items())
+                + (" feasible" if c.feasible else f" breaks {','.join(c.violated)}"),
+                file=sys.stderr, flush=True))
+        p = best.plan
+        reference, settings = p.reference, p.result.settings
+    else:
+        p = plan_path(model, reference, hold=task.hold, settings=settings,
+                      progress=lambda e, f, t: print(f"  evaluation {e:5d}  F = {f:.6e}  "
+                                                     f"{t:6.1f} s", file=sys.stderr, flush=True))
     within_joint_limits(model, p.full.trajectory, "plan: the compensated trajectory",
                         settings.limits)
     summary = {"task": args.task, "description": task.description, "n": model.n,
                "duration_s": reference.duration, "hold_s": task.hold,
                "approach_s": settings.approach_time, **p.summary()}
+    if search is not None:
+        summary["minimise_time"] = search
     (out / "result.json").write_text(json.dumps(summary, indent=2))
     p.full.trajectory.to_csv(out / "trajectory.csv")
     p.uncompensated.trajectory.to_csv(out / "nominal_trajectory.csv")

@@ -81,7 +81,10 @@ def fk(K: KernelModel, q: np.ndarray, R: np.ndarray, p: np.ndarray, z: np.ndarra
     homogeneous transformations of eq. (2) along the chain. The rotation by q about the unit
     axis a (Rodrigues, cos q I + sin q [a]x + (1 - cos q) a a^T) is applied to the placed
     frame T = R_parent Rfix row by row: row_r (T Rot) = cos q row_r + sin q (row_r x a) +
-    (1 - cos q) (row_r . a) a, with row_r . a = z_r; no temporary arrays.
+    (1 - cos q) (row_r . a) a, with row_r . a = z_r; no temporary arrays. A joint at exactly
+    q = 0 (every flexible joint of the rigid arm, the linear variant's kinematics) is skipped:
+    the rotation by 0 (cos 1, sin 0) and the translation by 0 leave the frame's numbers as they
+    are, so the result is the same to the bit without the sine and cosine.
     """
     parent, qidx, prismatic, axis, Rfix, pfix = K.parent, K.qidx, K.prismatic, K.axis, K.Rfix, K.pfix
     nj = qidx.shape[0]
@@ -102,6 +105,8 @@ def fk(K: KernelModel, q: np.ndarray, R: np.ndarray, p: np.ndarray, z: np.ndarra
         for r in range(3):
             z[j, r] = R[j, r, 0] * x + R[j, r, 1] * y + R[j, r, 2] * w
         qj = q[qidx[j]]
+        if qj == 0.0:  # no motion: the placed frame as it is (bit-identical to the rotation by 0)
+            continue
         if prismatic[j]:
             for r in range(3):
                 p[j, r] += z[j, r] * qj

@@ -18,7 +18,15 @@ import numpy as np
 
 from flexarm_ros.model.articulated import ArticulatedData, articulated_data, articulated_solve
 from flexarm_ros.model.jit import JIT, njit
-from flexarm_ros.model.kernels import ChainData, Coordinates, KernelModel, chain_data, fk, rnea_buffered
+from flexarm_ros.model.kernels import (
+    ChainData,
+    Coordinates,
+    KernelModel,
+    chain_data,
+    fk,
+    point,
+    rnea_buffered,
+)
 
 # Status codes of integrate()
 OK, NOT_CONVERGED, NOT_FINITE = 0, 1, 2
@@ -50,13 +58,20 @@ class Drives(NamedTuple):
 class Response(NamedTuple):
     """What :func:`integrate` writes, one row per step: the flexible coordinates phi, their
     rates and accelerations (steps + 1, nf), the drive moments M (steps + 1, nd; N m or N) and
-    the Newton iterations of each step (steps + 1,)."""
+    the Newton iterations of each step (steps + 1,); with the drive moments also ``points``
+    (steps + 1, npt, 3): the positions in {0} of the points ``point_offsets`` (npt, 3) fixed in
+    the bodies ``point_bodies`` (at least npt,) at the simulated state (the nonlinear
+    kinematics of eq. 2 the drive moments are computed at: P for free, without a kinematics
+    pass of its own; npt = points.shape[1], 0: none)."""
 
     phi: np.ndarray
     phi_d: np.ndarray
     phi_dd: np.ndarray
     moments: np.ndarray
     iterations: np.ndarray
+    point_bodies: np.ndarray
+    point_offsets: np.ndarray
+    points: np.ndarray
 
 
 class _Buffers(NamedTuple):
@@ -127,9 +142,10 @@ def _forces(K: KernelModel, coords: Coordinates, gravity: np.ndarray, linear: bo
 @njit(**JIT)
 def _drive_moments(K: KernelModel, coords: Coordinates, gravity: np.ndarray, drives: Drives,
                    k: int, ph: np.ndarray, phd: np.ndarray, a: np.ndarray, b: _Buffers,
-                   out: np.ndarray) -> None:
+                   out: Response) -> None:
     """The drive moments M (eq. 5) at step k: the full nonlinear inverse dynamics at the
-    simulated state (phi, phi', phi'') = (ph, phd, a), whichever the variant, into ``out``."""
+    simulated state (phi, phi', phi'') = (ph, phd, a), whichever the variant, into row k of
+    ``out.moments``; the points of ``out`` from the same kinematics into ``out.points[k]``."""
     flex_idx, drive_idx, c = coords.flex_index, coords.drive_index, b.chain
     for i in range(flex_idx.shape[0]):
         c.qdd[flex_idx[i]] = a[i]
@@ -137,7 +153,9 @@ def _drive_moments(K: KernelModel, coords: Coordinates, gravity: np.ndarray, dri
     fk(K, c.q, c.R, c.p, c.z)
     rnea_buffered(K, c.q, c.qd, c.qdd, gravity, c.R, c.p, c.z, c.tau, c.work)
     for i in range(drive_idx.shape[0]):
-        out[i] = c.tau[drive_idx[i]]
+        out.moments[k, i] = c.tau[drive_idx[i]]
+    for i in range(out.points.shape[1]):  # the rows of points decide (0: none recorded)
+        point(c.R, c.p, out.point_bodies[i], out.point_offsets[i], out.points[k, i])
 
 
 @njit(**JIT)
@@ -168,8 +186,7 @@ def _start(K: KernelModel, coords: Coordinates, gravity: np.ndarray, settings: N
                                                         + beta_n * h * h * c_f[i])
     out.iterations[0] = 0
     if settings.with_moments:
-        _drive_moments(K, coords, gravity, drives, 0, out.phi[0], out.phi_d[0], b.delta, b,
-                       out.moments[0])
+        _drive_moments(K, coords, gravity, drives, 0, out.phi[0], out.phi_d[0], b.delta, b, out)
     return True
 
 
@@ -269,7 +286,8 @@ def integrate(K: KernelModel, coords: Coordinates, gravity: np.ndarray, settings
     notes).
 
     Writes ``out``: phi, phi_d, phi_dd, (if ``settings.with_moments``) the drive moments from the
-    full nonlinear inverse dynamics at the simulated state, and the Newton iterations per step;
+    full nonlinear inverse dynamics at the simulated state and the points at it (P, with the
+    kinematics of that pass), and the Newton iterations per step;
     returns (status, step index): status OK, NOT_CONVERGED or NOT_FINITE.
     """
     b = _buffers(K.qidx.shape[0], coords)
@@ -289,7 +307,7 @@ def _advance(K: KernelModel, coords: Coordinates, gravity: np.ndarray, settings:
             return status, k + 1
         if settings.with_moments:
             _drive_moments(K, coords, gravity, drives, k + 1, out.phi[k + 1], out.phi_d[k + 1],
-                           b.a_new, b, out.moments[k + 1])
+                           b.a_new, b, out)
     return OK, k1
 
 

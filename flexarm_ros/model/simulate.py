@@ -115,12 +115,16 @@ def simulate_drives(model: RfeModel, t: np.ndarray, theta: np.ndarray, theta_d: 
     moments = np.zeros((K, nd))
     iterations = np.zeros(K, dtype=np.int64)
     hht_alpha = cfg.integrator.hht_alpha if cfg.integrator.method == "hht" else 0.0
+    bodies, offsets = _point_set(model, only_P)
+    # the nonlinear variant's points come with the drive moments, from the same kinematics
+    recorded = bool(nf) and with_moments and not linear
+    X = np.zeros((K, bodies.size, 3)) if recorded else np.zeros((K, 0, 3))
     if nf:
         settings = newmark.NewmarkSettings(h, hht_alpha, cfg.integrator.tolerance,
                                            cfg.integrator.max_iterations, linear, with_moments)
         run = (model.kernel, model.coordinates, model.gravity, settings, newmark.Drives(*arrays),
                np.asarray(phi0, float), phid0,
-               newmark.Response(phi, phi_d, phi_dd, moments, iterations))
+               newmark.Response(phi, phi_d, phi_dd, moments, iterations, bodies, offsets, X))
         # a cancellable request (a node's worker): chunks of steps, its check between them
         status, k = (newmark.integrate_in_chunks(*run, cancel.check_cancel) if cancel.hooked()
                      else newmark.integrate(*run))
@@ -143,13 +147,13 @@ def simulate_drives(model: RfeModel, t: np.ndarray, theta: np.ndarray, theta_d: 
             qdd[model.drive_index] = arrays[2][k]
             moments[k] = inverse_dynamics(model, q, qd, qdd)[model.drive_index]
     if only_P:
-        X = np.empty((K, 1, 3))
-        deformed_points(model.kernel, model.coordinates, arrays[0], phi,
-                        np.array([model.p_body], dtype=np.int64),
-                        np.asarray(model.p_offset, float).reshape(1, 3), linear, X)
+        if not recorded:
+            X = np.empty((K, 1, 3))
+            deformed_points(model.kernel, model.coordinates, arrays[0], phi, bodies, offsets,
+                            linear, X)
         P, P_rigid, tip = X[:, 0], None, None
     else:
-        P, P_rigid, tip = _points(model, arrays[0], phi, linear)
+        P, P_rigid, tip = _points(model, arrays[0], phi, linear, X if recorded else None)
     return Simulation(t=t, theta=arrays[0], theta_d=arrays[1], theta_dd=arrays[2], phi=phi,
                       phi_d=phi_d, moments=moments, P=P, P_rigid=P_rigid, tip_deflection=tip,
                       iterations=iterations, variant=variant,
@@ -157,20 +161,31 @@ def simulate_drives(model: RfeModel, t: np.ndarray, theta: np.ndarray, theta_d: 
                       drive_names=model.drive_names, phi_dd=phi_dd)
 
 
+def _point_set(model: RfeModel, only_P: bool) -> tuple[np.ndarray, np.ndarray]:
+    """The bodies (npt,) and offsets (npt, 3) of the points a simulation records: P, and unless
+    ``only_P`` the end of the first flexible link (for the tip deflection)."""
+    fls = [] if only_P else model.flexible_links[:1]
+    bodies = np.array([model.p_body] + [f.tip_body for f in fls], dtype=np.int64)
+    offsets = np.array([model.p_offset] + [f.tip_offset for f in fls], dtype=float).reshape(-1, 3)
+    return bodies, offsets
+
+
 def _points(model: RfeModel, theta: np.ndarray, phi: np.ndarray, linear: bool,
-            ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+            X: np.ndarray | None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """P, the rigid arm's P and the deflection of the first flexible link's end (in its
-    undeformed frame) along a simulated trajectory."""
+    undeformed frame) along a simulated trajectory; ``X`` (K, 2 or 1, 3): those deformed
+    points as the integrator recorded them (:func:`_point_set`), None: computed here."""
     K = theta.shape[0]
     fls = model.flexible_links[:1]
-    bodies = np.array([model.p_body] + [f.tip_body for f in fls], dtype=np.int64)
-    offsets = np.array([model.p_offset] + [f.tip_offset for f in fls]).reshape(-1, 3)
+    bodies, offsets = _point_set(model, False)
     refs = [model.frames[f.frame] for f in fls]
-    X, X_rigid = np.empty((K, len(bodies), 3)), np.empty((K, len(bodies), 3))
+    given = X is not None
+    X = X if given else np.empty((K, len(bodies), 3))
+    X_rigid = np.empty((K, len(bodies), 3))
     R_rigid = np.empty((K, len(refs), 3, 3))
     trajectory_points(model.kernel, model.coordinates, theta, phi, bodies, offsets,
                       np.array([max(f.body, 0) for f in refs], dtype=np.int64), linear, X, X_rigid,
-                      R_rigid)
+                      R_rigid, given)
     P, P_rigid = X[:, 0].copy(), X_rigid[:, 0].copy()
     if not refs:
         return P, P_rigid, np.zeros((K, 3))

@@ -73,7 +73,7 @@ def deformed_points(K: KernelModel, coords: Coordinates, theta, phi, bodies, off
 
 @njit(**JIT)
 def trajectory_points(K: KernelModel, coords: Coordinates, theta, phi, bodies, offsets, frames,
-                      linear, X, X_rigid, R_rigid):
+                      linear, X, X_rigid, R_rigid, deformed_given=False):
     """Along a trajectory: points fixed in bodies, deformed and rigid, and rigid frame rotations.
 
     For each step k: X[k, i] = position in {0} of ``offsets[i]`` in body ``bodies[i]`` at
@@ -81,6 +81,10 @@ def trajectory_points(K: KernelModel, coords: Coordinates, theta, phi, bodies, o
     R_rigid[k, l] the rotation of body ``frames[l]`` at phi = 0. For the linear variant (eq. 3)
     the deformed positions are first order in phi: x = x_rigid + sum_j z_j x (x_rigid - p_j)
     phi_j over the flexible joints j on the path from the base to the point's body.
+    ``deformed_given`` (nonlinear variant): X holds the deformed points already (the
+    integrator's, :class:`~flexarm_ros.model.newmark.Response` ``points``, from the kinematics
+    of its drive-moment pass at the same state): only the rigid ones are computed, one forward
+    kinematics per step instead of two.
     """
     nj = K.qidx.shape[0]
     nq = coords.drive_index.shape[0] + coords.flex_index.shape[0]
@@ -105,7 +109,7 @@ def trajectory_points(K: KernelModel, coords: Coordinates, theta, phi, bodies, o
                     R_rigid[k, l, r, c] = R[frames[l], r, c]
         if linear:
             _linear_points(qidx, parent, flex_of, phi[k], p, z, bodies, X_rigid[k], X[k])
-        else:
+        elif not deformed_given:
             for i in range(flex_idx.shape[0]):
                 q[flex_idx[i]] = phi[k, i]
             fk(K, q, R, p, z)

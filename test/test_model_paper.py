@@ -93,7 +93,10 @@ def test_discretisation_n5_n7_n10_agree(paper_cfg):
 def test_the_objectives_light_simulation_has_the_same_P(paper_cfg, variant):
     """``simulate_drives(..., only_P=True)`` (the planner's search: one forward kinematics per
     step) gives the P of the full simulation bit for bit, and for the nonlinear variant the P of
-    the forward kinematics at the simulated (theta, phi) of every 50th step."""
+    the forward kinematics at the simulated (theta, phi) of every 50th step. With the drive
+    moments (the points then recorded by the integrator from its drive-moment pass, issue 23)
+    P, the rigid P and the tip deflection are those of the separate kinematics pass, bit for
+    bit, with and without only_P."""
     from flexarm_ros.model.drives import drive_arrays
     from flexarm_ros.model.simulate import simulate_drives, time_grid
 
@@ -105,6 +108,11 @@ def test_the_objectives_light_simulation_has_the_same_P(paper_cfg, variant):
     light = simulate_drives(model, t, *arrays, moments=False, only_P=True)
     assert light.P_rigid is None and light.tip_deflection is None
     assert np.array_equal(light.P, full.P) and np.array_equal(light.phi, full.phi)
+    moved = simulate_drives(model, t, *arrays)
+    assert np.array_equal(moved.phi, full.phi) and np.array_equal(moved.P, full.P)
+    assert np.array_equal(moved.P_rigid, full.P_rigid)
+    assert np.array_equal(moved.tip_deflection, full.tip_deflection)
+    assert np.array_equal(simulate_drives(model, t, *arrays, only_P=True).P, full.P)
     if variant == "nonlinear":
         for k in range(0, len(t), 50):
             q = np.zeros(model.nq)

@@ -32,12 +32,13 @@ def _random_tree(rng) -> kernels.KernelModel:
     for _ in range(nj):
         Rb = _random_rotation(rng)
         inertia.append(Rb @ np.diag(rng.uniform(0.2, 0.3, 3)) @ Rb.T)
+    Rfix = np.array([_random_rotation(rng) for _ in range(nj)])
+    pfix = rng.uniform(-0.5, 0.5, (nj, 3))
     return kernels.KernelModel(
         parent=np.array(PARENT, dtype=np.int64), qidx=rng.permutation(nj).astype(np.int64),
-        prismatic=np.array(PRISMATIC), axis=axis,
-        Rfix=np.array([_random_rotation(rng) for _ in range(nj)]),
-        pfix=rng.uniform(-0.5, 0.5, (nj, 3)), mass=rng.uniform(0.5, 3.0, nj),
-        com=rng.uniform(-0.2, 0.2, (nj, 3)), inertia=np.array(inertia))
+        prismatic=np.array(PRISMATIC), axis=axis, Rfix=Rfix, pfix=pfix,
+        mass=rng.uniform(0.5, 3.0, nj), com=rng.uniform(-0.2, 0.2, (nj, 3)),
+        inertia=np.array(inertia), placement=kernels.placement_kinds(Rfix, pfix))
 
 
 def _nums(v) -> str:

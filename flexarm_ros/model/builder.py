@@ -14,7 +14,7 @@ import numpy as np
 from flexarm_ros.description.limits import urdf_drive_limits
 from flexarm_ros.description.spec import FLEX_COORDINATES, BeamLink, ManipulatorConfig, paper_config
 from flexarm_ros.errors import ConfigError
-from flexarm_ros.model.kernels import Coordinates, KernelModel
+from flexarm_ros.model.kernels import Coordinates, KernelModel, placement_kinds
 from flexarm_ros.model.rfe import Body, FlexibleLinkModel, Frame, Joint, RfeModel
 from flexarm_ros.model.urdf import joint_origin, parse_urdf
 
@@ -376,7 +376,9 @@ class RfeBuilder:
             pfix=np.array([j["offset"] for j in js], float).reshape(nj, 3),
             mass=np.array([j["mass"] for j in js], float),
             com=np.array([j["com"] for j in js], float).reshape(nj, 3),
-            inertia=np.array([j["inertia"] for j in js], float).reshape(nj, 3, 3))
+            inertia=np.array([j["inertia"] for j in js], float).reshape(nj, 3, 3),
+            placement=placement_kinds(np.array([j["rotation"] for j in js], float).reshape(nj, 3, 3),
+                                      np.array([j["offset"] for j in js], float).reshape(nj, 3)))
         joints = tuple(Joint(
             coordinate=j["coordinate"], axis=j["axis"], offset=j["offset"], parent=j["parent"],
             rotation=j["rotation"], prismatic=j["prismatic"],

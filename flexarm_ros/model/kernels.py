@@ -45,7 +45,10 @@ class KernelModel(NamedTuple):
     prismatic: (nj,) bool, True: translation along the axis, False: rotation about it;
     axis: (nj, 3) unit axis in the joint frame; Rfix, pfix: (nj, 3, 3), (nj, 3) placement of the
     joint frame in the parent body's frame; mass (nj,), com (nj, 3) in the body frame, inertia
-    (nj, 3, 3) about the centre of mass in body axes (mass 0: a massless intermediate frame).
+    (nj, 3, 3) about the centre of mass in body axes (mass 0: a massless intermediate frame);
+    placement (nj,) int64, what the placement is (:func:`placement_kinds`): PLACED (any),
+    ALIGNED (Rfix = 1) or COINCIDENT (Rfix = 1, pfix = 0: the second and third rotation of an
+    rfe, eq. 2, about the same point as the first), so the kernels skip the products with 1 and 0.
     """
 
     parent: np.ndarray
@@ -57,6 +60,18 @@ class KernelModel(NamedTuple):
     mass: np.ndarray
     com: np.ndarray
     inertia: np.ndarray
+    placement: np.ndarray
+
+
+PLACED, ALIGNED, COINCIDENT = 0, 1, 2  # KernelModel.placement
+
+
+def placement_kinds(Rfix: np.ndarray, pfix: np.ndarray) -> np.ndarray:
+    """KernelModel.placement for the fixed placements Rfix (nj, 3, 3), pfix (nj, 3): exactly
+    the identity rotation, ALIGNED, and also no offset, COINCIDENT; else PLACED."""
+    aligned = np.all(np.asarray(Rfix) == np.eye(3), axis=(1, 2))
+    coincident = aligned & np.all(np.asarray(pfix) == 0.0, axis=1)
+    return np.where(coincident, COINCIDENT, np.where(aligned, ALIGNED, PLACED)).astype(np.int64)
 
 
 class Coordinates(NamedTuple):
@@ -84,13 +99,25 @@ def fk(K: KernelModel, q: np.ndarray, R: np.ndarray, p: np.ndarray, z: np.ndarra
     (1 - cos q) (row_r . a) a, with row_r . a = z_r; no temporary arrays. A joint at exactly
     q = 0 (every flexible joint of the rigid arm, the linear variant's kinematics) is skipped:
     the rotation by 0 (cos 1, sin 0) and the translation by 0 leave the frame's numbers as they
-    are, so the result is the same to the bit without the sine and cosine.
+    are, so the result is the same to the bit without the sine and cosine. Likewise an ALIGNED
+    placement (``K.placement``) copies the parent's rotation instead of multiplying it by 1, and
+    a COINCIDENT one its origin too (the products with 1 and 0 give the same numbers).
     """
     parent, qidx, prismatic, axis, Rfix, pfix = K.parent, K.qidx, K.prismatic, K.axis, K.Rfix, K.pfix
+    placement = K.placement
     nj = qidx.shape[0]
     for j in range(nj):
         pj = parent[j]
-        if pj >= 0:
+        kind = placement[j]
+        if pj >= 0 and kind != PLACED:
+            for r in range(3):
+                a0, a1, a2 = R[pj, r, 0], R[pj, r, 1], R[pj, r, 2]
+                R[j, r, 0], R[j, r, 1], R[j, r, 2] = a0, a1, a2
+                if kind == COINCIDENT:
+                    p[j, r] = p[pj, r]
+                else:
+                    p[j, r] = p[pj, r] + a0 * pfix[j, 0] + a1 * pfix[j, 1] + a2 * pfix[j, 2]
+        elif pj >= 0:
             for r in range(3):
                 a0, a1, a2 = R[pj, r, 0], R[pj, r, 1], R[pj, r, 2]
                 for c in range(3):

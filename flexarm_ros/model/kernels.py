@@ -164,7 +164,9 @@ def rnea(K: KernelModel, q, qd, qdd, gravity: np.ndarray, R, p, z, tau: np.ndarr
     revolute joint adds z q' to w and z q'' + w x z q' to e; a prismatic one adds
     z q'' + 2 w x z q' to a); gravity enters as the acceleration -g of the base. The backward
     pass sums each body's force m a_c and moment I e + w x I w with those of its children;
-    tau_j is the moment about (revolute) or the force along (prismatic) joint j's axis. Needs the
+    tau_j is the moment about (revolute) or the force along (prismatic) joint j's axis. Where a
+    body's origin coincides with its parent's (an rfe's second and third rotation, eq. 2) the
+    lever-arm products are exactly zero and skipped (the same numbers). Needs the
     kinematics (R, p, z) of :func:`fk` at the same q; ``gravity`` is the vector g in {0}.
     ``tau`` is indexed like q (eq. 4).
     """
@@ -197,10 +199,11 @@ def rnea_buffered(K: KernelModel, q, qd, qdd, gravity: np.ndarray, R, p, z, tau:
             a0, a1, a2 = -gravity[0], -gravity[1], -gravity[2]
             px = py = pz = 0.0
         d0, d1, d2 = p[j, 0] - px, p[j, 1] - py, p[j, 2] - pz
-        t0, t1, t2 = cross(e0, e1, e2, d0, d1, d2)
-        u0, u1, u2 = cross(w0, w1, w2, d0, d1, d2)
-        v0, v1, v2 = cross(w0, w1, w2, u0, u1, u2)
-        a0, a1, a2 = a0 + t0 + v0, a1 + t1 + v1, a2 + t2 + v2
+        if d0 != 0.0 or d1 != 0.0 or d2 != 0.0:  # else the lever-arm terms are exactly 0
+            t0, t1, t2 = cross(e0, e1, e2, d0, d1, d2)
+            u0, u1, u2 = cross(w0, w1, w2, d0, d1, d2)
+            v0, v1, v2 = cross(w0, w1, w2, u0, u1, u2)
+            a0, a1, a2 = a0 + t0 + v0, a1 + t1 + v1, a2 + t2 + v2
         k = qidx[j]
         zx, zy, zz = z[j, 0], z[j, 1], z[j, 2]
         s0, s1, s2 = cross(w0, w1, w2, zx * qd[k], zy * qd[k], zz * qd[k])
@@ -255,10 +258,15 @@ def rnea_buffered(K: KernelModel, q, qd, qdd, gravity: np.ndarray, R, p, z, tau:
         pj = parent[j]
         if pj >= 0:
             d0, d1, d2 = p[j, 0] - p[pj, 0], p[j, 1] - p[pj, 1], p[j, 2] - p[pj, 2]
-            x0, x1, x2 = cross(d0, d1, d2, F[j, 0], F[j, 1], F[j, 2])
-            N[pj, 0] += N[j, 0] + x0
-            N[pj, 1] += N[j, 1] + x1
-            N[pj, 2] += N[j, 2] + x2
+            if d0 != 0.0 or d1 != 0.0 or d2 != 0.0:
+                x0, x1, x2 = cross(d0, d1, d2, F[j, 0], F[j, 1], F[j, 2])
+                N[pj, 0] += N[j, 0] + x0
+                N[pj, 1] += N[j, 1] + x1
+                N[pj, 2] += N[j, 2] + x2
+            else:  # coincident origins (an rfe's second and third rotation): no lever arm
+                N[pj, 0] += N[j, 0]
+                N[pj, 1] += N[j, 1]
+                N[pj, 2] += N[j, 2]
             F[pj, 0] += F[j, 0]
             F[pj, 1] += F[j, 1]
             F[pj, 2] += F[j, 2]

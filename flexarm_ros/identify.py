@@ -6,15 +6,18 @@ follow it, as joint_trajectory_controller makes them), the drive efforts of ``/j
 (motor currents: they carry the payload's and the arm's gravity and inertia moments) and the
 end point P from a tracker or camera (the simulator's ``~/end_effector_pose``: it carries the
 deflection and its vibration, i.e. EI and the damping). The drive positions of
-``/joint_states`` follow the command and carry nothing the command does not; they are not fit.
+``/joint_states`` follow the command and carry nothing of the arm the command does not; they
+carry when the drives follow it: the command delay (``delay``).
 
 The parameters (``--fit``): ``ei`` a factor on the bending stiffness EI of every flexible link,
 ``gj`` on its torsional stiffness GJ, ``damping`` on the sdes' damping coefficient, and
 ``payload`` the mass (kg) of a point payload at the spec's payload frame and centre of mass
 (without one in the spec: at P), ``joint_stiffness`` and ``joint_damping`` factors on the
 stiffness and damping of every joint (gearbox) spring of the spec (``flexible_joints:``: its
-catalogue values are the start). The factors are fitted as logarithms (positive by
-construction), the mass unbounded (a negative one lightens the body that carries it: a
+catalogue values are the start), ``delay`` the command delay (s) between a command's receipt
+and the drives (:func:`fit_delay`: from the drive positions against the command, before the
+others, which are then fitted with the runs executed that late). The factors are fitted as
+logarithms (positive by construction), the mass unbounded (a negative one lightens the body that carries it: a
 spec heavier than the arm). The joint springs are seen in P (the link side lags the motor by
 the twist) and in the efforts (the spring's moment is the drive's): the drive positions of a
 simulator are the motor side's.
@@ -45,10 +48,12 @@ from flexarm_ros.execution.plant import ALL_LINKS, LinkChange, Measurement, Plan
 from flexarm_ros.model.simulate import simulate_drives, time_grid
 from flexarm_ros.trajectory import JointTrajectory, commanded
 
-PARAMETERS = ("ei", "gj", "damping", "payload", "joint_stiffness", "joint_damping")
+PARAMETERS = ("ei", "gj", "damping", "payload", "joint_stiffness", "joint_damping", "delay")
 """What ``--fit`` may name (see the module docstring)."""
 FACTOR_RANGE = 20.0
 """A fitted factor stays within 1/20 and 20 times the spec's value."""
+MAX_DELAY = 0.2
+"""s: the longest command delay :func:`fit_delay` considers."""
 
 
 @dataclass(frozen=True)
@@ -78,14 +83,19 @@ class Identification:
     payload: Payload | None = None
     condition: float = 1.0  # of the relative Fisher information: :func:`relative_condition`
     config: ManipulatorConfig | None = field(default=None, repr=False)
+    delay: float = 0.0  # s: the command delay fitted (``delay`` in ``names``), else 0
 
     def lines(self) -> list[str]:
-        unit = {"payload": "kg"}
+        unit = {"payload": "kg", "delay": "s"}
         out = [f"{n}: {self.values[n]:.5g} +- {self.sigma[n]:.2g} {unit.get(n, '(factor)')}"
                for n in self.names]
+        drives = (f"drive positions {self.noise['joint_position']:.3g} rad"
+                  if "joint_position" in self.noise else "")
+        if self.names == ("delay",):  # fitted from the drive positions alone
+            return out + [f"noise found: {drives}"]
         out.append(f"condition number of the relative Fisher information {self.condition:.3g}")
         out.append("noise found: P {:.3g} mm, efforts {:.3g} N m".format(
-            1e3 * self.noise["P"], self.noise["effort"]))
+            1e3 * self.noise["P"], self.noise["effort"]) + (", " + drives if drives else ""))
         out.append("RMS misfit P {:.3f} -> {:.3f} mm, efforts {:.3f} -> {:.3f} N m ({} "
                    "simulations)".format(1e3 * self.misfit_before["P"], 1e3 * self.misfit_after["P"],
                                           self.misfit_before["effort"], self.misfit_after["effort"],
@@ -112,14 +122,70 @@ def payload_site(cfg: ManipulatorConfig) -> Payload:
     return Payload(frame=frame, mass=0.0, com=tuple(offset))
 
 
-def simulated_signals(model: Any, run: RecordedRun) -> tuple[np.ndarray, np.ndarray]:
+def simulated_signals(model: Any, run: RecordedRun, delay: float = 0.0,
+                      ) -> tuple[np.ndarray, np.ndarray]:
     """P and the drive efforts (columns ``model.drive_names``) of ``model`` executing the run's
-    trajectory from rest, noise-free, at the run's measurement instants."""
+    trajectory from rest ``delay`` s late (:func:`~flexarm_ros.execution.plant.delayed`),
+    noise-free, at the run's measurement instants."""
+    from flexarm_ros.execution.plant import delayed
+
     m = run.measurement
-    traj = run.trajectory.reordered(model.drive_names)
+    traj = delayed(run.trajectory.reordered(model.drive_names), delay)
     t = time_grid(m.t[-1], model.config.integrator.step)
     sim = simulate_drives(model, t, *commanded(traj, t))
     return _at(m.t, t, sim.P), _at(m.t, t, sim.moments)
+
+
+def _drive_positions(run: RecordedRun, delay: float) -> tuple[np.ndarray, np.ndarray]:
+    """The measured drive positions of ``run`` and those commanded at its instants by its
+    trajectory executed ``delay`` s late (columns: the trajectory's joints), and the commanded
+    rates."""
+    from flexarm_ros.execution.plant import delayed
+
+    m = run.measurement
+    names = list(m.drive_names)
+    missing = [j for j in run.trajectory.joint_names if j not in names]
+    if missing:
+        raise ConfigError(f"--fit delay: the run's joint states lack the drive {missing[0]!r} "
+                          "its trajectory commands; record /joint_states of every drive")
+    pos, vel, _ = commanded(delayed(run.trajectory, delay), m.t)
+    return m.theta[:, [names.index(j) for j in run.trajectory.joint_names]], pos, vel
+
+
+def fit_delay(runs: list[RecordedRun], max_delay: float = MAX_DELAY
+              ) -> tuple[float, float, float]:
+    """The command delay tau (s) between a command's receipt and the drives: an output-error
+    fit of the drive positions of ``/joint_states`` to the commanded trajectory executed tau s
+    late, theta_measured(t) = theta_commanded(t - tau) + noise (the drives follow the command as
+    joint_trajectory_controller interpolates it; with a joint spring they are its motor side),
+    all runs and drives together; the instants of a run count from the command's receipt. A
+    scalar least squares: the misfit on a grid of 1 ms over [0, ``max_delay``], refined by
+    bounded Brent around its least. Its standard deviation from the Fisher information,
+    sigma_theta / sqrt(sum of the commanded rates squared) (d theta / d tau = -rate), with
+    sigma_theta the RMS residual. Returns (tau, its standard deviation, the RMS residual in
+    rad). It needs motion: a run at rest says nothing of a delay."""
+    from scipy.optimize import minimize_scalar
+
+    if not runs:
+        raise ConfigError("identify: no run to fit (give bags with completed trajectories)")
+
+    def misfit(tau: float) -> float:
+        return float(sum(np.sum((meas - pos) ** 2) for meas, pos, _ in
+                         (_drive_positions(r, tau) for r in runs)))
+
+    grid = np.arange(0.0, max_delay + 5e-4, 1e-3)
+    k = int(np.argmin([misfit(tau) for tau in grid]))
+    lo, hi = grid[max(k - 1, 0)], grid[min(k + 1, len(grid) - 1)]
+    tau = float(minimize_scalar(misfit, bounds=(lo, hi), method="bounded",
+                                options={"xatol": 1e-7}).x) if hi > lo else float(grid[k])
+    parts = [_drive_positions(r, tau) for r in runs]
+    samples = sum(meas.size for meas, _, _ in parts)
+    information = sum(float(np.sum(vel**2)) for _, _, vel in parts)
+    if not information > 0:
+        raise ConfigError("--fit delay: the drives never move in the runs given; fit it from "
+                          "a run of a motion")
+    rms = float(np.sqrt(misfit(tau) / samples))
+    return tau, rms / np.sqrt(information), rms
 
 
 def _at(t_out: np.ndarray, t: np.ndarray, a: np.ndarray) -> np.ndarray:
@@ -139,6 +205,7 @@ class _Fit:
         self.site = payload_site(cfg)
         self.sigma = {"P": sigma_P, "effort": sigma_effort}
         self.evaluations = 0
+        self.delay = 0.0  # s: the command delay the runs are simulated with (fit_delay's)
 
     def start(self, values: dict[str, float] | None = None) -> np.ndarray:
         """z of ``values`` (missing ones: the spec's)."""
@@ -162,7 +229,7 @@ class _Fit:
         """(P, efforts) of the model with parameters z at each run's measurement instants."""
         model = plant_model(self.cfg, self.plant(z))
         self.evaluations += 1
-        return [simulated_signals(model, run) for run in self.runs]
+        return [simulated_signals(model, run, self.delay) for run in self.runs]
 
     def misfits(self, z: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Unweighted misfits of P (m) and the efforts (N m), all runs stacked."""
@@ -207,7 +274,6 @@ def identify(cfg: ManipulatorConfig, runs: list[RecordedRun], fit: tuple[str, ..
     module docstring); ``sigma_P`` (m) and ``sigma_effort`` (N m): the noise levels that weigh
     the signals against each other (re-estimated from the residuals for the uncertainties);
     ``start``: values to start from (an earlier fit's; default: the spec's)."""
-    from scipy.optimize import least_squares
 
     names = tuple(dict.fromkeys(fit))
     unknown = [n for n in names if n not in PARAMETERS]
@@ -224,7 +290,49 @@ def identify(cfg: ManipulatorConfig, runs: list[RecordedRun], fit: tuple[str, ..
     if "joint_damping" in names and not all(j.damping > 0 for j in cfg.elastic_joints):
         raise ConfigError("--fit joint_damping: a joint spring of the spec has damping 0; give "
                           "it a positive catalogue value (the fit scales it)")
-    problem = _Fit(cfg, runs, names, sigma_P, sigma_effort)
+    delay = fit_delay(runs) if "delay" in names else None  # the drive positions carry it alone
+    if delay is not None and len(names) == 1:
+        return _delay_only(cfg, delay)
+    problem = _Fit(cfg, runs, tuple(n for n in names if n != "delay"), sigma_P, sigma_effort)
+    problem.delay = delay[0] if delay is not None else 0.0
+    ident = _parameter_fit(problem, start, max_evaluations)
+    return ident if delay is None else _with_delay(ident, delay, names)
+
+
+def _delay_only(cfg: ManipulatorConfig, delay: tuple[float, float, float]) -> Identification:
+    """The identification of the command delay alone (:func:`fit_delay`'s (tau, sigma, RMS))."""
+    tau, sd, rms = delay
+    return Identification(names=("delay",), values={"delay": tau}, sigma={"delay": sd},
+                          correlation=np.ones((1, 1)), noise={"P": math.nan, "effort": math.nan,
+                                                              "joint_position": rms},
+                          misfit_before={"P": math.nan, "effort": math.nan},
+                          misfit_after={"P": math.nan, "effort": math.nan}, evaluations=0,
+                          config=cfg, delay=tau)
+
+
+def _with_delay(ident: Identification, delay: tuple[float, float, float],
+                names: tuple[str, ...]) -> Identification:
+    """``ident`` (the other parameters, fitted with the runs executed ``delay[0]`` s late) with
+    the delay among its values, in the order of ``names``; uncorrelated with the others (it
+    is fitted from the drive positions alone, which the others do not change)."""
+    tau, sd, rms = delay
+    values, sigma = {**ident.values, "delay": tau}, {**ident.sigma, "delay": sd}
+    k = len(ident.names)
+    corr = np.eye(k + 1)
+    corr[:k, :k] = ident.correlation
+    order = [(ident.names + ("delay",)).index(n) for n in names]
+    return replace(ident, names=names, values={n: values[n] for n in names},
+                   sigma={n: sigma[n] for n in names}, correlation=corr[np.ix_(order, order)],
+                   noise={**ident.noise, "joint_position": rms}, delay=tau)
+
+
+def _parameter_fit(problem: _Fit, start: dict[str, float] | None, max_evaluations: int,
+                   ) -> Identification:
+    """The output-error fit of ``problem``'s parameters from ``start`` (module docstring)."""
+    from scipy.optimize import least_squares
+
+    cfg, names = problem.cfg, problem.names
+    sigma_P, sigma_effort = problem.sigma["P"], problem.sigma["effort"]
     before = problem.misfits(problem.start())
     z0 = problem.start(start)
     scale = np.array([max(1.0, problem.site.mass) if n == "payload" else 0.1 for n in names])

@@ -118,3 +118,45 @@ def test_a_joint_spring_is_identified_within_its_uncertainty(excited, tmp_path):
 def test_a_joint_parameter_without_a_spring_in_the_spec_is_one_line():
     with pytest.raises(ConfigError, match="flexible_joints"):
         identify(paper_config(), [None], ("joint_stiffness",))
+
+
+DELAY = 0.0073  # s: off the plant's 5 ms step and the measurement's 20 ms
+
+
+@pytest.fixture(scope="module")
+def delayed_run():
+    """The paper's motion on a plant of the model's structure at n = 2 that executes every
+    command 7.3 ms late (EI -15 %, payload 3.37 kg), with issue 21's noise."""
+    cfg = paper_config().with_flexible(n=2)
+    plant = Plant(links={"link3": LinkChange(EI=TRUTH["ei"])},
+                  payload=Payload(frame="P", mass=TRUTH["payload"]), delay=DELAY,
+                  noise=Noise(joint_position=1e-4, joint_effort=0.5, end_point=1e-4, seed=8))
+    model = plant_model(cfg, plant)
+    run = run_on_plant(model, plant, nominal_samples(model, paper_motion(90)), 2.0)
+    return cfg, RecordedRun(run.trajectory, run.measurement)
+
+
+def test_the_command_delay_is_identified_within_its_uncertainty(delayed_run):
+    from flexarm_ros.identify import fit_delay
+
+    _, run = delayed_run
+    tau, sigma, rms = fit_delay([run])
+    assert abs(tau - DELAY) <= 4 * sigma and sigma < 1e-4, (tau, sigma)
+    assert rms == pytest.approx(1e-4, rel=0.05)  # the drive positions' noise, nothing else
+    later = replace(run, measurement=replace(run.measurement, t=run.measurement.t + 0.01))
+    tau_later, sigma_later, _ = fit_delay([later])  # the same samples stamped 10 ms later
+    assert abs(tau_later - (DELAY + 0.01)) <= 4 * sigma_later, tau_later
+
+
+def test_the_delay_fitted_with_the_arm_removes_its_bias(delayed_run):
+    cfg, run = delayed_run
+    ident = identify(cfg, [run], ("ei", "payload", "delay"))
+    assert ident.names == ("ei", "payload", "delay")
+    truth = {**TRUTH, "delay": DELAY}
+    for name in ident.names:
+        assert abs(ident.values[name] - truth[name]) <= 4 * ident.sigma[name], (name, ident.values)
+    assert ident.delay == ident.values["delay"]
+    assert ident.noise["P"] == pytest.approx(1e-4, rel=0.05)  # the fit explains all but noise
+    blind = identify(cfg, [run], ("ei", "payload"))  # the delay's lag lands in the arm's values
+    assert blind.noise["P"] > 1.2 * ident.noise["P"]
+    assert "delay: 0.0073" in "\n".join(ident.lines())

@@ -146,22 +146,23 @@ def cmd_identify(args: argparse.Namespace) -> int:
     text = [f"identified from {len(runs)} run(s) of {', '.join(map(str, args.runs))} (n = "
             f"{build_model(cfg).n}):"] + [f"  {line}" for line in ident.lines()]
     (out / "report.txt").write_text("\n".join(text) + "\n")
-    fit_figure(cfg, ident.config, runs[0], out / "fit.png")
+    fit_figure(cfg, ident.config, runs[0], out / "fit.png", ident.delay)
     print("\n".join(text))
     print(f"written: {out / 'flexible.yaml'}, identification.json, report.txt, fit.png")
     return 0
 
 
-def fit_figure(before, after, run, path: Path) -> None:
-    """Measured against simulated (the spec ``before``, the identified arm ``after``) for one
-    run: the coordinates of P less their start, and the drive efforts."""
+def fit_figure(before, after, run, path: Path, delay: float = 0.0) -> None:
+    """Measured against simulated (the spec ``before``, the identified arm ``after`` with the
+    identified command ``delay``, s) for one run: the coordinates of P less their start, and
+    the drive efforts."""
     from flexarm_ros.identify import simulated_signals
     from flexarm_ros.model import build_model
     from flexarm_ros.plots import figure
 
     m = run.measurement
-    sims = {label: simulated_signals(build_model(c), run) for label, c in
-            (("spec", before), ("identified", after))}
+    sims = {label: simulated_signals(build_model(c), run, lag) for label, c, lag in
+            (("spec", before, 0.0), ("identified", after, delay))}
     drives = list(build_model(before).drive_names)
     cols = [drives.index(d) for d in drives[:3]]
     fig = figure((15, 7))
@@ -227,7 +228,8 @@ def add_parsers(sub, common, simulate: argparse.ArgumentParser) -> None:
     ide.add_argument("runs", nargs="+", help="simulator bags or run directories")
     ide.add_argument("--fit", default="ei,damping,payload",
                      help="comma-separated parameters: ei, gj, damping, payload, joint_stiffness, "
-                     "joint_damping (default ei,damping,payload)")
+                     "joint_damping, delay (the command delay, s, from the drive positions "
+                     "against the command; default ei,damping,payload)")
     ide.add_argument("--sigma-p", type=float, default=1e-4,
                      help="assumed noise of P, m (weighs P against the efforts; default 1e-4)")
     ide.add_argument("--sigma-effort", type=float, default=0.5,

@@ -24,13 +24,26 @@ against the rigid arm's path at the nominal angles (eq. 7), over the residual wi
 the path's end, where the arm must come to rest. A run whose measured error grew is not built
 on: the next step goes back half-way (at most ``max_halvings`` times).
 
-The learning matrix must be right enough: with a model whose first mode is ~16 % off
-(issue 21's plant and the spec's model) the corrections of the vibration come with the wrong
-phase and the loop does not converge; identified first (:mod:`flexarm_ros.identify`), it does
-(docs/closed_loop.md). With ``LearningSettings.refit`` the learner re-linearises about what was
-measured: before each step it identifies the spec's parameters again from every run so far
-(each run is an experiment the fit can use, the learned ones included) and takes the step with
-the fitted model's sensitivities, so that it converges from the spec's model without a
+Where the model is wrong. The learning matrix must be right enough: with a model whose first
+mode is ~16 % off (issue 21's plant and the spec's model) the corrections of the vibration
+come with the wrong phase, and the whole step makes the arm vibrate more than before (the
+halving back does not save it: 57, 94, 55 mm). With ``LearningSettings.trust`` the step is
+judged by the arm: a trust region |S (x_{j+1} - x_best)| <= radius around the best run so far
+(mu raised until the linearised step keeps it), its radius adapted from rho, the measured
+decrease of the cost over the decrease the model predicted; a run that got worse is not built
+on (the next step from the best run, a quarter as long), so the measured cost of the runs
+committed to is monotone by construction. ``secant`` corrects the learning matrix by the
+measured response to each step (Broyden's update: after it, (J + B) d = the measured change
+of e), ``smooth`` keeps the step to slow corrections (m values per drive interpolated: a
+Q-filter), which the wrong model's vibration does not spoil. That makes the fixed model's
+learning monotone and keeps it from diverging; it does not make a wrong model right: where
+the model's phase is wrong the loop stops short (docs/closed_loop.md). Identified first
+(:mod:`flexarm_ros.identify`), it converges.
+
+With ``LearningSettings.refit`` the learner re-linearises about what was measured: before each
+step it identifies the spec's parameters again from every run so far (each run is an
+experiment the fit can use, the learned ones included) and takes the step with the fitted
+model's sensitivities, so that it converges from the spec's model without a
 separate identification and replanning.
 
 No ROS: :class:`Learner` takes a :class:`~flexarm_ros.execution.plant.Measurement` and gives
@@ -86,9 +99,16 @@ class LearningSettings:
     the noise alone (:meth:`Learner.noise_decrease`, with ``noise`` given) is not taken: what is
     left to learn is below what one run can tell apart from the noise, and :meth:`Learner.next`
     gives the same decision vector again instead of learning the noise (the figures stay where
-    they are: monotone)."""
+    they are: monotone); ``trust``: > 0 judges every step by what it did on the arm (a trust
+    region, :meth:`Learner.next`; the module docstring's "Where the model is wrong"), the
+    first step's radius this share of the measured error's norm; ``secant``: with it, the
+    learning matrix is corrected after every run by the measured response to the step
+    (Broyden's update)."""
 
     damping: float = 0.0
+    trust: float = 0.0  # the first step's trust radius per |e| (0: no trust region, halvings)
+    secant: bool = True  # with trust > 0: the learning matrix corrected by what was measured
+    smooth: int = 0  # with trust > 0: the step within m values per drive interpolated (0: all)
     max_halvings: int = 3
     evaluations: int = 40
     noise: float = 0.0  # m, the standard deviation of each measured coordinate of P
@@ -206,7 +226,10 @@ class Learner:
         """The decision vector of the next run after running ``x`` and measuring ``m`` (see the
         module docstring), or -- if the measured cost grew against the previous run -- the
         previous run's step halved (up to ``max_halvings`` times), or ``x`` itself if the run
-        is at the noise floor (``learning.floor``)."""
+        is at the noise floor (``learning.floor``). With ``learning.trust`` > 0: the trust
+        region judged by the measurement (:meth:`trusted_next`)."""
+        if self.learning.trust > 0:
+            return self.trusted_next(x, m)
         cost = self.cost(m)
         self.runs.append(RecordedRun(self.trajectory(x), m))
         self.halved = bool(self.history and cost > self.history[-1][1]
@@ -226,11 +249,119 @@ class Learner:
                              < self.learning.floor * self.noise_decrease(m))
         return x if self.at_floor else z
 
-    def step(self, x: np.ndarray, measured: np.ndarray, mu: float | None = None) -> np.ndarray:
-        """argmin_z |measured + e(z) - e(x)|^2 + |penalty(z)|^2 + mu^2 |S (z - x)|^2 on the
-        model (e: its error vector; S: the column norms of its Jacobian at x), by trust-region
-        Gauss-Newton with the sensitivity Jacobian: the measured error is the model's error
-        corrected by what the model got wrong at x."""
+    # --- where the model is wrong: a trust region judged by the measurement
+    def trusted_next(self, x: np.ndarray, m: Measurement) -> np.ndarray:
+        """The decision vector of the next run after running ``x`` and measuring ``m``, the
+        step judged by what it did on the arm (every run is a real one: only the measurement
+        decides). The run is compared with the best one so far (the committed, ``best``), from
+        which the step came: its measured decrease of the cost against the decrease the model
+        predicted, rho. A run whose measured cost did not fall is not built on (``reverted``):
+        the next step goes from the best run again, its radius a quarter of the step that
+        failed; rho < 1/4 halves the radius, rho > 3/4 doubles it when the step reached it.
+        With ``learning.secant`` the learning matrix is corrected by the measured response to
+        every step (:meth:`secant`), the rejected ones included: they tell most where the model
+        is wrong. The next step then comes from the best run (:meth:`trusted_step`); at the
+        noise floor the best run's decision vector again."""
+        x = np.asarray(x, float).copy()
+        cost, e = self.cost(m), self.errors(m)
+        self.runs.append(RecordedRun(self.trajectory(x), m))
+        best, self.reverted = self.best, False
+        if best is not None and not np.array_equal(x, best[0]):
+            d = x - best[0]
+            length = float(np.linalg.norm(self.scale * d))
+            self.rho = (best[1] - cost) / max(self.predicted_decrease, 1e-300)
+            if self.learning.secant:
+                self.secant(d, e - best[2])
+            if not cost < best[1]:
+                self.reverted, self.radius = True, 0.25 * length
+            elif self.rho < 0.25:
+                self.radius = 0.5 * length
+            elif self.rho > 0.75 and length > 0.95 * self.radius:
+                self.radius = 2.0 * self.radius
+        if not self.reverted and (best is None or not np.array_equal(x, best[0])):
+            self.best = (x, cost, e)
+            self.history.append((x, cost))
+        if self.learning.refit:
+            self.refit()
+        xb, cb, eb = self.best
+        z = self.trusted_step(xb, eb, self.learning.damping + self.noise_share(m))
+        self.at_floor = bool(self.learning.noise > 0 and self.predicted_decrease
+                             < self.learning.floor * self.noise_decrease(m))
+        return xb.copy() if self.at_floor else z
+
+    def secant(self, d: np.ndarray, y: np.ndarray) -> None:
+        """Broyden's update of the learning matrix's correction B (error rows): the least
+        change (in the scaled norm |S .|) after which (J + B) d = y, the measured change y of
+        the error vector after the step d (J: the model's Jacobian where the step was taken)."""
+        J = self._jacobian_at_base
+        B = self.correction if self.correction is not None else np.zeros_like(J)
+        w = self.scale**2 * d
+        self.correction = B + np.outer(y - (J + B) @ d, w) / float(d @ w)
+
+    def trusted_step(self, x: np.ndarray, measured: np.ndarray, mu: float) -> np.ndarray:
+        """The regularised Gauss-Newton step of :meth:`step` (with the learning matrix's
+        correction B) from ``x``, its mu raised until the linearised step stays within the
+        trust radius |S (z - x)| <= radius (the first radius: ``learning.trust`` |measured|),
+        then cut back onto the radius if the nonlinear one went past it."""
+        p = self.problem
+        sim = p.simulate(x)
+        J = p.jacobian(x, sim)
+        ne = measured.size
+        if self.scale is None:
+            self.scale = np.linalg.norm(J[:ne], axis=0)
+        if self.radius is None:
+            self.radius = self.learning.trust * float(np.linalg.norm(measured))
+        B = self.correction if self.correction is not None else np.zeros((ne, x.size))
+        self._jacobian_at_base = J[:ne]
+        A = np.vstack([J[:ne] + B, J[ne:]])
+        r = np.r_[measured, p.limit_penalty(sim)]
+        Q = self.smooth_basis()
+        Aq, SQ = A @ Q, self.scale[:, None] * Q
+
+        def solve(mu: float) -> np.ndarray:
+            return Q @ np.linalg.solve(Aq.T @ Aq + mu**2 * SQ.T @ SQ, -Aq.T @ r)
+
+        def length(mu: float) -> float:
+            return float(np.linalg.norm(self.scale * solve(mu)))
+
+        if length(mu) > self.radius:  # bisection in log mu: the step shrinks as mu grows
+            lo, hi = max(mu, 1e-9), 1e3
+            for _ in range(50):
+                mid = np.sqrt(lo * hi)
+                lo, hi = (mid, hi) if length(mid) > self.radius else (lo, mid)
+            mu = hi
+        if self.learning.smooth:
+            z, self._linear = x + solve(mu), (Aq[:ne], mu * SQ)
+        else:
+            z = self.step(x, measured, mu, correction=B)
+        d = z - x
+        reach = float(np.linalg.norm(self.scale * d))
+        if reach > self.radius:
+            z = x + d * (self.radius / reach)
+        moved = p.errors(p.simulate(z)) - p.errors(sim) + measured + B @ (z - x)
+        self.predicted_decrease = float(measured @ measured - moved @ moved)
+        return z
+
+    def smooth_basis(self) -> np.ndarray:
+        """Q (size, columns): the decision vectors a step may take. With ``learning.smooth`` = m:
+        each drive's knot values linearly interpolated between m values spread evenly over
+        them (a low-pass on the update, a Q-filter: the corrections the wrong model's
+        vibration would not follow stay out); else the identity."""
+        n3, m = self.settings.knots, self.learning.smooth
+        if not m or m >= n3:
+            return np.eye(self.problem.size)
+        anchors = np.linspace(0.0, n3 - 1.0, m)
+        block = np.column_stack([np.interp(np.arange(n3), anchors, np.eye(m)[k])
+                                 for k in range(m)])
+        return np.kron(np.eye(self.problem.size // n3), block)
+
+    def step(self, x: np.ndarray, measured: np.ndarray, mu: float | None = None, *,
+             correction: np.ndarray | None = None) -> np.ndarray:
+        """argmin_z |measured + e(z) - e(x) + B (z - x)|^2 + |penalty(z)|^2 + mu^2 |S (z - x)|^2
+        on the model (e: its error vector; S: the column norms of its Jacobian at x, or the
+        trust region's scale; B: the learning matrix's ``correction``, default 0), by
+        trust-region Gauss-Newton with the sensitivity Jacobian: the measured error is the
+        model's error corrected by what the model got wrong at x."""
         from scipy.optimize import least_squares
 
         p = self.problem
@@ -247,7 +378,9 @@ class Learner:
         base = p.errors(simulate(x))
         offset = measured - base
         J0 = p.jacobian(x, simulate(x))[:base.size]
-        scale = np.linalg.norm(J0, axis=0)
+        scale = np.linalg.norm(J0, axis=0) if self.scale is None else self.scale
+        B = np.zeros_like(J0) if correction is None else correction
+        J0 = J0 + B
 
         size = base.size + p.limit_penalty(simulate(x)).size + x.size
 
@@ -256,16 +389,19 @@ class Learner:
                 sim = simulate(z)
             except SimulationError:  # a trial step the integrator cannot follow: worse than
                 return np.full(size, 1e3)  # anything simulated, so the trust region shrinks
-            return np.r_[p.errors(sim) + offset, p.limit_penalty(sim), mu * scale * (z - x)]
+            return np.r_[p.errors(sim) + offset + B @ (z - x), p.limit_penalty(sim),
+                         mu * scale * (z - x)]
 
         def jacobian(z: np.ndarray) -> np.ndarray:
-            return np.vstack([p.jacobian(z, simulate(z)), mu * np.diag(scale)])
+            Jz = p.jacobian(z, simulate(z))
+            Jz[:base.size] += B
+            return np.vstack([Jz, mu * np.diag(scale)])
 
         res = least_squares(residuals, x, jac=jacobian, method="trf", x_scale="jac",
                             ftol=1e-6, xtol=1e-8, gtol=1e-12,
                             max_nfev=self.learning.evaluations)
         self.predicted_decrease = float(measured @ measured - res.fun[:base.size] @ res.fun[:base.size])
-        self._linear = (J0, mu * scale)
+        self._linear = (J0, np.diag(mu * scale))
         return res.x
 
     def noise_decrease(self, m: Measurement, draws: int = 16) -> float:
@@ -276,8 +412,8 @@ class Learner:
         regularised step's hat matrix at its start."""
         from dataclasses import replace
 
-        J, reg = self._linear
-        Minv = np.linalg.pinv(J.T @ J + np.diag(reg**2))
+        J, reg = self._linear  # the step's columns and regularisation rows
+        Minv = np.linalg.pinv(J.T @ J + reg.T @ reg)
         rng, base, out = np.random.default_rng(0), self.errors(m), []
         for _ in range(draws):
             dn = self.errors(replace(m, P=m.P + rng.normal(0.0, self.learning.noise, m.P.shape)))
@@ -288,6 +424,15 @@ class Learner:
 
     _halvings = 0
     halved = False  # whether the last :meth:`next` halved a step back
+    # the trust region (learning.trust > 0): the best run (x, measured cost, measured errors),
+    # the radius in |S dx|, S, the learning matrix's correction, the last run's rho
+    best: tuple[np.ndarray, float, np.ndarray] | None = None
+    radius: float | None = None
+    scale: np.ndarray | None = None
+    correction: np.ndarray | None = None
+    rho = float("nan")
+    reverted = False  # whether the last run got worse: the step went from the best run again
+    _jacobian_at_base: np.ndarray | None = None
     at_floor = False  # whether the last :meth:`next` found the run at the noise floor
     predicted_decrease = 0.0  # of the measured cost by the last :meth:`step`, on the model
 

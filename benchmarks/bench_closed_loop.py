@@ -18,6 +18,9 @@ arm cannot reach the rigid path's end when it sags), and, for comparison, the ro
 * identified + ILC k: k learning steps after it (each from the last run's measurement; the
   learning told the tracker's noise, 0.1 mm);
 * ILC on the spec's model k: the learning with the fixed spec's model as the learning matrix;
+* ILC on the spec's model, trust region k: the same judged by the measured cost
+  (``LearningSettings.trust``, ``--trust``; the first steps within ``--smooth`` values per
+  drive, the learning matrix corrected by the measured response);
 * ILC re-identifying every run k: the learning from the nominal plan's run, the spec's
   parameters identified again from every run so far before each step (``flexarm learn
   --identify``): no replanning.
@@ -74,7 +77,8 @@ def learn(learner: Learner, plant, truth, traj, runs: int, first_run: int, motio
         x = learner.next(x, run.measurement)
         traj = learner.trajectory(x)
         run = run_on_plant(truth, plant, traj, HOLD, run=first_run + k)
-        note = "halved back; " if learner.halved else "at the noise floor; " if learner.at_floor else ""
+        note = ("halved back; " if learner.halved else "reverted to the best run; "
+                if learner.reverted else "at the noise floor; " if learner.at_floor else "")
         if learner.identified is not None and not (learner.halved or learner.at_floor):
             note += values_note(learner.identified) + "; "
         out(row(plant.name, f"{label} {k}", judged(truth, plant, motion, traj),
@@ -89,7 +93,7 @@ def spec_guess(cfg, plant):
     """The spec the loop starts from, with the plant's joint springs as a catalogue would give
     them: stiffness and damping 40 % low (the spec itself for a plant without one), and the
     parameters to fit."""
-    fit = ("ei", "damping", "payload")
+    fit = ("ei", "damping", "payload", "delay")
     if not plant.joints:
         return cfg, fit
     guess = tuple(replace(j, stiffness=0.6 * j.stiffness, damping=0.6 * j.damping)
@@ -134,6 +138,9 @@ def one_plant(name: str, cfg, motion, settings, plans: dict, args, out) -> None:
     if not args.no_fixed:
         learn(Learner(model, motion, settings, learning), plant, truth, nominal, args.ilc_runs,
               10, motion, out, "ILC on the spec's model")
+        trusted = replace(learning, trust=args.trust, smooth=args.smooth)
+        learn(Learner(model, motion, settings, trusted), plant, truth, nominal, args.trust_runs,
+              30, motion, out, "ILC on the spec's model, trust region")
     spec = spec.with_flexible(n=args.ident_n[-1])
     learn(Learner(build_model(spec), motion, settings, replace(learning, refit=fit), spec=spec),
           plant,
@@ -146,6 +153,9 @@ def main() -> None:
     ap.add_argument("--no-robust", action="store_true")
     ap.add_argument("--no-fixed", action="store_true", help="no ILC on the fixed spec's model")
     ap.add_argument("--ilc-runs", type=int, default=3)
+    ap.add_argument("--trust-runs", type=int, default=6, help="learned runs of the trust region")
+    ap.add_argument("--trust", type=float, default=0.5, help="its first radius per |e|")
+    ap.add_argument("--smooth", type=int, default=4, help="its first steps' values per drive")
     ap.add_argument("--ident-n", default="5", help="comma-separated n of the identified model; "
                     "the last one is learned with")
     ap.add_argument("--excitation", default="", help="also identify from a run of this motion "

@@ -103,12 +103,13 @@ class LearningSettings:
     region, :meth:`Learner.next`; the module docstring's "Where the model is wrong"), the
     first step's radius this share of the measured error's norm; ``secant``: with it, the
     learning matrix is corrected after every run by the measured response to the step
-    (Broyden's update)."""
+    (Broyden's update); ``smooth``: with trust, the first steps within m values per drive
+    linearly interpolated (a Q-filter), twice as many once they stall (:meth:`Learner._widen`)."""
 
     damping: float = 0.0
     trust: float = 0.0  # the first step's trust radius per |e| (0: no trust region, halvings)
     secant: bool = True  # with trust > 0: the learning matrix corrected by what was measured
-    smooth: int = 0  # with trust > 0: the step within m values per drive interpolated (0: all)
+    smooth: int = 0  # with trust > 0: the first steps within m values per drive (0: all)
     max_halvings: int = 3
     evaluations: int = 40
     noise: float = 0.0  # m, the standard deviation of each measured coordinate of P
@@ -274,6 +275,7 @@ class Learner:
                 self.secant(d, e - best[2])
             if not cost < best[1]:
                 self.reverted, self.radius = True, 0.25 * length
+                self._widen()
             elif self.rho < 0.25:
                 self.radius = 0.5 * length
             elif self.rho > 0.75 and length > 0.95 * self.radius:
@@ -288,6 +290,16 @@ class Learner:
         self.at_floor = bool(self.learning.noise > 0 and self.predicted_decrease
                              < self.learning.floor * self.noise_decrease(m))
         return xb.copy() if self.at_floor else z
+
+    def _widen(self) -> None:
+        """After the radius fell below 1/16 of where it started, the slow corrections
+        (``learning.smooth``) have given what they can: the step may take twice as many values
+        per drive (all once that reaches the knots), from the first radius again."""
+        if not (self.smooth and self.radius < self._radius0 / 16):
+            return
+        self.smooth = 0 if 2 * self.smooth >= self.settings.knots else 2 * self.smooth
+        self.radius = self.learning.trust * float(np.linalg.norm(self.best[2]))
+        self._radius0 = self.radius
 
     def secant(self, d: np.ndarray, y: np.ndarray) -> None:
         """Broyden's update of the learning matrix's correction B (error rows): the least
@@ -311,6 +323,7 @@ class Learner:
             self.scale = np.linalg.norm(J[:ne], axis=0)
         if self.radius is None:
             self.radius = self.learning.trust * float(np.linalg.norm(measured))
+            self._radius0, self.smooth = self.radius, self.learning.smooth
         B = self.correction if self.correction is not None else np.zeros((ne, x.size))
         self._jacobian_at_base = J[:ne]
         A = np.vstack([J[:ne] + B, J[ne:]])
@@ -330,7 +343,7 @@ class Learner:
                 mid = np.sqrt(lo * hi)
                 lo, hi = (mid, hi) if length(mid) > self.radius else (lo, mid)
             mu = hi
-        if self.learning.smooth:
+        if self.smooth:
             z, self._linear = x + solve(mu), (Aq[:ne], mu * SQ)
         else:
             z = self.step(x, measured, mu, correction=B)
@@ -346,8 +359,9 @@ class Learner:
         """Q (size, columns): the decision vectors a step may take. With ``learning.smooth`` = m:
         each drive's knot values linearly interpolated between m values spread evenly over
         them (a low-pass on the update, a Q-filter: the corrections the wrong model's
-        vibration would not follow stay out); else the identity."""
-        n3, m = self.settings.knots, self.learning.smooth
+        vibration would not follow stay out; m doubles once they are learned, :meth:`_widen`);
+        else the identity."""
+        n3, m = self.settings.knots, self.smooth
         if not m or m >= n3:
             return np.eye(self.problem.size)
         anchors = np.linspace(0.0, n3 - 1.0, m)
@@ -431,6 +445,8 @@ class Learner:
     scale: np.ndarray | None = None
     correction: np.ndarray | None = None
     rho = float("nan")
+    smooth = 0  # the values per drive a step may take now (0: all), from learning.smooth
+    _radius0 = float("inf")  # the radius the present resolution started from
     reverted = False  # whether the last run got worse: the step went from the best run again
     _jacobian_at_base: np.ndarray | None = None
     at_floor = False  # whether the last :meth:`next` found the run at the noise floor

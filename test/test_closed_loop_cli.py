@@ -35,10 +35,12 @@ def test_bad_input_is_one_line(capsys, tmp_path):
 def test_record_identify_learn(capsys, tmp_path):
     run = tmp_path / "run0"
     assert main(["simulate", "--plant", "sensors_only", "--hold", "2.5", "--record", str(run)]) == 0
-    assert main(["identify", str(run), "--fit", "payload", "--out", str(tmp_path / "id")]) == 0
+    assert main(["identify", str(run), "--fit", "payload,delay", "--out",
+                 str(tmp_path / "id")]) == 0
     ident = json.loads((tmp_path / "id" / "identification.json").read_text())
     assert (tmp_path / "id" / "fit.png").stat().st_size > 10_000
     assert abs(ident["values"]["payload"]) < 4 * ident["sigma"]["payload"] < 0.05  # kg
+    assert abs(ident["values"]["delay"]) < 4 * ident["sigma"]["delay"] < 1e-3  # s: none
     capsys.readouterr()
     # the nominal motion is no plan of the full preset (no approach): learn says so
     _fails(["learn", str(run), "--out", str(tmp_path / "l")], capsys, "approach")
@@ -48,7 +50,11 @@ def test_record_identify_learn(capsys, tmp_path):
                  "--excitation", str(run), "--out", str(tmp_path / "li")]) == 0
     learned = json.loads((tmp_path / "li" / "learn.json").read_text())["identified"]
     assert abs(learned["values"]["payload"]) < 4 * learned["sigma"]["payload"] < 0.05  # kg
-    for d in ("l", "li"):
+    assert main(["learn", str(run), "--preset", "paper", "--trust", "0.5", "--smooth", "4",
+                 "--out", str(tmp_path / "lt")]) == 0
+    trusted = json.loads((tmp_path / "lt" / "learn.json").read_text())
+    assert trusted["trust_radius"] > 0 and not trusted["reverted_to_the_best_run"]
+    for d in ("l", "li", "lt"):
         traj = JointTrajectory.from_csv(tmp_path / d / "trajectory.csv")
         msg = controller_message(traj, ["position"])
         assert validate_trajectory_msg(msg, list(traj.joint_names), ["position"]) is None

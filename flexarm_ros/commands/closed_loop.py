@@ -93,11 +93,14 @@ def cmd_learn(args: argparse.Namespace) -> int:
     motion = load_motion(_default_motion(args), drives=model.drive_names,
                          prismatic=model.prismatic_drives)
     settings = plan_settings(args)
-    learner = Learner(model, motion, settings, LearningSettings(damping=args.damping,
-                                                                noise=args.noise_p))
+    learner = Learner(model, motion, settings, LearningSettings(
+        damping=args.damping, noise=args.noise_p, trust=args.trust, smooth=args.smooth))
     xs = [learner.decision_vector(r.trajectory) for r in runs]
     for x, r in zip(xs[:-1], runs[:-1]):
-        learner.remember(x, r.measurement)
+        if args.trust > 0:  # the trust region's state: the earlier runs learned from again
+            learner.next(x, r.measurement)
+        else:
+            learner.remember(x, r.measurement)
     before = learner.cost(runs[-1].measurement)
     x_next = learner.next(xs[-1], runs[-1].measurement)
     traj = learner.trajectory(x_next)
@@ -110,11 +113,14 @@ def cmd_learn(args: argparse.Namespace) -> int:
     rms = float(np.sqrt(np.mean(np.sum(learner.measured_path_error(runs[-1].measurement) ** 2, 1))))
     summary = {"runs": [str(s) for s in args.runs], "measured_cost": before,
                "measured_rms_3d_error_m": rms, "halved": learner.halved,
+               "reverted_to_the_best_run": learner.reverted, "trust_radius": learner.radius,
+               "rho": None if np.isnan(learner.rho) else learner.rho,
                "at_noise_floor": learner.at_floor,
                "settings": settings_to_dict(learner.settings), "error_entries": int(errors.size),
                "identified": identified.summary() if identified else None}
     (out / "learn.json").write_text(json.dumps(summary, indent=2))
-    outcome = ("its step was too long: halved back" if learner.halved else "at the noise floor: "
+    outcome = ("its step was too long: halved back" if learner.halved else "it got worse: "
+               "a shorter step from the best run" if learner.reverted else "at the noise floor: "
                "the same trajectory again" if learner.at_floor else "next step taken")
     print(f"learned from {len(runs)} run(s): the last one's measured cost {before:.4e}, RMS 3D "
           f"error of P {1e3 * rms:.2f} mm (measured, noise included); "
@@ -216,6 +222,14 @@ def add_parsers(sub, common, simulate: argparse.ArgumentParser) -> None:
     le.add_argument("--damping", type=float, default=0.0,
                     help="regularisation mu of the learning step, on top of the trust region "
                     "(default 0; larger: smaller steps, for a model trusted less)")
+    le.add_argument("--trust", type=float, default=0.0,
+                    help="a trust region judged by the measured cost, its first radius this "
+                    "share of the measured error (e.g. 0.5; for a model that may be wrong: "
+                    "every run is judged by the measurement, a worse one is not built on; "
+                    "default 0: the step halved back after a worse run)")
+    le.add_argument("--smooth", type=int, default=0,
+                    help="with --trust: the first steps within this many values per drive "
+                    "(a low-pass on the update; default 0: all the knots)")
     le.add_argument("--noise-p", type=float, default=1e-4,
                     help="standard deviation of the measured P, m (the tracker's; default 1e-4): "
                     "near this noise floor the steps shrink (0: no such damping)")

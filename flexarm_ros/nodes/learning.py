@@ -59,6 +59,12 @@ LEARN_PARAMETERS = (
           "joint_stiffness, joint_damping): the learning matrix of the fitted model (with the "
           "spec's alone the loop diverges where the arm differs: docs/closed_loop.md); '' = the "
           "planner's model", read_only=False),
+    Param("learn_trust", 0.0, "> 0: ~/learn's step judged by the measured cost (a trust region, "
+          "its first radius this share of the measured error; a run that got worse is not "
+          "built on: docs/closed_loop.md); 0 = the step halved back after a worse run",
+          low=0.0, high=10.0),
+    Param("learn_smooth", 0, "with learn_trust: the first steps within this many values per "
+          "drive (a low-pass on the update); 0 = all the knots", low=0, high=1000),
 )
 """The planner's parameters of ``~/learn`` (appended to its own)."""
 
@@ -143,9 +149,12 @@ class LearnService:
     def serve(self, _request: Any, response: Any) -> Any:
         """The service: find the run, queue the step; answer at once."""
         try:
-            values = {n: self._node.get_parameter(n).value for n in ("learn_noise", "learn_refit")}
+            values = {n: self._node.get_parameter(n).value for n in (
+                "learn_noise", "learn_refit", "learn_trust", "learn_smooth")}
             learning = LearningSettings(noise=float(values["learn_noise"]),
-                                        refit=refit_names(values["learn_refit"]))
+                                        refit=refit_names(values["learn_refit"]),
+                                        trust=float(values["learn_trust"]),
+                                        smooth=int(values["learn_smooth"]))
             with self._lock:  # a consistent copy: the worker advances the line when it publishes
                 line = replace(check_learning(self._line, self._why_not), learning=learning)
             if not self._measurements.topic:

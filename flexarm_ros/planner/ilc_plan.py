@@ -164,12 +164,15 @@ def learn_step(line: LearningLine, m: Measurement, run: dict[str, Any]) -> Learn
                                      tuple(sim.drive_names)))
     metrics = plant_metrics(learner.model, line.motion, traj, sim)
     outcome = ("halved back (the last run got worse)" if learner.halved else
+               "a shorter step from the best run (the last run got worse)" if learner.reverted
+               else
                "at the noise floor: the same trajectory again" if learner.at_floor else
                "next step")
     learning = {"from_plan": line.plan, "from_trajectory": line.number,
                 "run": run, "measured_cost": before, "measured_rms_3d_error_m": rms,
                 "outcome": outcome, "step_scaled_to_the_limits": scale,
                 "halved": learner.halved, "at_noise_floor": learner.at_floor,
+                "reverted_to_the_best_run": learner.reverted, "trust_radius": learner.radius,
                 "runs_learned_from": len(learner.runs),
                 "identified": learner.identified.summary() if learner.identified else None}
     return LearnedPlan(line.settings, traj, line.nominal_trajectory, before, after,

@@ -138,7 +138,7 @@ def one_plant(name: str, cfg, motion, settings, plans: dict, args, out) -> None:
     if not args.no_fixed:
         learn(Learner(model, motion, settings, learning), plant, truth, nominal, args.ilc_runs,
               10, motion, out, "ILC on the spec's model")
-        trusted = replace(learning, trust=args.trust, smooth=args.smooth)
+        trusted = replace(learning, trust=args.trust, smooth=args.smooth, rms=args.rms)
         learn(Learner(model, motion, settings, trusted), plant, truth, nominal, args.trust_runs,
               30, motion, out, "ILC on the spec's model, trust region")
     spec = spec.with_flexible(n=args.ident_n[-1])
@@ -156,6 +156,7 @@ def main() -> None:
     ap.add_argument("--trust-runs", type=int, default=6, help="learned runs of the trust region")
     ap.add_argument("--trust", type=float, default=0.5, help="its first radius per |e|")
     ap.add_argument("--smooth", type=int, default=4, help="its first steps' values per drive")
+    ap.add_argument("--rms", action="store_true", help="its better run: a lower measured RMS too")
     ap.add_argument("--ident-n", default="5", help="comma-separated n of the identified model; "
                     "the last one is learned with")
     ap.add_argument("--excitation", default="", help="also identify from a run of this motion "

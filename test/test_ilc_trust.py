@@ -46,6 +46,16 @@ RUNS = 5
 
 @pytest.fixture(scope="module")
 def loop():
+    return _loop(LearningSettings(noise=1e-4, trust=0.5, smooth=4))
+
+
+@pytest.fixture(scope="module")
+def loop_rms():
+    """The same, a run better only if its measured RMS error of P is lower too."""
+    return _loop(LearningSettings(noise=1e-4, trust=0.5, smooth=4, rms=True))
+
+
+def _loop(learning: LearningSettings):
     cfg = paper_config().with_flexible(n=2)
     motion = paper_motion(90)
     settings = replace(PRESETS["full"], drives=DRIVES, knots=8)
@@ -55,8 +65,7 @@ def loop():
     truth = plant_model(cfg, plant)
     model = build_model(cfg)
     nominal = plan(model, motion, settings).trajectory
-    learner = Learner(model, motion, settings,
-                      LearningSettings(noise=1e-4, trust=0.5, smooth=4))
+    learner = Learner(model, motion, settings, learning)
     x = learner.decision_vector(nominal)
     xs, costs, reverted, best = [x], [], [], []
     for k in range(RUNS + 1):
@@ -115,3 +124,16 @@ def test_every_run_is_a_trajectory_jtc_accepts(loop):
         msg = controller_message(traj, ["position"])
         assert validate_trajectory_msg(msg, list(traj.joint_names), ["position"]) is None
         assert execution_from_rest(msg) is None
+
+
+def test_judged_by_the_rms_too_the_committed_runs_fall_in_both(loop_rms):
+    learner, _, xs, costs, reverted, best, judged = loop_rms
+    index = [next(k for k, x in enumerate(xs) if np.array_equal(x, c)) for c, _ in learner.history]
+    measured_rms = [learner._rms(learner.runs[k].measurement) for k in index]
+    committed = [c for _, c in learner.history]
+    assert len(index) >= 3, index
+    assert all(b < a for a, b in zip(committed, committed[1:])), committed
+    assert all(b < a for a, b in zip(measured_rms, measured_rms[1:])), measured_rms
+    rms = [judged[k]["rms_3d_error_m"] for k in index]  # the truth: monotone as measured
+    assert all(b < a + 2e-5 for a, b in zip(rms, rms[1:])), rms
+    assert rms[-1] < 0.5 * rms[0], rms

@@ -94,7 +94,8 @@ def cmd_learn(args: argparse.Namespace) -> int:
                          prismatic=model.prismatic_drives)
     settings = plan_settings(args)
     learner = Learner(model, motion, settings, LearningSettings(
-        damping=args.damping, noise=args.noise_p, trust=args.trust, smooth=args.smooth))
+        damping=args.damping, noise=args.noise_p, trust=args.trust, smooth=args.smooth,
+        rms=args.rms))
     xs = [learner.decision_vector(r.trajectory) for r in runs]
     for x, r in zip(xs[:-1], runs[:-1]):
         if args.trust > 0:  # the trust region's state: the earlier runs learned from again
@@ -230,6 +231,9 @@ def add_parsers(sub, common, simulate: argparse.ArgumentParser) -> None:
     le.add_argument("--smooth", type=int, default=0,
                     help="with --trust: the first steps within this many values per drive "
                     "(a low-pass on the update; default 0: all the knots)")
+    le.add_argument("--rms", action="store_true",
+                    help="with --trust: a run counts as better only if its measured RMS error "
+                    "of P is lower too (the runs learned from then monotone in both)")
     le.add_argument("--noise-p", type=float, default=1e-4,
                     help="standard deviation of the measured P, m (the tracker's; default 1e-4): "
                     "near this noise floor the steps shrink (0: no such damping)")

@@ -104,12 +104,16 @@ class LearningSettings:
     first step's radius this share of the measured error's norm; ``secant``: with it, the
     learning matrix is corrected after every run by the measured response to the step
     (Broyden's update); ``smooth``: with trust, the first steps within m values per drive
-    linearly interpolated (a Q-filter), twice as many once they stall (:meth:`Learner._widen`)."""
+    linearly interpolated (a Q-filter), twice as many once they stall (:meth:`Learner._widen`);
+    ``rms``: with trust, a run counts as better than the best only if its measured RMS 3D error
+    of P over the motion is lower too (the committed runs then monotone in both: the cost alone
+    may trade the path for the rest)."""
 
     damping: float = 0.0
     trust: float = 0.0  # the first step's trust radius per |e| (0: no trust region, halvings)
     secant: bool = True  # with trust > 0: the learning matrix corrected by what was measured
     smooth: int = 0  # with trust > 0: the first steps within m values per drive (0: all)
+    rms: bool = False  # with trust > 0: a better run must lower the measured RMS error of P too
     max_halvings: int = 3
     evaluations: int = 40
     noise: float = 0.0  # m, the standard deviation of each measured coordinate of P
@@ -255,7 +259,8 @@ class Learner:
         """The decision vector of the next run after running ``x`` and measuring ``m``, the
         step judged by what it did on the arm (every run is a real one: only the measurement
         decides). The run is compared with the best one so far (the committed, ``best``), from
-        which the step came: its measured decrease of the cost against the decrease the model
+        which the step came (better: a lower measured cost, and with ``learning.rms`` a lower
+        measured RMS error of P): its measured decrease of the cost against the decrease the model
         predicted, rho. A run whose measured cost did not fall is not built on (``reverted``):
         the next step goes from the best run again, its radius a quarter of the step that
         failed; rho < 1/4 halves the radius, rho > 3/4 doubles it when the step reached it.
@@ -273,7 +278,7 @@ class Learner:
             self.rho = (best[1] - cost) / max(self.predicted_decrease, 1e-300)
             if self.learning.secant:
                 self.secant(d, e - best[2])
-            if not cost < best[1]:
+            if not (cost < best[1] and (not self.learning.rms or self._rms(m) < self._best_rms)):
                 self.reverted, self.radius = True, 0.25 * length
                 self._widen()
             elif self.rho < 0.25:
@@ -281,7 +286,7 @@ class Learner:
             elif self.rho > 0.75 and length > 0.95 * self.radius:
                 self.radius = 2.0 * self.radius
         if not self.reverted and (best is None or not np.array_equal(x, best[0])):
-            self.best = (x, cost, e)
+            self.best, self._best_rms = (x, cost, e), self._rms(m)
             self.history.append((x, cost))
         if self.learning.refit:
             self.refit()
@@ -300,6 +305,10 @@ class Learner:
         self.smooth = 0 if 2 * self.smooth >= self.settings.knots else 2 * self.smooth
         self.radius = self.learning.trust * float(np.linalg.norm(self.best[2]))
         self._radius0 = self.radius
+
+    def _rms(self, m: Measurement) -> float:
+        """The measured RMS 3D error of P over the motion window (noise included)."""
+        return float(np.sqrt(np.mean(np.sum(self.measured_path_error(m) ** 2, axis=1))))
 
     def secant(self, d: np.ndarray, y: np.ndarray) -> None:
         """Broyden's update of the learning matrix's correction B (error rows): the least
@@ -447,6 +456,7 @@ class Learner:
     rho = float("nan")
     smooth = 0  # the values per drive a step may take now (0: all), from learning.smooth
     _radius0 = float("inf")  # the radius the present resolution started from
+    _best_rms = float("inf")  # the best run's measured RMS error of P (learning.rms)
     reverted = False  # whether the last run got worse: the step went from the best run again
     _jacobian_at_base: np.ndarray | None = None
     at_floor = False  # whether the last :meth:`next` found the run at the noise floor

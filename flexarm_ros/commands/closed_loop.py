@@ -93,11 +93,15 @@ def cmd_learn(args: argparse.Namespace) -> int:
     motion = load_motion(_default_motion(args), drives=model.drive_names,
                          prismatic=model.prismatic_drives)
     settings = plan_settings(args)
-    learner = Learner(model, motion, settings, LearningSettings(damping=args.damping,
-                                                                noise=args.noise_p))
+    learner = Learner(model, motion, settings, LearningSettings(
+        damping=args.damping, noise=args.noise_p, trust=args.trust, smooth=args.smooth,
+        rms=args.rms))
     xs = [learner.decision_vector(r.trajectory) for r in runs]
     for x, r in zip(xs[:-1], runs[:-1]):
-        learner.remember(x, r.measurement)
+        if args.trust > 0:  # the trust region's state: the earlier runs learned from again
+            learner.next(x, r.measurement)
+        else:
+            learner.remember(x, r.measurement)
     before = learner.cost(runs[-1].measurement)
     x_next = learner.next(xs[-1], runs[-1].measurement)
     traj = learner.trajectory(x_next)
@@ -110,11 +114,14 @@ def cmd_learn(args: argparse.Namespace) -> int:
     rms = float(np.sqrt(np.mean(np.sum(learner.measured_path_error(runs[-1].measurement) ** 2, 1))))
     summary = {"runs": [str(s) for s in args.runs], "measured_cost": before,
                "measured_rms_3d_error_m": rms, "halved": learner.halved,
+               "reverted_to_the_best_run": learner.reverted, "trust_radius": learner.radius,
+               "rho": None if np.isnan(learner.rho) else learner.rho,
                "at_noise_floor": learner.at_floor,
                "settings": settings_to_dict(learner.settings), "error_entries": int(errors.size),
                "identified": identified.summary() if identified else None}
     (out / "learn.json").write_text(json.dumps(summary, indent=2))
-    outcome = ("its step was too long: halved back" if learner.halved else "at the noise floor: "
+    outcome = ("its step was too long: halved back" if learner.halved else "it got worse: "
+               "a shorter step from the best run" if learner.reverted else "at the noise floor: "
                "the same trajectory again" if learner.at_floor else "next step taken")
     print(f"learned from {len(runs)} run(s): the last one's measured cost {before:.4e}, RMS 3D "
           f"error of P {1e3 * rms:.2f} mm (measured, noise included); "
@@ -146,22 +153,23 @@ def cmd_identify(args: argparse.Namespace) -> int:
     text = [f"identified from {len(runs)} run(s) of {', '.join(map(str, args.runs))} (n = "
             f"{build_model(cfg).n}):"] + [f"  {line}" for line in ident.lines()]
     (out / "report.txt").write_text("\n".join(text) + "\n")
-    fit_figure(cfg, ident.config, runs[0], out / "fit.png")
+    fit_figure(cfg, ident.config, runs[0], out / "fit.png", ident.delay)
     print("\n".join(text))
     print(f"written: {out / 'flexible.yaml'}, identification.json, report.txt, fit.png")
     return 0
 
 
-def fit_figure(before, after, run, path: Path) -> None:
-    """Measured against simulated (the spec ``before``, the identified arm ``after``) for one
-    run: the coordinates of P less their start, and the drive efforts."""
+def fit_figure(before, after, run, path: Path, delay: float = 0.0) -> None:
+    """Measured against simulated (the spec ``before``, the identified arm ``after`` with the
+    identified command ``delay``, s) for one run: the coordinates of P less their start, and
+    the drive efforts."""
     from flexarm_ros.identify import simulated_signals
     from flexarm_ros.model import build_model
     from flexarm_ros.plots import figure
 
     m = run.measurement
-    sims = {label: simulated_signals(build_model(c), run) for label, c in
-            (("spec", before), ("identified", after))}
+    sims = {label: simulated_signals(build_model(c), run, lag) for label, c, lag in
+            (("spec", before, 0.0), ("identified", after, delay))}
     drives = list(build_model(before).drive_names)
     cols = [drives.index(d) for d in drives[:3]]
     fig = figure((15, 7))
@@ -215,6 +223,17 @@ def add_parsers(sub, common, simulate: argparse.ArgumentParser) -> None:
     le.add_argument("--damping", type=float, default=0.0,
                     help="regularisation mu of the learning step, on top of the trust region "
                     "(default 0; larger: smaller steps, for a model trusted less)")
+    le.add_argument("--trust", type=float, default=0.0,
+                    help="a trust region judged by the measured cost, its first radius this "
+                    "share of the measured error (e.g. 0.5; for a model that may be wrong: "
+                    "every run is judged by the measurement, a worse one is not built on; "
+                    "default 0: the step halved back after a worse run)")
+    le.add_argument("--smooth", type=int, default=0,
+                    help="with --trust: the first steps within this many values per drive "
+                    "(a low-pass on the update; default 0: all the knots)")
+    le.add_argument("--rms", action="store_true",
+                    help="with --trust: a run counts as better only if its measured RMS error "
+                    "of P is lower too (the runs learned from then monotone in both)")
     le.add_argument("--noise-p", type=float, default=1e-4,
                     help="standard deviation of the measured P, m (the tracker's; default 1e-4): "
                     "near this noise floor the steps shrink (0: no such damping)")
@@ -227,7 +246,8 @@ def add_parsers(sub, common, simulate: argparse.ArgumentParser) -> None:
     ide.add_argument("runs", nargs="+", help="simulator bags or run directories")
     ide.add_argument("--fit", default="ei,damping,payload",
                      help="comma-separated parameters: ei, gj, damping, payload, joint_stiffness, "
-                     "joint_damping (default ei,damping,payload)")
+                     "joint_damping, delay (the command delay, s, from the drive positions "
+                     "against the command; default ei,damping,payload)")
     ide.add_argument("--sigma-p", type=float, default=1e-4,
                      help="assumed noise of P, m (weighs P against the efforts; default 1e-4)")
     ide.add_argument("--sigma-effort", type=float, default=0.5,

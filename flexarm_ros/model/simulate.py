@@ -65,6 +65,12 @@ class Simulation:
         """r_P^0 of eq. (7) at the simulated drive angles."""
         return np.hypot(self.P_rigid[:, 0], self.P_rigid[:, 1])
 
+    def moments_at(self, t: np.ndarray) -> np.ndarray:
+        """The drive moments M (eq. 5) at the instants ``t`` (s), linearly interpolated
+        between the steps, (len(t), drives): the feedforward efforts a trajectory sampled at
+        ``t`` publishes for the motion this simulation executed."""
+        return np.column_stack([np.interp(t, self.t, c) for c in self.moments.T])
+
 
 def time_grid(t_end: float, step: float) -> np.ndarray:
     """Uniform grid 0, h, ..., t_end (the last step shortened to land on t_end is avoided by

@@ -377,8 +377,7 @@ class FineGrid:
             problem = Problem(model, ref, replace(settings, step=self.step), rigid=model.rigid)
             sim = problem.execute(traj, moments=True)
             residual = problem.metrics(sim)["peak_residual_P_vibration_m"]
-        moments = np.column_stack([np.interp(traj.t, sim.t, c) for c in sim.moments.T])
-        return residual, float(problem.t[1]), replace(traj, efforts=moments)
+        return residual, float(problem.t[1]), replace(traj, efforts=sim.moments_at(traj.t))
 
 
 def plan_at(model: RfeModel, move: PointToPoint, chain: Chain,

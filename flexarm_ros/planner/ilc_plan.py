@@ -106,8 +106,7 @@ def _feedforward(model: Any, traj: JointTrajectory, hold: float) -> tuple[JointT
     traj = traj.reordered(tuple(model.drive_names))
     t = time_grid(traj.duration + hold, model.config.integrator.step)
     sim = simulate_drives(model, t, *commanded(traj, t))
-    efforts = np.column_stack([np.interp(traj.t, sim.t, c) for c in sim.moments.T])
-    return replace(traj, efforts=efforts), sim
+    return replace(traj, efforts=sim.moments_at(traj.t)), sim
 
 
 def _kept_in_limits(learner: Learner, x: np.ndarray, z: np.ndarray, halvings: int = 12,

@@ -326,8 +326,7 @@ def plan(model: RfeModel, motion: Motion | Reference, settings: PlanSettings = P
     def published(values: np.ndarray) -> tuple[JointTrajectory, dict[str, float], Simulation]:
         traj = problem.trajectory(values)
         m, sim = step_converged(model, motion, settings, traj, rigid=rigid)
-        moments = lambda t: np.column_stack([np.interp(t, sim.t, c) for c in sim.moments.T])
-        return problem.trajectory(values, efforts=moments), m, sim
+        return problem.trajectory(values, efforts=sim.moments_at), m, sim
 
     nominal_traj, m_before, nominal = published(np.zeros(problem.size))
     traj, m_after, executed = published(x)

@@ -326,15 +326,16 @@ def test_real_time_pacing_idle_state_and_preemption(ros_context, tmp_path):
         assert np.allclose(idle.position[:6], INITIAL)  # idle: static equilibrium at the start pose
         assert max(map(abs, idle.position[6:])) > 1e-3 and not any(idle.velocity)
         assert not probe.get_publishers_info_by_topic("/clock")  # only with real_time_factor 0
-        pub.publish(_move(20.0, t=2.0))
-        spin_until(executor, lambda: abs(states.last.position[0]) > math.radians(1.0), 5, "motion")
+        # a 6 s move, so that under any load it is still running when the next one starts
+        pub.publish(_move(20.0, t=6.0))
+        spin_until(executor, lambda: abs(states.last.position[0]) > math.radians(0.5), 10, "motion")
         spin_for(executor, 0.3)
         before = np.array(states.last.position)
         pub.publish(_move(-10.0, t=0.5))  # replaces the running trajectory from the current state
         n_before = len(states)
         spin_until(executor, lambda: len(tracking) >= 2, 10, "the preempted and the new trajectory")
         first, second = _json(tracking)
-        assert first["status"] == "preempted" and 0.2 < first["executed_s"] < 2.0
+        assert first["status"] == "preempted" and 0.2 < first["executed_s"] < 6.0
         assert second["status"] == "completed" and second["executed_s"] == pytest.approx(0.7)
         after = np.array(states.messages[n_before].position)
         assert np.abs(after[:6] - before[:6]).max() < math.radians(2.0)  # no jump of the drives

@@ -45,6 +45,7 @@ class SimClock:
         self.ticks = 0  # frames published with real_time_factor 0
         self.step_s = step_s
         self._mono0 = time.monotonic()
+        self._stamp_offset: float | None = None  # paced: node clock - simulated time / factor
 
     @property
     def fast(self) -> bool:
@@ -63,10 +64,17 @@ class SimClock:
 
     def stamp_seconds(self, sim_time: float, wall_now_s: float) -> float:
         """The header stamp (s) of the frame at ``sim_time``; ``wall_now_s``: the node clock's
-        time now (paced mode stamps with the node's clock)."""
+        time now (paced mode stamps with the node's clock). Paced, the node clock's offset
+        from the simulated time is taken at the first call and kept: every stamp is then the
+        same function of the simulated time, so a state is the run at its own stamp and the
+        stamps rise with it (read afresh each frame, the two clocks' readings were apart by
+        whatever the scheduler did between them: under load stamps jittered by milliseconds
+        and two frames 20 ms apart came out of order)."""
         if self.fast:
             return sim_time
-        return wall_now_s + (sim_time - self.now()) / self.rtf
+        if self._stamp_offset is None:
+            self._stamp_offset = wall_now_s - self.now() / self.rtf
+        return self._stamp_offset + sim_time / self.rtf
 
     def start_time(self, model: Any, duration: float, hold: float) -> float:
         """When a trajectory received now starts (simulated time): the next frame, or (paced)

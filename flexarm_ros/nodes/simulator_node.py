@@ -507,15 +507,16 @@ class SimulatorNode(Node):
             self._timer.timer_period_ns = int(1e9 / self._sim_clock.rate)
 
     def _publish(self, f: ArmState, sim_time: float) -> None:
-        """Publish one state (and /clock with real_time_factor 0), all with one stamp; on a
-        plant, as its sensors measure it."""
+        """Publish one state (and /clock with real_time_factor 0), all with one stamp: the
+        node-clock time of ``sim_time``, the instant the state is of (paced, the clock read
+        when publishing lagged it by the tick's work: under load a state stamped just after a
+        trajectory's end still showed the arm before it); on a plant, as its sensors measure
+        it."""
         if self._plant is not None:
             f = noisy_state(f, self._plant.noise, self._noise)
+        stamp = seconds_to_time(self._stamp_seconds(sim_time))
         if self._sim_clock.fast:
-            stamp = seconds_to_time(sim_time)
             self._clock_pub.publish(clock_msg(stamp))
-        else:
-            stamp = self.get_clock().now().to_msg()
         self._joint_pub.publish(joint_state_msg(
             stamp, self._names, np.r_[f.theta, f.phi], np.r_[f.theta_d, f.phi_d],
             np.r_[f.moments, np.zeros_like(f.phi)]))

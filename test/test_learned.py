@@ -27,6 +27,7 @@ from flexarm_ros.model import build_model
 from flexarm_ros.planner.batch import run_serial
 from flexarm_ros.planner.family import MotionParameters
 from flexarm_ros.planner.learned import LearnedPlanner, answer, refine, score
+from flexarm_ros.planner.learned_check import LINE_SEARCH_ABOVE
 from flexarm_ros.planner.library import item_model, load_grid
 from flexarm_ros.planner.problem import Problem
 
@@ -79,9 +80,10 @@ def test_predictions_beat_no_correction_on_new_motions(trained):
 
 def test_a_prediction_worse_than_no_correction_is_withheld(trained):
     """Issue 20: the learned planner checks its prediction by simulating it and no correction
-    once each on the search's grid; a model predicting 10 deg on every decisive value (far off)
-    publishes no correction, the trained one its prediction. Truth: the objective of both
-    decision vectors evaluated directly on the compensation problem."""
+    on a coarse grid; a model predicting 10 deg on every decisive value (far off) publishes no
+    correction or a small multiple of its prediction, the trained one its prediction. Truth:
+    the objective of the decision vectors evaluated directly on the compensation problem (the
+    search's grid, four times finer than the check's)."""
     base, planner, *_ = trained
     p = paper_motion(90.0, 45.0, 47.0, 3.5, 5.0)
     model, motion = item_model(base, p.payload), planner.family.motion(p)
@@ -89,15 +91,67 @@ def test_a_prediction_worse_than_no_correction_is_withheld(trained):
     wild[0] = math.radians(10.0)  # the constant monomial
     bad = LearnedPlanner(wild, planner.exponents, planner.low, planner.high, planner.meta)
     problem = Problem(model, motion, planner.settings)
-    for learner, withheld in ((bad, True), (planner, False)):
-        x = learner.predict(p)
-        zero = np.zeros_like(x)
-        assert (problem.objective(x) > problem.objective(zero)) is withheld
-        a = answer(learner, model, motion, p.payload)
-        assert a.withheld is withheld and a.summary()["prediction_withheld"] is withheld
-        np.testing.assert_array_equal(a.decision, zero if withheld else x)
-        if withheld:
-            np.testing.assert_array_equal(a.trajectory.positions, a.nominal_trajectory.positions)
+    zero = np.zeros(problem.size)
+    f0 = problem.objective(zero)
+    x = bad.predict(p)
+    assert problem.objective(x) > f0
+    a = answer(bad, model, motion, p.payload)
+    assert a.scale < 0.5 and a.summary()["prediction_scale"] == a.scale
+    np.testing.assert_allclose(a.decision, a.scale * x, rtol=1e-12)
+    assert problem.objective(a.decision) <= f0 * (1 + 1e-3)
+    if a.withheld:
+        assert a.summary()["prediction_withheld"] and a.scale == 0.0
+        np.testing.assert_array_equal(a.trajectory.positions, a.nominal_trajectory.positions)
+    x = planner.predict(p)
+    assert problem.objective(x) < 0.1 * f0  # a good prediction: kept as it is
+    a = answer(planner, model, motion, p.payload)
+    assert not a.withheld and a.scale == 1.0
+    np.testing.assert_array_equal(a.decision, x)
+
+
+def test_a_prediction_too_long_is_scaled_back_along_its_direction(trained):
+    """A prediction twice the trained one's (the right direction, too long) falls short of
+    :data:`LINE_SEARCH_ABOVE` of no correction; the line search publishes about half of it.
+    Truth: the problem's objective on the search's grid at the published decision vector, lower
+    than at the prediction and than without correction."""
+    base, planner, *_ = trained
+    p = paper_motion(150.0, 42.0, 48.0, 3.2, 8.0)
+    model, motion = item_model(base, p.payload), planner.family.motion(p)
+    double = LearnedPlanner(2.0 * planner.coefficients, planner.exponents, planner.low,
+                            planner.high, planner.meta)
+    problem = Problem(model, motion, planner.settings)
+    x, f0 = double.predict(p), problem.objective(np.zeros(problem.size))
+    assert problem.objective(x) > LINE_SEARCH_ABOVE * f0
+    a = answer(double, model, motion, p.payload)
+    assert 0.3 < a.scale < 0.7
+    f = problem.objective(a.decision)
+    assert f < problem.objective(x) and f < LINE_SEARCH_ABOVE * f0
+
+
+def test_a_wild_prediction_falls_back_on_the_linear_fit(trained, tmp_path):
+    """With a fallback fit (the linear one a model of higher degree carries), a prediction that
+    falls short is searched around in the plane of both: a wild primary (10 deg on every
+    decisive value) and the trained planner as the fallback publish about the trained one's
+    prediction. Truth: the problem's objective on the search's grid at what is published,
+    below no correction's and within 20 % of the trained prediction's; the fallback survives a
+    save and load."""
+    base, planner, *_ = trained
+    p = paper_motion(100.0, 44.0, 49.0, 3.3, 6.0)
+    model, motion = item_model(base, p.payload), planner.family.motion(p)
+    wild = np.zeros_like(planner.coefficients)
+    wild[0] = math.radians(10.0)
+    both = LearnedPlanner(wild, planner.exponents, planner.low, planner.high, planner.meta,
+                          planner.coefficients, planner.exponents)
+    both = LearnedPlanner.load(both.save(tmp_path / "both.npz"))
+    np.testing.assert_array_equal(both.predict_fallback(p.features())[0], planner.predict(p))
+    problem = Problem(model, motion, planner.settings)
+    f0, f_good = problem.objective(np.zeros(problem.size)), problem.objective(planner.predict(p))
+    a = answer(both, model, motion, p.payload)
+    assert abs(a.fallback_scale - 1.0) < 0.3 and abs(a.scale) < 0.2
+    np.testing.assert_allclose(a.decision, a.scale * both.predict(p) + a.fallback_scale
+                               * planner.predict(p), rtol=1e-12)
+    f = problem.objective(a.decision)
+    assert f < f0 and f < 1.2 * f_good
 
 
 def test_learned_plus_refine_starts_the_optimiser_at_the_prediction(trained):

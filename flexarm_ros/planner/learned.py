@@ -46,10 +46,11 @@ from flexarm_ros.errors import ConfigError
 from flexarm_ros.model.rfe import RfeModel
 from flexarm_ros.planner.family import MotionFamily, MotionParameters, family_from_dict
 from flexarm_ros.planner.files import read_npz
+from flexarm_ros.planner.learned_check import checked_decision, gauss_newton
 from flexarm_ros.planner.library import Library, item_model, read_columns, robot_fingerprint
 from flexarm_ros.planner.library_format import parameter_columns
 from flexarm_ros.planner.problem import Problem, step_converged
-from flexarm_ros.planner.regression import design, select
+from flexarm_ros.planner.regression import RIDGE, design, select
 from flexarm_ros.planner.search import INITIAL_SIMPLEX_STEP, PlanResult, plan
 from flexarm_ros.planner.settings import PlanSettings, settings_from_dict, settings_to_dict
 from flexarm_ros.trajectory import JointTrajectory
@@ -71,6 +72,8 @@ class LearnedPlanner:
     low: np.ndarray  # training ranges of the inputs (meta["features"])
     high: np.ndarray
     meta: dict[str, Any] = field(default_factory=dict)
+    fallback_coefficients: np.ndarray | None = None  # the linear fit (checked_decision)
+    fallback_exponents: np.ndarray | None = None
 
     @property
     def family(self) -> MotionFamily:
@@ -98,6 +101,13 @@ class LearnedPlanner:
         """The decision vector (rad) for one motion."""
         return self.predict_features(p.features())[0]
 
+    def predict_fallback(self, X: np.ndarray) -> np.ndarray | None:
+        """Decision vectors (N, outputs) of the linear fit for the inputs X (N, inputs); None
+        for a model without one."""
+        if self.fallback_coefficients is None or self.fallback_exponents is None:
+            return None
+        return design(self.scaled(X), self.fallback_exponents) @ self.fallback_coefficients
+
     def extrapolation(self, p: MotionParameters) -> list[str]:
         """One message per input outside the training range (empty inside)."""
         x = p.features()
@@ -111,8 +121,11 @@ class LearnedPlanner:
         p = Path(path)
         p.parent.mkdir(parents=True, exist_ok=True)
         with open(p, "wb") as fh:
+            fallback = {} if self.fallback_coefficients is None else {
+                "fallback_coefficients": self.fallback_coefficients,
+                "fallback_exponents": self.fallback_exponents}
             np.savez(fh, coefficients=self.coefficients, exponents=self.exponents, low=self.low,
-                     high=self.high, meta=np.array(json.dumps(self.meta)))
+                     high=self.high, meta=np.array(json.dumps(self.meta)), **fallback)
         return p
 
     @classmethod
@@ -189,8 +202,15 @@ def checked_model(arrays: dict[str, np.ndarray], where: str) -> LearnedPlanner:
                               f"{retrain}")
     if np.any(low > high):
         raise ConfigError(f"{where}: low/high: a training range has low > high; {retrain}")
+    fallback: tuple[np.ndarray | None, np.ndarray | None] = (None, None)
+    if "fallback_coefficients" in arrays or "fallback_exponents" in arrays:
+        alone = {**arrays, "coefficients": arrays.get("fallback_coefficients", np.zeros(0)),
+                 "exponents": arrays.get("fallback_exponents", np.zeros(0))}
+        checked = checked_model({k: v for k, v in alone.items() if not k.startswith("fall")},
+                                f"{where}: fallback")
+        fallback = (checked.coefficients, checked.exponents)
     return LearnedPlanner(coefficients.astype(float), exponents.astype(np.int64),
-                          low.astype(float), high.astype(float), meta)
+                          low.astype(float), high.astype(float), meta, *fallback)
 
 
 def _checked_meta(array: np.ndarray, where: str) -> dict[str, Any]:
@@ -257,6 +277,10 @@ def fit(X: np.ndarray, Y: np.ndarray, H: np.ndarray | None = None, *, folds: int
     Z = model.scaled(X)
     E, W, info = select(Z, Y, H, high > low, folds=folds, seed=seed, **choices)
     model.exponents, model.coefficients = E, W
+    if info["degree"] > 1:  # the linear fit, what checked_decision searches towards
+        model.fallback_exponents, model.fallback_coefficients, _ = select(
+            Z, Y, H, high > low, folds=folds, seed=seed, degrees=(1,),
+            ridges=choices.get("ridges", RIDGE))
     info["fit_rms_rad"] = float(np.sqrt(np.mean((design(Z, E) @ W - Y) ** 2)))
     return model, info
 
@@ -278,6 +302,8 @@ class LearnedAnswer:
     settings: PlanSettings
     check: tuple[float, float] | None = None  # (F predicted, F no correction), search's grid
     withheld: bool = False  # the prediction scored worse than none: none is published
+    scale: float = 1.0  # the factor of the prediction published (checked_decision)
+    fallback_scale: float = 0.0  # the factor of the linear fit's prediction added to it
 
     @cached_property
     def nominal_trajectory(self) -> JointTrajectory:
@@ -289,18 +315,11 @@ class LearnedAnswer:
         return {"method": "learned", "inference_time_s": self.inference_time,
                 "warnings": self.warnings, "knot_times_s": self.knot_times.tolist(),
                 "check_objectives": list(self.check) if self.check else None,
-                "prediction_withheld": self.withheld,
+                "prediction_withheld": self.withheld, "prediction_scale": self.scale,
+                "fallback_scale": self.fallback_scale,
                 "decisive_values_deg": {d: np.degrees(v).tolist()
                                         for d, v in self.decisive_values.items()},
                 "settings": settings_to_dict(self.settings)}
-
-
-def self_check(model: RfeModel, motion: Motion, settings: PlanSettings, x: np.ndarray,
-               ) -> tuple[float, float]:
-    """(F at the decision vector ``x``, F without correction): the objective of ``settings``
-    simulated once each on the search's grid (what the optimiser would compare)."""
-    problem = Problem(model, motion, settings, rigid=model.rigid)
-    return problem.objective(x), problem.objective(np.zeros(problem.size))
 
 
 def answer(planner: LearnedPlanner, model: RfeModel, motion: Motion, payload: float = 0.0, *,
@@ -309,25 +328,30 @@ def answer(planner: LearnedPlanner, model: RfeModel, motion: Motion, payload: fl
     the robot's own payload, :func:`~flexarm_ros.planner.library.payload_mass`) on
     ``model`` (the robot the planner was trained for): predict the decisive values and sample
     the trajectory the optimiser's result would be published as (:meth:`Problem.trajectory`).
-    ``check``: the prediction is simulated against no correction (:func:`self_check`, two
-    simulations on the search's grid) and withheld, with a warning, when it scores worse: a
-    learned plan is never worse than none there."""
+    ``check``: the prediction is simulated against no correction on a coarse grid and, when
+    it falls short, scaled along its direction (:func:`checked_decision`, 2 or 4
+    simulations); it is withheld, with a warning, when it and every scaled one score worse
+    than none: a learned plan is never worse than none there."""
     start = time.perf_counter()
     p = planner.family.parameters_of(motion, payload)
     x = planner.predict(p)
     s = planner.settings
     warnings = planner.extrapolation(p)
-    checked = self_check(model, motion, s, x) if check else None
-    withheld = checked is not None and checked[0] > checked[1]
-    if withheld:
-        x = np.zeros_like(x)
+    checked, factors = None, np.array([1.0, 0.0])
+    if check:
+        fallback = planner.predict_fallback(p.features())
+        alt = None if fallback is None else fallback[0]
+        factors, checked, _ = checked_decision(model, motion, s, x, alt)
+        x = factors[0] * x + (factors[1] * alt if alt is not None else 0.0)
+    withheld = not np.any(factors)
     # the published trajectory depends on the problem's time grid only through its end: a
     # coarse grid (10 steps) skips the search's set-up (the desired path on the fine grid)
     coarse = replace(s, step=(s.approach_time + motion.duration + s.residual_time) / 10)
     problem = Problem(model, motion, coarse, rigid=model.rigid)
     return LearnedAnswer(problem.trajectory(x), problem, x, problem.knot_times,
                          problem.decisive_values(x),
-                         time.perf_counter() - start, warnings, s, checked, withheld)
+                         time.perf_counter() - start, warnings, s, checked, withheld,
+                         float(factors[0]), float(factors[1]))
 
 
 def score(model: RfeModel, motion: Motion, settings: PlanSettings, traj: JointTrajectory,
@@ -348,49 +372,6 @@ def warm_simplex_step(planner: LearnedPlanner) -> float:
     if not rms_deg or not math.isfinite(rms_deg):
         return INITIAL_SIMPLEX_STEP
     return min(INITIAL_SIMPLEX_STEP, 2.0 * math.radians(rms_deg))
-
-
-GAUSS_NEWTON_STEPS = 3
-"""Simulations ``learned+refine`` spends in Levenberg-Marquardt steps from the prediction
-before least squares (:func:`gauss_newton`)."""
-
-
-def gauss_newton(problem: Problem, x: np.ndarray, steps: int = GAUSS_NEWTON_STEPS) -> np.ndarray:
-    """Levenberg-Marquardt on F = |r|^2 (eqs. 8-9) from ``x``, ``steps`` trial simulations at
-    most: the step -(J^T J + mu I)^-1 J^T r with J by the forward sensitivities
-    (:meth:`Problem.jacobian`), mu from 1e-5 of J^T J's mean eigenvalue, a step kept when it
-    lowers F (then a new J) and mu x 10 when not. Every simulation is recorded as an evaluation
-    of ``problem`` like the optimiser's. A prediction at ~95 % of the optimiser's reduction lies
-    where F is nearly quadratic: one step reaches within ~1 % of the optimum's objective, where
-    a trust region started there spends most of its simulations growing to the step
-    (docs/BENCHMARKS.md)."""
-    from flexarm_ros.model.simulate import SimulationError
-
-    try:
-        sim = problem.simulate(x)
-    except SimulationError:
-        return x
-    r = problem.residual_vector(sim)
-    problem.record(float(r @ r), x)
-    mu, J = 1e-5, None
-    for _ in range(steps):
-        if J is None:
-            J = problem.jacobian(x, sim)
-            A, g = J.T @ J, J.T @ r
-            scale = np.trace(A) / len(A)
-        trial = x - np.linalg.solve(A + mu * scale * np.eye(len(A)), g)
-        try:
-            sim_t = problem.simulate(trial)
-            r_t = problem.residual_vector(sim_t)
-        except SimulationError:
-            mu *= 10.0
-            continue
-        problem.record(float(r_t @ r_t), trial)
-        if r_t @ r_t < r @ r:
-            x, sim, r, J = trial, sim_t, r_t, None
-        else:
-            mu *= 10.0
-    return x
 
 
 def refine(planner: LearnedPlanner, model: RfeModel, motion: Motion, payload: float = 0.0, *,
@@ -451,7 +432,9 @@ class TrainReport:
                 "share_of_optimiser_reduction_total_percent":
                     100 * float((F0 - Fl).sum() / (F0 - Fo).sum()),
                 "better_than_no_correction": int(np.sum(Fl < F0)),
-                "withheld": int(sum(e.get("withheld", 0.0) for e in self.evaluated))})
+                "withheld": int(sum(e.get("withheld", 0.0) for e in self.evaluated)),
+                "scaled": int(sum((e.get("scale", 1.0), e.get("fallback_scale", 0.0)) not in
+                                  ((0.0, 0.0), (1.0, 0.0)) for e in self.evaluated))})
         return out
 
     def lines(self) -> list[str]:
@@ -469,7 +452,8 @@ class TrainReport:
                 f"{s['share_of_optimiser_reduction_min_percent']:.1f} %, total "
                 f"{s['share_of_optimiser_reduction_total_percent']:.1f} %); better than no "
                 f"correction on {s['better_than_no_correction']}/{s['evaluated']} (prediction "
-                f"withheld, scoring worse than none, on {s['withheld']})")
+                f"withheld, scoring worse than none, on {s['withheld']}; searched around, "
+                f"falling short, on {s['scaled']})")
         return out
 
 
@@ -568,6 +552,7 @@ def train(path: str | Path, base: RfeModel, *, preset: str | None = None,
                     "library": str(path), "metric": "hessian" if H is not None else "plain",
                     "outputs": [f"{d}[{j}]" for d in settings.drives for j in range(settings.knots)]}
     pred = planner.predict_features(X[test]) if n_out else np.zeros((0, width))
+    fallback = planner.predict_fallback(X[test]) if n_out else None
     report = TrainReport(len(fit_rows), n_out, info["degree"], info["ridge"], info["cv_loss"],
                          math.degrees(float(np.sqrt(np.mean((pred - Y[test]) ** 2))))
                          if n_out else float("nan"), held_out_rows=idx[test].tolist())
@@ -575,15 +560,17 @@ def train(path: str | Path, base: RfeModel, *, preset: str | None = None,
         i = idx[k]
         p = parameters_at(cols, i, family)
         model, motion = item_model(base, p.payload), family.motion(p)
-        F_pred, F_none = self_check(model, motion, settings, pred[j])
-        withheld = F_pred > F_none  # as answer() publishes it
+        alt = None if fallback is None else fallback[j]
+        c, _, _ = checked_decision(model, motion, settings, pred[j], alt)  # as answer() does
+        withheld = not np.any(c)
+        x = c[0] * pred[j] + (c[1] * alt if alt is not None else 0.0)
         problem = Problem(model, motion, settings, rigid=model.rigid)
-        m, _ = score(model, motion, settings,
-                     problem.trajectory(np.zeros_like(pred[j]) if withheld else pred[j]))
+        m, _ = score(model, motion, settings, problem.trajectory(x))
         report.evaluated.append({"objective_nominal": float(cols["objective_before"][i]),
                                  "objective_optimiser": float(cols["objective_after"][i]),
                                  "objective_learned": m["objective"],
-                                 "withheld": float(withheld)})
+                                 "withheld": float(withheld),
+                                 "scale": float(c[0]), "fallback_scale": float(c[1])})
         if progress:
             progress(f"  held-out motion {j + 1}: F nominal {cols['objective_before'][i]:.3e}, "
                      f"optimiser {cols['objective_after'][i]:.3e}, learned {m['objective']:.3e}")

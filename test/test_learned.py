@@ -154,6 +154,19 @@ def test_a_wild_prediction_falls_back_on_the_linear_fit(trained, tmp_path):
     assert f < f0 and f < 1.2 * f_good
 
 
+def test_a_bad_fallback_fit_is_refused_in_one_line(trained, tmp_path):
+    """A model file whose fallback coefficients are not finite, or of the wrong shape, is
+    refused naming the fallback and the field."""
+    _, planner, *_ = trained
+    for coefficients, field in ((np.full_like(planner.coefficients, np.nan), "NaN"),
+                                (planner.coefficients[:, :3], "shape")):
+        bad = LearnedPlanner(planner.coefficients, planner.exponents, planner.low, planner.high,
+                             planner.meta, coefficients, planner.exponents)
+        path = bad.save(tmp_path / "bad.npz")
+        with pytest.raises(ConfigError, match=f"fallback: coefficients: .*{field}"):
+            LearnedPlanner.load(path)
+
+
 def test_learned_plus_refine_starts_the_optimiser_at_the_prediction(trained):
     base, planner, *_ = trained
     p = paper_motion(90.0, 45.0, 47.0, 3.5, 5.0)

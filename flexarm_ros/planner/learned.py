@@ -46,7 +46,7 @@ from flexarm_ros.errors import ConfigError
 from flexarm_ros.model.rfe import RfeModel
 from flexarm_ros.planner.family import MotionFamily, MotionParameters, family_from_dict
 from flexarm_ros.planner.files import read_npz
-from flexarm_ros.planner.learned_check import checked_decision, gauss_newton
+from flexarm_ros.planner.learned_check import check_problem, checked_decision, gauss_newton
 from flexarm_ros.planner.library import Library, item_model, read_columns, robot_fingerprint
 from flexarm_ros.planner.library_format import parameter_columns
 from flexarm_ros.planner.problem import Problem, step_converged
@@ -338,16 +338,19 @@ def answer(planner: LearnedPlanner, model: RfeModel, motion: Motion, payload: fl
     s = planner.settings
     warnings = planner.extrapolation(p)
     checked, factors = None, np.array([1.0, 0.0])
+    # the published trajectory depends on the problem's time grid only through its end: the
+    # check's grid, or without a check a coarse one (10 steps), skips the search's set-up (the
+    # desired path on the fine grid)
     if check:
+        problem = check_problem(model, motion, s)
         fallback = planner.predict_fallback(p.features())
         alt = None if fallback is None else fallback[0]
-        factors, checked, _ = checked_decision(model, motion, s, x, alt)
+        factors, checked, _ = checked_decision(problem, x, alt)
         x = factors[0] * x + (factors[1] * alt if alt is not None else 0.0)
+    else:
+        coarse = replace(s, step=(s.approach_time + motion.duration + s.residual_time) / 10)
+        problem = Problem(model, motion, coarse, rigid=model.rigid)
     withheld = not np.any(factors)
-    # the published trajectory depends on the problem's time grid only through its end: a
-    # coarse grid (10 steps) skips the search's set-up (the desired path on the fine grid)
-    coarse = replace(s, step=(s.approach_time + motion.duration + s.residual_time) / 10)
-    problem = Problem(model, motion, coarse, rigid=model.rigid)
     return LearnedAnswer(problem.trajectory(x), problem, x, problem.knot_times,
                          problem.decisive_values(x),
                          time.perf_counter() - start, warnings, s, checked, withheld,
@@ -561,7 +564,7 @@ def train(path: str | Path, base: RfeModel, *, preset: str | None = None,
         p = parameters_at(cols, i, family)
         model, motion = item_model(base, p.payload), family.motion(p)
         alt = None if fallback is None else fallback[j]
-        c, _, _ = checked_decision(model, motion, settings, pred[j], alt)  # as answer() does
+        c, _, _ = checked_decision(check_problem(model, motion, settings), pred[j], alt)
         withheld = not np.any(c)
         x = c[0] * pred[j] + (c[1] * alt if alt is not None else 0.0)
         problem = Problem(model, motion, settings, rigid=model.rigid)

@@ -49,8 +49,7 @@ def self_check(model: RfeModel, motion: Motion, settings: PlanSettings, x: np.nd
     return problem.objective(x), problem.objective(np.zeros(problem.size))
 
 
-def checked_decision(model: RfeModel, motion: Motion, settings: PlanSettings, x: np.ndarray,
-                     fallback: np.ndarray | None = None,
+def checked_decision(problem: Problem, x: np.ndarray, fallback: np.ndarray | None = None,
                      ) -> tuple[np.ndarray, tuple[float, float], float]:
     """What a learned answer publishes of the prediction ``x``: (its factors on the directions
     [x, fallback] (one or two), (F(x), F(0)), F of what is published), every F simulated on the
@@ -63,8 +62,8 @@ def checked_decision(model: RfeModel, motion: Motion, settings: PlanSettings, x:
     minimised (factors within +-:data:`MAX_SCALE`) and simulated, and the least of the
     simulated points published (7 or 4 simulations). Factors all 0 (none published) only when
     every point scores worse than none: a learned answer is never worse than no correction on
-    that grid."""
-    problem = check_problem(model, motion, settings)
+    that grid. ``problem``: the compensation problem on the self-check's grid
+    (:func:`check_problem`)."""
     dirs = [x] if fallback is None else [x, fallback]
     k = len(dirs)
     zero = np.zeros(k)

@@ -21,9 +21,12 @@ and is stored as plain arrays; docs/BENCHMARKS.md compares it with the plain fit
 Its limits: it knows one robot (the library's fingerprint: URDF, beams, discretisation,
 integrator), one formulation (the library's preset and settings), one motion family and the
 ranges it was trained on; outside them it extrapolates a polynomial (a warning says which
-input), and :func:`answer`'s self-check (two simulations) withholds a prediction that scores
-worse than no correction; ``learned+refine`` (the optimiser started from the prediction) is the
-safe choice. See docs/planner.md.
+input). :func:`answer`'s self-check simulates the prediction and no correction on a coarse grid
+(:mod:`flexarm_ros.planner.learned_check`); a prediction that falls short there (the edge of the
+library, where a polynomial of degree 2 overshoots) is searched around in the plane of it and
+the linear fit the model also carries, and one that nothing improves is withheld: a learned
+answer is never worse than no correction. ``learned+refine`` (the optimiser started from the
+prediction) is the safe choice. See docs/planner.md.
 """
 
 from __future__ import annotations
@@ -390,10 +393,13 @@ def refine(planner: LearnedPlanner, model: RfeModel, motion: Motion, payload: fl
     s = settings or planner.settings
     start = a.decision.copy()
     pre: Problem | None = None
+    converged = False
     if s.method != "nelder-mead":
         pre = Problem(model, motion, s, rigid=model.rigid)
-        start = gauss_newton(pre, start)
-    result = plan(model, motion, s, progress=progress, initial=lambda problem: start.copy(),
+        start, converged = gauss_newton(pre, start)
+    # converged: the optimiser only evaluates the point (and no correction) and publishes it
+    result = plan(model, motion, replace(s, max_evaluations=1) if converged else s,
+                  progress=progress, initial=lambda problem: start.copy(),
                   initial_step=warm_simplex_step(planner))  # plan() keeps no correction if better
     if pre is not None and pre.history:
         k, best, elapsed = pre.history[-1]

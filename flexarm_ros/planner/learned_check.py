@@ -100,12 +100,18 @@ def _quadratic_minimum(points: list[np.ndarray], F: np.ndarray) -> np.ndarray | 
     return np.clip(np.linalg.solve(Hq, -g), -MAX_SCALE, MAX_SCALE)
 
 
-GAUSS_NEWTON_STEPS = 3
-"""Simulations ``learned+refine`` spends in Levenberg-Marquardt steps from the prediction
-before least squares (:func:`gauss_newton`)."""
+GAUSS_NEWTON_STEPS = 6
+"""Trial simulations ``learned+refine`` spends at most in Levenberg-Marquardt steps from the
+prediction (:func:`gauss_newton`)."""
+
+GAUSS_NEWTON_FTOL = 1e-3
+""":func:`gauss_newton` stops, without simulating the step, when the linearised residuals
+promise less than this fraction of F: the benchmark's "reached the optimiser's objective"
+(docs/BENCHMARKS.md) is within 0.1 %."""
 
 
-def gauss_newton(problem: Problem, x: np.ndarray, steps: int = GAUSS_NEWTON_STEPS) -> np.ndarray:
+def gauss_newton(problem: Problem, x: np.ndarray, steps: int = GAUSS_NEWTON_STEPS,
+                 ) -> tuple[np.ndarray, bool]:
     """Levenberg-Marquardt on F = |r|^2 (eqs. 8-9) from ``x``, ``steps`` trial simulations at
     most: the step -(J^T J + mu I)^-1 J^T r with J by the forward sensitivities
     (:meth:`Problem.jacobian`), mu from 1e-5 of J^T J's mean eigenvalue, a step kept when it
@@ -113,31 +119,37 @@ def gauss_newton(problem: Problem, x: np.ndarray, steps: int = GAUSS_NEWTON_STEP
     of ``problem`` like the optimiser's. A prediction at ~95 % of the optimiser's reduction lies
     where F is nearly quadratic: one step reaches within ~1 % of the optimum's objective, where
     a trust region started there spends most of its simulations growing to the step
-    (docs/BENCHMARKS.md)."""
+    (docs/BENCHMARKS.md). Returns the last point kept and whether it converged: the next step
+    promised less than :data:`GAUSS_NEWTON_FTOL` of F (not simulated)."""
     from flexarm_ros.model.simulate import SimulationError
 
     try:
         sim = problem.simulate(x)
     except SimulationError:
-        return x
+        return x, False
     r = problem.residual_vector(sim)
     problem.record(float(r @ r), x)
     mu, J = 1e-5, None
-    for _ in range(steps):
+    for _ in range(steps + 1):
         if J is None:
             J = problem.jacobian(x, sim)
             A, g = J.T @ J, J.T @ r
             scale = np.trace(A) / len(A)
-        trial = x - np.linalg.solve(A + mu * scale * np.eye(len(A)), g)
+        dx = -np.linalg.solve(A + mu * scale * np.eye(len(A)), g)
+        lin = r + J @ dx
+        if r @ r - lin @ lin < GAUSS_NEWTON_FTOL * (r @ r):
+            return x, True
+        if problem.evaluations >= steps + 1:
+            break
         try:
-            sim_t = problem.simulate(trial)
+            sim_t = problem.simulate(x + dx)
             r_t = problem.residual_vector(sim_t)
         except SimulationError:
             mu *= 10.0
             continue
-        problem.record(float(r_t @ r_t), trial)
+        problem.record(float(r_t @ r_t), x + dx)
         if r_t @ r_t < r @ r:
-            x, sim, r, J = trial, sim_t, r_t, None
+            x, sim, r, J = x + dx, sim_t, r_t, None
         else:
             mu *= 10.0
-    return x
+    return x, False

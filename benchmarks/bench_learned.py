@@ -10,11 +10,14 @@ held-out motions:
   the optimiser (the library's), the learned prediction; the learned planner's share of the
   optimiser's reduction, (F_0 - F_learned) / (F_0 - F_optimiser);
 * the inference time of a learned answer (prediction + trajectory, in this process, warm),
-  without and with the self-check (two simulations);
+  without and with the self-check (2 simulations on a coarse grid, 4-7 for a prediction that
+  falls short);
 * simulations of the optimiser from its cold start vs from the prediction (``learned+refine``),
   with least squares on ``--refine`` motions and with the paper's Nelder-Mead on
   ``--nelder-mead`` motions: until the search ends (its tolerances), and until its best
-  objective is within 0.1 % of the cold start's final one (the same quality reached).
+  objective is within 0.1 % of the cold start's final one (the same quality reached), and the
+  latter from the prediction over the cold start's simulations to its end (issue 20's "reaches
+  the optimiser's objective in <= 1/3 of its evaluations").
 """
 
 from __future__ import annotations
@@ -79,8 +82,9 @@ def main() -> None:
 
     print("| optimiser | motions | simulations to the end of the search: cold start / from "
           "the prediction (median; ratio) | to reach the cold start's final objective + 0.1 %: "
-          "cold / from the prediction (median; ratio) | objective cold / refined (median) |")
-    print("|---|---|---|---|---|")
+          "cold / from the prediction (median; ratio) | ... from the prediction / the cold start's "
+          "simulations to its end (median ratio) | objective cold / refined (median) |")
+    print("|---|---|---|---|---|---|")
     settings = planner.settings
     for name, s_, count in (("least squares (library's)", settings, args.refine),
                             ("Nelder-Mead (paper's)", replace(settings, method="nelder-mead"),
@@ -98,7 +102,7 @@ def main() -> None:
             print(f"| {name} | {len(e)} | {np.median(e[:, 0]):.0f} / {np.median(e[:, 1]):.0f}; "
                   f"{np.median(e[:, 1] / e[:, 0]):.2f} | {np.median(t[:, 0]):.0f} / "
                   f"{np.median(t[:, 1]):.0f}; {np.median(t[:, 1] / t[:, 0]):.2f} | "
-                  f"{np.median(fr):.3f} |")
+                  f"{np.median(t[:, 1] / e[:, 0]):.2f} | {np.median(fr):.3f} |")
 
 
 def _evaluations_to(result: PlanResult, target: float) -> int:

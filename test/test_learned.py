@@ -24,6 +24,7 @@ from flexarm_ros.cli import main
 from flexarm_ros.description.spec import Payload, paper_config
 from flexarm_ros.errors import ConfigError
 from flexarm_ros.model import build_model
+from flexarm_ros.planner import plan
 from flexarm_ros.planner.batch import run_serial
 from flexarm_ros.planner.family import MotionParameters
 from flexarm_ros.planner.learned import LearnedPlanner, answer, refine, score
@@ -176,6 +177,11 @@ def test_learned_plus_refine_starts_the_optimiser_at_the_prediction(trained):
     assert first == pytest.approx(Problem(model, motion, planner.settings).objective(a.decision),
                                   rel=1e-12)
     assert result.search_objective <= first
+    # where its steps stop (the linearised residuals promise < 0.1 % of F), the optimiser
+    # from its cold start finds no better objective than that (0.5 %: the two end on their
+    # own tolerances)
+    cold = plan(model, motion, planner.settings)
+    assert result.search_objective <= 1.005 * cold.search_objective
 
 
 def test_a_model_of_another_robot_or_version_is_refused_with_a_reason(trained, tmp_path):

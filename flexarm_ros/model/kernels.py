@@ -45,7 +45,10 @@ class KernelModel(NamedTuple):
     prismatic: (nj,) bool, True: translation along the axis, False: rotation about it;
     axis: (nj, 3) unit axis in the joint frame; Rfix, pfix: (nj, 3, 3), (nj, 3) placement of the
     joint frame in the parent body's frame; mass (nj,), com (nj, 3) in the body frame, inertia
-    (nj, 3, 3) about the centre of mass in body axes (mass 0: a massless intermediate frame).
+    (nj, 3, 3) about the centre of mass in body axes (mass 0: a massless intermediate frame);
+    placement (nj,) int64, what the placement is (:func:`placement_kinds`): PLACED (any),
+    ALIGNED (Rfix = 1) or COINCIDENT (Rfix = 1, pfix = 0: the second and third rotation of an
+    rfe, eq. 2, about the same point as the first), so the kernels skip the products with 1 and 0.
     """
 
     parent: np.ndarray
@@ -57,6 +60,18 @@ class KernelModel(NamedTuple):
     mass: np.ndarray
     com: np.ndarray
     inertia: np.ndarray
+    placement: np.ndarray
+
+
+PLACED, ALIGNED, COINCIDENT = 0, 1, 2  # KernelModel.placement
+
+
+def placement_kinds(Rfix: np.ndarray, pfix: np.ndarray) -> np.ndarray:
+    """KernelModel.placement for the fixed placements Rfix (nj, 3, 3), pfix (nj, 3): exactly
+    the identity rotation, ALIGNED, and also no offset, COINCIDENT; else PLACED."""
+    aligned = np.all(np.asarray(Rfix) == np.eye(3), axis=(1, 2))
+    coincident = aligned & np.all(np.asarray(pfix) == 0.0, axis=1)
+    return np.where(coincident, COINCIDENT, np.where(aligned, ALIGNED, PLACED)).astype(np.int64)
 
 
 class Coordinates(NamedTuple):
@@ -81,13 +96,28 @@ def fk(K: KernelModel, q: np.ndarray, R: np.ndarray, p: np.ndarray, z: np.ndarra
     homogeneous transformations of eq. (2) along the chain. The rotation by q about the unit
     axis a (Rodrigues, cos q I + sin q [a]x + (1 - cos q) a a^T) is applied to the placed
     frame T = R_parent Rfix row by row: row_r (T Rot) = cos q row_r + sin q (row_r x a) +
-    (1 - cos q) (row_r . a) a, with row_r . a = z_r; no temporary arrays.
+    (1 - cos q) (row_r . a) a, with row_r . a = z_r; no temporary arrays. A joint at exactly
+    q = 0 (every flexible joint of the rigid arm, the linear variant's kinematics) is skipped:
+    the rotation by 0 (cos 1, sin 0) and the translation by 0 leave the frame's numbers as they
+    are, so the result is the same to the bit without the sine and cosine. Likewise an ALIGNED
+    placement (``K.placement``) copies the parent's rotation instead of multiplying it by 1, and
+    a COINCIDENT one its origin too (the products with 1 and 0 give the same numbers).
     """
     parent, qidx, prismatic, axis, Rfix, pfix = K.parent, K.qidx, K.prismatic, K.axis, K.Rfix, K.pfix
+    placement = K.placement
     nj = qidx.shape[0]
     for j in range(nj):
         pj = parent[j]
-        if pj >= 0:
+        kind = placement[j]
+        if pj >= 0 and kind != PLACED:
+            for r in range(3):
+                a0, a1, a2 = R[pj, r, 0], R[pj, r, 1], R[pj, r, 2]
+                R[j, r, 0], R[j, r, 1], R[j, r, 2] = a0, a1, a2
+                if kind == COINCIDENT:
+                    p[j, r] = p[pj, r]
+                else:
+                    p[j, r] = p[pj, r] + a0 * pfix[j, 0] + a1 * pfix[j, 1] + a2 * pfix[j, 2]
+        elif pj >= 0:
             for r in range(3):
                 a0, a1, a2 = R[pj, r, 0], R[pj, r, 1], R[pj, r, 2]
                 for c in range(3):
@@ -102,6 +132,8 @@ def fk(K: KernelModel, q: np.ndarray, R: np.ndarray, p: np.ndarray, z: np.ndarra
         for r in range(3):
             z[j, r] = R[j, r, 0] * x + R[j, r, 1] * y + R[j, r, 2] * w
         qj = q[qidx[j]]
+        if qj == 0.0:  # no motion: the placed frame as it is (bit-identical to the rotation by 0)
+            continue
         if prismatic[j]:
             for r in range(3):
                 p[j, r] += z[j, r] * qj
@@ -132,7 +164,9 @@ def rnea(K: KernelModel, q, qd, qdd, gravity: np.ndarray, R, p, z, tau: np.ndarr
     revolute joint adds z q' to w and z q'' + w x z q' to e; a prismatic one adds
     z q'' + 2 w x z q' to a); gravity enters as the acceleration -g of the base. The backward
     pass sums each body's force m a_c and moment I e + w x I w with those of its children;
-    tau_j is the moment about (revolute) or the force along (prismatic) joint j's axis. Needs the
+    tau_j is the moment about (revolute) or the force along (prismatic) joint j's axis. Where a
+    body's origin coincides with its parent's (an rfe's second and third rotation, eq. 2) the
+    lever-arm products are exactly zero and skipped (the same numbers). Needs the
     kinematics (R, p, z) of :func:`fk` at the same q; ``gravity`` is the vector g in {0}.
     ``tau`` is indexed like q (eq. 4).
     """
@@ -165,10 +199,11 @@ def rnea_buffered(K: KernelModel, q, qd, qdd, gravity: np.ndarray, R, p, z, tau:
             a0, a1, a2 = -gravity[0], -gravity[1], -gravity[2]
             px = py = pz = 0.0
         d0, d1, d2 = p[j, 0] - px, p[j, 1] - py, p[j, 2] - pz
-        t0, t1, t2 = cross(e0, e1, e2, d0, d1, d2)
-        u0, u1, u2 = cross(w0, w1, w2, d0, d1, d2)
-        v0, v1, v2 = cross(w0, w1, w2, u0, u1, u2)
-        a0, a1, a2 = a0 + t0 + v0, a1 + t1 + v1, a2 + t2 + v2
+        if d0 != 0.0 or d1 != 0.0 or d2 != 0.0:  # else the lever-arm terms are exactly 0
+            t0, t1, t2 = cross(e0, e1, e2, d0, d1, d2)
+            u0, u1, u2 = cross(w0, w1, w2, d0, d1, d2)
+            v0, v1, v2 = cross(w0, w1, w2, u0, u1, u2)
+            a0, a1, a2 = a0 + t0 + v0, a1 + t1 + v1, a2 + t2 + v2
         k = qidx[j]
         zx, zy, zz = z[j, 0], z[j, 1], z[j, 2]
         s0, s1, s2 = cross(w0, w1, w2, zx * qd[k], zy * qd[k], zz * qd[k])
@@ -223,10 +258,15 @@ def rnea_buffered(K: KernelModel, q, qd, qdd, gravity: np.ndarray, R, p, z, tau:
         pj = parent[j]
         if pj >= 0:
             d0, d1, d2 = p[j, 0] - p[pj, 0], p[j, 1] - p[pj, 1], p[j, 2] - p[pj, 2]
-            x0, x1, x2 = cross(d0, d1, d2, F[j, 0], F[j, 1], F[j, 2])
-            N[pj, 0] += N[j, 0] + x0
-            N[pj, 1] += N[j, 1] + x1
-            N[pj, 2] += N[j, 2] + x2
+            if d0 != 0.0 or d1 != 0.0 or d2 != 0.0:
+                x0, x1, x2 = cross(d0, d1, d2, F[j, 0], F[j, 1], F[j, 2])
+                N[pj, 0] += N[j, 0] + x0
+                N[pj, 1] += N[j, 1] + x1
+                N[pj, 2] += N[j, 2] + x2
+            else:  # coincident origins (an rfe's second and third rotation): no lever arm
+                N[pj, 0] += N[j, 0]
+                N[pj, 1] += N[j, 1]
+                N[pj, 2] += N[j, 2]
             F[pj, 0] += F[j, 0]
             F[pj, 1] += F[j, 1]
             F[pj, 2] += F[j, 2]

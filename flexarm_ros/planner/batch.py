@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import os
 import signal
+import socket
 import sys
 import threading
 import time
@@ -22,6 +23,7 @@ from typing import Any
 
 import numpy as np
 
+from flexarm_ros.errors import ConfigError
 from flexarm_ros.model.builder import build_model
 from flexarm_ros.planner.library import Grid, ItemOutcome, Library, LibraryItem, plan_item
 
@@ -29,7 +31,9 @@ from flexarm_ros.planner.library import Grid, ItemOutcome, Library, LibraryItem,
 @dataclass
 class BatchReport:
     """What a batch run did: items of the grid, skipped (finished before), planned now, failed
-    now (with their reasons), the run's wall time, the library's columnar file."""
+    now (with their reasons), the run's wall time, the library's columnar file; on Ray also the
+    planning time (from the tasks' submission to the last result: what scales with workers,
+    without Ray's start and the robot's build) and the items each Ray node planned."""
 
     total: int
     skipped: int
@@ -39,6 +43,8 @@ class BatchReport:
     item_times: list[float] = field(default_factory=list)
     reductions: list[float] = field(default_factory=list)
     columns_file: Path | None = None
+    nodes: dict[str, int] = field(default_factory=dict)
+    planning_time: float = 0.0
 
     def lines(self) -> list[str]:
         """The summary printed at the end of a run."""
@@ -48,10 +54,18 @@ class BatchReport:
             t = np.asarray(self.item_times)
             out.append(f"item wall time: mean {t.mean():.2f} s, max {t.max():.2f} s; "
                        f"{self.planned / max(self.wall_time, 1e-9):.2f} items/s")
+            if self.planning_time > 0:
+                out.append(f"planning (after Ray's start): {self.planning_time:.1f} s, "
+                           f"{self.planned / self.planning_time:.2f} items/s, "
+                           f"{t.sum() / self.planning_time:.2f} items in flight on average")
         if self.reductions:
             r = np.asarray(self.reductions)
             out.append(f"objective reduction (re-simulated, step-converged): median "
                        f"{np.median(r):.1f} %, min {r.min():.1f} %")
+        if len(self.nodes) > 1:  # a cluster: how the items were shared
+            shares = ", ".join(f"{node[:8]} {count}" for node, count in
+                               sorted(self.nodes.items(), key=lambda kv: -kv[1]))
+            out.append(f"planned on {len(self.nodes)} Ray nodes (items per node id): {shares}")
         out += [f"failed {k}: {why}" for k, why in self.failed[:10]]
         if self.columns_file is not None:
             out.append(f"written: {self.columns_file}")
@@ -90,6 +104,8 @@ def _record(report: BatchReport, lib: Library, outcome: ItemOutcome, progress: P
     r = outcome.record
     report.planned += 1
     report.item_times.append(r["wall_time_s"])
+    if r.get("node"):
+        report.nodes[r["node"]] = report.nodes.get(r["node"], 0) + 1
     if r["status"] == "failed":
         report.failed.append((r["key"], r["failure"]))
     else:
@@ -123,11 +139,40 @@ def run_serial(grid: Grid, out: str | Path, *, write: Callable[[str], None] = _s
     return report
 
 
+def _plan_on_a_node(base, settings, family, item: LibraryItem) -> ItemOutcome:
+    """:func:`plan_item` as a Ray task: its record also names the Ray node that planned it
+    (``node``, the node id in hex), so a cluster run says how its items were shared."""
+    import ray
+
+    outcome = plan_item(base, settings, family, item)
+    outcome.record["node"] = ray.get_runtime_context().get_node_id()
+    return outcome
+
+
 def _failed_outcome(item: LibraryItem, exc: BaseException) -> ItemOutcome:
     """The record of an item whose task itself died (worker crash, object lost)."""
     return ItemOutcome({"key": item.key, "preset": item.preset, **item.parameters.degrees(),
                         "status": "failed", "failure": f"{type(exc).__name__}: {exc}",
                         "wall_time_s": float("nan")})
+
+
+def check_address(address: str, timeout: float = 5.0) -> None:
+    """Refuse, in one line, a cluster address nothing answers at: ``ray.init`` retries a dead
+    address for minutes, printing C++ warnings. ``host:port`` (the GCS of ``ray start --head``)
+    or ``ray://host:port`` (Ray Client) is probed with one TCP connection; ``auto`` is Ray's
+    own search and is left to it."""
+    if address == "auto":
+        return
+    host, sep, port = address.split("://", 1)[-1].rpartition(":")
+    if not sep or not host or not port.isdigit():
+        raise ConfigError(f"--address {address}: not host:port (the address `ray start --head` "
+                          "prints, e.g. 127.0.0.1:6379, or ray://host:10001)")
+    try:
+        socket.create_connection((host.strip("[]"), int(port)), timeout).close()
+    except OSError as exc:
+        raise ConfigError(f"--address {address}: no Ray cluster answers there "
+                          f"({exc.strerror or exc}); start one with `ray start --head "
+                          f"--port={port}`, or give the address it printed") from None
 
 
 def run_batch(grid: Grid, out: str | Path, *, address: str | None = None,
@@ -142,6 +187,8 @@ def run_batch(grid: Grid, out: str | Path, *, address: str | None = None,
     rewritten at the end (also after Ctrl-C: the finished items are kept), and a Ray started
     here is shut down on every way out (end, exception, Ctrl-C, SIGTERM with the caller's
     handler raising as ``flexarm``'s does)."""
+    if address:
+        check_address(address)
     import ray  # lazily: only a batch pays Ray's import
 
     start = time.perf_counter()
@@ -164,17 +211,21 @@ def run_batch(grid: Grid, out: str | Path, *, address: str | None = None,
         if address:
             ray.init(address=address, **options)
         else:  # workers at this process's priority (Ray's default is nice 15: starved on a
-            # busy machine; `nice -n 10 flexarm batch` runs them at 10)
+            # busy machine; `nice -n 10 flexarm batch` runs them at 10). address "local": a
+            # Ray of this run's own; without it ray.init joins any Ray running on the machine
+            # (another user's cluster, another batch) and refuses num_cpus there
             options.setdefault("_system_config", {"worker_niceness": os.nice(0)})
-            ray.init(num_cpus=workers or os.cpu_count() or 1, **options)
+            ray.init(address="local", num_cpus=workers or os.cpu_count() or 1, **options)
         if sigterm is not None:
             signal.signal(signal.SIGTERM, sigterm)
     progress = Progress(len(todo), write)
     pending: dict[Any, LibraryItem] = {}
+    submitted = 0.0
     try:
         model_ref = ray.put(build_model(grid.robot))  # shipped to the workers once
         settings_ref, family_ref = ray.put(grid.settings), ray.put(grid.family)
-        task = ray.remote(num_cpus=1, max_retries=0)(plan_item)
+        task = ray.remote(num_cpus=1, max_retries=0)(_plan_on_a_node)
+        submitted = time.perf_counter()
         pending = {task.remote(model_ref, settings_ref, family_ref, it): it for it in todo}
         while pending:
             ready, _ = ray.wait(list(pending), num_returns=1)
@@ -189,6 +240,7 @@ def run_batch(grid: Grid, out: str | Path, *, address: str | None = None,
         if not started:  # a Ray of the caller's runs on: stop this batch's tasks in it
             for ref in pending:
                 ray.cancel(ref, force=True)
+        report.planning_time = time.perf_counter() - submitted if submitted else 0.0
         report.columns_file = lib.write_columns()
         report.wall_time = time.perf_counter() - start
         if started:

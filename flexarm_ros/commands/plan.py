@@ -115,7 +115,8 @@ def cmd_plan_learned(args: argparse.Namespace) -> int:
         print(f"warning: learned model extrapolates: {w}", file=sys.stderr)
     if answer.withheld:
         print(f"warning: the prediction scores F {answer.check[0]:.4e} > {answer.check[1]:.4e} "
-              "without correction (one simulation each): none published; use learned+refine",
+              "without correction (on the self-check's grid; nothing searched around it scored "
+              "better): none published; use learned+refine",
               file=sys.stderr)
     s = answer.settings
     summary = {"motion": str(motion_file), "n": model.n,

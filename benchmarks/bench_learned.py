@@ -10,7 +10,7 @@ held-out motions:
   the optimiser (the library's), the learned prediction; the learned planner's share of the
   optimiser's reduction, (F_0 - F_learned) / (F_0 - F_optimiser);
 * the inference time of a learned answer (prediction + trajectory, in this process, warm),
-  without and with the self-check (2 simulations on a coarse grid, 4-7 for a prediction that
+  without and with the self-check (2 simulations on a coarse grid, 3-4 for a prediction that
   falls short);
 * simulations of the optimiser from its cold start vs from the prediction (``learned+refine``),
   with least squares on ``--refine`` motions and with the paper's Nelder-Mead on
@@ -83,13 +83,14 @@ def main() -> None:
     print("| optimiser | motions | simulations to the end of the search: cold start / from "
           "the prediction (median; ratio) | to reach the cold start's final objective + 0.1 %: "
           "cold / from the prediction (median; ratio) | ... from the prediction / the cold start's "
-          "simulations to its end (median ratio) | objective cold / refined (median) |")
-    print("|---|---|---|---|---|---|")
+          "simulations to its end (median ratio) | objective cold / refined (median) | reached "
+          "the cold start's final objective + 0.1 % from the prediction |")
+    print("|---|---|---|---|---|---|---|")
     settings = planner.settings
     for name, s_, count in (("least squares (library's)", settings, args.refine),
                             ("Nelder-Mead (paper's)", replace(settings, method="nelder-mead"),
                              args.nelder_mead)):
-        ends, targets, fr = [], [], []
+        ends, targets, fr, reached = [], [], [], 0
         for _, p, model, motion in motions[:count]:
             cold = plan(model, motion, s_)
             warm, _ = refine(planner, model, motion, p.payload, settings=s_)
@@ -97,17 +98,19 @@ def main() -> None:
             ends.append((cold.evaluations, warm.evaluations))
             targets.append((_evaluations_to(cold, target), _evaluations_to(warm, target)))
             fr.append(cold.objective_after / warm.objective_after)
+            reached += min(b for _, b, _ in warm.history) <= target
         if ends:
             e, t = np.asarray(ends, float), np.asarray(targets, float)
             print(f"| {name} | {len(e)} | {np.median(e[:, 0]):.0f} / {np.median(e[:, 1]):.0f}; "
                   f"{np.median(e[:, 1] / e[:, 0]):.2f} | {np.median(t[:, 0]):.0f} / "
                   f"{np.median(t[:, 1]):.0f}; {np.median(t[:, 1] / t[:, 0]):.2f} | "
-                  f"{np.median(t[:, 1] / e[:, 0]):.2f} | {np.median(fr):.3f} |")
+                  f"{np.median(t[:, 1] / e[:, 0]):.2f} | {np.median(fr):.3f} | "
+                  f"{reached} of {len(e)} |")
 
 
 def _evaluations_to(result: PlanResult, target: float) -> int:
     """Simulations a search needed until its best objective was <= ``target`` (all of them if
-    it never got there)."""
+    it never got there: the last column counts the runs that did)."""
     for evaluation, best, _ in result.history:
         if best <= target:
             return evaluation

@@ -184,6 +184,29 @@ def test_learned_plus_refine_starts_the_optimiser_at_the_prediction(trained):
     assert result.search_objective <= 1.005 * cold.search_objective
 
 
+def test_a_converged_start_is_published_as_it_is_and_never_worse_than_none(trained):
+    """``plan(converged_start=True)`` (learned+refine's steps converged) simulates nothing on
+    the search's grid: the start is published as it is when the step-converged scoring finds
+    it better than no correction, and none is published when it is worse. Truth: the start's
+    and no correction's trajectories re-simulated step-converged here."""
+    base, planner, *_ = trained
+    p = paper_motion(90.0, 45.0, 47.0, 3.5, 5.0)
+    model, motion = item_model(base, p.payload), planner.family.motion(p)
+    s, x = planner.settings, planner.predict(p)
+    problem = Problem(model, motion, s)
+    none, _ = score(model, motion, s, problem.trajectory(np.zeros(problem.size)))
+    good = plan(model, motion, s, initial=lambda pr: x.copy(), converged_start=True)
+    assert good.evaluations == 0 and not good.correction_withheld
+    np.testing.assert_allclose(good.trajectory.positions, problem.trajectory(x).positions,
+                               atol=1e-12)
+    assert score(model, motion, s, problem.trajectory(x))[0]["objective"] < none["objective"]
+    bad = plan(model, motion, s, initial=lambda pr: -2.0 * x, converged_start=True)
+    assert bad.correction_withheld
+    np.testing.assert_array_equal(bad.trajectory.positions, bad.nominal_trajectory.positions)
+    assert score(model, motion, s, problem.trajectory(-2.0 * x))[0]["objective"] > \
+        none["objective"]
+
+
 def test_a_model_of_another_robot_or_version_is_refused_with_a_reason(trained, tmp_path):
     base, planner, _, path, _ = trained
     with pytest.raises(ConfigError, match=r"trained for robot .* this robot is .*n = 3"):

@@ -332,9 +332,10 @@ def answer(planner: LearnedPlanner, model: RfeModel, motion: Motion, payload: fl
     ``model`` (the robot the planner was trained for): predict the decisive values and sample
     the trajectory the optimiser's result would be published as (:meth:`Problem.trajectory`).
     ``check``: the prediction is simulated against no correction on a coarse grid and, when
-    it falls short, scaled along its direction (:func:`checked_decision`, 2 or 4
-    simulations); it is withheld, with a warning, when it and every scaled one score worse
-    than none: a learned plan is never worse than none there."""
+    it falls short, searched around in the plane of it and the linear fit
+    (:func:`checked_decision`, 2 simulations, 4 for one that falls short); it is withheld,
+    with a warning, when it and every point searched score worse than none: a learned plan is
+    never worse than none there."""
     start = time.perf_counter()
     p = planner.family.parameters_of(motion, payload)
     x = planner.predict(p)
@@ -387,7 +388,9 @@ def refine(planner: LearnedPlanner, model: RfeModel, motion: Motion, payload: fl
     """``learned+refine``: the optimiser (:func:`plan`, ``settings`` default the planner's)
     started from the prediction instead of its cold start: for least squares after
     :func:`gauss_newton` steps from it (their simulations counted in the result's evaluations
-    and history), for Nelder-Mead with a simplex the size of the prediction's error
+    and history; converged, :func:`plan` publishes their point without simulating it or no
+    correction on the search's grid again: its step-converged scoring keeps none when that is
+    better), for Nelder-Mead with a simplex the size of the prediction's error
     (:func:`warm_simplex_step`)."""
     a = answer(planner, model, motion, payload, check=False)
     s = settings or planner.settings
@@ -397,10 +400,10 @@ def refine(planner: LearnedPlanner, model: RfeModel, motion: Motion, payload: fl
     if s.method != "nelder-mead":
         pre = Problem(model, motion, s, rigid=model.rigid)
         start, converged = gauss_newton(pre, start)
-    # converged: the optimiser only evaluates the point (and no correction) and publishes it
-    result = plan(model, motion, replace(s, max_evaluations=1) if converged else s,
-                  progress=progress, initial=lambda problem: start.copy(),
-                  initial_step=warm_simplex_step(planner))  # plan() keeps no correction if better
+    # converged: published as it is, judged against no correction by plan()'s step-converged
+    # scoring (which publishes none when that is better); otherwise the optimiser goes on
+    result = plan(model, motion, s, progress=progress, initial=lambda problem: start.copy(),
+                  initial_step=warm_simplex_step(planner), converged_start=converged)
     if pre is not None and pre.history:
         k, best, elapsed = pre.history[-1]
         result = replace(result, evaluations=result.evaluations + k, history=list(pre.history) + [

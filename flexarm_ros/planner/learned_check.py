@@ -1,5 +1,5 @@
 """The learned planner's checks of a prediction by simulation (:mod:`flexarm_ros.planner.learned`):
-the self-check against no correction on a coarse grid, the line search along a prediction that
+the self-check against no correction on a coarse grid, the search around a prediction that
 falls short, and the Levenberg-Marquardt steps ``learned+refine`` takes from it."""
 
 from __future__ import annotations
@@ -57,47 +57,32 @@ def checked_decision(problem: Problem, x: np.ndarray, fallback: np.ndarray | Non
     :data:`LINE_SEARCH_ABOVE` of it is kept (factors (1, 0), two simulations). One that does
     not is searched around in the plane of ``x`` and the ``fallback`` prediction (the linear
     fit: it does not overshoot at the edge of the library where a quadratic one does,
-    docs/BENCHMARKS.md), or along ``x`` alone: F is simulated at 0, each direction, its half and
-    the midpoint of each pair (6 points in the plane, 3 on a line), the quadratic through them
-    minimised (factors within +-:data:`MAX_SCALE`) and simulated, and the least of the
-    simulated points published (7 or 4 simulations). Factors all 0 (none published) only when
+    docs/BENCHMARKS.md), or along ``x`` alone, by Gauss-Newton on the residual vectors
+    (eqs. 8-9) already simulated: with r(0), r(x) and r(fallback) (one more simulation) the
+    residuals in the plane are taken linear, r(c) ~ r(0) + [r(x) - r(0), r(fallback) - r(0)] c
+    (the secants), their least |r|^2 (factors within +-:data:`MAX_SCALE`) simulated, and the
+    least of the simulated points published (4 simulations, 3 along ``x`` alone, where a
+    quadratic fit of F needs 6 points in the plane). Factors all 0 (none published) only when
     every point scores worse than none: a learned answer is never worse than no correction on
     that grid. ``problem``: the compensation problem on the self-check's grid
     (:func:`check_problem`)."""
     dirs = [x] if fallback is None else [x, fallback]
     k = len(dirs)
-    zero = np.zeros(k)
-    f1, f0 = problem.objective(x), problem.objective(np.zeros(problem.size))
-    tried = [(zero, f0), (np.eye(k)[0], f1)]
+    r0, r1 = problem.residuals(np.zeros(problem.size)), problem.residuals(x)
+    f0, f1 = float(r0 @ r0), float(r1 @ r1)
+    tried = [(np.zeros(k), f0), (np.eye(k)[0], f1)]
     if f1 > LINE_SEARCH_ABOVE * f0:
-        D = np.column_stack(dirs)
-        points = [np.eye(k)[i] for i in range(1, k)] + [0.5 * np.eye(k)[i] for i in range(k)] + [
-            0.5 * (np.eye(k)[i] + np.eye(k)[j]) for i in range(k) for j in range(i + 1, k)]
-        tried += [(c, problem.objective(D @ c)) for c in points]
-        best = _quadratic_minimum([c for c, _ in tried], np.array([f for _, f in tried]))
-        if best is not None:
-            tried.append((best, problem.objective(D @ best)))
+        secants = [r1 - r0]
+        for i in range(1, k):
+            r = problem.residuals(dirs[i])
+            tried.append((np.eye(k)[i], float(r @ r)))
+            secants.append(r - r0)
+        A = np.column_stack(secants)
+        c = np.clip(np.linalg.lstsq(A, -r0, rcond=None)[0], -MAX_SCALE, MAX_SCALE)
+        if np.all(np.isfinite(c)):
+            tried.append((c, problem.objective(np.column_stack(dirs) @ c)))
     c, f = min(tried, key=lambda t: t[1])
     return np.r_[c, np.zeros(2 - k)], (f1, f0), f
-
-
-def _quadratic_minimum(points: list[np.ndarray], F: np.ndarray) -> np.ndarray | None:
-    """The minimiser, within +-:data:`MAX_SCALE`, of the quadratic in the factors through the
-    (1 + k)(2 + k)/2 ``points`` with values F; None if the quadratic has no minimum."""
-    k = len(points[0])
-    pairs = [(i, j) for i in range(k) for j in range(i, k)]
-    A = np.array([[1.0, *c, *(c[i] * c[j] for i, j in pairs)] for c in points])
-    try:
-        q = np.linalg.solve(A, F)
-    except np.linalg.LinAlgError:
-        return None
-    g, Hq = q[1:k + 1], np.zeros((k, k))
-    for (i, j), v in zip(pairs, q[k + 1:]):
-        Hq[i, j] += v
-        Hq[j, i] += v  # the diagonal twice: d2/dc_i^2 of v c_i^2 is 2 v
-    if np.any(np.linalg.eigvalsh(Hq) <= 0):
-        return None
-    return np.clip(np.linalg.solve(Hq, -g), -MAX_SCALE, MAX_SCALE)
 
 
 GAUSS_NEWTON_STEPS = 6
@@ -110,32 +95,52 @@ promise less than this fraction of F: the benchmark's "reached the optimiser's o
 (docs/BENCHMARKS.md) is within 0.1 %."""
 
 
+GAUSS_NEWTON_MU = 1e-3
+"""The first damping of :func:`gauss_newton`, relative to the unit norms of J's scaled columns
+(the cold search's Marquardt start is 1e-3, :mod:`~flexarm_ros.planner.constrained_lsq`: from
+a prediction near the optimum the full Gauss-Newton step is the one to take; 1e-5 of J^T J's
+mean eigenvalue damped the directions the objective hardly sees, docs/BENCHMARKS.md)."""
+
+
 def gauss_newton(problem: Problem, x: np.ndarray, steps: int = GAUSS_NEWTON_STEPS,
                  ) -> tuple[np.ndarray, bool]:
     """Levenberg-Marquardt on F = |r|^2 (eqs. 8-9) from ``x``, ``steps`` trial simulations at
-    most: the step -(J^T J + mu I)^-1 J^T r with J by the forward sensitivities
-    (:meth:`Problem.jacobian`), mu from 1e-5 of J^T J's mean eigenvalue, a step kept when it
-    lowers F (then a new J) and mu x 10 when not. Every simulation is recorded as an evaluation
-    of ``problem`` like the optimiser's. A prediction at ~95 % of the optimiser's reduction lies
-    where F is nearly quadratic: one step reaches within ~1 % of the optimum's objective, where
-    a trust region started there spends most of its simulations growing to the step
-    (docs/BENCHMARKS.md). Returns the last point kept and whether it converged: the next step
-    promised less than :data:`GAUSS_NEWTON_FTOL` of F (not simulated)."""
+    most, with the drive limits kept as the search keeps them (linear constraints G x <= g,
+    :func:`~flexarm_ros.planner.bounds.limit_constraints`; a prediction outside them is
+    projected onto them first; no penalty in r): the step min |J dx + r|^2 + mu |D dx|^2
+    within the limits (:func:`~flexarm_ros.planner.constrained_lsq.lsi`, D the column norms of
+    J by the forward sensitivities, :meth:`Problem.jacobian`), mu from
+    :data:`GAUSS_NEWTON_MU`, a step kept when it lowers F (then a new J) and mu x 10 when not.
+    Every simulation is recorded as an evaluation of ``problem`` like the optimiser's. A
+    prediction at ~95 % of the optimiser's reduction lies where F is nearly quadratic: one
+    step reaches within ~0.1 % of the optimum's objective, where a trust region started there
+    spends most of its simulations growing to the step (docs/BENCHMARKS.md). Returns the last
+    point kept and whether it converged: the next step promised less than
+    :data:`GAUSS_NEWTON_FTOL` of F (not simulated)."""
     from flexarm_ros.model.simulate import SimulationError
+    from flexarm_ros.planner.bounds import limit_constraints
+    from flexarm_ros.planner.constrained_lsq import lsi, project
 
+    problem.penalised = False  # the limits are constraints here, as in the search
+    G, g = limit_constraints(problem)
+    x = project(np.asarray(x, dtype=float), G, g, np.ones(problem.size))
     try:
         sim = problem.simulate(x)
     except SimulationError:
         return x, False
     r = problem.residual_vector(sim)
     problem.record(float(r @ r), x)
-    mu, J = 1e-5, None
+    mu, J, n = GAUSS_NEWTON_MU, None, problem.size
     for _ in range(steps + 1):
         if J is None:
             J = problem.jacobian(x, sim)
-            A, g = J.T @ J, J.T @ r
-            scale = np.trace(A) / len(A)
-        dx = -np.linalg.solve(A + mu * scale * np.eye(len(A)), g)
+            scale = np.linalg.norm(J, axis=0)
+            scale[scale == 0] = 1.0
+            R = np.linalg.qr(np.column_stack([J / scale, r]), mode="r")  # |Js dz + r| reduced
+            slack = np.maximum(g - G @ x, 0.0)
+        dz = lsi(np.vstack([R[:n, :n], np.sqrt(mu) * np.eye(n)]), np.r_[-R[:n, n], np.zeros(n)],
+                 G / scale, slack, feasible=np.zeros(n))
+        dx = dz / scale
         lin = r + J @ dx
         if r @ r - lin @ lin < GAUSS_NEWTON_FTOL * (r @ r):
             return x, True
@@ -148,7 +153,9 @@ def gauss_newton(problem: Problem, x: np.ndarray, steps: int = GAUSS_NEWTON_STEP
             mu *= 10.0
             continue
         problem.record(float(r_t @ r_t), x + dx)
-        if r_t @ r_t < r @ r:
+        if r_t @ r_t < r @ r:  # Nielsen's update of the damping (constrained_lsq's)
+            rho = (r @ r - r_t @ r_t) / (r @ r - lin @ lin)
+            mu *= max(1.0 / 3.0, 1.0 - (2.0 * rho - 1.0) ** 3)
             x, sim, r, J = x + dx, sim_t, r_t, None
         else:
             mu *= 10.0

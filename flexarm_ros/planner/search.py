@@ -268,7 +268,7 @@ def plan(model: RfeModel, motion: Motion | Reference, settings: PlanSettings = P
          progress: Callable[[int, float, float], None] | None = None,
          initial: Callable[[Problem], np.ndarray] | None = None,
          initial_step: float = INITIAL_SIMPLEX_STEP,
-         robust: tuple[RfeModel, ...] = ()) -> PlanResult:
+         robust: tuple[RfeModel, ...] = (), converged_start: bool = False) -> PlanResult:
     """Solve the compensation problem (see the module docstring) and score what is published.
 
     The objective and metrics of the result (``objective_before/after``, ``metrics_before/after``)
@@ -285,7 +285,10 @@ def plan(model: RfeModel, motion: Motion | Reference, settings: PlanSettings = P
     ``robust``: further models of the arm (see :mod:`flexarm_ros.planner.robust`); the search
     then also minimises their residual vibration (the p-norm ``robust_power`` weighted
     ``robust_weight``: :class:`Ensemble`; needs a residual window); the result is scored on
-    ``model``."""
+    ``model``. ``converged_start``: ``initial`` is already the caller's converged solution on
+    this grid (``learned+refine``'s Levenberg-Marquardt steps): no search, it is published as
+    is, judged against no correction by the step-converged scoring alone (no simulation of
+    either on the search's grid), unless a drive limit scales it."""
     start, cpu_start = time.perf_counter(), time.process_time()
     if not len(model.flex_index):
         raise ConfigError(f"n: {model.n} leaves every link rigid: there is no vibration to "
@@ -301,7 +304,7 @@ def plan(model: RfeModel, motion: Motion | Reference, settings: PlanSettings = P
                         settings.robust_weight) if robust else None
     search = _Search(problem, ensemble, progress)
     x0 = (initial or initial_guess)(problem)
-    x = search.run(x0, initial_step)
+    x = x0.copy() if converged_start else search.run(x0, initial_step)
     if settings.method == "nelder-mead" and problem.passes_a_bound(x):
         problem.position_weight = POSITION_PENALTIES[1]  # a bound passed: press it home
         problem.best = None  # objectives under the lighter weight do not compare
@@ -310,7 +313,7 @@ def plan(model: RfeModel, motion: Motion | Reference, settings: PlanSettings = P
     if problem.best is not None:  # the best point seen (a solver may end elsewhere)
         f_best, x = problem.best
     x, scales = within_bounds(problem, x)  # a soft penalty may leave a bound passed a little
-    if np.any(x):  # no correction is a candidate too: the search never returns worse
+    if np.any(x) and (scales or not converged_start):  # no correction is a candidate too
         f_x = search.objective(x) if scales or f_best is None else f_best
         zero = np.zeros(problem.size)
         f_zero = problem.history[0][1] if not np.any(x0) else search.objective(zero)

@@ -52,14 +52,18 @@ def _rosenbrock_jacobian(x: np.ndarray) -> np.ndarray:
     return np.array([[-20.0 * x[0], 10.0], [-1.0, 0.0]])
 
 
+@pytest.mark.parametrize("secant", [False, True])
 @pytest.mark.parametrize("x0", [[0.5, -1.0], [0.5, 0.25], [2.0, 3.0]])
-def test_the_search_finds_the_constrained_optimum_from_on_and_off_the_bound(x0):
+def test_the_search_finds_the_constrained_optimum_from_on_and_off_the_bound(x0, secant):
     """Rosenbrock's valley with x_1 <= 1/2: the optimum is on the bound at x_1 = 1/2, x_2 = 1/4
     (there the first residual vanishes and the second is as small as the bound lets it be).
-    Starts: on the bound, at the optimum itself, and outside the bound (projected first)."""
+    Starts: on the bound, at the optimum itself, and outside the bound (projected first); with
+    the exact Jacobian at every accepted point, and with Broyden updates after the steps the
+    model predicted well (``secant``, the planner's search: the Jacobian evaluated again only
+    where an updated model failed)."""
     G, g = np.array([[1.0, 0.0]]), np.array([0.5])
     x, nfev = constrained_least_squares(_rosenbrock, _rosenbrock_jacobian, np.array(x0), G, g,
-                                        ftol=1e-12, xtol=1e-12, max_nfev=200)
+                                        ftol=1e-12, xtol=1e-12, max_nfev=200, secant=secant)
     assert x[0] <= 0.5 + 1e-12
     assert np.allclose(x, [0.5, 0.25], atol=1e-6)
     assert nfev < 200

@@ -17,7 +17,16 @@ starts on its lower bound and wants to go lower. Here the constraints are kept e
   reduced to a least-distance problem and solved by non-negative least squares);
 * lambda follows the gain ratio rho = actual / predicted reduction (Nielsen's update: lambda
   x max(1/3, 1 - (2 rho - 1)^3) on a success, x nu, nu doubled, on a failure; Madsen, Nielsen
-  & Tingleff, *Methods for non-linear least squares problems*, 2004, eq. 2.21).
+  & Tingleff, *Methods for non-linear least squares problems*, 2004, eq. 2.21), from
+  ``damping`` (their tau, relative to the scaled columns' unit norms: 1e-6 for a start believed
+  close to the optimum, 1e-3 otherwise);
+* with ``secant``, a step the linear model predicted well (rho > :data:`SECANT_TRUST`) is not
+  followed by a new Jacobian but by Broyden's rank-one update J + (r_new - r - J dx) dx^T /
+  |dx|^2, which makes the model exact along the step taken (the secant condition; Madsen et al.
+  sec. 3.4 combine LM and Broyden updates the same way); a new ``jac`` is taken as soon as a
+  step of an updated model fails (rejected, rho below the threshold, no descent left). For the
+  planner, whose Jacobian is a sensitivity pass of ~2.3 simulations, this saves the passes of
+  the steps where the model held.
 
 The search stops when an accepted step lowers F by less than ``ftol`` F, when the scaled step
 is below ``xtol`` (|D dx| < xtol (xtol + |D x|), scipy's rule), or after ``max_nfev``
@@ -99,13 +108,21 @@ def project(x0: np.ndarray, G: np.ndarray, g: np.ndarray, scale: np.ndarray) -> 
     return lsi(np.diag(scale), scale * x0, G, g)
 
 
+SECANT_TRUST = 0.75
+"""The gain ratio above which a step counts as predicted well (the trust-region methods' "very
+successful" step): with ``secant``, the Jacobian is then updated (Broyden) instead of evaluated."""
+
+
 def constrained_least_squares(fun: Callable[[np.ndarray], np.ndarray],
                               jac: Callable[[np.ndarray], np.ndarray], x0: np.ndarray,
                               G: np.ndarray, g: np.ndarray, *, ftol: float, xtol: float,
-                              max_nfev: int) -> tuple[np.ndarray, int]:
+                              max_nfev: int, damping: float = 1e-3,
+                              secant: bool = False) -> tuple[np.ndarray, int]:
     """min |fun(x)|^2 subject to G x <= g from ``x0`` by constrained Levenberg-Marquardt (see
-    the module docstring); ``jac(x)`` is d fun / dx at a point ``fun`` was just evaluated at.
-    Returns the last accepted point and the number of evaluations of ``fun``."""
+    the module docstring: ``damping`` is the start of lambda, ``secant`` the Broyden updates);
+    ``jac(x)`` is d fun / dx at a point ``fun`` was just evaluated at, or (``secant``) at the
+    point evaluated just before that. Returns the last accepted point and the number of
+    evaluations of ``fun``."""
     x = np.asarray(x0, dtype=float)
     nfev = 0
     if G.shape[0] and np.any(G @ x > g):  # a start outside the limits: onto the polytope
@@ -113,10 +130,10 @@ def constrained_least_squares(fun: Callable[[np.ndarray], np.ndarray],
     r = fun(x)
     nfev += 1
     F = float(r @ r)
-    J = jac(x)
+    J, exact = jac(x), True  # exact: J is jac(x), not a Broyden update
     scale = _column_scale(J)
     Rj, c = _reduced(J / scale, r)
-    lam, nu = 1e-3, 2.0  # Marquardt's start, relative to the scaled columns' unit norms
+    lam, nu = damping, 2.0
     n = x.size
     slack = np.maximum(g - G @ x, 0.0)
     while nfev < max_nfev and F > 0:
@@ -126,25 +143,35 @@ def constrained_least_squares(fun: Callable[[np.ndarray], np.ndarray],
         Gd = G @ dx
         cut = _ratio_test(slack, Gd)
         dx, Gd = cut * dx, cut * Gd
-        if np.linalg.norm(dx * scale) < xtol * (xtol + np.linalg.norm(x * scale)):
-            break
         lin = r + J @ dx
         predicted = F - float(lin @ lin)
-        if predicted <= 0:
-            break  # no descent left in the polytope at this linearisation
+        if (np.linalg.norm(dx * scale) < xtol * (xtol + np.linalg.norm(x * scale))
+                or predicted <= 0):
+            if exact:
+                break  # no step or no descent left in the polytope at this linearisation
+            J, exact = jac(x), True  # an updated model may be wrong there: ask the exact one
+            Rj, c = _reduced(J / scale, r)
+            continue
         r_new = fun(x + dx)
         nfev += 1
         F_new = float(r_new @ r_new)
         rho = (F - F_new) / predicted
         if rho > 0:
-            x, r, F_old, F = x + dx, r_new, F, F_new
+            x, r_old, r, F_old, F = x + dx, r, r_new, F, F_new
             slack = np.maximum(slack - Gd, 0.0)
             lam *= max(1.0 / 3.0, 1.0 - (2.0 * rho - 1.0) ** 3)
             nu = 2.0
             if F_old - F < ftol * F_old and rho > 0.25:  # a trusted step that barely helped
                 break
-            J = jac(x)
-            scale = np.maximum(scale, _column_scale(J))  # the largest seen, as scipy's trf
+            if secant and rho > SECANT_TRUST:  # the model held: update it along the step
+                J, exact = J + np.outer(r - r_old - J @ dx, dx / float(dx @ dx)), False
+            else:
+                J, exact = jac(x), True
+                scale = np.maximum(scale, _column_scale(J))  # the largest seen, as scipy's trf
+            Rj, c = _reduced(J / scale, r)
+        elif not exact:  # an updated model failed: the exact one at x, lambda kept
+            J, exact = jac(x), True
+            scale = np.maximum(scale, _column_scale(J))
             Rj, c = _reduced(J / scale, r)
         else:
             lam *= nu

@@ -172,6 +172,14 @@ INITIAL_SIMPLEX_STEP = math.radians(0.5)
 """rad: the edge of Nelder-Mead's initial simplex from a cold start (on every decisive value)."""
 
 
+LM_DAMPING = 1e-4
+"""Levenberg-Marquardt's starting lambda relative to the scaled columns' unit norms (Madsen,
+Nielsen & Tingleff's tau): the start, the static pre-compensation, is believed nearer the
+optimum than Marquardt's 1e-3 assumes (the full preset on the paper arm: its first step already
+takes F from 9.1e-3 to 1e-4 m^2 with rho = 1.0), and not so near that 1e-6 pays (the UR5's first
+steps were rejected three times at 1e-5 and 1e-6)."""
+
+
 class _Search:
     """One search over the decision vector of ``problem`` (or of ``ensemble``, the robust
     objective), reporting ``progress(evaluation, best objective, elapsed s)`` about once a
@@ -181,8 +189,9 @@ class _Search:
                  progress: Callable[[int, float, float], None] | None) -> None:
         self.problem, self.ensemble, self.progress = problem, ensemble, progress
         self.last_report = 0.0
-        # the latest evaluation: least squares asks for the Jacobian at the point it just
-        # evaluated, whose simulation is then reused as the base point
+        # the latest two evaluations: least squares asks for the Jacobian at the point it just
+        # evaluated or (after a trial of a Broyden-updated model failed) the one before, whose
+        # simulation is then reused as the base point
         self.latest: dict[bytes, tuple[np.ndarray, Simulation | list[Simulation]]] = {}
 
     def report(self) -> None:
@@ -223,7 +232,8 @@ class _Search:
             sim = ensemble.simulate(x)
             r = ensemble.residual_vector(sim)
         problem.record(float(r @ r), x)
-        self.latest.clear()
+        while len(self.latest) > 1:  # this one and the one before (the point a rejected
+            del self.latest[next(iter(self.latest))]  # trial started from: secant updates)
         self.latest[x.tobytes()] = (r, sim)
         self.report()
         return r
@@ -260,7 +270,8 @@ class _Search:
         x, _ = constrained_least_squares(
             self.residuals, self.jacobian, x0, G, g, ftol=settings.tolerance,
             xtol=settings.x_tolerance,
-            max_nfev=max(1, settings.max_evaluations // (self.problem.size + 1)))
+            max_nfev=max(1, settings.max_evaluations // (self.problem.size + 1)),
+            damping=LM_DAMPING, secant=True)
         return x
 
 

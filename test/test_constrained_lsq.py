@@ -104,3 +104,41 @@ def test_the_limit_rows_are_the_published_samples_against_the_limits():
         assert excess.max() > 0  # some limit broken: the case the rows are for
         assert (G @ x - g).max() == pytest.approx(excess.max(), rel=1e-9)
         assert np.sum(G @ x - g > 1e-12) == np.sum(excess > 1e-12)
+
+
+def test_within_bounds_scales_each_correction_to_the_largest_the_limits_check_accepts():
+    """What is published is checked as the limits check checks it (``check_limits``: the samples
+    and the controller's quintics between them); the truth is that check itself: for random
+    corrections beyond the 2 rad/s and 3 rad/s^2 limits, ``within_bounds`` leaves a trajectory
+    the check accepts, and each scaled drive's factor is the largest it accepts (0.1 % more on
+    that drive alone is refused)."""
+    from dataclasses import replace
+
+    from flexarm_ros.description.motion import paper_motion
+    from flexarm_ros.description.spec import paper_config
+    from flexarm_ros.execution.validation import check_limits, plan_limits
+    from flexarm_ros.model import build_model
+    from flexarm_ros.planner.bounds import within_bounds
+    from flexarm_ros.planner.problem import Problem
+    from flexarm_ros.planner.settings import PRESETS
+    from flexarm_ros.trajectory import TrajectoryError
+
+    model = build_model(paper_config().with_flexible(n=1))
+    settings = replace(PRESETS["full"], knots=4, step=0.02, sample_rate=20.0)
+    problem = Problem(model, paper_motion(), settings)
+    limits = plan_limits(model.limits, settings.limits)
+    rng = np.random.default_rng(7)
+    x = rng.normal(scale=4.0, size=problem.size)
+    with pytest.raises(TrajectoryError):
+        check_limits(problem.trajectory(x), limits)  # beyond the limits: the case at hand
+    values, scales = within_bounds(problem, x)
+    check_limits(problem.trajectory(values), limits)
+    assert scales
+    n3 = settings.knots
+    for i, col in enumerate(problem.columns):
+        if problem.drive_names[col] not in scales:
+            continue
+        more = values.copy()
+        more[i * n3:(i + 1) * n3] *= 1.001
+        with pytest.raises(TrajectoryError):
+            check_limits(problem.trajectory(more), limits)

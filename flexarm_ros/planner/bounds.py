@@ -21,7 +21,7 @@ import numpy as np
 
 from flexarm_ros.execution.validation import LIMIT_TOLERANCE
 from flexarm_ros.planner.problem import Problem
-from flexarm_ros.trajectory import sample, sample_times
+from flexarm_ros.trajectory import JointTrajectory, sample, sample_times
 
 SAFETY = 1.0 - 1e-6
 """The factor found is shrunk by this much (rounding must not put a sample back outside)."""
@@ -69,6 +69,15 @@ def limit_constraints(problem: Problem) -> tuple[np.ndarray, np.ndarray]:
     return np.vstack(rows), np.concatenate(rhs)
 
 
+def _drives(traj: JointTrajectory, cols: list[int]) -> JointTrajectory:
+    """The columns ``cols`` of ``traj`` alone (the corrected drives: the others do not move, and
+    the interpolation between samples is column by column, so the same numbers in half the
+    time for the paper arm's three of six)."""
+    return JointTrajectory(traj.t, traj.positions[:, cols], traj.velocities[:, cols],
+                           traj.accelerations[:, cols], traj.efforts[:, cols],
+                           tuple(traj.joint_names[c] for c in cols))
+
+
 def within_bounds(problem: Problem, x: np.ndarray, per_segment: int = 16) -> tuple[np.ndarray,
                                                                                     dict]:
     """``x`` with the decisive values of each corrected drive whose published trajectory leaves
@@ -76,7 +85,8 @@ def within_bounds(problem: Problem, x: np.ndarray, per_segment: int = 16) -> tup
     ``per_segment`` points between them, as the limits check samples), and the factors applied
     by drive name (empty if none was needed)."""
     lim = problem.limits
-    nominal, corrected = problem.trajectory(np.zeros_like(x)), problem.trajectory(x)
+    cols = problem.columns
+    nominal, corrected = (_drives(problem.trajectory(v), cols) for v in (np.zeros_like(x), x))
     s = np.arange(per_segment) / per_segment
     tt = nominal.t
     t = np.r_[(tt[:-1, None] + s[None, :] * np.diff(tt)[:, None]).ravel(), tt[-1]]
@@ -85,8 +95,8 @@ def within_bounds(problem: Problem, x: np.ndarray, per_segment: int = 16) -> tup
     bounds = ((lim.lower - slack, lim.upper + slack), (-lim.velocity - slack, lim.velocity + slack),
               (-lim.acceleration - slack, lim.acceleration + slack))
     values, scales = problem.values(x).copy(), {}
-    for i, col in enumerate(problem.columns):
-        f = min(correction_scale(b[:, col], m[:, col] - b[:, col], lo[col], hi[col])
+    for i, col in enumerate(cols):
+        f = min(correction_scale(b[:, i], m[:, i] - b[:, i], lo[col], hi[col])
                 for b, m, (lo, hi) in zip(base, moved, bounds))
         if f < 1.0:
             values[i] *= f * SAFETY

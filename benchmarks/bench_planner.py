@@ -3,7 +3,7 @@
 Run: ``python benchmarks/bench_planner.py`` (add ``--quick`` for the paper's 90-degree case only;
 ``--speed`` for the speed targets of issue 12 alone: the full preset and the paper's objective by
 least squares, each planned once to load the compiled kernels and then ``--runs`` times, search
-wall and CPU time per run).
+wall and CPU time, simulations and Jacobians (sensitivity passes) per run).
 Prints a Markdown table for docs/BENCHMARKS.md: search time (the optimisation alone), simulations,
 objective reduction, and the quality metrics (paper's F, RMS 3D error of P, peak residual
 deflection after t_k) of the *published* trajectory executed again with a step-converged
@@ -42,7 +42,8 @@ def main() -> None:
                 t0 = time.perf_counter()
                 r = plan(model, paper_motion(90), settings)
                 print(f"{name}: search {r.search_time:.3f} s (CPU {r.search_cpu_time:.3f} s), "
-                      f"{r.evaluations} simulations; whole plan() {time.perf_counter() - t0:.2f} s",
+                      f"{r.evaluations} simulations, {r.jacobians} Jacobians; whole plan() "
+                      f"{time.perf_counter() - t0:.2f} s",
                       flush=True)
         return
     cases = [("paper 90 deg: Nelder-Mead, theta2, n3 = 5 (paper's settings; search at 20 ms)", 90,

@@ -69,6 +69,7 @@ class PlanResult:
     nominal_trajectory: JointTrajectory
     history: list[tuple[int, float, float]]  # (evaluation, objective, elapsed s)
     search_cpu_time: float = float("nan")
+    jacobians: int = 0  # Jacobians the search evaluated (sensitivity passes or FD Jacobians)
     correction_withheld: bool = False  # the best correction scored worse than none: none published
     limit_scales: dict[str, float] | None = None  # corrections scaled back into the limits
 
@@ -87,6 +88,7 @@ class PlanResult:
             "wall_time_s": self.wall_time,
             "search_time_s": self.search_time,
             "search_cpu_time_s": self.search_cpu_time,
+            "jacobians": self.jacobians,
             "search_objective": self.search_objective,
             "correction_withheld": self.correction_withheld,
             "scoring": "objective and metrics of the published trajectories, executed with "
@@ -193,6 +195,7 @@ class _Search:
         # evaluated or (after a trial of a Broyden-updated model failed) the one before, whose
         # simulation is then reused as the base point
         self.latest: dict[bytes, tuple[np.ndarray, Simulation | list[Simulation]]] = {}
+        self.jacobians = 0  # evaluated (least squares: the rest of its steps are secant updates)
 
     def report(self) -> None:
         problem = self.problem
@@ -243,6 +246,7 @@ class _Search:
         if x.tobytes() not in self.latest:
             self.residuals(x)
         f0, sim = self.latest[x.tobytes()]
+        self.jacobians += 1
         if self.ensemble is not None:
             J = self.ensemble.jacobian(x, sim)
         elif settings.jacobian == "sensitivities" and sim.variant == "nonlinear":
@@ -359,4 +363,5 @@ def plan(model: RfeModel, motion: Motion | Reference, settings: PlanSettings = P
         metrics_after=m_after, optimised_metrics=optimised, nominal=nominal,
         compensated=compensated, executed=executed, trajectory=traj,
         nominal_trajectory=nominal_traj, history=problem.history,
-        search_cpu_time=search_cpu_time, correction_withheld=withheld, limit_scales=scales)
+        search_cpu_time=search_cpu_time, correction_withheld=withheld, limit_scales=scales,
+        jacobians=search.jacobians)

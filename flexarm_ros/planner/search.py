@@ -193,7 +193,8 @@ class _Search:
         self.last_report = 0.0
         # the latest two evaluations: least squares asks for the Jacobian at the point it just
         # evaluated or (after a trial of a Broyden-updated model failed) the one before, whose
-        # simulation is then reused as the base point
+        # simulation is then reused as the base point (the older one is dropped before the
+        # next simulation starts)
         self.latest: dict[bytes, tuple[np.ndarray, Simulation | list[Simulation]]] = {}
         self.jacobians = 0  # evaluated (least squares: the rest of its steps are secant updates)
 
@@ -228,15 +229,15 @@ class _Search:
 
     def residuals(self, x: np.ndarray) -> np.ndarray:
         problem, ensemble = self.problem, self.ensemble
-        if ensemble is None:
+        while len(self.latest) > 1:  # the last one kept (the point a failed trial of a
+            del self.latest[next(iter(self.latest))]  # Broyden-updated model started from):
+        if ensemble is None:  # two simulations alive at most, as planner.budget counts
             sim = problem.simulate(x)
             r = problem.residual_vector(sim)
         else:
             sim = ensemble.simulate(x)
             r = ensemble.residual_vector(sim)
         problem.record(float(r @ r), x)
-        while len(self.latest) > 1:  # this one and the one before (the point a rejected
-            del self.latest[next(iter(self.latest))]  # trial started from: secant updates)
         self.latest[x.tobytes()] = (r, sim)
         self.report()
         return r

@@ -52,14 +52,18 @@ def _rosenbrock_jacobian(x: np.ndarray) -> np.ndarray:
     return np.array([[-20.0 * x[0], 10.0], [-1.0, 0.0]])
 
 
+@pytest.mark.parametrize("secant", [False, True])
 @pytest.mark.parametrize("x0", [[0.5, -1.0], [0.5, 0.25], [2.0, 3.0]])
-def test_the_search_finds_the_constrained_optimum_from_on_and_off_the_bound(x0):
+def test_the_search_finds_the_constrained_optimum_from_on_and_off_the_bound(x0, secant):
     """Rosenbrock's valley with x_1 <= 1/2: the optimum is on the bound at x_1 = 1/2, x_2 = 1/4
     (there the first residual vanishes and the second is as small as the bound lets it be).
-    Starts: on the bound, at the optimum itself, and outside the bound (projected first)."""
+    Starts: on the bound, at the optimum itself, and outside the bound (projected first); with
+    the exact Jacobian at every accepted point, and with Broyden updates after the steps the
+    model predicted well (``secant``, the planner's search: the Jacobian evaluated again only
+    where an updated model failed)."""
     G, g = np.array([[1.0, 0.0]]), np.array([0.5])
     x, nfev = constrained_least_squares(_rosenbrock, _rosenbrock_jacobian, np.array(x0), G, g,
-                                        ftol=1e-12, xtol=1e-12, max_nfev=200)
+                                        ftol=1e-12, xtol=1e-12, max_nfev=200, secant=secant)
     assert x[0] <= 0.5 + 1e-12
     assert np.allclose(x, [0.5, 0.25], atol=1e-6)
     assert nfev < 200
@@ -100,3 +104,41 @@ def test_the_limit_rows_are_the_published_samples_against_the_limits():
         assert excess.max() > 0  # some limit broken: the case the rows are for
         assert (G @ x - g).max() == pytest.approx(excess.max(), rel=1e-9)
         assert np.sum(G @ x - g > 1e-12) == np.sum(excess > 1e-12)
+
+
+def test_within_bounds_scales_each_correction_to_the_largest_the_limits_check_accepts():
+    """What is published is checked as the limits check checks it (``check_limits``: the samples
+    and the controller's quintics between them); the truth is that check itself: for random
+    corrections beyond the 2 rad/s and 3 rad/s^2 limits, ``within_bounds`` leaves a trajectory
+    the check accepts, and each scaled drive's factor is the largest it accepts (0.1 % more on
+    that drive alone is refused)."""
+    from dataclasses import replace
+
+    from flexarm_ros.description.motion import paper_motion
+    from flexarm_ros.description.spec import paper_config
+    from flexarm_ros.execution.validation import check_limits, plan_limits
+    from flexarm_ros.model import build_model
+    from flexarm_ros.planner.bounds import within_bounds
+    from flexarm_ros.planner.problem import Problem
+    from flexarm_ros.planner.settings import PRESETS
+    from flexarm_ros.trajectory import TrajectoryError
+
+    model = build_model(paper_config().with_flexible(n=1))
+    settings = replace(PRESETS["full"], knots=4, step=0.02, sample_rate=20.0)
+    problem = Problem(model, paper_motion(), settings)
+    limits = plan_limits(model.limits, settings.limits)
+    rng = np.random.default_rng(7)
+    x = rng.normal(scale=4.0, size=problem.size)
+    with pytest.raises(TrajectoryError):
+        check_limits(problem.trajectory(x), limits)  # beyond the limits: the case at hand
+    values, scales = within_bounds(problem, x)
+    check_limits(problem.trajectory(values), limits)
+    assert scales
+    n3 = settings.knots
+    for i, col in enumerate(problem.columns):
+        if problem.drive_names[col] not in scales:
+            continue
+        more = values.copy()
+        more[i * n3:(i + 1) * n3] *= 1.001
+        with pytest.raises(TrajectoryError):
+            check_limits(problem.trajectory(more), limits)

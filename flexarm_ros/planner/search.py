@@ -69,6 +69,7 @@ class PlanResult:
     nominal_trajectory: JointTrajectory
     history: list[tuple[int, float, float]]  # (evaluation, objective, elapsed s)
     search_cpu_time: float = float("nan")
+    jacobians: int = 0  # Jacobians the search evaluated (sensitivity passes or FD Jacobians)
     correction_withheld: bool = False  # the best correction scored worse than none: none published
     limit_scales: dict[str, float] | None = None  # corrections scaled back into the limits
 
@@ -87,6 +88,7 @@ class PlanResult:
             "wall_time_s": self.wall_time,
             "search_time_s": self.search_time,
             "search_cpu_time_s": self.search_cpu_time,
+            "jacobians": self.jacobians,
             "search_objective": self.search_objective,
             "correction_withheld": self.correction_withheld,
             "scoring": "objective and metrics of the published trajectories, executed with "
@@ -172,6 +174,14 @@ INITIAL_SIMPLEX_STEP = math.radians(0.5)
 """rad: the edge of Nelder-Mead's initial simplex from a cold start (on every decisive value)."""
 
 
+LM_DAMPING = 1e-4
+"""Levenberg-Marquardt's starting lambda relative to the scaled columns' unit norms (Madsen,
+Nielsen & Tingleff's tau): the start, the static pre-compensation, is believed nearer the
+optimum than Marquardt's 1e-3 assumes (the full preset on the paper arm: its first step already
+takes F from 9.1e-3 to 1e-4 m^2 with rho = 1.0), and not so near that 1e-6 pays (the UR5's first
+steps were rejected three times at 1e-5 and 1e-6)."""
+
+
 class _Search:
     """One search over the decision vector of ``problem`` (or of ``ensemble``, the robust
     objective), reporting ``progress(evaluation, best objective, elapsed s)`` about once a
@@ -181,9 +191,12 @@ class _Search:
                  progress: Callable[[int, float, float], None] | None) -> None:
         self.problem, self.ensemble, self.progress = problem, ensemble, progress
         self.last_report = 0.0
-        # the latest evaluation: least squares asks for the Jacobian at the point it just
-        # evaluated, whose simulation is then reused as the base point
+        # the latest two evaluations: least squares asks for the Jacobian at the point it just
+        # evaluated or (after a trial of a Broyden-updated model failed) the one before, whose
+        # simulation is then reused as the base point (the older one is dropped before the
+        # next simulation starts)
         self.latest: dict[bytes, tuple[np.ndarray, Simulation | list[Simulation]]] = {}
+        self.jacobians = 0  # evaluated (least squares: the rest of its steps are secant updates)
 
     def report(self) -> None:
         problem = self.problem
@@ -216,14 +229,15 @@ class _Search:
 
     def residuals(self, x: np.ndarray) -> np.ndarray:
         problem, ensemble = self.problem, self.ensemble
-        if ensemble is None:
+        while len(self.latest) > 1:  # the last one kept (the point a failed trial of a
+            del self.latest[next(iter(self.latest))]  # Broyden-updated model started from):
+        if ensemble is None:  # two simulations alive at most, as planner.budget counts
             sim = problem.simulate(x)
             r = problem.residual_vector(sim)
         else:
             sim = ensemble.simulate(x)
             r = ensemble.residual_vector(sim)
         problem.record(float(r @ r), x)
-        self.latest.clear()
         self.latest[x.tobytes()] = (r, sim)
         self.report()
         return r
@@ -233,6 +247,7 @@ class _Search:
         if x.tobytes() not in self.latest:
             self.residuals(x)
         f0, sim = self.latest[x.tobytes()]
+        self.jacobians += 1
         if self.ensemble is not None:
             J = self.ensemble.jacobian(x, sim)
         elif settings.jacobian == "sensitivities" and sim.variant == "nonlinear":
@@ -260,7 +275,8 @@ class _Search:
         x, _ = constrained_least_squares(
             self.residuals, self.jacobian, x0, G, g, ftol=settings.tolerance,
             xtol=settings.x_tolerance,
-            max_nfev=max(1, settings.max_evaluations // (self.problem.size + 1)))
+            max_nfev=max(1, settings.max_evaluations // (self.problem.size + 1)),
+            damping=LM_DAMPING, secant=True)
         return x
 
 
@@ -351,4 +367,5 @@ def plan(model: RfeModel, motion: Motion | Reference, settings: PlanSettings = P
         metrics_after=m_after, optimised_metrics=optimised, nominal=nominal,
         compensated=compensated, executed=executed, trajectory=traj,
         nominal_trajectory=nominal_traj, history=problem.history,
-        search_cpu_time=search_cpu_time, correction_withheld=withheld, limit_scales=scales)
+        search_cpu_time=search_cpu_time, correction_withheld=withheld, limit_scales=scales,
+        jacobians=search.jacobians)

@@ -56,7 +56,7 @@ def articulated_data(nj: int) -> ArticulatedData:
                            np.empty(nj, dtype=np.bool_))
 
 
-@njit(**JIT)
+@njit(**JIT, inline="always")  # a call kept as a call has an exit path that keeps the counts
 def _add_body_inertia(mass, com, I, R, p, j: int, IA: np.ndarray) -> None:
     """IA[j] += the spatial inertia of body j (KernelModel's mass, com, inertia I) about the
     origin of {0}, in {0} (its upper triangle: the articulated inertias are symmetric and only
@@ -111,12 +111,28 @@ def articulated_solve(K: KernelModel, R, p, z, free: np.ndarray, k: np.ndarray, 
     docstring); k, b, x are indexed like q (eq. 4), only their free entries are read/written.
     Needs the kinematics (R, p, z) of :func:`~flexarm_ros.model.kernels.fk` at q. The same
     matrix as the flexible block of :func:`~flexarm_ros.model.kernels.crba` plus diag(k);
-    returns False if it is not positive definite (a free joint moving no mass, k = 0)."""
-    parent, qidx, prismatic, mass, com, inertia = (K.parent, K.qidx, K.prismatic, K.mass, K.com,
-                                                   K.inertia)
-    nj = qidx.shape[0]
-    IA, pA, U, D, u, acc, s, inside = w.IA, w.pA, w.U, w.D, w.u, w.acc, w.s, w.inside
-    for j in range(nj):  # bodies outside every free subtree (the drives at the base) take no part
+    returns False if it is not positive definite (a free joint moving no mass, k = 0).
+
+    Its three passes are a function each, every array used in its one loop (so numba's
+    reference-count pruning removes the atomic counts of their arguments); the integrator's
+    loop calls them itself. The two passes that divide are compiled with numba's NumPy error
+    model: the divisors are the pivots D, positive where they are used, and the check for a
+    division by zero that Python's model adds is an exit path that keeps the counts (~30
+    atomic operations a call)."""
+    articulated_reset(K, free, w)
+    if not articulated_inertias(K, R, p, z, free, k, b, w):
+        return False
+    articulated_accelerations(K, p, z, free, x, w)
+    return True
+
+
+@njit(**JIT)
+def articulated_reset(K: KernelModel, free: np.ndarray, w: ArticulatedData) -> None:
+    """The first pass of :func:`articulated_solve`: which bodies take part (w.inside) and their
+    articulated inertias and forces set to zero."""
+    parent, qidx = K.parent, K.qidx
+    IA, pA, inside = w.IA, w.pA, w.inside
+    for j in range(qidx.shape[0]):  # bodies outside every free subtree (the drives) take no part
         inside[j] = free[qidx[j]] or (parent[j] >= 0 and inside[parent[j]])
         if not inside[j]:
             continue
@@ -124,8 +140,20 @@ def articulated_solve(K: KernelModel, R, p, z, free: np.ndarray, k: np.ndarray, 
             pA[j, r] = 0.0
             for c in range(r, 6):
                 IA[j, r, c] = 0.0
-    for j in range(nj - 1, -1, -1):  # children first: their articulated inertias are in IA[j]
-        if not inside[j]:
+
+
+@njit(**JIT, error_model="numpy")  # no ZeroDivisionError path: see articulated_solve
+def articulated_inertias(K: KernelModel, R, p, z, free: np.ndarray, k: np.ndarray,
+                         b: np.ndarray, w: ArticulatedData) -> bool:
+    """The second pass of :func:`articulated_solve`, from the leaves to the base: each body's
+    articulated inertia and force handed to its parent (w.IA, pA, U, D, u); False as soon as a
+    pivot D is not positive (the bodies after it are then skipped)."""
+    parent, qidx, prismatic, mass, com, inertia = (K.parent, K.qidx, K.prismatic, K.mass, K.com,
+                                                   K.inertia)
+    IA, pA, U, D, u, s, inside = w.IA, w.pA, w.U, w.D, w.u, w.s, w.inside
+    positive = True
+    for j in range(qidx.shape[0] - 1, -1, -1):  # children first: their inertias are in IA[j]
+        if not (positive and inside[j]):  # (no break: one way out of the loop, see above)
             continue
         if mass[j] != 0.0:
             _add_body_inertia(mass, com, inertia, R, p, j, IA)
@@ -144,10 +172,9 @@ def articulated_solve(K: KernelModel, R, p, z, free: np.ndarray, k: np.ndarray, 
                 U[j, r] = v
                 d += s[r] * v
                 uj -= s[r] * pA[j, r]
-            if not d > 0.0:
-                return False
+            positive = d > 0.0
             D[j], u[j] = d, uj
-            if pj >= 0 and inside[pj]:
+            if positive and pj >= 0 and inside[pj]:
                 f = uj / d
                 for r in range(6):
                     Ur = U[j, r]
@@ -160,7 +187,17 @@ def articulated_solve(K: KernelModel, R, p, z, free: np.ndarray, k: np.ndarray, 
                 pA[pj, r] += pA[j, r]
                 for c in range(r, 6):
                     IA[pj, r, c] += IA[j, r, c]
-    for j in range(nj):  # accelerations from the base outwards (the base at rest)
+    return positive
+
+
+@njit(**JIT, error_model="numpy")  # no ZeroDivisionError path: see articulated_solve
+def articulated_accelerations(K: KernelModel, p, z, free: np.ndarray, x: np.ndarray,
+                              w: ArticulatedData) -> None:
+    """The third pass of :func:`articulated_solve`, from the base outwards (the base at rest):
+    the free joints' accelerations x and the bodies' spatial accelerations w.acc."""
+    parent, qidx, prismatic = K.parent, K.qidx, K.prismatic
+    U, D, u, acc, s, inside = w.U, w.D, w.u, w.acc, w.s, w.inside
+    for j in range(qidx.shape[0]):
         pj = parent[j]
         kj = qidx[j]
         if free[kj]:
@@ -176,4 +213,3 @@ def articulated_solve(K: KernelModel, R, p, z, free: np.ndarray, k: np.ndarray, 
         else:
             for r in range(6):
                 acc[j, r] = acc[pj, r] if pj >= 0 and inside[pj] else 0.0
-    return True

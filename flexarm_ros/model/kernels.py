@@ -177,21 +177,34 @@ def rnea(K: KernelModel, q, qd, qdd, gravity: np.ndarray, R, p, z, tau: np.ndarr
 def rnea_buffered(K: KernelModel, q, qd, qdd, gravity: np.ndarray, R, p, z, tau: np.ndarray,
                   work: np.ndarray) -> None:
     """:func:`rnea` with its work arrays passed in (``work`` (5, nj, 3), e.g. ChainData.work):
-    what the integrator's loop calls, allocation-free."""
+    allocation-free. The two passes are a function each (:func:`rnea_forward`,
+    :func:`rnea_backward`), every array used in its one loop: numba's reference-count pruning
+    then removes the atomic counts of their arguments (an array whose last use is before the
+    end of a loop keeps its count, an atomic operation per call and array). The integrator's
+    loop calls the two passes itself: this function keeps ~18 counted arguments across a
+    call."""
+    rnea_forward(K, qd, qdd, gravity, R, p, z, work)
+    rnea_backward(K, p, z, tau, work)
+
+
+@njit(**JIT)
+def rnea_forward(K: KernelModel, qd, qdd, gravity: np.ndarray, R, p, z, work: np.ndarray,
+                 ) -> None:
+    """The forward pass of :func:`rnea_buffered`: each body's velocity, accelerations and own
+    force and moment into ``work``."""
     parent, qidx, prismatic, mass, com, inertia = (K.parent, K.qidx, K.prismatic, K.mass, K.com,
                                                    K.inertia)
     nj = qidx.shape[0]
-    W = work[0]  # angular velocity of body j
-    E = work[1]  # angular acceleration
-    Acc = work[2]  # linear acceleration of the origin (gravity trick)
-    F = work[3]  # force on the subtree of j (own, then summed)
-    N = work[4]  # moment about the origin of j (own, then summed)
+    # work[0, j]: angular velocity of body j, work[1, j] its angular acceleration, work[2, j]
+    # the linear acceleration of its origin (gravity trick), work[3, j] the force on the subtree
+    # of j and work[4, j] the moment about the origin of j (own, then summed); indexed in place,
+    # no row views (each would cost an atomic reference count per call)
     for j in range(nj):
         pj = parent[j]
         if pj >= 0:
-            w0, w1, w2 = W[pj, 0], W[pj, 1], W[pj, 2]
-            e0, e1, e2 = E[pj, 0], E[pj, 1], E[pj, 2]
-            a0, a1, a2 = Acc[pj, 0], Acc[pj, 1], Acc[pj, 2]
+            w0, w1, w2 = work[0, pj, 0], work[0, pj, 1], work[0, pj, 2]
+            e0, e1, e2 = work[1, pj, 0], work[1, pj, 1], work[1, pj, 2]
+            a0, a1, a2 = work[2, pj, 0], work[2, pj, 1], work[2, pj, 2]
             px, py, pz = p[pj, 0], p[pj, 1], p[pj, 2]
         else:
             w0 = w1 = w2 = 0.0
@@ -214,13 +227,13 @@ def rnea_buffered(K: KernelModel, q, qd, qdd, gravity: np.ndarray, R, p, z, tau:
         else:
             e0, e1, e2 = e0 + zx * qdd[k] + s0, e1 + zy * qdd[k] + s1, e2 + zz * qdd[k] + s2
             w0, w1, w2 = w0 + zx * qd[k], w1 + zy * qd[k], w2 + zz * qd[k]
-        W[j, 0], W[j, 1], W[j, 2] = w0, w1, w2
-        E[j, 0], E[j, 1], E[j, 2] = e0, e1, e2
-        Acc[j, 0], Acc[j, 1], Acc[j, 2] = a0, a1, a2
+        work[0, j, 0], work[0, j, 1], work[0, j, 2] = w0, w1, w2
+        work[1, j, 0], work[1, j, 1], work[1, j, 2] = e0, e1, e2
+        work[2, j, 0], work[2, j, 1], work[2, j, 2] = a0, a1, a2
         m = mass[j]
         if m == 0.0:
-            F[j, 0] = F[j, 1] = F[j, 2] = 0.0
-            N[j, 0] = N[j, 1] = N[j, 2] = 0.0
+            work[3, j, 0] = work[3, j, 1] = work[3, j, 2] = 0.0
+            work[4, j, 0] = work[4, j, 1] = work[4, j, 2] = 0.0
             continue
         c0 = R[j, 0, 0] * com[j, 0] + R[j, 0, 1] * com[j, 1] + R[j, 0, 2] * com[j, 2]
         c1 = R[j, 1, 0] * com[j, 0] + R[j, 1, 1] * com[j, 1] + R[j, 1, 2] * com[j, 2]
@@ -246,30 +259,37 @@ def rnea_buffered(K: KernelModel, q, qd, qdd, gravity: np.ndarray, R, p, z, tau:
         n1 = inertia[j, 1, 0] * be0 + inertia[j, 1, 1] * be1 + inertia[j, 1, 2] * be2 + g1
         n2 = inertia[j, 2, 0] * be0 + inertia[j, 2, 1] * be1 + inertia[j, 2, 2] * be2 + g2
         x0, x1, x2 = cross(c0, c1, c2, f0, f1, f2)
-        F[j, 0], F[j, 1], F[j, 2] = f0, f1, f2
-        N[j, 0] = R[j, 0, 0] * n0 + R[j, 0, 1] * n1 + R[j, 0, 2] * n2 + x0
-        N[j, 1] = R[j, 1, 0] * n0 + R[j, 1, 1] * n1 + R[j, 1, 2] * n2 + x1
-        N[j, 2] = R[j, 2, 0] * n0 + R[j, 2, 1] * n1 + R[j, 2, 2] * n2 + x2
-    for j in range(nj - 1, -1, -1):  # children have larger indices: all summed into N[j], F[j]
+        work[3, j, 0], work[3, j, 1], work[3, j, 2] = f0, f1, f2
+        work[4, j, 0] = R[j, 0, 0] * n0 + R[j, 0, 1] * n1 + R[j, 0, 2] * n2 + x0
+        work[4, j, 1] = R[j, 1, 0] * n0 + R[j, 1, 1] * n1 + R[j, 1, 2] * n2 + x1
+        work[4, j, 2] = R[j, 2, 0] * n0 + R[j, 2, 1] * n1 + R[j, 2, 2] * n2 + x2
+
+
+@njit(**JIT)
+def rnea_backward(K: KernelModel, p, z, tau: np.ndarray, work: np.ndarray) -> None:
+    """The backward pass of :func:`rnea_buffered`: the forces and moments of ``work`` summed
+    from the leaves to the base, tau their components along the joint axes."""
+    parent, qidx, prismatic = K.parent, K.qidx, K.prismatic
+    for j in range(qidx.shape[0] - 1, -1, -1):  # children have larger indices: summed into j
         if prismatic[j]:
-            tau[qidx[j]] = z[j, 0] * F[j, 0] + z[j, 1] * F[j, 1] + z[j, 2] * F[j, 2]
+            tau[qidx[j]] = z[j, 0] * work[3, j, 0] + z[j, 1] * work[3, j, 1] + z[j, 2] * work[3, j, 2]
         else:
-            tau[qidx[j]] = z[j, 0] * N[j, 0] + z[j, 1] * N[j, 1] + z[j, 2] * N[j, 2]
+            tau[qidx[j]] = z[j, 0] * work[4, j, 0] + z[j, 1] * work[4, j, 1] + z[j, 2] * work[4, j, 2]
         pj = parent[j]
         if pj >= 0:
             d0, d1, d2 = p[j, 0] - p[pj, 0], p[j, 1] - p[pj, 1], p[j, 2] - p[pj, 2]
             if d0 != 0.0 or d1 != 0.0 or d2 != 0.0:
-                x0, x1, x2 = cross(d0, d1, d2, F[j, 0], F[j, 1], F[j, 2])
-                N[pj, 0] += N[j, 0] + x0
-                N[pj, 1] += N[j, 1] + x1
-                N[pj, 2] += N[j, 2] + x2
+                x0, x1, x2 = cross(d0, d1, d2, work[3, j, 0], work[3, j, 1], work[3, j, 2])
+                work[4, pj, 0] += work[4, j, 0] + x0
+                work[4, pj, 1] += work[4, j, 1] + x1
+                work[4, pj, 2] += work[4, j, 2] + x2
             else:  # coincident origins (an rfe's second and third rotation): no lever arm
-                N[pj, 0] += N[j, 0]
-                N[pj, 1] += N[j, 1]
-                N[pj, 2] += N[j, 2]
-            F[pj, 0] += F[j, 0]
-            F[pj, 1] += F[j, 1]
-            F[pj, 2] += F[j, 2]
+                work[4, pj, 0] += work[4, j, 0]
+                work[4, pj, 1] += work[4, j, 1]
+                work[4, pj, 2] += work[4, j, 2]
+            work[3, pj, 0] += work[3, j, 0]
+            work[3, pj, 1] += work[3, j, 1]
+            work[3, pj, 2] += work[3, j, 2]
 
 
 @njit(**JIT)

@@ -16,7 +16,14 @@ from typing import NamedTuple
 
 import numpy as np
 
-from flexarm_ros.model.articulated import ArticulatedData, articulated_data, articulated_solve
+from flexarm_ros.model.articulated import (
+    ArticulatedData,
+    articulated_accelerations,
+    articulated_data,
+    articulated_inertias,
+    articulated_reset,
+    articulated_solve,
+)
 from flexarm_ros.model.jit import JIT, njit
 from flexarm_ros.model.kernels import (
     ChainData,
@@ -24,8 +31,8 @@ from flexarm_ros.model.kernels import (
     KernelModel,
     chain_data,
     fk,
-    point,
-    rnea_buffered,
+    rnea_backward,
+    rnea_forward,
 )
 
 # Status codes of integrate()
@@ -78,8 +85,9 @@ class _Buffers(NamedTuple):
     """Work arrays of one :func:`integrate`: the chain's (:class:`ChainData`) and the
     articulated-body solve's (:class:`ArticulatedData`); the Newton system's diagonal k, right-hand
     side r and solution x (nq,, indexed like q), the correction delta; f of the last step (f_old)
-    and of the current iterate (f_it), the iterate's phi, phi' (ph, phd) and phi'' (a_new), all
-    (nf,); is_flex (nq,) marks the flexible coordinates."""
+    and of the current iterate (f_it), all (nf,); the iterate's phi, phi' (ph, phd) and phi''
+    (a_new), (1, nf) (rows like those of :class:`Response`, read by the same kernels);
+    is_flex (nq,) marks the flexible coordinates."""
 
     chain: ChainData
     art: ArticulatedData
@@ -104,58 +112,56 @@ def _buffers(nj: int, coords: Coordinates) -> _Buffers:
     for i in range(nf):
         is_flex[coords.flex_index[i]] = True
     return _Buffers(chain_data(nj, nq), articulated_data(nj), np.zeros(nq), np.zeros(nq),
-                    np.zeros(nq), np.empty(nf), np.empty(nf), np.empty(nf), np.empty(nf),
-                    np.empty(nf), np.empty(nf), is_flex)
+                    np.zeros(nq), np.empty(nf), np.empty(nf), np.empty(nf), np.empty((1, nf)),
+                    np.empty((1, nf)), np.empty((1, nf)), is_flex)
 
 
 @njit(**JIT)
-def load_state(k: int, ph: np.ndarray, phd: np.ndarray, drives: Drives, coords: Coordinates,
-               undeformed: bool, q: np.ndarray, qd: np.ndarray, qdd: np.ndarray) -> None:
-    """Fill q, q', q'' (eq. 4 order) with the drive values of step k and the flexible state; the
-    flexible accelerations in q'' are left as they are. ``undeformed`` puts phi = phi' = 0."""
-    drive_idx, flex_idx = coords.drive_index, coords.flex_index
+def _load_drives(k: int, drives: Drives, drive_idx: np.ndarray, q: np.ndarray, qd: np.ndarray,
+                 qdd: np.ndarray) -> None:
+    """q, q', q'' (eq. 4 order) of the drives: their values of step k."""
     theta, theta_d, theta_dd = drives.theta, drives.theta_d, drives.theta_dd
     for i in range(drive_idx.shape[0]):
         q[drive_idx[i]] = theta[k, i]
         qd[drive_idx[i]] = theta_d[k, i]
         qdd[drive_idx[i]] = theta_dd[k, i]
-    for i in range(flex_idx.shape[0]):
-        q[flex_idx[i]] = 0.0 if undeformed else ph[i]
-        qd[flex_idx[i]] = 0.0 if undeformed else phd[i]
 
 
 @njit(**JIT)
-def _forces(K: KernelModel, coords: Coordinates, gravity: np.ndarray, linear: bool,
-            drives: Drives, k: int, ph: np.ndarray, phd: np.ndarray, b: _Buffers) -> None:
-    """The configuration-dependent part of f at step k's drives and the flexible state
-    (ph, phd): b.chain.tau = [B q' + G]_f + A_f,theta theta'' (phi'' = 0; the linear variant at
-    phi = 0 without B q'), with the kinematics b.chain.R, p, z at that configuration (what
-    :func:`~flexarm_ros.model.articulated.articulated_solve` needs for A_ff)."""
-    flex_idx, c = coords.flex_index, b.chain
+def _load_flex(row: int, ph: np.ndarray, phd: np.ndarray, a: np.ndarray, with_a: bool,
+               undeformed: bool, flex_idx: np.ndarray, q: np.ndarray, qd: np.ndarray,
+               qdd: np.ndarray) -> None:
+    """q, q', q'' of the flexible coordinates: row ``row`` of ph, phd, a (phi, phi', phi'';
+    phi'' = 0 unless ``with_a``); ``undeformed`` puts phi = phi' = 0."""
     for i in range(flex_idx.shape[0]):
-        c.qdd[flex_idx[i]] = 0.0
-    load_state(k, ph, phd, drives, coords, linear, c.q, c.qd, c.qdd)
-    fk(K, c.q, c.R, c.p, c.z)
-    rnea_buffered(K, c.q, c.zero if linear else c.qd, c.qdd, gravity, c.R, c.p, c.z, c.tau, c.work)
+        q[flex_idx[i]] = 0.0 if undeformed else ph[row, i]
+        qd[flex_idx[i]] = 0.0 if undeformed else phd[row, i]
+        qdd[flex_idx[i]] = a[row, i] if with_a else 0.0
 
 
 @njit(**JIT)
-def _drive_moments(K: KernelModel, coords: Coordinates, gravity: np.ndarray, drives: Drives,
-                   k: int, ph: np.ndarray, phd: np.ndarray, a: np.ndarray, b: _Buffers,
-                   out: Response) -> None:
-    """The drive moments M (eq. 5) at step k: the full nonlinear inverse dynamics at the
-    simulated state (phi, phi', phi'') = (ph, phd, a), whichever the variant, into row k of
-    ``out.moments``; the points of ``out`` from the same kinematics into ``out.points[k]``."""
-    flex_idx, drive_idx, c = coords.flex_index, coords.drive_index, b.chain
-    for i in range(flex_idx.shape[0]):
-        c.qdd[flex_idx[i]] = a[i]
-    load_state(k, ph, phd, drives, coords, False, c.q, c.qd, c.qdd)
+def _inverse_dynamics(K: KernelModel, gravity: np.ndarray, linear: bool, c: ChainData) -> None:
+    """c.tau = the RNEA at c.q, c.qd, c.qdd (the linear variant without B q': q' = 0), with the
+    kinematics c.R, p, z at that configuration. (:func:`_advance` calls the same three kernels
+    itself, so that no arrays are counted per step.)"""
     fk(K, c.q, c.R, c.p, c.z)
-    rnea_buffered(K, c.q, c.qd, c.qdd, gravity, c.R, c.p, c.z, c.tau, c.work)
+    rnea_forward(K, c.zero if linear else c.qd, c.qdd, gravity, c.R, c.p, c.z, c.work)
+    rnea_backward(K, c.p, c.z, c.tau, c.work)
+
+
+@njit(**JIT)
+def _record(k: int, drive_idx: np.ndarray, c: ChainData, out: Response) -> None:
+    """Row k of the drive moments (c.tau at the drives) and the points of ``out`` from the
+    kinematics c.R, p."""
+    R, p, tau, moments = c.R, c.p, c.tau, out.moments
+    bodies, offsets, points = out.point_bodies, out.point_offsets, out.points
     for i in range(drive_idx.shape[0]):
-        out.moments[k, i] = c.tau[drive_idx[i]]
-    for i in range(out.points.shape[1]):  # the rows of points decide (0: none recorded)
-        point(c.R, c.p, out.point_bodies[i], out.point_offsets[i], out.points[k, i])
+        moments[k, i] = tau[drive_idx[i]]
+    for i in range(points.shape[1]):  # the rows of points decide (0: none recorded)
+        j = bodies[i]
+        for r in range(3):  # kernels.point, without the row views
+            points[k, i, r] = (p[j, r] + R[j, r, 0] * offsets[i, 0] + R[j, r, 1] * offsets[i, 1]
+                               + R[j, r, 2] * offsets[i, 2])
 
 
 @njit(**JIT)
@@ -170,8 +176,11 @@ def _start(K: KernelModel, coords: Coordinates, gravity: np.ndarray, settings: N
     for i in range(nf):
         out.phi[0, i] = phi0[i]
         out.phi_d[0, i] = phid0[i]
-    _forces(K, coords, gravity, settings.linear, drives, 0, out.phi[0], out.phi_d[0], b)
     c = b.chain
+    _load_drives(0, drives, coords.drive_index, c.q, c.qd, c.qdd)
+    _load_flex(0, out.phi, out.phi_d, out.phi_dd, False, settings.linear, flex_idx, c.q, c.qd,
+               c.qdd)
+    _inverse_dynamics(K, gravity, settings.linear, c)
     for i in range(nf):
         b.f_old[i] = c.tau[flex_idx[i]] + c_f[i] * out.phi[0, i] + d_f[i] * out.phi_d[0, i]
         b.r[flex_idx[i]] = -b.f_old[i]
@@ -179,81 +188,83 @@ def _start(K: KernelModel, coords: Coordinates, gravity: np.ndarray, settings: N
     if not articulated_solve(K, c.R, c.p, c.z, b.is_flex, b.k, b.r, b.x, b.art):
         return False
     for i in range(nf):
-        out.phi_dd[0, i] = b.delta[i] = b.x[flex_idx[i]]
+        out.phi_dd[0, i] = b.x[flex_idx[i]]
     gamma_n, beta_n, h = 0.5 - settings.hht_alpha, 0.25 * (1.0 - settings.hht_alpha) ** 2, settings.h
-    for i in range(nf):  # the Newton matrix's diagonal of the later steps (see _step)
+    for i in range(nf):  # the Newton matrix's diagonal of the later steps (see _advance)
         b.k[flex_idx[i]] = (1.0 + settings.hht_alpha) * (gamma_n * h * d_f[i]
                                                         + beta_n * h * h * c_f[i])
     out.iterations[0] = 0
     if settings.with_moments:
-        _drive_moments(K, coords, gravity, drives, 0, out.phi[0], out.phi_d[0], b.delta, b, out)
+        _load_flex(0, out.phi, out.phi_d, out.phi_dd, True, False, flex_idx, c.q, c.qd, c.qdd)
+        _inverse_dynamics(K, gravity, False, c)
+        _record(0, coords.drive_index, c, out)
     return True
 
 
 @njit(**JIT)
-def _newton_solve(K: KernelModel, b: _Buffers) -> bool:
-    """b.x = S^-1 b.r at the kinematics of b.chain (the iterate's): the articulated-body solve
-    with the diagonal b.k (False: S is not positive definite)."""
-    c = b.chain
-    return articulated_solve(K, c.R, c.p, c.z, b.is_flex, b.k, b.r, b.x, b.art)
+def _predict(k: int, phi_dd: np.ndarray, a_new: np.ndarray) -> None:
+    """The predictor of step k -> k + 1: phi'' extrapolated linearly (a_new row 0)."""
+    for i in range(a_new.shape[1]):
+        a_new[0, i] = 2.0 * phi_dd[k, i] - phi_dd[k - 1, i] if k > 0 else phi_dd[k, i]
 
 
 @njit(**JIT)
-def _step(K: KernelModel, coords: Coordinates, gravity: np.ndarray, settings: NewmarkSettings,
-          drives: Drives, k: int, out: Response, b: _Buffers) -> int:
-    """The HHT-alpha step from k to k + 1 (see :func:`integrate`): Newton iterations on
-    phi''_{k+1} from the predictor, then the step accepted into row k + 1 of ``out`` and
-    f_{k+1} into b.f_old. Returns OK, NOT_CONVERGED or NOT_FINITE."""
-    flex_idx, c_f, d_f = coords.flex_index, coords.stiffness, coords.damping
-    h, hht_alpha = settings.h, settings.hht_alpha
+def _newmark_state(k: int, h: float, beta_n: float, gamma_n: float, out: Response,
+                   a_new: np.ndarray, ph: np.ndarray, phd: np.ndarray) -> None:
+    """phi, phi' of step k + 1 (rows 0 of ph, phd) by the Newmark rule from step k and the
+    iterate phi''_{k+1} = a_new row 0."""
     phi, phi_d, phi_dd = out.phi, out.phi_d, out.phi_dd
-    r, x, delta, f_old, f_it, ph, phd, a_new = b.r, b.x, b.delta, b.f_old, b.f_it, b.ph, b.phd, b.a_new
-    tau, kd = b.chain.tau, b.k
-    nf = flex_idx.shape[0]
-    beta_n = 0.25 * (1.0 - hht_alpha) ** 2
-    gamma_n = 0.5 - hht_alpha
-    for i in range(nf):  # predictor: linear extrapolation of phi''
-        a_new[i] = 2.0 * phi_dd[k, i] - phi_dd[k - 1, i] if k > 0 else phi_dd[k, i]
-    converged = False
-    it = 0
-    while it < settings.max_iterations:
-        it += 1
-        for i in range(nf):
-            ph[i] = (phi[k, i] + h * phi_d[k, i]
-                     + h * h * ((0.5 - beta_n) * phi_dd[k, i] + beta_n * a_new[i]))
-            phd[i] = phi_d[k, i] + h * ((1.0 - gamma_n) * phi_dd[k, i] + gamma_n * a_new[i])
-        _forces(K, coords, gravity, settings.linear, drives, k + 1, ph, phd, b)
-        # Newton: S (a + delta) = S a - (A_ff a + (1 + alpha_H) f - alpha_H f_k) = k a - (...)
-        # with S = A_ff + diag(k): the matrix-vector product A_ff a cancels
-        for i in range(nf):
-            fi = tau[flex_idx[i]] + c_f[i] * ph[i] + d_f[i] * phd[i]
-            r[flex_idx[i]] = kd[flex_idx[i]] * a_new[i] - ((1.0 + hht_alpha) * fi - hht_alpha * f_old[i])
-            f_it[i] = fi  # f at this iterate, for the next step's f_old
-        if not _newton_solve(K, b):
-            return NOT_FINITE
-        corr = 0.0
-        for i in range(nf):
-            delta[i] = x[flex_idx[i]] - a_new[i]
-            a_new[i] = x[flex_idx[i]]
-            corr = max(corr, abs(delta[i]) * beta_n * h * h)
-        if not math.isfinite(corr):
-            return NOT_FINITE
-        if corr <= settings.tolerance:
-            converged = True
-            break
-    # accept the step; f_{k+1} = f at the last iterate + the exact change of C phi + D phi'
-    for i in range(nf):
+    for i in range(a_new.shape[1]):
+        ph[0, i] = (phi[k, i] + h * phi_d[k, i]
+                    + h * h * ((0.5 - beta_n) * phi_dd[k, i] + beta_n * a_new[0, i]))
+        phd[0, i] = phi_d[k, i] + h * ((1.0 - gamma_n) * phi_dd[k, i] + gamma_n * a_new[0, i])
+
+
+@njit(**JIT)
+def _residual(coords: Coordinates, hht_alpha: float, tau: np.ndarray, b: _Buffers) -> None:
+    """The right-hand side b.r = k a - ((1 + alpha_H) f - alpha_H f_k) of the Newton step at the
+    iterate (f from the RNEA's tau), and f at the iterate into b.f_it."""
+    flex_idx, c_f, d_f = coords.flex_index, coords.stiffness, coords.damping
+    r, f_old, f_it, ph, phd, a_new, kd = b.r, b.f_old, b.f_it, b.ph, b.phd, b.a_new, b.k
+    for i in range(flex_idx.shape[0]):
+        fi = tau[flex_idx[i]] + c_f[i] * ph[0, i] + d_f[i] * phd[0, i]
+        r[flex_idx[i]] = kd[flex_idx[i]] * a_new[0, i] - ((1.0 + hht_alpha) * fi - hht_alpha * f_old[i])
+        f_it[i] = fi  # f at this iterate, for the next step's f_old
+
+
+@njit(**JIT)
+def _correct(flex_idx: np.ndarray, scale: float, b: _Buffers) -> float:
+    """The Newton update: delta = x - a_new, a_new = x; returns the largest position
+    correction scale |delta| (scale = beta_N h^2)."""
+    x, delta, a_new = b.x, b.delta, b.a_new
+    corr = 0.0
+    for i in range(flex_idx.shape[0]):
+        delta[i] = x[flex_idx[i]] - a_new[0, i]
+        a_new[0, i] = x[flex_idx[i]]
+        corr = max(corr, abs(delta[i]) * scale)
+    return corr
+
+
+@njit(**JIT)
+def _accept(k: int, coords: Coordinates, h: float, beta_n: float, gamma_n: float,
+            out: Response, b: _Buffers) -> bool:
+    """Accept step k + 1 into row k + 1 of ``out``; f_{k+1} = f at the last iterate + the exact
+    change of C phi + D phi' into b.f_old. False if phi is not finite or beyond 1e3 rad."""
+    c_f, d_f = coords.stiffness, coords.damping
+    phi, phi_d, phi_dd = out.phi, out.phi_d, out.phi_dd
+    delta, f_old, f_it, a_new = b.delta, b.f_old, b.f_it, b.a_new
+    finite = True
+    for i in range(c_f.shape[0]):
         d_a = delta[i]
-        phi_dd[k + 1, i] = a_new[i]
+        phi_dd[k + 1, i] = a_new[0, i]
         phi[k + 1, i] = (
-            phi[k, i] + h * phi_d[k, i] + h * h * ((0.5 - beta_n) * phi_dd[k, i] + beta_n * a_new[i])
+            phi[k, i] + h * phi_d[k, i] + h * h * ((0.5 - beta_n) * phi_dd[k, i] + beta_n * a_new[0, i])
         )
-        phi_d[k + 1, i] = phi_d[k, i] + h * ((1.0 - gamma_n) * phi_dd[k, i] + gamma_n * a_new[i])
+        phi_d[k + 1, i] = phi_d[k, i] + h * ((1.0 - gamma_n) * phi_dd[k, i] + gamma_n * a_new[0, i])
         f_old[i] = f_it[i] + c_f[i] * beta_n * h * h * d_a + d_f[i] * gamma_n * h * d_a
         if not math.isfinite(phi[k + 1, i]) or abs(phi[k + 1, i]) > 1e3:
-            return NOT_FINITE
-    out.iterations[k + 1] = it
-    return OK if converged else NOT_CONVERGED
+            finite = False
+    return finite
 
 
 @njit(**JIT)
@@ -300,14 +311,62 @@ def integrate(K: KernelModel, coords: Coordinates, gravity: np.ndarray, settings
 def _advance(K: KernelModel, coords: Coordinates, gravity: np.ndarray, settings: NewmarkSettings,
              drives: Drives, k0: int, k1: int, out: Response, b: _Buffers) -> tuple[int, int]:
     """Steps k0 -> k1 of :func:`integrate` (rows k0 + 1 .. k1 of ``out``); the state it carries
-    from one step to the next is in ``out`` and ``b.f_old``. Returns (status, last row)."""
+    from one step to the next is in ``out`` and ``b.f_old``. Returns (status, last row).
+
+    Each step: Newton iterations on phi''_{k+1} from the predictor (the forces at the iterate
+    by fk and the RNEA, the step by the articulated-body solve), then the step accepted and, with
+    the drive moments, the inverse dynamics at the accepted state. The arrays are taken out of
+    the tuples here, once per call, and every kernel of the step is called from this loop: a
+    kernel holding arrays across a call of another costs numba's atomic reference counts of
+    them per call (~480 atomic operations a step at n = 5 before)."""
+    flex_idx, drive_idx = coords.flex_index, coords.drive_index
+    c, w, free = b.chain, b.art, b.is_flex
+    q, qd, qdd, tau, R, p, z, work = c.q, c.qd, c.qdd, c.tau, c.R, c.p, c.z, c.work
+    kd, r, x, ph, phd, a_new = b.k, b.r, b.x, b.ph, b.phd, b.a_new
+    phi, phi_d, phi_dd, iterations = out.phi, out.phi_d, out.phi_dd, out.iterations
+    h, hht_alpha, linear = settings.h, settings.hht_alpha, settings.linear
+    tolerance, max_iterations = settings.tolerance, settings.max_iterations
+    qd_f = c.zero if linear else qd  # the linear variant's forces without B q'
+    beta_n = 0.25 * (1.0 - hht_alpha) ** 2
+    gamma_n = 0.5 - hht_alpha
     for k in range(k0, k1):
-        status = _step(K, coords, gravity, settings, drives, k, out, b)
-        if status != OK:
-            return status, k + 1
-        if settings.with_moments:
-            _drive_moments(K, coords, gravity, drives, k + 1, out.phi[k + 1], out.phi_d[k + 1],
-                           b.a_new, b, out)
+        _predict(k, phi_dd, a_new)
+        converged = False
+        it = 0
+        while it < max_iterations:
+            it += 1
+            _newmark_state(k, h, beta_n, gamma_n, out, a_new, ph, phd)
+            # f at the iterate: [B q' + G]_f + A_f,theta theta'' (phi'' = 0), as _inverse_dynamics
+            _load_drives(k + 1, drives, drive_idx, q, qd, qdd)
+            _load_flex(0, ph, phd, a_new, False, linear, flex_idx, q, qd, qdd)
+            fk(K, q, R, p, z)
+            rnea_forward(K, qd_f, qdd, gravity, R, p, z, work)
+            rnea_backward(K, p, z, tau, work)
+            # Newton: S (a + delta) = S a - (A_ff a + (1 + alpha_H) f - alpha_H f_k) = k a - (...)
+            # with S = A_ff + diag(k): the matrix-vector product A_ff a cancels; S x = r by the
+            # articulated-body solve at the iterate's kinematics (articulated_solve's passes)
+            _residual(coords, hht_alpha, tau, b)
+            articulated_reset(K, free, w)
+            if not articulated_inertias(K, R, p, z, free, kd, r, w):
+                return NOT_FINITE, k + 1
+            articulated_accelerations(K, p, z, free, x, w)
+            corr = _correct(flex_idx, beta_n * h * h, b)
+            if not math.isfinite(corr):
+                return NOT_FINITE, k + 1
+            if corr <= tolerance:
+                converged = True
+                break
+        if not _accept(k, coords, h, beta_n, gamma_n, out, b):
+            return NOT_FINITE, k + 1
+        iterations[k + 1] = it
+        if not converged:
+            return NOT_CONVERGED, k + 1
+        if settings.with_moments:  # the drive moments and points at the accepted state
+            _load_flex(k + 1, phi, phi_d, phi_dd, True, False, flex_idx, q, qd, qdd)
+            fk(K, q, R, p, z)
+            rnea_forward(K, qd, qdd, gravity, R, p, z, work)
+            rnea_backward(K, p, z, tau, work)
+            _record(k + 1, drive_idx, c, out)
     return OK, k1
 
 

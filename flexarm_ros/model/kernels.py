@@ -396,6 +396,18 @@ def point(R, p, body: int, offset: np.ndarray, out: np.ndarray) -> None:
 
 
 @njit(**JIT)
+def points_into(R, p, bodies: np.ndarray, offsets: np.ndarray, X: np.ndarray, k: int) -> None:
+    """X[k, i] = the position in {0} of the point ``offsets[i]`` fixed in body ``bodies[i]``,
+    for every i < X.shape[1] (:func:`point` for a row of points, indexed in place: no row views,
+    which would cost an atomic reference count each per call)."""
+    for i in range(X.shape[1]):
+        j = bodies[i]
+        for r in range(3):
+            X[k, i, r] = (p[j, r] + R[j, r, 0] * offsets[i, 0] + R[j, r, 1] * offsets[i, 1]
+                          + R[j, r, 2] * offsets[i, 2])
+
+
+@njit(**JIT)
 def potential_gravity(K: KernelModel, R, p, gravity: np.ndarray) -> float:
     """Gravitational potential energy V = -sum m g . c of all bodies (c: centre of mass in {0})."""
     mass, com = K.mass, K.com

@@ -31,6 +31,7 @@ from flexarm_ros.model.kernels import (
     KernelModel,
     chain_data,
     fk,
+    points_into,
     rnea_backward,
     rnea_forward,
 )
@@ -150,18 +151,10 @@ def _inverse_dynamics(K: KernelModel, gravity: np.ndarray, linear: bool, c: Chai
 
 
 @njit(**JIT)
-def _record(k: int, drive_idx: np.ndarray, c: ChainData, out: Response) -> None:
-    """Row k of the drive moments (c.tau at the drives) and the points of ``out`` from the
-    kinematics c.R, p."""
-    R, p, tau, moments = c.R, c.p, c.tau, out.moments
-    bodies, offsets, points = out.point_bodies, out.point_offsets, out.points
+def _moments_row(k: int, drive_idx: np.ndarray, tau: np.ndarray, moments: np.ndarray) -> None:
+    """Row k of the drive moments: the RNEA's tau at the drives."""
     for i in range(drive_idx.shape[0]):
         moments[k, i] = tau[drive_idx[i]]
-    for i in range(points.shape[1]):  # the rows of points decide (0: none recorded)
-        j = bodies[i]
-        for r in range(3):  # kernels.point, without the row views
-            points[k, i, r] = (p[j, r] + R[j, r, 0] * offsets[i, 0] + R[j, r, 1] * offsets[i, 1]
-                               + R[j, r, 2] * offsets[i, 2])
 
 
 @njit(**JIT)
@@ -197,7 +190,8 @@ def _start(K: KernelModel, coords: Coordinates, gravity: np.ndarray, settings: N
     if settings.with_moments:
         _load_flex(0, out.phi, out.phi_d, out.phi_dd, True, False, flex_idx, c.q, c.qd, c.qdd)
         _inverse_dynamics(K, gravity, False, c)
-        _record(0, coords.drive_index, c, out)
+        _moments_row(0, coords.drive_index, c.tau, out.moments)
+        points_into(c.R, c.p, out.point_bodies, out.point_offsets, out.points, 0)
     return True
 
 
@@ -324,6 +318,7 @@ def _advance(K: KernelModel, coords: Coordinates, gravity: np.ndarray, settings:
     q, qd, qdd, tau, R, p, z, work = c.q, c.qd, c.qdd, c.tau, c.R, c.p, c.z, c.work
     kd, r, x, ph, phd, a_new = b.k, b.r, b.x, b.ph, b.phd, b.a_new
     phi, phi_d, phi_dd, iterations = out.phi, out.phi_d, out.phi_dd, out.iterations
+    moments, bodies, offsets, points = out.moments, out.point_bodies, out.point_offsets, out.points
     h, hht_alpha, linear = settings.h, settings.hht_alpha, settings.linear
     tolerance, max_iterations = settings.tolerance, settings.max_iterations
     qd_f = c.zero if linear else qd  # the linear variant's forces without B q'
@@ -366,7 +361,8 @@ def _advance(K: KernelModel, coords: Coordinates, gravity: np.ndarray, settings:
             fk(K, q, R, p, z)
             rnea_forward(K, qd, qdd, gravity, R, p, z, work)
             rnea_backward(K, p, z, tau, work)
-            _record(k + 1, drive_idx, c, out)
+            _moments_row(k + 1, drive_idx, tau, moments)
+            points_into(R, p, bodies, offsets, points, k + 1)  # points' rows decide (0: none)
     return OK, k1
 
 

@@ -8,7 +8,7 @@ from __future__ import annotations
 import numpy as np
 
 from flexarm_ros.model.jit import JIT, njit
-from flexarm_ros.model.kernels import Coordinates, KernelModel, cross, fk, frame_buffers, point
+from flexarm_ros.model.kernels import Coordinates, KernelModel, cross, fk, frame_buffers, points_into
 
 
 @njit(**JIT)
@@ -22,25 +22,26 @@ def _flex_positions(coords: Coordinates) -> np.ndarray:
 
 
 @njit(**JIT)
-def _linear_points(qidx, parent, flex_of, phi_k, p, z, bodies, X_rigid_k, X_k) -> None:
-    """The linear variant's (eq. 3) deformed points, first order in phi, from the rigid frames
-    (p, z) and the rigid points: x = x_rigid + sum_j z_j x (x_rigid - p_j) phi_j over the
-    flexible joints j on the path from the base to the point's body."""
+def _linear_points(qidx, parent, flex_of, phi, k, p, z, bodies, X_rigid, k_rigid, X) -> None:
+    """Row k of the linear variant's (eq. 3) deformed points X, first order in phi, from the
+    rigid frames (p, z) and the rigid points (row k_rigid of X_rigid): x = x_rigid + sum_j z_j x
+    (x_rigid - p_j) phi_j over the flexible joints j on the path from the base to the point's
+    body (rows indexed in place: no row views, an atomic reference count each)."""
     for i in range(bodies.shape[0]):
-        x0, x1, x2 = X_rigid_k[i, 0], X_rigid_k[i, 1], X_rigid_k[i, 2]
+        x0, x1, x2 = X_rigid[k_rigid, i, 0], X_rigid[k_rigid, i, 1], X_rigid[k_rigid, i, 2]
         y0, y1, y2 = x0, x1, x2
         j = bodies[i]
         while j >= 0:
             f = flex_of[qidx[j]]
             if f >= 0:
-                ph = phi_k[f]
+                ph = phi[k, f]
                 c0, c1, c2 = cross(z[j, 0], z[j, 1], z[j, 2],
                                     x0 - p[j, 0], x1 - p[j, 1], x2 - p[j, 2])
                 y0 += c0 * ph
                 y1 += c1 * ph
                 y2 += c2 * ph
             j = parent[j]
-        X_k[i, 0], X_k[i, 1], X_k[i, 2] = y0, y1, y2
+        X[k, i, 0], X[k, i, 1], X[k, i, 2] = y0, y1, y2
 
 
 @njit(**JIT)
@@ -54,8 +55,8 @@ def deformed_points(K: KernelModel, coords: Coordinates, theta, phi, bodies, off
     R, p, z = frame_buffers(K.qidx.shape[0])
     q = np.zeros(nq)
     flex_of = _flex_positions(coords)
-    npt = bodies.shape[0]
-    rigid = np.empty((npt, 3))
+    qidx, parent = K.qidx, K.parent
+    rigid = np.empty((1, bodies.shape[0], 3))
     for k in range(theta.shape[0]):
         for i in range(drive_idx.shape[0]):
             q[drive_idx[i]] = theta[k, i]
@@ -63,12 +64,10 @@ def deformed_points(K: KernelModel, coords: Coordinates, theta, phi, bodies, off
             q[flex_idx[i]] = 0.0 if linear else phi[k, i]
         fk(K, q, R, p, z)
         if linear:
-            for i in range(npt):
-                point(R, p, bodies[i], offsets[i], rigid[i])
-            _linear_points(K.qidx, K.parent, flex_of, phi[k], p, z, bodies, rigid, X[k])
+            points_into(R, p, bodies, offsets, rigid, 0)
+            _linear_points(qidx, parent, flex_of, phi, k, p, z, bodies, rigid, 0, X)
         else:
-            for i in range(npt):
-                point(R, p, bodies[i], offsets[i], X[k, i])
+            points_into(R, p, bodies, offsets, X, k)
 
 
 @njit(**JIT)
@@ -94,24 +93,21 @@ def trajectory_points(K: KernelModel, coords: Coordinates, theta, phi, bodies, o
     z = np.empty((nj, 3))
     q = np.zeros(nq)
     flex_of = _flex_positions(coords)
-    npt = bodies.shape[0]
     for k in range(theta.shape[0]):
         for i in range(drive_idx.shape[0]):
             q[drive_idx[i]] = theta[k, i]
         for i in range(flex_idx.shape[0]):
             q[flex_idx[i]] = 0.0
         fk(K, q, R, p, z)
-        for i in range(npt):
-            point(R, p, bodies[i], offsets[i], X_rigid[k, i])
+        points_into(R, p, bodies, offsets, X_rigid, k)
         for l in range(frames.shape[0]):
             for r in range(3):
                 for c in range(3):
                     R_rigid[k, l, r, c] = R[frames[l], r, c]
         if linear:
-            _linear_points(qidx, parent, flex_of, phi[k], p, z, bodies, X_rigid[k], X[k])
+            _linear_points(qidx, parent, flex_of, phi, k, p, z, bodies, X_rigid, k, X)
         elif not deformed_given:
             for i in range(flex_idx.shape[0]):
                 q[flex_idx[i]] = phi[k, i]
             fk(K, q, R, p, z)
-            for i in range(npt):
-                point(R, p, bodies[i], offsets[i], X[k, i])
+            points_into(R, p, bodies, offsets, X, k)

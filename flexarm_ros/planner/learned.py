@@ -366,9 +366,8 @@ def score(model: RfeModel, motion: Motion, settings: PlanSettings, traj: JointTr
     """Objective and metrics of executing ``traj``, step-converged as :func:`plan` scores its
     results, and ``traj`` with the drive moments of that execution as efforts."""
     m, sim = step_converged(model, motion, settings, traj, rigid=model.rigid)
-    efforts = np.column_stack([np.interp(traj.t, sim.t, c) for c in sim.moments.T])
     return m, JointTrajectory(traj.t, traj.positions, traj.velocities, traj.accelerations,
-                              efforts, traj.joint_names)
+                              sim.moments_at(traj.t), traj.joint_names)
 
 
 def warm_simplex_step(planner: LearnedPlanner) -> float:

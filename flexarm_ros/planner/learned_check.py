@@ -97,7 +97,8 @@ promise less than this fraction of F: the benchmark's "reached the optimiser's o
 
 GAUSS_NEWTON_MU = 1e-3
 """The first damping of :func:`gauss_newton`, relative to the unit norms of J's scaled columns
-(the cold search's Marquardt start is 1e-3, :mod:`~flexarm_ros.planner.constrained_lsq`: from
+(the constrained least squares' own default; the cold search starts at 1e-4,
+:data:`~flexarm_ros.planner.search.LM_DAMPING`, from its static pre-compensation; from
 a prediction near the optimum the full Gauss-Newton step is the one to take; 1e-5 of J^T J's
 mean eigenvalue damped the directions the objective hardly sees, docs/BENCHMARKS.md)."""
 

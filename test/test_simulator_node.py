@@ -118,7 +118,10 @@ def test_a_burst_of_100_trajectories_gives_100_records_and_100_outcomes(ros_cont
 
 
 def test_states_keep_coming_while_a_long_run_is_integrated(ros_context):
-    simulator = _simulator(ros_context, real_time_factor=1.0, hold_time=60.0)
+    # states at 1 kHz: three of them take 3 ms against the ~40 ms or more of the integration
+    # below (at 50 Hz the 60 ms three states took outlasted it once the kernels got faster)
+    simulator = _simulator(ros_context, real_time_factor=1.0, hold_time=60.0,
+                           publish_rate=1000.0)
     probe = rclpy.create_node("probe", context=ros_context)
     executor = executor_for(ros_context, simulator, probe)
     states = Inbox(probe, JointState, "/joint_states")

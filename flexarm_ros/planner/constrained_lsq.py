@@ -108,6 +108,17 @@ def project(x0: np.ndarray, G: np.ndarray, g: np.ndarray, scale: np.ndarray) -> 
     return lsi(np.diag(scale), scale * x0, G, g)
 
 
+def broyden_update(A: np.ndarray, d: np.ndarray, y: np.ndarray,
+                   w: np.ndarray | None = None) -> np.ndarray:
+    """Broyden's rank-one increment of the linear model ``A`` after a step ``d`` whose measured
+    change of the residuals is ``y``: the least change of A (in the norm weighted by ``w``,
+    default ``d`` itself: the plain Frobenius norm) after which (A + increment) d = y, the
+    secant condition. Used by the search's Jacobian (:func:`constrained_least_squares`) and
+    the learning matrix of iterative learning (:mod:`flexarm_ros.planner.ilc`)."""
+    w = d if w is None else w
+    return np.outer(y - A @ d, w / float(d @ w))
+
+
 SECANT_TRUST = 0.75
 """The gain ratio above which a step counts as predicted well (the trust-region methods' "very
 successful" step): with ``secant``, the Jacobian is then updated (Broyden) instead of evaluated."""
@@ -164,7 +175,7 @@ def constrained_least_squares(fun: Callable[[np.ndarray], np.ndarray],
             if F_old - F < ftol * F_old and rho > 0.25:  # a trusted step that barely helped
                 break
             if secant and rho > SECANT_TRUST:  # the model held: update it along the step
-                J, exact = J + np.outer(r - r_old - J @ dx, dx / float(dx @ dx)), False
+                J, exact = J + broyden_update(J, dx, r - r_old), False
             else:
                 J, exact = jac(x), True
                 scale = np.maximum(scale, _column_scale(J))  # the largest seen, as scipy's trf

@@ -65,6 +65,7 @@ from flexarm_ros.identify import Identification, RecordedRun, identify
 from flexarm_ros.model.builder import build_model
 from flexarm_ros.model.drives import drive_arrays
 from flexarm_ros.model.simulate import SimulationError, simulate_drives
+from flexarm_ros.planner.constrained_lsq import broyden_update
 from flexarm_ros.planner.problem import Problem, Reference
 from flexarm_ros.planner.settings import PlanSettings, corrected_drives
 from flexarm_ros.trajectory import JointTrajectory
@@ -317,7 +318,7 @@ class Learner:
         J = self._jacobian_at_base
         B = self.correction if self.correction is not None else np.zeros_like(J)
         w = self.scale**2 * d
-        self.correction = B + np.outer(y - (J + B) @ d, w) / float(d @ w)
+        self.correction = B + broyden_update(J + B, d, y, w)
 
     def trusted_step(self, x: np.ndarray, measured: np.ndarray, mu: float) -> np.ndarray:
         """The regularised Gauss-Newton step of :meth:`step` (with the learning matrix's

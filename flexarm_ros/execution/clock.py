@@ -13,6 +13,7 @@ Two modes (the ``real_time_factor`` parameter):
 from __future__ import annotations
 
 import time
+from collections.abc import Callable
 from typing import Any
 
 import numpy as np
@@ -62,9 +63,10 @@ class SimClock:
         """The simulated time of the frame about to be published."""
         return (self.ticks + 1) / self.rate if self.fast else self.now()
 
-    def stamp_seconds(self, sim_time: float, wall_now_s: float) -> float:
-        """The header stamp (s) of the frame at ``sim_time``; ``wall_now_s``: the node clock's
-        time now (paced mode stamps with the node's clock). Paced, the node clock's offset
+    def stamp_seconds(self, sim_time: float, wall_now_s: Callable[[], float]) -> float:
+        """The header stamp (s) of the frame at ``sim_time``; ``wall_now_s``: reads the node
+        clock's time now (paced mode stamps with the node's clock; it is read once, at the
+        first paced stamp). Paced, the node clock's offset
         from the simulated time is taken at the first call and kept: every stamp is then the
         same function of the simulated time, so a state is the run at its own stamp and the
         stamps rise with it (read afresh each frame, the two clocks' readings were apart by
@@ -73,7 +75,7 @@ class SimClock:
         if self.fast:
             return sim_time
         if self._stamp_offset is None:
-            self._stamp_offset = wall_now_s - self.now() / self.rtf
+            self._stamp_offset = wall_now_s() - self.now() / self.rtf
         return self._stamp_offset + sim_time / self.rtf
 
     def start_time(self, model: Any, duration: float, hold: float) -> float:

@@ -279,7 +279,8 @@ class SimulatorNode(Node):
 
     def _stamp_seconds(self, sim_time: float) -> float:
         """The header stamp (s) of the frame at simulated time ``sim_time``."""
-        return self._sim_clock.stamp_seconds(sim_time, self.get_clock().now().nanoseconds * 1e-9)
+        return self._sim_clock.stamp_seconds(
+            sim_time, lambda: self.get_clock().now().nanoseconds * 1e-9)
 
     # -- states ----------------------------------------------------------------------------
     def _state_at(self, sim_time: float) -> ArmState:

@@ -94,6 +94,7 @@ def minimum_time_path(model: RfeModel, task, plan_for: Callable, residual_bound:
     LIN/CIRC that keeps the bounds and the limits (module docstring); ``progress(candidate)``
     after each duration tried (it may raise to stop). Returns the best candidate and the
     search's summary. Raises ConfigError when none up to ``max_factor`` T_0 does."""
+    from flexarm_ros.planner.cycle_time import grow_then_bisect
     from flexarm_ros.planner.tasks import build_reference
 
     if len(task.commands) != 1 or task.commands[0].type not in ("LIN", "CIRC"):
@@ -109,17 +110,8 @@ def minimum_time_path(model: RfeModel, task, plan_for: Callable, residual_bound:
             progress(c)
         return c
 
-    lo, hi = 1.0, None
-    if not attempt(1.0).feasible:
-        step = 0.05
-        while len(tried) < max_plans and lo + step <= max_factor:
-            if attempt(lo + step).feasible:
-                hi = lo + step
-                break
-            lo, step = lo + step, 2 * step
-        while hi is not None and hi - lo > tol and len(tried) < max_plans:
-            mid = 0.5 * (lo + hi)
-            lo, hi = (lo, mid) if attempt(mid).feasible else (mid, hi)
+    grow_then_bisect(lambda k: (attempt(k).feasible, k), 1.0, 0.05, max_factor, tol,
+                     lambda: len(tried) < max_plans)
     feasible = [c for c in tried if c.feasible]
     summary = {"shortest_rigid_duration_s": T0, "residual_bound_m": residual_bound,
                "path_error_bound_m": path_error_bound,

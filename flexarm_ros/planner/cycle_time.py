@@ -500,26 +500,39 @@ def minimise_time(model: RfeModel, move: PointToPoint, bounds: DriveBounds,
             + (" feasible" if c.feasible else f" breaks {','.join(c.violated)}"))
         return c
 
+    def judged(duration: float) -> tuple[bool, float]:
+        c = attempt(duration)
+        return c.feasible, c.chain.duration
+
     lo_t = base.duration  # the chain's duration (a plan adds its one-sample approach)
-    c = attempt(lo_t)
-    if c.feasible:
-        return CycleTime(c, tried, T_star, lo_t, period, time.perf_counter() - start,
-                         time.process_time() - cpu)
-    step = 5 * tolerance
-    hi = None
-    lo = lo_t
-    while len(tried) < max_plans and lo + step <= max_factor * T_star:
-        c = attempt(lo + step)
-        if c.feasible:
-            hi = c.chain.duration
-            break
-        lo, step = c.chain.duration, 2 * step
-    while hi is not None and hi - lo > tolerance and len(tried) < max_plans:
-        c = attempt(0.5 * (lo + hi))
-        lo, hi = (lo, c.chain.duration) if c.feasible else (c.chain.duration, hi)
-    best = confirmed(model, tried)
+    grow_then_bisect(judged, lo_t, 5 * tolerance, max_factor * T_star, tolerance,
+                     lambda: len(tried) < max_plans)
+    best = tried[0] if tried[0].feasible else confirmed(model, tried)
     return CycleTime(best, tried, T_star, lo_t, period, time.perf_counter() - start,
                      time.process_time() - cpu)
+
+
+def grow_then_bisect(judged: Callable[[float], tuple[bool, float]], shortest: float,
+                     first_step: float, longest: float, tolerance: float,
+                     may_try: Callable[[], bool]) -> None:
+    """The outer search of a shortest feasible value (a duration, or a stretch of a time law):
+    ``shortest`` first; if infeasible, upwards by ``first_step``, then twice that, four times
+    ... (not beyond ``longest``) until feasible, then bisection of the bracket to
+    ``tolerance``, while ``may_try()``. ``judged(x)`` -> (feasible, the value it was judged
+    at, which may differ from ``x``); the caller keeps what was tried."""
+    feasible, lo = judged(shortest)
+    if feasible:
+        return
+    step, hi = first_step, None
+    while may_try() and lo + step <= longest:
+        feasible, x = judged(lo + step)
+        if feasible:
+            hi = x
+            break
+        lo, step = x, 2 * step
+    while hi is not None and hi - lo > tolerance and may_try():
+        feasible, x = judged(0.5 * (lo + hi))
+        lo, hi = (lo, x) if feasible else (x, hi)
 
 
 def confirmed(model: RfeModel, tried: list[Candidate]) -> Candidate | None:

@@ -175,3 +175,21 @@ def test_learning_from_the_runs_lowers_the_error_of_P_on_the_plant(ros_context):
             msg = controller_message(traj, interfaces)
             assert validate_trajectory_msg(msg, list(traj.joint_names), interfaces) is None
             assert execution_from_rest(msg) is None
+
+
+def test_every_learn_parameter_reaches_the_learner():
+    """Each ``learn_*`` parameter of ``~/learn`` sets its field of the learner's settings (as
+    ``flexarm learn``'s options do), and a misspelt refit name is refused naming the
+    parameter."""
+    from flexarm_ros.errors import ConfigError
+    from flexarm_ros.nodes.learning import LEARN_PARAMETERS, learning_settings
+
+    values = {p.name: p.default for p in LEARN_PARAMETERS if p.name.startswith("learn_")}
+    defaults = learning_settings(values)
+    given = learning_settings({**values, "learn_noise": 2e-4, "learn_refit": "ei",
+                               "learn_trust": 0.5, "learn_smooth": 4, "learn_rms": True})
+    assert (given.noise, given.refit, given.trust, given.smooth, given.rms) == (
+        2e-4, ("ei",), 0.5, 4, True)
+    assert (defaults.trust, defaults.smooth, defaults.rms) == (0.0, 0, False)
+    with pytest.raises(ConfigError, match="learn_refit"):
+        learning_settings({**values, "learn_refit": "stiffness"})

@@ -65,8 +65,18 @@ LEARN_PARAMETERS = (
           low=0.0, high=10.0),
     Param("learn_smooth", 0, "with learn_trust: the first steps within this many values per "
           "drive (a low-pass on the update); 0 = all the knots", low=0, high=1000),
+    Param("learn_rms", False, "with learn_trust: a run counts as better than the best only if "
+          "its measured RMS 3D error of P fell too (as learn --rms)"),
 )
 """The planner's parameters of ``~/learn`` (appended to its own)."""
+
+
+def learning_settings(values: dict[str, Any]) -> LearningSettings:
+    """The ``learn_*`` parameters' values as the learner's settings (refit names checked)."""
+    return LearningSettings(noise=float(values["learn_noise"]),
+                            refit=refit_names(values["learn_refit"]),
+                            trust=float(values["learn_trust"]),
+                            smooth=int(values["learn_smooth"]), rms=bool(values["learn_rms"]))
 
 
 def refit_names(text: str) -> tuple[str, ...]:
@@ -149,12 +159,8 @@ class LearnService:
     def serve(self, _request: Any, response: Any) -> Any:
         """The service: find the run, queue the step; answer at once."""
         try:
-            values = {n: self._node.get_parameter(n).value for n in (
-                "learn_noise", "learn_refit", "learn_trust", "learn_smooth")}
-            learning = LearningSettings(noise=float(values["learn_noise"]),
-                                        refit=refit_names(values["learn_refit"]),
-                                        trust=float(values["learn_trust"]),
-                                        smooth=int(values["learn_smooth"]))
+            learning = learning_settings({p.name: self._node.get_parameter(p.name).value
+                                          for p in LEARN_PARAMETERS if p.name.startswith("learn_")})
             with self._lock:  # a consistent copy: the worker advances the line when it publishes
                 line = replace(check_learning(self._line, self._why_not), learning=learning)
             if not self._measurements.topic:

@@ -3,8 +3,9 @@
 matplotlib costs ``flexarm plan`` about 0.4 s to import and 0.4 s to draw its four figures, a
 third of the command on this two-core machine (docs/BENCHMARKS.md, start-up). A process forked
 when the command starts imports it on the core the single-threaded search leaves free, then forks
-a sibling that has it imported already; when the result is there the two draw half of the figures
-each. Where ``fork`` is unavailable, or a process died or failed, its figures are drawn in this
+a sibling that has it imported already; each makes the blank figures of its half (axes, grids,
+ticks: a fifth of a figure's time) while it waits, and when the result is there draws into them.
+Where ``fork`` is unavailable, or a process died or failed, its figures are drawn in this
 process instead, after one line on stderr saying why: a figure is never lost.
 
 The processes ignore SIGINT (a Ctrl-C is the command's to handle; it then closes their pipes),
@@ -43,17 +44,26 @@ def _fork(child: Callable[[], None]) -> int:
     return pid
 
 
-def _serve_one(conn: Connection, plot_plan: Any, failure: str) -> None:
-    """Draw one job that comes over ``conn`` and answer (``failure``: why there is no plot_plan)."""
+def _serve_one(conn: Connection, plots: Any, failure: str, part: tuple[int, int]) -> None:
+    """Make the blank figures of ``part`` (the one this process is given), then draw the one job
+    that comes over ``conn`` into them and answer (``plots``: :mod:`flexarm_ros.plots`, None if
+    it failed to import, ``failure`` saying why)."""
+    blanks = None
+    if plots is not None:
+        try:
+            blanks = plots.blank_plan_figures(part)
+        except Exception:  # the job makes its figures itself (and says so if that fails too)
+            blanks = None
     try:
         result, out_dir, part = conn.recv()
     except (EOFError, OSError):
         return  # the command ended without figures
     try:
-        if plot_plan is None:
+        if plots is None:
             conn.send(("error", failure))
         else:
-            conn.send(("ok", [str(p) for p in plot_plan(result, out_dir, part=part)]))
+            files = plots.plot_plan(result, out_dir, part=part, blanks=blanks)
+            conn.send(("ok", [str(p) for p in files]))
     except Exception as exc:
         try:
             conn.send(("error", f"{type(exc).__name__}: {exc}"))
@@ -64,22 +74,25 @@ def _serve_one(conn: Connection, plot_plan: Any, failure: str) -> None:
 def _figure_worker(conns: list[Connection]) -> None:
     """The first forked process: import matplotlib and draw a first figure (fonts, text
     layout: the first figure of a process costs ~0.1 s more), fork one sibling per further pipe
-    (they inherit all that), serve the first pipe, wait for the siblings."""
+    (they inherit all that), serve the first pipe, wait for the siblings. Pipe k is given part
+    (k, len(conns)) of the figures (:func:`draw_plan_figures`): each process makes its blank
+    figures ahead."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)
+    count = len(conns)
     try:
-        from flexarm_ros.plots import plot_plan, warm_up
+        from flexarm_ros import plots
 
-        warm_up()
+        plots.warm_up()
         failure = ""
     except Exception as exc:  # reported when the job comes: the command draws it itself
-        plot_plan, failure = None, f"{type(exc).__name__}: {exc}"
+        plots, failure = None, f"{type(exc).__name__}: {exc}"
     siblings = []
     for k, conn in enumerate(conns[1:], start=1):
 
         def sibling(k: int = k, conn: Connection = conn) -> None:
             for other in conns[:k] + conns[k + 1:]:
                 other.close()
-            _serve_one(conn, plot_plan, failure)
+            _serve_one(conn, plots, failure, (k, count))
 
         try:
             siblings.append(_fork(sibling))
@@ -87,7 +100,7 @@ def _figure_worker(conns: list[Connection]) -> None:
             continue  # that pipe gets EOF below: the command draws its part itself
     for conn in conns[1:]:
         conn.close()
-    _serve_one(conns[0], plot_plan, failure)
+    _serve_one(conns[0], plots, failure, (0, count))
     for pid in siblings:
         os.waitpid(pid, 0)
 

@@ -8,12 +8,14 @@ and a figure without a manager needs no closing.
 from __future__ import annotations
 
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
-__all__ = ["figure", "plot_plan", "plot_simulation", "plot_task", "warm_up"]
+__all__ = ["blank_plan_figures", "figure", "plot_plan", "plot_simulation", "plot_task",
+           "warm_up"]
 
 
 def figure(figsize: tuple[float, float]) -> Figure:
@@ -55,8 +57,7 @@ def warm_up() -> None:
     while it waits for its job (:mod:`flexarm_ros.figure_process`)."""
     import io
 
-    fig = figure((2, 1.5))
-    ax = fig.subplots()
+    fig, (ax,) = _blank((2, 1.5), 1)
     ax.plot([0.0, 1.0], [0.0, 1.0], "k--", label="rigid arm 0.5")
     ax.plot([0.0, 1.0], [1.0, 0.0], "o", label="Delta alpha (theta2) [deg]")
     ax.set(xlabel="t [s]", ylabel="d theta2/dt [rad/s]", title="fig. 9: velocity")
@@ -64,34 +65,48 @@ def warm_up() -> None:
     _save(fig, io.BytesIO())
 
 
-def _save(fig: Figure, path: Path) -> Path:
-    for a in fig.axes:
-        a.grid(alpha=0.3)
+TICKS_AHEAD = 10
+"""Major ticks made ahead on each axis of a blank figure (the plan's figures use 7-9): matplotlib
+makes a tick, its two lines and two labels, when a draw first needs it, a fifth of a figure's
+time; a tick more than the axis needs is never drawn."""
+
+
+def _blank(figsize: tuple[float, float], axes: int) -> tuple[Figure, list[Any]]:
+    """An empty figure of ``figsize`` inches with ``axes`` axes side by side, gridded, with the
+    fixed margins of :func:`_save` and :data:`TICKS_AHEAD` ticks on every axis: what a figure
+    of a plan is before its data (made ahead by a figure process while the plan runs)."""
+    fig = figure(figsize)
+    ax = fig.subplots(1, axes, squeeze=False)[0]
     # fixed margins: tight_layout would lay the text out once more (a third of the time)
     fig.subplots_adjust(left=0.1, right=0.98, bottom=0.12, top=0.92, wspace=0.25)
-    fig.savefig(path, dpi=110)
+    for a in ax:
+        a.grid(alpha=0.3)
+        a.xaxis.get_major_ticks(TICKS_AHEAD)
+        a.yaxis.get_major_ticks(TICKS_AHEAD)
+    return fig, list(ax)
+
+
+def _save(fig: Figure, path: Path | Any) -> Path:
+    # PNG's zlib at level 1: the same pixels, files ~8 % larger, a tenth of a figure's time less
+    fig.savefig(path, dpi=110, pil_kwargs={"compress_level": 1})
     return path
 
 
-def _fig8(result, path: Path) -> Path:
+def _fig8(result, fig: Figure, ax: list[Any]) -> None:
     """Fig. 8: P projected on X0-Y0 before and after the optimisation, with the rigid path."""
     nom, com = result.nominal, result.executed
-    fig = figure((11, 4.8))
-    ax = fig.subplots(1, 2)
     for a, sim, title in ((ax[0], nom, "before optimisation"), (ax[1], com, "after optimisation")):
         a.plot(nom.P_rigid[:, 0], nom.P_rigid[:, 1], "k--", label="rigid arm (desired path)")
         a.plot(sim.P[:, 0], sim.P[:, 1], "C0" if sim is nom else "C2", label="flexible arm")
         a.set(xlabel="X0 [m]", ylabel="Y0 [m]", title=f"fig. 8: P projected on X0-Y0, {title}")
         a.axis("equal")
         a.legend(loc="lower left")
-    return _save(fig, path)
 
 
-def _fig9(result, path: Path) -> Path:
+def _fig9(result, fig: Figure, axes: list[Any]) -> None:
     """Fig. 9: the velocity of the second drive (the paper's theta2), nominal and compensated."""
     nom, com, opt = result.nominal, result.executed, result.compensated
-    fig = figure((7, 4))
-    ax = fig.subplots()
+    (ax,) = axes
     j = min(1, nom.theta_d.shape[1] - 1)
     name = result.trajectory.joint_names[j]
     ax.plot(nom.t, nom.theta_d[:, j], "k--", label="nominal")
@@ -100,14 +115,12 @@ def _fig9(result, path: Path) -> Path:
         ax.plot(opt.t, opt.theta_d[:, j], "C1--", lw=0.8, label="optimised (before blending)")
     ax.set(xlabel="t [s]", ylabel=f"d {name}/dt [rad/s]", title=f"fig. 9: velocity of {name}")
     ax.legend()
-    return _save(fig, path)
 
 
-def _fig10(result, path: Path) -> Path:
+def _fig10(result, fig: Figure, axes: list[Any]) -> None:
     """Fig. 10: the corrections Delta alpha (eq. 9) with their decisive values."""
     opt = result.compensated
-    fig = figure((7, 4))
-    ax = fig.subplots()
+    (ax,) = axes
     tr, nt = result.trajectory, result.nominal_trajectory
     for k, d in enumerate(tr.joint_names):
         delta = tr.positions[:, k] - nt.positions[:, k]
@@ -120,14 +133,12 @@ def _fig10(result, path: Path) -> Path:
         ax.plot(result.knot_times, np.degrees(v), "o", color="0.3")
     ax.set(xlabel="t [s]", ylabel="correction [deg]", title="fig. 10: corrections (eq. 9), knots o")
     ax.legend()
-    return _save(fig, path)
 
 
-def _fig11(result, path: Path) -> Path:
+def _fig11(result, fig: Figure, axes: list[Any]) -> None:
     """Fig. 11: the deflection of the end of the first flexible link, before and after."""
     nom, com = result.nominal, result.executed
-    fig = figure((7, 4))
-    ax = fig.subplots()
+    (ax,) = axes
     for sim, style, lab in ((nom, "--", "before"), (com, "-", "after")):
         ax.plot(sim.t, 1e3 * sim.tip_deflection[:, 2], "C3" + style, label=f"z (normal), {lab}")
         ax.plot(sim.t, 1e3 * sim.tip_deflection[:, 1], "C0" + style, label=f"y (lateral), {lab}")
@@ -135,26 +146,48 @@ def _fig11(result, path: Path) -> Path:
     ax.set(xlabel="t [s]", ylabel="deflection [mm]",
            title="fig. 11: deflection of the end of the flexible link")
     ax.legend(fontsize=8)
-    return _save(fig, path)
 
 
-PLAN_FIGURES = {"fig8_trajectory_P.png": _fig8, "fig9_velocity_theta2.png": _fig9,
-                "fig10_corrections.png": _fig10, "fig11_deflection.png": _fig11}
-"""The files of :func:`plot_plan`, in order, each with the function that draws it."""
+PLAN_FIGURES = {"fig8_trajectory_P.png": ((11, 4.8), 2, _fig8),
+                "fig9_velocity_theta2.png": ((7, 4), 1, _fig9),
+                "fig10_corrections.png": ((7, 4), 1, _fig10),
+                "fig11_deflection.png": ((7, 4), 1, _fig11)}
+"""The files of :func:`plot_plan`, in order, each with its size (inches), its number of axes and
+the function that draws a plan into that blank figure."""
 
 
-def plot_plan(result, out_dir: str | Path, part: tuple[int, int] = (0, 1)) -> list[Path]:
+def _part(part: tuple[int, int]) -> list[str]:
+    i, count = part
+    return list(PLAN_FIGURES)[i::count]
+
+
+def blank_plan_figures(part: tuple[int, int] = (0, 1)) -> dict[str, tuple[Figure, list[Any]]]:
+    """The blank figures of :func:`plot_plan`'s ``part``, by file name: a figure process makes
+    them while the plan runs, and draws the plan into them when it comes."""
+    return {name: _blank(*PLAN_FIGURES[name][:2]) for name in _part(part)}
+
+
+def plot_plan(result, out_dir: str | Path, part: tuple[int, int] = (0, 1),
+              blanks: dict[str, tuple[Figure, list[Any]]] | None = None) -> list[Path]:
     """The paper's figures 8-11 for a plan: P on X0-Y0 before/after (fig. 8), velocity of the
     second drive (the paper's theta2; fig. 9, file name kept), the corrections Delta alpha
     (fig. 10), deflection of the end of the first flexible link (link 3; fig. 11): the published
     trajectories as executed (step-converged); where the published one is blended
     to rest (the paper's natural spline) the optimised spline is drawn dashed in figs. 9-10.
     ``part`` = (i, count): only the figures i, i + count, ... of :data:`PLAN_FIGURES` (one of
-    ``count`` processes drawing them, :mod:`flexarm_ros.figure_process`)."""
+    ``count`` processes drawing them, :mod:`flexarm_ros.figure_process`). ``blanks``: those
+    figures made ahead (:func:`blank_plan_figures`; each is drawn once, then dropped), else
+    made here."""
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
-    i, count = part
-    return [draw(result, out / name) for name, draw in list(PLAN_FIGURES.items())[i::count]]
+    blanks = {} if blanks is None else blanks
+    files = []
+    for name in _part(part):
+        size, axes, draw = PLAN_FIGURES[name]
+        fig, ax = blanks.pop(name, None) or _blank(size, axes)
+        draw(result, fig, ax)
+        files.append(_save(fig, out / name))
+    return files
 
 
 def plot_task(path_plan, out_dir: str | Path, title: str = "") -> Path:

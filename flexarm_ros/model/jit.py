@@ -1,6 +1,8 @@
 """numba for the compiled kernels: ``njit`` (the same code as plain Python where numba is missing
 or disabled), the options every kernel is compiled with (:data:`JIT`: cached on disk, strict IEEE
-arithmetic, GIL released) and numba's BLAS probe kept from importing scipy.linalg at start-up.
+arithmetic, GIL released), and numba's start-up cut to what cached kernels need: no coverage.py,
+no refresh of numba's registries before a cached kernel is loaded, and numba's BLAS probe
+kept from importing scipy.linalg where a kernel is compiled.
 
 The kernels themselves: :mod:`~flexarm_ros.model.kernels` (the chain's kinematics and dynamics),
 :mod:`~flexarm_ros.model.linalg`, :mod:`~flexarm_ros.model.newmark` (the integrator),
@@ -14,8 +16,31 @@ import sys
 from collections.abc import Iterable
 from typing import Any, Final
 
+
+def _import_numba_without_coverage() -> Any:
+    """``numba.njit``, imported without coverage.py where no coverage runs (about 0.05 s of
+    ``flexarm plan``'s start-up; docs/BENCHMARKS.md, start-up).
+
+    numba's compiler imports coverage.py if it is installed (a development venv has it, for
+    pytest-cov), to report the lines it compiles to a coverage run, and only does so with
+    ``NUMBA_JIT_COVERAGE=1`` while a run is active. A process that has not imported coverage
+    has no active run: there, numba is imported as without coverage installed. Under coverage
+    (already imported) or with ``NUMBA_JIT_COVERAGE`` set, nothing is changed."""
+    import os
+
+    block = "coverage" not in sys.modules and not os.environ.get("NUMBA_JIT_COVERAGE")
+    if block:
+        sys.modules["coverage"] = None  # type: ignore[assignment]  # import coverage: ImportError
+    try:
+        from numba import njit as numba_njit
+    finally:
+        if block and sys.modules.get("coverage", 0) is None:
+            del sys.modules["coverage"]  # a later ``import coverage`` works as usual
+    return numba_njit
+
+
 try:  # numba is optional: same code, interpreted, if it is missing or disabled
-    from numba import njit
+    njit = _import_numba_without_coverage()
 except ImportError:  # pragma: no cover - exercised only without numba
 
     def njit(*args, **kwargs):  # type: ignore[no-redef]
@@ -25,10 +50,12 @@ except ImportError:  # pragma: no cover - exercised only without numba
 
 
 def _defer_numba_blas_import() -> bool:
-    """Keep numba's start-up from importing scipy.linalg (about 0.2 s, a tenth of a
-    ``flexarm plan``; docs/BENCHMARKS.md, start-up).
+    """Keep numba's contexts' first refresh from importing scipy.linalg (about 0.2 s; it
+    once cost every ``flexarm plan`` that, docs/BENCHMARKS.md, start-up; now that cached kernels
+    load without a refresh, :func:`_load_cached_kernels_without_registries`, only a process
+    that compiles a kernel refreshes).
 
-    When numba's first kernel runs, ``numba.np.arraymath`` probes once whether a BLAS exists
+    At the first refresh, ``numba.np.arraymath`` probes once whether a BLAS exists
     for ``np.dot`` and the like, by importing ``scipy.linalg.cython_blas`` (hence all of
     scipy.linalg). Here that probe runs with an ``ensure_blas`` that finds scipy without
     importing scipy.linalg and keeps numba's own guard against a BLAS of the wrong integer
@@ -62,8 +89,48 @@ def _defer_numba_blas_import() -> bool:
     return True
 
 
+def _load_cached_kernels_without_registries() -> bool:
+    """Load a kernel from numba's disk cache without refreshing numba's contexts first (0.15 s
+    of ``flexarm plan``'s start-up, the most of numba's own; docs/BENCHMARKS.md, start-up).
+
+    Before numba loads a cached kernel it refreshes its typing and target contexts: it imports
+    some forty modules of implementations (``numba.np.*``, ``numba.cpython.*``, the typed
+    containers ...) and installs their registries, which only the compiler reads. A cached
+    kernel is machine code: what it needs at run time is numba's runtime (NRT), for the arrays
+    it allocates, which the refresh initialises first. Here ``Cache.load_overload`` does just
+    that, then numba's own loading. A kernel that is not cached is compiled as always: numba's
+    compiler refreshes the contexts itself before typing (``CompilerBase.__init__``), and the
+    first refresh of a process runs :func:`_defer_numba_blas_import` before it. Returns whether
+    numba was changed: on a numba without these internals nothing is."""
+    try:
+        from numba.core import caching, cpu
+        from numba.core.runtime import rtsys
+    except ImportError:  # pragma: no cover - without numba, or another numba
+        return False
+    cache, context = caching.Cache, cpu.CPUContext
+    if not all(hasattr(cache, a) for a in ("load_overload", "_load_overload",
+                                           "_guard_against_spurious_io_errors")) \
+            or not hasattr(context, "load_additional_registries") \
+            or not hasattr(rtsys, "initialize"):
+        return False
+    registries = context.load_additional_registries
+
+    def load_overload(self: Any, sig: Any, target_context: Any) -> Any:
+        rtsys.initialize(target_context)  # what the refresh did first; idempotent
+        with self._guard_against_spurious_io_errors():
+            return self._load_overload(sig, target_context)
+
+    def load_additional_registries(self: Any) -> None:
+        _defer_numba_blas_import()  # once: a no-op after numba.np.arraymath is imported
+        registries(self)
+
+    cache.load_overload = load_overload
+    context.load_additional_registries = load_additional_registries
+    return True
+
+
 if njit.__module__.startswith("numba"):
-    _defer_numba_blas_import()
+    _load_cached_kernels_without_registries()
 
 
 JIT = {"cache": True, "fastmath": False, "nogil": True}

@@ -1,14 +1,17 @@
-"""Whole-process timings of the ``flexarm`` command (issue 12's start-up target).
+"""Whole-process timings of the ``flexarm`` command (issue 12's and 23's start-up targets).
 
-Run: ``python benchmarks/bench_startup.py [--runs 5] [--tree DIR]``. Times, as a user waits for them, the
-processes ``flexarm plan --preset paper`` (the paper's problem with its four figures, the
-input-shaping baselines, result.json and the CSVs) and ``flexarm simulate`` (the paper's motion,
-CSV out), each once first to fill the numba cache, then ``--runs`` times: wall time from start
-to exit, and the CPU time (user + system) of the process and its children (the figure
-processes). Prints min / median / max. The command is the installed ``flexarm`` next to this
-interpreter if there is one, else ``python -m flexarm_ros.cli`` from this source tree; with
-``--tree DIR``, ``python -m flexarm_ros.cli`` from that source tree (another commit, for a
-before/after; give each tree its own ``NUMBA_CACHE_DIR``).
+Run: ``python benchmarks/bench_startup.py [--runs 5] [--tree DIR] [--vs DIR]``. Times, as a user
+waits for them, the processes ``flexarm plan --preset paper`` and ``--preset full`` (the paper's
+problem and the default one, each with its four figures, the input-shaping baselines,
+result.json and the CSVs) and ``flexarm simulate`` (the paper's motion, CSV out), each once
+first to fill the numba cache, then ``--runs`` times: wall time from start to exit, and the CPU
+time (user + system) of the process and its children (the figure processes). Prints min /
+median / max. The command is the installed ``flexarm`` next to this interpreter if there is
+one, else ``python -m flexarm_ros.cli`` from this source tree; with ``--tree DIR``,
+``python -m flexarm_ros.cli`` from that source tree (another commit, for a before/after; give
+each tree its own ``NUMBA_CACHE_DIR``); with ``--vs DIR``, that tree's runs alternate with the
+command's (its cache: ``FLEXARM_VS_NUMBA_CACHE_DIR``), so that a before/after on a shared
+machine sees the same load.
 """
 
 from __future__ import annotations
@@ -49,30 +52,56 @@ def timed(argv: list[str], env: dict[str, str] | None, cwd: str) -> tuple[float,
     return wall, cpu
 
 
+def cases(base: list[str], work: str) -> dict[str, list[str]]:
+    """The processes timed, by name, as ``base`` (the command) runs them."""
+    out = {f"flexarm plan --preset {preset} --out DIR":
+           base + ["plan", "--preset", preset, "--out", str(Path(work) / "plan")]
+           for preset in ("paper", "full")}
+    out["flexarm simulate --out run.csv"] = base + ["simulate", "--out",
+                                                    str(Path(work) / "run.csv")]
+    return out
+
+
+def row(name: str, runs: list[tuple[float, float]]) -> str:
+    walls = [w for w, _ in runs]
+    return (f"| `{name}` | {min(walls):.2f} / {statistics.median(walls):.2f} / {max(walls):.2f} s"
+            f" | {min(c for _, c in runs):.2f} / {statistics.median(c for _, c in runs):.2f} s |")
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--runs", type=int, default=5)
     ap.add_argument("--tree", type=Path, help="time python -m flexarm_ros.cli of this source tree")
+    ap.add_argument("--vs", type=Path, help="another source tree, timed in turn with the command "
+                    "(A B A B ...: both see the same load); give it its own NUMBA_CACHE_DIR "
+                    "through FLEXARM_VS_NUMBA_CACHE_DIR")
     args = ap.parse_args()
-    base, env = command(args.tree)
     work = tempfile.mkdtemp(prefix="bench_startup_")
-    cases = {
-        "flexarm plan --preset paper --out DIR": base + ["plan", "--preset", "paper", "--out",
-                                                          str(Path(work) / "plan")],
-        "flexarm simulate --out run.csv": base + ["simulate", "--out", str(Path(work) / "run.csv")],
-    }
+    base, env = command(args.tree)
+    commands = {"": (base, env)}
+    if args.vs:
+        vs_base, vs_env = command(args.vs)
+        vs_env = dict(vs_env or os.environ)
+        if os.environ.get("FLEXARM_VS_NUMBA_CACHE_DIR"):
+            vs_env["NUMBA_CACHE_DIR"] = os.environ["FLEXARM_VS_NUMBA_CACHE_DIR"]
+        commands[f" (vs: {args.vs})"] = (vs_base, vs_env)
     tree = f" (PYTHONPATH={args.tree})" if args.tree else ""
     print(f"command: {' '.join(base)}{tree}; load average {os.getloadavg()[0]:.2f}; "
-          f"{args.runs} runs after one warm-up each")
-    print("| process | wall min / median / max | CPU (incl. children) median |")
+          f"{args.runs} runs after one warm-up each" + (", in turn with --vs" if args.vs else ""))
+    print("| process | wall min / median / max | CPU (incl. children) min / median |")
     print("|---|---|---|")
     try:
-        for name, argv in cases.items():
-            timed(argv, env, work)  # warm-up: compiles or loads the numba cache
-            runs = [timed(argv, env, work) for _ in range(args.runs)]
-            walls = [w for w, _ in runs]
-            print(f"| `{name}` | {min(walls):.2f} / {statistics.median(walls):.2f} / "
-                  f"{max(walls):.2f} s | {statistics.median(c for _, c in runs):.2f} s |")
+        for name in cases(base, work):
+            argvs = {k: cases(b, work)[name] for k, (b, _) in commands.items()}
+            runs: dict[str, list[tuple[float, float]]] = {k: [] for k in commands}
+            for k, argv in argvs.items():
+                timed(argv, commands[k][1], work)  # warm-up: compiles or loads the numba cache
+            for _ in range(args.runs):
+                for k, argv in argvs.items():
+                    runs[k].append(timed(argv, commands[k][1], work))
+            for k in commands:
+                print(row(name + k, runs[k]))
+        print(f"load average at the end {os.getloadavg()[0]:.2f}")
     finally:
         shutil.rmtree(work, ignore_errors=True)
 

@@ -3,7 +3,9 @@
 The figures drawn in forked processes are the figures drawn in-process, pixel for pixel, and a
 figure process that dies loses no figure; numba's start-up without scipy.linalg still binds the
 BLAS of the sensitivities' kernels (their Jacobian against finite differences, from a fresh
-interpreter); the command's fast exit still delivers all of its output. Each runs in a fresh
+interpreter); a kernel loaded from the cache without numba's registries, and one compiled,
+compute what their Python code does; numba's scan for extensions is skipped only where
+importlib.metadata finds none; the command's fast exit still delivers all of its output. Each runs in a fresh
 interpreter: pytest's own process has threads, and a process with threads forks no figure
 processes (by design).
 """
@@ -224,3 +226,70 @@ def test_kernel_caches_compiled_from_other_sources_are_emptied(tmp_path):
     assert drop_stale_caches(kernels, "sources B") == 2 and len(flushed) == 4  # an edit
     found = {d.py_func.__name__ for d in kernel_dispatchers()}  # the model's, looked after
     assert {"integrate", "rnea", "rnea_buffered"} <= found, found
+
+
+CACHED_KERNEL = textwrap.dedent("""
+    import numpy as np
+
+    from flexarm_ros.model.jit import JIT, njit
+
+
+    @njit(**JIT)
+    def running_sum_of_squares(x):
+        out = np.empty(x.size)  # an array: numba's runtime (NRT) allocates it
+        s = 0.0
+        for i in range(x.size):
+            s += x[i] * x[i]
+            out[i] = s
+        return out
+""")
+
+
+def test_a_cached_kernel_loads_without_numba_registries_and_a_new_one_compiles(tmp_path):
+    """A kernel that allocates an array, compiled in a fresh interpreter (numba refreshes its
+    registries to compile it), then loaded from the disk cache in another (which must not
+    refresh them: no numba.np.arraymath), returns in both exactly what its plain-Python code
+    returns."""
+    (tmp_path / "kernel_module.py").write_text(CACHED_KERNEL)
+    code = textwrap.dedent("""
+        import json, sys
+        import numpy as np
+        sys.path.insert(0, ".")
+        import kernel_module as k
+
+        x = np.linspace(-1.0, 2.0, 11)
+        print(json.dumps({"jit": k.running_sum_of_squares(x).tolist(),
+                          "python": k.running_sum_of_squares.py_func(x).tolist(),
+                          "hits": sum(k.running_sum_of_squares.stats.cache_hits.values()),
+                          "registries": "numba.np.arraymath" in sys.modules}))
+    """)
+    env = {**os.environ, "NUMBA_CACHE_DIR": str(tmp_path / "cache")}
+    runs = []
+    for _ in range(2):
+        run = subprocess.run([sys.executable, "-c", code], cwd=tmp_path, env=env,
+                             capture_output=True, text=True, timeout=600)
+        assert run.returncode == 0, run.stderr[-2000:]
+        runs.append(json.loads(run.stdout.strip().splitlines()[-1]))
+    compiled, cached = runs
+    assert compiled["hits"] == 0 and compiled["registries"]
+    assert cached["hits"] == 1 and not cached["registries"]
+    assert compiled["jit"] == compiled["python"] and cached["jit"] == cached["python"]
+
+
+def test_the_extension_check_agrees_with_importlib_metadata(tmp_path, monkeypatch):
+    """numba's scan for extensions is skipped only where importlib.metadata finds none: the
+    file check says what ``entry_points(group="numba_extensions")`` says, on this venv and
+    with a distribution declaring one put on the path."""
+    from importlib.metadata import entry_points
+
+    from flexarm_ros.model.jit import _mentions_numba_extensions
+
+    assert _mentions_numba_extensions() in (bool(entry_points(group="numba_extensions")), None)
+    info = tmp_path / "fake_numba_extension-1.0.dist-info"
+    info.mkdir()
+    (info / "METADATA").write_text("Metadata-Version: 2.1\nName: fake-numba-extension\n"
+                                   "Version: 1.0\n")
+    (info / "entry_points.txt").write_text("[numba_extensions]\ninit = fake_ext:init\n")
+    monkeypatch.syspath_prepend(str(tmp_path))
+    assert len(entry_points(group="numba_extensions")) >= 1
+    assert _mentions_numba_extensions() is True

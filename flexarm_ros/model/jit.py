@@ -1,8 +1,9 @@
 """numba for the compiled kernels: ``njit`` (the same code as plain Python where numba is missing
 or disabled), the options every kernel is compiled with (:data:`JIT`: cached on disk, strict IEEE
 arithmetic, GIL released), and numba's start-up cut to what cached kernels need: no coverage.py,
-no refresh of numba's registries before a cached kernel is loaded, and numba's BLAS probe
-kept from importing scipy.linalg where a kernel is compiled.
+no refresh of numba's registries before a cached kernel is loaded, no scan for extensions
+where none is installed, and numba's BLAS probe kept from importing scipy.linalg where a kernel
+is compiled.
 
 The kernels themselves: :mod:`~flexarm_ros.model.kernels` (the chain's kinematics and dynamics),
 :mod:`~flexarm_ros.model.linalg`, :mod:`~flexarm_ros.model.newmark` (the integrator),
@@ -129,8 +130,63 @@ def _load_cached_kernels_without_registries() -> bool:
     return True
 
 
+def _mentions_numba_extensions() -> bool | None:
+    """Whether an installed distribution on ``sys.path`` declares an entry point of numba's
+    group ``numba_extensions`` (its ``entry_points.txt`` names the group), read as plain files;
+    None if it cannot tell (a zip on the path, or a distribution finder besides Python's)."""
+    import importlib.machinery
+    import os
+
+    finders = [f for f in sys.meta_path if hasattr(f, "find_distributions")]
+    if any(f is not importlib.machinery.PathFinder for f in finders):
+        return None
+    for entry in sys.path:
+        entry = entry or "."
+        if not os.path.isdir(entry):
+            if os.path.exists(entry):
+                return None  # a zip or an egg file: importlib.metadata would look inside
+            continue
+        try:
+            with os.scandir(entry) as listing:
+                found = [d.path for d in listing if d.name.endswith((".dist-info", ".egg-info"))]
+        except OSError:
+            return None
+        for info in found:
+            try:
+                with open(os.path.join(info, "entry_points.txt"), "rb") as f:
+                    if b"numba_extensions" in f.read():
+                        return True
+            except OSError:
+                continue  # no entry points (the common case)
+    return False
+
+
+def _skip_the_extension_scan_where_there_are_none() -> bool:
+    """Spare numba its scan of every installed distribution's metadata for extensions where
+    there are none (0.02-0.04 s of the first kernel's call with ~190 distributions installed;
+    docs/BENCHMARKS.md, start-up).
+
+    At its first dispatch numba runs every ``numba_extensions`` entry point named ``init``,
+    found through ``importlib.metadata.entry_points()``, which parses the metadata of every
+    distribution. Reading the ``entry_points.txt`` files for the group's name takes a tenth
+    of that; where none names it, numba's scan would find nothing, and numba is told its
+    extensions are initialised. Where one does, or this cannot tell, numba scans as always.
+    Returns whether the scan was skipped."""
+    try:
+        from numba.core import entrypoints
+    except ImportError:  # pragma: no cover - without numba
+        return False
+    if getattr(entrypoints, "_already_initialized", None) is not False:
+        return False  # another numba, or initialised already
+    if _mentions_numba_extensions() is not False:
+        return False
+    entrypoints._already_initialized = True
+    return True
+
+
 if njit.__module__.startswith("numba"):
     _load_cached_kernels_without_registries()
+    _skip_the_extension_scan_where_there_are_none()
 
 
 JIT = {"cache": True, "fastmath": False, "nogil": True}

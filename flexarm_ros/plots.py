@@ -72,9 +72,9 @@ time; a tick more than the axis needs is never drawn."""
 
 
 def _blank(figsize: tuple[float, float], axes: int) -> tuple[Figure, list[Any]]:
-    """An empty figure of ``figsize`` inches with ``axes`` axes side by side, gridded, with the
-    fixed margins of :func:`_save` and :data:`TICKS_AHEAD` ticks on every axis: what a figure
-    of a plan is before its data (made ahead by a figure process while the plan runs)."""
+    """An empty figure of ``figsize`` inches with ``axes`` axes side by side, gridded, with fixed
+    margins and :data:`TICKS_AHEAD` ticks on every axis: what a figure of a plan is before its
+    data (made ahead by a figure process while the plan runs; :func:`_save` writes it)."""
     fig = figure(figsize)
     ax = fig.subplots(1, axes, squeeze=False)[0]
     # fixed margins: tight_layout would lay the text out once more (a third of the time)

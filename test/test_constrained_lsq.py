@@ -142,3 +142,44 @@ def test_within_bounds_scales_each_correction_to_the_largest_the_limits_check_ac
         more[i * n3:(i + 1) * n3] *= 1.001
         with pytest.raises(TrajectoryError):
             check_limits(problem.trajectory(more), limits)
+
+
+def test_a_correction_on_its_bound_at_the_samples_is_published_not_scaled():
+    """The search keeps the limits at the published samples; between two samples on a bound the
+    controller's quintic may pass it by nanometres. two_flexible_links' lift starts on its lower
+    bound (0 m): a lowered lift, projected onto the limits at the samples, dips ~7 nm below 0
+    between two of them, which the limits check (the truth here) refuses. What is published
+    must pass the check, and the correction must survive as it is (changed by far less than a
+    micrometre, no factor), not scaled back for those nanometres."""
+    from dataclasses import replace
+
+    from flexarm_ros.description.motion import load_motion
+    from flexarm_ros.description.paths import default_config_dir
+    from flexarm_ros.description.spec import load_manipulator
+    from flexarm_ros.execution.validation import check_limits, plan_limits
+    from flexarm_ros.model import build_model
+    from flexarm_ros.planner.bounds import limit_constraints, within_bounds
+    from flexarm_ros.planner.constrained_lsq import project
+    from flexarm_ros.planner.problem import Problem
+    from flexarm_ros.planner.settings import PRESETS, corrected_drives
+    from flexarm_ros.trajectory import TrajectoryError
+
+    robot = default_config_dir() / "robots" / "two_flexible_links"
+    model = build_model(load_manipulator(robot / "flexible.yaml").with_flexible(n=1))
+    motion = load_motion(robot / "motion.yaml", model.drive_names, model.prismatic_drives)
+    settings = replace(PRESETS["full"], knots=4, step=0.02, sample_rate=100.0)
+    settings = replace(settings, drives=corrected_drives(model, settings))
+    problem = Problem(model, motion, settings)
+    limits = plan_limits(model.limits, settings.limits)
+    lift = problem.columns.index(model.drive_names.index("lift"))
+    x = np.zeros(problem.size)
+    x[lift * settings.knots:(lift + 1) * settings.knots] = -0.01  # m: the lift lowered
+    G, g = limit_constraints(problem)
+    x = project(x, G, g, np.ones(x.size))  # on its lower bound at the samples, as searched
+    assert (G @ x - g).max() < 1e-12
+    with pytest.raises(TrajectoryError, match="lift"):
+        check_limits(problem.trajectory(x), limits)  # between two samples below 0 m
+    values, scales = within_bounds(problem, x)
+    check_limits(problem.trajectory(values), limits)
+    assert scales == {}
+    assert np.abs(values - x).max() < 1e-7  # m: nanometres, not the whole correction

@@ -13,18 +13,33 @@ that keeps it inside. The published positions, rates and accelerations of a driv
 alpha^(i,0) + s Delta alpha^(i) (eq. 9: linear in the decisive values, and so is the quintic a
 controller interpolates between the samples), so every sample bounds s by one division and
 the nominal (s = 0) is inside whenever the nominal motion is.
+
+A correction the search left on a bound at the samples (the constraints hold there exactly)
+may pass it between them by a few nm (the quintic between two samples on the bound); where the
+nominal itself runs close to that bound, the factor that removes those nm is small (0.09 in one
+plan of ``two_flexible_links``, whose lift starts on its lower bound): the whole correction
+would be lost for nothing physical. An excursion of at most :data:`ROUNDING_REACH` is therefore
+removed by the least change of the drive's decisive values instead (the projection onto the
+limits at the checked points, :func:`nudged`), and only a larger one by the factor.
 """
 
 from __future__ import annotations
 
 import numpy as np
 
+from flexarm_ros.errors import ConfigError
 from flexarm_ros.execution.validation import LIMIT_TOLERANCE
+from flexarm_ros.planner.constrained_lsq import lsi
 from flexarm_ros.planner.problem import Problem
 from flexarm_ros.trajectory import JointTrajectory, sample, sample_times
 
 SAFETY = 1.0 - 1e-6
 """The factor found is shrunk by this much (rounding must not put a sample back outside)."""
+
+ROUNDING_REACH = 1e-6
+"""rad, m, rad/s, m/s, rad/s^2, m/s^2: an excursion beyond a limit up to this far is removed by
+:func:`nudged` (a change of the decisive values of that order, far below anything a drive
+resolves), a larger one by scaling the correction back."""
 
 
 def correction_scale(nominal: np.ndarray, correction: np.ndarray, lower: float,
@@ -78,18 +93,71 @@ def _drives(traj: JointTrajectory, cols: list[int]) -> JointTrajectory:
                            tuple(traj.joint_names[c] for c in cols))
 
 
+def _checked_times(traj: JointTrajectory, per_segment: int) -> np.ndarray:
+    """The samples of ``traj`` and ``per_segment`` - 1 points between each two, as the limits
+    check samples the controller's quintics."""
+    s = np.arange(per_segment) / per_segment
+    tt = traj.t
+    return np.r_[(tt[:-1, None] + s[None, :] * np.diff(tt)[:, None]).ravel(), tt[-1]]
+
+
+def _excess(values: tuple[np.ndarray, ...], bounds: tuple, col: int, i: int) -> np.ndarray:
+    """How far the checked points of drive ``i`` (column ``col`` of the limits) pass each finite
+    bound, one row of points per bound (derivative and side), <= 0 inside."""
+    rows = [np.zeros(0)]
+    for v, (lo, hi) in zip(values, bounds):
+        rows += [v[:, i] - hi[col]] if np.isfinite(hi[col]) else []
+        rows += [lo[col] - v[:, i]] if np.isfinite(lo[col]) else []
+    return np.concatenate(rows)
+
+
+def nudged(problem: Problem, x: np.ndarray, i: int, t: np.ndarray, bounds: tuple,
+           ) -> np.ndarray | None:
+    """The decisive values of corrected drive ``i`` changed as little as possible (least
+    Euclidean change, :func:`~flexarm_ros.planner.constrained_lsq.lsi`) so that its published
+    positions, rates and accelerations at the checked times ``t`` lie within ``bounds``
+    (value = nominal + Q v: linear in the values, eq. 9 and the quintics; Q by the trajectory
+    of each unit value), or None where that fails. The bounds passed by more than
+    :data:`ROUNDING_REACH` nowhere (the caller's test), this is a change of that order: a
+    lift of ``two_flexible_links`` 6.7 nm below its lower bound between two samples (its
+    nominal on that bound at the start) is lifted by changes of its values of 5.8 nm, where
+    scaling changed them by 310 nm (a factor 0.99997)."""
+    n3, col = problem.settings.knots, problem.columns[i]
+    values = problem.values(x)
+
+    def checked(v: np.ndarray) -> tuple[np.ndarray, ...]:
+        w = values.copy()
+        w[i] = v
+        return sample(_drives(problem.trajectory(w.reshape(-1)), [col]), t)[:3]
+
+    zero = checked(np.zeros(n3))
+    base = _excess(zero, bounds, col, 0)
+    now = _excess(checked(values[i]), bounds, col, 0)
+    Q = np.stack([_excess(checked(np.eye(n3)[j]), bounds, col, 0) - base for j in range(n3)],
+                 axis=-1)  # d excess / d value (affine in the values)
+    near = now > -ROUNDING_REACH
+    try:  # a tenth of the bounds' forgiveness inside them (rounding of the check's sample)
+        dv = lsi(np.eye(n3), np.zeros(n3), Q[near], -now[near] - 0.05 * LIMIT_TOLERANCE)
+    except ConfigError:  # no such change: the caller scales instead
+        return None
+    v = values[i] + dv
+    if _excess(checked(v), bounds, col, 0).max() > 0.0:
+        return None
+    return v
+
+
 def within_bounds(problem: Problem, x: np.ndarray, per_segment: int = 16) -> tuple[np.ndarray,
                                                                                     dict]:
     """``x`` with the decisive values of each corrected drive whose published trajectory leaves
-    the limits (``problem.limits``) scaled back by :func:`correction_scale` (on the points and
-    ``per_segment`` points between them, as the limits check samples), and the factors applied
-    by drive name (empty if none was needed)."""
+    the limits (``problem.limits``) by more than rounding scaled back by
+    :func:`correction_scale` (on the points and ``per_segment`` points between them, as the
+    limits check samples), and the factors applied by drive name (empty if none was needed);
+    an excursion within :data:`ROUNDING_REACH` is removed by :func:`nudged` instead (not a
+    factor: not reported)."""
     lim = problem.limits
     cols = problem.columns
     nominal, corrected = (_drives(problem.trajectory(v), cols) for v in (np.zeros_like(x), x))
-    s = np.arange(per_segment) / per_segment
-    tt = nominal.t
-    t = np.r_[(tt[:-1, None] + s[None, :] * np.diff(tt)[:, None]).ravel(), tt[-1]]
+    t = _checked_times(nominal, per_segment)
     base, moved = sample(nominal, t)[:3], sample(corrected, t)[:3]
     slack = 0.5 * LIMIT_TOLERANCE  # what the check forgives: a drive on its bound may stay
     bounds = ((lim.lower - slack, lim.upper + slack), (-lim.velocity - slack, lim.velocity + slack),
@@ -98,7 +166,13 @@ def within_bounds(problem: Problem, x: np.ndarray, per_segment: int = 16) -> tup
     for i, col in enumerate(cols):
         f = min(correction_scale(b[:, i], m[:, i] - b[:, i], lo[col], hi[col])
                 for b, m, (lo, hi) in zip(base, moved, bounds))
-        if f < 1.0:
-            values[i] *= f * SAFETY
-            scales[problem.drive_names[col]] = f * SAFETY
+        if f >= 1.0:
+            continue
+        if _excess(moved, bounds, col, i).max() <= ROUNDING_REACH:
+            v = nudged(problem, x, i, t, bounds)
+            if v is not None:
+                values[i] = v
+                continue
+        values[i] *= f * SAFETY
+        scales[problem.drive_names[col]] = f * SAFETY
     return values.reshape(-1), scales

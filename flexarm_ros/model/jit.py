@@ -4,8 +4,8 @@ arithmetic, GIL released) and numba's BLAS probe kept from importing scipy.linal
 
 The kernels themselves: :mod:`~flexarm_ros.model.kernels` (the chain's kinematics and dynamics),
 :mod:`~flexarm_ros.model.linalg`, :mod:`~flexarm_ros.model.newmark` (the integrator),
-:mod:`~flexarm_ros.model.statics`, :mod:`~flexarm_ros.model.trajectory_points` and
-:mod:`~flexarm_ros.model.sensitivities`.
+:mod:`~flexarm_ros.model.statics`, :mod:`~flexarm_ros.model.trajectory_points`,
+:mod:`~flexarm_ros.model.linearisation` and :mod:`~flexarm_ros.model.sensitivities`.
 """
 
 from __future__ import annotations
@@ -70,8 +70,8 @@ JIT = {"cache": True, "fastmath": False, "nogil": True}
 
 #: The modules whose kernels call each other's: a cached kernel holds the code of every kernel
 #: it calls, compiled in (the integrator holds the chain dynamics and the articulated solve).
-KERNEL_MODULES: Final = ("articulated", "kernels", "linalg", "newmark", "sensitivities",
-                         "statics", "trajectory_points")
+KERNEL_MODULES: Final = ("articulated", "kernels", "linalg", "linearisation", "newmark",
+                         "sensitivities", "statics", "trajectory_points")
 STAMP_NAME: Final = "flexarm_kernels.sources"
 
 

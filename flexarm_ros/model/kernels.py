@@ -89,6 +89,13 @@ class Coordinates(NamedTuple):
 
 @njit(**JIT)
 def fk(K: KernelModel, q: np.ndarray, R: np.ndarray, p: np.ndarray, z: np.ndarray) -> None:
+    """Forward kinematics of every body: :func:`fk_from` body 0 (see there)."""
+    fk_from(K, q, R, p, z, 0)
+
+
+@njit(inline="always", **JIT)
+def fk_from(K: KernelModel, q: np.ndarray, R: np.ndarray, p: np.ndarray, z: np.ndarray,
+            first: int) -> None:
     """Forward kinematics: body frames (R[j], p[j]) in {0} and joint axes z[j] in {0}.
 
     Body frame j = frame of its parent * fixed placement (Rfix, pfix) * the joint's motion
@@ -102,11 +109,15 @@ def fk(K: KernelModel, q: np.ndarray, R: np.ndarray, p: np.ndarray, z: np.ndarra
     are, so the result is the same to the bit without the sine and cosine. Likewise an ALIGNED
     placement (``K.placement``) copies the parent's rotation instead of multiplying it by 1, and
     a COINCIDENT one its origin too (the products with 1 and 0 give the same numbers).
+    ``first``: the frames from body ``first`` on alone, those before it as they are (a body's
+    frame depends on its ancestors' only, which have smaller indices: after a change of
+    coordinates of bodies >= first, the same numbers as the whole pass). Inlined into its
+    callers (numba's ``inline="always"``): :func:`fk` is its loop from 0, compiled as before.
     """
     parent, qidx, prismatic, axis, Rfix, pfix = K.parent, K.qidx, K.prismatic, K.axis, K.Rfix, K.pfix
     placement = K.placement
     nj = qidx.shape[0]
-    for j in range(nj):
+    for j in range(first, nj):
         pj = parent[j]
         kind = placement[j]
         if pj >= 0 and kind != PLACED:
@@ -191,7 +202,16 @@ def rnea_buffered(K: KernelModel, q, qd, qdd, gravity: np.ndarray, R, p, z, tau:
 def rnea_forward(K: KernelModel, qd, qdd, gravity: np.ndarray, R, p, z, work: np.ndarray,
                  ) -> None:
     """The forward pass of :func:`rnea_buffered`: each body's velocity, accelerations and own
-    force and moment into ``work``."""
+    force and moment into ``work`` (:func:`rnea_forward_from` body 0)."""
+    rnea_forward_from(K, qd, qdd, gravity, R, p, z, work, 0)
+
+
+@njit(inline="always", **JIT)
+def rnea_forward_from(K: KernelModel, qd, qdd, gravity: np.ndarray, R, p, z, work: np.ndarray,
+                      first: int) -> None:
+    """The forward pass of :func:`rnea_buffered` from body ``first`` on, the rows of ``work``
+    before it those of a forward pass at the same inputs of those bodies (as
+    :func:`fk_from`'s ``first``; inlined into its callers likewise)."""
     parent, qidx, prismatic, mass, com, inertia = (K.parent, K.qidx, K.prismatic, K.mass, K.com,
                                                    K.inertia)
     nj = qidx.shape[0]
@@ -199,7 +219,7 @@ def rnea_forward(K: KernelModel, qd, qdd, gravity: np.ndarray, R, p, z, work: np
     # the linear acceleration of its origin (gravity trick), work[3, j] the force on the subtree
     # of j and work[4, j] the moment about the origin of j (own, then summed); indexed in place,
     # no row views (each would cost an atomic reference count per call)
-    for j in range(nj):
+    for j in range(first, nj):
         pj = parent[j]
         if pj >= 0:
             w0, w1, w2 = work[0, pj, 0], work[0, pj, 1], work[0, pj, 2]

@@ -44,21 +44,11 @@ import numpy as np
 
 from flexarm_ros.cancel import check_cancel
 from flexarm_ros.model.jit import JIT, njit
-from flexarm_ros.model.kernels import (
-    ChainData,
-    Coordinates,
-    KernelModel,
-    chain_data,
-    crba,
-    cross,
-    fk,
-    point,
-    rnea_buffered,
-)
+from flexarm_ros.model.kernels import Coordinates, KernelModel, cross, fk, point
 from flexarm_ros.model.linalg import lu_factor, lu_solve
+from flexarm_ros.model.linearisation import Offsets, Scratch, blocks, linearise, scratch
 from flexarm_ros.model.pipeline import pass_threads, pipeline
 
-EPS = 1e-7  # rad, rad/s: forward-difference step of the RNEA derivatives
 CHUNK_STEPS = 128  # steps per range of a pass (rounded to nodes): see trajectory_sensitivities
 RING_SLOTS = 3  # ranges whose matrices are kept at once by a pass in two threads
 
@@ -100,22 +90,6 @@ class PointLevers(NamedTuple):
     p_offset: np.ndarray
 
 
-class Offsets(NamedTuple):
-    """Column offsets of the blocks of one linearisation (an (nf, width) array, see
-    :func:`_linearise`): F_q, F_q', H_q, A_ff (nf columns each), F_theta, F_theta',
-    A_f,theta, H_theta (nc each), and the width."""
-
-    f_q: int
-    f_qd: int
-    h_q: int
-    a_ff: int
-    f_theta: int
-    f_thetad: int
-    a_ftheta: int
-    h_theta: int
-    width: int
-
-
 class Workspace(NamedTuple):
     """The preallocated matrices of a pass (as Pinocchio's ``Data`` holds ``dtau_dq``,
     ``dtau_dv``, ``M``), written by :func:`step_matrices` and read by :func:`propagate`, for a
@@ -132,18 +106,6 @@ class Workspace(NamedTuple):
     L: np.ndarray
 
 
-class Scratch(NamedTuple):
-    """Buffers of one thread's :func:`step_matrices`: the chain's (:class:`ChainData`), the base
-    point's q'' (qz) and a second RNEA output (tau2), indexed like q (eq. 4); tau0, m0 (nf,)
-    the base point's tau_f and A_ff a."""
-
-    chain: ChainData
-    qz: np.ndarray
-    tau2: np.ndarray
-    tau0: np.ndarray
-    m0: np.ndarray
-
-
 class StateSensitivity(NamedTuple):
     """What the recursion carries from one step to the next, (nf, m) each: Phi, Phi', Phi'' =
     d (phi, phi', phi'') / dx and df = d f / dx at the last step done."""
@@ -152,90 +114,6 @@ class StateSensitivity(NamedTuple):
     Phid: np.ndarray
     Phidd: np.ndarray
     df: np.ndarray
-
-
-@njit(**JIT)
-def blocks(nf: int, nc: int) -> Offsets:
-    """The column offsets of the blocks of one linearisation (:class:`Offsets`)."""
-    return Offsets(0, nf, 2 * nf, 3 * nf, 4 * nf, 4 * nf + nc, 4 * nf + 2 * nc, 4 * nf + 3 * nc,
-                   4 * nf + 4 * nc)
-
-
-@njit(**JIT)
-def _scratch(nj: int, nq: int, nf: int) -> Scratch:
-    """Fresh :class:`Scratch` for a chain of nj bodies, nq coordinates, nf flexible."""
-    return Scratch(chain_data(nj, nq), np.zeros(nq), np.zeros(nq), np.zeros(nf), np.zeros(nf))
-
-
-@njit(**JIT)
-def _linearise(K: KernelModel, coords: Coordinates, gravity: np.ndarray, run: Run, k: int,
-               cols: np.ndarray, exact: bool, s: Scratch, L: np.ndarray) -> None:
-    """At the state of step k of ``run``, into the blocks of L (:func:`blocks`): the
-    derivatives of tau_f(q, q', [theta'', 0]) with respect to phi (F_q) and phi' (F_q') (both
-    only if ``exact``), the corrected drives' angles (F_theta) and rates (F_theta'); A_ff and
-    A_f,theta (corrected columns); and the derivatives of A_ff(q) a with respect to phi (H_q,
-    if ``exact``) and the corrected drive angles (H_theta). Forward differences of the RNEA,
-    step EPS, one RNEA per velocity direction, kinematics and two RNEA per position direction."""
-    drive_idx, flex_idx = coords.drive_index, coords.flex_index
-    th, thd, thdd = run.theta[k], run.theta_d[k], run.theta_dd[k]
-    ph, phd, a = run.phi[k], run.phi_d[k], run.phi_dd[k]
-    c = s.chain
-    R, p, z, q, qd, qdd, qz, A = c.R, c.p, c.z, c.q, c.qd, c.qdd, s.qz, c.A
-    tau, tau2, tau0, m0 = c.tau, s.tau2, s.tau0, s.m0
-    nf = flex_idx.shape[0]
-    nc = cols.shape[0]
-    o = blocks(nf, nc)
-    for i in range(drive_idx.shape[0]):
-        q[drive_idx[i]] = th[i]
-        qd[drive_idx[i]] = thd[i]
-        qdd[drive_idx[i]] = thdd[i]
-    for i in range(nf):
-        q[flex_idx[i]] = ph[i]
-        qd[flex_idx[i]] = phd[i]
-        qdd[flex_idx[i]] = 0.0
-    fk(K, q, R, p, z)
-    rnea_buffered(K, q, qd, qdd, gravity, R, p, z, tau, c.work)
-    for i in range(nf):
-        tau0[i] = tau[flex_idx[i]]
-    crba(K, R, p, z, A)
-    for i in range(nf):
-        for j in range(nf):
-            L[i, o.a_ff + j] = A[flex_idx[i], flex_idx[j]]
-        for cc in range(nc):
-            L[i, o.a_ftheta + cc] = A[flex_idx[i], drive_idx[cols[cc]]]
-    # A_ff a at the base point (rnea with q' = 0, q'' = [0, a], no gravity: qz, zero)
-    for i in range(qz.shape[0]):
-        qz[i] = 0.0
-    for i in range(nf):
-        qz[flex_idx[i]] = a[i]
-    for i in range(nf):
-        acc = 0.0
-        for j in range(nf):
-            acc += L[i, o.a_ff + j] * a[j]
-        m0[i] = acc
-    nfd = nf if exact else 0
-    # velocity directions (no change of the kinematics)
-    for d in range(nfd + nc):
-        kq = flex_idx[d] if d < nfd else drive_idx[cols[d - nfd]]
-        col = o.f_qd + d if d < nfd else o.f_thetad + d - nfd
-        qd[kq] += EPS
-        rnea_buffered(K, q, qd, qdd, gravity, R, p, z, tau2, c.work)
-        qd[kq] -= EPS
-        for i in range(nf):
-            L[i, col] = (tau2[flex_idx[i]] - tau0[i]) / EPS
-    # position directions (kinematics recomputed)
-    for d in range(nfd + nc):
-        kq = flex_idx[d] if d < nfd else drive_idx[cols[d - nfd]]
-        cf = o.f_q + d if d < nfd else o.f_theta + d - nfd
-        ch = o.h_q + d if d < nfd else o.h_theta + d - nfd
-        q[kq] += EPS
-        fk(K, q, R, p, z)
-        rnea_buffered(K, q, qd, qdd, gravity, R, p, z, tau2, c.work)
-        rnea_buffered(K, q, c.zero, qz, 0.0 * gravity, R, p, z, tau, c.work)
-        q[kq] -= EPS
-        for i in range(nf):
-            L[i, cf] = (tau2[flex_idx[i]] - tau0[i]) / EPS
-            L[i, ch] = (tau[flex_idx[i]] - m0[i]) / EPS
 
 
 @njit(**JIT)
@@ -313,7 +191,8 @@ def step_matrices(K: KernelModel, coords: Coordinates, gravity: np.ndarray,
     converged simulation ``run`` (see the module docstring), each step independent of the
     others.
 
-    ``settings.every``: the step's linearisation (:func:`_linearise`) is evaluated at the nodes
+    ``settings.every``: the step's linearisation
+    (:func:`~flexarm_ros.model.linearisation.linearise`) is evaluated at the nodes
     k = 0, every, 2 every, .. and at the last step and interpolated linearly in between (1: at
     every step, exact); they are kept in ws.L (nodes, nf, W), node i at step
     min(i every, K - 1): the one at k_start must be there already unless k_start = 0 (a pass
@@ -331,21 +210,21 @@ def step_matrices(K: KernelModel, coords: Coordinates, gravity: np.ndarray,
     steps = run.theta.shape[0] - 1
     every, L = settings.every, ws.L
     o = blocks(nf, nc)
-    s = _scratch(K.qidx.shape[0], nq, nf)
+    s = scratch(K, gravity, nq, nf)
     Lk = np.zeros((nf, o.width))  # the linearisation interpolated at step k
     Pk = np.empty(3)
     k0 = min((k_start // every) * every, steps)
     k1 = min(k0 + every, steps)
     if k_start == 0:
-        _linearise(K, coords, gravity, run, 0, levers.cols, settings.exact, s, L[0])
+        linearise(K, coords, gravity, run, 0, levers.cols, settings.exact, s, L[0])
     if k1 > k0:
-        _linearise(K, coords, gravity, run, k1, levers.cols, settings.exact, s,
+        linearise(K, coords, gravity, run, k1, levers.cols, settings.exact, s,
                    L[(k1 + every - 1) // every])
     for k in range(k_start, k_stop):
         if k == k1 and k1 < steps:  # past a node: the next one's linearisation
             k0 = k1
             k1 = min(k0 + every, steps)
-            _linearise(K, coords, gravity, run, k1, levers.cols, settings.exact, s,
+            linearise(K, coords, gravity, run, k1, levers.cols, settings.exact, s,
                        L[(k1 + every - 1) // every])
         w = (k - k0) / (k1 - k0) if k1 > k0 else 0.0
         L0, L1 = L[k0 // every], L[(k1 + every - 1) // every]

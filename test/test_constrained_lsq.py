@@ -69,6 +69,33 @@ def test_the_search_finds_the_constrained_optimum_from_on_and_off_the_bound(x0, 
     assert nfev < 200
 
 
+@pytest.mark.parametrize("jac_cost", [0.0, 3.0, 10.0])
+def test_the_budget_counts_the_jacobians_at_their_cost(jac_cost):
+    """The search's budget is what it spends: evaluations of the residuals plus ``jac_cost`` per
+    Jacobian (counted here by the calls themselves). From a start far from Rosenbrock's optimum
+    with too small a budget the search ends by it: no step tried once the spending reached it,
+    so it ends within one step and one Jacobian past it; with ``jac_cost`` 0, the residuals
+    alone are counted (scipy's ``max_nfev``)."""
+    calls = {"fun": 0, "jac": 0}
+
+    def fun(x: np.ndarray) -> np.ndarray:
+        calls["fun"] += 1
+        return _rosenbrock(x)
+
+    def jac(x: np.ndarray) -> np.ndarray:
+        calls["jac"] += 1
+        return _rosenbrock_jacobian(x)
+
+    G, g = np.zeros((0, 2)), np.zeros(0)
+    budget = 8
+    _, nfev = constrained_least_squares(fun, jac, np.array([-1.9, 2.0]), G, g, ftol=1e-15,
+                                        xtol=1e-15, max_nfev=budget, jac_cost=jac_cost,
+                                        secant=False)
+    spent = calls["fun"] + jac_cost * calls["jac"]
+    assert nfev == calls["fun"]
+    assert budget <= spent <= budget + 1 + jac_cost
+
+
 def test_the_limit_rows_are_the_published_samples_against_the_limits():
     """``limit_constraints`` is linear algebra on the spline basis; the truth is the published
     trajectory itself (``Problem.trajectory``, sampled from the drive functions): for random

@@ -29,9 +29,11 @@ starts on its lower bound and wants to go lower. Here the constraints are kept e
   the steps where the model held.
 
 The search stops when an accepted step lowers F by less than ``ftol`` F, when the scaled step
-is below ``xtol`` (|D dx| < xtol (xtol + |D x|), scipy's rule), or after ``max_nfev``
-evaluations of the residuals (the rules of scipy's ``least_squares``, which this replaces: it
-takes bounds on x alone, not on the drives the spline makes of x).
+is below ``xtol`` (|D dx| < xtol (xtol + |D x|), scipy's rule), or once it has spent
+``max_nfev`` evaluations of the residuals (the rules of scipy's ``least_squares``, which this
+replaces: it takes bounds on x alone, not on the drives the spline makes of x), a Jacobian
+counted as ``jac_cost`` of them (the planner: what a sensitivity pass costs in simulations,
+or one simulation per value for finite differences).
 """
 
 from __future__ import annotations
@@ -128,26 +130,34 @@ def constrained_least_squares(fun: Callable[[np.ndarray], np.ndarray],
                               jac: Callable[[np.ndarray], np.ndarray], x0: np.ndarray,
                               G: np.ndarray, g: np.ndarray, *, ftol: float, xtol: float,
                               max_nfev: int, damping: float = 1e-3,
-                              secant: bool = False) -> tuple[np.ndarray, int]:
+                              secant: bool = False, jac_cost: float = 0.0,
+                              ) -> tuple[np.ndarray, int]:
     """min |fun(x)|^2 subject to G x <= g from ``x0`` by constrained Levenberg-Marquardt (see
     the module docstring: ``damping`` is the start of lambda, ``secant`` the Broyden updates);
     ``jac(x)`` is d fun / dx at a point ``fun`` was just evaluated at, or (``secant``) at the
-    point evaluated just before that. Returns the last accepted point and the number of
-    evaluations of ``fun``."""
+    point evaluated just before that. No step is tried once the evaluations of ``fun`` and
+    ``jac_cost`` per evaluation of ``jac`` reach ``max_nfev`` (0: the evaluations of ``fun``
+    alone). Returns the last accepted point and the number of evaluations of ``fun``."""
     x = np.asarray(x0, dtype=float)
     nfev = 0
+    calls = [0]  # evaluations of jac
+
+    def jacobian(z: np.ndarray) -> np.ndarray:
+        calls[0] += 1
+        return jac(z)
+
     if G.shape[0] and np.any(G @ x > g):  # a start outside the limits: onto the polytope
         x = project(x, G, g, np.ones(x.size))  # first (no evaluation outside it)
     r = fun(x)
     nfev += 1
     F = float(r @ r)
-    J, exact = jac(x), True  # exact: J is jac(x), not a Broyden update
+    J, exact = jacobian(x), True  # exact: J is jacobian(x), not a Broyden update
     scale = _column_scale(J)
     Rj, c = _reduced(J / scale, r)
     lam, nu = damping, 2.0
     n = x.size
     slack = np.maximum(g - G @ x, 0.0)
-    while nfev < max_nfev and F > 0:
+    while nfev + jac_cost * calls[0] < max_nfev and F > 0:
         dz = lsi(np.vstack([Rj, np.sqrt(lam) * np.eye(n)]), np.r_[-c, np.zeros(n)], G / scale,
                  slack, feasible=np.zeros(n))
         dx = dz / scale
@@ -160,7 +170,7 @@ def constrained_least_squares(fun: Callable[[np.ndarray], np.ndarray],
                 or predicted <= 0):
             if exact:
                 break  # no step or no descent left in the polytope at this linearisation
-            J, exact = jac(x), True  # an updated model may be wrong there: ask the exact one
+            J, exact = jacobian(x), True  # an updated model may be wrong there: ask the exact one
             Rj, c = _reduced(J / scale, r)
             continue
         r_new = fun(x + dx)
@@ -177,11 +187,11 @@ def constrained_least_squares(fun: Callable[[np.ndarray], np.ndarray],
             if secant and rho > SECANT_TRUST:  # the model held: update it along the step
                 J, exact = J + broyden_update(J, dx, r - r_old), False
             else:
-                J, exact = jac(x), True
+                J, exact = jacobian(x), True
                 scale = np.maximum(scale, _column_scale(J))  # the largest seen, as scipy's trf
             Rj, c = _reduced(J / scale, r)
         elif not exact:  # an updated model failed: the exact one at x, lambda kept
-            J, exact = jac(x), True
+            J, exact = jacobian(x), True
             scale = np.maximum(scale, _column_scale(J))
             Rj, c = _reduced(J / scale, r)
         else:

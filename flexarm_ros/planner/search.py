@@ -182,6 +182,23 @@ takes F from 9.1e-3 to 1e-4 m^2 with rho = 1.0), and not so near that 1e-6 pays 
 steps were rejected three times at 1e-5 and 1e-6)."""
 
 
+PASS_SIMULATIONS = 3.0
+"""What one sensitivity pass costs, in simulations of the same motion (docs/BENCHMARKS.md: at
+n = 5, h = 10 ms, a pass 13 ms against a simulation of P alone 4.2 ms, the linearisation every
+16th step), the Jacobian's share of the search's budget ``max_evaluations``: a search of
+least squares spends its simulations and its passes (or, with finite differences, one
+simulation per value) from one budget of simulations. A constant, not a timing: the same
+settings stop the search at the same point on any machine."""
+
+
+def jacobian_cost(problem: Problem) -> float:
+    """What a Jacobian of ``problem``'s residuals costs in simulations (:data:`PASS_SIMULATIONS`
+    for the sensitivities of the nonlinear variant, else one simulation per decisive value)."""
+    s = problem.settings
+    exact = s.jacobian == "sensitivities" and problem.model.config.flexible.variant == "nonlinear"
+    return PASS_SIMULATIONS if exact else float(problem.size)
+
+
 class _Search:
     """One search over the decision vector of ``problem`` (or of ``ensemble``, the robust
     objective), reporting ``progress(evaluation, best objective, elapsed s)`` about once a
@@ -267,7 +284,11 @@ class _Search:
         """Levenberg-Marquardt from ``x0`` with the drive limits as linear constraints on the
         decisive values (:func:`~flexarm_ros.planner.bounds.limit_constraints`), kept exactly
         at every iterate (:func:`~flexarm_ros.planner.constrained_lsq.constrained_least_squares`):
-        no penalty, so no kink in the objective where the optimum presses against a bound."""
+        no penalty, so no kink in the objective where the optimum presses against a bound.
+        ``max_evaluations`` bounds its simulations and its Jacobians counted as the
+        simulations they cost (:func:`jacobian_cost`; until 2026-12-25 it allowed
+        max_evaluations / (values + 1) simulations, as if every step had cost a finite
+        difference Jacobian: 40 simulations and 25 passes for 48 values, F still falling)."""
         settings = self.problem.settings
         for p in self.ensemble.problems if self.ensemble is not None else [self.problem]:
             p.penalised = False
@@ -275,7 +296,7 @@ class _Search:
         x, _ = constrained_least_squares(
             self.residuals, self.jacobian, x0, G, g, ftol=settings.tolerance,
             xtol=settings.x_tolerance,
-            max_nfev=max(1, settings.max_evaluations // (self.problem.size + 1)),
+            max_nfev=settings.max_evaluations, jac_cost=jacobian_cost(self.problem),
             damping=LM_DAMPING, secant=True)
         return x
 

@@ -16,7 +16,10 @@ with respect to x gives one linear system per step for Phi''_{k+1} = d a_{k+1} /
     T = A_ff + beta h^2 (G_q + (1 + alpha) C) + gamma h (G_q' + (1 + alpha) D),
 
 whose matrix T is factorised once per step and back-substituted for all parameters at once
-(forward sensitivities; Phi and Phi' then follow from the Newmark relations). Everything but the
+(forward sensitivities; Phi and Phi' then follow from the Newmark relations). The right-hand
+side is one product with the state X_k = [Phi; Phi'; Phi'']_k of the step before (the
+predictor's Y, Y' and alpha df_k are linear in it: the matrix A, nf x 3 nf) and one with the
+inputs of the two steps (B, nf x 6 nc): the sensitivities carry X alone. Everything but the
 recursion itself (the linearisations, T's factorisation, P's lever arms) depends on the
 simulated state of its step alone: :func:`step_matrices` computes it for a range of steps,
 :func:`propagate` runs the recursion through them, in two threads where a CPU is free. G_q, G_q' are the
@@ -93,13 +96,14 @@ class PointLevers(NamedTuple):
 class Workspace(NamedTuple):
     """The preallocated matrices of a pass (as Pinocchio's ``Data`` holds ``dtau_dq``,
     ``dtau_dv``, ``M``), written by :func:`step_matrices` and read by :func:`propagate`, for a
-    number of steps (one range or a ring of ranges): G, Fz (steps, nf, 2 nf + 3 nc) the
-    derivatives of the step residual and of f, T (steps, nf, nf) the LU-factorised tangents
-    with their pivots piv (steps, nf), C (steps, 3, nf + nc) P's lever arms; L (nodes, nf,
-    width) the linearisations at the nodes (:class:`Offsets`)."""
+    number of steps (one range or a ring of ranges): A (steps, nf, 3 nf) and B (steps, nf,
+    6 nc) the step's right-hand side on the state before it and on the inputs of both steps
+    (:func:`_step_blocks`), T (steps, nf, nf) the LU-factorised tangents with their pivots piv
+    (steps, nf), C (steps, 3, nf + nc) P's lever arms; L (nodes, nf, width) the
+    linearisations at the nodes (:class:`Offsets`)."""
 
-    G: np.ndarray
-    Fz: np.ndarray
+    A: np.ndarray
+    B: np.ndarray
     T: np.ndarray
     piv: np.ndarray
     C: np.ndarray
@@ -107,26 +111,20 @@ class Workspace(NamedTuple):
 
 
 class StateSensitivity(NamedTuple):
-    """What the recursion carries from one step to the next, (nf, m) each: Phi, Phi', Phi'' =
-    d (phi, phi', phi'') / dx and df = d f / dx at the last step done."""
+    """What the recursion carries from one step to the next: X (3 nf, m) = [Phi; Phi'; Phi'']
+    = d (phi, phi', phi'') / dx at the last step done."""
 
-    Phi: np.ndarray
-    Phid: np.ndarray
-    Phidd: np.ndarray
-    df: np.ndarray
+    X: np.ndarray
 
 
 @njit(**JIT)
-def _step_blocks(coords: Coordinates, alpha: float, h: float, k: int, o: Offsets,
-                 Lk: np.ndarray, Fk: np.ndarray, Gk: np.ndarray, Tk: np.ndarray) -> None:
-    """From the linearisation Lk at step k: Fz[k], G[k] and the (not yet factorised) tangent
-    T[k] of :func:`step_matrices`."""
+def _forces(coords: Coordinates, o: Offsets, Lk: np.ndarray, Fk: np.ndarray) -> None:
+    """Fk (nf, 2 nf + 3 nc) = d f / d [phi, phi', theta, theta', theta''] at a step, f =
+    tau_f + C phi + D phi' (module docstring), from its linearisation Lk:
+    [F_q + C | F_q' + D | F_theta | F_theta' | A_f,theta]."""
     c_f, d_f = coords.stiffness, coords.damping
     nf = Lk.shape[0]
     nc = (Lk.shape[1] - 4 * nf) // 4
-    beta = 0.25 * (1.0 - alpha) ** 2
-    gamma = 0.5 - alpha
-    s_f = 1.0 if k == 0 else 1.0 + alpha
     for i in range(nf):
         for j in range(nf):
             Fk[i, j] = Lk[i, o.f_q + j]
@@ -137,16 +135,65 @@ def _step_blocks(coords: Coordinates, alpha: float, h: float, k: int, o: Offsets
             Fk[i, 2 * nf + cc] = Lk[i, o.f_theta + cc]
             Fk[i, 2 * nf + nc + cc] = Lk[i, o.f_thetad + cc]
             Fk[i, 2 * nf + 2 * nc + cc] = Lk[i, o.a_ftheta + cc]
-        for j in range(2 * nf + 3 * nc):
-            Gk[i, j] = s_f * Fk[i, j]
+
+
+@njit(**JIT)
+def _step_blocks(alpha: float, h: float, k: int, o: Offsets, Lk: np.ndarray, Fk: np.ndarray,
+                 Fprev: np.ndarray, Ak: np.ndarray, Bk: np.ndarray, Tk: np.ndarray) -> None:
+    """The matrices of step k from its linearisation Lk, its Fk (:func:`_forces`) and the step
+    before's Fprev (k > 0). With G = s Fk + [H_q | 0 | H_theta | 0 | 0] (s = 1 + alpha, 1 at
+    the start; the derivative of the step residual), split as [G_q | G_q' | G_u]:
+
+        right-hand side = alpha df_{k-1} - G [Y; Y'; u_k] = Ak X_{k-1} + Bk [u_{k-1}; u_k],
+        Ak = [alpha F_q,prev - G_q | alpha F_q',prev - h G_q - G_q' | -c1 G_q - c2 G_q'],
+        Bk = [alpha F_u,prev | -G_u],
+
+    Y = Phi + h Phi' + c1 Phi'', Y' = Phi' + c2 Phi'' the Newmark predictor (c1 = h^2 (1/2 -
+    beta), c2 = h (1 - gamma)); at the start (k = 0; Phi' = Phi'' = 0 and no df before) Ak =
+    [-G_q | 0 | 0], Bk = [0 | -G_u]. Tk (not yet factorised) = A_ff + beta h^2 G_q +
+    gamma h G_q' (A_ff at the start)."""
+    nf = Lk.shape[0]
+    nc = (Lk.shape[1] - 4 * nf) // 4
+    beta = 0.25 * (1.0 - alpha) ** 2
+    gamma = 0.5 - alpha
+    c1 = h * h * (0.5 - beta)
+    c2 = h * (1.0 - gamma)
+    s_f = 1.0 if k == 0 else 1.0 + alpha
+    a_p = 0.0 if k == 0 else alpha
+    for i in range(nf):
         for j in range(nf):
-            Gk[i, j] += Lk[i, o.h_q + j]
-        for cc in range(nc):
-            Gk[i, 2 * nf + cc] += Lk[i, o.h_theta + cc]
-        for j in range(nf):
+            gq = s_f * Fk[i, j] + Lk[i, o.h_q + j]
+            gqd = s_f * Fk[i, nf + j]
+            if k == 0:
+                Ak[i, j] = -gq
+                Ak[i, nf + j] = 0.0
+                Ak[i, 2 * nf + j] = 0.0
+            else:
+                Ak[i, j] = a_p * Fprev[i, j] - gq
+                Ak[i, nf + j] = a_p * Fprev[i, nf + j] - h * gq - gqd
+                Ak[i, 2 * nf + j] = -c1 * gq - c2 * gqd
             Tk[i, j] = Lk[i, o.a_ff + j]
             if k > 0:
-                Tk[i, j] += beta * h * h * Gk[i, j] + gamma * h * Gk[i, nf + j]
+                Tk[i, j] += beta * h * h * gq + gamma * h * gqd
+        for r in range(3 * nc):
+            gu = s_f * Fk[i, 2 * nf + r]
+            if r < nc:
+                gu += Lk[i, o.h_theta + r]
+            Bk[i, r] = 0.0 if k == 0 else a_p * Fprev[i, 2 * nf + r]
+            Bk[i, 3 * nc + r] = -gu
+
+
+@njit(**JIT)
+def _interpolated(L: np.ndarray, k: int, every: int, steps: int, Lk: np.ndarray) -> None:
+    """Lk = the linearisation at step k, interpolated linearly between its nodes in L (see
+    :func:`step_matrices`)."""
+    k0 = min((k // every) * every, steps)
+    k1 = min(k0 + every, steps)
+    w = (k - k0) / (k1 - k0) if k1 > k0 else 0.0
+    L0, L1 = L[k0 // every], L[(k1 + every - 1) // every]
+    for i in range(Lk.shape[0]):
+        for j in range(Lk.shape[1]):
+            Lk[i, j] = (1.0 - w) * L0[i, j] + w * L1[i, j]
 
 
 @njit(**JIT)
@@ -196,12 +243,10 @@ def step_matrices(K: KernelModel, coords: Coordinates, gravity: np.ndarray,
     k = 0, every, 2 every, .. and at the last step and interpolated linearly in between (1: at
     every step, exact); they are kept in ws.L (nodes, nf, W), node i at step
     min(i every, K - 1): the one at k_start must be there already unless k_start = 0 (a pass
-    computes its ranges in order, k_start a node). Writes, per step k:
-    G[k] (nf, 2 nf + 3 nc) = d (step residual) / d [phi, phi', theta, theta', theta''] =
-    [H_q + s F_q + s C | s F_q' + s D | H_theta + s F_theta | s F_theta' | s A_f,theta]
-    (s = 1 + alpha, 1 at the start); Fz[k] = d f / d [..] (the same with s = 1, without H);
-    T[k] (nf, nf) = A_ff + beta h^2 G_q + gamma h G_q' (A_ff at the start), LU-factorised in
-    place with its pivots piv[k]; and C[k] (3, nf + nc): P's lever arms (:func:`_lever_arms`).
+    computes its ranges in order, k_start a node; the step before k_start is interpolated
+    again, for its d f / dx). Writes, per step k: A[k], B[k] (:func:`_step_blocks`), T[k]
+    (nf, nf) = A_ff + beta h^2 G_q + gamma h G_q' (A_ff at the start), LU-factorised in place
+    with its pivots piv[k]; and C[k] (3, nf + nc): P's lever arms (:func:`_lever_arms`).
     Step k is written at index k - base of the workspace's arrays (for the range alone, or for
     all steps). Returns False if a tangent is singular."""
     nf = coords.flex_index.shape[0]
@@ -212,7 +257,12 @@ def step_matrices(K: KernelModel, coords: Coordinates, gravity: np.ndarray,
     o = blocks(nf, nc)
     s = scratch(K, gravity, nq, nf)
     Lk = np.zeros((nf, o.width))  # the linearisation interpolated at step k
+    Fk = np.zeros((nf, 2 * nf + 3 * nc))  # d f / dx's matrix at step k and the step before
+    Fprev = np.zeros((nf, 2 * nf + 3 * nc))
     Pk = np.empty(3)
+    if k_start > 0:
+        _interpolated(L, k_start - 1, every, steps, Lk)
+        _forces(coords, o, Lk, Fprev)
     k0 = min((k_start // every) * every, steps)
     k1 = min(k0 + every, steps)
     if k_start == 0:
@@ -232,7 +282,9 @@ def step_matrices(K: KernelModel, coords: Coordinates, gravity: np.ndarray,
             for j in range(o.width):
                 Lk[i, j] = (1.0 - w) * L0[i, j] + w * L1[i, j]
         b = k - base
-        _step_blocks(coords, settings.alpha, settings.h, k, o, Lk, ws.Fz[b], ws.G[b], ws.T[b])
+        _forces(coords, o, Lk, Fk)
+        _step_blocks(settings.alpha, settings.h, k, o, Lk, Fk, Fprev, ws.A[b], ws.B[b], ws.T[b])
+        Fprev, Fk = Fk, Fprev
         if not lu_factor(ws.T[b], ws.piv[b]):
             return False
         _lever_arms(K, coords, run, k, levers, s, Pk, ws.C[b])
@@ -247,57 +299,55 @@ def propagate(settings: SensitivitySettings, ws: Workspace, base: int, U: np.nda
 
     U (K, 3 nc, m): per step the d theta, d theta', d theta'' of the corrected drives (rows
     d nc + c) per parameter. ``carry``, the state carried from one range of steps to the next:
-    Phi, Phid, Phidd (nf, m) = d (phi, phi', phi'') / dx at step k_start - 1 (at the start:
-    Phi = d phi_0 / dx, the start's static equilibrium, phi'_0 = 0) and df (nf, m) = d f / dx
-    there. Writes dP (K, 3, m) at those steps; returns False if the result is not finite.
+    X = [Phi; Phid; Phidd] (3 nf, m) = d (phi, phi', phi'') / dx at step k_start - 1 (at the
+    start: Phi = d phi_0 / dx, the start's static equilibrium, phi'_0 = 0, Phidd 0). Writes dP
+    (K, 3, m) at those steps; returns False if the result is not finite.
 
-    Per step: two products of (nf, 2 nf + 3 nc) by (2 nf + 3 nc, m) matrices (the step's
-    right-hand side and d f_k / dx) and one LU solve with m right-hand sides,
-    T Phi''_k = -(G Z - alpha df_{k-1})."""
-    Phi, Phid, Phidd, df = carry.Phi, carry.Phid, carry.Phidd, carry.df
+    Per step: the right-hand side A X_{k-1} + B [U_{k-1}; U_k] (two BLAS products, nf x 3 nf
+    and nf x 6 nc by m: the inputs of consecutive steps are consecutive rows of U), one LU
+    solve with m right-hand sides, T Phi''_k = rhs, and the Newmark update of Phi, Phi'."""
+    X = carry.X
     h, alpha = settings.h, settings.alpha
     nf = ws.T.shape[1]
     nc = ws.C.shape[2] - nf
     m = U.shape[2]
     beta = 0.25 * (1.0 - alpha) ** 2
     gamma = 0.5 - alpha
-    nz = 2 * nf + 3 * nc
-    Z = np.zeros((nz, m))  # [predicted Phi; predicted Phi'; U_k], then [Phi; Phi'; U_k]
+    c1 = h * h * (0.5 - beta)
+    c2 = h * (1.0 - gamma)
+    nu = 3 * nc
+    U2 = U.reshape(U.shape[0] * nu, m)  # the inputs of steps k - 1 and k: rows (k - 1) nu ..
     rhs = np.empty((nf, m))
+    du = np.empty((nf, m))
     for k in range(k_start, k_stop):
-        # Z = [Y; Yd; U_k]: the Newmark predictor's part of Phi, Phi' at step k
-        for i in range(nf):
-            for c in range(m):
-                if k == 0:  # phi_0 moves with Phi0, phi'_0 = 0
-                    Z[i, c] = Phi[i, c]
-                    Z[nf + i, c] = 0.0
-                else:
-                    Z[i, c] = Phi[i, c] + h * Phid[i, c] + h * h * (0.5 - beta) * Phidd[i, c]
-                    Z[nf + i, c] = Phid[i, c] + h * (1.0 - gamma) * Phidd[i, c]
-        for r in range(3 * nc):
-            for c in range(m):
-                Z[2 * nf + r, c] = U[k, r, c]
         b = k - base
-        np.dot(ws.G[b], Z, rhs)
-        for i in range(nf):
-            for c in range(m):
-                rhs[i, c] = (alpha * df[i, c] if k > 0 else 0.0) - rhs[i, c]
+        np.dot(ws.A[b], X, rhs)
+        if k == 0:  # the inputs of the start alone (B's second half)
+            for i in range(nf):
+                for c in range(m):
+                    acc = 0.0
+                    for r in range(nu):
+                        acc += ws.B[b, i, nu + r] * U[0, r, c]
+                    rhs[i, c] += acc
+        else:
+            np.dot(ws.B[b], U2[(k - 1) * nu:(k + 1) * nu], du)
+            for i in range(nf):
+                for c in range(m):
+                    rhs[i, c] += du[i, c]
         lu_solve(ws.T[b], ws.piv[b], rhs)
         for i in range(nf):
             for c in range(m):
-                Phidd[i, c] = rhs[i, c]
-                if k > 0:
-                    Phi[i, c] = Z[i, c] + beta * h * h * rhs[i, c]
-                    Phid[i, c] = Z[nf + i, c] + gamma * h * rhs[i, c]
-                Z[i, c] = Phi[i, c]
-                Z[nf + i, c] = Phid[i, c]
-        # f_k's sensitivity for the next step: Fz [Phi; Phi'; U_k]
-        np.dot(ws.Fz[b], Z, df)
+                if k > 0:  # the Newmark predictor and its correction by Phi''_k
+                    y = X[i, c] + h * X[nf + i, c] + c1 * X[2 * nf + i, c]
+                    yd = X[nf + i, c] + c2 * X[2 * nf + i, c]
+                    X[i, c] = y + beta * h * h * rhs[i, c]
+                    X[nf + i, c] = yd + gamma * h * rhs[i, c]
+                X[2 * nf + i, c] = rhs[i, c]
         for r in range(3):
             for c in range(m):
                 acc = 0.0
                 for i in range(nf):
-                    acc += ws.C[b, r, i] * Phi[i, c]
+                    acc += ws.C[b, r, i] * X[i, c]
                 for cc in range(nc):
                     acc += ws.C[b, r, nf + cc] * U[k, cc, c]
                 dP[k, r, c] = acc
@@ -312,7 +362,7 @@ _SPARE_KEPT = 4  # workspaces kept for reuse (one per pass running at once)
 
 
 def _workspace(samples: int, nf: int, nc: int, nodes: int) -> Workspace:
-    """The :class:`Workspace` of a pass (G, Fz, T, piv, C for ``samples`` steps, L for
+    """The :class:`Workspace` of a pass (A, B, T, piv, C for ``samples`` steps, L for
     ``nodes`` linearisations): a spare one of that size if there is one (:func:`_give_back`),
     else new arrays. First touching ~10 MB of fresh memory (n = 5, 901 steps) costs as much as
     computing the matrices; the passes of a search reuse it. A workspace belongs to one pass
@@ -322,8 +372,7 @@ def _workspace(samples: int, nf: int, nc: int, nodes: int) -> Workspace:
         for i, (k, _) in enumerate(_SPARE):
             if k == key:
                 return _SPARE.pop(i)[1]
-    nz = 2 * nf + 3 * nc
-    return Workspace(G=np.empty((samples, nf, nz)), Fz=np.empty((samples, nf, nz)),
+    return Workspace(A=np.empty((samples, nf, 3 * nf)), B=np.empty((samples, nf, 6 * nc)),
                      T=np.empty((samples, nf, nf)), piv=np.zeros((samples, nf), dtype=np.int64),
                      C=np.empty((samples, 3, nf + nc)),
                      L=np.zeros((nodes, nf, blocks(nf, nc).width)))
@@ -351,23 +400,22 @@ def newmark_accelerations(phi_d: np.ndarray, a0: np.ndarray, h: float, alpha: fl
 
 
 def point_levers(model, cols: np.ndarray) -> PointLevers:
-    """The :class:`PointLevers` of ``model`` for corrections of the drives ``cols``."""
-    f = model.flex_index
-    qidx = np.asarray(model.kernel.qidx)
-    nj = qidx.size
+    """The :class:`PointLevers` of ``model`` for corrections of the drives ``cols`` (positions
+    looked up by coordinate: a search asks for them at every pass)."""
+    qidx = [int(i) for i in model.kernel.qidx]
+    parent = [int(i) for i in model.kernel.parent]
+    nj = len(qidx)
     upstream = np.zeros(nj, dtype=np.bool_)  # the joints that move P's body: its ancestors
     j = model.p_body
     while j >= 0:
         upstream[j] = True
-        j = int(model.kernel.parent[j])
-    flex_of = np.full(nj, -1, dtype=np.int64)
-    drive_of = np.full(nj, -1, dtype=np.int64)
-    for j, qi in enumerate(qidx):
-        if qi in f:
-            flex_of[j] = int(np.flatnonzero(f == qi)[0])
-        for c, col in enumerate(cols):
-            if model.drive_index[col] == qi:
-                drive_of[j] = c
+        j = parent[j]
+    flex_pos = {int(qi): i for i, qi in enumerate(model.flex_index)}
+    drive_pos = {}
+    for c, col in enumerate(cols):
+        drive_pos[int(model.drive_index[col])] = c  # the last of repeated columns, as before
+    flex_of = np.array([flex_pos.get(qi, -1) for qi in qidx], dtype=np.int64)
+    drive_of = np.array([drive_pos.get(qi, -1) for qi in qidx], dtype=np.int64)
     return PointLevers(np.asarray(cols, dtype=np.int64), upstream, flex_of, drive_of,
                        model.p_body, model.p_offset)
 
@@ -424,7 +472,9 @@ def trajectory_sensitivities(model, sim, cols: np.ndarray, U: np.ndarray, Phi0: 
     settings = SensitivitySettings(h, float(alpha), bool(exact), every)
     threads = pass_threads() if threads is None else max(1, int(threads))
     U = np.ascontiguousarray(U).reshape(samples, 3 * nc, m)
-    carry = StateSensitivity(np.array(Phi0, dtype=float), *np.zeros((3, nf, m)))
+    X = np.zeros((3 * nf, m))
+    X[:nf] = Phi0
+    carry = StateSensitivity(X)
     dP = np.empty((samples, 3, m))
     # ranges of steps that start at nodes: the matrices of one range (independent of the
     # other steps) while the sensitivities run through the previous one

@@ -153,12 +153,13 @@ def constrained_least_squares(fun: Callable[[np.ndarray], np.ndarray],
     F = float(r @ r)
     J, exact = jacobian(x), True  # exact: J is jacobian(x), not a Broyden update
     scale = _column_scale(J)
+    Gs = G / scale  # the constraints on the scaled step (computed again when the scale grows)
     Rj, c = _reduced(J / scale, r)
     lam, nu = damping, 2.0
     n = x.size
     slack = np.maximum(g - G @ x, 0.0)
     while nfev + jac_cost * calls[0] < max_nfev and F > 0:
-        dz = lsi(np.vstack([Rj, np.sqrt(lam) * np.eye(n)]), np.r_[-c, np.zeros(n)], G / scale,
+        dz = lsi(np.vstack([Rj, np.sqrt(lam) * np.eye(n)]), np.r_[-c, np.zeros(n)], Gs,
                  slack, feasible=np.zeros(n))
         dx = dz / scale
         Gd = G @ dx
@@ -189,10 +190,12 @@ def constrained_least_squares(fun: Callable[[np.ndarray], np.ndarray],
             else:
                 J, exact = jacobian(x), True
                 scale = np.maximum(scale, _column_scale(J))  # the largest seen, as scipy's trf
+                Gs = G / scale
             Rj, c = _reduced(J / scale, r)
         elif not exact:  # an updated model failed: the exact one at x, lambda kept
             J, exact = jacobian(x), True
             scale = np.maximum(scale, _column_scale(J))
+            Gs = G / scale
             Rj, c = _reduced(J / scale, r)
         else:
             lam *= nu

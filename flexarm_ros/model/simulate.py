@@ -18,7 +18,11 @@ from flexarm_ros.model import newmark
 from flexarm_ros.model.drives import drive_arrays
 from flexarm_ros.model.rfe import RfeModel
 from flexarm_ros.model.statics import static_equilibrium
-from flexarm_ros.model.trajectory_points import deformed_points, trajectory_points
+from flexarm_ros.model.trajectory_points import (
+    deformed_points,
+    tip_deflection,
+    trajectory_points,
+)
 
 
 class SimulationError(RuntimeError):
@@ -197,8 +201,10 @@ def _points(model: RfeModel, theta: np.ndarray, phi: np.ndarray, linear: bool,
         return P, P_rigid, np.zeros((K, 3))
     # the end of the link minus its rigid position, in the link's undeformed frame
     f = refs[0]
-    R_ref = R_rigid[:, 0] @ f.rotation if f.body >= 0 else np.broadcast_to(f.rotation, (K, 3, 3))
-    return P, P_rigid, np.einsum("kji,kj->ki", R_ref, X[:, 1] - X_rigid[:, 1])
+    tip = np.empty((K, 3))
+    tip_deflection(R_rigid, np.ascontiguousarray(f.rotation, dtype=float), f.body < 0, X,
+                   X_rigid, tip)
+    return P, P_rigid, tip
 
 
 def model_for(model: RfeModel, motion: Motion) -> RfeModel:

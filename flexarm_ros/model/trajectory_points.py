@@ -111,3 +111,28 @@ def trajectory_points(K: KernelModel, coords: Coordinates, theta, phi, bodies, o
                 q[flex_idx[i]] = phi[k, i]
             fk(K, q, R, p, z)
             points_into(R, p, bodies, offsets, X, k)
+
+
+@njit(**JIT)
+def tip_deflection(R_rigid: np.ndarray, rotation: np.ndarray, on_base: bool, X: np.ndarray,
+                   X_rigid: np.ndarray, tip: np.ndarray) -> None:
+    """tip[k] (K, 3): the deformed minus the rigid position of point 1 of :func:`trajectory_points`
+    (the end of the first flexible link), in that link's undeformed frame R_ref^T (X[k, 1] -
+    X_rigid[k, 1]), R_ref = R_rigid[k, 0] ``rotation`` (the rigid frame of its body times the
+    link frame's fixed rotation in it), or ``rotation`` itself for a link frame on the base
+    (``on_base``). One compiled loop instead of NumPy's batched product and einsum after it
+    (sums in the same order: the same numbers)."""
+    for k in range(tip.shape[0]):
+        d0 = X[k, 1, 0] - X_rigid[k, 1, 0]
+        d1 = X[k, 1, 1] - X_rigid[k, 1, 1]
+        d2 = X[k, 1, 2] - X_rigid[k, 1, 2]
+        for i in range(3):
+            if on_base:
+                r0, r1, r2 = rotation[0, i], rotation[1, i], rotation[2, i]
+            else:
+                r0 = r1 = r2 = 0.0
+                for m in range(3):
+                    r0 += R_rigid[k, 0, 0, m] * rotation[m, i]
+                    r1 += R_rigid[k, 0, 1, m] * rotation[m, i]
+                    r2 += R_rigid[k, 0, 2, m] * rotation[m, i]
+            tip[k, i] = r0 * d0 + r1 * d1 + r2 * d2

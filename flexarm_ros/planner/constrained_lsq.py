@@ -25,7 +25,7 @@ starts on its lower bound and wants to go lower. Here the constraints are kept e
   |dx|^2, which makes the model exact along the step taken (the secant condition; Madsen et al.
   sec. 3.4 combine LM and Broyden updates the same way); a new ``jac`` is taken as soon as a
   step of an updated model fails (rejected, rho below the threshold, no descent left). For the
-  planner, whose Jacobian is a sensitivity pass of ~2.3 simulations, this saves the passes of
+  planner, whose Jacobian is a sensitivity pass of ~3 simulations, this saves the passes of
   the steps where the model held.
 
 The search stops when an accepted step lowers F by less than ``ftol`` F, when the scaled step

@@ -156,13 +156,19 @@ def within_bounds(problem: Problem, x: np.ndarray, per_segment: int = 16) -> tup
     factor: not reported)."""
     lim = problem.limits
     cols = problem.columns
-    nominal, corrected = (_drives(problem.trajectory(v), cols) for v in (np.zeros_like(x), x))
-    t = _checked_times(nominal, per_segment)
-    base, moved = sample(nominal, t)[:3], sample(corrected, t)[:3]
+    corrected = _drives(problem.trajectory(x), cols)
+    t = _checked_times(corrected, per_segment)
+    moved = sample(corrected, t)[:3]
     slack = 0.5 * LIMIT_TOLERANCE  # what the check forgives: a drive on its bound may stay
     bounds = ((lim.lower - slack, lim.upper + slack), (-lim.velocity - slack, lim.velocity + slack),
               (-lim.acceleration - slack, lim.acceleration + slack))
     values, scales = problem.values(x).copy(), {}
+    if all(_excess(moved, bounds, col, i).max(initial=-np.inf) <= 0.0
+           for i, col in enumerate(cols)):
+        # every checked point inside: each factor would be 1 exactly (IEEE subtraction is
+        # monotonic, so (bound - nominal) / (moved - nominal) >= 1), the nominal not needed
+        return values.reshape(-1), scales
+    base = sample(_drives(problem.trajectory(np.zeros_like(x)), cols), t)[:3]
     for i, col in enumerate(cols):
         f = min(correction_scale(b[:, i], m[:, i] - b[:, i], lo[col], hi[col])
                 for b, m, (lo, hi) in zip(base, moved, bounds))

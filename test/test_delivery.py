@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import json
 
+import numpy as np
 import pytest
 import rclpy
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
@@ -109,7 +110,9 @@ def test_late_and_restarted_controllers_get_the_plan_while_the_arm_rests_at_its_
         spin_until(executor, lambda: any("not sent again" in m.msg for m in logs.messages), 10,
                    "the log line of a plan not sent again")
         line = next(m.msg for m in logs.messages if "not sent again" in m.msg)
-        assert "theta1 90 deg from the plan's start" in line, line
+        away = np.degrees(np.subtract(plan.points[-1].positions, plan.points[0].positions))
+        k = int(np.argmax(np.abs(away)))  # theta1, about 90 deg: the drive farthest away
+        assert f"{plan.joint_names[k]} {away[k]:.4g} deg from the plan's start" in line, line
         assert len(another) == 0 and len(early) == 3
         # ~/execute: the arm is elsewhere, so the same request is planned again from there
         answer = execute.call_async(Trigger.Request())

@@ -40,7 +40,7 @@ import yaml
 
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
-from proc_cpu import TreeSampler, by_kind, tree_cpu
+from proc_cpu import TreeSampler
 
 from flexarm_ros.planner.library import read_columns
 
@@ -93,20 +93,14 @@ def batch(grid: Path, out: Path, *extra: str, nodes: list[subprocess.Popen] = ()
     """The whole command's wall time, its planning time (as the command reports it) and the CPU
     seconds by kind of process: the command's tree, and the ``nodes``' trees (a cluster's
     processes) from before the command to its end."""
-    roots = [p.pid for p in nodes]
-    before = tree_cpu(roots)
     start = time.perf_counter()
     proc = subprocess.Popen([sys.executable, "-m", "flexarm_ros.cli", "batch", "--grid",
                              str(grid), "--out", str(out), *extra], cwd="/tmp",
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-    sampler = TreeSampler(proc.pid)
+    sampler = TreeSampler(proc.pid, [p.pid for p in nodes])
     stdout, stderr = proc.communicate(timeout=3600)
     wall = time.perf_counter() - start
     cpu = sampler.stop()
-    after = tree_cpu(roots)
-    for kind, seconds in by_kind({pid: (k, s - before.get(pid, (k, 0.0))[1])
-                                  for pid, (k, s) in after.items()}).items():
-        cpu[kind] = cpu.get(kind, 0.0) + seconds
     if proc.returncode:
         raise SystemExit(f"flexarm batch {' '.join(extra)} failed: {stderr[-1500:]}")
     planning = re.search(r"planning \(after [^)]*\): ([0-9.]+) s", stdout)
@@ -204,12 +198,13 @@ def main() -> None:
               f"{planning:.1f} s | {items / planning:.2f} | {ref_planning / planning:.2f}x |")
     print(f"\nCPU seconds per item, every process of the run (the serial planner: {serial:.3f} s "
           "an item, kernels loaded)\n")
-    print("| run | all | overhead vs serial | " + " | ".join(KINDS) + " |")
-    print("|---|---|---|" + "---|" * len(KINDS))
+    print("| run | all | overhead vs serial | " + " | ".join(KINDS) + " | worker processes |")
+    print("|---|---|---|" + "---|" * (len(KINDS) + 1))
     for name, _, _, _, _, cpu in rows:
-        total = sum(cpu.values()) / items
+        total = sum(cpu.get(k, 0.0) for k in KINDS) / items
         print(f"| {name} | {total:.3f} | {100 * (total / serial - 1):+.0f} % | "
-              + " | ".join(f"{cpu.get(k, 0.0) / items:.3f}" for k in KINDS) + " |")
+              + " | ".join(f"{cpu.get(k, 0.0) / items:.3f}" for k in KINDS)
+              + f" | {cpu['worker processes']} |")
     print("\nevery run gave the same decisive values (rtol 1e-9)")
 
 

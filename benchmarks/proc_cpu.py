@@ -79,11 +79,14 @@ def tree_cpu(roots: list[int], driver: int | None = None) -> dict[int, tuple[str
 
 
 class TreeSampler:
-    """The CPU of the tree under ``root`` (and its root, kind ``driver``), sampled every
-    ``period`` seconds on a thread until :meth:`stop`; :attr:`cpu` keeps each pid's last value."""
+    """The CPU of the trees under ``root`` (itself of kind ``driver``) and ``others`` (a
+    cluster's ``ray start`` processes, whose workers end with the job: sampled while they run),
+    every ``period`` seconds on a thread until :meth:`stop`; :attr:`cpu` keeps each pid's last
+    value, less what it had at the start (a cluster's processes started before)."""
 
-    def __init__(self, root: int, period: float = 0.1) -> None:
-        self.root, self.period = root, period
+    def __init__(self, root: int, others: list[int] = (), period: float = 0.1) -> None:
+        self.root, self.roots, self.period = root, [root, *others], period
+        self.before = tree_cpu(list(others))
         self.cpu: dict[int, tuple[str, float]] = {}
         self._stop = threading.Event()
         self._thread = threading.Thread(target=self._run, daemon=True)
@@ -91,12 +94,15 @@ class TreeSampler:
 
     def _run(self) -> None:
         while not self._stop.is_set():
-            for pid, (name, seconds) in tree_cpu([self.root], driver=self.root).items():
+            for pid, (name, seconds) in tree_cpu(self.roots, driver=self.root).items():
                 known = self.cpu.get(pid)  # an exiting process has no command line left
+                seconds -= self.before.get(pid, (name, 0.0))[1]
                 self.cpu[pid] = (known[0] if known and name == "other" else name, seconds)
             self._stop.wait(self.period)
 
     def stop(self) -> dict[str, float]:
+        """CPU seconds by kind; ``worker processes``: the Ray workers that took over 0.3 s."""
         self._stop.set()
         self._thread.join()
-        return by_kind(self.cpu)
+        busy = sum(1 for name, seconds in self.cpu.values() if name == "worker" and seconds > 0.3)
+        return {**by_kind(self.cpu), "worker processes": busy}

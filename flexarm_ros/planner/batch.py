@@ -190,10 +190,10 @@ def _plan_on_a_node(base, settings, family, item: LibraryItem) -> ItemOutcome:
 def _warm_up(base, settings, family, items: list[LibraryItem]) -> float:
     """A Ray task run once in each worker before the items: imports the planner (its module is
     this task's) and loads numba's compiled kernels from the disk cache by planning each of
-    ``items`` (one of each preset) on the one-element model with one evaluation (the kernels
-    are typed by the arrays' kinds, not their sizes: the same machine code as the real items').
-    Without it a worker's first item paid about 1 s more (docs/BENCHMARKS.md). Returns the
-    worker's CPU seconds so far (its start included)."""
+    ``items`` (the shortest motion of each preset) on the one-element model with one
+    evaluation (the kernels are typed by the arrays' kinds, not their sizes: the same machine
+    code as the real items'). Without it a worker's first item paid about 1 s more
+    (docs/BENCHMARKS.md), inside the planning. Returns the worker's CPU seconds so far."""
     small = build_model(base.config.with_flexible(n=1))
     for item in items:
         quick = {item.preset: settings_with_overrides(settings[item.preset],
@@ -266,7 +266,8 @@ def _plan_on_ray(grid: Grid, lib: Library, todo: list[LibraryItem], report: Batc
     report.workers = min(cpus, len(todo))
     model_ref = ray.put(build_model(grid.robot))  # shipped to the workers once
     settings_ref, family_ref = ray.put(grid.settings), ray.put(grid.family)
-    first = list({it.preset: it for it in reversed(todo)}.values())  # one item of each preset
+    first = list({it.preset: it for it in longest_first(todo)}.values())  # the shortest of
+    # each preset: the warm-up's simulations are the shortest
     warm = ray.remote(num_cpus=1, max_retries=0)(_warm_up)
     start = time.perf_counter()
     try:  # one per CPU at once: each takes a CPU, so each runs in a worker of its own

@@ -66,6 +66,8 @@ def test_batch_on_ray_equals_the_serial_planner(local_ray, tmp_path):
         "duration": [3.0], "payload": [0.0, 8.0]}))
     report = run_batch(grid, tmp_path / "lib", write=lambda line: None)
     assert (report.total, report.planned, report.failed) == (4, 4, [])
+    # one warm-up per CPU of the module's Ray (2) before the items, timed apart from them
+    assert report.workers == 2 and 0 < report.warm_up_time < report.wall_time
     cols = read_columns(tmp_path / "lib")
     assert sorted(cols["key"]) == sorted(it.key for it in grid.items)
     base = build_model(grid.robot)

@@ -47,11 +47,13 @@ def test_the_option_takes_a_path_error_bound_for_a_lin_and_refuses_it_for_a_ptp(
 
 def test_the_shortest_lin_keeps_the_path_and_residual_bounds_when_simulated_again():
     """n = 2 at a 10 ms step and a small budget (the quick settings of test_tasks): at the time
-    law's own duration the path error is ~18 mm, so the search stretches the law."""
+    law's own duration the path error is ~12.4 mm (~18 mm while the budget counted one
+    simulation per value per Jacobian), above the 12 mm bound, so the search stretches the
+    law."""
     from flexarm_ros.planner.path_compensation import TASK_SETTINGS, plan_path, task_settings
 
     model = build_model(paper_config().with_flexible(n=2).with_integrator(step=0.01))
-    path_bound, residual_bound = 0.015, 2e-3
+    path_bound, residual_bound = 0.012, 2e-3
     task = parse_task({**LINE, "minimise_time": {"residual_bound": residual_bound,
                                                  "path_error_bound": path_bound}})
 

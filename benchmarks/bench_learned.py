@@ -34,7 +34,8 @@ sys.path.insert(0, str(Path(__file__).resolve().parent.parent))  # the source tr
 from flexarm_ros.description.spec import load_manipulator
 from flexarm_ros.model import build_model
 from flexarm_ros.planner import PlanResult, plan
-from flexarm_ros.planner.learned import answer, library_data, parameters_at, refine, train
+from flexarm_ros.planner.learned import answer, refine
+from flexarm_ros.planner.learned_train import library_data, parameters_at, train
 from flexarm_ros.planner.library import item_model
 
 

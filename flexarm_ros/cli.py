@@ -167,7 +167,7 @@ def plan_settings(args: argparse.Namespace):
 def cmd_train(args: argparse.Namespace) -> int:
     """``flexarm train DIR --out MODEL``: fit the learned planner to a library, validated."""
     from flexarm_ros.model import build_model
-    from flexarm_ros.planner.learned import train
+    from flexarm_ros.planner.learned_train import train
 
     if not 0 <= args.held_out < 1:
         raise ConfigError(f"--held-out: {args.held_out} must be in [0, 1)")

@@ -290,7 +290,7 @@ def test_the_ur5_library_and_learned_planner_speak_its_joint_names(tmp_path):
     from flexarm_ros.description.paths import default_config_dir
     from flexarm_ros.description.spec import load_manipulator
     from flexarm_ros.model.simulate import model_for
-    from flexarm_ros.planner.learned import train
+    from flexarm_ros.planner.learned_train import train
     from flexarm_ros.planner.library import payload_mass, read_columns
 
     robot = default_config_dir() / "robots" / "ur5_flexible"

@@ -304,7 +304,8 @@ def test_method_learned_publishes_the_prediction_and_refuses_another_robot(ros_c
     from flexarm_ros.model import build_model
     from flexarm_ros.planner.batch import run_serial
     from flexarm_ros.planner.family import MotionParameters
-    from flexarm_ros.planner.learned import answer, train
+    from flexarm_ros.planner.learned import answer
+    from flexarm_ros.planner.learned_train import train
     from flexarm_ros.planner.library import load_grid
 
     (tmp_path / "grid.yaml").write_text(yaml.safe_dump({

@@ -14,7 +14,8 @@ from flexarm_ros.planner.problem import Problem
 from flexarm_ros.planner.settings import PlanSettings
 
 __all__ = ["CHECK_STEP_FACTOR", "LINE_SEARCH_ABOVE", "MAX_SCALE", "GAUSS_NEWTON_STEPS",
-           "check_problem", "checked_decision", "gauss_newton", "self_check"]
+           "check_problem", "checked_decision", "gauss_newton", "limit_excess", "onto_limits",
+           "self_check"]
 
 
 CHECK_STEP_FACTOR = 4
@@ -31,6 +32,65 @@ reduction or more."""
 
 MAX_SCALE = 1.5
 """Largest factor of a direction in that search."""
+
+
+def limit_excess(problem: Problem, x: np.ndarray) -> float:
+    """The largest excess of the drive limits by the correction ``x``, in the units of each
+    limit (rad, rad/s, rad/s^2; <= 0: within them): max(G x - g) of
+    :func:`~flexarm_ros.planner.bounds.limit_constraints`, evaluated from the spline basis at the
+    published sample times without building G (about 1 ms instead of 3 for the full preset)."""
+    from flexarm_ros.planner.bounds import sample_times
+
+    lim = problem.limits
+    t = sample_times(problem.t_end, problem.settings.sample_rate)
+    B = problem.basis_at(t)  # (3, K, n3): value, rate, acceleration
+    nominal = problem.nominal(t)
+    values = problem.values(x)
+    worst = -np.inf
+    for d, (lo, hi) in enumerate(((lim.lower, lim.upper), (-lim.velocity, lim.velocity),
+                                  (-lim.acceleration, lim.acceleration))):
+        for i, col in enumerate(problem.columns):
+            delta = B[d] @ values[i]
+            if not np.any(delta):
+                continue
+            for sign, bound in ((1.0, hi[col]), (-1.0, lo[col])):
+                if np.isfinite(bound):  # beyond it already at no correction: not further
+                    g = np.maximum(sign * (bound - nominal[d][:, col]), 0.0)
+                    worst = max(worst, float(np.max(sign * delta - g)))
+    return worst
+
+
+def onto_limits(problem: Problem, x: np.ndarray, metric: np.ndarray | None = None,
+                ) -> np.ndarray:
+    """The correction nearest ``x`` within the drive limits, the optimiser's constraints
+    G x <= g (:func:`~flexarm_ros.planner.bounds.limit_constraints`): ``x`` itself when it
+    keeps them (:func:`limit_excess`, no G built), else argmin (x' - x)^T M (x' - x) subject to
+    them, M = ``metric`` (the learned planner's mean Gauss-Newton metric of its training
+    motions; None: the identity). Why: the optimiser's x* of a fast or heavy motion lies on an
+    acceleration limit, so a regression of x* overshoots it about every other time, and the
+    penalty of the excess (:meth:`Problem.limit_penalty`) then costs up to 100 times the
+    reduction (docs/BENCHMARKS.md); in the plain metric the step back loses much of the
+    reduction, in the objective's metric it keeps it. No simulation: the limits are linear in
+    x (eq. 9). The active set starts from the violated rows and grows by the rows the
+    projection violates (one round for every held-out motion measured)."""
+    from flexarm_ros.planner.bounds import limit_constraints
+    from flexarm_ros.planner.constrained_lsq import lsi
+
+    x = np.asarray(x, dtype=float)
+    if limit_excess(problem, x) <= 0:
+        return x
+    G, g = limit_constraints(problem)
+    M = np.eye(x.size) if metric is None else np.asarray(metric, dtype=float)
+    L = np.linalg.cholesky(M).T  # |L (x' - x)|^2 = (x' - x)^T M (x' - x)
+    tol = 1e-12 * np.maximum(1.0, np.abs(g))
+    rows = G @ x - g > tol
+    for _ in range(8):
+        xp = lsi(L, L @ x, G[rows], g[rows])
+        out = G @ xp - g > tol
+        if not np.any(out & ~rows):
+            break
+        rows |= out
+    return xp
 
 
 def check_problem(model: RfeModel, motion: Motion, settings: PlanSettings) -> Problem:

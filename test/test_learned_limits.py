@@ -48,7 +48,7 @@ def fast_problem():
 
 def _violating(problem: Problem) -> np.ndarray:
     x = np.radians(np.tile([12.0, -8.0, 10.0], len(problem.columns)))
-    assert limit_excess(problem, x) > 0.1  # rad/s^2 beyond: the case to correct
+    assert limit_excess(problem, [x])[0] > 0.1  # rad/s^2 beyond: the case to correct
     return x
 
 
@@ -60,12 +60,12 @@ def test_the_limit_excess_is_the_excess_of_the_constraints_and_of_the_simulated_
     problem = fast_problem
     x = _violating(problem)
     G, g = limit_constraints(problem)
-    assert limit_excess(problem, x) == pytest.approx(float(np.max(G @ x - g)), abs=1e-12)
+    assert limit_excess(problem, [x])[0] == pytest.approx(float(np.max(G @ x - g)), abs=1e-12)
     sim = problem.simulate(x)
     ea = np.max(np.abs(sim.theta_dd) - problem.limits.acceleration)
     ev = np.max(np.abs(sim.theta_d) - problem.limits.velocity)
-    assert max(ea, ev) == pytest.approx(limit_excess(problem, x), rel=0.05)
-    assert limit_excess(problem, np.zeros(problem.size)) <= 0  # the nominal motion keeps them
+    assert max(ea, ev) == pytest.approx(limit_excess(problem, [x])[0], rel=0.05)
+    assert limit_excess(problem, [np.zeros(problem.size)])[0] <= 0  # the nominal keeps them
 
 
 def test_a_prediction_beyond_the_limits_is_projected_onto_them_in_the_metric(fast_problem):
@@ -77,13 +77,13 @@ def test_a_prediction_beyond_the_limits_is_projected_onto_them_in_the_metric(fas
     rng = np.random.default_rng(2)
     A = rng.normal(size=(problem.size, problem.size))
     M = A @ A.T + 0.3 * np.eye(problem.size)
-    xp = onto_limits(problem, x, M)
-    assert limit_excess(problem, xp) <= 1e-9
+    xp = onto_limits(problem, [x], M)[0]
+    assert limit_excess(problem, [xp])[0] <= 1e-9
     penalty = problem.limit_penalty(problem.simulate(xp))
     assert np.all(penalty <= 1e-3 * np.max(problem.limit_penalty(problem.simulate(x))))
     G, g = limit_constraints(problem)
     start = 0.5 * x
-    while limit_excess(problem, start) > 0:
+    while limit_excess(problem, [start])[0] > 0:
         start *= 0.5
     qp = minimize(lambda y: (y - x) @ M @ (y - x), start, jac=lambda y: 2 * M @ (y - x),
                   constraints=[{"type": "ineq", "fun": lambda y: g - G @ y,
@@ -92,11 +92,10 @@ def test_a_prediction_beyond_the_limits_is_projected_onto_them_in_the_metric(fas
     d = (xp - x) @ M @ (xp - x)
     assert d == pytest.approx(qp.fun, rel=1e-5)
     np.testing.assert_allclose(xp, qp.x, atol=1e-6)
-    plain = onto_limits(problem, x)  # the identity metric: another point, farther in M
+    plain = onto_limits(problem, [x])[0]  # the identity metric: another point, farther in M
     assert (plain - x) @ M @ (plain - x) >= d
     inside = 0.1 * start
-    assert onto_limits(problem, inside, M) is inside or np.array_equal(
-        onto_limits(problem, inside, M), inside)
+    np.testing.assert_array_equal(onto_limits(problem, [inside], M)[0], inside)
 
 
 def test_the_limits_metric_is_kept_in_the_model_file_and_older_files_load(tmp_path):

@@ -111,12 +111,14 @@ class LearnedPlanner:
             return None
         return design(self.scaled(X), self.fallback_exponents) @ self.fallback_coefficients
 
-    def onto_limits(self, problem: Problem, x: np.ndarray) -> np.ndarray:
-        """The prediction ``x`` brought within the drive limits of ``problem`` (the optimiser's
+    def onto_limits(self, problem: Problem, *xs: np.ndarray | None) -> list[np.ndarray | None]:
+        """The predictions ``xs`` (None: none) brought within the drive limits of ``problem`` (the optimiser's
         constraints) in the mean metric of the objective over the training motions
         (:func:`~flexarm_ros.planner.learned_check.onto_limits`; a model file without one: the
         identity)."""
-        return onto_limits(problem, x, self.metric)
+        given = [x for x in xs if x is not None]
+        inside = iter(onto_limits(problem, given, self.metric))
+        return [None if x is None else next(inside) for x in xs]
 
     def extrapolation(self, p: MotionParameters) -> list[str]:
         """One message per input outside the training range (empty inside)."""
@@ -387,7 +389,7 @@ def answer(planner: LearnedPlanner, model: RfeModel, motion: Motion, payload: fl
     else:
         coarse = replace(s, step=(s.approach_time + motion.duration + s.residual_time) / 10)
         problem = Problem(model, motion, coarse, rigid=model.rigid)
-        x = planner.onto_limits(problem, x)
+        (x,) = planner.onto_limits(problem, x)
     withheld = not np.any(factors)
     return LearnedAnswer(problem.trajectory(x), problem, x, problem.knot_times,
                          problem.decisive_values(x),
@@ -403,8 +405,7 @@ def checked_prediction(planner: LearnedPlanner, problem: Problem, x: np.ndarray,
     (:meth:`LearnedPlanner.onto_limits`), then the self-check and the search around
     (:func:`checked_decision` on ``problem``, the self-check's grid). Returns (the decision
     vector published, its factors on [x, fallback], (F(x), F(0)) on that grid)."""
-    x = planner.onto_limits(problem, x)
-    alt = None if fallback is None else planner.onto_limits(problem, fallback)
+    x, alt = planner.onto_limits(problem, x, fallback)
     factors, checked, _ = checked_decision(problem, x, alt)
     return factors[0] * x + (factors[1] * alt if alt is not None else 0.0), factors, checked
 

@@ -4,6 +4,7 @@ falls short, and the Levenberg-Marquardt steps ``learned+refine`` takes from it.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import replace
 
 import numpy as np
@@ -34,37 +35,58 @@ MAX_SCALE = 1.5
 """Largest factor of a direction in that search."""
 
 
-def limit_excess(problem: Problem, x: np.ndarray) -> float:
-    """The largest excess of the drive limits by the correction ``x``, in the units of each
-    limit (rad, rad/s, rad/s^2; <= 0: within them): max(G x - g) of
-    :func:`~flexarm_ros.planner.bounds.limit_constraints`, evaluated from the spline basis at the
-    published sample times without building G (about 1 ms instead of 3 for the full preset)."""
+LIMIT_SCREEN = 0.02
+"""A correction whose drives on the problem's own time grid stay this fraction of every limit
+inside it (no G, no basis at the sample times: microseconds) is taken as within the limits at
+the published sample times too: between the self-check's 40 ms grid points a drive's
+acceleration of the full preset rises by ~|a''| h^2 / 8 ~ 0.03 rad/s^2 (1 % of 3 rad/s^2) at
+most; closer to a limit, :func:`limit_excess` decides."""
+
+
+def _clearly_within(problem: Problem, x: np.ndarray) -> bool:
+    """Whether ``x`` keeps every limit by :data:`LIMIT_SCREEN` of it (of 1 rad, rad/s, rad/s^2
+    at least) on the problem's grid."""
+    lim = problem.limits
+    cols = problem.columns
+    delta = np.einsum("dkn,cn->dkc", problem.basis, problem.values(x))
+    drives = np.stack([problem.theta0, problem.theta0_d, problem.theta0_dd])[:, :, cols] + delta
+    upper = np.array([lim.upper, lim.velocity, lim.acceleration])[:, cols]
+    lower = np.array([lim.lower, -lim.velocity, -lim.acceleration])[:, cols]
+    with np.errstate(invalid="ignore"):  # an unlimited drive: inf - inf, never closer
+        hi = np.where(np.isfinite(upper), upper - LIMIT_SCREEN * np.maximum(abs(upper), 1), upper)
+        lo = np.where(np.isfinite(lower), lower + LIMIT_SCREEN * np.maximum(abs(lower), 1), lower)
+    return bool(np.all(drives <= hi[:, None, :]) and np.all(drives >= lo[:, None, :]))
+
+
+def limit_excess(problem: Problem, xs: Sequence[np.ndarray]) -> np.ndarray:
+    """The largest excess of the drive limits by each correction of ``xs``, in the units of
+    each limit (rad, rad/s, rad/s^2; <= 0: within them): max(G x - g) of
+    :func:`~flexarm_ros.planner.bounds.limit_constraints`, evaluated from one spline basis at
+    the published sample times for all of ``xs`` without building G (~1.5 ms for the full
+    preset, G ~3 ms)."""
     from flexarm_ros.planner.bounds import sample_times
 
     lim = problem.limits
     t = sample_times(problem.t_end, problem.settings.sample_rate)
     B = problem.basis_at(t)  # (3, K, n3): value, rate, acceleration
-    nominal = problem.nominal(t)
-    values = problem.values(x)
-    worst = -np.inf
-    for d, (lo, hi) in enumerate(((lim.lower, lim.upper), (-lim.velocity, lim.velocity),
-                                  (-lim.acceleration, lim.acceleration))):
-        for i, col in enumerate(problem.columns):
-            delta = B[d] @ values[i]
-            if not np.any(delta):
-                continue
-            for sign, bound in ((1.0, hi[col]), (-1.0, lo[col])):
-                if np.isfinite(bound):  # beyond it already at no correction: not further
-                    g = np.maximum(sign * (bound - nominal[d][:, col]), 0.0)
-                    worst = max(worst, float(np.max(sign * delta - g)))
-    return worst
+    cols = problem.columns
+    nominal = np.stack(problem.nominal(t))[:, :, cols]  # (3, K, corrected drives)
+    upper = np.array([lim.upper, lim.velocity, lim.acceleration])[:, cols]
+    lower = np.array([lim.lower, -lim.velocity, -lim.acceleration])[:, cols]
+    # beyond a limit already at no correction: a row only forbids going further (g >= 0);
+    # an unlimited drive's g is inf
+    g_up = np.maximum(upper[:, None, :] - nominal, 0.0)
+    g_lo = np.maximum(nominal - lower[:, None, :], 0.0)
+    return np.array([float(np.max(np.maximum(delta - g_up, -delta - g_lo)))
+                     for delta in (np.einsum("dkn,cn->dkc", B, problem.values(x)) for x in xs)])
 
 
-def onto_limits(problem: Problem, x: np.ndarray, metric: np.ndarray | None = None,
-                ) -> np.ndarray:
-    """The correction nearest ``x`` within the drive limits, the optimiser's constraints
+def onto_limits(problem: Problem, xs: Sequence[np.ndarray], metric: np.ndarray | None = None,
+                ) -> list[np.ndarray]:
+    """Each correction of ``xs`` brought within the drive limits, the optimiser's constraints
     G x <= g (:func:`~flexarm_ros.planner.bounds.limit_constraints`): ``x`` itself when it
-    keeps them (:func:`limit_excess`, no G built), else argmin (x' - x)^T M (x' - x) subject to
+    keeps them (on the problem's grid with a margin, :data:`LIMIT_SCREEN`, or else by
+    :func:`limit_excess`; no G built), else argmin (x' - x)^T M (x' - x) subject to
     them, M = ``metric`` (the learned planner's mean Gauss-Newton metric of its training
     motions; None: the identity). Why: the optimiser's x* of a fast or heavy motion lies on an
     acceleration limit, so a regression of x* overshoots it about every other time, and the
@@ -76,21 +98,29 @@ def onto_limits(problem: Problem, x: np.ndarray, metric: np.ndarray | None = Non
     from flexarm_ros.planner.bounds import limit_constraints
     from flexarm_ros.planner.constrained_lsq import lsi
 
-    x = np.asarray(x, dtype=float)
-    if limit_excess(problem, x) <= 0:
-        return x
+    xs = [np.asarray(x, dtype=float) for x in xs]
+    if all(_clearly_within(problem, x) for x in xs):
+        return xs
+    excess = limit_excess(problem, xs)
+    if not np.any(excess > 0):
+        return xs
     G, g = limit_constraints(problem)
-    M = np.eye(x.size) if metric is None else np.asarray(metric, dtype=float)
+    M = np.eye(problem.size) if metric is None else np.asarray(metric, dtype=float)
     L = np.linalg.cholesky(M).T  # |L (x' - x)|^2 = (x' - x)^T M (x' - x)
     tol = 1e-12 * np.maximum(1.0, np.abs(g))
-    rows = G @ x - g > tol
-    for _ in range(8):
-        xp = lsi(L, L @ x, G[rows], g[rows])
-        out = G @ xp - g > tol
-        if not np.any(out & ~rows):
-            break
-        rows |= out
-    return xp
+    out = []
+    for x, e in zip(xs, excess):
+        if e > 0:
+            rows = G @ x - g > tol
+            for _ in range(8):
+                xp = lsi(L, L @ x, G[rows], g[rows])
+                beyond = G @ xp - g > tol
+                if not np.any(beyond & ~rows):
+                    break
+                rows |= beyond
+            x = xp
+        out.append(x)
+    return out
 
 
 def check_problem(model: RfeModel, motion: Motion, settings: PlanSettings) -> Problem:

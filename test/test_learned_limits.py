@@ -68,6 +68,25 @@ def test_the_limit_excess_is_the_excess_of_the_constraints_and_of_the_simulated_
     assert limit_excess(problem, [np.zeros(problem.size)])[0] <= 0  # the nominal keeps them
 
 
+def test_the_screen_on_the_checks_grid_never_passes_a_correction_beyond_the_limits(
+        fast_problem):
+    """A correction the cheap screen (the problem's own 40 ms grid, LIMIT_SCREEN of margin)
+    passes keeps the limits at the published 100 Hz sample times too (limit_excess there), over
+    a sweep of scales of a correction that crosses the acceleration limit."""
+    from flexarm_ros.planner.learned_check import clearly_within_limits
+
+    problem = fast_problem
+    x = _violating(problem)
+    rng = np.random.default_rng(5)
+    passed = 0
+    for c in np.linspace(0.0, 1.0, 41):
+        y = c * x + 0.005 * rng.normal(size=x.size) * (c > 0)
+        if clearly_within_limits(problem, y):
+            passed += 1
+            assert limit_excess(problem, [y])[0] <= 0
+    assert 5 < passed < 41  # the sweep crosses the screen's boundary
+
+
 def test_a_prediction_beyond_the_limits_is_projected_onto_them_in_the_metric(fast_problem):
     """The projection in a metric M keeps the limits (re-simulated: no limit penalty), is the
     quadratic programme's minimum (SLSQP from the scaled-back feasible point agrees), and

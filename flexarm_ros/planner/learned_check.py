@@ -1,4 +1,5 @@
-"""The learned planner's checks of a prediction by simulation (:mod:`flexarm_ros.planner.learned`):
+"""The learned planner's checks of a prediction (:mod:`flexarm_ros.planner.learned`): within the drive
+limits (linear in it, no simulation), and by simulation:
 the self-check against no correction on a coarse grid, the search around a prediction that
 falls short, and the Levenberg-Marquardt steps ``learned+refine`` takes from it."""
 
@@ -14,9 +15,9 @@ from flexarm_ros.model.rfe import RfeModel
 from flexarm_ros.planner.problem import Problem
 from flexarm_ros.planner.settings import PlanSettings
 
-__all__ = ["CHECK_STEP_FACTOR", "LINE_SEARCH_ABOVE", "MAX_SCALE", "GAUSS_NEWTON_STEPS",
-           "check_problem", "checked_decision", "gauss_newton", "limit_excess", "onto_limits",
-           "self_check"]
+__all__ = ["CHECK_STEP_FACTOR", "LIMIT_SCREEN", "LINE_SEARCH_ABOVE", "MAX_SCALE",
+           "GAUSS_NEWTON_STEPS", "check_problem", "checked_decision", "clearly_within_limits",
+           "gauss_newton", "limit_excess", "onto_limits", "self_check"]
 
 
 CHECK_STEP_FACTOR = 4
@@ -43,7 +44,7 @@ acceleration of the full preset rises by ~|a''| h^2 / 8 ~ 0.03 rad/s^2 (1 % of 3
 most; closer to a limit, :func:`limit_excess` decides."""
 
 
-def _clearly_within(problem: Problem, x: np.ndarray) -> bool:
+def clearly_within_limits(problem: Problem, x: np.ndarray) -> bool:
     """Whether ``x`` keeps every limit by :data:`LIMIT_SCREEN` of it (of 1 rad, rad/s, rad/s^2
     at least) on the problem's grid."""
     lim = problem.limits
@@ -99,7 +100,7 @@ def onto_limits(problem: Problem, xs: Sequence[np.ndarray], metric: np.ndarray |
     from flexarm_ros.planner.constrained_lsq import lsi
 
     xs = [np.asarray(x, dtype=float) for x in xs]
-    if all(_clearly_within(problem, x) for x in xs):
+    if all(clearly_within_limits(problem, x) for x in xs):
         return xs
     excess = limit_excess(problem, xs)
     if not np.any(excess > 0):

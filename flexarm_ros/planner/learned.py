@@ -21,7 +21,12 @@ and is stored as plain arrays; docs/BENCHMARKS.md compares it with the plain fit
 Its limits: it knows one robot (the library's fingerprint: URDF, beams, discretisation,
 integrator), one formulation (the library's preset and settings), one motion family and the
 ranges it was trained on; outside them it extrapolates a polynomial (a warning says which
-input). :func:`answer`'s self-check simulates the prediction and no correction on a coarse grid
+input). A prediction is first brought within the drive limits, the optimiser's constraints
+(its x* of a fast or heavy motion lies on an acceleration limit, which a regression overshoots:
+on the 2000-motion library 18 of 400 held-out x* within 0.01 rad/s^2 of a limit, 6 of their
+predictions beyond it, and these were its worst held-out motions), in the mean metric of the
+objective over the training motions (:func:`~flexarm_ros.planner.learned_check.onto_limits`;
+no simulation). :func:`answer`'s self-check simulates the prediction and no correction on a coarse grid
 (:mod:`flexarm_ros.planner.learned_check`); a prediction that falls short there (the edge of the
 library, where a polynomial of degree 2 overshoots) is searched around in the plane of it and
 the linear fit the model also carries, and one that nothing improves is withheld: a learned

@@ -1,7 +1,7 @@
-"""The learned planner's checks of a prediction (:mod:`flexarm_ros.planner.learned`): within the drive
-limits (linear in it, no simulation), and by simulation:
-the self-check against no correction on a coarse grid, the search around a prediction that
-falls short, and the Levenberg-Marquardt steps ``learned+refine`` takes from it."""
+"""The learned planner's checks of a prediction (:mod:`flexarm_ros.planner.learned`): within
+the drive limits (linear in it, no simulation), and by simulation: the self-check against no
+correction on a coarse grid, the search around a prediction that falls short, and the
+Levenberg-Marquardt steps ``learned+refine`` takes from it."""
 
 from __future__ import annotations
 
@@ -90,8 +90,9 @@ def onto_limits(problem: Problem, xs: Sequence[np.ndarray], metric: np.ndarray |
     :func:`limit_excess`; no G built), else argmin (x' - x)^T M (x' - x) subject to
     them, M = ``metric`` (the learned planner's mean Gauss-Newton metric of its training
     motions; None: the identity). Why: the optimiser's x* of a fast or heavy motion lies on an
-    acceleration limit, so a regression of x* overshoots it about every other time, and the
-    penalty of the excess (:meth:`Problem.limit_penalty`) then costs up to 100 times the
+    acceleration limit, so a regression of x* overshoots it now and then (6 of 18 such
+    held-out motions of the 2000-motion library), and the penalty of the excess
+    (:meth:`Problem.limit_penalty`) then costs up to 100 times the
     reduction (docs/BENCHMARKS.md); in the plain metric the step back loses much of the
     reduction, in the objective's metric it keeps it. No simulation: the limits are linear in
     x (eq. 9). The active set starts from the violated rows and grows by the rows the

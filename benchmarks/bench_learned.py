@@ -1,7 +1,7 @@
 """Benchmark of the learned planner on a library's held-out motions.
 
 Run: ``python benchmarks/bench_learned.py LIBRARY [--robot DIR] [--n N] [--metric hessian|plain]
-[--refine 20] [--nelder-mead 6]`` (LIBRARY: a ``flexarm batch`` directory, e.g. of
+[--refine 20] [--nelder-mead 6] [--repeat 3]`` (LIBRARY: a ``flexarm batch`` directory, e.g. of
 ``config/grids/full_small.yaml``; ``--robot``/``--n``: its robot, default the paper arm at the
 spec's n). Trains with 20 % of the motions held out, then prints for docs/BENCHMARKS.md, on the
 held-out motions:
@@ -9,7 +9,8 @@ held-out motions:
 * the objective each reaches, every trajectory executed again step-converged: no correction,
   the optimiser (the library's), the learned prediction; the learned planner's share of the
   optimiser's reduction, (F_0 - F_learned) / (F_0 - F_optimiser);
-* the inference time of a learned answer (prediction + trajectory, in this process, warm),
+* the inference time of a learned answer (prediction + trajectory, in this process, warm;
+  the least of ``--repeat`` runs per motion, as the machine's other load only adds to it),
   without and with the self-check (2 simulations on a coarse grid, 3-4 for a prediction that
   falls short);
 * simulations of the optimiser from its cold start vs from the prediction (``learned+refine``),
@@ -48,6 +49,8 @@ def main() -> None:
     ap.add_argument("--seed", type=int, default=0, help="seed of the held-out split")
     ap.add_argument("--refine", type=int, default=20)
     ap.add_argument("--nelder-mead", type=int, default=6)
+    ap.add_argument("--repeat", type=int, default=3,
+                    help="timed answers per held-out motion (the least counts: load spikes)")
     args = ap.parse_args()
     cfg = load_manipulator(Path(args.robot) / "flexible.yaml" if args.robot else None)
     base = build_model(cfg.with_flexible(n=args.n) if args.n is not None else cfg)
@@ -57,6 +60,13 @@ def main() -> None:
     train_time = time.perf_counter() - t0
     s = report.summary()
     print("\n".join(report.lines()))
+    share = 100 * np.array([(e["objective_nominal"] - e["objective_learned"])
+                            / (e["objective_nominal"] - e["objective_optimiser"])
+                            for e in report.evaluated])
+    print(f"share of the optimiser's reduction: median {np.median(share):.1f} %, 5th / 1st "
+          f"percentile {np.percentile(share, 5):.1f} / {np.percentile(share, 1):.1f} %, worst "
+          f"{share.min():.1f} %; below 70 %: {np.sum(share < 70)}, below 90 %: "
+          f"{np.sum(share < 90)}, worse than none: {np.sum(share < 0)} of {len(share)}")
     print(f"(training and re-simulating {s['evaluated']} held-out motions: {train_time:.1f} s)\n")
 
     cols, _, _, _ = library_data(args.library)
@@ -70,15 +80,18 @@ def main() -> None:
         times, cpu = [], []
         for _, p, model, motion in motions:
             answer(planner, model, motion, p.payload, check=check)  # warm: this payload's models
-            t, c = time.perf_counter(), time.process_time()
-            answer(planner, model, motion, p.payload, check=check)
-            times.append(time.perf_counter() - t)
-            cpu.append(time.process_time() - c)
+            runs = []
+            for _ in range(args.repeat):
+                t, c = time.perf_counter(), time.process_time()
+                answer(planner, model, motion, p.payload, check=check)
+                runs.append((time.perf_counter() - t, time.process_time() - c))
+            times.append(min(r[0] for r in runs))
+            cpu.append(min(r[1] for r in runs))
         wall_ms, cpu_ms = 1e3 * np.asarray(times), 1e3 * np.asarray(cpu)
         print(f"inference (prediction + trajectory{' + self-check' if check else ''}), "
-              f"{len(times)} held-out motions: process CPU time median {np.median(cpu_ms):.2f} "
-              f"ms, max {cpu_ms.max():.2f} ms; wall median {np.median(wall_ms):.2f} ms, max "
-              f"{wall_ms.max():.2f} ms")
+              f"{len(times)} held-out motions, least of {args.repeat} runs each: process CPU "
+              f"time median {np.median(cpu_ms):.2f} ms, max {cpu_ms.max():.2f} ms; wall median "
+              f"{np.median(wall_ms):.2f} ms, max {wall_ms.max():.2f} ms")
     print()
 
     print("| optimiser | motions | simulations to the end of the search: cold start / from "

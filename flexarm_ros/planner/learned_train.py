@@ -24,7 +24,7 @@ from flexarm_ros.planner.learned import (
     fit,
     score,
 )
-from flexarm_ros.planner.learned_check import check_problem
+from flexarm_ros.planner.learned_check import check_problem, limit_excess
 from flexarm_ros.planner.library import Library, item_model, read_columns, robot_fingerprint
 from flexarm_ros.planner.library_format import parameter_columns
 from flexarm_ros.planner.problem import Problem
@@ -63,7 +63,9 @@ class TrainReport:
                 "better_than_no_correction": int(np.sum(Fl < F0)),
                 "withheld": int(sum(e.get("withheld", 0.0) for e in self.evaluated)),
                 "scaled": int(sum((e.get("scale", 1.0), e.get("fallback_scale", 0.0)) not in
-                                  ((0.0, 0.0), (1.0, 0.0)) for e in self.evaluated))})
+                                  ((0.0, 0.0), (1.0, 0.0)) for e in self.evaluated)),
+                "brought_within_limits": int(sum(e.get("beyond_limits", 0.0)
+                                                 for e in self.evaluated))})
         return out
 
     def lines(self) -> list[str]:
@@ -82,7 +84,8 @@ class TrainReport:
                 f"{s['share_of_optimiser_reduction_total_percent']:.1f} %); better than no "
                 f"correction on {s['better_than_no_correction']}/{s['evaluated']} (prediction "
                 f"withheld, scoring worse than none, on {s['withheld']}; searched around, "
-                f"falling short, on {s['scaled']})")
+                f"falling short, on {s['scaled']}; brought within the drive limits on "
+                f"{s['brought_within_limits']})")
         return out
 
 
@@ -189,7 +192,9 @@ def train(path: str | Path, base: RfeModel, *, preset: str | None = None,
         i = idx[k]
         p = parameters_at(cols, i, family)
         model, motion = item_model(base, p.payload), family.motion(p)
-        x, c, _ = checked_prediction(planner, check_problem(model, motion, settings), pred[j],
+        check = check_problem(model, motion, settings)
+        beyond = bool(limit_excess(check, [pred[j]])[0] > 0)
+        x, c, _ = checked_prediction(planner, check, pred[j],
                                      None if fallback is None else fallback[j])
         withheld = not np.any(c)
         problem = Problem(model, motion, settings, rigid=model.rigid)
@@ -198,6 +203,7 @@ def train(path: str | Path, base: RfeModel, *, preset: str | None = None,
                                  "objective_optimiser": float(cols["objective_after"][i]),
                                  "objective_learned": m["objective"],
                                  "withheld": float(withheld),
+                                 "beyond_limits": float(beyond),
                                  "scale": float(c[0]), "fallback_scale": float(c[1])})
         if progress:
             progress(f"  held-out motion {j + 1}: F nominal {cols['objective_before'][i]:.3e}, "

@@ -92,7 +92,7 @@ def onto_limits(problem: Problem, xs: Sequence[np.ndarray], metric: np.ndarray |
     motions; None: the identity). Why: the optimiser's x* of a fast or heavy motion lies on an
     acceleration limit, so a regression of x* overshoots it now and then (6 of 18 such
     held-out motions of the 2000-motion library), and the penalty of the excess
-    (:meth:`Problem.limit_penalty`) then costs up to 100 times the
+    (:meth:`Problem.limit_penalty`) then costs 10-200 times the optimiser's
     reduction (docs/BENCHMARKS.md); in the plain metric the step back loses much of the
     reduction, in the objective's metric it keeps it. No simulation: the limits are linear in
     x (eq. 9). The active set starts from the violated rows and grows by the rows the

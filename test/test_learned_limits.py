@@ -72,7 +72,8 @@ def test_the_screen_on_the_checks_grid_never_passes_a_correction_beyond_the_limi
         fast_problem):
     """A correction the cheap screen (the problem's own 40 ms grid, LIMIT_SCREEN of margin)
     passes keeps the limits at the published 100 Hz sample times too (limit_excess there), over
-    a sweep of scales of a correction that crosses the acceleration limit."""
+    a sweep of scales of a correction that crosses the acceleration limit; on a grid coarser
+    than SCREEN_STEP it passes nothing."""
     from flexarm_ros.planner.learned_check import clearly_within_limits
 
     problem = fast_problem
@@ -85,6 +86,9 @@ def test_the_screen_on_the_checks_grid_never_passes_a_correction_beyond_the_limi
             passed += 1
             assert limit_excess(problem, [y])[0] <= 0
     assert 5 < passed < 41  # the sweep crosses the screen's boundary
+    coarse = Problem(problem.model, problem.motion, replace(problem.settings, step=0.3),
+                     rigid=problem.model.rigid)
+    assert not clearly_within_limits(coarse, np.zeros(coarse.size))  # too coarse to screen
 
 
 def test_a_prediction_beyond_the_limits_is_projected_onto_them_in_the_metric(fast_problem):

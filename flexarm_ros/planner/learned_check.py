@@ -16,7 +16,7 @@ from flexarm_ros.planner.problem import Problem
 from flexarm_ros.planner.settings import PlanSettings
 
 __all__ = ["CHECK_STEP_FACTOR", "LIMIT_SCREEN", "LINE_SEARCH_ABOVE", "MAX_SCALE",
-           "GAUSS_NEWTON_STEPS", "check_problem", "checked_decision", "clearly_within_limits",
+           "GAUSS_NEWTON_STEPS", "SCREEN_STEP", "check_problem", "checked_decision", "clearly_within_limits",
            "gauss_newton", "limit_excess", "onto_limits", "self_check"]
 
 
@@ -41,12 +41,19 @@ LIMIT_SCREEN = 0.02
 inside it (no G, no basis at the sample times: microseconds) is taken as within the limits at
 the published sample times too: between the self-check's 40 ms grid points a drive's
 acceleration of the full preset rises by ~|a''| h^2 / 8 ~ 0.03 rad/s^2 (1 % of 3 rad/s^2) at
-most; closer to a limit, :func:`limit_excess` decides."""
+most; closer to a limit, or on a coarser grid (:data:`SCREEN_STEP`), :func:`limit_excess`
+decides."""
+
+SCREEN_STEP = 0.04
+"""The coarsest time step (s) of a problem's grid :func:`clearly_within_limits` screens on (the
+self-check's for the full preset; an answer without the check samples 10 steps: no screen)."""
 
 
 def clearly_within_limits(problem: Problem, x: np.ndarray) -> bool:
     """Whether ``x`` keeps every limit by :data:`LIMIT_SCREEN` of it (of 1 rad, rad/s, rad/s^2
-    at least) on the problem's grid."""
+    at least) on the problem's grid; False on a grid coarser than :data:`SCREEN_STEP`."""
+    if len(problem.t) < 2 or problem.t[1] - problem.t[0] > SCREEN_STEP * (1 + 1e-9):
+        return False
     lim = problem.limits
     cols = problem.columns
     delta = np.einsum("dkn,cn->dkc", problem.basis, problem.values(x))

@@ -26,10 +26,10 @@ input). A prediction is first brought within the drive limits, the optimiser's c
 on the 2000-motion library 18 of 400 held-out x* within 0.01 rad/s^2 of a limit, 6 of their
 predictions beyond it, and these were its worst held-out motions), in the mean metric of the
 objective over the training motions (:func:`~flexarm_ros.planner.learned_check.onto_limits`;
-no simulation). :func:`answer`'s self-check simulates the prediction and no correction on a coarse grid
-(:mod:`flexarm_ros.planner.learned_check`); a prediction that falls short there (the edge of the
-library, where a polynomial of degree 2 overshoots) is searched around in the plane of it and
-the linear fit the model also carries, and one that nothing improves is withheld: a learned
+no simulation). :func:`answer`'s self-check simulates the prediction and no correction on a
+coarse grid (:mod:`flexarm_ros.planner.learned_check`); a prediction that falls short there (the
+edge of the library, where a polynomial of degree 2 overshoots) is searched around in the plane
+of it and the linear fit the model also carries, and one that nothing improves is withheld: a learned
 answer is never worse than no correction. ``learned+refine`` (the optimiser started from the
 prediction) is the safe choice. See docs/planner.md.
 """
@@ -117,10 +117,10 @@ class LearnedPlanner:
         return design(self.scaled(X), self.fallback_exponents) @ self.fallback_coefficients
 
     def onto_limits(self, problem: Problem, *xs: np.ndarray | None) -> list[np.ndarray | None]:
-        """The predictions ``xs`` (None: none) brought within the drive limits of ``problem`` (the optimiser's
-        constraints) in the mean metric of the objective over the training motions
-        (:func:`~flexarm_ros.planner.learned_check.onto_limits`; a model file without one: the
-        identity)."""
+        """The predictions ``xs`` (None: none) brought within the drive limits of ``problem``
+        (the optimiser's constraints) in the mean metric of the objective over the training
+        motions (:func:`~flexarm_ros.planner.learned_check.onto_limits`; a model file without
+        one: the identity)."""
         given = [x for x in xs if x is not None]
         inside = iter(onto_limits(problem, given, self.metric))
         return [None if x is None else next(inside) for x in xs]

@@ -29,8 +29,8 @@ objective over the training motions (:func:`~flexarm_ros.planner.learned_check.o
 no simulation). :func:`answer`'s self-check simulates the prediction and no correction on a
 coarse grid (:mod:`flexarm_ros.planner.learned_check`); a prediction that falls short there (the
 edge of the library, where a polynomial of degree 2 overshoots) is searched around in the plane
-of it and the linear fit the model also carries, and one that nothing improves is withheld: a learned
-answer is never worse than no correction. ``learned+refine`` (the optimiser started from the
+of it and the linear fit the model also carries, and one that nothing improves is withheld: a
+learned answer is never worse than no correction. ``learned+refine`` (the optimiser started from the
 prediction) is the safe choice. See docs/planner.md.
 """
 

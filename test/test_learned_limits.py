@@ -91,6 +91,22 @@ def test_the_screen_on_the_checks_grid_never_passes_a_correction_beyond_the_limi
     assert not clearly_within_limits(coarse, np.zeros(coarse.size))  # too coarse to screen
 
 
+def test_a_correction_beyond_the_limits_is_scaled_back_onto_them(fast_problem):
+    """limit_scale: s x keeps the limits (at the sample times and, re-simulated, the drives'
+    rates and accelerations) and any larger multiple does not; 1 for one within them."""
+    from flexarm_ros.planner.learned_check import limit_scale
+
+    problem = fast_problem
+    x = _violating(problem)
+    s = limit_scale(problem, x)
+    assert 0 < s < 1
+    assert limit_excess(problem, [s * x])[0] <= 1e-12
+    assert limit_excess(problem, [1.01 * s * x])[0] > 0
+    sim = problem.simulate(s * x)
+    assert np.max(np.abs(sim.theta_dd) - problem.limits.acceleration) <= 1e-3
+    assert limit_scale(problem, 0.5 * s * x) == 1.0
+
+
 def test_a_prediction_beyond_the_limits_is_projected_onto_them_in_the_metric(fast_problem):
     """The projection in a metric M keeps the limits (re-simulated: no limit penalty), is the
     quadratic programme's minimum (SLSQP from the scaled-back feasible point agrees), and

@@ -16,8 +16,9 @@ from flexarm_ros.planner.problem import Problem
 from flexarm_ros.planner.settings import PlanSettings
 
 __all__ = ["CHECK_STEP_FACTOR", "LIMIT_SCREEN", "LINE_SEARCH_ABOVE", "MAX_SCALE",
-           "GAUSS_NEWTON_STEPS", "SCREEN_STEP", "check_problem", "checked_decision", "clearly_within_limits",
-           "gauss_newton", "limit_excess", "onto_limits", "self_check"]
+           "GAUSS_NEWTON_STEPS", "SCREEN_STEP", "check_problem", "checked_decision",
+           "clearly_within_limits", "gauss_newton", "limit_excess", "limit_scale", "onto_limits",
+           "self_check"]
 
 
 CHECK_STEP_FACTOR = 4
@@ -66,27 +67,43 @@ def clearly_within_limits(problem: Problem, x: np.ndarray) -> bool:
     return bool(np.all(drives <= hi[:, None, :]) and np.all(drives >= lo[:, None, :]))
 
 
-def limit_excess(problem: Problem, xs: Sequence[np.ndarray]) -> np.ndarray:
-    """The largest excess of the drive limits by each correction of ``xs``, in the units of
-    each limit (rad, rad/s, rad/s^2; <= 0: within them): max(G x - g) of
-    :func:`~flexarm_ros.planner.bounds.limit_constraints`, evaluated from one spline basis at
-    the published sample times for all of ``xs`` without building G (~1.5 ms for the full
-    preset, G ~3 ms)."""
+def _limit_rows(problem: Problem) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The limits at the published sample times as B (3, K, n3), the spline basis of value,
+    rate and acceleration, and the room g_up, g_lo (3, K, corrected drives) of the nominal
+    drives to each limit: the rows of :func:`~flexarm_ros.planner.bounds.limit_constraints`,
+    sign * B x_i <= g, without building G. Beyond a limit already at no correction a row only
+    forbids going further (g >= 0); an unlimited drive's g is inf."""
     from flexarm_ros.planner.bounds import sample_times
 
     lim = problem.limits
     t = sample_times(problem.t_end, problem.settings.sample_rate)
-    B = problem.basis_at(t)  # (3, K, n3): value, rate, acceleration
     cols = problem.columns
     nominal = np.stack(problem.nominal(t))[:, :, cols]  # (3, K, corrected drives)
     upper = np.array([lim.upper, lim.velocity, lim.acceleration])[:, cols]
     lower = np.array([lim.lower, -lim.velocity, -lim.acceleration])[:, cols]
-    # beyond a limit already at no correction: a row only forbids going further (g >= 0);
-    # an unlimited drive's g is inf
-    g_up = np.maximum(upper[:, None, :] - nominal, 0.0)
-    g_lo = np.maximum(nominal - lower[:, None, :], 0.0)
+    return (problem.basis_at(t), np.maximum(upper[:, None, :] - nominal, 0.0),
+            np.maximum(nominal - lower[:, None, :], 0.0))
+
+
+def limit_excess(problem: Problem, xs: Sequence[np.ndarray]) -> np.ndarray:
+    """The largest excess of the drive limits by each correction of ``xs``, in the units of
+    each limit (rad, rad/s, rad/s^2; <= 0: within them): max(G x - g) of
+    :func:`~flexarm_ros.planner.bounds.limit_constraints`, evaluated from one spline basis at
+    the published sample times for all of ``xs`` (:func:`_limit_rows`; ~1.5 ms for the full
+    preset, G ~3 ms)."""
+    B, g_up, g_lo = _limit_rows(problem)
     return np.array([float(np.max(np.maximum(delta - g_up, -delta - g_lo)))
                      for delta in (np.einsum("dkn,cn->dkc", B, problem.values(x)) for x in xs)])
+
+
+def limit_scale(problem: Problem, x: np.ndarray) -> float:
+    """The largest s in [0, 1] for which s x keeps the drive limits (no correction keeps them,
+    and they are linear in x: the least ratio g / (G x) over the rows G x > 0)."""
+    B, g_up, g_lo = _limit_rows(problem)
+    delta = np.einsum("dkn,cn->dkc", B, problem.values(x))
+    with np.errstate(divide="ignore", invalid="ignore"):
+        ratios = np.r_[(g_up / delta)[delta > 0], (g_lo / -delta)[delta < 0]]
+    return float(min(1.0, ratios.min(initial=np.inf)))
 
 
 def onto_limits(problem: Problem, xs: Sequence[np.ndarray], metric: np.ndarray | None = None,
@@ -159,7 +176,8 @@ def checked_decision(problem: Problem, x: np.ndarray, fallback: np.ndarray | Non
     docs/BENCHMARKS.md), or along ``x`` alone, by Gauss-Newton on the residual vectors
     (eqs. 8-9) already simulated: with r(0), r(x) and r(fallback) (one more simulation) the
     residuals in the plane are taken linear, r(c) ~ r(0) + [r(x) - r(0), r(fallback) - r(0)] c
-    (the secants), their least |r|^2 (factors within +-:data:`MAX_SCALE`) simulated, and the
+    (the secants), their least |r|^2 (factors within +-:data:`MAX_SCALE`, scaled back into the
+    drive limits by :func:`limit_scale`: ``x`` and ``fallback`` keep them) simulated, and the
     least of the simulated points published (4 simulations, 3 along ``x`` alone, where a
     quadratic fit of F needs 6 points in the plane). Factors all 0 (none published) only when
     every point scores worse than none: a learned answer is never worse than no correction on
@@ -179,7 +197,11 @@ def checked_decision(problem: Problem, x: np.ndarray, fallback: np.ndarray | Non
         A = np.column_stack(secants)
         c = np.clip(np.linalg.lstsq(A, -r0, rcond=None)[0], -MAX_SCALE, MAX_SCALE)
         if np.all(np.isfinite(c)):
-            tried.append((c, problem.objective(np.column_stack(dirs) @ c)))
+            y = np.column_stack(dirs) @ c
+            if not clearly_within_limits(problem, y):  # a step out of the limits: cut back
+                c = c * limit_scale(problem, y)
+                y = np.column_stack(dirs) @ c
+            tried.append((c, problem.objective(y)))
     c, f = min(tried, key=lambda t: t[1])
     return np.r_[c, np.zeros(2 - k)], (f1, f0), f
 

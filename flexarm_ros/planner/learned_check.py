@@ -1,9 +1,11 @@
-"""The learned planner's checks of a prediction by simulation (:mod:`flexarm_ros.planner.learned`):
-the self-check against no correction on a coarse grid, the search around a prediction that
-falls short, and the Levenberg-Marquardt steps ``learned+refine`` takes from it."""
+"""The learned planner's checks of a prediction (:mod:`flexarm_ros.planner.learned`): within
+the drive limits (linear in it, no simulation), and by simulation: the self-check against no
+correction on a coarse grid, the search around a prediction that falls short, and the
+Levenberg-Marquardt steps ``learned+refine`` takes from it."""
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import replace
 
 import numpy as np
@@ -13,8 +15,10 @@ from flexarm_ros.model.rfe import RfeModel
 from flexarm_ros.planner.problem import Problem
 from flexarm_ros.planner.settings import PlanSettings
 
-__all__ = ["CHECK_STEP_FACTOR", "LINE_SEARCH_ABOVE", "MAX_SCALE", "GAUSS_NEWTON_STEPS",
-           "check_problem", "checked_decision", "gauss_newton", "self_check"]
+__all__ = ["CHECK_STEP_FACTOR", "LIMIT_SCREEN", "LINE_SEARCH_ABOVE", "MAX_SCALE",
+           "GAUSS_NEWTON_STEPS", "SCREEN_STEP", "check_problem", "checked_decision",
+           "clearly_within_limits", "gauss_newton", "limit_excess", "limit_scale", "onto_limits",
+           "self_check"]
 
 
 CHECK_STEP_FACTOR = 4
@@ -31,6 +35,118 @@ reduction or more."""
 
 MAX_SCALE = 1.5
 """Largest factor of a direction in that search."""
+
+
+LIMIT_SCREEN = 0.02
+"""A correction whose drives on the problem's own time grid stay this fraction of every limit
+inside it (no G, no basis at the sample times: microseconds) is taken as within the limits at
+the published sample times too: between the self-check's 40 ms grid points a drive's
+acceleration of the full preset rises by ~|a''| h^2 / 8 ~ 0.03 rad/s^2 (1 % of 3 rad/s^2) at
+most; closer to a limit, or on a coarser grid (:data:`SCREEN_STEP`), :func:`limit_excess`
+decides."""
+
+SCREEN_STEP = 0.04
+"""The coarsest time step (s) of a problem's grid :func:`clearly_within_limits` screens on (the
+self-check's for the full preset; an answer without the check samples 10 steps: no screen)."""
+
+
+def clearly_within_limits(problem: Problem, x: np.ndarray) -> bool:
+    """Whether ``x`` keeps every limit by :data:`LIMIT_SCREEN` of it (of 1 rad, rad/s, rad/s^2
+    at least) on the problem's grid; False on a grid coarser than :data:`SCREEN_STEP`."""
+    if len(problem.t) < 2 or problem.t[1] - problem.t[0] > SCREEN_STEP * (1 + 1e-9):
+        return False
+    lim = problem.limits
+    cols = problem.columns
+    delta = np.einsum("dkn,cn->dkc", problem.basis, problem.values(x))
+    drives = np.stack([problem.theta0, problem.theta0_d, problem.theta0_dd])[:, :, cols] + delta
+    upper = np.array([lim.upper, lim.velocity, lim.acceleration])[:, cols]
+    lower = np.array([lim.lower, -lim.velocity, -lim.acceleration])[:, cols]
+    with np.errstate(invalid="ignore"):  # an unlimited drive: inf - inf, never closer
+        hi = np.where(np.isfinite(upper), upper - LIMIT_SCREEN * np.maximum(abs(upper), 1), upper)
+        lo = np.where(np.isfinite(lower), lower + LIMIT_SCREEN * np.maximum(abs(lower), 1), lower)
+    return bool(np.all(drives <= hi[:, None, :]) and np.all(drives >= lo[:, None, :]))
+
+
+def _limit_rows(problem: Problem) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The limits at the published sample times as B (3, K, n3), the spline basis of value,
+    rate and acceleration, and the room g_up, g_lo (3, K, corrected drives) of the nominal
+    drives to each limit: the rows of :func:`~flexarm_ros.planner.bounds.limit_constraints`,
+    sign * B x_i <= g, without building G. Beyond a limit already at no correction a row only
+    forbids going further (g >= 0); an unlimited drive's g is inf."""
+    from flexarm_ros.planner.bounds import sample_times
+
+    lim = problem.limits
+    t = sample_times(problem.t_end, problem.settings.sample_rate)
+    cols = problem.columns
+    nominal = np.stack(problem.nominal(t))[:, :, cols]  # (3, K, corrected drives)
+    upper = np.array([lim.upper, lim.velocity, lim.acceleration])[:, cols]
+    lower = np.array([lim.lower, -lim.velocity, -lim.acceleration])[:, cols]
+    return (problem.basis_at(t), np.maximum(upper[:, None, :] - nominal, 0.0),
+            np.maximum(nominal - lower[:, None, :], 0.0))
+
+
+def limit_excess(problem: Problem, xs: Sequence[np.ndarray]) -> np.ndarray:
+    """The largest excess of the drive limits by each correction of ``xs``, in the units of
+    each limit (rad, rad/s, rad/s^2; <= 0: within them): max(G x - g) of
+    :func:`~flexarm_ros.planner.bounds.limit_constraints`, evaluated from one spline basis at
+    the published sample times for all of ``xs`` (:func:`_limit_rows`; ~1.5 ms for the full
+    preset, G ~3 ms)."""
+    B, g_up, g_lo = _limit_rows(problem)
+    return np.array([float(np.max(np.maximum(delta - g_up, -delta - g_lo)))
+                     for delta in (np.einsum("dkn,cn->dkc", B, problem.values(x)) for x in xs)])
+
+
+def limit_scale(problem: Problem, x: np.ndarray) -> float:
+    """The largest s in [0, 1] for which s x keeps the drive limits (no correction keeps them,
+    and they are linear in x: the least ratio g / (G x) over the rows G x > 0)."""
+    B, g_up, g_lo = _limit_rows(problem)
+    delta = np.einsum("dkn,cn->dkc", B, problem.values(x))
+    with np.errstate(divide="ignore", invalid="ignore"):
+        ratios = np.r_[(g_up / delta)[delta > 0], (g_lo / -delta)[delta < 0]]
+    return float(min(1.0, ratios.min(initial=np.inf)))
+
+
+def onto_limits(problem: Problem, xs: Sequence[np.ndarray], metric: np.ndarray | None = None,
+                ) -> list[np.ndarray]:
+    """Each correction of ``xs`` brought within the drive limits, the optimiser's constraints
+    G x <= g (:func:`~flexarm_ros.planner.bounds.limit_constraints`): ``x`` itself when it
+    keeps them (on the problem's grid with a margin, :data:`LIMIT_SCREEN`, or else by
+    :func:`limit_excess`; no G built), else argmin (x' - x)^T M (x' - x) subject to
+    them, M = ``metric`` (the learned planner's mean Gauss-Newton metric of its training
+    motions; None: the identity). Why: the optimiser's x* of a fast or heavy motion lies on an
+    acceleration limit, so a regression of x* overshoots it now and then (6 of 18 such
+    held-out motions of the 2000-motion library), and the penalty of the excess
+    (:meth:`Problem.limit_penalty`) then costs 10-200 times the optimiser's
+    reduction (docs/BENCHMARKS.md); in the plain metric the step back loses much of the
+    reduction, in the objective's metric it keeps it. No simulation: the limits are linear in
+    x (eq. 9). The active set starts from the violated rows and grows by the rows the
+    projection violates (one round for every held-out motion measured)."""
+    from flexarm_ros.planner.bounds import limit_constraints
+    from flexarm_ros.planner.constrained_lsq import lsi
+
+    xs = [np.asarray(x, dtype=float) for x in xs]
+    if all(clearly_within_limits(problem, x) for x in xs):
+        return xs
+    excess = limit_excess(problem, xs)
+    if not np.any(excess > 0):
+        return xs
+    G, g = limit_constraints(problem)
+    M = np.eye(problem.size) if metric is None else np.asarray(metric, dtype=float)
+    L = np.linalg.cholesky(M).T  # |L (x' - x)|^2 = (x' - x)^T M (x' - x)
+    tol = 1e-12 * np.maximum(1.0, np.abs(g))
+    out = []
+    for x, e in zip(xs, excess):
+        if e > 0:
+            rows = G @ x - g > tol
+            for _ in range(8):
+                xp = lsi(L, L @ x, G[rows], g[rows])
+                beyond = G @ xp - g > tol
+                if not np.any(beyond & ~rows):
+                    break
+                rows |= beyond
+            x = xp
+        out.append(x)
+    return out
 
 
 def check_problem(model: RfeModel, motion: Motion, settings: PlanSettings) -> Problem:
@@ -60,7 +176,8 @@ def checked_decision(problem: Problem, x: np.ndarray, fallback: np.ndarray | Non
     docs/BENCHMARKS.md), or along ``x`` alone, by Gauss-Newton on the residual vectors
     (eqs. 8-9) already simulated: with r(0), r(x) and r(fallback) (one more simulation) the
     residuals in the plane are taken linear, r(c) ~ r(0) + [r(x) - r(0), r(fallback) - r(0)] c
-    (the secants), their least |r|^2 (factors within +-:data:`MAX_SCALE`) simulated, and the
+    (the secants), their least |r|^2 (factors within +-:data:`MAX_SCALE`, scaled back into the
+    drive limits by :func:`limit_scale`: ``x`` and ``fallback`` keep them) simulated, and the
     least of the simulated points published (4 simulations, 3 along ``x`` alone, where a
     quadratic fit of F needs 6 points in the plane). Factors all 0 (none published) only when
     every point scores worse than none: a learned answer is never worse than no correction on
@@ -80,7 +197,11 @@ def checked_decision(problem: Problem, x: np.ndarray, fallback: np.ndarray | Non
         A = np.column_stack(secants)
         c = np.clip(np.linalg.lstsq(A, -r0, rcond=None)[0], -MAX_SCALE, MAX_SCALE)
         if np.all(np.isfinite(c)):
-            tried.append((c, problem.objective(np.column_stack(dirs) @ c)))
+            y = np.column_stack(dirs) @ c
+            if not clearly_within_limits(problem, y):  # a step out of the limits: cut back
+                c = c * limit_scale(problem, y)
+                y = np.column_stack(dirs) @ c
+            tried.append((c, problem.objective(y)))
     c, f = min(tried, key=lambda t: t[1])
     return np.r_[c, np.zeros(2 - k)], (f1, f0), f
 

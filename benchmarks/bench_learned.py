@@ -17,7 +17,10 @@ held-out motions:
   ``--nelder-mead`` motions: until the search ends (its tolerances), and until its best
   objective is within 0.1 % of the cold start's final one (the same quality reached), and the
   latter from the prediction over the cold start's simulations to its end (issue 20's "reaches
-  the optimiser's objective in <= 1/3 of its evaluations").
+  the optimiser's objective in <= 1/3 of its evaluations"); an evaluation is one simulation
+  of the objective on the search's grid (``PlanResult.evaluations``; the sensitivity passes,
+  ~3 simulations of CPU each, are counted apart, ``PlanResult.jacobians``, and the process CPU
+  time of both calls is printed, each including its two step-converged scorings).
 """
 
 from __future__ import annotations
@@ -84,28 +87,44 @@ def main() -> None:
           "the prediction (median; ratio) | to reach the cold start's final objective + 0.1 %: "
           "cold / from the prediction (median; ratio) | ... from the prediction / the cold start's "
           "simulations to its end (median ratio) | objective cold / refined (median) | reached "
-          "the cold start's final objective + 0.1 % from the prediction |")
-    print("|---|---|---|---|---|---|---|")
+          "the cold start's final objective + 0.1 % from the prediction | sensitivity passes "
+          "cold / from the prediction (median) | process CPU s of the call, cold / from the "
+          "prediction (median; ratio) |")
+    print("|---|---|---|---|---|---|---|---|---|")
     settings = planner.settings
     for name, s_, count in (("least squares (library's)", settings, args.refine),
                             ("Nelder-Mead (paper's)", replace(settings, method="nelder-mead"),
                              args.nelder_mead)):
-        ends, targets, fr, reached = [], [], [], 0
-        for _, p, model, motion in motions[:count]:
+        ends, targets, fr, reached, passes, cpu = [], [], [], 0, [], []
+        for i, p, model, motion in motions[:count]:
+            c0 = time.process_time()
             cold = plan(model, motion, s_)
+            c1 = time.process_time()
             warm, _ = refine(planner, model, motion, p.payload, settings=s_)
+            cpu.append((c1 - c0, time.process_time() - c1))
             target = cold.search_objective * 1.001
             ends.append((cold.evaluations, warm.evaluations))
             targets.append((_evaluations_to(cold, target), _evaluations_to(warm, target)))
             fr.append(cold.objective_after / warm.objective_after)
-            reached += min(b for _, b, _ in warm.history) <= target
+            passes.append((cold.jacobians, warm.jacobians))
+            hit = min(b for _, b, _ in warm.history) <= target
+            reached += hit
+            print(f"  motion {i}: simulations cold {cold.evaluations} (to + 0.1 %: "
+                  f"{targets[-1][0]}), from the prediction {warm.evaluations} ({targets[-1][1]}"
+                  f"{'' if hit else ', never'}); passes {cold.jacobians} / {warm.jacobians}; "
+                  f"search objective cold {cold.search_objective:.6g}, refined "
+                  f"{warm.search_objective:.6g}; history from the prediction "
+                  + " ".join(f"{b:.4g}" for _, b, _ in warm.history))
         if ends:
             e, t = np.asarray(ends, float), np.asarray(targets, float)
+            j, c = np.asarray(passes, float), np.asarray(cpu)
             print(f"| {name} | {len(e)} | {np.median(e[:, 0]):.0f} / {np.median(e[:, 1]):.0f}; "
                   f"{np.median(e[:, 1] / e[:, 0]):.2f} | {np.median(t[:, 0]):.0f} / "
                   f"{np.median(t[:, 1]):.0f}; {np.median(t[:, 1] / t[:, 0]):.2f} | "
                   f"{np.median(t[:, 1] / e[:, 0]):.2f} | {np.median(fr):.3f} | "
-                  f"{reached} of {len(e)} |")
+                  f"{reached} of {len(e)} | {np.median(j[:, 0]):.0f} / {np.median(j[:, 1]):.0f} | "
+                  f"{np.median(c[:, 0]):.2f} / {np.median(c[:, 1]):.2f}; "
+                  f"{np.median(c[:, 1] / c[:, 0]):.2f} |")
 
 
 def _evaluations_to(result: PlanResult, target: float) -> int:

@@ -168,11 +168,18 @@ def test_a_bad_fallback_fit_is_refused_in_one_line(trained, tmp_path):
             LearnedPlanner.load(path)
 
 
-def test_learned_plus_refine_starts_the_optimiser_at_the_prediction(trained):
+def test_learned_plus_refine_starts_the_optimiser_at_the_prediction(trained, monkeypatch):
+    """learned+refine's first evaluation is the prediction; its sensitivity passes are counted
+    in ``jacobians`` (truth: the calls of :meth:`Problem.jacobian` counted here); it ends no
+    worse than the optimiser from its cold start."""
     base, planner, *_ = trained
     p = paper_motion(90.0, 45.0, 47.0, 3.5, 5.0)
     model, motion = item_model(base, p.payload), planner.family.motion(p)
+    passes, jacobian = [], Problem.jacobian
+    monkeypatch.setattr(Problem, "jacobian",
+                        lambda self, *a, **k: passes.append(1) or jacobian(self, *a, **k))
     result, a = refine(planner, model, motion, p.payload)
+    assert result.jacobians == len(passes) >= 1
     first = result.history[0][1]
     assert first == pytest.approx(Problem(model, motion, planner.settings).objective(a.decision),
                                   rel=1e-12)

@@ -386,19 +386,23 @@ def refine(planner: LearnedPlanner, model: RfeModel, motion: Motion, payload: fl
            ) -> tuple[PlanResult, LearnedAnswer]:
     """``learned+refine``: the optimiser (:func:`plan`, ``settings`` default the planner's)
     started from the prediction instead of its cold start: for least squares after
-    :func:`gauss_newton` steps from it (their simulations counted in the result's evaluations
+    :func:`gauss_newton` steps from it (no longer than a few times the model's held-out
+    RMS error; their simulations counted in the result's evaluations
     and history; converged, :func:`plan` publishes their point without simulating it or no
     correction on the search's grid again: its step-converged scoring keeps none when that is
     better), for Nelder-Mead with a simplex the size of the prediction's error
-    (:func:`warm_simplex_step`)."""
+    (:func:`warm_simplex_step`). The result's ``jacobians`` count the steps' sensitivity
+    passes too."""
     a = answer(planner, model, motion, payload, check=False)
     s = settings or planner.settings
     start = a.decision.copy()
     pre: Problem | None = None
-    converged = False
+    converged, passes = False, 0
     if s.method != "nelder-mead":
         pre = Problem(model, motion, s, rigid=model.rigid)
-        start, converged = gauss_newton(pre, start)
+        rms_deg = planner.meta.get("report", {}).get("validation_rms_deg")
+        start, converged, passes = gauss_newton(pre, start, error=math.radians(rms_deg) if (
+            rms_deg and math.isfinite(rms_deg)) else math.inf)
     # converged: published as it is, judged against no correction by plan()'s step-converged
     # scoring (which publishes none when that is better); otherwise the optimiser goes on
     result = plan(model, motion, s, progress=progress, initial=lambda problem: start.copy(),
@@ -406,7 +410,8 @@ def refine(planner: LearnedPlanner, model: RfeModel, motion: Motion, payload: fl
     if pre is not None and pre.history:
         k, best, elapsed = pre.history[-1]
         result = replace(result, evaluations=result.evaluations + k, history=list(pre.history) + [
-            (e + k, min(b, best), t + elapsed) for e, b, t in result.history])
+            (e + k, min(b, best), t + elapsed) for e, b, t in result.history],
+            jacobians=result.jacobians + passes)
     return result, a
 
 

@@ -4,6 +4,7 @@ falls short, and the Levenberg-Marquardt steps ``learned+refine`` takes from it.
 
 from __future__ import annotations
 
+import math
 from dataclasses import replace
 
 import numpy as np
@@ -13,7 +14,8 @@ from flexarm_ros.model.rfe import RfeModel
 from flexarm_ros.planner.problem import Problem
 from flexarm_ros.planner.settings import PlanSettings
 
-__all__ = ["CHECK_STEP_FACTOR", "LINE_SEARCH_ABOVE", "MAX_SCALE", "GAUSS_NEWTON_STEPS",
+__all__ = ["CHECK_STEP_FACTOR", "LINE_SEARCH_ABOVE", "MAX_SCALE", "GAUSS_NEWTON_REACH",
+           "GAUSS_NEWTON_STEPS",
            "check_problem", "checked_decision", "gauss_newton", "self_check"]
 
 
@@ -95,29 +97,42 @@ promise less than this fraction of F: the benchmark's "reached the optimiser's o
 (docs/BENCHMARKS.md) is within 0.1 %."""
 
 
-GAUSS_NEWTON_MU = 1e-3
-"""The first damping of :func:`gauss_newton`, relative to the unit norms of J's scaled columns
-(the constrained least squares' own default; the cold search starts at 1e-4,
-:data:`~flexarm_ros.planner.search.LM_DAMPING`, from its static pre-compensation; from
-a prediction near the optimum the full Gauss-Newton step is the one to take; 1e-5 of J^T J's
-mean eigenvalue damped the directions the objective hardly sees, docs/BENCHMARKS.md)."""
+GAUSS_NEWTON_MU = 1e-5
+"""The first damping of :func:`gauss_newton`, relative to the unit norms of J's scaled columns.
+The cold search starts at 1e-4 (:data:`~flexarm_ros.planner.search.LM_DAMPING`) from its
+static pre-compensation; a prediction is nearer the optimum, and there the step the objective
+asks for runs along directions it hardly sees (the full preset's scaled J: condition ~1e4 on
+the paper arm), which 1e-3 (before) damped away: the steps stopped ~0.3 % above the cold
+start's objective, 1e-4 ~0.1-0.2 % above; 1e-5 reaches within 0.1 % on 22 of 24 held-out
+motions of the paper arm (docs/BENCHMARKS.md); 1e-7 takes steps the residuals are not linear
+over (rejected)."""
+
+GAUSS_NEWTON_REACH = 3.0
+"""A step of :func:`gauss_newton` is at most this many times the learned model's held-out RMS
+error of the decisive values long (|dx| <= reach rms sqrt(size), the damping raised until it
+is): the optimum is believed within that error of the prediction, and a longer step (the
+paper arm: 16-30 deg from a prediction ~1 deg off) leaves the region where the residuals are
+linear and is rejected, a simulation lost."""
 
 
 def gauss_newton(problem: Problem, x: np.ndarray, steps: int = GAUSS_NEWTON_STEPS,
-                 ) -> tuple[np.ndarray, bool]:
+                 error: float = math.inf) -> tuple[np.ndarray, bool, int]:
     """Levenberg-Marquardt on F = |r|^2 (eqs. 8-9) from ``x``, ``steps`` trial simulations at
     most, with the drive limits kept as the search keeps them (linear constraints G x <= g,
     :func:`~flexarm_ros.planner.bounds.limit_constraints`; a prediction outside them is
     projected onto them first; no penalty in r): the step min |J dx + r|^2 + mu |D dx|^2
     within the limits (:func:`~flexarm_ros.planner.constrained_lsq.lsi`, D the column norms of
     J by the forward sensitivities, :meth:`Problem.jacobian`), mu from
-    :data:`GAUSS_NEWTON_MU`, a step kept when it lowers F (then a new J) and mu x 10 when not.
-    Every simulation is recorded as an evaluation of ``problem`` like the optimiser's. A
-    prediction at ~95 % of the optimiser's reduction lies where F is nearly quadratic: one
-    step reaches within ~0.1 % of the optimum's objective, where a trust region started there
-    spends most of its simulations growing to the step (docs/BENCHMARKS.md). Returns the last
-    point kept and whether it converged: the next step promised less than
-    :data:`GAUSS_NEWTON_FTOL` of F (not simulated)."""
+    :data:`GAUSS_NEWTON_MU` and raised by quarter decades until |dx| <= reach ``error``
+    sqrt(size) (``error``: the prediction's held-out RMS error of the decisive values, rad;
+    reach :data:`GAUSS_NEWTON_REACH`), a step kept when it lowers F (then a new J and mu by
+    Nielsen's rule) and mu x 10 when not. Every simulation is recorded as an evaluation of
+    ``problem`` like the optimiser's. A prediction at ~95 % of the optimiser's reduction lies
+    where F is nearly quadratic: one or two steps reach within ~0.1 % of the optimum's
+    objective (docs/BENCHMARKS.md). Returns the last point kept, whether it converged (the
+    next step promised less than :data:`GAUSS_NEWTON_FTOL` of F; not simulated) and the
+    sensitivity passes taken (one at the start and one after every step kept; like the
+    search's own, ``PlanResult.jacobians``, not counted as evaluations)."""
     from flexarm_ros.model.simulate import SimulationError
     from flexarm_ros.planner.bounds import limit_constraints
     from flexarm_ros.planner.constrained_lsq import lsi, project
@@ -128,23 +143,32 @@ def gauss_newton(problem: Problem, x: np.ndarray, steps: int = GAUSS_NEWTON_STEP
     try:
         sim = problem.simulate(x)
     except SimulationError:
-        return x, False
+        return x, False, 0
     r = problem.residual_vector(sim)
     problem.record(float(r @ r), x)
-    mu, J, n = GAUSS_NEWTON_MU, None, problem.size
+    mu, J, n, passes = GAUSS_NEWTON_MU, None, problem.size, 0
+    radius = GAUSS_NEWTON_REACH * error * math.sqrt(n)
+
+    def step(mu: float) -> np.ndarray:
+        dz = lsi(np.vstack([R[:n, :n], np.sqrt(mu) * np.eye(n)]), np.r_[-R[:n, n], np.zeros(n)],
+                 G / scale, slack, feasible=np.zeros(n))
+        return dz / scale
+
     for _ in range(steps + 1):
         if J is None:
             J = problem.jacobian(x, sim)
+            passes += 1
             scale = np.linalg.norm(J, axis=0)
             scale[scale == 0] = 1.0
             R = np.linalg.qr(np.column_stack([J / scale, r]), mode="r")  # |Js dz + r| reduced
             slack = np.maximum(g - G @ x, 0.0)
-        dz = lsi(np.vstack([R[:n, :n], np.sqrt(mu) * np.eye(n)]), np.r_[-R[:n, n], np.zeros(n)],
-                 G / scale, slack, feasible=np.zeros(n))
-        dx = dz / scale
+        dx = step(mu)
+        while np.linalg.norm(dx) > radius and mu < 1.0:
+            mu *= 10.0 ** 0.25
+            dx = step(mu)
         lin = r + J @ dx
         if r @ r - lin @ lin < GAUSS_NEWTON_FTOL * (r @ r):
-            return x, True
+            return x, True, passes
         if problem.evaluations >= steps + 1:
             break
         try:
@@ -160,4 +184,4 @@ def gauss_newton(problem: Problem, x: np.ndarray, steps: int = GAUSS_NEWTON_STEP
             x, sim, r, J = x + dx, sim_t, r_t, None
         else:
             mu *= 10.0
-    return x, False
+    return x, False, passes

@@ -20,7 +20,7 @@ held-out motions:
   the optimiser's objective in <= 1/3 of its evaluations"); an evaluation is one simulation
   of the objective on the search's grid (``PlanResult.evaluations``; the sensitivity passes,
   ~3 simulations of CPU each, are counted apart, ``PlanResult.jacobians``, and the process CPU
-  time of both calls is printed, each including its two step-converged scorings).
+  time of both searches, ``PlanResult.search_cpu_time``).
 """
 
 from __future__ import annotations
@@ -88,7 +88,8 @@ def main() -> None:
           "cold / from the prediction (median; ratio) | ... from the prediction / the cold start's "
           "simulations to its end (median ratio) | objective cold / refined (median) | reached "
           "the cold start's final objective + 0.1 % from the prediction | sensitivity passes "
-          "cold / from the prediction (median) | process CPU s of the call, cold / from the "
+          "cold / from the prediction (median) | process CPU s of the search (the steps from the "
+          "prediction included; not the step-converged scoring both share), cold / from the "
           "prediction (median; ratio) |")
     print("|---|---|---|---|---|---|---|---|---|")
     settings = planner.settings
@@ -97,11 +98,9 @@ def main() -> None:
                              args.nelder_mead)):
         ends, targets, fr, reached, passes, cpu = [], [], [], 0, [], []
         for i, p, model, motion in motions[:count]:
-            c0 = time.process_time()
             cold = plan(model, motion, s_)
-            c1 = time.process_time()
             warm, _ = refine(planner, model, motion, p.payload, settings=s_)
-            cpu.append((c1 - c0, time.process_time() - c1))
+            cpu.append((cold.search_cpu_time, warm.search_cpu_time))
             target = cold.search_objective * 1.001
             ends.append((cold.evaluations, warm.evaluations))
             targets.append((_evaluations_to(cold, target), _evaluations_to(warm, target)))
@@ -111,7 +110,8 @@ def main() -> None:
             reached += hit
             print(f"  motion {i}: simulations cold {cold.evaluations} (to + 0.1 %: "
                   f"{targets[-1][0]}), from the prediction {warm.evaluations} ({targets[-1][1]}"
-                  f"{'' if hit else ', never'}); passes {cold.jacobians} / {warm.jacobians}; "
+                  f"{'' if hit else ', never'}); passes {cold.jacobians} / {warm.jacobians}; CPU "
+                  f"{cold.search_cpu_time:.3f} / {warm.search_cpu_time:.3f} s; "
                   f"search objective cold {cold.search_objective:.6g}, refined "
                   f"{warm.search_objective:.6g}; history from the prediction "
                   + " ".join(f"{b:.4g}" for _, b, _ in warm.history))

@@ -391,18 +391,19 @@ def refine(planner: LearnedPlanner, model: RfeModel, motion: Motion, payload: fl
     and history; converged, :func:`plan` publishes their point without simulating it or no
     correction on the search's grid again: its step-converged scoring keeps none when that is
     better), for Nelder-Mead with a simplex the size of the prediction's error
-    (:func:`warm_simplex_step`). The result's ``jacobians`` count the steps' sensitivity
-    passes too."""
+    (:func:`warm_simplex_step`). The result's ``jacobians`` and search and wall times count
+    the steps' sensitivity passes and time too."""
     a = answer(planner, model, motion, payload, check=False)
     s = settings or planner.settings
     start = a.decision.copy()
     pre: Problem | None = None
-    converged, passes = False, 0
+    converged, passes, cpu, wall = False, 0, time.process_time(), time.perf_counter()
     if s.method != "nelder-mead":
         pre = Problem(model, motion, s, rigid=model.rigid)
         rms_deg = planner.meta.get("report", {}).get("validation_rms_deg")
         start, converged, passes = gauss_newton(pre, start, error=math.radians(rms_deg) if (
             rms_deg and math.isfinite(rms_deg)) else math.inf)
+    cpu, wall = time.process_time() - cpu, time.perf_counter() - wall
     # converged: published as it is, judged against no correction by plan()'s step-converged
     # scoring (which publishes none when that is better); otherwise the optimiser goes on
     result = plan(model, motion, s, progress=progress, initial=lambda problem: start.copy(),
@@ -411,7 +412,8 @@ def refine(planner: LearnedPlanner, model: RfeModel, motion: Motion, payload: fl
         k, best, elapsed = pre.history[-1]
         result = replace(result, evaluations=result.evaluations + k, history=list(pre.history) + [
             (e + k, min(b, best), t + elapsed) for e, b, t in result.history],
-            jacobians=result.jacobians + passes)
+            jacobians=result.jacobians + passes, search_cpu_time=result.search_cpu_time + cpu,
+            search_time=result.search_time + wall, wall_time=result.wall_time + wall)
     return result, a
 
 

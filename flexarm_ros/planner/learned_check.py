@@ -102,10 +102,11 @@ GAUSS_NEWTON_MU = 1e-5
 The cold search starts at 1e-4 (:data:`~flexarm_ros.planner.search.LM_DAMPING`) from its
 static pre-compensation; a prediction is nearer the optimum, and there the step the objective
 asks for runs along directions it hardly sees (the full preset's scaled J: condition ~1e4 on
-the paper arm), which 1e-3 (before) damped away: the steps stopped ~0.3 % above the cold
-start's objective, 1e-4 ~0.1-0.2 % above; 1e-5 reaches within 0.1 % on 22 of 24 held-out
-motions of the paper arm (docs/BENCHMARKS.md); 1e-7 takes steps the residuals are not linear
-over (rejected)."""
+the paper arm), which 1e-3 (before) damped away: its steps stopped ~0.3 % above the cold
+start's objective, and 1e-4 reached within 0.1 % of it on 7 of 12 paper-arm motions; 1e-5 on
+22 of 24 (docs/BENCHMARKS.md, "learned+refine damped for a prediction"; on the UR5 one motion is
+lost to a rejected first step, another gained); 1e-6 and 1e-7 take steps the residuals are
+not linear over."""
 
 GAUSS_NEWTON_REACH = 3.0
 """A step of :func:`gauss_newton` is at most this many times the learned model's held-out RMS

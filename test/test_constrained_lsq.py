@@ -69,6 +69,33 @@ def test_the_search_finds_the_constrained_optimum_from_on_and_off_the_bound(x0, 
     assert nfev < 200
 
 
+@pytest.mark.parametrize("jac_cost", [0.0, 3.0, 10.0])
+def test_the_budget_counts_the_jacobians_at_their_cost(jac_cost):
+    """The search's budget is what it spends: evaluations of the residuals plus ``jac_cost`` per
+    Jacobian (counted here by the calls themselves). From a start far from Rosenbrock's optimum
+    with too small a budget the search ends by it: no step tried once the spending reached it,
+    so it ends within one step and one Jacobian past it; with ``jac_cost`` 0, the residuals
+    alone are counted (scipy's ``max_nfev``)."""
+    calls = {"fun": 0, "jac": 0}
+
+    def fun(x: np.ndarray) -> np.ndarray:
+        calls["fun"] += 1
+        return _rosenbrock(x)
+
+    def jac(x: np.ndarray) -> np.ndarray:
+        calls["jac"] += 1
+        return _rosenbrock_jacobian(x)
+
+    G, g = np.zeros((0, 2)), np.zeros(0)
+    budget = 8
+    _, nfev = constrained_least_squares(fun, jac, np.array([-1.9, 2.0]), G, g, ftol=1e-15,
+                                        xtol=1e-15, max_nfev=budget, jac_cost=jac_cost,
+                                        secant=False)
+    spent = calls["fun"] + jac_cost * calls["jac"]
+    assert nfev == calls["fun"]
+    assert budget <= spent <= budget + 1 + jac_cost
+
+
 def test_the_limit_rows_are_the_published_samples_against_the_limits():
     """``limit_constraints`` is linear algebra on the spline basis; the truth is the published
     trajectory itself (``Problem.trajectory``, sampled from the drive functions): for random
@@ -142,3 +169,44 @@ def test_within_bounds_scales_each_correction_to_the_largest_the_limits_check_ac
         more[i * n3:(i + 1) * n3] *= 1.001
         with pytest.raises(TrajectoryError):
             check_limits(problem.trajectory(more), limits)
+
+
+def test_a_correction_on_its_bound_at_the_samples_is_published_not_scaled():
+    """The search keeps the limits at the published samples; between two samples on a bound the
+    controller's quintic may pass it by nanometres. two_flexible_links' lift starts on its lower
+    bound (0 m): a lowered lift, projected onto the limits at the samples, dips ~7 nm below 0
+    between two of them, which the limits check (the truth here) refuses. What is published
+    must pass the check, and the correction must survive as it is (changed by far less than a
+    micrometre, no factor), not scaled back for those nanometres."""
+    from dataclasses import replace
+
+    from flexarm_ros.description.motion import load_motion
+    from flexarm_ros.description.paths import default_config_dir
+    from flexarm_ros.description.spec import load_manipulator
+    from flexarm_ros.execution.validation import check_limits, plan_limits
+    from flexarm_ros.model import build_model
+    from flexarm_ros.planner.bounds import limit_constraints, within_bounds
+    from flexarm_ros.planner.constrained_lsq import project
+    from flexarm_ros.planner.problem import Problem
+    from flexarm_ros.planner.settings import PRESETS, corrected_drives
+    from flexarm_ros.trajectory import TrajectoryError
+
+    robot = default_config_dir() / "robots" / "two_flexible_links"
+    model = build_model(load_manipulator(robot / "flexible.yaml").with_flexible(n=1))
+    motion = load_motion(robot / "motion.yaml", model.drive_names, model.prismatic_drives)
+    settings = replace(PRESETS["full"], knots=4, step=0.02, sample_rate=100.0)
+    settings = replace(settings, drives=corrected_drives(model, settings))
+    problem = Problem(model, motion, settings)
+    limits = plan_limits(model.limits, settings.limits)
+    lift = problem.columns.index(model.drive_names.index("lift"))
+    x = np.zeros(problem.size)
+    x[lift * settings.knots:(lift + 1) * settings.knots] = -0.01  # m: the lift lowered
+    G, g = limit_constraints(problem)
+    x = project(x, G, g, np.ones(x.size))  # on its lower bound at the samples, as searched
+    assert (G @ x - g).max() < 1e-12
+    with pytest.raises(TrajectoryError, match="lift"):
+        check_limits(problem.trajectory(x), limits)  # between two samples below 0 m
+    values, scales = within_bounds(problem, x)
+    check_limits(problem.trajectory(values), limits)
+    assert scales == {}
+    assert np.abs(values - x).max() < 1e-7  # m: nanometres, not the whole correction

@@ -15,7 +15,9 @@ tables for docs/BENCHMARKS.md:
   workers, the raylets and GCS, Ray's agents and monitors; a cluster's node processes counted
   from the batch's start to its end) against the serial planner's (:func:`plan_item` in a loop
   in one process, its kernels loaded): the overhead, a figure that survives a loaded machine
-  where the wall-time ratios do not.
+  where the wall-time ratios do not;
+* the machine's own ceiling for two workers: two serial planners side by side against one
+  (:func:`machine_ceiling`).
 
 The two ``ray start --block`` commands are this script's children: stopping them stops exactly
 this cluster, on every way out (``ray stop`` would stop every Ray of the machine). ``--lean``
@@ -61,6 +63,25 @@ print((time.process_time() - start) / len(grid.items))
 """
 """The serial planner's CPU seconds per item, in a process of the installed package (whose
 kernel cache ``flexarm compile`` filled; the checkout's would compile first)."""
+
+
+def machine_ceiling(gfile: Path) -> float:
+    """The throughput of two serial planners side by side (no Ray; each plans every item after
+    its kernels are loaded, :data:`SERIAL`) over one alone: what two processes can get from
+    this machine's two cores at all (shared caches, memory, clocks), the ceiling of any
+    two-worker batch. From the processes' wall times (``SERIAL`` timed by the wall clock)."""
+    script = SERIAL.replace("time.process_time()", "time.perf_counter()")
+
+    def started() -> subprocess.Popen:
+        return subprocess.Popen([sys.executable, "-c", script, str(gfile)], cwd="/tmp",
+                                stdout=subprocess.PIPE, text=True)
+
+    def per_item(procs: list[subprocess.Popen]) -> list[float]:
+        return [float(p.communicate()[0]) for p in procs]
+
+    one = per_item([started()])[0]
+    two = max(per_item([started(), started()]))
+    return 2 * one / two
 
 
 def ray_node(*args: str, log: Path, env: dict[str, str] | None = None) -> subprocess.Popen:
@@ -171,6 +192,7 @@ def main() -> None:
                        check=True, capture_output=True)  # kernels cached (fast when they are)
         serial = float(subprocess.run([sys.executable, "-c", SERIAL, str(gfile)], cwd="/tmp",
                                       check=True, capture_output=True, text=True).stdout)
+        ceiling = machine_ceiling(gfile)
         rows = [("local Ray, --workers 1", 1, tmp / "local1",
                  *batch(gfile, tmp / "local1", "--workers", "1")),
                 ("local Ray, --workers 2", 2, tmp / "local2",
@@ -206,6 +228,8 @@ def main() -> None:
               + " | ".join(f"{cpu.get(k, 0.0) / items:.3f}" for k in KINDS)
               + f" | {cpu['worker processes']} |")
     print("\nevery run gave the same decisive values (rtol 1e-9)")
+    print(f"two serial planners side by side (no Ray, each planning every item): {ceiling:.2f}x "
+          "the throughput of one: this machine's ceiling for two workers")
 
 
 if __name__ == "__main__":

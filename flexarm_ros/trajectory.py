@@ -10,6 +10,7 @@ It starts and ends at rest.
 from __future__ import annotations
 
 import csv
+import io
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -93,17 +94,25 @@ class JointTrajectory:
                                self.accelerations[:, k], self.efforts[:, k], names)
 
     def to_csv(self, path: str | Path) -> None:
-        """time, then position, velocity, acceleration and effort of every joint (SI units)."""
+        """time, then position, velocity, acceleration and effort of every joint (SI units):
+        :meth:`csv_text` written to ``path``."""
+        Path(path).parent.mkdir(parents=True, exist_ok=True)
+        with open(path, "w", newline="") as fh:
+            fh.write(self.csv_text())
+
+    def csv_text(self) -> str:
+        """The text of :meth:`to_csv`'s file (made where the trajectory is planned: a batch's
+        worker formats it, its driver only writes it)."""
         header = ["t_s"]
         for kind, unit in (("pos", "rad"), ("vel", "rad_s"), ("acc", "rad_s2"), ("effort", "Nm")):
             header += [f"{j}_{kind}_{unit}" for j in self.joint_names]
         rows = np.column_stack([self.t, self.positions, self.velocities, self.accelerations,
                                 self.efforts])
-        Path(path).parent.mkdir(parents=True, exist_ok=True)
-        with open(path, "w", newline="") as fh:
-            w = csv.writer(fh)
-            w.writerow(header)
-            w.writerows(np.round(rows, 12).tolist())
+        out = io.StringIO(newline="")
+        w = csv.writer(out)
+        w.writerow(header)
+        w.writerows(np.round(rows, 12).tolist())
+        return out.getvalue()
 
     @staticmethod
     def from_csv(path: str | Path) -> JointTrajectory:

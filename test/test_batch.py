@@ -26,6 +26,7 @@ import yaml
 from flexarm_ros.model import build_model
 from flexarm_ros.planner import plan
 from flexarm_ros.planner.library import Library, item_model, load_grid, plan_item, read_columns
+from flexarm_ros.trajectory import JointTrajectory
 
 ray = pytest.importorskip("ray")
 
@@ -83,6 +84,10 @@ def test_batch_on_ray_equals_the_serial_planner(local_ray, tmp_path):
         saved = np.loadtxt(tmp_path / "lib" / str(cols["trajectory"][i]), delimiter=",",
                            skiprows=1)
         np.testing.assert_allclose(saved[:, 1:7], result.trajectory.positions, atol=1e-11)
+        # formatted by the Ray worker: flexarm plan's trajectory.csv, as the reader takes it
+        read = JointTrajectory.from_csv(tmp_path / "lib" / str(cols["trajectory"][i]))
+        assert read.joint_names == result.trajectory.joint_names
+        np.testing.assert_allclose(read.efforts, result.trajectory.efforts, atol=1e-11)
     # a re-run plans nothing
     again = run_batch(grid, tmp_path / "lib", write=lambda line: None)
     assert (again.skipped, again.planned) == (4, 0)

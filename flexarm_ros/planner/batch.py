@@ -179,11 +179,15 @@ def run_serial(grid: Grid, out: str | Path, *, write: Callable[[str], None] = _s
 
 def _plan_on_a_node(base, settings, family, item: LibraryItem) -> ItemOutcome:
     """:func:`plan_item` as a Ray task: its record also names the Ray node that planned it
-    (``node``, the node id in hex), so a cluster run says how its items were shared."""
+    (``node``, the node id in hex), so a cluster run says how its items were shared; the
+    trajectory comes back as its CSV text, formatted here (~13 ms an item: in the driver it
+    was work done one item after another, which every added worker waited on)."""
     import ray
 
     outcome = plan_item(base, settings, family, item)
     outcome.record["node"] = ray.get_runtime_context().get_node_id()
+    if outcome.trajectory is not None:
+        outcome.trajectory_csv, outcome.trajectory = outcome.trajectory.csv_text(), None
     return outcome
 
 

@@ -304,6 +304,7 @@ class ItemOutcome:
 
     record: dict[str, Any]
     trajectory: JointTrajectory | None = None
+    trajectory_csv: str | None = None  # the trajectory's CSV text, made by a batch's worker
 
 
 def plan_item(base: RfeModel, settings: Mapping[str, PlanSettings], family: MotionFamily,
@@ -464,10 +465,13 @@ class Library:
         """Store a finished item: its trajectory (written to a temporary file and renamed),
         then its journal line, flushed and synced to disk."""
         r = dict(outcome.record)
-        if outcome.trajectory is not None:
+        if outcome.trajectory is not None or outcome.trajectory_csv is not None:
             final = self.trajectory_path(r["key"])
             tmp = final.with_suffix(".tmp")
-            outcome.trajectory.to_csv(tmp)
+            text = (outcome.trajectory_csv if outcome.trajectory_csv is not None
+                    else outcome.trajectory.csv_text())
+            with open(tmp, "w", newline="") as fh:
+                fh.write(text)
             os.replace(tmp, final)
             r["trajectory"] = str(final.relative_to(self.path))
         with open(self.journal, "ab+") as fh:  # on a line of its own, whatever came before

@@ -187,6 +187,13 @@ def commanded(traj: JointTrajectory, t: np.ndarray) -> tuple[np.ndarray, np.ndar
     return pos, vel, acc
 
 
+def checked_times(t: np.ndarray, per_segment: int) -> np.ndarray:
+    """The sample times ``t`` and ``per_segment`` - 1 evenly spaced instants between each two:
+    where a limits check samples the quintic between the points (:func:`sample`)."""
+    s = np.arange(per_segment) / per_segment
+    return np.r_[(t[:-1, None] + s[None, :] * np.diff(t)[:, None]).ravel(), t[-1]]
+
+
 def sample(traj: JointTrajectory, t: np.ndarray) -> tuple[np.ndarray, ...]:
     """Positions, velocities, accelerations, efforts at times ``t`` (held constant outside).
 

@@ -51,7 +51,13 @@ import numpy as np
 
 from flexarm_ros.description.limits import DriveLimits
 from flexarm_ros.errors import ConfigError
-from flexarm_ros.trajectory import JointTrajectory, Limits, TrajectoryError, sample
+from flexarm_ros.trajectory import (
+    JointTrajectory,
+    Limits,
+    TrajectoryError,
+    checked_times,
+    sample,
+)
 
 if TYPE_CHECKING:
     from trajectory_msgs.msg import JointTrajectory as JointTrajectoryMsg
@@ -281,8 +287,7 @@ def check_limits(traj: JointTrajectory, limits: DriveLimits, per_segment: int = 
     bound them). Raises :class:`TrajectoryError` naming the joint, the time, the value, the
     bound and its unit (m for a prismatic drive)."""
     limits = limits.reordered(traj.joint_names)
-    s = np.arange(per_segment) / per_segment
-    t = np.r_[(traj.t[:-1, None] + s[None, :] * np.diff(traj.t)[:, None]).ravel(), traj.t[-1]]
+    t = checked_times(traj.t, per_segment)
     pos, vel, acc, _ = sample(traj, t)
     _check_range("position", t, pos, limits.lower, limits.upper, limits, "", per_segment)
     for name, values, bound, rate in (("velocity", vel, limits.velocity, "/s"),

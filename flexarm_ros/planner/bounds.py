@@ -31,7 +31,7 @@ from flexarm_ros.errors import ConfigError
 from flexarm_ros.execution.validation import LIMIT_TOLERANCE
 from flexarm_ros.planner.constrained_lsq import lsi
 from flexarm_ros.planner.problem import Problem
-from flexarm_ros.trajectory import JointTrajectory, sample, sample_times
+from flexarm_ros.trajectory import JointTrajectory, checked_times, sample, sample_times
 
 SAFETY = 1.0 - 1e-6
 """The factor found is shrunk by this much (rounding must not put a sample back outside)."""
@@ -42,10 +42,10 @@ ROUNDING_REACH = 1e-6
 resolves), a larger one by scaling the correction back."""
 
 
-def correction_scale(nominal: np.ndarray, correction: np.ndarray, lower: float,
-                     upper: float) -> float:
+def correction_scale(nominal: np.ndarray | float, correction: np.ndarray,
+                     lower: np.ndarray | float, upper: np.ndarray | float) -> float:
     """The largest s in [0, 1] with lower <= nominal + s correction <= upper at every sample
-    (0 where the nominal itself is outside)."""
+    (0 where the nominal itself is outside); the bounds may be arrays of the samples' shape."""
     s = 1.0
     with np.errstate(divide="ignore", invalid="ignore"):
         up = np.where(correction > 0, (upper - nominal) / correction, np.inf)
@@ -91,14 +91,6 @@ def _drives(traj: JointTrajectory, cols: list[int]) -> JointTrajectory:
     return JointTrajectory(traj.t, traj.positions[:, cols], traj.velocities[:, cols],
                            traj.accelerations[:, cols], traj.efforts[:, cols],
                            tuple(traj.joint_names[c] for c in cols))
-
-
-def _checked_times(traj: JointTrajectory, per_segment: int) -> np.ndarray:
-    """The samples of ``traj`` and ``per_segment`` - 1 points between each two, as the limits
-    check samples the controller's quintics."""
-    s = np.arange(per_segment) / per_segment
-    tt = traj.t
-    return np.r_[(tt[:-1, None] + s[None, :] * np.diff(tt)[:, None]).ravel(), tt[-1]]
 
 
 def _excess(values: tuple[np.ndarray, ...], bounds: tuple, col: int, i: int) -> np.ndarray:
@@ -157,7 +149,7 @@ def within_bounds(problem: Problem, x: np.ndarray, per_segment: int = 16) -> tup
     lim = problem.limits
     cols = problem.columns
     corrected = _drives(problem.trajectory(x), cols)
-    t = _checked_times(corrected, per_segment)
+    t = checked_times(corrected.t, per_segment)
     moved = sample(corrected, t)[:3]
     slack = 0.5 * LIMIT_TOLERANCE  # what the check forgives: a drive on its bound may stay
     bounds = ((lim.lower - slack, lim.upper + slack), (-lim.velocity - slack, lim.velocity + slack),

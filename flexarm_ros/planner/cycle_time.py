@@ -53,7 +53,7 @@ from flexarm_ros.planner.smoother import (
     stretched_chain,
     time_optimal_duration,
 )
-from flexarm_ros.trajectory import JointTrajectory, Limits, sample
+from flexarm_ros.trajectory import JointTrajectory, Limits, checked_times, sample
 
 
 @dataclass(frozen=True)
@@ -178,9 +178,7 @@ def limit_ratios(traj: JointTrajectory, bounds: DriveBounds, per_segment: int = 
     """The largest |value| / limit over the drives of the published trajectory's velocities and
     accelerations (at its samples and on the quintic between them that JTC and the simulator
     follow) and of its feedforward moments (the efforts): <= 1 keeps the limit."""
-    s = np.arange(per_segment) / per_segment
-    t = np.r_[(traj.t[:-1, None] + s[None, :] * np.diff(traj.t)[:, None]).ravel(), traj.t[-1]]
-    _, vel, acc, _ = sample(traj, t)
+    _, vel, acc, _ = sample(traj, checked_times(traj.t, per_segment))
     return {"velocity": float(np.max(np.abs(vel) / bounds.velocity)),
             "acceleration": float(np.max(np.abs(acc) / bounds.acceleration)),
             "effort": float(np.max(np.abs(traj.efforts) / bounds.effort))}

@@ -51,17 +51,23 @@ SCREEN_STEP = 0.04
 self-check's for the full preset; an answer without the check samples 10 steps: no screen)."""
 
 
+def _limit_arrays(problem: Problem) -> tuple[np.ndarray, np.ndarray]:
+    """The upper and lower limits of the corrected drives' value, rate and acceleration,
+    (3, corrected drives) each (inf where a drive has none)."""
+    lim, cols = problem.limits, problem.columns
+    return (np.array([lim.upper, lim.velocity, lim.acceleration])[:, cols],
+            np.array([lim.lower, -lim.velocity, -lim.acceleration])[:, cols])
+
+
 def clearly_within_limits(problem: Problem, x: np.ndarray) -> bool:
     """Whether ``x`` keeps every limit by :data:`LIMIT_SCREEN` of it (of 1 rad, rad/s, rad/s^2
     at least) on the problem's grid; False on a grid coarser than :data:`SCREEN_STEP`."""
     if len(problem.t) < 2 or problem.t[1] - problem.t[0] > SCREEN_STEP * (1 + 1e-9):
         return False
-    lim = problem.limits
     cols = problem.columns
     delta = np.einsum("dkn,cn->dkc", problem.basis, problem.values(x))
     drives = np.stack([problem.theta0, problem.theta0_d, problem.theta0_dd])[:, :, cols] + delta
-    upper = np.array([lim.upper, lim.velocity, lim.acceleration])[:, cols]
-    lower = np.array([lim.lower, -lim.velocity, -lim.acceleration])[:, cols]
+    upper, lower = _limit_arrays(problem)
     with np.errstate(invalid="ignore"):  # an unlimited drive: inf - inf, never closer
         hi = np.where(np.isfinite(upper), upper - LIMIT_SCREEN * np.maximum(abs(upper), 1), upper)
         lo = np.where(np.isfinite(lower), lower + LIMIT_SCREEN * np.maximum(abs(lower), 1), lower)
@@ -76,12 +82,9 @@ def _limit_rows(problem: Problem) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     forbids going further (g >= 0); an unlimited drive's g is inf."""
     from flexarm_ros.planner.bounds import sample_times
 
-    lim = problem.limits
     t = sample_times(problem.t_end, problem.settings.sample_rate)
-    cols = problem.columns
-    nominal = np.stack(problem.nominal(t))[:, :, cols]  # (3, K, corrected drives)
-    upper = np.array([lim.upper, lim.velocity, lim.acceleration])[:, cols]
-    lower = np.array([lim.lower, -lim.velocity, -lim.acceleration])[:, cols]
+    nominal = np.stack(problem.nominal(t))[:, :, problem.columns]  # (3, K, corrected drives)
+    upper, lower = _limit_arrays(problem)
     return (problem.basis_at(t), np.maximum(upper[:, None, :] - nominal, 0.0),
             np.maximum(nominal - lower[:, None, :], 0.0))
 
@@ -100,11 +103,10 @@ def limit_excess(problem: Problem, xs: Sequence[np.ndarray]) -> np.ndarray:
 def limit_scale(problem: Problem, x: np.ndarray) -> float:
     """The largest s in [0, 1] for which s x keeps the drive limits (no correction keeps them,
     and they are linear in x: the least ratio g / (G x) over the rows G x > 0)."""
+    from flexarm_ros.planner.bounds import correction_scale
+
     B, g_up, g_lo = _limit_rows(problem)
-    delta = np.einsum("dkn,cn->dkc", B, problem.values(x))
-    with np.errstate(divide="ignore", invalid="ignore"):
-        ratios = np.r_[(g_up / delta)[delta > 0], (g_lo / -delta)[delta < 0]]
-    return float(min(1.0, ratios.min(initial=np.inf)))
+    return correction_scale(0.0, np.einsum("dkn,cn->dkc", B, problem.values(x)), -g_lo, g_up)
 
 
 def onto_limits(problem: Problem, xs: Sequence[np.ndarray], metric: np.ndarray | None = None,
